@@ -1,0 +1,227 @@
+"""Bounds stage: ISS constants per mode (Prop. 2), the jump gain chi_bar, and the ADT bound.
+
+Every formula is derived in docs/derivations.md (sections 1-3); the paper's Linear Case has errata
+(gamma_c misses 1/lambda_min(P_o); eq. (defchibar) ranges over p != q only). Norms are Euclidean for
+vectors and spectral for matrices. Floating-point constants carry a relative safety factor SAFETY:
+rates are multiplied by (1 - SAFETY), gains and chi_bar by (1 + SAFETY).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from certgen.errors import NumericalError
+from certgen.lmi import LyapunovSolution
+from certgen.model import Array, CascadeMode, Model
+
+SAFETY = 1e-9
+
+
+def _lmin(M: Array) -> float:
+    return float(np.linalg.eigvalsh(M).min())
+
+
+def _lmax(M: Array) -> float:
+    return float(np.linalg.eigvalsh(M).max())
+
+
+def _norm2(M: Array) -> float:
+    return float(np.linalg.norm(M, 2)) if M.size else 0.0
+
+
+@dataclass(frozen=True)
+class ModeGains:
+    """Per-mode constants, named as in the paper (Section 3, Linear Case, corrected).
+
+    V_o' <= -a_o V_o + gamma_o |d|^2,  V_c' <= -a_c V_c + gamma_c V_o (+ gamma_c_d |d_z|^2),
+    V_p = weight V_o + V_c,  V_p' <= -a_p V_p + gamma_p |d|^2.
+    """
+
+    name: str
+    lyap_o: LyapunovSolution
+    lyap_c: LyapunovSolution
+    a_o: float
+    gamma_o: float
+    a_c: float
+    gamma_c: float
+    gamma_c_d: float | None
+    nu_bar: float
+    weight: float
+    a_p: float
+    gamma_p: float
+
+    @property
+    def P_o(self) -> Array:
+        return self.lyap_o.P
+
+    @property
+    def P_c(self) -> Array:
+        return self.lyap_c.P
+
+    def M(self) -> Array:
+        """The matrix of V_p on z = (x, e): blkdiag(P_c, weight P_o)."""
+        return np.asarray(sla.block_diag(self.P_c, self.weight * self.P_o))
+
+
+def mode_gains(
+    mode: CascadeMode,
+    lyap_o: LyapunovSolution,
+    lyap_c: LyapunovSolution,
+    weight: float | None = None,
+    B_z: Array | None = None,
+) -> ModeGains:
+    """ISS constants of one mode from verified Lyapunov matrices.
+
+    Parameters
+    ----------
+    mode:
+        x' = A x + B e, e' = F e + G d.
+    lyap_o, lyap_c:
+        Verified P_o (for F) and P_c (for A).
+    weight:
+        The weight of V_o in V_p; default 4 nu_bar (Prop. 2, nu_p = 4 nu_bar_p). Any weight > nu_bar
+        gives a_p = min(a_c, a_o (1 - nu_bar / weight)).
+    B_z:
+        Sampled-data only: the gain of d_z in x' (hypothesis (L5), label spvcp). The Young split then
+        has three terms and gives gamma_c (on V_o) and gamma_c_d (on |d_z|^2) separately.
+
+    Notes
+    -----
+    a_o = lambda_min(Q_o) / (2 lambda_max(P_o)), gamma_o = 2 ||P_o G||^2 / lambda_min(Q_o);
+    a_c = lambda_min(Q_c) / (2 lambda_max(P_c)), gamma_c = 2 ||P_c B||^2 / (lambda_min(Q_c) lambda_min(P_o))
+    (with B_z: 4 instead of 2 in both gains); nu_bar = gamma_c / a_o (eq. defbarnu).
+    """
+    qo, qc = _lmin(lyap_o.Q), _lmin(lyap_c.Q)
+    po_min, po_max, pc_max = _lmin(lyap_o.P), _lmax(lyap_o.P), _lmax(lyap_c.P)
+    k = 2.0 if B_z is None else 4.0
+    a_o = qo / (2 * po_max) * (1 - SAFETY)
+    gamma_o = 2 * _norm2(lyap_o.P @ mode.G) ** 2 / qo * (1 + SAFETY)
+    a_c = qc / (2 * pc_max) * (1 - SAFETY)
+    gamma_c = k * _norm2(lyap_c.P @ mode.B) ** 2 / (qc * po_min) * (1 + SAFETY)
+    gamma_c_d = None if B_z is None else k * _norm2(lyap_c.P @ B_z) ** 2 / qc * (1 + SAFETY)
+    nu_bar = gamma_c / a_o
+    if weight is None:
+        weight = 4 * nu_bar if nu_bar > 0 else 1.0
+    if weight <= nu_bar:
+        a_p = -math.inf
+    else:
+        a_p = min(a_c, a_o * (1 - nu_bar / weight)) * (1 - SAFETY)
+    gamma_p = weight * gamma_o * (1 + SAFETY)
+    return ModeGains(mode.name, lyap_o, lyap_c, a_o, gamma_o, a_c, gamma_c, gamma_c_d, nu_bar, float(weight),
+                     a_p, gamma_p)
+
+
+@dataclass(frozen=True)
+class PairGain:
+    """Jump gain for one ordered switch p -> q: V_q(z+) <= chi V_p(z) + rho |d|^2."""
+
+    source: str
+    target: str
+    chi_exact: float
+    chi_ratio: float | None
+    rho: float
+
+
+@dataclass(frozen=True)
+class SwitchBound:
+    """The hybrid-level constants of Theorem 1 / Corollary 1.
+
+    Attributes
+    ----------
+    chi_bar:
+        The jump gain the bound uses: the smaller valid one of exact and (defchibar), times (1 + eps)
+        when jumps carry d (Theorem 1's split).
+    chi_exact, chi_defchibar:
+        Largest generalised eigenvalue of J'M_q J against M_p over p != q, and eq. (defchibar)
+        (identity jumps only, else None).
+    a, a_mode:
+        min_p a_p and the mode that attains it.
+    chi_pair:
+        The ordered pair (p, q) that sets chi_bar.
+    tau_a_bound:
+        The certified ADT lower bound (strict: tau_a > tau_a_bound), or None when there is none.
+    """
+
+    pairs: tuple[PairGain, ...]
+    chi_exact: float
+    chi_defchibar: float | None
+    chi_bar: float
+    chi_pair: tuple[str, str] | None
+    rho: float
+    epsilon: float | None
+    a: float
+    a_mode: str
+    tau_a_bound: float | None
+
+
+def exact_chi(N: Array, M: Array) -> float:
+    """Smallest verified chi with chi M - N >= 0 (M > 0): the top generalised eigenvalue, rounded up.
+
+    The candidate is raised by a relative 1e-9, then 10x more until lambda_min(chi M - N) >= 0 holds
+    in floating point.
+    """
+    lam = float(sla.eigh(N, M, eigvals_only=True).max())
+    bump = 1e-9
+    for _ in range(8):
+        chi = lam + bump * max(abs(lam), 1e-12)
+        if _lmin(chi * M - N) >= 0:
+            return chi
+        bump *= 10
+    raise NumericalError(f"could not verify the jump gain chi = {lam:.6g} (chi M - N not PSD)")
+
+
+def switch_bound(model: Model, gains: list[ModeGains], epsilon: float | None) -> SwitchBound:
+    """chi_bar, a and the ADT bound of Corollary 1 (identity-type jumps) or Theorem 1 (jumps with d).
+
+    With V_p = z'M_p z and z+ = J z + E d:
+    V_q(z+) <= (1 + eps) z'J'M_q J z + (1 + 1/eps) d'E'M_q E d, so chi = (1 + eps) chi_exact and
+    rho = (1 + 1/eps) lambda_max(E'M_q E); Theorem 1 with psi(s) = a s gives
+    zeta* = ln((1 + eps) chi) / a and the condition tau_a > zeta*. Without d (E = 0) the split is not
+    needed and eps -> 0 gives Corollary 1: tau_a > ln(chi_bar) / a.
+    """
+    by_name = {g.name: g for g in gains}
+    a_mode = min(gains, key=lambda g: g.a_p).name
+    a = by_name[a_mode].a_p
+    carry_d = model.jumps_carry_d
+    if carry_d and epsilon is None:
+        raise NumericalError("jumps carry d but no epsilon was given")  # the pipeline checks first
+    eps = epsilon if carry_d else None
+    pairs: list[PairGain] = []
+    for (p, q), jump in sorted(model.jumps.items()):
+        Mp, Mq = by_name[p].M(), by_name[q].M()
+        N = jump.J.T @ Mq @ jump.J
+        chi_e = exact_chi(0.5 * (N + N.T), Mp)
+        ratio = None
+        if jump.identity:
+            gp, gq = by_name[p], by_name[q]
+            ratio = max(
+                gq.weight * _lmax(gq.P_o) / (gp.weight * _lmin(gp.P_o)),
+                _lmax(gq.P_c) / _lmin(gp.P_c),
+            ) * (1 + SAFETY)
+        rho = 0.0
+        if eps is not None and np.any(jump.E):
+            rho = (1 + 1 / eps) * _lmax(jump.E.T @ Mq @ jump.E) * (1 + SAFETY)
+        pairs.append(PairGain(p, q, chi_e, ratio, rho))
+    if not pairs:
+        return SwitchBound((), 1.0, None, 1.0, None, 0.0, eps, a, a_mode, 0.0 if a > 0 else None)
+    chi_exact_max = max(pg.chi_exact for pg in pairs)
+    chi_def = (max(pg.chi_ratio for pg in pairs if pg.chi_ratio is not None)
+               if all(pg.chi_ratio is not None for pg in pairs) else None)
+    best = min(chi_exact_max, chi_def) if chi_def is not None else chi_exact_max
+    use_exact = chi_def is None or chi_exact_max <= chi_def
+    key = (lambda pg: pg.chi_exact) if use_exact else (lambda pg: pg.chi_ratio or 0.0)
+    setter = max(pairs, key=key)
+    rho = max(pg.rho for pg in pairs)
+    chi_bar = best * (1 + eps) if eps is not None else best
+    tau: float | None
+    if a <= 0 or not math.isfinite(a):
+        tau = None
+    else:
+        growth = chi_bar * (1 + eps) if eps is not None else chi_bar
+        tau = max(0.0, math.log(growth) / a) if growth > 1 else 0.0
+    return SwitchBound(tuple(pairs), chi_exact_max, chi_def, chi_bar, (setter.source, setter.target), rho, eps,
+                       a, a_mode, tau)

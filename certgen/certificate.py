@@ -1,0 +1,138 @@
+"""The Certificate and its JSON form (the contract of ../shared/DESIGN.md), as frozen pydantic models.
+
+Floats are written by ``json`` with ``repr``, which round-trips exactly. ``certgen schema
+--certificate`` prints :func:`certificate_json_schema`.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Status = Literal["proved", "passed", "failed"]
+Method = Literal["lmi", "exact", "grid", "falsify", "simulate"]
+Rows = list[list[float]]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Check(_Frozen):
+    """One inequality the certificate relies on, and how it was checked."""
+
+    name: str
+    mode: str | None = Field(description="mode name, 'p->q' for a switch, or null for global checks")
+    method: Method
+    status: Status
+    worst_margin: float | None = Field(
+        description="smallest margin found (rhs - lhs, normalised by |point|^2 for grid checks)"
+    )
+    points: int
+    witness: dict[str, float] | None = None
+    detail: str = ""
+
+
+class ModeCert(_Frozen):
+    name: str
+    P_o: Rows
+    P_c: Rows
+    Q_o: Rows
+    Q_c: Rows
+    a_o: float
+    gamma_o: float
+    a_c: float
+    gamma_c: float
+    gamma_c_d: float | None = Field(None, description="sampled-data: gain of |d_z|^2 in (L5)")
+    nu_bar: float
+    weight: float
+    a_p: float
+    gamma_p: float
+    objective: str
+    solver: str
+
+
+class PairCert(_Frozen):
+    source: str
+    target: str
+    chi_exact: float
+    chi_defchibar: float | None
+    rho: float
+
+
+class SamplingMode(_Frozen):
+    """eta_o' = -beta_o eta_o + rho_o |y|^2 + gamma_o |y - y_d|^2; event |y - y_d| >= mu_o sqrt(eta_o);
+    eta_c' = -beta_c eta_c + rho_c |z|^2/4 + gamma_c |z - z_d|^2; event |z - z_d| >= mu_c sqrt(eta_c)."""
+
+    name: str
+    beta_o: float
+    rho_o: float
+    gamma_o: float
+    mu_o: float
+    beta_c: float
+    rho_c: float
+    gamma_c: float
+    mu_c: float
+    c0_p: float
+    eta0_o: float
+    eta0_c: float
+
+
+class Sampling(_Frozen):
+    model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
+
+    lambda_: float = Field(alias="lambda")
+    c0: float
+    zeta_star: float
+    chi: float
+    chi_chisamp: float
+    modes: list[SamplingMode]
+    event_rule: str
+    inter_event_lower_bound: str
+
+
+class SpecRef(_Frozen):
+    name: str
+    path: str
+    sha256: str
+
+
+class Certificate(_Frozen):
+    certgen_version: str
+    spec: SpecRef
+    kind: str
+    verdict: Literal["certified", "not-certified"]
+    reasons: list[str]
+    modes: list[ModeCert]
+    pairs: list[PairCert] = Field(default_factory=list)
+    chi_bar: float | None
+    chi_exact: float | None
+    chi_defchibar: float | None
+    chi_pair: list[str] | None
+    rho: float | None
+    epsilon: float | None
+    a: float | None
+    a_mode: str | None
+    tau_a_bound: float | None
+    tau_a: float | None
+    N0: float
+    theorem: str
+    checks: list[Check]
+    sampling: Sampling | None = None
+    V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")
+    W: str | None = Field(None, description="W, LaTeX")
+    solver: dict[str, str] = Field(default_factory=dict)
+
+    def to_json(self) -> str:
+        """Deterministic JSON: sorted keys, repr floats (round-trip), no timestamp."""
+        return json.dumps(self.model_dump(mode="json", by_alias=True), indent=2, sort_keys=True,
+                          allow_nan=False) + "\n"
+
+
+def certificate_json_schema() -> dict[str, object]:
+    schema = Certificate.model_json_schema(by_alias=True)
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "certgen certificate"
+    return schema

@@ -1,0 +1,147 @@
+"""The command line: a thin typer layer over :mod:`certgen.pipeline`.
+
+Exit codes (DESIGN.md): 0 certified, 1 not certified, 2 bad input (spec errors only), 3 numerical or
+internal failure. Heavy modules (sympy, cvxpy, casadi) are imported inside the commands, so
+``certgen --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+if TYPE_CHECKING:
+    from certgen.certificate import Certificate
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Certify cascade switched systems and design event-triggered sampling (Zhang & Tanwani 2019).")
+
+EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_SPEC, EXIT_FAILURE = 0, 1, 2, 3
+#: validate: the worst outcome wins, in this order (DESIGN.md: 2 over 3 over 1 over 0)
+SEVERITY = {EXIT_SPEC: 3, EXIT_FAILURE: 2, EXIT_NOT_CERTIFIED: 1, EXIT_OK: 0}
+
+
+def _err(msg: str) -> None:
+    typer.echo(msg, err=True)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from certgen import __version__
+
+        typer.echo(f"certgen {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """certgen: ISS Lyapunov certificates and ADT bounds for switched cascades."""
+
+
+def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None) -> tuple[int, Certificate | None, str]:
+    """Analyze one spec; returns (exit code, certificate or None, message). Never raises."""
+    from certgen.errors import NumericalError, SpecError
+
+    try:
+        from certgen.pipeline import Options, analyze
+
+        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a))
+    except SpecError as exc:
+        return EXIT_SPEC, None, f"spec error: {exc.render()}"
+    except NumericalError as exc:
+        return EXIT_FAILURE, None, f"numerical failure: {spec}: {exc}"
+    except Exception as exc:  # noqa: BLE001 - the contract: anything else is an internal error, exit 3
+        if os.environ.get("CERTGEN_DEBUG"):
+            raise
+        return EXIT_FAILURE, None, f"internal error: {spec}: {type(exc).__name__}: {exc}"
+    code = EXIT_OK if cert.verdict == "certified" else EXIT_NOT_CERTIFIED
+    return code, cert, ""
+
+
+@app.command()
+def analyze(
+    spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for the reports.")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="Comma-separated: json, md, tex.")] = "json,md,tex",
+    objective: Annotated[str | None, typer.Option(help="Override design.objective: lyapunov | max-decay.")] = None,
+    points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 20_000,
+    tau_a: Annotated[float | None, typer.Option("--tau-a", help="Override dwell.tau_a: is it certified?")] = None,
+) -> None:
+    """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
+    formats = [f.strip() for f in fmt.split(",") if f.strip()]
+    bad = [f for f in formats if f not in ("json", "md", "tex")]
+    if bad or (objective is not None and objective not in ("lyapunov", "max-decay")):
+        _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes lyapunov, max-decay")
+        raise typer.Exit(EXIT_SPEC)
+    code, cert, msg = run_one(spec, objective, points, tau_a)
+    if cert is None:
+        _err(msg)
+        raise typer.Exit(code)
+    from certgen.summary import print_summary
+
+    print_summary(cert)
+    if out is not None:
+        try:
+            from certgen.report import write_reports
+
+            for path in write_reports(cert, out, formats):
+                typer.echo(f"wrote {path}")
+        except OSError as exc:
+            _err(f"cannot write reports to {out}: {exc}")
+            raise typer.Exit(EXIT_FAILURE) from None
+    raise typer.Exit(code)
+
+
+def _collect(paths: list[Path]) -> list[Path]:
+    files: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            files += sorted(q for q in p.rglob("*") if q.suffix in (".yaml", ".yml") and q.is_file())
+        else:
+            files.append(p)
+    return files
+
+
+@app.command()
+def validate(
+    paths: Annotated[list[Path], typer.Argument(help="Spec files or folders (searched for *.yaml, *.yml).")],
+    junit: Annotated[Path | None, typer.Option(help="Write JUnit XML, one test case per spec.")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="text | github (workflow annotations).")] = "text",
+    points: Annotated[int, typer.Option(min=100, help="Sampled points per grid check.")] = 5_000,
+) -> None:
+    """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
+    from certgen.validate import run_validate
+
+    raise typer.Exit(run_validate(_collect(paths), junit, fmt, points))
+
+
+@app.command()
+def schema(
+    certificate: Annotated[bool, typer.Option("--certificate", help="The certificate JSON schema instead.")] = False,
+) -> None:
+    """Print the JSON Schema of the spec format (or of the certificate JSON)."""
+    import json
+
+    if certificate:
+        from certgen.certificate import certificate_json_schema
+
+        typer.echo(json.dumps(certificate_json_schema(), indent=2, sort_keys=True))
+    else:
+        from certgen.spec.schema import spec_json_schema
+
+        typer.echo(json.dumps(spec_json_schema(), indent=2, sort_keys=True))
+
+
+def main() -> None:
+    """Console entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:  # pragma: no cover
+        sys.exit(130)

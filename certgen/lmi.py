@@ -1,0 +1,147 @@
+"""LMI stage: quadratic Lyapunov matrices P > 0 with A'P + PA = -Q, Q > 0, per mode and per block.
+
+Objectives (``design.objective``):
+
+``lyapunov``
+    Q = I; P from the Lyapunov equation A'P + PA = -I (scipy, no SDP).
+``max-decay`` (default)
+    The constants of Section 3 use the rate lambda_min(Q) / (2 lambda_max(P)) (a_o, a_c). It is
+    homogeneous of degree 0 in P, so its maximum is one SDP: maximise s subject to
+    delta I <= P <= I, A'P + PA <= -s I. A second SDP then keeps s >= (1 - backoff) s* and maximises
+    lambda_min(P), which conditions P (the jump gain chi_bar grows with lambda_max/lambda_min).
+
+Solver: cvxpy with Clarabel. Any status other than ``optimal`` is a failure; the final P is verified
+by eigenvalues (P > 0 and Q := -(A'P + PA) > 0) before any constant is computed from it, and the
+constants use that Q, not the LMI's bound on it. The problem is solved for A / ||A|| (the LMI is
+homogeneous in A), which keeps badly scaled systems well conditioned for the solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from certgen.errors import NumericalError
+from certgen.model import Array
+
+#: relative backoff from the optimal decay ratio in the conditioning step of ``max-decay``
+BACKOFF = 0.02
+#: lower bound on lambda_min(P) inside the decay SDP (P is normalised to lambda_max(P) <= 1)
+DELTA = 1e-6
+#: Clarabel tolerances (absolute and relative gap, feasibility)
+SOLVER_OPTS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
+
+
+@dataclass(frozen=True)
+class LyapunovSolution:
+    """One verified Lyapunov matrix.
+
+    Attributes
+    ----------
+    P, Q:
+        P > 0 and Q := -(A'P + PA) > 0, both symmetric, verified by eigenvalues.
+    objective:
+        The objective that produced P (or ``given``).
+    solver:
+        ``scipy.linalg.solve_continuous_lyapunov``, ``CLARABEL`` or ``given``.
+    min_eig_P, min_eig_Q:
+        Smallest eigenvalues, the margins of the ``lmi`` checks.
+    """
+
+    P: Array
+    Q: Array
+    objective: str
+    solver: str
+    min_eig_P: float
+    min_eig_Q: float
+
+
+class NotHurwitz(Exception):
+    """A matrix that must be Hurwitz is not; carries its eigenvalues."""
+
+    def __init__(self, eigenvalues: Array) -> None:
+        self.eigenvalues = eigenvalues
+        super().__init__(str(eigenvalues))
+
+
+def spectral_abscissa(A: Array) -> float:
+    return float(np.max(np.linalg.eigvals(A).real))
+
+
+def verify(A: Array, P: Array, objective: str, solver: str) -> LyapunovSolution:
+    """Symmetrise P, compute Q = -(A'P + PA) and check both are positive definite."""
+    P = 0.5 * (P + P.T)
+    Q = -(A.T @ P + P @ A)
+    Q = 0.5 * (Q + Q.T)
+    ep = float(np.linalg.eigvalsh(P).min())
+    eq = float(np.linalg.eigvalsh(Q).min())
+    for arr in (P, Q):
+        arr.setflags(write=False)
+    return LyapunovSolution(P, Q, objective, solver, ep, eq)
+
+
+def solve_lyapunov(A: Array, objective: str) -> LyapunovSolution:
+    """A verified P for the Hurwitz matrix A under ``objective``.
+
+    Raises
+    ------
+    NotHurwitz
+        When A has an eigenvalue with nonnegative real part (no quadratic Lyapunov function exists).
+    NumericalError
+        When the solver fails or its final solution does not verify.
+    """
+    eig = np.linalg.eigvals(A)
+    if eig.real.max() >= 0:
+        raise NotHurwitz(eig)
+    scale = float(np.linalg.norm(A, 2))
+    As = A / scale
+    if objective == "lyapunov":
+        from scipy.linalg import solve_continuous_lyapunov
+
+        P = solve_continuous_lyapunov(As.T, -np.eye(A.shape[0]) / scale)
+        sol = verify(A, P, objective, "scipy.linalg.solve_continuous_lyapunov")
+    elif objective == "max-decay":
+        sol = verify(A, _max_decay(As), objective, "CLARABEL")
+    else:  # pragma: no cover - the schema restricts objectives
+        raise NumericalError(f"unknown objective {objective!r}")
+    if sol.min_eig_P <= 0 or sol.min_eig_Q <= 0:
+        raise NumericalError(
+            f"{objective}: final solution fails verification (lambda_min(P) = {sol.min_eig_P:.3e}, "
+            f"lambda_min(Q) = {sol.min_eig_Q:.3e})"
+        )
+    return sol
+
+
+def _solve(prob: object, what: str) -> None:
+    import cvxpy as cp
+
+    try:
+        prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)  # type: ignore[attr-defined]
+    except cp.error.SolverError as exc:
+        raise NumericalError(f"{what}: Clarabel failed ({exc})") from exc
+    status = prob.status  # type: ignore[attr-defined]
+    if status != cp.OPTIMAL:
+        raise NumericalError(f"{what}: solver status {status!r}; only 'optimal' is accepted")
+
+
+def _max_decay(As: Array) -> Array:
+    import cvxpy as cp
+
+    n = As.shape[0]
+    eye = np.eye(n)
+    P = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable()
+    lyap = As.T @ P + P @ As
+    base = [P >> DELTA * eye, P << eye]
+    prob = cp.Problem(cp.Maximize(s), [*base, lyap << -s * eye])
+    _solve(prob, "max-decay (decay ratio)")
+    s_star = float(s.value)
+    if not s_star > 0:
+        raise NumericalError(f"max-decay: optimal decay ratio {s_star:.3e} is not positive")
+    t = cp.Variable()
+    prob2 = cp.Problem(
+        cp.Maximize(t), [P >> t * eye, P << eye, lyap << -(1 - BACKOFF) * s_star * eye]
+    )
+    _solve(prob2, "max-decay (conditioning)")
+    return np.array(P.value, dtype=float)

@@ -1,0 +1,153 @@
+"""Model stage: per-mode linear data, the cascade form of each mode, and the jump maps at switches.
+
+For a sampled-output-feedback mode (plant x' = A x + B u_d, y = C x, observer
+z' = A z + B u_d + L (y_d - C z), u = -K z) with e = z - x, d_y = y_d - y and d_z = z_d - z:
+
+    e' = (A - L C) e + L d_y                       (the paper's F_p e + G_p d with d = d_y)
+    x' = (A - B K) x - B K e - B K d_z
+
+(derivation: docs/derivations.md, section "Sampled-data model").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from certgen.spec.schema import CascadeSpec, Given, SampledSpec, Spec
+
+Array = NDArray[np.float64]
+
+
+def _arr(m: list[list[float]]) -> Array:
+    a = np.array(m, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class CascadeMode:
+    """x' = A x + B e, e' = F e + G d (eq. casclinearsys)."""
+
+    name: str
+    A: Array
+    B: Array
+    F: Array
+    G: Array
+    given: Given | None = None
+
+
+@dataclass(frozen=True)
+class SampledMode:
+    """Plant, observer gain and controller gain of one sampled-output-feedback mode."""
+
+    name: str
+    A: Array
+    B: Array
+    C: Array
+    L: Array
+    K: Array
+    cascade: CascadeMode
+    B_z: Array  # gain of the input sampling error d_z in x'
+    given: Given | None = None
+
+
+@dataclass(frozen=True)
+class Jump:
+    """[x+; e+] = J [x; e] + E d at one switch."""
+
+    J: Array
+    E: Array
+
+    @property
+    def identity(self) -> bool:
+        return bool(np.array_equal(self.J, np.eye(self.J.shape[0])) and not np.any(self.E))
+
+
+@dataclass(frozen=True)
+class Model:
+    """Everything later stages need, in numbers."""
+
+    kind: str
+    name: str
+    n_c: int
+    n_o: int
+    n_d: int
+    modes: tuple[CascadeMode, ...]
+    sampled: tuple[SampledMode, ...] = ()
+    jumps: dict[tuple[str, str], Jump] = field(default_factory=dict)
+
+    @property
+    def mode_names(self) -> list[str]:
+        return [m.name for m in self.modes]
+
+    @property
+    def jumps_identity(self) -> bool:
+        return all(j.identity for j in self.jumps.values())
+
+    @property
+    def jumps_carry_d(self) -> bool:
+        return any(bool(np.any(j.E)) for j in self.jumps.values())
+
+
+def build_model(spec: Spec) -> Model:
+    """Turn a validated spec into numeric per-mode data (shapes were checked by the spec stage)."""
+    if isinstance(spec, CascadeSpec):
+        return _cascade(spec)
+    return _sampled(spec)
+
+
+def _cascade(spec: CascadeSpec) -> Model:
+    modes = tuple(
+        CascadeMode(m.name, _arr(m.A), _arr(m.B), _arr(m.F), _arr(m.G), m.given) for m in spec.modes
+    )
+    nc, no, nd = modes[0].A.shape[0], modes[0].F.shape[0], modes[0].G.shape[1]
+    default = None
+    pairs = {}
+    for jm in spec.jumps or []:
+        if jm.from_ is None:
+            default = jm
+        else:
+            pairs[(jm.from_, jm.to)] = jm
+    jumps: dict[tuple[str, str], Jump] = {}
+    for p in modes:
+        for q in modes:
+            if p.name == q.name:
+                continue
+            jm = pairs.get((p.name, q.name), default)
+            J = np.eye(nc + no)
+            E = np.zeros((nc + no, nd))
+            if jm is not None:
+                if jm.J_c is not None:
+                    J[:nc, :] = np.array(jm.J_c, dtype=float)
+                if jm.J_o is not None:
+                    J[nc:, nc:] = np.array(jm.J_o, dtype=float)
+                if jm.J_d is not None:
+                    E[nc:, :] = np.array(jm.J_d, dtype=float)
+            J.setflags(write=False)
+            E.setflags(write=False)
+            jumps[(p.name, q.name)] = Jump(J, E)
+    return Model("cascade", spec.name, nc, no, nd, modes, (), jumps)
+
+
+def _sampled(spec: SampledSpec) -> Model:
+    sampled = []
+    for m in spec.modes:
+        A, B, C = _arr(m.plant.A), _arr(m.plant.B), _arr(m.plant.C)
+        L, K = _arr(m.observer.L), _arr(m.controller.K)
+        BK = B @ K
+        casc = CascadeMode(m.name, _arr((A - BK).tolist()), _arr((-BK).tolist()),
+                           _arr((A - L @ C).tolist()), L, m.given)
+        sampled.append(SampledMode(m.name, A, B, C, L, K, casc, _arr((-BK).tolist()), m.given))
+    n = sampled[0].A.shape[0]
+    ny = sampled[0].C.shape[0]
+    jumps: dict[tuple[str, str], Jump] = {}
+    for p in sampled:
+        for q in sampled:
+            if p.name != q.name:
+                # G_sw keeps x and z, hence e; it resamples both channels (d_y = d_z = 0 after it).
+                jumps[(p.name, q.name)] = Jump(_arr(np.eye(2 * n).tolist()), _arr(np.zeros((2 * n, ny)).tolist()))
+    return Model("sampled-output-feedback", spec.name, n, n, ny, tuple(s.cascade for s in sampled),
+                 tuple(sampled), jumps)

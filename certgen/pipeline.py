@@ -1,0 +1,204 @@
+"""The library API: ``analyze(path)`` runs every stage and returns a Certificate.
+
+spec -> model -> lmi -> bounds -> (sampling) -> symbolic -> check -> Certificate. The CLI and the
+tests call this module; nothing here prints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import certgen
+from certgen.certificate import Certificate, Check, ModeCert, PairCert, SpecRef
+from certgen.errors import SpecError
+from certgen.spec.load import LoadedSpec, load_spec
+
+
+@dataclass(frozen=True)
+class Options:
+    """Knobs of one analysis.
+
+    Attributes
+    ----------
+    objective:
+        Overrides ``design.objective`` of the spec (``lyapunov`` or ``max-decay``).
+    points:
+        Sampled points per grid check.
+    tau_a:
+        Overrides ``dwell.tau_a`` of the spec.
+    """
+
+    objective: str | None = None
+    points: int = 20_000
+    tau_a: float | None = None
+
+
+def analyze(path: str | Path, options: Options | None = None) -> Certificate:
+    """Load ``path`` and certify it. Raises SpecError (exit 2) or NumericalError (exit 3)."""
+    return analyze_loaded(load_spec(path), options or Options())
+
+
+def analyze_loaded(loaded: LoadedSpec, options: Options) -> Certificate:
+    from certgen.spec.schema import CascadeSpec
+
+    if isinstance(loaded.spec, CascadeSpec):
+        return _analyze_cascade(loaded, options)
+    from certgen.sampling import analyze_sampled
+
+    return analyze_sampled(loaded, options)
+
+
+@dataclass(frozen=True)
+class ModeStage:
+    """Result of the LMI and bounds stages for all modes (``gains`` empty when a mode failed)."""
+
+    gains: list[object]
+    reasons: list[str]
+    checks: list[Check]
+
+
+def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage:
+    """P_o, P_c per mode (designed, or verified when ``given``) and the ISS constants of Prop. 2."""
+    from certgen.bounds import mode_gains
+    from certgen.lmi import NotHurwitz, solve_lyapunov, verify
+    from certgen.model import build_model
+
+    model = build_model(loaded.spec)
+    gains: list[object] = []
+    reasons: list[str] = []
+    checks: list[Check] = []
+    matrix_names = ("A - L C", "A - B K") if sampled else ("F", "A")
+    for i, mode in enumerate(model.modes):
+        sols = []
+        for which, A, mname in (("o", mode.F, matrix_names[0]), ("c", mode.A, matrix_names[1])):
+            given = getattr(mode.given, f"P_{which}", None) if mode.given is not None else None
+            if given is not None:
+                P = np.array(given, dtype=float)
+                if not np.allclose(P, P.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(P).max()))):
+                    raise SpecError(f"modes[{i}].given.P_{which}", "must be symmetric").located(
+                        loaded.file, loaded.yaml.line(f"modes[{i}].given.P_{which}"))
+                sol = verify(A, P, "given", "given")
+                if sol.min_eig_P <= 0 or sol.min_eig_Q <= 0:
+                    reasons.append(
+                        f"mode '{mode.name}': given P_{which} fails: lambda_min(P_{which}) = {sol.min_eig_P:.6g}, "
+                        f"lambda_min(-({mname})'P_{which} - P_{which}({mname})) = {sol.min_eig_Q:.6g} "
+                        "(both must be > 0)")
+                    checks.append(Check(name=f"given P_{which} > 0 and Q_{which} > 0", mode=mode.name,
+                                        method="lmi", status="failed",
+                                        worst_margin=min(sol.min_eig_P, sol.min_eig_Q), points=0))
+                    sol = None
+            else:
+                try:
+                    sol = solve_lyapunov(A, objective)
+                except NotHurwitz as exc:
+                    ev = ", ".join(f"{complex(v):.4g}" for v in exc.eigenvalues)
+                    reasons.append(
+                        f"mode '{mode.name}': {mname} is not Hurwitz (eigenvalues {ev}); no quadratic "
+                        f"Lyapunov function V_{which} exists")
+                    checks.append(Check(name=f"{mname} Hurwitz", mode=mode.name, method="lmi", status="failed",
+                                        worst_margin=-float(np.max(exc.eigenvalues.real)), points=0))
+                    sol = None
+            sols.append(sol)
+        if sols[0] is None or sols[1] is None:
+            continue
+        weight = mode.given.weight if mode.given is not None else None
+        B_z = model.sampled[i].B_z if sampled else None
+        g = mode_gains(mode, sols[0], sols[1], weight, B_z)
+        if not g.a_p > 0:
+            reasons.append(f"mode '{mode.name}': weight {g.weight:.6g} must exceed nu_bar = {g.nu_bar:.6g} "
+                           "(otherwise a_p <= 0)")
+            continue
+        gains.append(g)
+    return ModeStage(gains, reasons, checks)
+
+
+def mode_cert(g: object, sampled: bool = False) -> ModeCert:
+    from certgen.bounds import ModeGains
+    from certgen.symbolic import as_rows
+
+    assert isinstance(g, ModeGains)
+    return ModeCert(
+        name=g.name, P_o=as_rows(g.P_o), P_c=as_rows(g.P_c), Q_o=as_rows(g.lyap_o.Q), Q_c=as_rows(g.lyap_c.Q),
+        a_o=g.a_o, gamma_o=g.gamma_o, a_c=g.a_c, gamma_c=g.gamma_c, gamma_c_d=g.gamma_c_d, nu_bar=g.nu_bar,
+        weight=g.weight, a_p=g.a_p, gamma_p=g.gamma_p, objective=g.lyap_o.objective, solver=g.lyap_o.solver,
+    )
+
+
+def solver_info() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"certgen": certgen.__version__}
+    for pkg in ("cvxpy", "clarabel", "casadi", "sympy", "numpy", "scipy"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:  # pragma: no cover
+            out[pkg] = "absent"
+    return out
+
+
+def failed_check_reasons(checks: list[Check]) -> list[str]:
+    out = []
+    for c in checks:
+        if c.status == "failed":
+            where = f"mode '{c.mode}'" if c.mode and "->" not in c.mode else f"switch {c.mode}"
+            wit = ""
+            if c.witness:
+                wit = " at " + ", ".join(f"{k} = {v:.6g}" for k, v in c.witness.items())
+            margin = f"{c.worst_margin:.6g}" if c.worst_margin is not None else "n/a"
+            out.append(f"{where}: {c.name} fails ({c.method}): worst margin {margin}{wit}")
+    return out
+
+
+def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
+    from certgen.bounds import ModeGains, switch_bound
+    from certgen.check import cascade_checks
+    from certgen.model import build_model
+    from certgen.symbolic import build_symbolic
+
+    spec = loaded.spec
+    model = build_model(spec)
+    objective = options.objective or spec.design.objective
+    tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
+    eps = getattr(spec.design, "epsilon", None)
+    if model.jumps_carry_d and eps is None:
+        raise SpecError("design.epsilon", "required when a jump map has J_d != 0 (Theorem 1's epsilon)",
+                        loaded.file, loaded.yaml.line("design"))
+    stage = design_modes(loaded, objective, sampled=False)
+    reasons = list(stage.reasons)
+    checks = list(stage.checks)
+    ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
+    theorem = ("Corollary 1 (linear cascade, quadratic V_p, psi(s) = a s)" if not model.jumps_carry_d
+               else "Theorem 1 with quadratic V_p, psi(s) = a s and the (1 + epsilon) split of the jump bound")
+    gains = [g for g in stage.gains if isinstance(g, ModeGains)]
+    if reasons:
+        return Certificate(
+            certgen_version=certgen.__version__, spec=ref, kind=model.kind, verdict="not-certified",
+            reasons=reasons, modes=[mode_cert(g) for g in gains], chi_bar=None, chi_exact=None,
+            chi_defchibar=None, chi_pair=None, rho=None, epsilon=eps, a=None, a_mode=None, tau_a_bound=None,
+            tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem, checks=checks, solver=solver_info())
+    sb = switch_bound(model, gains, eps)
+    checks += cascade_checks(model, gains, sb, options.points)
+    reasons += failed_check_reasons(checks)
+    if sb.tau_a_bound is None:
+        reasons.append("no ADT bound: a = min_p a_p is not positive")
+    elif tau_a is not None and not tau_a > sb.tau_a_bound:
+        reasons.append(
+            f"proposed tau_a = {tau_a:.6g} is not above the certified bound {sb.tau_a_bound:.6g} "
+            f"({theorem}: tau_a > ln(chi_bar)/a with chi_bar = {sb.chi_bar:.6g} set by switch "
+            f"{sb.chi_pair[0] if sb.chi_pair else '-'}->{sb.chi_pair[1] if sb.chi_pair else '-'}, "
+            f"a = {sb.a:.6g} set by mode '{sb.a_mode}')")
+    sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
+                         [g.P_c for g in gains], sb.a, sampled=False)
+    return Certificate(
+        certgen_version=certgen.__version__, spec=ref, kind=model.kind,
+        verdict="not-certified" if reasons else "certified", reasons=reasons,
+        modes=[mode_cert(g) for g in gains],
+        pairs=[PairCert(source=pg.source, target=pg.target, chi_exact=pg.chi_exact, chi_defchibar=pg.chi_ratio,
+                        rho=pg.rho) for pg in sb.pairs],
+        chi_bar=sb.chi_bar, chi_exact=sb.chi_exact, chi_defchibar=sb.chi_defchibar,
+        chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
+        a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
+        checks=checks, V=sym.V, W=sym.W, solver=solver_info())

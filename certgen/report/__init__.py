@@ -1,0 +1,24 @@
+"""Report stage: the Certificate as JSON, Markdown and LaTeX (jinja2 templates, one view model)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from certgen.certificate import Certificate
+
+
+def write_reports(cert: Certificate, out: Path, formats: list[str]) -> list[Path]:
+    """Write ``<name>.json``, ``<name>.md``, ``<name>.tex`` into ``out``; returns the paths written."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for fmt in formats:
+        path = out / f"{cert.spec.name}.{fmt}"
+        if fmt == "json":
+            text = cert.to_json()
+        else:
+            from certgen.report.render import render
+
+            text = render(cert, fmt)
+        path.write_text(text, encoding="utf-8")
+        written.append(path)
+    return written

@@ -1,0 +1,195 @@
+"""Load a spec file: YAML -> plain data -> pydantic model -> shape checks, every error with its path."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from certgen.errors import SpecError
+from certgen.spec.schema import KINDS, CascadeSpec, SampledSpec, Spec
+from certgen.spec.yamlload import MAX_BYTES, LoadedYaml, load_yaml
+
+
+@dataclass(frozen=True)
+class LoadedSpec:
+    """A validated spec with its provenance."""
+
+    spec: Spec
+    file: str
+    sha256: str
+    yaml: LoadedYaml
+
+
+def _loc_to_path(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            name = {"from_": "from", "lambda_": "lambda"}.get(str(part), str(part))
+            out = f"{out}.{name}" if out else name
+    return out
+
+
+def _explain(err: dict[str, Any]) -> str:
+    kind = err.get("type", "")
+    got = err.get("input")
+    shown = repr(got)
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    if kind == "extra_forbidden":
+        return "unknown key (not part of the spec format)"
+    if kind == "missing":
+        return "required key is missing"
+    return f"{err.get('msg', 'invalid value')}; got {shown}"
+
+
+def validate_data(data: Any, file: str, yaml: LoadedYaml | None = None) -> Spec:
+    """Validate plain data against the spec format and check all shapes."""
+    from pydantic import ValidationError
+
+    def line(path: str) -> int | None:
+        return yaml.line(path) if yaml is not None else None
+
+    if not isinstance(data, dict):
+        raise SpecError("", f"expected a mapping at the top level, got {type(data).__name__}", file, 1)
+    if data.get("certgen") != 1:
+        raise SpecError("certgen", "expected format version 'certgen: 1'", file, line("certgen"))
+    kind = data.get("kind")
+    if kind not in KINDS:
+        raise SpecError("kind", f"expected one of {sorted(KINDS)}, got {kind!r}", file, line("kind"))
+    try:
+        spec = KINDS[kind].model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+        first = errors[0]
+        path = _loc_to_path(tuple(first["loc"]))
+        more = f" (and {len(errors) - 1} more error(s))" if len(errors) > 1 else ""
+        raise SpecError(path, _explain(dict(first)) + more, file, line(path)) from None
+    try:
+        check_shapes(spec)
+    except SpecError as exc:
+        raise exc.located(file, line(exc.path)) from None
+    return spec
+
+
+def load_spec(path: str | Path) -> LoadedSpec:
+    """Read and validate a spec file.
+
+    Raises
+    ------
+    SpecError
+        With file, line and YAML path, for anything that is not a valid spec.
+    """
+    p = Path(path)
+    file = str(path)
+    try:
+        if p.is_dir():
+            raise SpecError("", "is a directory, expected a spec file", file)
+        size = p.stat().st_size
+        if size > MAX_BYTES:
+            raise SpecError("", f"spec is {size} bytes; at most {MAX_BYTES} allowed", file)
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise SpecError("", f"cannot read spec: {exc.strerror}", file) from exc
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError("", f"spec is not UTF-8 text (byte {exc.start})", file) from exc
+    yaml = load_yaml(text, file)
+    spec = validate_data(yaml.data, file, yaml)
+    return LoadedSpec(spec=spec, file=file, sha256=hashlib.sha256(raw).hexdigest(), yaml=yaml)
+
+
+# --- shapes ---------------------------------------------------------------------------------------
+
+
+def _shape(m: list[list[float]], path: str) -> tuple[int, int]:
+    cols = len(m[0])
+    for i, row in enumerate(m):
+        if len(row) != cols:
+            raise SpecError(path, f"row {i} has {len(row)} entries but row 0 has {cols}; rows must be equal")
+    return len(m), cols
+
+
+def expect_shape(m: list[list[float]], path: str, rows: int | None, cols: int | None, what: str) -> tuple[int, int]:
+    """Check the shape of a matrix given as rows; ``None`` leaves a dimension free."""
+    r, c = _shape(m, path)
+    if (rows is not None and r != rows) or (cols is not None and c != cols):
+        want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
+        raise SpecError(path, f"has shape ({r}, {c}); expected {want} ({what})")
+    return r, c
+
+
+def check_shapes(spec: Spec) -> None:
+    """All matrices conform and every mode has the same dimensions; mode names are unique."""
+    names = [m.name for m in spec.modes]
+    for i, n in enumerate(names):
+        if names.index(n) != i:
+            raise SpecError(f"modes[{i}].name", f"duplicate mode name {n!r}")
+    if isinstance(spec, CascadeSpec):
+        _check_cascade(spec)
+    else:
+        _check_sampled(spec)
+
+
+def _check_cascade(spec: CascadeSpec) -> None:
+    nc = _shape(spec.modes[0].A, "modes[0].A")[0]
+    no = _shape(spec.modes[0].F, "modes[0].F")[0]
+    nd = _shape(spec.modes[0].G, "modes[0].G")[1]
+    for i, m in enumerate(spec.modes):
+        p = f"modes[{i}]"
+        expect_shape(m.A, f"{p}.A", nc, nc, f"square n_c x n_c with n_c = {nc}")
+        expect_shape(m.B, f"{p}.B", nc, no, f"n_c x n_o = {nc} x {no}")
+        expect_shape(m.F, f"{p}.F", no, no, f"square n_o x n_o with n_o = {no}")
+        expect_shape(m.G, f"{p}.G", no, nd, f"n_o x n_d = {no} x {nd}")
+        if m.given is not None:
+            _check_given(m.given, f"{p}.given", nc, no)
+    names = {m.name for m in spec.modes}
+    seen: set[tuple[str | None, str | None]] = set()
+    for j, jm in enumerate(spec.jumps or []):
+        p = f"jumps[{j}]"
+        for key, val in (("from", jm.from_), ("to", jm.to)):
+            if val is not None and val not in names:
+                raise SpecError(f"{p}.{key}", f"unknown mode {val!r}; modes are {sorted(names)}")
+        if jm.from_ is not None and jm.from_ == jm.to:
+            raise SpecError(p, "a jump map needs two different modes (no jump happens without a switch)")
+        if (jm.from_ is None) != (jm.to is None):
+            raise SpecError(p, "give both 'from' and 'to', or neither (a map for all switches)")
+        key2 = (jm.from_, jm.to)
+        if key2 in seen:
+            raise SpecError(p, f"a second jump map for the same switch {key2}")
+        seen.add(key2)
+        if jm.J_c is not None:
+            expect_shape(jm.J_c, f"{p}.J_c", nc, nc + no, f"n_c x (n_c + n_o) = {nc} x {nc + no}")
+        if jm.J_o is not None:
+            expect_shape(jm.J_o, f"{p}.J_o", no, no, f"n_o x n_o = {no} x {no}")
+        if jm.J_d is not None:
+            expect_shape(jm.J_d, f"{p}.J_d", no, nd, f"n_o x n_d = {no} x {nd}")
+
+
+def _check_sampled(spec: SampledSpec) -> None:
+    n = _shape(spec.modes[0].plant.A, "modes[0].plant.A")[0]
+    nu = _shape(spec.modes[0].plant.B, "modes[0].plant.B")[1]
+    ny = _shape(spec.modes[0].plant.C, "modes[0].plant.C")[0]
+    for i, m in enumerate(spec.modes):
+        p = f"modes[{i}]"
+        expect_shape(m.plant.A, f"{p}.plant.A", n, n, f"square n x n with n = {n}")
+        expect_shape(m.plant.B, f"{p}.plant.B", n, nu, f"n x n_u = {n} x {nu}")
+        expect_shape(m.plant.C, f"{p}.plant.C", ny, n, f"n_y x n = {ny} x {n}")
+        expect_shape(m.observer.L, f"{p}.observer.L", n, ny, f"n x n_y = {n} x {ny}")
+        expect_shape(m.controller.K, f"{p}.controller.K", nu, n, f"n_u x n = {nu} x {n}")
+        if m.given is not None:
+            _check_given(m.given, f"{p}.given", n, n)
+
+
+def _check_given(g: Any, p: str, nc: int, no: int) -> None:
+    if g.P_o is not None:
+        expect_shape(g.P_o, f"{p}.P_o", no, no, f"square {no} x {no}")
+    if g.P_c is not None:
+        expect_shape(g.P_c, f"{p}.P_c", nc, nc, f"square {nc} x {nc}")
+
+
+__all__ = ["LoadedSpec", "load_spec", "validate_data", "check_shapes", "expect_shape", "SampledSpec"]

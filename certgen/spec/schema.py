@@ -1,0 +1,143 @@
+"""The spec format (version 1) as pydantic models: unknown keys are errors, numbers must be finite.
+
+Shapes are checked after validation by :func:`certgen.spec.load.check_shapes`, so that the message
+can name the YAML path and the dimension it expected (n_c, n_o, n_d, ...).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Number = Annotated[float, Field(allow_inf_nan=False)]
+Matrix = Annotated[list[Annotated[list[Number], Field(min_length=1, max_length=200)]],
+                   Field(min_length=1, max_length=200)]
+ExprList = Annotated[list[Annotated[str, Field(max_length=4000)]], Field(min_length=1, max_length=200)]
+Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_-]{0,63}$")]
+
+Objective = Literal["lyapunov", "max-decay"]
+
+
+class _Base(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, populate_by_name=True)
+
+
+class Dwell(_Base):
+    """ADT data: a proposed tau_a to certify, and the chatter bound N0 of eq. (defADT)."""
+
+    tau_a: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    N0: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 1.0
+
+
+class CascadeDesign(_Base):
+    epsilon: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
+        None, description="Theorem 1's epsilon; required when a jump map carries d (J_d != 0)"
+    )
+    objective: Objective = "max-decay"
+
+
+class SampledDesign(_Base):
+    lambda_: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] = Field(
+        0.5, alias="lambda", description="lambda of D2-D3 and Theorem 2, in (0, 1)"
+    )
+    objective: Objective = "max-decay"
+
+
+class Given(_Base):
+    """Matrices and gains to verify instead of design (any subset; the rest is designed)."""
+
+    P_o: Matrix | None = None
+    P_c: Matrix | None = None
+    weight: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    beta_o: Number | None = None
+    rho_o: Number | None = None
+    gamma_o: Number | None = None
+    mu_o: Number | None = None
+    beta_c: Number | None = None
+    rho_c: Number | None = None
+    gamma_c: Number | None = None
+    mu_c: Number | None = None
+
+
+class JumpMap(_Base):
+    """x+ = J_c [x; e], e+ = J_o e + J_d d at a switch from ``from`` to ``to`` (all switches if absent)."""
+
+    from_: Name | None = Field(None, alias="from")
+    to: Name | None = None
+    J_c: Matrix | None = None
+    J_o: Matrix | None = None
+    J_d: Matrix | None = None
+
+
+class CascadeMode(_Base):
+    """x' = A x + B e, e' = F e + G d."""
+
+    name: Name
+    A: Matrix
+    B: Matrix
+    F: Matrix
+    G: Matrix
+    given: Given | None = None
+
+
+class Plant(_Base):
+    A: Matrix
+    B: Matrix
+    C: Matrix
+
+
+class Observer(_Base):
+    L: Matrix
+
+
+class Controller(_Base):
+    K: Matrix
+
+
+class SampledMode(_Base):
+    """Plant x' = A x + B u_d, y = C x; observer z' = A z + B u_d + L (y_d - C z); u = -K z."""
+
+    name: Name
+    plant: Plant
+    observer: Observer
+    controller: Controller
+    given: Given | None = None
+
+
+class CascadeSpec(_Base):
+    certgen: Literal[1]
+    name: Name
+    kind: Literal["cascade"]
+    description: Annotated[str, Field(max_length=4000)] | None = None
+    dwell: Dwell = Dwell()
+    design: CascadeDesign = CascadeDesign()
+    modes: Annotated[list[CascadeMode], Field(min_length=1, max_length=64)]
+    jumps: Annotated[list[JumpMap], Field(max_length=4096)] | None = None
+
+
+class SampledSpec(_Base):
+    certgen: Literal[1]
+    name: Name
+    kind: Literal["sampled-output-feedback"]
+    description: Annotated[str, Field(max_length=4000)] | None = None
+    dwell: Dwell = Dwell()
+    design: SampledDesign = SampledDesign()
+    modes: Annotated[list[SampledMode], Field(min_length=1, max_length=64)]
+
+
+Spec = CascadeSpec | SampledSpec
+KINDS: dict[str, type[CascadeSpec] | type[SampledSpec]] = {
+    "cascade": CascadeSpec,
+    "sampled-output-feedback": SampledSpec,
+}
+
+
+def spec_json_schema() -> dict[str, object]:
+    """JSON Schema of the spec format (both kinds), for editors and CI."""
+    from pydantic import TypeAdapter
+
+    schema = TypeAdapter(Annotated[Spec, Field(discriminator="kind")]).json_schema(by_alias=True)
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "certgen spec, format version 1"
+    return schema

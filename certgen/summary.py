@@ -1,0 +1,52 @@
+"""Terminal summary of a certificate (rich)."""
+
+from __future__ import annotations
+
+from certgen.certificate import Certificate
+
+
+def _f(v: float | None) -> str:
+    return "-" if v is None else f"{v:.6g}"
+
+
+def print_summary(cert: Certificate) -> None:
+    """Verdict, bound, per-mode constants, sampling rule and failed checks, as rich tables."""
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console(highlight=False, soft_wrap=True)
+    colour = "green" if cert.verdict == "certified" else "red"
+    con.print(f"[bold]{cert.spec.name}[/bold] ({cert.kind}): [bold {colour}]{cert.verdict}[/bold {colour}]")
+    bound = "none" if cert.tau_a_bound is None else f"tau_a > {cert.tau_a_bound:.6g}"
+    prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
+    con.print(f"certified ADT bound: {bound}{prop}   ({cert.theorem})")
+    for r in cert.reasons:
+        con.print(f"  [red]reason:[/red] {r}")
+    t = Table(title="modes")
+    for col in ("mode", "a_o", "gamma_o", "a_c", "gamma_c", "nu_bar", "weight", "a_p", "gamma_p"):
+        t.add_column(col, justify="right" if col != "mode" else "left")
+    for m in cert.modes:
+        t.add_row(m.name, _f(m.a_o), _f(m.gamma_o), _f(m.a_c), _f(m.gamma_c), _f(m.nu_bar), _f(m.weight),
+                  _f(m.a_p), _f(m.gamma_p))
+    con.print(t)
+    if cert.chi_bar is not None:
+        pair = "->".join(cert.chi_pair) if cert.chi_pair else "-"
+        con.print(f"chi_bar = {_f(cert.chi_bar)} (exact {_f(cert.chi_exact)}, eq. defchibar "
+                  f"{_f(cert.chi_defchibar)}; set by switch {pair});  a = {_f(cert.a)} (set by mode "
+                  f"'{cert.a_mode}')")
+    if cert.sampling is not None:
+        s = cert.sampling
+        st = Table(title=f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {s.zeta_star:.6g})")
+        for col in ("mode", "beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"):
+            st.add_column(col, justify="right" if col != "mode" else "left")
+        for m in s.modes:
+            st.add_row(m.name, *(_f(getattr(m, k)) for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c",
+                                                             "rho_c", "gamma_c", "mu_c")))
+        con.print(st)
+        con.print(s.event_rule)
+    failed = [c for c in cert.checks if c.status == "failed"]
+    counts = {k: sum(c.status == k for c in cert.checks) for k in ("proved", "passed", "failed")}
+    con.print(f"checks: {counts['proved']} proved, {counts['passed']} passed, {counts['failed']} failed")
+    for c in failed:
+        con.print(f"  [red]failed[/red] [{c.method}] {c.mode}: {c.name}: margin {_f(c.worst_margin)}"
+                  + (f" witness {c.witness}" if c.witness else ""))
