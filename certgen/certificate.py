@@ -91,6 +91,8 @@ class Sampling(_Frozen):
     modes: list[SamplingMode]
     event_rule: str
     inter_event_lower_bound: str
+    corollary1_tau_a_bound: float = Field(
+        description="ln(max(chi, 1)) / min_p a_p: Corollary 1's bound for the same loop without sampling")
 
 
 class SpecRef(_Frozen):

@@ -1,0 +1,391 @@
+"""Sampling stage: dynamic filters, event thresholds (D1-D3) and the ADT bound of Theorem 2.
+
+Quadratic instantiation (derivation and the table of printed-vs-derived formulas:
+docs/derivations.md §4-§5). Per mode, with V_p = w V_o + V_c and S = V_p + eta_o + eta_c:
+
+    eta_o' = -beta_o eta_o + rho_o |y|^2   + gamma_o^f |y - y_d|^2,   event |y - y_d| >= mu_o sqrt(eta_o)
+    eta_c' = -beta_c eta_c + rho_c |z|^2/4 + gamma_c^f |z - z_d|^2,   event |z - z_d| >= mu_c sqrt(eta_c)
+
+On the flow set S' <= -k_o V_o - k_c V_c - k_eo eta_o - k_ec eta_c with
+
+    k_o  = w a_o - gamma_c - rho_c / (2 lambda_min(P_o))
+    k_c  = a_c - rho_o ||C||^2 / lambda_min(P_c) - rho_c / (2 lambda_min(P_c))
+    k_eo = beta_o - (w gamma_o + gamma_o^f) mu_o^2
+    k_ec = beta_c - (gamma_c_d + gamma_c^f) mu_c^2
+
+so S' <= -r_p S with r_p = min(k_o / w, k_c, k_eo, k_ec). Theorem 2 with psi(s) = c0 s and
+r = lambda c0 = min_p r_p: zeta* = ln(max(chi, 1)) / c0 and the condition lambda tau_a > zeta*,
+i.e. tau_a > ln(max(chi, 1)) / r. D2-D3 (quadratic, errata fixed) choose
+mu_o^2 = (1 - lambda) beta_o / ((w + 1) gamma_o), mu_c^2 = (1 - lambda) beta_c / (2 gamma_c_d),
+rho_o = (1 - lambda) a_c lambda_min(P_c) / (2 ||C||^2),
+rho_c = (1 - lambda) min(a_c lambda_min(P_c), 2 gamma_c lambda_min(P_o)), with beta_o = a_o, beta_c = a_c and
+the filters using the ISS gains gamma_o (of L4) and gamma_c_d (the gain of |d_z|^2 in L5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from fractions import Fraction
+
+import numpy as np
+
+import certgen
+from certgen.bounds import SAFETY, ModeGains, exact_chi
+from certgen.certificate import Certificate, Check, Sampling, SamplingMode, SpecRef
+from certgen.check import TOL, grid_check, pd_check, psd_check, sample_points
+from certgen.model import Array, Model, SampledMode, build_model
+from certgen.spec.load import LoadedSpec
+
+ETA0 = 1.0  # initial filter states (any positive number; D1 and the flow set need eta >= 0)
+
+
+@dataclass(frozen=True)
+class FilterGains:
+    """The emitted filter and event coefficients of one mode, with the decrease coefficients."""
+
+    name: str
+    beta_o: float
+    rho_o: float
+    gamma_o: float
+    mu_o: float
+    beta_c: float
+    rho_c: float
+    gamma_c: float
+    mu_c: float
+    k_o: float
+    k_c: float
+    k_eo: float
+    k_ec: float
+    rate: float  # r_p = min(k_o / w, k_c, k_eo, k_ec)
+    source: str  # "designed" or "given"
+
+
+def _lmin(M: Array) -> float:
+    return float(np.linalg.eigvalsh(M).min())
+
+
+def design_filters(sm: SampledMode, g: ModeGains, lam: float) -> FilterGains:
+    """Choose beta, rho, gamma, mu for one mode from D1-D3 (quadratic case, errata fixed).
+
+    Notes
+    -----
+    D2 (paper: gamma_o(mu_o(s)) [1 + nu(theta(mu_o(s)))] <= (1 - lambda) beta_o(s)) with
+    gamma_o(r) = gamma_o r^2, nu = w, mu_o(s) = mu_o sqrt(s) gives (w + 1) gamma_o mu_o^2 <= (1 - lambda) beta_o;
+    the second line gives 2 gamma_c_d mu_c^2 <= (1 - lambda) beta_c. D3 (first line) gives
+    rho_o ||C||^2 / lambda_min(P_c) <= (1 - lambda) a_c / 2; D3 (second line, with the composition with
+    the lower bound of V_o that the proof needs) gives rho_c / (2 lambda_min(P_c)) <= (1 - lambda) a_c / 2 and
+    rho_c / (2 lambda_min(P_o)) <= (1 - lambda) gamma_c.
+    """
+    if g.gamma_c_d is None:
+        raise ValueError("sampled-data gains need gamma_c_d (mode_gains with B_z)")
+    pc_min, po_min = _lmin(g.P_c), _lmin(g.P_o)
+    c2 = float(np.linalg.norm(sm.C, 2)) ** 2
+    shrink = 1 - SAFETY
+    beta_o, beta_c = g.a_o, g.a_c
+    gamma_of, gamma_cf = g.gamma_o, g.gamma_c_d
+    mu_o = math.sqrt((1 - lam) * beta_o / ((g.weight + 1) * g.gamma_o)) * shrink if g.gamma_o > 0 else 1.0
+    mu_c = math.sqrt((1 - lam) * beta_c / (2 * g.gamma_c_d)) * shrink if g.gamma_c_d > 0 else 1.0
+    rho_o = (1 - lam) * g.a_c * pc_min / (2 * c2) * shrink if c2 > 0 else 1.0
+    rho_c = (1 - lam) * min(g.a_c * pc_min, 2 * g.gamma_c * po_min) * shrink
+    if rho_c <= 0:
+        rho_c = (1 - lam) * g.a_c * pc_min * shrink
+    return filter_coefficients(sm, g, beta_o, rho_o, gamma_of, mu_o, beta_c, rho_c, gamma_cf, mu_c, "designed")
+
+
+def filter_coefficients(sm: SampledMode, g: ModeGains, beta_o: float, rho_o: float, gamma_of: float, mu_o: float,
+                        beta_c: float, rho_c: float, gamma_cf: float, mu_c: float, source: str) -> FilterGains:
+    """The decrease coefficients k_* and the rate r_p for given filter gains (module docstring)."""
+    assert g.gamma_c_d is not None
+    pc_min, po_min = _lmin(g.P_c), _lmin(g.P_o)
+    c2 = float(np.linalg.norm(sm.C, 2)) ** 2
+    k_o = g.weight * g.a_o - g.gamma_c - rho_c / (2 * po_min)
+    k_c = g.a_c - rho_o * c2 / pc_min - rho_c / (2 * pc_min)
+    k_eo = beta_o - (g.weight * g.gamma_o + gamma_of) * mu_o**2
+    k_ec = beta_c - (g.gamma_c_d + gamma_cf) * mu_c**2
+    rate = min(k_o / g.weight, k_c, k_eo, k_ec) * (1 - SAFETY)
+    return FilterGains(sm.name, beta_o, rho_o, gamma_of, mu_o, beta_c, rho_c, gamma_cf, mu_c, k_o, k_c, k_eo,
+                       k_ec, rate, source)
+
+
+def given_filters(sm: SampledMode, g: ModeGains, lam: float) -> FilterGains:
+    """Designed gains with any gain of the mode's ``given:`` block substituted (verify, don't design)."""
+    f = design_filters(sm, g, lam)
+    given = sm.given
+    if given is None:
+        return f
+    keys = ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c")
+    vals = {k: getattr(given, k) for k in keys if getattr(given, k) is not None}
+    if not vals:
+        return f
+    f = replace(f, **vals)
+    return filter_coefficients(sm, g, f.beta_o, f.rho_o, f.gamma_o, f.mu_o, f.beta_c, f.rho_c, f.gamma_c, f.mu_c,
+                               "given")
+
+
+# --- checks ---------------------------------------------------------------------------------------
+
+
+def _le(lhs: float, rhs: float) -> bool:
+    """lhs <= rhs in exact rational arithmetic on the two floats."""
+    return Fraction(lhs) <= Fraction(rhs)
+
+
+def design_inequality_checks(sm: SampledMode, g: ModeGains, f: FilterGains, lam: float) -> list[Check]:
+    """D1-D3 in their quadratic form, each with its two sides (margin = rhs - lhs)."""
+    pc_min, po_min = _lmin(g.P_c), _lmin(g.P_o)
+    c2 = float(np.linalg.norm(sm.C, 2)) ** 2
+    assert g.gamma_c_d is not None
+    rows = [
+        ("D1: beta_o > 0", 0.0, f.beta_o, True),
+        ("D1: beta_c > 0", 0.0, f.beta_c, True),
+        ("D2 (output): (w gamma_o + gamma_o^f) mu_o^2 <= (1 - lambda) beta_o",
+         (g.weight * g.gamma_o + f.gamma_o) * f.mu_o**2, (1 - lam) * f.beta_o, False),
+        ("D2 (input): (gamma_c_d + gamma_c^f) mu_c^2 <= (1 - lambda) beta_c",
+         (g.gamma_c_d + f.gamma_c) * f.mu_c**2, (1 - lam) * f.beta_c, False),
+        ("D3 (output): rho_o ||C||^2 / lambda_min(P_c) <= (1 - lambda) a_c / 2",
+         f.rho_o * c2 / pc_min, (1 - lam) * g.a_c / 2, False),
+        ("D3 (input, x part): rho_c / (2 lambda_min(P_c)) <= (1 - lambda) a_c / 2",
+         f.rho_c / (2 * pc_min), (1 - lam) * g.a_c / 2, False),
+        ("D3 (input, e part): rho_c / (2 lambda_min(P_o)) <= (1 - lambda) gamma_c",
+         f.rho_c / (2 * po_min), (1 - lam) * g.gamma_c, False),
+        ("rho_o > 0 and rho_c > 0 (D3: positive definite)", 0.0, min(f.rho_o, f.rho_c), True),
+        ("mu_o > 0 and mu_c > 0", 0.0, min(f.mu_o, f.mu_c), True),
+    ]
+    out = []
+    for name, lhs, rhs, strict in rows:
+        ok = (lhs < rhs) if strict else _le(lhs, rhs)
+        out.append(Check(name=name, mode=sm.name, method="exact", status="passed" if ok else "failed",
+                         worst_margin=rhs - lhs, points=0,
+                         detail=f"lhs = {lhs!r}, rhs = {rhs!r} (floats compared exactly; inputs are floating point)"))
+    return out
+
+
+def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float):  # type: ignore[no-untyped-def]
+    """casadi margin of  S' <= -rate S  on the real closed loop, in w = (x, e, d_y, d_z, s_o, s_c).
+
+    The filter states are parametrised as eta = s^2 so the margin is homogeneous of degree 2 in w; the
+    caller puts d_y, d_z inside (or on the boundary of) the flow set |d_y| <= mu_o s_o, |d_z| <= mu_c s_c.
+    """
+    from certgen.check import mat
+
+    n, ny = sm.A.shape[0], sm.C.shape[0]
+
+    def margin(w: object) -> object:
+        import casadi as ca
+
+        x, e = w[0:n], w[n : 2 * n]  # type: ignore[index]
+        dy, dz = w[2 * n : 2 * n + ny], w[2 * n + ny : 3 * n + ny]  # type: ignore[index]
+        so, sc = w[3 * n + ny], w[3 * n + ny + 1]  # type: ignore[index]
+        eta_o, eta_c = so**2, sc**2
+        z = x + e
+        y = mat(sm.C, x)
+        y_d = y + dy
+        z_d = z + dz
+        u_d = -mat(sm.K, z_d)
+        xdot = mat(sm.A, x) + mat(sm.B, u_d)
+        zdot = mat(sm.A, z) + mat(sm.B, u_d) + mat(sm.L, y_d - mat(sm.C, z))
+        edot = zdot - xdot
+        vp = g.weight * ca.dot(e, mat(g.P_o, e)) + ca.dot(x, mat(g.P_c, x))
+        vdot = 2 * g.weight * ca.dot(e, mat(g.P_o, edot)) + 2 * ca.dot(x, mat(g.P_c, xdot))
+        eo_dot = -f.beta_o * eta_o + f.rho_o * ca.sumsqr(y) + f.gamma_o * ca.sumsqr(y - y_d)
+        ec_dot = -f.beta_c * eta_c + f.rho_c * ca.sumsqr(z) / 4 + f.gamma_c * ca.sumsqr(z - z_d)
+        s = vp + eta_o + eta_c
+        return -rate * s - (vdot + eo_dot + ec_dot)
+
+    return margin
+
+
+def flow_points(sm: SampledMode, f: FilterGains, count: int, seed: int, boundary_share: float = 0.6,
+                mu_factor: float = 1.0) -> Array:
+    """Points of the flow set: (x, e) on spheres/box, filters over six decades, d's on or inside the
+    threshold balls (``boundary_share`` of them on the boundary, where the claim is tight)."""
+    n, ny = sm.A.shape[0], sm.C.shape[0]
+    rng = np.random.default_rng(seed)
+    base = sample_points(2 * n, count, seed)
+    m = base.shape[0]
+    scale = np.linalg.norm(base, axis=1)
+    so = scale * 10 ** rng.uniform(-3, 3, m)
+    sc = scale * 10 ** rng.uniform(-3, 3, m)
+
+    def ball(dim: int, radius: Array) -> Array:
+        u = rng.standard_normal((m, dim))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        r = np.where(rng.uniform(size=m) < boundary_share, 1.0, rng.uniform(size=m) ** (1 / dim))
+        return u * (r * radius)[:, None]
+
+    dy = ball(ny, mu_factor * f.mu_o * so)
+    dz = ball(n, mu_factor * f.mu_c * sc)
+    return np.concatenate([base, dy, dz, so[:, None], sc[:, None]], axis=1)
+
+
+def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> Array | None:
+    """The flow-set claim with eta at its flow-set minimum, as a symmetric matrix N in (x, e, d_y, d_z):
+    the claim holds on the whole flow set iff N >= 0, provided the eta coefficients beta - rate are >= 0
+    (then the margin increases with eta and eta = |d|^2 / mu^2 is the worst case). None otherwise."""
+    if f.beta_o - rate < 0 or f.beta_c - rate < 0 or f.mu_o <= 0 or f.mu_c <= 0:
+        return None
+    n, ny = sm.A.shape[0], sm.C.shape[0]
+    dim = 3 * n + ny
+    BK = sm.B @ sm.K
+    Acl, F = sm.A - BK, sm.A - sm.L @ sm.C
+    I_n = np.eye(n)
+    # linear maps from v = (x, e, d_y, d_z) to xdot, edot, y, z, d_y, d_z
+    X = np.hstack([I_n, 0 * I_n, np.zeros((n, ny)), 0 * I_n])
+    E = np.hstack([0 * I_n, I_n, np.zeros((n, ny)), 0 * I_n])
+    Dy = np.hstack([np.zeros((ny, 2 * n)), np.eye(ny), np.zeros((ny, n))])
+    Dz = np.hstack([np.zeros((n, 2 * n + ny)), I_n])
+    Xdot = Acl @ X - BK @ E - BK @ Dz
+    Edot = F @ E + sm.L @ Dy
+    Y = sm.C @ X
+    Z = X + E
+
+    def sym(M: Array) -> Array:
+        return 0.5 * (M + M.T)
+
+    vp = g.weight * E.T @ g.P_o @ E + X.T @ g.P_c @ X
+    vdot = sym(2 * g.weight * E.T @ g.P_o @ Edot + 2 * X.T @ g.P_c @ Xdot)
+    eta_o = Dy.T @ Dy / f.mu_o**2
+    eta_c = Dz.T @ Dz / f.mu_c**2
+    eo_dot = -f.beta_o * eta_o + f.rho_o * Y.T @ Y + f.gamma_o * Dy.T @ Dy
+    ec_dot = -f.beta_c * eta_c + f.rho_c * Z.T @ Z / 4 + f.gamma_c * Dz.T @ Dz
+    N = -rate * (vp + eta_o + eta_c) - (vdot + eo_dot + ec_dot)
+    assert N.shape == (dim, dim)
+    return sym(N)
+
+
+def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGains], lam: float, rate: float,
+                   chi: float, points: int, seed: int = 0) -> list[Check]:
+    """Every inequality Theorem 2's bound uses: D1-D3, the flow-set decrease at the global rate, the jumps."""
+    out: list[Check] = []
+    for sm, g, f in zip(model.sampled, gains, filters, strict=True):
+        for label, sol in (("o", g.lyap_o), ("c", g.lyap_c)):
+            out.append(pd_check(f"P_{label} > 0", sm.name, sol.P))
+            out.append(pd_check(f"Q_{label} > 0", sm.name, sol.Q))
+        out += design_inequality_checks(sm, g, f, lam)
+        n, ny = sm.A.shape[0], sm.C.shape[0]
+        coords = ([f"x{i + 1}" for i in range(n)] + [f"e{i + 1}" for i in range(n)]
+                  + [f"dy{i + 1}" for i in range(ny)] + [f"dz{i + 1}" for i in range(n)] + ["sqrt_eta_o",
+                                                                                         "sqrt_eta_c"])
+        pts = flow_points(sm, f, points, seed)
+        r = max(rate, 0.0)
+        out.append(grid_check("flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c)", sm.name,
+                              flow_margin_builder(sm, g, f, r), coords, pts,
+                              detail=f"real closed loop; lambda c0 = {r!r}; 60% of points on the event boundary"))
+        N = flow_matrix(sm, g, f, r)
+        if N is not None:
+            chk = psd_check("flow set (eta at its flow-set minimum): quadratic form >= 0", sm.name, N)
+            out.append(chk.model_copy(update={"detail": "exact reduction: the margin grows with eta when "
+                                              "beta >= lambda c0, so eta = |d|^2/mu^2 is the worst case"}))
+    names = [g.name for g in gains]
+    for i, p in enumerate(names):
+        for j, q in enumerate(names):
+            if i == j:
+                continue
+            Mp, Mq = gains[i].M(), gains[j].M()
+            out.append(psd_check("switch (G_sw): max(chi, 1) M_p - M_q >= 0, so S+ <= max(chi, 1) S",
+                                 f"{p}->{q}", max(chi, 1.0) * Mp - Mq))
+    return out
+
+
+# --- the whole sampled analysis -------------------------------------------------------------------
+
+
+def event_rule_text(fg: list[FilterGains]) -> str:
+    lines = ["Event rule (monitored continuously), per active mode p:"]
+    for f in fg:
+        lines.append(
+            f"  mode {f.name}: eta_o' = -{f.beta_o:.6g} eta_o + {f.rho_o:.6g} |y|^2 + {f.gamma_o:.6g} |y - y_d|^2;"
+            f" send y when |y - y_d| >= {f.mu_o:.6g} sqrt(eta_o)")
+        lines.append(
+            f"  {' ' * (len(f.name) + 5)} eta_c' = -{f.beta_c:.6g} eta_c + {f.rho_c:.6g} |z|^2/4 + "
+            f"{f.gamma_c:.6g} |z - z_d|^2; send u when |z - z_d| >= {f.mu_c:.6g} sqrt(eta_c)")
+    lines.append(f"  initial filter states eta_o(0) = eta_c(0) = {ETA0:g} (any positive value); at a switch "
+                 "resample both channels (y_d = h_q(x), z_d = z), keep eta_o, eta_c.")
+    return "\n".join(lines)
+
+
+INTER_EVENT = ("No guaranteed positive lower bound on inter-event times is derived for this filter in the "
+               "quadratic case (the paper defers to Tanwani & Teel 2015, Thm. 2, under extra assumptions); "
+               "certgen simulate reports the observed minimum.")
+
+
+def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
+    """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
+    from certgen.pipeline import Options, design_modes, failed_check_reasons, mode_cert, solver_info
+    from certgen.symbolic import build_symbolic
+
+    assert isinstance(options, Options)
+    spec = loaded.spec
+    model = build_model(spec)
+    lam = float(spec.design.lambda_)  # type: ignore[union-attr]
+    objective = options.objective or spec.design.objective
+    tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
+    stage = design_modes(loaded, objective, sampled=True)
+    reasons = list(stage.reasons)
+    checks = list(stage.checks)
+    gains = [g for g in stage.gains if isinstance(g, ModeGains)]
+    ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
+    theorem = "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s)"
+    base = dict(certgen_version=certgen.__version__, spec=ref, kind=model.kind, tau_a=tau_a, N0=spec.dwell.N0,
+                theorem=theorem, solver=solver_info(), epsilon=None, rho=0.0)
+    if reasons:
+        return Certificate(verdict="not-certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
+                           chi_bar=None, chi_exact=None, chi_defchibar=None, chi_pair=None, a=None, a_mode=None,
+                           tau_a_bound=None, checks=checks, **base)  # type: ignore[arg-type]
+    by_name = {sm.name: sm for sm in model.sampled}
+    filters = [given_filters(by_name[g.name], g, lam) for g in gains]
+    for f in filters:
+        for k, label in (("k_o", "V_o"), ("k_c", "V_c"), ("k_eo", "eta_o"), ("k_ec", "eta_c")):
+            if getattr(f, k) <= 0:
+                reasons.append(f"mode '{f.name}': flow-set decrease fails: the coefficient of {label} in "
+                               f"-d/dt(V_p + eta_o + eta_c) is {getattr(f, k):.6g} (must be > 0)")
+    rate_mode = min(filters, key=lambda f: f.rate)
+    rate = rate_mode.rate
+    # chi: sup V_q / V_p over p != q (exact), and eq. (chiSamp) in its quadratic form
+    chi_exact, chi_samp, pair = 1.0, 1.0, None
+    if len(gains) > 1:
+        chi_exact, chi_samp = 0.0, 0.0
+        for gp in gains:
+            for gq in gains:
+                if gp.name == gq.name:
+                    continue
+                c = exact_chi(gq.M(), gp.M())
+                low_p = min(gp.weight * _lmin(gp.P_o), _lmin(gp.P_c))
+                up_q = gq.weight * float(np.linalg.eigvalsh(gq.P_o).max()) + float(np.linalg.eigvalsh(gq.P_c).max())
+                chi_samp = max(chi_samp, up_q / low_p * (1 + SAFETY))
+                if c > chi_exact:
+                    chi_exact, pair = c, (gp.name, gq.name)
+    chi = min(chi_exact, chi_samp)
+    a_min = min(g.a_p for g in gains)
+    c0 = rate / lam if rate > 0 else 0.0
+    zeta_star = math.log(max(chi, 1.0)) / c0 if c0 > 0 else math.inf
+    tau_bound = zeta_star / lam if c0 > 0 else None
+    checks += sampled_checks(model, gains, filters, lam, rate, chi, options.points)
+    reasons += failed_check_reasons(checks)
+    if tau_bound is None:
+        reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode.name}') "
+                       "is not positive")
+    elif tau_a is not None and not tau_a > tau_bound:
+        reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {tau_bound:.6g} "
+                       f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {chi:.6g}, c0 = {c0:.6g}, "
+                       f"lambda = {lam:g})")
+    sampling = Sampling(
+        lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else -1.0, chi=chi, chi_chisamp=chi_samp,
+        modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gamma_o, mu_o=f.mu_o,
+                            beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gamma_c, mu_c=f.mu_c, c0_p=f.rate / lam,
+                            eta0_o=ETA0, eta0_c=ETA0) for f in filters],
+        event_rule=event_rule_text(filters), inter_event_lower_bound=INTER_EVENT,
+        corollary1_tau_a_bound=math.log(chi) / a_min if chi > 1 else 0.0)
+    sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
+                         [g.P_c for g in gains], c0, sampled=True)
+    a_mode = min(gains, key=lambda g: g.a_p)
+    return Certificate(
+        verdict="not-certified" if reasons else "certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
+        chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
+        a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
+        W=sym.W, **base)  # type: ignore[arg-type]
+
+
+__all__ = ["FilterGains", "design_filters", "given_filters", "filter_coefficients", "analyze_sampled",
+           "flow_margin_builder", "flow_points", "flow_matrix", "sampled_checks", "TOL"]
