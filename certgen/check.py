@@ -191,7 +191,7 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
         chi = sb.chi_bar
 
         def jump_margin(v: object, jump: object = jump, Mp: Array = Mp, Mq: Array = Mq,
-                        rho: float = rho) -> object:
+                        rho: float = rho, chi: float = chi) -> object:
             z, d = _split(v, (nc + no, nd))
             zp = mat(jump.J, z) + mat(jump.E, d)  # type: ignore[attr-defined]
             return chi * quad(Mp, z) + rho * _sumsqr(d) - quad(Mq, zp)

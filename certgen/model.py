@@ -11,6 +11,7 @@ z' = A z + B u_d + L (y_d - C z), u = -K z) with e = z - x, d_y = y_d - y and d_
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,6 +53,7 @@ class SampledMode:
     cascade: CascadeMode
     B_z: Array  # gain of the input sampling error d_z in x'
     given: Given | None = None
+    functions: SampledFunctions | None = None  # nonlinear modes: their own maps (else linear)
 
 
 @dataclass(frozen=True)
@@ -151,3 +153,30 @@ def _sampled(spec: SampledSpec) -> Model:
                 jumps[(p.name, q.name)] = Jump(_arr(np.eye(2 * n).tolist()), _arr(np.zeros((2 * n, ny)).tolist()))
     return Model("sampled-output-feedback", spec.name, n, n, ny, tuple(s.cascade for s in sampled),
                  tuple(sampled), jumps)
+
+
+@dataclass(frozen=True)
+class SampledFunctions:
+    """Numeric right-hand sides of one sampled-output-feedback mode (numpy in, numpy out).
+
+    f(x, u) is the plant, h(x) its output, fo(z, u, y) the observer driven by the *sampled* output,
+    k(z) the controller. Simulation and checks call these, so that nonlinear modes slot in.
+    """
+
+    f: Callable[[Array, Array], Array]
+    h: Callable[[Array], Array]
+    fo: Callable[[Array, Array, Array], Array]
+    k: Callable[[Array], Array]
+
+
+def sampled_functions(sm: SampledMode) -> SampledFunctions:
+    """The mode's plant, output, observer and controller maps (linear modes: from A, B, C, L, K)."""
+    if sm.functions is not None:
+        return sm.functions
+    A, B, C, L, K = sm.A, sm.B, sm.C, sm.L, sm.K
+    return SampledFunctions(
+        f=lambda x, u: A @ x + B @ u,
+        h=lambda x: C @ x,
+        fo=lambda z, u, y: A @ z + B @ u + L @ (y - C @ z),
+        k=lambda z: -K @ z,
+    )

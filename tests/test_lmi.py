@@ -10,8 +10,11 @@ recomputed independently of certgen.lmi:
   attains the bound. A scalar a < 0 is the special case r = -2a.
 * General 2 x 2 A: brute force over P = R(theta) diag(1, k) R(theta)' (r is homogeneous of degree 0
   in P, so lambda_max(P) = 1 loses nothing), a grid refined by Nelder-Mead.
-* General n x n A: a different SDP, min lambda_max(P) s.t. A'P + PA <= -I, P >= 0, solved by SCS;
-  its optimum t* gives r* = 1 / t*.
+* General n x n A: a different SDP, min lambda_max(P) s.t. A'P + PA <= -I, P >= 0 (no normalisation
+  of A, no conditioning step); its optimum t* gives r* = 1 / t*.
+
+The ``max-decay`` P itself is not unique (its conditioning step fixes lambda_min(P), not P), so under
+rescaling of A only the scale-free quantities of P are compared; the ``lyapunov`` P is unique.
 """
 
 from __future__ import annotations
@@ -80,14 +83,14 @@ def brute_force_ratio_2x2(A: np.ndarray) -> float:
 
 
 def sdp_ratio(A: np.ndarray) -> float:
-    """1 / min{lambda_max(P) : A'P + PA <= -I, P >= 0}, a different formulation and solver (SCS)."""
+    """1 / min{lambda_max(P) : A'P + PA <= -I, P >= 0}, a different formulation of the same optimum."""
     import cvxpy as cp
 
     n = A.shape[0]
     P = cp.Variable((n, n), symmetric=True)
     t = cp.Variable()
     prob = cp.Problem(cp.Minimize(t), [P >> 0, P << t * np.eye(n), A.T @ P + P @ A << -np.eye(n)])
-    prob.solve(solver=cp.SCS, eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000)
+    prob.solve(solver=cp.CLARABEL)
     assert prob.status == cp.OPTIMAL, prob.status
     # the solver's t is inexact: re-evaluate the ratio of the P it returned
     return decay_ratio(A, np.array(P.value))
@@ -206,9 +209,12 @@ def test_badly_scaled_matrix_gives_the_same_P_up_to_scale(n: int, objective: str
     sol = solve_lyapunov(factor * A, objective)
     P2 = np.asarray(sol.P)
     assert sol.min_eig_P > 0 and sol.min_eig_Q > 0
-    np.testing.assert_allclose(P2 / np.linalg.norm(P2, 2), P1 / np.linalg.norm(P1, 2), rtol=0, atol=1e-6)
-    # the decay ratio is homogeneous of degree 1 in A
-    assert decay_ratio(factor * A, P2) == pytest.approx(factor * decay_ratio(A, P1), rel=1e-5)
+    # the decay ratio is homogeneous of degree 1 in A, the condition number of P of degree 0
+    assert decay_ratio(factor * A, P2) == pytest.approx(factor * decay_ratio(A, P1), rel=1e-6)
+    assert np.linalg.cond(P2) == pytest.approx(np.linalg.cond(P1), rel=1e-6)
     if objective == "lyapunov":
-        # A'P + PA = -I fixes the scale too: P(cA) = P(A) / c
+        # A'P + PA = -I fixes P, scale included: P(cA) = P(A) / c
         np.testing.assert_allclose(P2 * factor, P1, rtol=1e-8, atol=1e-12 * np.abs(P1).max())
+    else:
+        # the solver sees A / ||A|| in both cases; P is optimal up to a face of ties (see module docstring)
+        np.testing.assert_allclose(P2 / np.linalg.norm(P2, 2), P1 / np.linalg.norm(P1, 2), rtol=0, atol=1e-3)

@@ -10,7 +10,10 @@ Grammar (precedence low to high; ``**`` is right-associative)::
 
 Numbers become exact rationals. Exponents must be integer constants of modest size, and constant
 powers are bounded in magnitude, so inputs such as ``9**9**9**9`` are rejected at once instead of
-being computed. Length, token count and nesting depth are bounded so that hostile strings fail fast.
+being computed. Every constant subexpression must be a real number of magnitude at most
+10**MAX_LOG10_CONSTANT (so ``1e300*1e300``, ``exp(exp(1000))`` and ``sqrt(-1)`` are errors here, not
+overflows or complex numbers in a later stage), and nested powers may not push a degree past
+MAX_DEGREE. Length, token count and nesting depth are bounded so that hostile strings fail fast.
 """
 
 from __future__ import annotations
@@ -32,6 +35,9 @@ MAX_TOKENS = 1000
 MAX_DEPTH = 48
 MAX_EXPONENT = 16
 MAX_LOG10_CONSTANT = 300
+#: largest exponent that nested powers such as ``((x1**16)**16)`` may build
+MAX_DEGREE = 256
+_MAX_CONSTANT = 10**MAX_LOG10_CONSTANT
 
 #: name -> (minimum arity, maximum arity)
 FUNCTIONS: dict[str, tuple[int, int]] = {
@@ -141,7 +147,7 @@ class _Parser:
         while (tok := self._peek()) is not None and tok.text in "+-" and tok.kind == "op":
             self.i += 1
             rhs = self.term()
-            out = out + rhs if tok.text == "+" else out - rhs
+            out = self._checked(out + rhs if tok.text == "+" else out - rhs)
         self._leave()
         return out
 
@@ -151,11 +157,11 @@ class _Parser:
             self.i += 1
             rhs = self.unary()
             if tok.text == "*":
-                out = out * rhs
+                out = self._checked(out * rhs)
             else:
                 if rhs.is_zero:
                     raise SpecError(self.path, "division by zero")
-                out = out / rhs
+                out = self._checked(out / rhs)
         return out
 
     def unary(self) -> sympy.Expr:
@@ -188,7 +194,10 @@ class _Parser:
                 raise SpecError(self.path, "constant power too large")
             if value == 0 and k < 0:
                 raise SpecError(self.path, "division by zero")
-        return base**k
+        out = self._checked(base**k)
+        if out.is_Pow and out.exp.is_Integer and abs(int(out.exp)) > MAX_DEGREE:
+            raise SpecError(self.path, f"nested powers build the exponent {out.exp}; at most {MAX_DEGREE} allowed")
+        return out
 
     def atom(self) -> sympy.Expr:
         sp = self.sp
@@ -240,7 +249,33 @@ class _Parser:
         lo, hi = FUNCTIONS[name]
         if not lo <= len(args) <= hi:
             raise SpecError(self.path, f"{name}() takes {lo}..{hi} arguments, got {len(args)}")
-        return _build_call(name, args)
+        arg = args[0]
+        if arg.is_number:
+            # checked before building: exp of a large constant is not representable, sqrt of a
+            # negative one is complex
+            v = float(arg)
+            if name == "exp" and v > MAX_LOG10_CONSTANT * math.log(10):
+                raise SpecError(self.path, f"exp() of the constant {v:.6g} is out of range")
+            if name == "sqrt" and v < 0:
+                raise SpecError(self.path, f"sqrt() of the negative constant {v:.6g}")
+        return self._checked(_build_call(name, args))
+
+    def _checked(self, value: sympy.Expr) -> sympy.Expr:
+        """``value``, after checking that a constant is real, finite and not too large."""
+        if not value.is_number:
+            return value
+        if value.is_Rational:
+            if abs(value.p) > _MAX_CONSTANT * value.q:
+                raise SpecError(self.path, f"a constant exceeds 1e{MAX_LOG10_CONSTANT} in magnitude")
+            return value
+        try:
+            z = complex(value.evalf(20))
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise SpecError(self.path, "a constant subexpression has no finite real value") from exc
+        if z.imag != 0 or not math.isfinite(z.real) or abs(z.real) > float(_MAX_CONSTANT):
+            raise SpecError(self.path, f"a constant subexpression has the value {z:.6g}; expected a real "
+                                       f"number of magnitude at most 1e{MAX_LOG10_CONSTANT}")
+        return value
 
 
 def _build_call(name: str, args: list[sympy.Expr]) -> sympy.Expr:

@@ -9,7 +9,7 @@ from typing import Any
 
 from certgen.errors import SpecError
 from certgen.spec.schema import KINDS, CascadeSpec, SampledSpec, Spec
-from certgen.spec.yamlload import MAX_BYTES, LoadedYaml, load_yaml
+from certgen.spec.yamlload import MAX_BYTES, LoadedYaml, join_path, load_yaml
 
 
 @dataclass(frozen=True)
@@ -25,20 +25,20 @@ class LoadedSpec:
 def _loc_to_path(loc: tuple[Any, ...]) -> str:
     out = ""
     for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            name = {"from_": "from", "lambda_": "lambda"}.get(str(part), str(part))
-            out = f"{out}.{name}" if out else name
+        # an unknown key is the last part of the loc and is untrusted text: join_path quotes it
+        out = join_path(out, part if isinstance(part, int) else {"from_": "from", "lambda_": "lambda"}.get(
+            str(part), str(part)))
     return out
+
+
+def _short(value: Any) -> str:
+    shown = repr(value)
+    return shown if len(shown) <= 60 else shown[:57] + "..."
 
 
 def _explain(err: dict[str, Any]) -> str:
     kind = err.get("type", "")
-    got = err.get("input")
-    shown = repr(got)
-    if len(shown) > 60:
-        shown = shown[:57] + "..."
+    shown = _short(err.get("input"))
     if kind == "extra_forbidden":
         return "unknown key (not part of the spec format)"
     if kind == "missing":
@@ -55,11 +55,15 @@ def validate_data(data: Any, file: str, yaml: LoadedYaml | None = None) -> Spec:
 
     if not isinstance(data, dict):
         raise SpecError("", f"expected a mapping at the top level, got {type(data).__name__}", file, 1)
-    if data.get("certgen") != 1:
-        raise SpecError("certgen", "expected format version 'certgen: 1'", file, line("certgen"))
+    version = data.get("certgen")
+    # type() and not ==: True == 1 and 1.0 == 1, but neither is format version 1
+    if type(version) is not int or version != 1:
+        shown = "nothing" if version is None else _short(version)
+        raise SpecError("certgen", f"expected format version 'certgen: 1', got {shown}", file, line("certgen"))
     kind = data.get("kind")
-    if kind not in KINDS:
-        raise SpecError("kind", f"expected one of {sorted(KINDS)}, got {kind!r}", file, line("kind"))
+    # isinstance first: a list or mapping here is unhashable and would crash the lookup
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise SpecError("kind", f"expected one of {sorted(KINDS)}, got {_short(kind)}", file, line("kind"))
     try:
         spec = KINDS[kind].model_validate(data)
     except ValidationError as exc:

@@ -1,0 +1,602 @@
+"""The report view model: what the Markdown and LaTeX templates show, built once from a Certificate.
+
+Both templates lay out this one model; every number in a report comes from here (from the
+Certificate, or, for the system matrices, from the spec file the Certificate names), and templates
+only format it. Formulas are LaTeX math (``Math``) that both formats embed between ``$`` signs;
+``Prose`` is trusted text with inline math between ``$`` signs; any other string is untrusted
+text that the renderer escapes.
+
+References
+----------
+Zhang & Tanwani, "ISS Lyapunov functions for cascade switched systems and sampled-data control",
+Automatica 2019: assumptions (L1)-(L5), (A1)-(A2), (D1)-(D3); Proposition 2, Theorem 1, Corollary 1,
+Theorem 2. The corrected formulas are derived in docs/derivations.md.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from dataclasses import dataclass
+from types import NoneType, UnionType
+from typing import Any
+
+from pydantic import BaseModel
+
+from certgen.certificate import Certificate, Check
+
+#: significant digits of the rounded display (the full-precision table and the JSON keep repr)
+DISPLAY_DIGITS = 6
+#: significant digits of matrix entries
+MATRIX_DIGITS = 4
+#: larger matrices are summarised by their shape (they stay in the spec and the JSON)
+MATRIX_MAX = 8
+#: modes per column group of the per-mode constants table (keeps the LaTeX table inside the page)
+MODES_PER_TABLE = 4
+
+MODE_SRC = "docs/derivations.md §1 (per-mode ISS constants)"
+CASCADE_SRC = "docs/derivations.md §2 (cascade constants)"
+JUMP_D_SRC = "docs/derivations.md §3 (jumps carrying d)"
+FILTER_SRC = "docs/derivations.md §4 (sampled-data filters, D1-D3)"
+THM2_SRC = "docs/derivations.md §5 (Theorem 2 bound)"
+
+
+class Math(str):
+    """LaTeX math source built by certgen (valid in GitHub Markdown math and in amsmath)."""
+
+
+class Prose(str):
+    """Trusted text in which inline math stands between ``$`` signs; the rest is escaped on output."""
+
+
+@dataclass(frozen=True)
+class MatrixView:
+    """One matrix for display: ``latex`` holds ``symbol = pmatrix`` (rounded), or ``None`` when too large."""
+
+    symbol: Math
+    shape: tuple[int, int]
+    latex: Math | None
+
+
+@dataclass(frozen=True)
+class ModeSystem:
+    """The dynamics of one mode as the spec gives them, with derived matrices."""
+
+    name: str
+    certified: bool
+    lines: tuple[tuple[MatrixView, ...], ...]
+
+
+@dataclass(frozen=True)
+class JumpView:
+    """A non-identity jump map at the switch ``label`` (p->q)."""
+
+    label: str
+    lines: tuple[tuple[MatrixView, ...], ...]
+
+
+@dataclass(frozen=True)
+class SystemView:
+    """Equations of the family, the modes' matrices and the jump maps (or why they are missing)."""
+
+    equations: tuple[Math, ...]
+    modes: tuple[ModeSystem, ...]
+    jumps: tuple[JumpView, ...]
+    jumps_note: Prose
+    note: str
+
+
+@dataclass(frozen=True)
+class Assumption:
+    label: str
+    statement: Prose
+
+
+@dataclass(frozen=True)
+class FormulaRow:
+    """A constant's symbol, formula and where the formula comes from."""
+
+    key: str
+    symbol: Math
+    formula: Math
+    source: Prose
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "source", Prose(self.source))
+
+
+@dataclass(frozen=True)
+class ModeTable:
+    """Per-mode constants for a group of modes: ``rows[i] = (symbol, key, values per mode)``."""
+
+    modes: tuple[str, ...]
+    rows: tuple[tuple[Math, str, tuple[float | None, ...]], ...]
+
+
+@dataclass(frozen=True)
+class ValueRow:
+    """A scalar constant with its value, formula, source and (when one exists) what sets it."""
+
+    key: str
+    symbol: Math
+    value: float | None
+    formula: Math
+    source: Prose
+    note: Prose = Prose("")
+
+    def __post_init__(self) -> None:
+        # sources and notes are written in this module: inline math between $ signs, the rest escaped
+        object.__setattr__(self, "source", Prose(self.source))
+        object.__setattr__(self, "note", Prose(self.note))
+
+
+@dataclass(frozen=True)
+class PairRow:
+    label: str
+    chi_exact: float
+    chi_defchibar: float | None
+    rho: float
+    sets_chi_bar: bool
+
+
+@dataclass(frozen=True)
+class LyapunovView:
+    name: str
+    P_o: MatrixView
+    P_c: MatrixView
+    V: Math | None
+    objective: str
+    solver: str
+
+
+@dataclass(frozen=True)
+class CheckRow:
+    name: str
+    mode: str
+    method: str
+    status: str
+    margin: float | None
+    points: int
+    witness: str
+    detail: str
+
+
+@dataclass(frozen=True)
+class FullRow:
+    """One scalar of the certificate JSON at full precision: key, scope and value (None for null)."""
+
+    key: str
+    where: str
+    value: float | None
+
+
+@dataclass(frozen=True)
+class SamplingModeView:
+    name: str
+    filters: tuple[Math, ...]
+    events: tuple[Math, ...]
+    others: tuple[tuple[str, float | None], ...]
+
+
+@dataclass(frozen=True)
+class SamplingView:
+    rows: tuple[ValueRow, ...]
+    modes: tuple[SamplingModeView, ...]
+    texts: tuple[tuple[str, str], ...]
+
+
+@dataclass(frozen=True)
+class ReportView:
+    """Everything one report shows, in the order the templates show it."""
+
+    name: str
+    kind: str
+    verdict: str
+    certified: bool
+    reasons: tuple[str, ...]
+    tau_a_bound: float | None
+    tau_a: float | None
+    tau_a_certified: bool | None
+    theorem: str
+    condition: Math
+    system: SystemView
+    assumptions: tuple[Assumption, ...]
+    formulas: tuple[FormulaRow, ...]
+    mode_tables: tuple[ModeTable, ...]
+    missing_modes: tuple[str, ...]
+    hybrid: tuple[ValueRow, ...]
+    pairs: tuple[PairRow, ...]
+    chi_pair: str | None
+    a_mode: str | None
+    lyapunov: tuple[LyapunovView, ...]
+    W: Math | None
+    sampling: SamplingView | None
+    checks: tuple[CheckRow, ...]
+    check_counts: tuple[tuple[str, int], ...]
+    full: tuple[FullRow, ...]
+    solver: tuple[tuple[str, str], ...]
+    spec_path: str
+    spec_sha256: str
+    certgen_version: str
+    safety: float
+
+
+# --- numbers and matrices -------------------------------------------------------------------------
+
+
+def tex_number(v: float, digits: int) -> str:
+    """``v`` rounded to ``digits`` significant digits as LaTeX math (``1.5 \\cdot 10^{-5}``)."""
+    if math.isnan(v):
+        return r"\mathrm{NaN}"
+    if math.isinf(v):
+        return r"\infty" if v > 0 else r"-\infty"
+    s = f"{v:.{digits}g}"
+    if s in ("-0", "0"):
+        return "0"
+    if "e" in s:
+        mant, exp = s.split("e")
+        return f"{mant} \\cdot 10^{{{int(exp)}}}"
+    return s
+
+
+def matrix_view(symbol: str, rows: Any) -> MatrixView:
+    """A rounded pmatrix of ``rows`` (list of rows or 2-d array)."""
+    data = [[float(v) for v in row] for row in rows]
+    shape = (len(data), len(data[0]) if data else 0)
+    if shape[0] > MATRIX_MAX or shape[1] > MATRIX_MAX or 0 in shape:
+        return MatrixView(Math(symbol), shape, None)
+    body = r" \\ ".join(" & ".join(tex_number(v, MATRIX_DIGITS) for v in row) for row in data)
+    return MatrixView(Math(symbol), shape, Math(f"{symbol} = \\begin{{pmatrix}} {body} \\end{{pmatrix}}"))
+
+
+def _lines(mats: list[MatrixView], width: int = MATRIX_MAX) -> tuple[tuple[MatrixView, ...], ...]:
+    """Group matrices into display lines of at most ``width`` columns, so no line overflows the page."""
+    out: list[list[MatrixView]] = []
+    used = 0
+    for m in mats:
+        cols = m.shape[1] if m.latex is not None else 2
+        if out and used + cols <= width:
+            out[-1].append(m)
+            used += cols
+        else:
+            out.append([m])
+            used = cols
+    return tuple(tuple(line) for line in out)
+
+
+# --- the system, read back from the spec ----------------------------------------------------------
+
+
+def _system(cert: Certificate) -> SystemView:
+    from certgen.errors import CertgenError
+    from certgen.model import build_model
+    from certgen.spec.load import load_spec
+
+    sampled = cert.sampling is not None or cert.kind == "sampled-output-feedback"
+    equations = (
+        (Math(r"\dot x = A_p x + B_p u_d,\quad y = C_p x"),
+         Math(r"\dot z = A_p z + B_p u_d + L_p (y_d - C_p z),\quad u = -K_p z"),
+         Math(r"\dot e = (A_p - L_p C_p) e + L_p d_y,\quad \dot x = (A_p - B_p K_p) x - B_p K_p e - B_p K_p d_z"))
+        if sampled else (Math(r"\dot x = A_p x + B_p e,\quad \dot e = F_p e + G_p d"),))
+    certified = {m.name for m in cert.modes}
+    try:
+        loaded = load_spec(cert.spec.path)
+    except (CertgenError, OSError) as exc:
+        return SystemView(equations, (), (), Prose(""), f"the spec file {cert.spec.path} could not be read "
+                          f"({type(exc).__name__}); the system matrices are omitted")
+    if loaded.sha256 != cert.spec.sha256:
+        return SystemView(equations, (), (), Prose(""), f"the spec file {cert.spec.path} changed since the "
+                          "analysis (sha256 differs); the system matrices are omitted")
+    model = build_model(loaded.spec)
+    modes = []
+    if model.sampled:
+        for sm in model.sampled:
+            mats = [matrix_view("A_p", sm.A), matrix_view("B_p", sm.B), matrix_view("C_p", sm.C),
+                    matrix_view("L_p", sm.L), matrix_view("K_p", sm.K),
+                    matrix_view("A_p - L_p C_p", sm.cascade.F), matrix_view("A_p - B_p K_p", sm.cascade.A)]
+            modes.append(ModeSystem(sm.name, sm.name in certified, _lines(mats)))
+    else:
+        for m in model.modes:
+            mats = [matrix_view(s, M) for s, M in (("A_p", m.A), ("B_p", m.B), ("F_p", m.F), ("G_p", m.G))]
+            modes.append(ModeSystem(m.name, m.name in certified, _lines(mats)))
+    jumps = tuple(
+        JumpView(f"{p}->{q}", _lines([matrix_view("J", j.J), matrix_view("E", j.E)]))
+        for (p, q), j in sorted(model.jumps.items()) if not j.identity)
+    if sampled:
+        note = Prose("At a switch $x$ and $z$ are kept and both channels are resampled "
+                     "($y_d = h_q(x)$, $z_d = z$), as in the paper's $G_{sw}$.")
+    elif not jumps:
+        note = Prose("Every switch keeps the state: $x^+ = x$, $e^+ = e$.")
+    else:
+        note = Prose("At a switch $p \\to q$: $(x^+, e^+) = J (x, e) + E d$; switches not listed keep the state.")
+    return SystemView(equations, tuple(modes), jumps, note, "")
+
+
+# --- assumptions, formulas and sources ------------------------------------------------------------
+
+_CASCADE_ASSUMPTIONS = (
+    ("L1", "$V_{o,p}(e) = e^\\top P_{o,p} e$ with $F_p^\\top P_{o,p} + P_{o,p} F_p = -Q_{o,p}$, "
+           "$Q_{o,p} > 0$, gives $\\dot V_{o,p} \\le -a_{o,p} V_{o,p} + \\gamma_{o,p} \\lvert d\\rvert^2$."),
+    ("L2", "$V_{c,p}(x) = x^\\top P_{c,p} x$ with $A_p^\\top P_{c,p} + P_{c,p} A_p = -Q_{c,p}$, "
+           "$Q_{c,p} > 0$, gives $\\dot V_{c,p} \\le -a_{c,p} V_{c,p} + \\gamma_{c,p} V_{o,p}(e)$."),
+    ("L3", "$\\bar\\nu_p(s) = \\gamma_{c,p} s / (a_{o,p} s) = \\bar\\nu_p$ is constant, hence bounded as "
+           "$s \\to 0^+$ (eq. defbarnu)."),
+    ("A1", "The jump maps at switches are linear, $(x^+, e^+) = J (x, e) + E d$, hence bounded by "
+           "class $\\mathcal{K}_\\infty$ functions."),
+)
+
+_SAMPLED_ASSUMPTIONS = (
+    ("A2", "$\\lvert h_p(x)\\rvert = \\lvert C_p x\\rvert \\le \\lVert C_p\\rVert \\lvert x\\rvert$."),
+    ("L3", "$\\bar\\nu_p = \\gamma_{c,p} / a_{o,p}$ is constant (eq. defbarnu)."),
+    ("L4", "$V_{o,p}(e) = e^\\top P_{o,p} e$ for $\\dot e = (A_p - L_p C_p) e + L_p d_y$ gives "
+           "$\\dot V_{o,p} \\le -a_{o,p} V_{o,p} + \\gamma_{o,p} \\lvert d_y\\rvert^2$ (eq. spdotvopbound)."),
+    ("L5", "$V_{c,p}(x) = x^\\top P_{c,p} x$ for $\\dot x = (A_p - B_p K_p) x - B_p K_p (e + d_z)$ gives "
+           "$\\dot V_{c,p} \\le -a_{c,p} V_{c,p} + \\gamma_{c,p} V_{o,p} + \\gamma_{c,d,p} \\lvert d_z\\rvert^2$ "
+           "(eq. spdotvcpbound)."),
+    ("D1", "$\\beta_{o,p}(s) = \\beta_{o,p} s$ and $\\beta_{c,p}(s) = \\beta_{c,p} s$ are linear with positive "
+           "slopes."),
+    ("D2", "The thresholds $\\mu_{o,p} \\sqrt{\\eta_o}$, $\\mu_{c,p} \\sqrt{\\eta_c}$ satisfy D2 for the "
+           "$\\lambda$ below (quadratic form, square root restored)."),
+    ("D3", "$\\rho_{o,p}$, $\\rho_{c,p}$ satisfy D3 (quadratic form, with the composition with the lower "
+           "bound of $V_{o,p}$ that the proof needs)."),
+)
+
+#: per-mode constants: key, symbol, cascade formula, sampled formula, source
+_MODE_CONSTANTS: tuple[tuple[str, str, str, str, str], ...] = (
+    ("a_o", r"a_{o,p}", r"\lambda_{\min}(Q_{o,p}) / (2 \lambda_{\max}(P_{o,p}))", "",
+     f"paper §3 Linear Case; {MODE_SRC}"),
+    ("gamma_o", r"\gamma_{o,p}", r"2 \lVert P_{o,p} G_p \rVert^2 / \lambda_{\min}(Q_{o,p})",
+     r"2 \lVert P_{o,p} L_p \rVert^2 / \lambda_{\min}(Q_{o,p})", f"paper §3 Linear Case; {MODE_SRC}"),
+    ("a_c", r"a_{c,p}", r"\lambda_{\min}(Q_{c,p}) / (2 \lambda_{\max}(P_{c,p}))", "",
+     f"paper §3 Linear Case; {MODE_SRC}"),
+    ("gamma_c", r"\gamma_{c,p}",
+     r"2 \lVert P_{c,p} B_p \rVert^2 / (\lambda_{\min}(Q_{c,p}) \lambda_{\min}(P_{o,p}))",
+     r"4 \lVert P_{c,p} B_p K_p \rVert^2 / (\lambda_{\min}(Q_{c,p}) \lambda_{\min}(P_{o,p}))",
+     f"paper §3 Linear Case (erratum: factor $1/\\lambda_{{\\min}}(P_o)$); {MODE_SRC}"),
+    ("gamma_c_d", r"\gamma_{c,d,p}", r"4 \lVert P_{c,p} B_{z,p} \rVert^2 / \lambda_{\min}(Q_{c,p})",
+     r"4 \lVert P_{c,p} B_p K_p \rVert^2 / \lambda_{\min}(Q_{c,p})", f"eq. spdotvcpbound (L5); {MODE_SRC}"),
+    ("nu_bar", r"\bar\nu_p", r"\gamma_{c,p} / a_{o,p}", "", f"eq. defbarnu; {MODE_SRC}"),
+    ("weight", r"\nu_p", r"4 \bar\nu_p \text{ (Prop. 2), unless given}", "", f"eq. defVp; {MODE_SRC}"),
+    ("a_p", r"a_p", r"\min\lbrace a_{c,p},\ a_{o,p} (1 - \bar\nu_p / \nu_p)\rbrace", "",
+     f"eq. defalphapinput; {MODE_SRC}"),
+    ("gamma_p", r"\gamma_p", r"\nu_p \gamma_{o,p}", "", f"Prop. 2 (proof); {MODE_SRC}"),
+)
+
+
+def _tt(key: str) -> str:
+    """A JSON key as a math-mode typewriter symbol (for fields without a paper symbol)."""
+    return "\\mathtt{" + key.replace("_", "\\_") + "}"
+
+
+def _formulas(cert: Certificate, sampled: bool) -> tuple[FormulaRow, ...]:
+    present = {k for m in cert.modes for k, v in m.model_dump().items() if v is not None}
+    rows = []
+    for key, sym, f_c, f_s, src in _MODE_CONSTANTS:
+        if cert.modes and key not in present:
+            continue
+        rows.append(FormulaRow(key, Math(sym), Math(f"{sym} = {(f_s or f_c) if sampled else f_c}"), src))
+    return tuple(rows)
+
+
+def _mode_tables(cert: Certificate) -> tuple[ModeTable, ...]:
+    keys = [(k, s) for k, s, *_ in _MODE_CONSTANTS]
+    known = {k for k, _ in keys}
+    extra = [k for k, info in type(cert.modes[0]).model_fields.items()
+             if k not in known and _is_number(info.annotation)] if cert.modes else []
+    keys += [(k, _tt(k)) for k in extra]
+    tables = []
+    for i in range(0, len(cert.modes), MODES_PER_TABLE):
+        group = cert.modes[i : i + MODES_PER_TABLE]
+        rows = []
+        for key, sym in keys:
+            vals = tuple(getattr(m, key) for m in group)
+            if all(v is None for v in vals):
+                continue
+            rows.append((Math(sym), key, vals))
+        tables.append(ModeTable(tuple(m.name for m in group), tuple(rows)))
+    return tuple(tables)
+
+
+def _condition(cert: Certificate, sampled: bool, eps: bool) -> Math:
+    if sampled:
+        return Math(r"\lambda \tau_a > \zeta^* = \ln(\max\lbrace\bar\chi, 1\rbrace) / c_0")
+    if eps:
+        return Math(r"\tau_a > \zeta^* = \ln((1 + \varepsilon) \bar\chi) / a")
+    return Math(r"\tau_a > \ln(\bar\chi) / a")
+
+
+def _hybrid(cert: Certificate, sampled: bool) -> tuple[ValueRow, ...]:
+    eps = cert.epsilon is not None
+    pair = "->".join(cert.chi_pair) if cert.chi_pair else ""
+    if sampled:
+        chi_def = ValueRow("chi_defchibar", Math(r"\chi_{\mathrm{chiSamp}}"), cert.chi_defchibar,
+                           Math(r"\max_{p \ne q} \frac{\nu_q \lambda_{\max}(P_{o,q}) + \lambda_{\max}(P_{c,q})}"
+                                r"{\min\lbrace \nu_p \lambda_{\min}(P_{o,p}), \lambda_{\min}(P_{c,p})\rbrace}"),
+                           f"eq. chiSamp; {THM2_SRC}")
+        chi_bar_f = Math(r"\bar\chi = \min\lbrace \chi_{\mathrm{exact}}, \chi_{\mathrm{chiSamp}}\rbrace")
+        bound = ValueRow("tau_a_bound", Math(r"\tau_a^*"), cert.tau_a_bound, Math(r"\tau_a^* = \zeta^* / \lambda"),
+                         f"Theorem 2, eq. condADTSamp; {THM2_SRC}")
+        a_src = f"Prop. 2; {MODE_SRC} (reported; Theorem 2 uses $c_0$)"
+    else:
+        chi_def = ValueRow("chi_defchibar", Math(r"\chi_{\mathrm{defchibar}}"), cert.chi_defchibar,
+                           Math(r"\max_{p \ne q} \max\left\lbrace \frac{\nu_q \lambda_{\max}(P_{o,q})}"
+                                r"{\nu_p \lambda_{\min}(P_{o,p})}, \frac{\lambda_{\max}(P_{c,q})}"
+                                r"{\lambda_{\min}(P_{c,p})}\right\rbrace"),
+                           f"eq. defchibar (erratum: $p \\ne q$; identity jumps only); {CASCADE_SRC}")
+        chi_bar_f = Math(r"\bar\chi = (1 + \varepsilon) \chi_{\mathrm{exact}}" if eps and cert.chi_defchibar is None
+                         else r"\bar\chi = \min\lbrace \chi_{\mathrm{exact}}, \chi_{\mathrm{defchibar}}\rbrace")
+        bound_f = (r"\tau_a^* = \max\lbrace 0, \ln((1 + \varepsilon) \bar\chi) / a\rbrace" if eps
+                   else r"\tau_a^* = \max\lbrace 0, \ln(\bar\chi) / a\rbrace")
+        bound = ValueRow("tau_a_bound", Math(r"\tau_a^*"), cert.tau_a_bound, Math(bound_f),
+                         f"{'Theorem 1, eq. condADT' if eps else 'Corollary 1'}; {CASCADE_SRC}")
+        a_src = f"§3 Linear Case ($\\psi(s) = a s$, eq. defPhi); {CASCADE_SRC}"
+    rows = [
+        ValueRow("chi_exact", Math(r"\chi_{\mathrm{exact}}"), cert.chi_exact,
+                 Math(r"\max_{p \ne q} \lambda_{\max}(M_p^{-1} J^\top M_q J),\ "
+                      r"M_p = \mathrm{blkdiag}(P_{c,p}, \nu_p P_{o,p})"),
+                 f"eq. VpJumpBound (quadratic case); {CASCADE_SRC}"),
+        chi_def,
+        ValueRow("chi_bar", Math(r"\bar\chi"), cert.chi_bar, chi_bar_f,
+                 f"eq. VpJumpBound; {JUMP_D_SRC if eps else CASCADE_SRC}",
+                 f"set by the switch {pair}" if pair else ""),
+    ]
+    if not sampled:
+        rows.append(ValueRow("rho", Math(r"\rho"), cert.rho,
+                             Math(r"(1 + 1/\varepsilon) \max_{p \ne q} \lambda_{\max}(E^\top M_q E)"),
+                             f"eq. defrho; {JUMP_D_SRC}"))
+        rows.append(ValueRow("epsilon", Math(r"\varepsilon"), cert.epsilon,
+                             Math(r"\varepsilon \text{ from the spec (design)}"), "Theorem 1, eq. condADT"))
+    rows += [
+        ValueRow("a", Math("a"), cert.a, Math(r"a = \min_p a_p"), a_src,
+                 f"set by the mode {cert.a_mode}" if cert.a_mode else ""),
+        bound,
+        ValueRow("tau_a", Math(r"\tau_a"), cert.tau_a, Math(r"\tau_a \text{ proposed in the spec (dwell)}"),
+                 "eq. defADT"),
+        ValueRow("N0", Math("N_0"), cert.N0, Math(r"N_0 \text{ from the spec (dwell)}"), "eq. defADT"),
+    ]
+    return tuple(rows)
+
+
+# --- sampling -------------------------------------------------------------------------------------
+
+_SAMPLING_SCALARS: dict[str, tuple[str, str, str]] = {
+    "lambda": (r"\lambda", r"\lambda \in (0, 1) \text{ from the spec (design)}", "D2-D3, Theorem 2"),
+    "c0": (r"c_0", r"c_0 = \min_p r_p / \lambda", f"eq. psiSamp; {THM2_SRC}"),
+    "zeta_star": (r"\zeta^*", r"\zeta^* = \ln(\max\lbrace\bar\chi, 1\rbrace) / c_0", f"eq. condADTSamp; {THM2_SRC}"),
+    "chi": (r"\bar\chi", r"\bar\chi = \min\lbrace \chi_{\mathrm{exact}}, \chi_{\mathrm{chiSamp}}\rbrace",
+            f"eq. chiSamp; {THM2_SRC}"),
+    "chi_chisamp": (r"\chi_{\mathrm{chiSamp}}", r"\text{eq. (chiSamp), quadratic form}", f"eq. chiSamp; {THM2_SRC}"),
+    "corollary1_tau_a_bound": (r"\tau_{a,\mathrm{Cor.1}}^*", r"\ln(\max\lbrace\bar\chi, 1\rbrace) / \min_p a_p",
+                               f"Corollary 1 (same loop, no sampling); {CASCADE_SRC}"),
+}
+
+
+def _coef(v: Any) -> str:
+    return tex_number(float(v), DISPLAY_DIGITS) if isinstance(v, int | float) else r"\,?\,"
+
+
+def _sampling(cert: Certificate) -> SamplingView | None:
+    s = cert.sampling
+    if s is None:
+        return None
+    data = s.model_dump(by_alias=True, exclude={"modes"})
+    rows, texts = [], []
+    for key, value in data.items():
+        if isinstance(value, str):
+            texts.append((key.replace("_", " "), value))
+        elif value is None or isinstance(value, int | float) and not isinstance(value, bool):
+            sym, formula, src = _SAMPLING_SCALARS.get(key, (_tt(key),
+                                                             r"\text{see the certificate JSON}", ""))
+            note = "sentinel: no finite $\\zeta^*$" if key == "zeta_star" and value == -1.0 else ""
+            rows.append(ValueRow(key, Math(sym), value, Math(formula), src, note))
+    modes = []
+    used = {"name", "beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"}
+    for m in s.modes:
+        d = m.model_dump()
+        g = {k: _coef(d.get(k)) for k in used - {"name"}}
+        filters = (
+            Math(f"\\dot\\eta_o = -{g['beta_o']}\\, \\eta_o + {g['rho_o']}\\, \\lvert y\\rvert^2 + "
+                 f"{g['gamma_o']}\\, \\lvert y - y_d\\rvert^2"),
+            Math(f"\\dot\\eta_c = -{g['beta_c']}\\, \\eta_c + {g['rho_c']}\\, \\lvert z\\rvert^2 / 4 + "
+                 f"{g['gamma_c']}\\, \\lvert z - z_d\\rvert^2"),
+        )
+        events = (
+            Math(f"\\text{{send }} y \\text{{ when }} \\lvert y - y_d\\rvert \\ge {g['mu_o']} \\sqrt{{\\eta_o}}"),
+            Math(f"\\text{{send }} u \\text{{ when }} \\lvert z - z_d\\rvert \\ge {g['mu_c']} \\sqrt{{\\eta_c}}"),
+        )
+        others = tuple((k, v) for k, v in d.items() if k not in used and (v is None or isinstance(v, int | float)))
+        modes.append(SamplingModeView(m.name, filters, events, others))
+    return SamplingView(tuple(rows), tuple(modes), tuple(texts))
+
+
+# --- checks and the full-precision dump -----------------------------------------------------------
+
+
+def _witness(c: Check) -> str:
+    if not c.witness:
+        return ""
+    return ", ".join(f"{k} = {v!r}" for k, v in c.witness.items())
+
+
+def _is_number(annotation: Any) -> bool:
+    if annotation in (float, int):
+        return True
+    if isinstance(annotation, UnionType) or typing.get_origin(annotation) is typing.Union:
+        args = set(typing.get_args(annotation)) - {NoneType}
+        return bool(args) and args <= {float, int}
+    return False
+
+
+def _scalars(model: BaseModel, where: str) -> list[FullRow]:
+    out = []
+    for name, info in type(model).model_fields.items():
+        if _is_number(info.annotation):
+            v = getattr(model, name)
+            out.append(FullRow(info.alias or name, where, None if v is None else float(v)))
+    return out
+
+
+def full_rows(cert: Certificate) -> tuple[FullRow, ...]:
+    """Every scalar number of the certificate outside the checks, found from the field types (so new
+    fields appear without a template change). Scopes: ``global``, a mode, ``p->q``, ``sampling``,
+    ``sampling:<mode>``."""
+    rows = _scalars(cert, "global")
+    for m in cert.modes:
+        rows += _scalars(m, m.name)
+    for pc in cert.pairs:
+        rows += _scalars(pc, f"{pc.source}->{pc.target}")
+    if cert.sampling is not None:
+        rows += _scalars(cert.sampling, "sampling")
+        for sm in cert.sampling.modes:
+            rows += _scalars(sm, f"sampling:{sm.name}")
+    return tuple(rows)
+
+
+# --- the whole view -------------------------------------------------------------------------------
+
+
+def build_view(cert: Certificate) -> ReportView:
+    """The view model of ``cert`` (reads the spec file ``cert.spec.path`` for the system matrices).
+
+    Parameters
+    ----------
+    cert:
+        A certificate from :func:`certgen.pipeline.analyze`.
+
+    Returns
+    -------
+    ReportView
+        Frozen data; the templates format it and compute nothing.
+    """
+    from certgen.bounds import SAFETY
+
+    sampled = cert.sampling is not None or cert.kind == "sampled-output-feedback"
+    eps = cert.epsilon is not None
+    tau_ok = None
+    if cert.tau_a is not None:
+        tau_ok = cert.tau_a_bound is not None and cert.tau_a > cert.tau_a_bound
+    certified_names = {m.name for m in cert.modes}
+    system = _system(cert)
+    missing = tuple(m.name for m in system.modes if m.name not in certified_names)
+    lyap = tuple(
+        LyapunovView(m.name, matrix_view("P_{o,p}", m.P_o), matrix_view("P_{c,p}", m.P_c),
+                     Math(cert.V[m.name]) if m.name in cert.V else None, m.objective, m.solver)
+        for m in cert.modes)
+    pair = tuple(cert.chi_pair) if cert.chi_pair else None
+    pairs = tuple(PairRow(f"{p.source}->{p.target}", p.chi_exact, p.chi_defchibar, p.rho,
+                          pair == (p.source, p.target)) for p in cert.pairs)
+    checks = tuple(CheckRow(c.name, c.mode or "all", c.method, c.status, c.worst_margin, c.points, _witness(c),
+                            c.detail) for c in cert.checks)
+    counts = tuple((s, sum(c.status == s for c in cert.checks)) for s in ("proved", "passed", "failed"))
+    assumptions = _SAMPLED_ASSUMPTIONS if sampled else _CASCADE_ASSUMPTIONS
+    return ReportView(
+        name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
+        reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
+        theorem=cert.theorem, condition=_condition(cert, sampled, eps), system=system,
+        assumptions=tuple(Assumption(label, Prose(text)) for label, text in assumptions),
+        formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,
+        hybrid=_hybrid(cert, sampled), pairs=pairs, chi_pair="->".join(pair) if pair else None,
+        a_mode=cert.a_mode, lyapunov=lyap, W=Math(cert.W) if cert.W else None, sampling=_sampling(cert),
+        checks=checks, check_counts=counts, full=full_rows(cert), solver=tuple(sorted(cert.solver.items())),
+        spec_path=cert.spec.path, spec_sha256=cert.spec.sha256, certgen_version=cert.certgen_version,
+        safety=SAFETY)
