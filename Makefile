@@ -2,7 +2,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-DEMO_SPEC ?= specs/zhang_tanwani_2019_linear.yaml
+DEMO_SPEC ?= specs/zhang_tanwani_2019.yaml
 
 .PHONY: venv demo test lint bench clean
 

@@ -73,6 +73,7 @@ def mode_gains(
     lyap_c: LyapunovSolution,
     weight: float | None = None,
     B_z: Array | None = None,
+    B_z_set: tuple[Array, ...] | None = None,
 ) -> ModeGains:
     """ISS constants of one mode from verified Lyapunov matrices.
 
@@ -98,11 +99,15 @@ def mode_gains(
     qo, qc = _lmin(lyap_o.Q), _lmin(lyap_c.Q)
     po_min, po_max, pc_max = _lmin(lyap_o.P), _lmax(lyap_o.P), _lmax(lyap_c.P)
     k = 2.0 if B_z is None else 4.0
+    # the spectral norm is convex, so over a polytope of gains its maximum sits at a vertex
+    g_norm = max(_norm2(lyap_o.P @ G) for G in mode.vertices("G"))
+    b_norm = max(_norm2(lyap_c.P @ B) for B in mode.vertices("B"))
     a_o = qo / (2 * po_max) * (1 - SAFETY)
-    gamma_o = 2 * _norm2(lyap_o.P @ mode.G) ** 2 / qo * (1 + SAFETY)
+    gamma_o = 2 * g_norm**2 / qo * (1 + SAFETY)
     a_c = qc / (2 * pc_max) * (1 - SAFETY)
-    gamma_c = k * _norm2(lyap_c.P @ mode.B) ** 2 / (qc * po_min) * (1 + SAFETY)
-    gamma_c_d = None if B_z is None else k * _norm2(lyap_c.P @ B_z) ** 2 / qc * (1 + SAFETY)
+    gamma_c = k * b_norm**2 / (qc * po_min) * (1 + SAFETY)
+    bz_norm = 0.0 if B_z is None else max(_norm2(lyap_c.P @ Bz) for Bz in (B_z_set or (B_z,)))
+    gamma_c_d = None if B_z is None else k * bz_norm**2 / qc * (1 + SAFETY)
     nu_bar = gamma_c / a_o
     if weight is None:
         weight = 4 * nu_bar if nu_bar > 0 else 1.0

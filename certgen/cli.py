@@ -7,7 +7,6 @@ internal failure. Heavy modules (sympy, cvxpy, casadi) are imported inside the c
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -46,23 +45,15 @@ def _root(
 
 
 def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None) -> tuple[int, Certificate | None, str]:
-    """Analyze one spec; returns (exit code, certificate or None, message). Never raises."""
-    from certgen.errors import NumericalError, SpecError
+    """Analyze one spec; returns (exit code, certificate or None, message). Never raises.
 
-    try:
-        from certgen.pipeline import Options, analyze
+    The classification lives in :func:`certgen.validate.run_spec`, which also returns where a spec
+    error is (file, line, YAML path) for CI annotations.
+    """
+    from certgen.validate import run_spec
 
-        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a))
-    except SpecError as exc:
-        return EXIT_SPEC, None, f"spec error: {exc.render()}"
-    except NumericalError as exc:
-        return EXIT_FAILURE, None, f"numerical failure: {spec}: {exc}"
-    except Exception as exc:  # noqa: BLE001 - the contract: anything else is an internal error, exit 3
-        if os.environ.get("CERTGEN_DEBUG"):
-            raise
-        return EXIT_FAILURE, None, f"internal error: {spec}: {type(exc).__name__}: {exc}"
-    code = EXIT_OK if cert.verdict == "certified" else EXIT_NOT_CERTIFIED
-    return code, cert, ""
+    res = run_spec(spec, objective, points, tau_a)
+    return res.code, res.cert, res.message
 
 
 @app.command()
@@ -114,12 +105,17 @@ def validate(
     paths: Annotated[list[Path], typer.Argument(help="Spec files or folders (searched for *.yaml, *.yml).")],
     junit: Annotated[Path | None, typer.Option(help="Write JUnit XML, one test case per spec.")] = None,
     fmt: Annotated[str, typer.Option("--format", help="text | github (workflow annotations).")] = "text",
-    points: Annotated[int, typer.Option(min=100, help="Sampled points per grid check.")] = 5_000,
+    points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 5_000,
+    baseline: Annotated[Path | None, typer.Option(
+        help="Folder of stored certificates <spec name>.json (from analyze --format json); a bound that "
+             "grew or a lost 'certified' verdict is a regression (exit 1).")] = None,
+    tolerance: Annotated[float, typer.Option(min=0.0, help="Relative growth of tau_a_bound allowed "
+                                                           "against --baseline.")] = 1e-6,
 ) -> None:
     """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
     from certgen.validate import run_validate
 
-    raise typer.Exit(run_validate(_collect(paths), junit, fmt, points))
+    raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance))
 
 
 @app.command()

@@ -18,6 +18,7 @@ homogeneous in A), which keeps badly scaled systems well conditioned for the sol
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,31 +70,61 @@ def spectral_abscissa(A: Array) -> float:
     return float(np.max(np.linalg.eigvals(A).real))
 
 
-def verify(A: Array, P: Array, objective: str, solver: str) -> LyapunovSolution:
-    """Symmetrise P, compute Q = -(A'P + PA) and check both are positive definite."""
+class Infeasible(Exception):
+    """No common quadratic Lyapunov function exists for the vertices (the decay SDP has optimum <= 0)."""
+
+
+def verify(A: Array | Sequence[Array], P: Array, objective: str, solver: str) -> LyapunovSolution:
+    """Symmetrise P, compute Q = -(A'P + PA) (per vertex) and check positive definiteness.
+
+    For several vertices, ``Q`` is the vertex matrix with the smallest eigenvalue: every convex
+    combination A of the vertices has -(A'P + PA) >= lambda_min(Q) I.
+    """
+    verts = [A] if isinstance(A, np.ndarray) else list(A)
     P = 0.5 * (P + P.T)
-    Q = -(A.T @ P + P @ A)
-    Q = 0.5 * (Q + Q.T)
+    best: tuple[float, Array] | None = None
+    for V in verts:
+        Q = -(V.T @ P + P @ V)
+        Q = 0.5 * (Q + Q.T)
+        lam = float(np.linalg.eigvalsh(Q).min())
+        if best is None or lam < best[0]:
+            best = (lam, Q)
+    assert best is not None
+    eq, Q = best
     ep = float(np.linalg.eigvalsh(P).min())
-    eq = float(np.linalg.eigvalsh(Q).min())
     for arr in (P, Q):
         arr.setflags(write=False)
     return LyapunovSolution(P, Q, objective, solver, ep, eq)
 
 
-def solve_lyapunov(A: Array, objective: str) -> LyapunovSolution:
-    """A verified P for the Hurwitz matrix A under ``objective``.
+def solve_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None = None) -> LyapunovSolution:
+    """A verified P for the Hurwitz matrix A (or common to all ``vertices``) under ``objective``.
+
+    With several vertices the Lyapunov-equation objective does not apply; ``max-decay`` is used.
 
     Raises
     ------
     NotHurwitz
-        When A has an eigenvalue with nonnegative real part (no quadratic Lyapunov function exists).
+        When A (or a vertex) has an eigenvalue with nonnegative real part (no quadratic Lyapunov
+        function exists for it).
+    Infeasible
+        When no P is common to all vertices.
     NumericalError
         When the solver fails or its final solution does not verify.
     """
-    eig = np.linalg.eigvals(A)
-    if eig.real.max() >= 0:
-        raise NotHurwitz(eig)
+    verts = list(vertices) if vertices is not None and len(vertices) > 1 else [A if vertices is None
+                                                                              else vertices[0]]
+    for V in verts:
+        eig = np.linalg.eigvals(V)
+        if eig.real.max() >= 0:
+            raise NotHurwitz(eig)
+    if len(verts) > 1:
+        scale = max(float(np.linalg.norm(V, 2)) for V in verts)
+        sol = verify(verts, _max_decay([V / scale for V in verts]), "max-decay", "CLARABEL")
+        if sol.min_eig_P <= 0 or sol.min_eig_Q <= 0:
+            raise NumericalError(f"max-decay over {len(verts)} vertices: final solution fails verification")
+        return sol
+    A = verts[0]
     scale = float(np.linalg.norm(A, 2))
     As = A / scale
     if objective == "lyapunov":
@@ -125,23 +156,26 @@ def _solve(prob: object, what: str) -> None:
         raise NumericalError(f"{what}: solver status {status!r}; only 'optimal' is accepted")
 
 
-def _max_decay(As: Array) -> Array:
+def _max_decay(As: Array | Sequence[Array]) -> Array:
     import cvxpy as cp
 
-    n = As.shape[0]
+    verts = [As] if isinstance(As, np.ndarray) else list(As)
+    n = verts[0].shape[0]
     eye = np.eye(n)
     P = cp.Variable((n, n), symmetric=True)
     s = cp.Variable()
-    lyap = As.T @ P + P @ As
+    lyaps = [V.T @ P + P @ V for V in verts]
     base = [P >> DELTA * eye, P << eye]
-    prob = cp.Problem(cp.Maximize(s), [*base, lyap << -s * eye])
+    prob = cp.Problem(cp.Maximize(s), [*base, *(ly << -s * eye for ly in lyaps)])
     _solve(prob, "max-decay (decay ratio)")
     s_star = float(s.value)
     if not s_star > 0:
+        if len(verts) > 1:
+            raise Infeasible(f"optimal decay ratio {s_star:.3e} over {len(verts)} vertices is not positive")
         raise NumericalError(f"max-decay: optimal decay ratio {s_star:.3e} is not positive")
     t = cp.Variable()
     prob2 = cp.Problem(
-        cp.Maximize(t), [P >> t * eye, P << eye, lyap << -(1 - BACKOFF) * s_star * eye]
+        cp.Maximize(t), [P >> t * eye, P << eye, *(ly << -(1 - BACKOFF) * s_star * eye for ly in lyaps)]
     )
     _solve(prob2, "max-decay (conditioning)")
     return np.array(P.value, dtype=float)

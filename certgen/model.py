@@ -30,7 +30,12 @@ def _arr(m: list[list[float]]) -> Array:
 
 @dataclass(frozen=True)
 class CascadeMode:
-    """x' = A x + B e, e' = F e + G d (eq. casclinearsys)."""
+    """x' = A x + B e, e' = F e + G d (eq. casclinearsys).
+
+    For a nonlinear mode A, B, F, G are the centres of the Jacobian enclosures (display only) and the
+    ``*_set`` tuples hold the vertices of the polytopic differential inclusion that the LMIs and the
+    ISS constants use (certgen.nonlinear).
+    """
 
     name: str
     A: Array
@@ -38,6 +43,15 @@ class CascadeMode:
     F: Array
     G: Array
     given: Given | None = None
+    A_set: tuple[Array, ...] | None = None
+    B_set: tuple[Array, ...] | None = None
+    F_set: tuple[Array, ...] | None = None
+    G_set: tuple[Array, ...] | None = None
+
+    def vertices(self, which: str) -> tuple[Array, ...]:
+        """The vertex set of ``A``, ``B``, ``F`` or ``G`` (a singleton for linear modes)."""
+        got: tuple[Array, ...] | None = getattr(self, f"{which}_set")
+        return got if got is not None else (getattr(self, which),)
 
 
 @dataclass(frozen=True)
@@ -54,6 +68,15 @@ class SampledMode:
     B_z: Array  # gain of the input sampling error d_z in x'
     given: Given | None = None
     functions: SampledFunctions | None = None  # nonlinear modes: their own maps (else linear)
+    h_gain: float = 0.0  # |h(x)| <= h_gain |x| (assumption A2 with alpha_h(s) = h_gain s)
+    symbolic: object | None = None  # certgen.nonlinear.SymbolicMode for nonlinear modes
+    B_z_set: tuple[Array, ...] | None = None
+    reasons: tuple[str, ...] = ()  # why the cascade form (L4)-(L5) fails, if it does
+    enclosure: object | None = None  # certgen.nonlinear.Enclosure
+
+    @property
+    def nonlinear(self) -> bool:
+        return self.symbolic is not None
 
 
 @dataclass(frozen=True)
@@ -134,16 +157,53 @@ def _cascade(spec: CascadeSpec) -> Model:
     return Model("cascade", spec.name, nc, no, nd, modes, (), jumps)
 
 
+def _is_linear(m: object) -> bool:
+    return m.plant.A is not None and m.observer.L is not None and m.controller.K is not None  # type: ignore[attr-defined]
+
+
+def _nonlinear_mode(m: object, index: int) -> SampledMode:
+    from certgen import nonlinear as nl
+
+    sym = nl.symbolic_mode(m, index)
+    nl.check_lipschitz(m, index, sym)
+    enc = nl.enclose_mode(sym)
+
+    def centre(vs: tuple[Array, ...]) -> Array:
+        c = np.mean(np.stack(vs), axis=0)
+        c.setflags(write=False)
+        return c
+
+    casc = CascadeMode(sym.name, centre(enc.A_c), centre(enc.B), centre(enc.A_o), centre(enc.G),
+                       m.given, enc.A_c, enc.B, enc.A_o, enc.G)  # type: ignore[attr-defined]
+    fns = SampledFunctions(
+        f=nl.numpy_function(sym.f, sym.xs + sym.us),
+        h=nl.numpy_function(sym.h, sym.xs),
+        fo=nl.numpy_function(sym.fo, sym.zs + sym.us + sym.ys),
+        k=nl.numpy_function(sym.k, sym.zs),
+    )
+    h_gain = max(float(np.linalg.norm(H, 2)) for H in enc.H)
+    zero = np.zeros((sym.n, sym.n))
+    nan = _arr(np.full((sym.n, sym.n), np.nan).tolist())
+    return SampledMode(sym.name, nan, _arr(np.full((sym.n, sym.nu), np.nan).tolist()),
+                       centre(enc.H), _arr(np.full((sym.n, sym.ny), np.nan).tolist()),
+                       _arr(np.full((sym.nu, sym.n), np.nan).tolist()), casc, centre(enc.B) + zero,
+                       m.given, fns, h_gain, sym, enc.B, enc.reasons, enc)  # type: ignore[attr-defined]
+
+
 def _sampled(spec: SampledSpec) -> Model:
     sampled = []
-    for m in spec.modes:
+    for index, m in enumerate(spec.modes):
+        if not _is_linear(m):
+            sampled.append(_nonlinear_mode(m, index))
+            continue
         A, B, C = _arr(m.plant.A), _arr(m.plant.B), _arr(m.plant.C)
         L, K = _arr(m.observer.L), _arr(m.controller.K)
         BK = B @ K
         casc = CascadeMode(m.name, _arr((A - BK).tolist()), _arr((-BK).tolist()),
                            _arr((A - L @ C).tolist()), L, m.given)
-        sampled.append(SampledMode(m.name, A, B, C, L, K, casc, _arr((-BK).tolist()), m.given))
-    n = sampled[0].A.shape[0]
+        sampled.append(SampledMode(m.name, A, B, C, L, K, casc, _arr((-BK).tolist()), m.given,
+                                   h_gain=float(np.linalg.norm(C, 2))))
+    n = sampled[0].cascade.A.shape[0]
     ny = sampled[0].C.shape[0]
     jumps: dict[tuple[str, str], Jump] = {}
     for p in sampled:

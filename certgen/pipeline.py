@@ -63,7 +63,7 @@ class ModeStage:
 def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage:
     """P_o, P_c per mode (designed, or verified when ``given``) and the ISS constants of Prop. 2."""
     from certgen.bounds import mode_gains
-    from certgen.lmi import NotHurwitz, solve_lyapunov, verify
+    from certgen.lmi import Infeasible, NotHurwitz, solve_lyapunov, verify
     from certgen.model import build_model
 
     model = build_model(loaded.spec)
@@ -73,14 +73,19 @@ def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage
     matrix_names = ("A - L C", "A - B K") if sampled else ("F", "A")
     for i, mode in enumerate(model.modes):
         sols = []
-        for which, A, mname in (("o", mode.F, matrix_names[0]), ("c", mode.A, matrix_names[1])):
+        nonlin = sampled and model.sampled[i].nonlinear
+        names = (("the Jacobian enclosure of e' (at d_y = 0)", "the Jacobian enclosure of x' (at w = 0)")
+                 if nonlin else matrix_names)
+        reasons += list(model.sampled[i].reasons) if sampled else []
+        for which, A, mname in (("o", mode.F, names[0]), ("c", mode.A, names[1])):
+            verts = mode.vertices("F" if which == "o" else "A")
             given = getattr(mode.given, f"P_{which}", None) if mode.given is not None else None
             if given is not None:
                 P = np.array(given, dtype=float)
                 if not np.allclose(P, P.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(P).max()))):
                     raise SpecError(f"modes[{i}].given.P_{which}", "must be symmetric").located(
                         loaded.file, loaded.yaml.line(f"modes[{i}].given.P_{which}"))
-                sol = verify(A, P, "given", "given")
+                sol = verify(verts, P, "given", "given")
                 if sol.min_eig_P <= 0 or sol.min_eig_Q <= 0:
                     reasons.append(
                         f"mode '{mode.name}': given P_{which} fails: lambda_min(P_{which}) = {sol.min_eig_P:.6g}, "
@@ -92,21 +97,36 @@ def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage
                     sol = None
             else:
                 try:
-                    sol = solve_lyapunov(A, objective)
+                    sol = solve_lyapunov(A, objective, verts)
                 except NotHurwitz as exc:
                     ev = ", ".join(f"{complex(v):.4g}" for v in exc.eigenvalues)
-                    reasons.append(
-                        f"mode '{mode.name}': {mname} is not Hurwitz (eigenvalues {ev}); no quadratic "
-                        f"Lyapunov function V_{which} exists")
+                    what = (f"a vertex of {mname} is not Hurwitz (eigenvalues {ev}); no common quadratic "
+                            f"Lyapunov function V_{which} exists for the enclosure") if len(verts) > 1 else (
+                            f"{mname} is not Hurwitz (eigenvalues {ev}); no quadratic Lyapunov function "
+                            f"V_{which} exists")
+                    reasons.append(f"mode '{mode.name}': {what}")
                     checks.append(Check(name=f"{mname} Hurwitz", mode=mode.name, method="lmi", status="failed",
                                         worst_margin=-float(np.max(exc.eigenvalues.real)), points=0))
                     sol = None
+                except Infeasible as exc:
+                    reasons.append(f"mode '{mode.name}': no common quadratic Lyapunov function V_{which} for the "
+                                   f"{len(verts)} vertices of {mname} ({exc})")
+                    checks.append(Check(name=f"common P_{which} for {mname}", mode=mode.name, method="lmi",
+                                        status="failed", worst_margin=None, points=0))
+                    sol = None
+                if sol is None and nonlin:
+                    from certgen.evidence import instability_evidence
+
+                    ev_reasons, ev_checks = instability_evidence(model.sampled[i], which)
+                    reasons += ev_reasons
+                    checks += ev_checks
             sols.append(sol)
         if sols[0] is None or sols[1] is None:
             continue
         weight = mode.given.weight if mode.given is not None else None
         B_z = model.sampled[i].B_z if sampled else None
-        g = mode_gains(mode, sols[0], sols[1], weight, B_z)
+        B_z_set = model.sampled[i].B_z_set if sampled else None
+        g = mode_gains(mode, sols[0], sols[1], weight, B_z, B_z_set)
         if not g.a_p > 0:
             reasons.append(f"mode '{mode.name}': weight {g.weight:.6g} must exceed nu_bar = {g.nu_bar:.6g} "
                            "(otherwise a_p <= 0)")

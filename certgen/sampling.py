@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 
@@ -80,7 +81,7 @@ def design_filters(sm: SampledMode, g: ModeGains, lam: float) -> FilterGains:
     if g.gamma_c_d is None:
         raise ValueError("sampled-data gains need gamma_c_d (mode_gains with B_z)")
     pc_min, po_min = _lmin(g.P_c), _lmin(g.P_o)
-    c2 = float(np.linalg.norm(sm.C, 2)) ** 2
+    c2 = sm.h_gain**2
     shrink = 1 - SAFETY
     beta_o, beta_c = g.a_o, g.a_c
     gamma_of, gamma_cf = g.gamma_o, g.gamma_c_d
@@ -98,7 +99,7 @@ def filter_coefficients(sm: SampledMode, g: ModeGains, beta_o: float, rho_o: flo
     """The decrease coefficients k_* and the rate r_p for given filter gains (module docstring)."""
     assert g.gamma_c_d is not None
     pc_min, po_min = _lmin(g.P_c), _lmin(g.P_o)
-    c2 = float(np.linalg.norm(sm.C, 2)) ** 2
+    c2 = sm.h_gain**2
     k_o = g.weight * g.a_o - g.gamma_c - rho_c / (2 * po_min)
     k_c = g.a_c - rho_o * c2 / pc_min - rho_c / (2 * pc_min)
     k_eo = beta_o - (g.weight * g.gamma_o + gamma_of) * mu_o**2
@@ -134,7 +135,7 @@ def _le(lhs: float, rhs: float) -> bool:
 def design_inequality_checks(sm: SampledMode, g: ModeGains, f: FilterGains, lam: float) -> list[Check]:
     """D1-D3 in their quadratic form, each with its two sides (margin = rhs - lhs)."""
     pc_min, po_min = _lmin(g.P_c), _lmin(g.P_o)
-    c2 = float(np.linalg.norm(sm.C, 2)) ** 2
+    c2 = sm.h_gain**2
     assert g.gamma_c_d is not None
     rows = [
         ("D1: beta_o > 0", 0.0, f.beta_o, True),
@@ -143,7 +144,7 @@ def design_inequality_checks(sm: SampledMode, g: ModeGains, f: FilterGains, lam:
          (g.weight * g.gamma_o + f.gamma_o) * f.mu_o**2, (1 - lam) * f.beta_o, False),
         ("D2 (input): (gamma_c_d + gamma_c^f) mu_c^2 <= (1 - lambda) beta_c",
          (g.gamma_c_d + f.gamma_c) * f.mu_c**2, (1 - lam) * f.beta_c, False),
-        ("D3 (output): rho_o ||C||^2 / lambda_min(P_c) <= (1 - lambda) a_c / 2",
+        ("D3 (output): rho_o ||C||^2 / lambda_min(P_c) <= (1 - lambda) a_c / 2 (||C||: bound on |h(x)|/|x|)",
          f.rho_o * c2 / pc_min, (1 - lam) * g.a_c / 2, False),
         ("D3 (input, x part): rho_c / (2 lambda_min(P_c)) <= (1 - lambda) a_c / 2",
          f.rho_c / (2 * pc_min), (1 - lam) * g.a_c / 2, False),
@@ -169,7 +170,8 @@ def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: flo
     """
     from certgen.check import mat
 
-    n, ny = sm.A.shape[0], sm.C.shape[0]
+    n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
+    maps = casadi_maps(sm)
 
     def margin(w: object) -> object:
         import casadi as ca
@@ -179,12 +181,12 @@ def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: flo
         so, sc = w[3 * n + ny], w[3 * n + ny + 1]  # type: ignore[index]
         eta_o, eta_c = so**2, sc**2
         z = x + e
-        y = mat(sm.C, x)
+        y = maps.h(x)
         y_d = y + dy
         z_d = z + dz
-        u_d = -mat(sm.K, z_d)
-        xdot = mat(sm.A, x) + mat(sm.B, u_d)
-        zdot = mat(sm.A, z) + mat(sm.B, u_d) + mat(sm.L, y_d - mat(sm.C, z))
+        u_d = maps.k(z_d)
+        xdot = maps.f(x, u_d)
+        zdot = maps.fo(z, u_d, y_d)
         edot = zdot - xdot
         vp = g.weight * ca.dot(e, mat(g.P_o, e)) + ca.dot(x, mat(g.P_c, x))
         vdot = 2 * g.weight * ca.dot(e, mat(g.P_o, edot)) + 2 * ca.dot(x, mat(g.P_c, xdot))
@@ -196,14 +198,56 @@ def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: flo
     return margin
 
 
+@dataclass(frozen=True)
+class CasadiMaps:
+    """The mode's plant, output, observer and controller maps on casadi symbols (true dynamics)."""
+
+    f: Any
+    h: Any
+    fo: Any
+    k: Any
+
+
+def casadi_maps(sm: SampledMode) -> CasadiMaps:
+    """Linear modes through their matrices, nonlinear ones through their parsed expressions."""
+    from certgen.check import mat
+
+    sym = sm.symbolic
+    if sym is None:
+        return CasadiMaps(f=lambda x, u: mat(sm.A, x) + mat(sm.B, u), h=lambda x: mat(sm.C, x),
+                          fo=lambda z, u, y: mat(sm.A, z) + mat(sm.B, u) + mat(sm.L, y - mat(sm.C, z)),
+                          k=lambda z: -mat(sm.K, z))
+    from certgen.nonlinear import SymbolicMode, casadi_vector
+
+    assert isinstance(sym, SymbolicMode)
+
+    def env(names: tuple[Any, ...], vec: Any) -> dict[Any, Any]:
+        return {s: vec[i] for i, s in enumerate(names)}
+
+    return CasadiMaps(
+        f=lambda x, u: casadi_vector(sym.f, {**env(sym.xs, x), **env(sym.us, u)}),
+        h=lambda x: casadi_vector(sym.h, env(sym.xs, x)),
+        fo=lambda z, u, y: casadi_vector(sym.fo, {**env(sym.zs, z), **env(sym.us, u), **env(sym.ys, y)}),
+        k=lambda z: casadi_vector(sym.k, env(sym.zs, z)),
+    )
+
+
+KINKS = (0.0, 1e-7, -1e-7, 1.0, -1.0, 1 + 1e-7, 1 - 1e-7, -1 + 1e-7, -1 - 1e-7)
+
+
 def flow_points(sm: SampledMode, f: FilterGains, count: int, seed: int, boundary_share: float = 0.6,
                 mu_factor: float = 1.0) -> Array:
     """Points of the flow set: (x, e) on spheres/box, filters over six decades, d's on or inside the
-    threshold balls (``boundary_share`` of them on the boundary, where the claim is tight)."""
-    n, ny = sm.A.shape[0], sm.C.shape[0]
+    threshold balls (``boundary_share`` of them on the boundary, where the claim is tight). For
+    nonlinear modes a tenth of the points have one coordinate at or next to the kinks of abs and sat."""
+    n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
     rng = np.random.default_rng(seed)
     base = sample_points(2 * n, count, seed)
     m = base.shape[0]
+    if sm.nonlinear:
+        rows = rng.choice(m, m // 10, replace=False)
+        cols = rng.integers(0, 2 * n, rows.size)
+        base[rows, cols] = rng.choice(KINKS, rows.size)
     scale = np.linalg.norm(base, axis=1)
     so = scale * 10 ** rng.uniform(-3, 3, m)
     sc = scale * 10 ** rng.uniform(-3, 3, m)
@@ -223,7 +267,7 @@ def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> A
     """The flow-set claim with eta at its flow-set minimum, as a symmetric matrix N in (x, e, d_y, d_z):
     the claim holds on the whole flow set iff N >= 0, provided the eta coefficients beta - rate are >= 0
     (then the margin increases with eta and eta = |d|^2 / mu^2 is the worst case). None otherwise."""
-    if f.beta_o - rate < 0 or f.beta_c - rate < 0 or f.mu_o <= 0 or f.mu_c <= 0:
+    if sm.nonlinear or f.beta_o - rate < 0 or f.beta_c - rate < 0 or f.mu_o <= 0 or f.mu_c <= 0:
         return None
     n, ny = sm.A.shape[0], sm.C.shape[0]
     dim = 3 * n + ny
@@ -263,7 +307,7 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
             out.append(pd_check(f"P_{label} > 0", sm.name, sol.P))
             out.append(pd_check(f"Q_{label} > 0", sm.name, sol.Q))
         out += design_inequality_checks(sm, g, f, lam)
-        n, ny = sm.A.shape[0], sm.C.shape[0]
+        n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
         coords = ([f"x{i + 1}" for i in range(n)] + [f"e{i + 1}" for i in range(n)]
                   + [f"dy{i + 1}" for i in range(ny)] + [f"dz{i + 1}" for i in range(n)] + ["sqrt_eta_o",
                                                                                          "sqrt_eta_c"])

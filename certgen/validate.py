@@ -1,57 +1,233 @@
-"""``certgen validate``: many specs, one line each, JUnit XML and GitHub annotations for CI."""
+"""``certgen validate``: many specs, one line each, JUnit XML, GitHub annotations and baselines for CI.
+
+:func:`run_spec` is the one place that maps a run onto an exit code (DESIGN.md): 0 certified,
+1 not certified, 2 spec error (only :class:`~certgen.errors.SpecError`), 3 numerical failure or any
+other exception ("internal error"). It never raises, so one bad spec cannot hide the others.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+import os
 import re
+import time
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
+from certgen.cli import SEVERITY
+
+if TYPE_CHECKING:
+    from certgen.certificate import Certificate
+
 OUTCOME = {0: "certified", 1: "not-certified", 2: "spec-error", 3: "failure"}
 
+# XML 1.0 forbids most control characters, and lone surrogates (from undecodable file names)
+# cannot be encoded; a report must still be written, so they are replaced.
+_XML_BAD = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
 
-def _line_of(msg: str) -> str | None:
-    m = re.search(r":(\d+): ", msg)
-    return m.group(1) if m else None
+
+@dataclass(frozen=True)
+class RunResult:
+    """The outcome of analysing one spec.
+
+    Attributes
+    ----------
+    code:
+        The exit code (0, 1, 2, 3).
+    cert:
+        The certificate (codes 0 and 1), else None.
+    message:
+        One line for codes 2 and 3 (``spec error: FILE:LINE: PATH: ...``), empty otherwise.
+    file, line, path:
+        Where a spec error is (``path`` is the YAML path, ``""`` for the whole document).
+    """
+
+    code: int
+    cert: Certificate | None
+    message: str
+    file: str | None = None
+    line: int | None = None
+    path: str | None = None
 
 
-def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int) -> int:
-    """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0)."""
-    from certgen.cli import SEVERITY, run_one
+def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None) -> RunResult:
+    """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set)."""
+    from certgen.errors import NumericalError, SpecError
 
+    try:
+        from certgen.pipeline import Options, analyze
+
+        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a))
+    except SpecError as exc:
+        return RunResult(2, None, f"spec error: {exc.render()}", exc.file or str(spec), exc.line, exc.path)
+    except NumericalError as exc:
+        return RunResult(3, None, f"numerical failure: {spec}: {exc}", str(spec))
+    except Exception as exc:  # noqa: BLE001 - the contract: anything else is an internal error, exit 3
+        if os.environ.get("CERTGEN_DEBUG"):
+            raise
+        return RunResult(3, None, f"internal error: {spec}: {type(exc).__name__}: {exc}", str(spec))
+    return RunResult(0 if cert.verdict == "certified" else 1, cert, "", str(spec))
+
+
+# --- baselines ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BaselineVerdict:
+    """Comparison of a new certificate with the stored one (``code`` 0 = no regression)."""
+
+    code: int
+    message: str
+
+
+def compare_baseline(cert: Certificate, baseline: Path, tolerance: float) -> BaselineVerdict:
+    """Compare ``cert`` with ``baseline/<spec name>.json`` (as written by ``analyze --format json``).
+
+    A regression (code 1) is a ``tau_a_bound`` that grew by more than ``tolerance`` relative to the
+    stored one (a bound that disappeared counts as grown), or a stored ``certified`` verdict that is now
+    ``not-certified``. An unreadable or malformed baseline is bad input (code 2). No stored file is
+    not a regression (code 0, with a note).
+    """
+    stored_path = baseline / f"{cert.spec.name}.json"
+    if not stored_path.is_file():
+        return BaselineVerdict(0, f"no baseline {stored_path}")
+    try:
+        stored = json.loads(stored_path.read_text(encoding="utf-8"))
+        old = stored["tau_a_bound"]
+        old_verdict = stored["verdict"]
+        if old is not None and (isinstance(old, bool) or not isinstance(old, (int, float))
+                                or not math.isfinite(old)):
+            raise ValueError(f"tau_a_bound is {old!r}")
+        if old_verdict not in ("certified", "not-certified"):
+            raise ValueError(f"verdict is {old_verdict!r}")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return BaselineVerdict(2, f"bad baseline {stored_path}: {type(exc).__name__}: {exc}")
+    new = cert.tau_a_bound
+    problems = []
+    if old_verdict == "certified" and cert.verdict != "certified":
+        problems.append("was certified, now not-certified")
+    if old is not None and new is None:
+        problems.append(f"tau_a_bound was {old!r}, now there is none")
+    elif old is not None and new is not None and new - old > tolerance * abs(old):
+        rel = (new - old) / abs(old) if old else math.inf
+        problems.append(f"tau_a_bound grew from {old!r} to {new!r} (relative {rel:.3g} > tolerance {tolerance:g})")
+    if problems:
+        return BaselineVerdict(1, f"regression against {stored_path}: " + "; ".join(problems))
+    return BaselineVerdict(0, f"baseline {stored_path}: tau_a_bound {old!r} -> {new!r}")
+
+
+# --- output ---------------------------------------------------------------------------------------
+
+
+def _one_line(text: str) -> str:
+    return text.replace("\r", " ").replace("\n", " ")
+
+
+def _gh_data(text: str) -> str:
+    """Escape a workflow-command message (so a spec cannot inject commands via newlines)."""
+    return text.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
+
+
+def _gh_prop(text: str) -> str:
+    return _gh_data(text).replace(":", "%3A").replace(",", "%2C")
+
+
+def github_annotation(file: str, line: int | None, title: str, message: str) -> str:
+    """``::error file=F,line=N,title=T::message``, escaped as GitHub's workflow commands require."""
+    where = f"file={_gh_prop(file)}"
+    if line is not None:
+        where += f",line={line}"
+    return f"::error {where},title={_gh_prop(title)}::{_gh_data(message)}"
+
+
+def _xml(text: str) -> str:
+    return _XML_BAD.sub("\ufffd", text)
+
+
+def _printable(text: str) -> str:
+    # lone surrogates (undecodable file names) would make the terminal write fail
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
+                 baseline: Path | None = None, tolerance: float = 1e-6) -> int:
+    """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0).
+
+    Parameters
+    ----------
+    files:
+        The spec files, in order.
+    junit:
+        Write JUnit XML here (one ``testcase`` per spec: ``failure`` for not-certified and baseline
+        regressions, ``error`` for spec errors and failures).
+    fmt:
+        ``text``, or ``github`` to add a workflow annotation line for every spec that is not certified.
+    points:
+        Sampled points per grid check.
+    baseline:
+        Folder of stored certificates ``<spec name>.json``; see :func:`compare_baseline`.
+    tolerance:
+        Relative growth of ``tau_a_bound`` allowed against the baseline.
+    """
+    if fmt not in ("text", "github"):
+        typer.echo(f"validate: --format takes text or github (got {fmt!r})", err=True)
+        return 2
     if not files:
         typer.echo("validate: no spec files found", err=True)
+        return 2
+    if baseline is not None and not baseline.is_dir():
+        typer.echo(f"validate: baseline {baseline} is not a directory", err=True)
         return 2
     worst = 0
     suite = ET.Element("testsuite", name="certgen-validate", tests=str(len(files)))
     failures = errors = 0
+    total = 0.0
     for f in files:
-        code, cert, msg = run_one(f, None, points, None)
-        if SEVERITY[code] > SEVERITY[worst]:
-            worst = code
+        start = time.perf_counter()
+        res = run_spec(f, None, points, None)
+        elapsed = time.perf_counter() - start
+        total += elapsed
+        code, cert = res.code, res.cert
         if cert is not None:
             bound = "none" if cert.tau_a_bound is None else f"{cert.tau_a_bound:.6g}"
             detail = f"tau_a_bound = {bound}"
             if cert.reasons:
                 detail += "; " + cert.reasons[0]
+            if baseline is not None:
+                bv = compare_baseline(cert, baseline, tolerance)
+                if bv.code != 0:
+                    detail = f"{bv.message}; {detail}" if bv.code == 1 else bv.message
+                    if SEVERITY[bv.code] > SEVERITY[code]:
+                        code = bv.code
         else:
-            detail = msg
-        typer.echo(f"{OUTCOME[code]:<14} {f}  {detail}")
+            detail = res.message
+        detail = _one_line(detail)
+        if SEVERITY[code] > SEVERITY[worst]:
+            worst = code
+        typer.echo(_printable(f"{OUTCOME[code]:<14} {f}  {detail}"))
         if fmt == "github" and code != 0:
-            line = _line_of(detail) or "1"
-            level = "error" if code in (1, 2, 3) else "warning"
-            typer.echo(f"::{level} file={f},line={line}::{OUTCOME[code]}: {detail}")
-        case = ET.SubElement(suite, "testcase", classname="certgen", name=str(f))
+            line = res.line if res.code == 2 else None
+            typer.echo(_printable(github_annotation(res.file or str(f), line, f"certgen {OUTCOME[code]}", detail)))
+        case = ET.SubElement(suite, "testcase", classname="certgen", name=_xml(str(f)), time=f"{elapsed:.3f}")
         if code == 1:
             failures += 1
-            ET.SubElement(case, "failure", message=OUTCOME[code]).text = detail
+            ET.SubElement(case, "failure", message=OUTCOME[code]).text = _xml(detail)
         elif code in (2, 3):
             errors += 1
-            ET.SubElement(case, "error", message=OUTCOME[code]).text = detail
+            ET.SubElement(case, "error", message=OUTCOME[code]).text = _xml(detail)
     suite.set("failures", str(failures))
     suite.set("errors", str(errors))
+    suite.set("time", f"{total:.3f}")
     if junit is not None:
-        junit.parent.mkdir(parents=True, exist_ok=True)
-        ET.ElementTree(suite).write(junit, encoding="utf-8", xml_declaration=True)
+        try:
+            junit.parent.mkdir(parents=True, exist_ok=True)
+            ET.ElementTree(suite).write(junit, encoding="utf-8", xml_declaration=True)
+        except OSError as exc:
+            typer.echo(f"validate: cannot write {junit}: {exc}", err=True)
+            return 3 if SEVERITY[3] > SEVERITY[worst] else worst
     return worst

@@ -49,7 +49,8 @@ def make_model(modes: list[CascadeMode], J: np.ndarray | None = None, E: np.ndar
 
 
 def gains_for(model: Model, objective: str = "lyapunov") -> list[ModeGains]:
-    return [mode_gains(m, solve_lyapunov(m.F, objective), solve_lyapunov(m.A, objective)) for m in model.modes]
+    return [mode_gains(m, solve_lyapunov(m.F, objective), solve_lyapunov(m.A, objective))
+            for m in model.modes]
 
 
 def hand_gains(a: float, b: float, f: float, g: float) -> dict[str, float]:
@@ -123,7 +124,8 @@ def test_weight_not_above_nu_bar_gives_no_rate(factor: float) -> None:
     assert not got.a_p > 0  # V_p' <= -a_p V_p fails for weight <= nu_bar: no rate may be claimed
 
 
-def hand_chi_two_scalar(m1: tuple[float, ...], m2: tuple[float, ...], jc: float = 1.0, jo: float = 1.0) -> float:
+def hand_chi_two_scalar(m1: tuple[float, ...], m2: tuple[float, ...], jc: float = 1.0,
+                        jo: float = 1.0) -> float:
     """max over p != q of max(jc^2 P_c,q / P_c,p, jo^2 w_q P_o,q / (w_p P_o,p)) (diagonal jump maps)."""
     h = [hand_gains(*m1), hand_gains(*m2)]
     out = 0.0
@@ -168,7 +170,8 @@ def test_two_identical_modes_have_chi_one(objective: str) -> None:
     A = rng.standard_normal((2, 2)) - 3 * np.eye(2)
     F = rng.standard_normal((2, 2)) - 3 * np.eye(2)
     B, G = rng.standard_normal((2, 2)), rng.standard_normal((2, 1))
-    model = make_model([CascadeMode("u", A, B, F, G), CascadeMode("v", A.copy(), B.copy(), F.copy(), G.copy())])
+    twin = CascadeMode("v", A.copy(), B.copy(), F.copy(), G.copy())
+    model = make_model([CascadeMode("u", A, B, F, G), twin])
     sb = switch_bound(model, gains_for(model, objective), None)
     assert sb.chi_exact == pytest.approx(1.0, abs=1e-8)
     assert sb.chi_bar == pytest.approx(1.0, abs=1e-8)

@@ -48,7 +48,8 @@ def random_model(seed: int, with_d: bool = False, nc: int = 2, no: int = 2, nd: 
 
 
 def design(model: Model, objective: str = "max-decay") -> list[ModeGains]:
-    return [mode_gains(m, solve_lyapunov(m.F, objective), solve_lyapunov(m.A, objective)) for m in model.modes]
+    return [mode_gains(m, solve_lyapunov(m.F, objective), solve_lyapunov(m.A, objective))
+            for m in model.modes]
 
 
 def find(checks: list, name: str, mode: str) -> object:
@@ -192,11 +193,19 @@ def test_halved_rho_fails_when_jumps_carry_d() -> None:
     sb = switch_bound(model, gains, 0.3)
     # rho multiplies |d|^2 only: near z = 0 the jump bound is V_q(E d) <= rho |d|^2, and rho is tight
     # up to the (1 + 1/eps) factor, so a rho below lambda_max(E'M_q E) must fail
-    Eq = [float(np.linalg.eigvalsh(j.E.T @ by.M() @ j.E).max())
-          for (_, qn), j in model.jumps.items() for by in gains if by.name == qn]
-    bad_sb = dataclasses.replace(sb, rho=0.5 * min(Eq))
+    by = {g.name: g for g in gains}
+    top = [float(np.linalg.eigvalsh(j.E.T @ by[q].M() @ j.E).max()) for (_, q), j in model.jumps.items()]
+    bad_sb = dataclasses.replace(sb, rho=0.5 * min(top))
     checks = cascade_checks(model, gains, bad_sb, POINTS)
-    assert any(c.name == JUMP and c.status == "failed" for c in checks)
+    failed = [c for c in checks if c.name == JUMP and c.status == "failed"]
+    assert failed
+    for c in failed:
+        p, q = c.mode.split("->")
+        w = unpack(c.witness, 2, 2, 1, "xed")
+        jump = model.jumps[(p, q)]
+        zp = jump.J @ np.concatenate([w["x"], w["e"]]) + jump.E @ w["d"]
+        rhs = bad_sb.chi_bar * V(by[p], w["x"], w["e"]) + bad_sb.rho * float(w["d"] @ w["d"])
+        assert V(by[q], zp[:2], zp[2:]) > rhs
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3, 5])

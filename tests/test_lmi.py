@@ -218,3 +218,26 @@ def test_badly_scaled_matrix_gives_the_same_P_up_to_scale(n: int, objective: str
     else:
         # the solver sees A / ||A|| in both cases; P is optimal up to a face of ties (see module docstring)
         np.testing.assert_allclose(P2 / np.linalg.norm(P2, 2), P1 / np.linalg.norm(P1, 2), rtol=0, atol=1e-3)
+
+
+@pytest.mark.parametrize("k", [10.0, 100.0])
+def test_max_decay_non_normal_jordan_block(k: float) -> None:
+    # A = -I + k N (N nilpotent): ||A|| / alpha ~ k, the optimal P has condition number ~ k^2
+    A = np.array([[-1.0, k], [0.0, -1.0]])
+    ref = brute_force_ratio_2x2(A)
+    r = decay_ratio(A, np.asarray(solve_lyapunov(A, "max-decay").P))
+    assert r >= (1 - RATIO_TOL) * ref
+    assert r <= 2 * alpha(A) * (1 + 1e-9)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "bug: certgen.lmi._max_decay raises NumericalError ('optimal decay ratio ... is not positive') for the "
+    "Hurwitz A = [[-1, k], [0, -1]], k >= 2e3: the SDP on A / ||A|| has optimum ~4/k^3, below Clarabel's "
+    "absolute gap tolerance, and P >= 1e-6 I caps cond(P) below the ~k^2 it needs; the 'lyapunov' objective "
+    "and the reformulation min t s.t. A'P + PA <= -I, 0 <= P <= t I both reach ratio ~4/k^2"))
+@pytest.mark.parametrize("k", [2e3, 1e4])
+def test_max_decay_strongly_non_normal_jordan_block(k: float) -> None:
+    A = np.array([[-1.0, k], [0.0, -1.0]])
+    ref = sdp_ratio(A)
+    r = decay_ratio(A, np.asarray(solve_lyapunov(A, "max-decay").P))
+    assert r >= (1 - RATIO_TOL) * ref

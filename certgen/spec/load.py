@@ -174,17 +174,72 @@ def _check_cascade(spec: CascadeSpec) -> None:
             expect_shape(jm.J_d, f"{p}.J_d", no, nd, f"n_o x n_d = {no} x {nd}")
 
 
+def _sampled_dims(m: Any, p: str) -> tuple[int, int, int]:
+    """(n, n_u, n_y) of one mode from whichever form each part uses; checks the forms are not mixed."""
+    pl, ob, co = m.plant, m.observer, m.controller
+    mats = [pl.A is not None, pl.B is not None, pl.C is not None]
+    exprs = [pl.f is not None, pl.h is not None]
+    if any(mats) and any(exprs):
+        raise SpecError(f"{p}.plant", "give either matrices A, B, C or expressions f, h, not both")
+    if any(mats) and not all(mats):
+        raise SpecError(f"{p}.plant", "matrix form needs all of A, B, C")
+    if not any(mats) and not all(exprs):
+        raise SpecError(f"{p}.plant", "expected matrices A, B, C or expressions f (in x, u) and h (in x)")
+    if (ob.L is None) == (ob.f is None):
+        raise SpecError(f"{p}.observer", "give exactly one of L (matrix) or f (expressions in z, u, y)")
+    if (co.K is None) == (co.k is None):
+        raise SpecError(f"{p}.controller", "give exactly one of K (matrix, u = -K z) or k (expressions in z)")
+    if ob.L is not None and not all(mats):
+        raise SpecError(f"{p}.observer.L", "the matrix observer z' = A z + B u + L (y - C z) needs plant "
+                        "matrices A, B, C; with plant expressions give observer.f")
+    if all(mats):
+        n = _shape(pl.A, f"{p}.plant.A")[0]
+        nu = _shape(pl.B, f"{p}.plant.B")[1]
+        ny = _shape(pl.C, f"{p}.plant.C")[0]
+    else:
+        n, ny = len(pl.f), len(pl.h)
+        nu = _shape(co.K, f"{p}.controller.K")[0] if co.K is not None else len(co.k)
+    return n, nu, ny
+
+
 def _check_sampled(spec: SampledSpec) -> None:
-    n = _shape(spec.modes[0].plant.A, "modes[0].plant.A")[0]
-    nu = _shape(spec.modes[0].plant.B, "modes[0].plant.B")[1]
-    ny = _shape(spec.modes[0].plant.C, "modes[0].plant.C")[0]
+    from certgen.spec.expr import make_symbols, parse_expression
+
+    n, nu, ny = _sampled_dims(spec.modes[0], "modes[0]")
+    xs = [f"x{i + 1}" for i in range(n)]
+    zs = [f"z{i + 1}" for i in range(n)]
+    us = [f"u{i + 1}" for i in range(nu)]
+    ys = [f"y{i + 1}" for i in range(ny)]
     for i, m in enumerate(spec.modes):
         p = f"modes[{i}]"
-        expect_shape(m.plant.A, f"{p}.plant.A", n, n, f"square n x n with n = {n}")
-        expect_shape(m.plant.B, f"{p}.plant.B", n, nu, f"n x n_u = {n} x {nu}")
-        expect_shape(m.plant.C, f"{p}.plant.C", ny, n, f"n_y x n = {ny} x {n}")
-        expect_shape(m.observer.L, f"{p}.observer.L", n, ny, f"n x n_y = {n} x {ny}")
-        expect_shape(m.controller.K, f"{p}.controller.K", nu, n, f"n_u x n = {nu} x {n}")
+        dims = _sampled_dims(m, p)
+        if dims != (n, nu, ny):
+            raise SpecError(p, f"has dimensions (n, n_u, n_y) = {dims}; modes[0] has {(n, nu, ny)} "
+                            "(all modes share them)")
+        pl, ob, co = m.plant, m.observer, m.controller
+        if pl.A is not None:
+            expect_shape(pl.A, f"{p}.plant.A", n, n, f"square n x n with n = {n}")
+            expect_shape(pl.B, f"{p}.plant.B", n, nu, f"n x n_u = {n} x {nu}")
+            expect_shape(pl.C, f"{p}.plant.C", ny, n, f"n_y x n = {ny} x {n}")
+        else:
+            for j, t in enumerate(pl.f):
+                parse_expression(t, f"{p}.plant.f[{j}]", make_symbols(xs + us))
+            for j, t in enumerate(pl.h):
+                parse_expression(t, f"{p}.plant.h[{j}]", make_symbols(xs))
+        if ob.L is not None:
+            expect_shape(ob.L, f"{p}.observer.L", n, ny, f"n x n_y = {n} x {ny}")
+        else:
+            if len(ob.f) != n:
+                raise SpecError(f"{p}.observer.f", f"has {len(ob.f)} entries; expected n = {n}")
+            for j, t in enumerate(ob.f):
+                parse_expression(t, f"{p}.observer.f[{j}]", make_symbols(zs + us + ys))
+        if co.K is not None:
+            expect_shape(co.K, f"{p}.controller.K", nu, n, f"n_u x n = {nu} x {n}")
+        else:
+            if len(co.k) != nu:
+                raise SpecError(f"{p}.controller.k", f"has {len(co.k)} entries; expected n_u = {nu}")
+            for j, t in enumerate(co.k):
+                parse_expression(t, f"{p}.controller.k[{j}]", make_symbols(zs))
         if m.given is not None:
             _check_given(m.given, f"{p}.given", n, n)
 

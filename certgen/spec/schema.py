@@ -82,17 +82,27 @@ class CascadeMode(_Base):
 
 
 class Plant(_Base):
-    A: Matrix
-    B: Matrix
-    C: Matrix
+    """Either matrices (x' = A x + B u_d, y = C x) or expressions f (in x, u) and h (in x)."""
+
+    A: Matrix | None = None
+    B: Matrix | None = None
+    C: Matrix | None = None
+    f: ExprList | None = None
+    h: ExprList | None = None
 
 
 class Observer(_Base):
-    L: Matrix
+    """Either the gain L (z' = A z + B u_d + L (y_d - C z)) or expressions f (in z, u, y; y means y_d)."""
+
+    L: Matrix | None = None
+    f: ExprList | None = None
 
 
 class Controller(_Base):
-    K: Matrix
+    """Either the gain K (u = -K z) or expressions k (in z)."""
+
+    K: Matrix | None = None
+    k: ExprList | None = None
 
 
 class SampledMode(_Base):

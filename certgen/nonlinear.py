@@ -1,0 +1,299 @@
+"""Nonlinear sampled-output-feedback modes: expressions -> derived dynamics -> polytopic enclosures.
+
+With e = z - x, d_y = y_d - y, d_z = z_d - z and w = e + d_z (so u_d = k(x + w)):
+
+    e' = phi(x, e, d_y) = f_o(x + e, k(x + w), h(x) + d_y) - f(x, k(x + w))
+    x' = F(x, w)         = f(x, k(x + w))
+
+(L4) needs phi(x, e, 0) =: phi_0(e) free of x and of d_z (then the error is a cascade stage driven by
+d_y), which sympy checks structurally. By Clarke's mean-value theorem, for globally Lipschitz
+expressions
+
+    phi_0(e)          = A_o(e) e,  A_o(e) in co{vertices of the box enclosure of d phi_0 / d e},
+    phi - phi_0       = G(.) d_y,  G(.)   in co{vertices of the box of d phi / d d_y over all (x, e, d_y)},
+    F(x, 0)           = A_c(x) x,  F(x, w) - F(x, 0) = B(.) w, both with box enclosures,
+
+with the boxes computed by interval arithmetic on the expression trees (certgen.interval), over the
+whole space. The vertices enter the LMIs (one P per block, common to its vertices), and the ISS
+constants take the worst vertex. An unbounded entry means the term is not globally Lipschitz.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+
+from certgen.errors import SpecError
+from certgen.interval import INF, Interval, jacobian_box
+from certgen.model import Array
+
+MAX_UNCERTAIN = 10  # at most 2**10 vertices per block
+
+
+@dataclass(frozen=True)
+class SymbolicMode:
+    """The sympy form of one sampled mode and its derived dynamics."""
+
+    name: str
+    n: int
+    nu: int
+    ny: int
+    xs: tuple[Any, ...]
+    es: tuple[Any, ...]
+    ws: tuple[Any, ...]
+    dys: tuple[Any, ...]
+    f: tuple[Any, ...]  # plant rhs in (x, u)
+    h: tuple[Any, ...]
+    fo: tuple[Any, ...]  # observer rhs in (z, u, y)
+    k: tuple[Any, ...]
+    us: tuple[Any, ...]
+    zs: tuple[Any, ...]
+    ys: tuple[Any, ...]
+    phi: tuple[Any, ...]  # e' in (x, e, w, d_y)
+    F: tuple[Any, ...]  # x' in (x, w)
+
+
+def symbolic_mode(m: Any, index: int) -> SymbolicMode:
+    """Parse one spec mode (matrix parts become expressions too) and derive e' and x'."""
+    import sympy as sp
+
+    from certgen.spec.expr import make_symbols, parse_expression
+
+    p = f"modes[{index}]"
+    pl, ob, co = m.plant, m.observer, m.controller
+    if pl.A is not None:
+        n, ny, nu = len(pl.A), len(pl.C), len(pl.B[0])
+    else:
+        n, ny = len(pl.f), len(pl.h)
+        nu = len(co.K) if co.K is not None else len(co.k)
+    xs = [f"x{i + 1}" for i in range(n)]
+    zs = [f"z{i + 1}" for i in range(n)]
+    us = [f"u{i + 1}" for i in range(nu)]
+    ys = [f"y{i + 1}" for i in range(ny)]
+    S = make_symbols(xs + zs + us + ys)
+    X = sp.Matrix([S[v] for v in xs])
+    Z = sp.Matrix([S[v] for v in zs])
+    U = sp.Matrix([S[v] for v in us])
+    Y = sp.Matrix([S[v] for v in ys])
+
+    def mat(rows: list[list[float]]) -> Any:
+        # the decimal a spec author wrote (repr round-trips the float), as an exact rational
+        return sp.Matrix([[sp.Rational(Fraction(repr(float(v)))) for v in row] for row in rows])
+
+    if pl.A is not None:
+        A, B, C = mat(pl.A), mat(pl.B), mat(pl.C)
+        f = list(A * X + B * U)
+        h = list(C * X)
+    else:
+        f = [parse_expression(t, f"{p}.plant.f[{j}]", {**{v: S[v] for v in xs}, **{v: S[v] for v in us}})
+             for j, t in enumerate(pl.f)]
+        h = [parse_expression(t, f"{p}.plant.h[{j}]", {v: S[v] for v in xs}) for j, t in enumerate(pl.h)]
+    if ob.L is not None:
+        A, B, C, L = mat(pl.A), mat(pl.B), mat(pl.C), mat(ob.L)
+        fo = list(A * Z + B * U + L * (Y - C * Z))
+    else:
+        syms = {v: S[v] for v in zs + us + ys}
+        fo = [parse_expression(t, f"{p}.observer.f[{j}]", syms) for j, t in enumerate(ob.f)]
+    if co.K is not None:
+        k = list(-mat(co.K) * Z)
+    else:
+        k = [parse_expression(t, f"{p}.controller.k[{j}]", {v: S[v] for v in zs}) for j, t in enumerate(co.k)]
+    es = sp.symbols(f"e1:{n + 1}", real=True)
+    ws = sp.symbols(f"w1:{n + 1}", real=True)
+    dys = sp.symbols(f"dy1:{ny + 1}", real=True)
+    # u_d = k(x + w); y_d = h(x) + d_y; z = x + e
+    ud = [ki.subs({Z[i]: X[i] + ws[i] for i in range(n)}, simultaneous=True) for ki in k]
+    sub_u = {U[i]: ud[i] for i in range(nu)}
+    F = [fi.subs(sub_u, simultaneous=True) for fi in f]
+    yd = [h[i] + dys[i] for i in range(ny)]
+    sub_o = {**{Z[i]: X[i] + es[i] for i in range(n)}, **sub_u, **{Y[i]: yd[i] for i in range(ny)}}
+    phi = [fo[i].subs(sub_o, simultaneous=True) - F[i] for i in range(n)]
+    return SymbolicMode(m.name, n, nu, ny, tuple(X), tuple(es), tuple(ws), tuple(dys), tuple(f), tuple(h),
+                        tuple(fo), tuple(k), tuple(U), tuple(Z), tuple(Y), tuple(phi), tuple(F))
+
+
+def check_lipschitz(m: Any, index: int, sm: SymbolicMode) -> None:
+    """Every given expression must have a bounded Jacobian over the whole space (global certificate)."""
+    parts = [("plant.f", sm.f, sm.xs + sm.us), ("plant.h", sm.h, sm.xs), ("observer.f", sm.fo, sm.zs + sm.us + sm.ys),
+             ("controller.k", sm.k, sm.zs)]
+    for label, exprs, variables in parts:
+        box = jacobian_box(list(exprs), list(variables), {})
+        for j, row in enumerate(box):
+            for v, iv in zip(variables, row, strict=True):
+                if not iv.bounded:
+                    raise SpecError(
+                        f"modes[{index}].{label}[{j}]",
+                        f"{exprs[j]} has an unbounded derivative in {v} over R^n (not globally Lipschitz); "
+                        "certgen certifies such terms only on a declared region, which this version does not "
+                        "support yet")
+
+
+def _vertices(box: list[list[Interval]], what: str, mode: str) -> list[Array]:
+    lo = np.array([[iv.lo for iv in row] for row in box], dtype=float)
+    hi = np.array([[iv.hi for iv in row] for row in box], dtype=float)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise SpecError(f"mode {mode}", f"{what}: unbounded Jacobian enclosure (not globally Lipschitz)")
+    idx = list(zip(*np.nonzero(hi > lo), strict=True))
+    if len(idx) > MAX_UNCERTAIN:
+        raise SpecError(f"mode {mode}", f"{what}: {len(idx)} uncertain Jacobian entries; at most {MAX_UNCERTAIN}")
+    out = []
+    for choice in itertools.product((0, 1), repeat=len(idx)):
+        M = lo.copy()
+        for (i, j), c in zip(idx, choice, strict=True):
+            M[i, j] = hi[i, j] if c else lo[i, j]
+        M.setflags(write=False)
+        out.append(M)
+    return out
+
+
+@dataclass(frozen=True)
+class Enclosure:
+    """Vertex sets of one nonlinear mode: A_c (x' at w = 0), B (w gain), A_o (e' at d_y = 0), G (d_y gain),
+    H (output map); boxes kept for the report."""
+
+    A_c: tuple[Array, ...]
+    B: tuple[Array, ...]
+    A_o: tuple[Array, ...]
+    G: tuple[Array, ...]
+    H: tuple[Array, ...]
+    boxes: dict[str, list[list[tuple[float, float]]]]
+    reasons: tuple[str, ...]
+
+
+def enclose_mode(sm: SymbolicMode) -> Enclosure:
+    """The polytopic enclosures of the module docstring; ``reasons`` says why the cascade form fails."""
+    import sympy as sp
+
+    reasons: list[str] = []
+    zero_w = {w: 0 for w in sm.ws}
+    zero_d = {d: 0 for d in sm.dys}
+    phi0 = [sp.simplify(p.subs({**zero_d}, simultaneous=True)) for p in sm.phi]
+    # (L4) needs e' at d_y = 0 to be free of x and of w (i.e. of d_z): check by the Jacobian enclosure
+    dep = jacobian_box(phi0, list(sm.xs) + list(sm.ws), {})
+    if any(not iv.is_zero for row in dep for iv in row):
+        reasons.append(f"mode '{sm.name}': the estimation error dynamics e' = {phi0} depend on x or on the input "
+                       "sampling error at d_y = 0, so they are not a cascade stage driven by d_y (L4)")
+    F0 = [f.subs(zero_w, simultaneous=True) for f in sm.F]
+    boxes = {
+        "A_c": jacobian_box(F0, list(sm.xs), {}),
+        "B": jacobian_box(list(sm.F), list(sm.ws), {}),
+        "A_o": jacobian_box(phi0, list(sm.es), {}),
+        "G": jacobian_box(list(sm.phi), list(sm.dys), {}),
+        "H": jacobian_box(list(sm.h), list(sm.xs), {}),
+    }
+    verts = {k: tuple(_vertices(v, k, sm.name)) for k, v in boxes.items()}
+    return Enclosure(verts["A_c"], verts["B"], verts["A_o"], verts["G"], verts["H"],
+                     {k: [[(iv.lo, iv.hi) for iv in row] for row in v] for k, v in boxes.items()}, tuple(reasons))
+
+
+# --- sympy -> casadi / numpy ----------------------------------------------------------------------
+
+
+def to_casadi(expr: Any, env: dict[Any, Any]) -> Any:
+    """Translate a parser-produced sympy tree into casadi (SX or MX), symbols looked up in ``env``."""
+    import casadi as ca
+    import sympy as sp
+
+    def go(node: Any) -> Any:
+        if node.is_Number:
+            return float(node)
+        if node.is_Symbol:
+            return env[node]
+        args = [go(a) for a in node.args]
+        if isinstance(node, sp.Add):
+            out = args[0]
+            for a in args[1:]:
+                out = out + a
+            return out
+        if isinstance(node, sp.Mul):
+            out = args[0]
+            for a in args[1:]:
+                out = out * a
+            return out
+        if isinstance(node, sp.Pow):
+            ex = node.args[1]
+            if ex == sp.Rational(1, 2):
+                return ca.sqrt(args[0])
+            return args[0] ** float(ex)
+        table: dict[type, Callable[..., Any]] = {
+            sp.Abs: ca.fabs, sp.sign: ca.sign, sp.exp: ca.exp, sp.sin: ca.sin, sp.cos: ca.cos, sp.tanh: ca.tanh,
+        }
+        for cls, fn in table.items():
+            if isinstance(node, cls):
+                return fn(args[0])
+        if isinstance(node, (sp.Min, sp.Max)):
+            fn2 = ca.fmin if isinstance(node, sp.Min) else ca.fmax
+            out = args[0]
+            for a in args[1:]:
+                out = fn2(out, a)
+            return out
+        raise ValueError(f"cannot translate {type(node).__name__}")
+
+    return go(expr)
+
+
+def casadi_vector(exprs: Sequence[Any], env: dict[Any, Any]) -> Any:
+    import casadi as ca
+
+    return ca.vertcat(*[to_casadi(e, env) for e in exprs])
+
+
+def numpy_function(exprs: Sequence[Any], variables: Sequence[Any]) -> Callable[..., Array]:
+    """A numpy-callable of the expressions through a casadi Function (no code generation from strings)."""
+    import casadi as ca
+
+    v = ca.SX.sym("v", len(variables))
+    env = {s: v[i] for i, s in enumerate(variables)}
+    fn = ca.Function("f", [v], [casadi_vector(exprs, env)])
+
+    def call(*parts: Array) -> Array:
+        arg = np.concatenate([np.atleast_1d(np.asarray(p, dtype=float)) for p in parts])
+        return np.asarray(fn(arg), dtype=float).ravel()
+
+    return call
+
+
+# --- evidence from the true dynamics --------------------------------------------------------------
+
+
+def find_equilibria(F: Callable[[Array], Array], n: int, seed: int = 0, starts: int = 60) -> list[Array]:
+    """Nonzero equilibria of x' = F(x) found by root finding from a fixed set of starting points."""
+    from scipy.optimize import root
+
+    rng = np.random.default_rng(seed)
+    found: list[Array] = []
+    for _ in range(starts):
+        x0 = rng.uniform(-5, 5, n)
+        sol = root(F, x0, method="hybr", tol=1e-14)
+        x = np.asarray(sol.x, dtype=float)
+        if np.linalg.norm(F(x)) < 1e-10 and np.linalg.norm(x) > 1e-6:
+            if not any(np.linalg.norm(x - y) < 1e-6 for y in found):
+                found.append(x)
+    return found
+
+
+def unstable_linearisation(F: Callable[[Array], Array], n: int, seed: int = 0) -> tuple[Array, Array] | None:
+    """A point near the origin where the (finite-difference) Jacobian has an eigenvalue with positive real
+    part, searched along small random directions."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        x = rng.standard_normal(n) * 1e-2
+        J = np.empty((n, n))
+        h = 1e-7
+        for j in range(n):
+            dx = np.zeros(n)
+            dx[j] = h
+            J[:, j] = (F(x + dx) - F(x - dx)) / (2 * h)
+        ev = np.linalg.eigvals(J)
+        if ev.real.max() > 1e-6:
+            return x, ev
+    return None
+
+
+__all__ = ["SymbolicMode", "symbolic_mode", "check_lipschitz", "Enclosure", "enclose_mode", "to_casadi",
+           "casadi_vector", "numpy_function", "find_equilibria", "unstable_linearisation", "INF"]

@@ -1,0 +1,623 @@
+"""Simulation stage: the hybrid closed loop of a certificate, with event detection and ADT switching.
+
+Sampled-output-feedback specs (the hybrid system (eq:bigHybSys) of Section 4): per mode p, with the
+maps of :func:`certgen.model.sampled_functions`,
+
+    x' = f_p(x, k_p(z_d)),  z' = fo_p(z, k_p(z_d), h_p(x_d)),  x_d' = z_d' = 0,
+    eta_o' = -beta_o eta_o + rho_o |y|^2 + gamma_o |y - y_d|^2,  eta_c' = -beta_c eta_c + rho_c |z|^2/4 +
+    gamma_c |z - z_d|^2,   y = h_p(x), y_d = h_p(x_d),
+
+flows until an event function crosses zero upwards (root finding inside ``solve_ivp``, terminal events):
+``|y - y_d| - mu_o sqrt(eta_o)`` (G_y: x_d = x), ``|z - z_d| - mu_c sqrt(eta_c)`` (G_u: z_d = z), or the next
+switch time (G_sw: p -> q, x_d = x, z_d = z, eta kept, tau -> tau - 1). Cascade specs flow
+x' = A_p x + B_p e, e' = F_p e + G_p d and jump [x; e]+ = J [x; e] + E d (Model.jumps) at switches.
+
+The timer of the hybrid ADT model is tau(0) = N0, tau' = 1/tau_a capped at N0, tau+ = tau - 1, and the
+Lyapunov function of the proofs is evaluated along the solution (psi(s) = c s, so phi(s) = s^2):
+
+    sampled:  W = exp(2 c0 zeta tau) (V_p(x, e) + eta_o + eta_c)^2,  zeta = (zeta* + lambda tau_a) / 2
+    cascade:  W = exp(2 a zeta tau) V_p(x, e)^2,                      zeta = (zeta* + tau_a) / 2
+
+with zeta* = sampling.zeta_star (sampled) or tau_a_bound (cascade). The certificate claims W' <= 0 on flows,
+W+ = W at sampling jumps and W+ <= exp(-2 c (zeta - zeta*)) W at switches; :func:`w_checks` tests all three.
+
+Output files (:func:`write_outputs`): ``trajectory.csv`` (columns in ``stats.json["columns"]``: t, j, mode,
+the states, tau, V, W, and for sampled specs x_d, z_d, |y - y_d|, mu_o sqrt(eta_o), |z - z_d|,
+mu_c sqrt(eta_c)); ``events.csv`` (t, j, kind, mode, lhs, rhs: every jump with its condition's two sides);
+``stats.json``; ``sampling_errors.png`` (the paper's missing Figure), ``states.png``, ``lyapunov_W.png``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from certgen.certificate import Certificate
+from certgen.errors import NumericalError, SpecError
+from certgen.model import Array, Model, build_model, sampled_functions
+from certgen.spec.load import LoadedSpec
+from certgen.switching import SwitchingSignal, SwitchLog, check_adt, periodic_signal, random_signal, signal_from_log
+
+#: default tau_a: this factor above the certified bound
+DEFAULT_TAU_FACTOR = 1.01
+#: default horizon: this many periodic switches fit before t_final
+DEFAULT_SWITCHES = 3
+
+
+class SimulationError(NumericalError):
+    """The simulation failed numerically (integrator failure, Zeno-like event bursts)."""
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Knobs of one simulation (defaults in brackets).
+
+    Attributes
+    ----------
+    tau_a:
+        ADT of the switching signal [1.01 x the certified bound].
+    t_final:
+        Horizon [just over 3 tau_a, so that periodic switching gives 3 switches].
+    switching:
+        ``periodic`` | ``random`` | ``list`` (then ``switch_log`` is required).
+    n0:
+        Chatter bound N0 of the signal and the timer [the spec's dwell.N0].
+    x0, z0:
+        Initial plant state [ones] and observer state [zeros] (cascade: z0 is e(0) [ones]).
+    eta0:
+        Initial filter states (eta_o, eta_c) > 0 [the certificate's eta0_o, eta0_c].
+    sampling:
+        ``event`` (the certificate's rule) or ``periodic`` (both channels every ``period``, a baseline).
+    disturbance:
+        Cascade only: amplitude A of d_i(t) = A sin((i + 1) t) [0].
+    max_events, max_rate:
+        Zeno guard: abort after this many sampling events, or more than ``max_rate`` in a unit time window.
+    origin_tol:
+        The state "reached the origin" when |(x, z)| (cascade |(x, e)|) drops below this.
+    w_rtol:
+        Relative tolerance of the W checks (integration uses rtol, atol).
+    """
+
+    tau_a: float | None = None
+    t_final: float | None = None
+    switching: str = "periodic"
+    n0: float | None = None
+    seed: int = 0
+    switch_log: SwitchLog | None = None
+    x0: tuple[float, ...] | None = None
+    z0: tuple[float, ...] | None = None
+    eta0: tuple[float, float] | None = None
+    sampling: str = "event"
+    period: float | None = None
+    disturbance: float = 0.0
+    rtol: float = 1e-8
+    atol: float = 1e-12
+    max_events: int = 100_000
+    max_rate: float = 10_000.0
+    origin_tol: float = 1e-3
+    w_rtol: float = 1e-6
+
+
+@dataclass(frozen=True)
+class Event:
+    """One jump: ``kind`` is sample_o, sample_c, periodic or switch; lhs >= rhs is its condition
+    (sampling: |y - y_d| vs mu_o sqrt(eta_o) or |z - z_d| vs mu_c sqrt(eta_c); switch: tau(t^-) vs 1)."""
+
+    t: float
+    j: int
+    kind: str
+    mode: str
+    lhs: float
+    rhs: float
+    to: str = ""
+
+
+@dataclass(frozen=True)
+class WCheck:
+    """Worst observed violations of the certificate's claims on W along the recorded samples."""
+
+    flow_worst: float  # max (W_{k+1} - W_k) / W_k over consecutive flow samples (<= w_rtol expected)
+    flow_at: tuple[float, int]
+    sample_worst: float  # max |W+ - W| / W over sampling jumps
+    sample_at: tuple[float, int]
+    switch_worst: float  # max W+ / (factor W) - 1 over switches (<= w_rtol expected)
+    switch_at: tuple[float, int]
+    factor: float  # exp(-2 c (zeta - zeta*))
+    zeta: float
+    zeta_star: float
+    ok: bool
+    applicable: bool
+    note: str
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated hybrid solution: samples (t, j) with named columns, the jumps, and what was checked."""
+
+    kind: str
+    spec_name: str
+    mode_names: tuple[str, ...]
+    columns: tuple[str, ...]
+    data: Array  # shape (samples, len(columns)); rows at a jump time appear before (j) and after (j + 1)
+    events: tuple[Event, ...]
+    signal: SwitchingSignal
+    tau_a: float
+    tau_a_bound: float | None
+    covered: bool
+    coverage: str
+    options: SimOptions
+    w_check: WCheck
+    stats: dict[str, object] = field(default_factory=dict)
+
+    def col(self, name: str) -> Array:
+        return np.asarray(self.data[:, self.columns.index(name)])
+
+
+# --- setup ----------------------------------------------------------------------------------------
+
+
+def _coverage(cert: Certificate, tau_a: float, sig: SwitchingSignal, adt_ok: bool, sampling: str) -> tuple[bool, str]:
+    bound = cert.tau_a_bound
+    if cert.verdict != "certified" or bound is None:
+        return False, "NOT COVERED: the spec is not certified, so no claim is made about this run"
+    if not tau_a > bound:
+        return False, (f"NOT COVERED by the certificate: tau_a = {tau_a:.6g} is not above the certified bound "
+                       f"{bound:.6g}; the W checks below are for information only")
+    if not adt_ok:
+        return False, (f"NOT COVERED: the switching signal violates the ADT definition for tau_a = {tau_a:.6g}, "
+                       f"N0 = {sig.n0:g}")
+    if sampling != "event":
+        return False, "NOT COVERED: periodic sampling is a baseline; the certificate covers the event rule only"
+    return True, f"covered by the certificate: tau_a = {tau_a:.6g} > bound {bound:.6g}, ADT signal, event rule"
+
+
+def _resolve(cert: Certificate, model: Model, opt: SimOptions) -> tuple[float, float, float]:
+    bound = cert.tau_a_bound
+    tau_a = opt.tau_a
+    if tau_a is None:
+        if bound is None:
+            raise SpecError("--tau-a", "the certificate has no ADT bound; give --tau-a explicitly")
+        tau_a = DEFAULT_TAU_FACTOR * bound if bound > 0 else 1.0
+    if not (math.isfinite(tau_a) and tau_a > 0):
+        raise SpecError("--tau-a", f"must be a positive number; got {tau_a!r}")
+    n0 = cert.N0 if opt.n0 is None else opt.n0
+    if not (math.isfinite(n0) and n0 >= 1):
+        raise SpecError("--n0", f"must be >= 1; got {n0!r}")
+    t_final = opt.t_final if opt.t_final is not None else (DEFAULT_SWITCHES + 0.5) * tau_a
+    if not (math.isfinite(t_final) and t_final > 0):
+        raise SpecError("--t-final", f"must be a positive number; got {t_final!r}")
+    if opt.sampling not in ("event", "periodic"):
+        raise SpecError("sampling", f"expected event or periodic; got {opt.sampling!r}")
+    if opt.sampling == "periodic" and not (opt.period is not None and opt.period > 0):
+        raise SpecError("period", "periodic sampling needs a positive period")
+    return tau_a, n0, t_final
+
+
+def build_signal(model: Model, opt: SimOptions, tau_a: float, n0: float, t_final: float) -> SwitchingSignal:
+    """The switching signal the options ask for (SpecError on bad input)."""
+    names = model.mode_names
+    if opt.switching == "periodic":
+        return periodic_signal(len(names), tau_a, n0, t_final)
+    if opt.switching == "random":
+        return random_signal(len(names), tau_a, n0, t_final, seed=opt.seed)
+    if opt.switching == "list":
+        if opt.switch_log is None:
+            raise SpecError("--switch-list", "--switching list needs --switch-list FILE (CSV time,mode)")
+        return signal_from_log(opt.switch_log, names, tau_a, n0, t_final)
+    raise SpecError("--switching", f"expected periodic, random or list; got {opt.switching!r}")
+
+
+def _vec(v: tuple[float, ...] | None, n: int, default: float, what: str) -> Array:
+    if v is None:
+        return np.full(n, default)
+    a = np.array(v, dtype=float)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise SpecError(what, f"expected {n} finite numbers; got {list(v)}")
+    return a
+
+
+class _Guard:
+    """Zeno guard: counts sampling events in total and in a sliding unit-time window."""
+
+    def __init__(self, max_events: int, max_rate: float) -> None:
+        self.max_events, self.max_rate = max_events, max_rate
+        self.total = 0
+        self.window: deque[float] = deque()
+        self.worst_burst = 0
+
+    def add(self, t: float) -> None:
+        self.total += 1
+        self.window.append(t)
+        while self.window and self.window[0] <= t - 1.0:
+            self.window.popleft()
+        self.worst_burst = max(self.worst_burst, len(self.window))
+        if self.total > self.max_events:
+            raise SimulationError(f"more than {self.max_events} sampling events by t = {t:.6g}; aborted "
+                                  "(raise max_events, or shorten --t-final)")
+        if len(self.window) > self.max_rate:
+            raise SimulationError(f"more than {self.max_rate:g} sampling events in the unit window "
+                                  f"({t - 1:.6g}, {t:.6g}]: Zeno-like behaviour; aborted")
+
+
+def _solve(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
+           events: list[Callable[[float, Array], float]] | None, max_step: float) -> object:
+    from scipy.integrate import solve_ivp
+
+    try:
+        sol = solve_ivp(rhs, (t0, t1), s0, method="DOP853", rtol=opt.rtol, atol=opt.atol, events=events,
+                        max_step=max_step)
+    except (ValueError, ArithmeticError) as exc:
+        raise SimulationError(f"integration failed on [{t0:.6g}, {t1:.6g}]: {exc}") from exc
+    if sol.status == -1 or not np.all(np.isfinite(sol.y)):
+        raise SimulationError(f"integration failed on [{t0:.6g}, {t1:.6g}]: {sol.message}")
+    return sol
+
+
+# --- the two hybrid loops -------------------------------------------------------------------------
+
+
+@dataclass
+class _Seg:
+    t: Array
+    y: Array  # states, shape (dim, len(t))
+    j: int
+    p: int
+    tau: Array
+    xd: Array | None = None
+    zd: Array | None = None
+
+
+def _norm(v: Array) -> float:
+    return float(np.sqrt(np.dot(v, v)))
+
+
+def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: SwitchingSignal, t_final: float,
+                 progress: Callable[[float], None] | None) -> tuple[list[_Seg], list[Event], _Guard]:
+    assert cert.sampling is not None
+    n = model.n_c
+    names = model.mode_names
+    gains = {m.name: m for m in cert.sampling.modes}
+    modes = [gains[nm] for nm in names]
+    fns = [sampled_functions(sm) for sm in model.sampled]
+    x0 = _vec(opt.x0, n, 1.0, "x0")
+    z0 = _vec(opt.z0, n, 0.0, "z0")
+    g0 = modes[sig.initial]
+    eta0 = opt.eta0 if opt.eta0 is not None else (g0.eta0_o, g0.eta0_c)
+    if len(eta0) != 2 or not all(math.isfinite(v) and v > 0 for v in eta0):
+        raise SpecError("eta0", f"expected two positive numbers; got {eta0!r}")
+    state = np.concatenate([x0, z0, np.array(eta0, dtype=float)])
+    xd, zd = x0.copy(), z0.copy()
+    t, j, p, tau, k_sw = 0.0, 0, sig.initial, sig.n0, 0
+    segs: list[_Seg] = []
+    events: list[Event] = []
+    guard = _Guard(opt.max_events, opt.max_rate)
+    period = opt.period if opt.sampling == "periodic" else None
+    next_sample = period if period is not None else math.inf
+    max_step = t_final / 2000
+
+    def conditions(s: Array) -> tuple[float, float, float, float]:
+        fn, g = fns[p], modes[p]
+        lo = _norm(fn.h(s[:n]) - fn.h(xd))
+        lc = _norm(s[n:2 * n] - zd)
+        return lo, g.mu_o * math.sqrt(max(s[2 * n], 0.0)), lc, g.mu_c * math.sqrt(max(s[2 * n + 1], 0.0))
+
+    while True:
+        t_sw = sig.times[k_sw] if k_sw < len(sig.times) else math.inf
+        t_end = min(t_sw, t_final, next_sample)
+        fired: list[int] = []
+        if t_end > t:
+            fn, g = fns[p], modes[p]
+            u, yd, zd_now = fn.k(zd), fn.h(xd), zd
+
+            def rhs(_t: float, s: Array, fn=fn, g=g, u=u, yd=yd, zd_now=zd_now) -> Array:  # noqa: B008
+                x, z = s[:n], s[n:2 * n]
+                y = fn.h(x)
+                dy, dz = y - yd, z - zd_now
+                out = np.empty_like(s)
+                out[:n] = fn.f(x, u)
+                out[n:2 * n] = fn.fo(z, u, yd)
+                out[2 * n] = -g.beta_o * s[2 * n] + g.rho_o * np.dot(y, y) + g.gamma_o * np.dot(dy, dy)
+                out[2 * n + 1] = -g.beta_c * s[2 * n + 1] + g.rho_c * np.dot(z, z) / 4 + g.gamma_c * np.dot(dz, dz)
+                return out
+
+            evs: list[Callable[[float, Array], float]] | None = None
+            if period is None:
+                def ev_o(_t: float, s: Array, fn=fn, g=g, yd=yd) -> float:
+                    return _norm(fn.h(s[:n]) - yd) - g.mu_o * math.sqrt(max(s[2 * n], 0.0))
+
+                def ev_c(_t: float, s: Array, g=g, zd_now=zd_now) -> float:
+                    return _norm(s[n:2 * n] - zd_now) - g.mu_c * math.sqrt(max(s[2 * n + 1], 0.0))
+
+                for e in (ev_o, ev_c):
+                    e.terminal, e.direction = True, 1.0  # type: ignore[attr-defined]
+                evs = [ev_o, ev_c]
+            sol = _solve(rhs, t, t_end, state, opt, evs, max_step)
+            ts, ys = sol.t, sol.y  # type: ignore[attr-defined]
+            segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a), xd.copy(), zd.copy()))
+            tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
+            t, state = float(ts[-1]), ys[:, -1].copy()
+            if sol.status == 1:  # type: ignore[attr-defined]
+                fired = [i for i in (0, 1) if sol.t_events[i].size]  # type: ignore[attr-defined]
+            if progress is not None:
+                progress(t)
+        if period is None:
+            # a channel already at (or past) its threshold is in D too; solve_ivp only sees sign changes
+            lo, ro, lc, rc = conditions(state)
+            fired = sorted(set(fired) | {i for i, (a, b) in enumerate(((lo, ro), (lc, rc))) if a >= b})
+            for i in fired:
+                lhs, rhs_v = (lo, ro) if i == 0 else (lc, rc)
+                events.append(Event(t, j, "sample_o" if i == 0 else "sample_c", names[p], lhs, rhs_v))
+                guard.add(t)
+                if i == 0:
+                    xd = state[:n].copy()
+                else:
+                    zd = state[n:2 * n].copy()
+                j += 1
+            if fired:
+                continue
+        elif t >= next_sample:
+            lo, _, lc, _ = conditions(state)
+            events.append(Event(t, j, "periodic", names[p], lo, lc))
+            guard.add(t)
+            xd, zd = state[:n].copy(), state[n:2 * n].copy()
+            j += 1
+            next_sample += period  # type: ignore[operator]
+            continue
+        if t >= t_sw and k_sw < len(sig.times):
+            q = sig.modes[k_sw]
+            events.append(Event(t, j, "switch", names[p], tau, 1.0, names[q]))
+            p, tau, k_sw, j = q, tau - 1.0, k_sw + 1, j + 1
+            xd, zd = state[:n].copy(), state[n:2 * n].copy()
+            continue
+        if t >= t_final:
+            break
+    return segs, events, guard
+
+
+def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: float,
+                 progress: Callable[[float], None] | None) -> tuple[list[_Seg], list[Event], _Guard]:
+    nc, no, nd = model.n_c, model.n_o, model.n_d
+    names = model.mode_names
+    amp = opt.disturbance
+
+    def d(t: float) -> Array:
+        return amp * np.sin(np.arange(1, nd + 1) * t)
+
+    state = np.concatenate([_vec(opt.x0, nc, 1.0, "x0"), _vec(opt.z0, no, 1.0, "e0")])
+    t, j, p, tau = 0.0, 0, sig.initial, sig.n0
+    segs: list[_Seg] = []
+    events: list[Event] = []
+    max_step = t_final / 2000
+    bounds = [*sig.times, t_final]
+    for k, t_end in enumerate(bounds):
+        if t_end > t:
+            m = model.modes[p]
+            A, B, F, G = m.A, m.B, m.F, m.G
+
+            def rhs(tt: float, s: Array, A=A, B=B, F=F, G=G) -> Array:  # noqa: B008
+                x, e = s[:nc], s[nc:]
+                return np.concatenate([A @ x + B @ e, F @ e + G @ d(tt) if amp else F @ e])
+
+            sol = _solve(rhs, t, t_end, state, opt, None, max_step)
+            ts, ys = sol.t, sol.y  # type: ignore[attr-defined]
+            segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a)))
+            tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
+            t, state = float(ts[-1]), ys[:, -1].copy()
+            if progress is not None:
+                progress(t)
+        if k < len(sig.times):
+            q = sig.modes[k]
+            jump = model.jumps[(names[p], names[q])]
+            events.append(Event(t, j, "switch", names[p], tau, 1.0, names[q]))
+            state = jump.J @ state + jump.E @ d(t)
+            p, tau, j = q, tau - 1.0, j + 1
+    return segs, events, _Guard(opt.max_events, opt.max_rate)
+
+
+# --- post-processing: columns, W, checks, statistics ----------------------------------------------
+
+
+def _assemble(model: Model, cert: Certificate, segs: list[_Seg], tau_a: float) -> tuple[tuple[str, ...], Array,
+                                                                                         float, float, float]:
+    """Trajectory columns (module docstring) and the W constants (c, zeta, zeta*)."""
+    sampled = model.kind != "cascade"
+    mc = {m.name: m for m in cert.modes}
+    names = model.mode_names
+    Po = [np.array(mc[nm].P_o) for nm in names]
+    Pc = [np.array(mc[nm].P_c) for nm in names]
+    w = [mc[nm].weight for nm in names]
+    if sampled:
+        assert cert.sampling is not None
+        c, zstar = cert.sampling.c0, cert.sampling.zeta_star
+        zeta = 0.5 * (zstar + cert.sampling.lambda_ * tau_a)
+        n = model.n_c
+        xs, os_ = [f"x{i + 1}" for i in range(n)], [f"z{i + 1}" for i in range(n)]
+        extra = [f"xd{i + 1}" for i in range(n)] + [f"zd{i + 1}" for i in range(n)]
+        cols = ("t", "j", "mode", *xs, *os_, "eta_o", "eta_c", "tau", "V", "W", *extra, "err_o", "thr_o", "err_c",
+                "thr_c")
+    else:
+        c = cert.a if cert.a is not None else 0.0
+        zstar = cert.tau_a_bound if cert.tau_a_bound is not None else 0.0
+        zeta = 0.5 * (zstar + tau_a)
+        xs = [f"x{i + 1}" for i in range(model.n_c)]
+        os_ = [f"e{i + 1}" for i in range(model.n_o)]
+        cols = ("t", "j", "mode", *xs, *os_, "tau", "V", "W")
+    blocks = []
+    smodes = {m.name: m for m in cert.sampling.modes} if sampled and cert.sampling else {}
+    fns = [sampled_functions(sm) for sm in model.sampled]
+    for s in segs:
+        nc = model.n_c
+        x = s.y[:nc]
+        e = s.y[nc:2 * nc] - x if sampled else s.y[nc:]
+        V = w[s.p] * np.einsum("in,ij,jn->n", e, Po[s.p], e) + np.einsum("in,ij,jn->n", x, Pc[s.p], x)
+        S = V + (s.y[2 * nc] + s.y[2 * nc + 1] if sampled else 0.0)
+        W = np.exp(2 * c * zeta * s.tau) * S**2
+        head = [s.t, np.full(len(s.t), s.j), np.full(len(s.t), s.p)]
+        if sampled:
+            assert s.xd is not None and s.zd is not None
+            g, fn = smodes[names[s.p]], fns[s.p]
+            yd = fn.h(s.xd)
+            err_o = np.array([_norm(fn.h(x[:, i]) - yd) for i in range(len(s.t))])
+            err_c = np.linalg.norm(s.y[nc:2 * nc] - s.zd[:, None], axis=0)
+            thr_o = g.mu_o * np.sqrt(np.maximum(s.y[2 * nc], 0))
+            thr_c = g.mu_c * np.sqrt(np.maximum(s.y[2 * nc + 1], 0))
+            rest = [np.repeat(s.xd[:, None], len(s.t), 1), np.repeat(s.zd[:, None], len(s.t), 1)]
+            blocks.append(np.vstack([*head, s.y, s.tau, V, W, *rest, err_o, thr_o, err_c, thr_c]).T)
+        else:
+            blocks.append(np.vstack([*head, s.y, s.tau, V, W]).T)
+    return cols, np.vstack(blocks), c, zeta, zstar
+
+
+def w_checks(cols: tuple[str, ...], data: Array, events: list[Event], c: float, zeta: float, zstar: float,
+             rtol: float, applicable: bool, note: str) -> WCheck:
+    """The certificate's three claims on W, on the recorded samples (relative tolerance ``rtol``).
+
+    Flows: W_{k+1} <= W_k for consecutive samples of one flow interval (same j). Sampling jumps: W+ = W
+    (W does not involve x_d, z_d). Switches: W+ <= exp(-2 c (zeta - zeta*)) W (proof of Theorem 1/2).
+    """
+    t, j, W = data[:, cols.index("t")], data[:, cols.index("j")], data[:, cols.index("W")]
+    same = j[1:] == j[:-1]
+    inc = np.where(same, (W[1:] - W[:-1]) / np.maximum(W[:-1], np.finfo(float).tiny), -np.inf)
+    k = int(np.argmax(inc)) if inc.size else 0
+    flow = (float(inc[k]) if inc.size else -np.inf, (float(t[k + 1]), int(j[k + 1])) if inc.size else (0.0, 0))
+    factor = math.exp(-2 * c * (zeta - zstar))
+    # the last sample with hybrid index j is the state just before jump j -> j + 1
+    last = {int(jj): i for i, jj in enumerate(j)}
+    first: dict[int, int] = {}
+    for i, jj in enumerate(j):
+        first.setdefault(int(jj), i)
+    samp, sw = (-np.inf, (0.0, 0)), (-np.inf, (0.0, 0))
+    for ev in events:
+        if ev.j not in last or ev.j + 1 not in first:
+            continue
+        before, after = W[last[ev.j]], W[first[ev.j + 1]]
+        if ev.kind == "switch":
+            r = after / (factor * before) - 1 if before > 0 else 0.0
+            if r > sw[0]:
+                sw = (float(r), (ev.t, ev.j))
+        else:
+            r = abs(after - before) / before if before > 0 else 0.0
+            if r > samp[0]:
+                samp = (float(r), (ev.t, ev.j))
+    ok = flow[0] <= rtol and samp[0] <= rtol and sw[0] <= rtol
+    return WCheck(flow[0], flow[1], samp[0], samp[1], sw[0], sw[1], factor, zeta, zstar, ok, applicable, note)
+
+
+def _interevent(times: list[float]) -> tuple[float | None, float | None]:
+    if len(times) < 2:
+        return None, None
+    d = np.diff(times)
+    return float(d.min()), float(d.mean())
+
+
+def _statistics(res_kind: str, cols: tuple[str, ...], data: Array, events: list[Event], sig: SwitchingSignal,
+                t_final: float, opt: SimOptions, burst: int) -> dict[str, object]:
+    sampled = res_kind != "cascade"
+    t = data[:, 0]
+    state_cols = [i for i, c in enumerate(cols) if c[0] in "xze" and c[1:].isdigit()]
+    norm = np.linalg.norm(data[:, state_cols], axis=1)
+    below = np.nonzero(norm <= opt.origin_tol)[0]
+    out: dict[str, object] = {"t_final": t_final, "samples": int(len(t)), "jumps": int(data[-1, 1])}
+    switches = [e.t for e in events if e.kind == "switch"]
+    adt_ok, worst = check_adt(switches, sig.tau_a, sig.n0)
+    out["switching"] = {"kind": sig.kind, "tau_a": sig.tau_a, "N0": sig.n0, "switches": len(switches),
+                        "times": switches, "adt_ok": adt_ok, "adt_worst_window": worst.describe()}
+    if sampled:
+        chans: dict[str, object] = {}
+        for kind, label in (("sample_o", "output"), ("sample_c", "input"), ("periodic", "periodic")):
+            ts = [e.t for e in events if e.kind == kind]
+            if kind == "periodic" and not ts:
+                continue
+            mn, mean = _interevent(ts)
+            chans[label] = {"events": len(ts), "min_inter_event": mn, "mean_inter_event": mean}
+        out["sampling"] = chans
+        out["max_events_per_unit_time"] = burst
+    out["state_norm_initial"] = float(norm[0])
+    out["state_norm_final"] = float(norm[-1])
+    out["origin_tol"] = opt.origin_tol
+    out["reached_origin"] = bool(below.size)
+    out["reached_origin_at"] = float(t[below[0]]) if below.size else None
+    return out
+
+
+def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None = None,
+             progress: Callable[[float], None] | None = None) -> SimResult:
+    """Simulate the certified hybrid closed loop of ``loaded`` and check W along the solution.
+
+    Parameters
+    ----------
+    loaded:
+        The spec (its model gives the dynamics through :func:`certgen.model.sampled_functions`).
+    cert:
+        Its certificate (filter gains, P matrices, c0/a, zeta*, tau_a bound).
+    options:
+        :class:`SimOptions`.
+    progress:
+        Called with the current time after each integrated segment (the CLI draws a progress bar).
+
+    Raises
+    ------
+    SpecError
+        Bad options or switching log (exit 2).
+    SimulationError
+        Integrator failure or Zeno-like bursts of events (exit 3).
+
+    References
+    ----------
+    Zhang & Tanwani (2019): the hybrid systems (eq:smallHybSys) and (eq:bigHybSys), W of eq. (eq:defWp)
+    and of the proof of Theorem 2 (constwp2), ADT definition (defADT).
+    """
+    opt = options or SimOptions()
+    model = build_model(loaded.spec)
+    sampled = model.kind != "cascade"
+    if sampled and cert.sampling is None:
+        raise SimulationError("the certificate carries no sampling gains (the design failed: "
+                              + "; ".join(cert.reasons) + "); nothing to simulate")
+    if not cert.modes or len(cert.modes) != len(model.modes):
+        raise SimulationError("the certificate lacks Lyapunov data for some modes: " + "; ".join(cert.reasons))
+    tau_a, n0, t_final = _resolve(cert, model, opt)
+    sig = build_signal(model, opt, tau_a, n0, t_final)
+    with np.errstate(over="raise", invalid="raise"):
+        try:
+            if sampled:
+                segs, events, guard = _run_sampled(model, cert, opt, sig, t_final, progress)
+            else:
+                segs, events, guard = _run_cascade(model, opt, sig, t_final, progress)
+        except FloatingPointError as exc:
+            raise SimulationError(f"floating-point failure during integration: {exc}") from exc
+    cols, data, c, zeta, zstar = _assemble(model, cert, segs, tau_a)
+    adt_ok, _ = check_adt(sig.times, tau_a, n0)
+    covered, coverage = _coverage(cert, tau_a, sig, adt_ok, opt.sampling)
+    note = coverage
+    applicable = covered
+    if not sampled and opt.disturbance:
+        applicable, note = False, coverage + "; W checks assume d = 0 (here d != 0: W is an ISS function only)"
+    wc = w_checks(cols, data, events, c, zeta, zstar, opt.w_rtol, applicable, note)
+    stats = _statistics(model.kind, cols, data, events, sig, t_final, opt, guard.worst_burst)
+    stats["covered"], stats["coverage"] = covered, coverage
+    stats["tau_a_bound"] = cert.tau_a_bound
+    stats["W_check"] = {
+        "applicable": wc.applicable, "ok": wc.ok, "tolerance": opt.w_rtol, "zeta": wc.zeta, "zeta_star": wc.zeta_star,
+        "flow_worst_relative_increase": wc.flow_worst, "flow_worst_at": list(wc.flow_at),
+        "sampling_jump_worst_relative_change": wc.sample_worst, "sampling_jump_worst_at": list(wc.sample_at),
+        "switch_factor_exp(-2c(zeta-zeta*))": wc.factor, "switch_worst_excess": wc.switch_worst,
+        "switch_worst_at": list(wc.switch_at), "note": wc.note}
+    stats["columns"] = list(cols)
+    return SimResult(model.kind, model.name, tuple(model.mode_names), cols, data, tuple(events), sig, tau_a,
+                     cert.tau_a_bound, covered, coverage, opt, wc, stats)
+
+
+def simulate_path(path: str | Path, options: SimOptions | None = None, points: int = 2000,
+                  progress: Callable[[float], None] | None = None) -> tuple[SimResult, Certificate]:
+    """Load, analyze (``points`` per grid check) and simulate one spec."""
+    from certgen.pipeline import Options, analyze_loaded
+    from certgen.spec.load import load_spec
+
+    loaded = load_spec(path)
+    cert = analyze_loaded(loaded, Options(points=points))
+    return simulate(loaded, cert, options, progress), cert

@@ -1,0 +1,2 @@
+# a spec that was never written
+# certgen: 1

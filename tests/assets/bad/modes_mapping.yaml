@@ -1,0 +1,4 @@
+certgen: 1
+name: bad-example
+kind: cascade
+modes: {a: 1}

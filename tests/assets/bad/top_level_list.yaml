@@ -1,0 +1,3 @@
+- certgen: 1
+- name: bad-example
+- kind: cascade
