@@ -146,7 +146,8 @@ def _translate(f: object, dim: int) -> _Program | None:
     """The instruction list of ``f`` (casadi's SXFunction introspection), or None if not translatable."""
     import casadi as ca
 
-    names = {getattr(ca, f"OP_{n}"): n for n in (*_C_OPS, "CONST", "INPUT", "OUTPUT") if hasattr(ca, f"OP_{n}")}
+    known = (*_C_OPS, "CONST", "INPUT", "OUTPUT")
+    names = {getattr(ca, f"OP_{n}"): n for n in known if hasattr(ca, f"OP_{n}")}
     ops: list[tuple[str, int, int, int, float]] = []
     result = -1
     for k in range(f.n_instructions()):  # type: ignore[attr-defined]
@@ -160,7 +161,8 @@ def _translate(f: object, dim: int) -> _Program | None:
                 return None
             result = ins[0]
         elif name == "CONST":
-            ops.append(("CONST", outs[0], -1, -1, float(f.instruction_constant(k))))  # type: ignore[attr-defined]
+            value = float(f.instruction_constant(k))  # type: ignore[attr-defined]
+            ops.append(("CONST", outs[0], -1, -1, value))
         elif name == "INPUT":
             if ins[0] != 0 or not 0 <= ins[1] < dim:
                 return None
@@ -356,7 +358,8 @@ def _threads() -> int:
     env = os.environ.get("CERTGEN_GRID_THREADS")
     if env and env.isdigit():
         return max(1, int(env))
-    return max(1, min(8, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return max(1, min(8, cores))
 
 
 def _run_c(fn: Callable[..., int], pts: Array) -> tuple[float, int, int]:
@@ -380,7 +383,8 @@ def _run_c(fn: Callable[..., int], pts: Array) -> tuple[float, int, int]:
         for start in range(0, total, C_SUPER_CHUNK):
             block = np.ascontiguousarray(pts[start : start + C_SUPER_CHUNK], dtype=np.float64)
             step = -(-block.shape[0] // nthreads)
-            futures = [pool.submit(part, block[s : s + step], start + s) for s in range(0, block.shape[0], step)]
+            futures = [pool.submit(part, block[s : s + step], start + s)
+                       for s in range(0, block.shape[0], step)]
             results += [f.result() for f in futures]
     return _combine(results)
 
@@ -464,7 +468,8 @@ def _run_casadi(f: object, pts: Array) -> tuple[float, int, int]:
     return _combine(parts)
 
 
-def grid_evaluate(margin: Callable[[object], object], dim: int, pts: Array, engine: str = "auto") -> GridResult:
+def grid_evaluate(margin: Callable[[object], object], dim: int, pts: Array,
+                  engine: str = "auto") -> GridResult:
     """Worst value of ``margin(w) / |w|^2`` over the rows of ``pts``, and the point that attains it.
 
     Parameters

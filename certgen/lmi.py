@@ -4,11 +4,13 @@ Objectives (``design.objective``):
 
 ``lyapunov``
     Q = I; P from the Lyapunov equation A'P + PA = -I (scipy, no SDP).
-``max-decay`` (default)
+``max-decay``
     The constants of Section 3 use the rate lambda_min(Q) / (2 lambda_max(P)) (a_o, a_c). It is
-    homogeneous of degree 0 in P, so its maximum is one SDP: maximise s subject to
-    delta I <= P <= I, A'P + PA <= -s I. A second SDP then keeps s >= (1 - backoff) s* and maximises
-    lambda_min(P), which conditions P (the jump gain chi_bar grows with lambda_max/lambda_min).
+    homogeneous of degree 0 in P, so its maximum is one SDP: minimise t subject to A'P + PA <= -I,
+    0 <= P <= t I. A second SDP then keeps t <= (1 + backoff) t* and maximises lambda_min(P), which
+    conditions P (the jump gain chi_bar grows with lambda_max/lambda_min).
+``min-bound`` (default for cascades)
+    Minimises the certified ADT bound itself over all modes jointly (certgen.tighten).
 
 Solver: cvxpy with Clarabel. Any status other than ``optimal`` is a failure; the final P is verified
 by eigenvalues (P > 0 and Q := -(A'P + PA) > 0) before any constant is computed from it, and the
@@ -18,12 +20,13 @@ homogeneous in A), which keeps badly scaled systems well conditioned for the sol
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from certgen.errors import NumericalError
+from certgen.errors import CertgenError, NumericalError
 from certgen.model import Array
 
 #: relative backoff from the optimal decay ratio in the conditioning step of ``max-decay``
@@ -58,7 +61,7 @@ class LyapunovSolution:
     min_eig_Q: float
 
 
-class NotHurwitz(Exception):
+class NotHurwitz(CertgenError):
     """A matrix that must be Hurwitz is not; carries its eigenvalues."""
 
     def __init__(self, eigenvalues: Array) -> None:
@@ -70,7 +73,7 @@ def spectral_abscissa(A: Array) -> float:
     return float(np.max(np.linalg.eigvals(A).real))
 
 
-class Infeasible(Exception):
+class Infeasible(CertgenError):
     """No common quadratic Lyapunov function exists for the vertices (the decay SDP has optimum <= 0)."""
 
 
@@ -133,7 +136,7 @@ def solve_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None = 
         P = solve_continuous_lyapunov(As.T, -np.eye(A.shape[0]) / scale)
         sol = verify(A, P, objective, "scipy.linalg.solve_continuous_lyapunov")
     elif objective == "max-decay":
-        sol = verify(A, _max_decay(As), objective, "CLARABEL")
+        sol = _best_decay(A, As)
     else:  # pragma: no cover - the schema restricts objectives
         raise NumericalError(f"unknown objective {objective!r}")
     if sol.min_eig_P <= 0 or sol.min_eig_Q <= 0:
@@ -144,11 +147,42 @@ def solve_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None = 
     return sol
 
 
+def _ratio(sol: LyapunovSolution) -> float:
+    return sol.min_eig_Q / float(np.linalg.eigvalsh(sol.P).max())
+
+
+def _best_decay(A: Array, As: Array) -> LyapunovSolution:
+    """The decay SDP on A / ||A|| and on A, and the Lyapunov-equation P: the verified one with the best
+    ratio. Strongly non-normal matrices (optimal P with condition number ~ ||A||^2) defeat the solver
+    on one scaling or the other; never return less than the Lyapunov equation gives."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    cands: list[LyapunovSolution] = []
+    errors: list[str] = []
+    for M in (As, A):
+        try:
+            sol = verify(A, _max_decay(M), "max-decay", "CLARABEL")
+        except NumericalError as exc:
+            errors.append(str(exc))
+            continue
+        if sol.min_eig_P > 0 and sol.min_eig_Q > 0:
+            cands.append(sol)
+    lyap = verify(A, solve_continuous_lyapunov(As.T, -np.eye(A.shape[0])), "max-decay",
+                  "scipy.linalg.solve_continuous_lyapunov (better than the SDP here)")
+    if lyap.min_eig_P > 0 and lyap.min_eig_Q > 0:
+        cands.append(lyap)
+    if not cands:
+        raise NumericalError("max-decay: no verified solution (" + "; ".join(errors) + ")")
+    return max(cands, key=_ratio)
+
+
 def _solve(prob: object, what: str) -> None:
     import cvxpy as cp
 
     try:
-        prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)  # type: ignore[attr-defined]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the status check below is what decides
+            prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)  # type: ignore[attr-defined]
     except cp.error.SolverError as exc:
         raise NumericalError(f"{what}: Clarabel failed ({exc})") from exc
     status = prob.status  # type: ignore[attr-defined]
@@ -157,25 +191,30 @@ def _solve(prob: object, what: str) -> None:
 
 
 def _max_decay(As: Array | Sequence[Array]) -> Array:
+    """Maximise lambda_min(Q) / lambda_max(P) over P common to the vertices, then condition P.
+
+    Normalising Q >= I (not P <= I) keeps strongly non-normal matrices, whose optimal P is badly
+    conditioned, within the solver's tolerances: minimise t subject to A'P + PA <= -I, 0 <= P <= t I
+    (ratio 1/t); then keep t <= (1 + BACKOFF) t* and maximise lambda_min(P).
+    """
     import cvxpy as cp
 
     verts = [As] if isinstance(As, np.ndarray) else list(As)
     n = verts[0].shape[0]
     eye = np.eye(n)
     P = cp.Variable((n, n), symmetric=True)
-    s = cp.Variable()
-    lyaps = [V.T @ P + P @ V for V in verts]
-    base = [P >> DELTA * eye, P << eye]
-    prob = cp.Problem(cp.Maximize(s), [*base, *(ly << -s * eye for ly in lyaps)])
-    _solve(prob, "max-decay (decay ratio)")
-    s_star = float(s.value)
-    if not s_star > 0:
-        if len(verts) > 1:
-            raise Infeasible(f"optimal decay ratio {s_star:.3e} over {len(verts)} vertices is not positive")
-        raise NumericalError(f"max-decay: optimal decay ratio {s_star:.3e} is not positive")
     t = cp.Variable()
-    prob2 = cp.Problem(
-        cp.Maximize(t), [P >> t * eye, P << eye, *(ly << -(1 - BACKOFF) * s_star * eye for ly in lyaps)]
-    )
+    lyaps = [V.T @ P + P @ V for V in verts]
+    decay = [0.5 * (ly + ly.T) << -eye for ly in lyaps]
+    prob = cp.Problem(cp.Minimize(t), [P >> 0, P << t * eye, *decay])
+    try:
+        _solve(prob, "max-decay (decay ratio)")
+    except NumericalError:
+        if len(verts) > 1 and prob.status in ("infeasible", "infeasible_inaccurate"):
+            raise Infeasible(f"no P common to the {len(verts)} vertices (solver: {prob.status})") from None
+        raise
+    t_star = float(t.value)
+    s = cp.Variable()
+    prob2 = cp.Problem(cp.Maximize(s), [P >> s * eye, P << (1 + BACKOFF) * t_star * eye, *decay])
     _solve(prob2, "max-decay (conditioning)")
     return np.array(P.value, dtype=float)

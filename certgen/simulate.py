@@ -244,18 +244,57 @@ class _Guard:
                                   f"({t - 1:.6g}, {t:.6g}]: Zeno-like behaviour; aborted")
 
 
-def _solve(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
-           events: list[Callable[[float, Array], float]] | None, max_step: float) -> object:
-    from scipy.integrate import solve_ivp
+@dataclass
+class _Flow:
+    """One flow interval: the accepted steps, and which event functions fired at its end (if any)."""
 
+    t: Array
+    y: Array  # shape (dim, len(t))
+    fired: list[int]
+    step: float  # largest accepted step, the first-step guess of the next interval
+
+
+def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
+          events: list[Callable[[float, Array], float]], max_step: float, first_step: float | None) -> _Flow:
+    """Integrate from t0 until t1 or the first upward zero crossing of an event function.
+
+    This is ``solve_ivp(..., events=...)`` with terminal, direction +1 events (sign change between
+    accepted steps, then Brent's method on the dense output to 4 eps, as scipy does), written out so that
+    the step size carries over from one flow interval to the next: between two sampling events there
+    are often only one or two steps, and the initial-step heuristic would double the cost.
+    """
+    from scipy.integrate import DOP853
+    from scipy.optimize import brentq
+
+    h0 = min(first_step, t1 - t0) if first_step else None
     try:
-        sol = solve_ivp(rhs, (t0, t1), s0, method="DOP853", rtol=opt.rtol, atol=opt.atol, events=events,
-                        max_step=max_step)
+        solver = DOP853(rhs, t0, s0, t1, rtol=opt.rtol, atol=opt.atol, max_step=max_step, first_step=h0)
+        g_old = [ev(t0, s0) for ev in events]
+        ts, ys, big = [t0], [s0], 0.0
+        while solver.status == "running":
+            t_old = solver.t
+            msg = solver.step()
+            if solver.status == "failed":
+                raise SimulationError(f"integration failed at t = {solver.t:.9g}: {msg}")
+            if not np.all(np.isfinite(solver.y)):
+                raise SimulationError(f"the state is not finite at t = {solver.t:.9g} (blow-up)")
+            big = max(big, float(solver.step_size or 0.0))
+            g_new = [ev(solver.t, solver.y) for ev in events]
+            crossed = [i for i, (a, b) in enumerate(zip(g_old, g_new, strict=True)) if a < 0 <= b]
+            if crossed:
+                dense = solver.dense_output()
+                roots = {i: brentq(lambda tt, i=i: events[i](tt, dense(tt)), t_old, solver.t,
+                                   xtol=4 * np.finfo(float).eps, rtol=4 * np.finfo(float).eps) for i in crossed}
+                t_ev = min(roots.values())
+                ts.append(t_ev)
+                ys.append(dense(t_ev))
+                return _Flow(np.array(ts), np.array(ys).T, [i for i, r in roots.items() if r == t_ev], big)
+            ts.append(solver.t)
+            ys.append(solver.y.copy())
+            g_old = g_new
     except (ValueError, ArithmeticError) as exc:
-        raise SimulationError(f"integration failed on [{t0:.6g}, {t1:.6g}]: {exc}") from exc
-    if sol.status == -1 or not np.all(np.isfinite(sol.y)):
-        raise SimulationError(f"integration failed on [{t0:.6g}, {t1:.6g}]: {sol.message}")
-    return sol
+        raise SimulationError(f"integration failed on [{t0:.9g}, {t1:.9g}]: {exc}") from exc
+    return _Flow(np.array(ts), np.array(ys).T, [], big)
 
 
 # --- the two hybrid loops -------------------------------------------------------------------------
@@ -299,6 +338,7 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
     period = opt.period if opt.sampling == "periodic" else None
     next_sample = period if period is not None else math.inf
     max_step = t_final / 2000
+    h_guess: float | None = None
 
     def conditions(s: Array) -> tuple[float, float, float, float]:
         fn, g = fns[p], modes[p]
@@ -325,7 +365,7 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
                 out[2 * n + 1] = -g.beta_c * s[2 * n + 1] + g.rho_c * np.dot(z, z) / 4 + g.gamma_c * np.dot(dz, dz)
                 return out
 
-            evs: list[Callable[[float, Array], float]] | None = None
+            evs: list[Callable[[float, Array], float]] = []
             if period is None:
                 def ev_o(_t: float, s: Array, fn=fn, g=g, yd=yd) -> float:
                     return _norm(fn.h(s[:n]) - yd) - g.mu_o * math.sqrt(max(s[2 * n], 0.0))
@@ -333,20 +373,17 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
                 def ev_c(_t: float, s: Array, g=g, zd_now=zd_now) -> float:
                     return _norm(s[n:2 * n] - zd_now) - g.mu_c * math.sqrt(max(s[2 * n + 1], 0.0))
 
-                for e in (ev_o, ev_c):
-                    e.terminal, e.direction = True, 1.0  # type: ignore[attr-defined]
                 evs = [ev_o, ev_c]
-            sol = _solve(rhs, t, t_end, state, opt, evs, max_step)
-            ts, ys = sol.t, sol.y  # type: ignore[attr-defined]
+            fl = _flow(rhs, t, t_end, state, opt, evs, max_step, h_guess)
+            ts, ys, h_guess = fl.t, fl.y, fl.step or h_guess
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a), xd.copy(), zd.copy()))
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
             t, state = float(ts[-1]), ys[:, -1].copy()
-            if sol.status == 1:  # type: ignore[attr-defined]
-                fired = [i for i in (0, 1) if sol.t_events[i].size]  # type: ignore[attr-defined]
+            fired = fl.fired
             if progress is not None:
                 progress(t)
         if period is None:
-            # a channel already at (or past) its threshold is in D too; solve_ivp only sees sign changes
+            # a channel already at (or past) its threshold is in D too; the event search only sees sign changes
             lo, ro, lc, rc = conditions(state)
             fired = sorted(set(fired) | {i for i, (a, b) in enumerate(((lo, ro), (lc, rc))) if a >= b})
             for i in fired:
@@ -403,8 +440,8 @@ def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: f
                 x, e = s[:nc], s[nc:]
                 return np.concatenate([A @ x + B @ e, F @ e + G @ d(tt) if amp else F @ e])
 
-            sol = _solve(rhs, t, t_end, state, opt, None, max_step)
-            ts, ys = sol.t, sol.y  # type: ignore[attr-defined]
+            fl = _flow(rhs, t, t_end, state, opt, [], max_step, None)
+            ts, ys = fl.t, fl.y
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a)))
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
             t, state = float(ts[-1]), ys[:, -1].copy()

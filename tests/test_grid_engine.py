@@ -43,7 +43,8 @@ CASES: list[tuple[str, int, Callable[[object], object], Callable[[np.ndarray], n
                      + x[1] * (0.25 * (x[1] + 0.25 * np.abs(x[0])) + 0.375 * (sat_np(x[0]) - sat_np(x[0])
                                                                               - 2 * x[0] - 2 * x[1])))),
     ("abs-min-max-tanh", 3,
-     lambda w: ca.fmin(w[0], w[1]) * ca.fabs(w[2]) - ca.fmax(w[1], 0.5 * w[2]) * ca.tanh(w[0]) + 3 * w[0] ** 2,
+     lambda w: ca.fmin(w[0], w[1]) * ca.fabs(w[2]) - ca.fmax(w[1], 0.5 * w[2]) * ca.tanh(w[0])
+     + 3 * w[0] ** 2,
      lambda x: np.minimum(x[0], x[1]) * np.abs(x[2]) - np.maximum(x[1], 0.5 * x[2]) * np.tanh(x[0])
      + 3 * x[0] ** 2),
     ("sat-sign-smooth", 4,

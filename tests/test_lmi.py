@@ -74,9 +74,16 @@ def brute_force_ratio_2x2(A: np.ndarray) -> float:
         P = R @ np.diag([1.0, np.exp(logk)]) @ R.T
         return decay_ratio(A, P)
 
-    thetas = np.linspace(0.0, np.pi, 181)
-    logks = np.linspace(-8.0, 0.0, 161)
-    best = max((ratio(t, lk), t, lk) for t in thetas for lk in logks)
+    # the whole grid at once: batched 2 x 2 eigenvalues (lambda_max(P) = 1 by construction)
+    t, lk = np.meshgrid(np.linspace(0.0, np.pi, 181), np.linspace(-8.0, 0.0, 161), indexing="ij")
+    c, s, k = np.cos(t).ravel(), np.sin(t).ravel(), np.exp(lk).ravel()
+    R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    P = R @ (np.eye(2) * np.stack([np.ones_like(k), k], -1)[:, None, :]) @ np.swapaxes(R, -1, -2)
+    Q = -(A.T @ P + P @ A)
+    vals = np.linalg.eigvalsh(0.5 * (Q + np.swapaxes(Q, -1, -2)))[:, 0]
+    i = int(np.argmax(vals))
+    best = (float(vals[i]), float(t.ravel()[i]), float(lk.ravel()[i]))
+    assert best[0] == pytest.approx(ratio(best[1], best[2]), rel=1e-9, abs=1e-15)
     res = so.minimize(lambda v: -ratio(v[0], min(v[1], 0.0)), x0=[best[1], best[2]], method="Nelder-Mead",
                       options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 4000})
     return max(best[0], -float(res.fun))
@@ -230,11 +237,7 @@ def test_max_decay_non_normal_jordan_block(k: float) -> None:
     assert r <= 2 * alpha(A) * (1 + 1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: certgen.lmi._max_decay raises NumericalError ('optimal decay ratio ... is not positive') for the "
-    "Hurwitz A = [[-1, k], [0, -1]], k >= 2e3: the SDP on A / ||A|| has optimum ~4/k^3, below Clarabel's "
-    "absolute gap tolerance, and P >= 1e-6 I caps cond(P) below the ~k^2 it needs; the 'lyapunov' objective "
-    "and the reformulation min t s.t. A'P + PA <= -I, 0 <= P <= t I both reach ratio ~4/k^2"))
+# Regression: the decay SDP on A / ||A|| fails here; max-decay must still reach the optimum.
 @pytest.mark.parametrize("k", [2e3, 1e4])
 def test_max_decay_strongly_non_normal_jordan_block(k: float) -> None:
     A = np.array([[-1.0, k], [0.0, -1.0]])

@@ -36,8 +36,6 @@ from certgen.cli import app
 from certgen.pipeline import Options, analyze
 from tests.conftest import ASSETS, SPECS
 
-SAMPLED_SPECS = sorted(SPECS.glob("*.yaml"))
-SAMPLED_SPECS = [p for p in SAMPLED_SPECS if "sampled-output-feedback" in p.read_text(encoding="utf-8")]
 BAD = ASSETS / "sampled"
 OPTS = Options(points=2000)
 #: relative tolerance on recomputed gains and bounds
@@ -81,9 +79,15 @@ class Mats:
         return self.A - self.B @ self.K
 
 
-def read_modes(path: Path) -> tuple[float, list[Mats]]:
-    """lambda and the mode matrices, read with ruamel (not through certgen's loader)."""
+def _load(path: Path) -> dict[str, Any]:
     data = YAML(typ="safe").load(path.read_text(encoding="utf-8"))
+    assert isinstance(data, dict)
+    return data
+
+
+def read_modes(path: Path) -> tuple[float, list[Mats]]:
+    """lambda and the mode matrices, read with ruamel (not through certgen's loader); linear modes only."""
+    data = _load(path)
     lam = float(data.get("design", {}).get("lambda", 0.5))
     out = []
     for m in data["modes"]:
@@ -91,6 +95,16 @@ def read_modes(path: Path) -> tuple[float, list[Mats]]:
                                                       *m["controller"].items())}
         out.append(Mats(m["name"], arr["A"], arr["B"], arr["C"], arr["L"], arr["K"]))
     return lam, out
+
+
+def _is_linear_sampled(path: Path) -> bool:
+    data = _load(path)
+    return data.get("kind") == "sampled-output-feedback" and all("A" in m["plant"] for m in data["modes"])
+
+
+#: every shipped sampled spec, and those whose modes are all given by matrices (recomputable here)
+SAMPLED_SPECS = [p for p in sorted(SPECS.glob("*.yaml")) if _load(p).get("kind") == "sampled-output-feedback"]
+LINEAR_SPECS = [p for p in SAMPLED_SPECS if _is_linear_sampled(p)]
 
 
 @dataclass(frozen=True)
@@ -279,7 +293,7 @@ def test_shipped_sampled_specs_found():
     assert {"zhang_tanwani_2019_linear.yaml", "sampled_double_integrator.yaml"} <= names
 
 
-@pytest.mark.parametrize("spec", SAMPLED_SPECS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("spec", LINEAR_SPECS, ids=lambda p: p.stem)
 def test_gains_and_design_inequalities_recomputed(spec):
     cert = shipped(spec)
     assert cert.verdict == "certified", cert.reasons
@@ -310,7 +324,7 @@ def test_gains_and_design_inequalities_recomputed(spec):
         assert tight >= 1 - 1e-6, f"{m.name}: rho_c binds neither D3 (input) condition"
 
 
-@pytest.mark.parametrize("spec", SAMPLED_SPECS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("spec", LINEAR_SPECS, ids=lambda p: p.stem)
 def test_theorem2_bound_recomputed(spec):
     d = cert_json(shipped(spec))
     lam, mats = read_modes(spec)
@@ -340,12 +354,22 @@ def test_theorem2_bound_recomputed(spec):
 
 @pytest.mark.parametrize("spec", SAMPLED_SPECS, ids=lambda p: p.stem)
 def test_corollary1_bound_below_theorem2(spec):
+    """a_p from the P's and the spec matrices for linear modes; for expression modes (whose gains come from
+    a sector/LDI analysis not redone here) from a_p = min(a_c, a_o (1 - nu_bar / w)) on their constants."""
     d = cert_json(shipped(spec))
-    _, mats = read_modes(spec)
+    assert d["verdict"] == "certified", d["reasons"]
+    raw = _load(spec)["modes"]
     a_ps, Ms = [], []
-    for i, m in enumerate(mats):
+    for i, mc in enumerate(d["modes"]):
         Po, Pc, w, _ = cert_mode(d, i)
-        a_ps.append(recompute_gains(m, Po, Pc, w).a_p)
+        if "A" in raw[i]["plant"]:
+            p = raw[i]
+            m = Mats(mc["name"], *(np.array(p[blk][k], dtype=float) for blk, k in
+                                   (("plant", "A"), ("plant", "B"), ("plant", "C"), ("observer", "L"),
+                                    ("controller", "K"))))
+            a_ps.append(recompute_gains(m, Po, Pc, w).a_p)
+        else:
+            a_ps.append(min(mc["a_c"], mc["a_o"] * (1 - mc["nu_bar"] / w)))
         Ms.append(sla.block_diag(Pc, w * Po))
     chi = chi_pairs(Ms)
     assert chi > 1  # the shipped specs switch between different V_p's
@@ -357,7 +381,7 @@ def test_corollary1_bound_below_theorem2(spec):
 # --- 2. the flow-set decrease on the real closed loop ----------------------------------------------
 
 
-@pytest.mark.parametrize("spec", SAMPLED_SPECS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("spec", LINEAR_SPECS, ids=lambda p: p.stem)
 def test_flow_set_decrease_on_sampled_points(spec):
     d = cert_json(shipped(spec))
     lam, mats = read_modes(spec)
@@ -373,7 +397,7 @@ def test_flow_set_decrease_on_sampled_points(spec):
             f"e = {e[worst]}, d_y = {dy[worst]}, d_z = {dz[worst]}, eta = ({eo[worst]!r}, {ec[worst]!r})")
 
 
-@pytest.mark.parametrize("spec", SAMPLED_SPECS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("spec", LINEAR_SPECS, ids=lambda p: p.stem)
 def test_flow_set_decrease_worst_case(spec):
     """Exact over the whole flow set: with beta >= lambda c0 the margin grows with eta, so the worst eta is
     its flow-set minimum |d|^2 / mu^2 and the claim is that a quadratic form is positive semidefinite."""

@@ -61,20 +61,26 @@ _TEX_MAP = {
     "\\": r"\textbackslash{}", "{": r"\{", "}": r"\}", "$": r"\$", "&": r"\&", "#": r"\#",
     "%": r"\%", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "<": r"\textless{}",
     ">": r"\textgreater{}\allowbreak{}", "|": r"\textbar{}", "_": r"\_\allowbreak{}",
-    "/": r"/\allowbreak{}", '"': r"\textquotedbl{}",
+    '"': r"\textquotedbl{}",
 }
 _TEX_SPECIAL = re.compile("|".join(re.escape(k) for k in _TEX_MAP))
 
 
 def tex_escape(text: str) -> str:
-    """Escape untrusted text for LaTeX text mode; ``_``, ``/`` and ``>`` become break points, so long
-    names and paths wrap instead of running into the margin."""
+    """Escape untrusted text for LaTeX text mode; ``_`` and ``>`` become break points, so long names
+    wrap instead of running into the margin."""
     return _TEX_SPECIAL.sub(lambda m: _TEX_MAP[m.group(0)], _fold(text))
+
+
+def tex_code(text: str) -> str:
+    """Escaped text for ``\\texttt``, which does not hyphenate: break points after operators too, so a
+    long expression or path wraps."""
+    return re.sub(r"([+*,(=/;])", r"\1\\allowbreak{}", tex_escape(text))
 
 
 def tex_lines(text: str) -> str:
     """Multi-line text: each line escaped, lines separated by ``\\\\``."""
-    lines = [tex_escape(line) for line in str(text).splitlines() if line.strip()]
+    lines = [tex_code(line) for line in str(text).splitlines() if line.strip()]
     return " \\\\\n".join(lines)
 
 
@@ -137,7 +143,7 @@ def _environment(fmt: str) -> Any:
         env.filters["code"] = lambda s: Raw(md_code(s))
         env.filters["block"] = lambda s: Raw(md_block(s))
     else:
-        env.filters["code"] = lambda s: Raw(r"\texttt{" + tex_escape(s) + "}") if s else Raw("")
+        env.filters["code"] = lambda s: Raw(r"\texttt{" + tex_code(s) + "}") if s else Raw("")
         env.filters["lines"] = lambda s: Raw(tex_lines(s))
     return env
 

@@ -65,6 +65,8 @@ class ModeSystem:
     name: str
     certified: bool
     lines: tuple[tuple[MatrixView, ...], ...]
+    expressions: tuple[str, ...] = ()
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -99,7 +101,7 @@ class FormulaRow:
     key: str
     symbol: Math
     formula: Math
-    source: Prose
+    source: str  # coerced to Prose
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "source", Prose(self.source))
@@ -121,8 +123,8 @@ class ValueRow:
     symbol: Math
     value: float | None
     formula: Math
-    source: Prose
-    note: Prose = Prose("")
+    source: str  # coerced to Prose
+    note: str = ""  # coerced to Prose
 
     def __post_init__(self) -> None:
         # sources and notes are written in this module: inline math between $ signs, the rest escaped
@@ -290,11 +292,8 @@ def _system(cert: Certificate) -> SystemView:
     model = build_model(loaded.spec)
     modes = []
     if model.sampled:
-        for sm in model.sampled:
-            mats = [matrix_view("A_p", sm.A), matrix_view("B_p", sm.B), matrix_view("C_p", sm.C),
-                    matrix_view("L_p", sm.L), matrix_view("K_p", sm.K),
-                    matrix_view("A_p - L_p C_p", sm.cascade.F), matrix_view("A_p - B_p K_p", sm.cascade.A)]
-            modes.append(ModeSystem(sm.name, sm.name in certified, _lines(mats)))
+        for spec_mode, sm in zip(loaded.spec.modes, model.sampled, strict=True):
+            modes.append(_sampled_mode(spec_mode, sm, sm.name in certified))
     else:
         for m in model.modes:
             mats = [matrix_view(s, M) for s, M in (("A_p", m.A), ("B_p", m.B), ("F_p", m.F), ("G_p", m.G))]
@@ -310,6 +309,29 @@ def _system(cert: Certificate) -> SystemView:
     else:
         note = Prose("At a switch $p \\to q$: $(x^+, e^+) = J (x, e) + E d$; switches not listed keep the state.")
     return SystemView(equations, tuple(modes), jumps, note, "")
+
+
+def _sampled_mode(spec_mode: Any, sm: Any, certified: bool) -> ModeSystem:
+    """Matrices the spec gives, expressions it gives (nonlinear modes), and the cascade-form matrices:
+    exact for linear modes, the centres of the Jacobian enclosures for nonlinear ones."""
+    given = [(sym, getattr(part, key)) for sym, part, key in (
+        ("A_p", spec_mode.plant, "A"), ("B_p", spec_mode.plant, "B"), ("C_p", spec_mode.plant, "C"),
+        ("L_p", spec_mode.observer, "L"), ("K_p", spec_mode.controller, "K"))]
+    mats = [matrix_view(sym, M) for sym, M in given if M is not None]
+    exprs: list[str] = []
+    for lhs, values in (("x{}'", spec_mode.plant.f), ("y{}", spec_mode.plant.h), ("z{}'", spec_mode.observer.f),
+                        ("u{}", spec_mode.controller.k)):
+        exprs += [f"{lhs.format(i + 1)} = {v}" for i, v in enumerate(values or ())]
+    note = ""
+    if sm.nonlinear:
+        count = len(sm.cascade.vertices("A"))
+        mats += [matrix_view(r"\bar F_p", sm.cascade.F), matrix_view(r"\bar A_p", sm.cascade.A)]
+        note = (f"nonlinear mode: the LMIs use a polytopic enclosure of the Jacobians ({count} vertices for the "
+                "closed loop); shown are the centres, F for the error and A for the closed loop")
+    else:
+        mats += [matrix_view("A_p - L_p C_p", sm.cascade.F), matrix_view("A_p - B_p K_p", sm.cascade.A)]
+    return ModeSystem(sm.name, certified, _lines(mats),
+                      tuple(exprs), note)
 
 
 # --- assumptions, formulas and sources ------------------------------------------------------------
@@ -471,6 +493,9 @@ _SAMPLING_SCALARS: dict[str, tuple[str, str, str]] = {
 }
 
 
+_TEXT_TITLES = {"event_rule": "Event rule, as emitted", "inter_event_lower_bound": "Inter-event times"}
+
+
 def _coef(v: Any) -> str:
     return tex_number(float(v), DISPLAY_DIGITS) if isinstance(v, int | float) else r"\,?\,"
 
@@ -483,7 +508,7 @@ def _sampling(cert: Certificate) -> SamplingView | None:
     rows, texts = [], []
     for key, value in data.items():
         if isinstance(value, str):
-            texts.append((key.replace("_", " "), value))
+            texts.append((_TEXT_TITLES.get(key, key.replace("_", " ")), value))
         elif value is None or isinstance(value, int | float) and not isinstance(value, bool):
             sym, formula, src = _SAMPLING_SCALARS.get(key, (_tt(key),
                                                              r"\text{see the certificate JSON}", ""))

@@ -1,0 +1,205 @@
+"""The ``min-bound`` objective: Lyapunov matrices chosen to minimise the certified ADT bound itself.
+
+For linear cascade modes the paper's construction V_p = w V_o + V_c is a block-diagonal quadratic form
+z'M_p z, M_p = blkdiag(P_c, W_p) with W_p = w P_o. Instead of bounding its derivative through the norm
+inequalities of Section 3, take the ISS gains straight from one LMI (docs/derivations.md §8): for a fixed
+rate a,
+
+    [[A'P_c + P_c A + a P_c,  P_c B],
+     [B'P_c,                  F'W + W F + a W]]  <=  -delta M_p        (V_p' <= -a V_p when d = 0)
+
+and gamma_p follows by a Schur complement. The jump condition chi M_p - J'M_q J >= 0 (or its (z, d) block
+form with a free rho) is an LMI for fixed chi, with the relative scale of the M_p free, so the best
+scaling (sqrt(r_12 r_21) for two modes, a max-cycle-mean in general) comes out of the solver. The
+bound ln(chi)/a is minimised by bisection on chi (a cvxpy problem built once, re-solved with parameters;
+an inaccurate or failed step counts as infeasible) inside a golden-section search on a. Only the final
+solution is used, and it is verified by eigenvalues before any constant is computed from it.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from certgen.errors import NumericalError
+from certgen.lmi import SOLVER_OPTS
+from certgen.model import Array, Model
+
+DELTA = 1e-4  # relative strictness of the decrease LMI (keeps gamma_p finite)
+KAPPA = 1e8  # M_p <= KAPPA I, keeps the solver away from unbounded directions
+BISECT_STEPS = 18
+GOLDEN_STEPS = 12
+
+
+@dataclass(frozen=True)
+class BoundDesign:
+    """Verified block-diagonal V_p per mode with its certified rate and gain."""
+
+    P_c: tuple[Array, ...]
+    W: tuple[Array, ...]
+    a_p: tuple[float, ...]
+    gamma_p: tuple[float, ...]
+    a_target: float
+
+
+class _Feasibility:
+    """The parametrised feasibility problem (a, chi) for all modes at once."""
+
+    def __init__(self, model: Model, full: bool = False) -> None:
+        import cvxpy as cp
+
+        self.cp = cp
+        self.model = model
+        nc, no, nd = model.n_c, model.n_o, model.n_d
+        self.a = cp.Parameter(nonneg=True)
+        self.chi = cp.Parameter(nonneg=True)
+        self.Pc = [cp.Variable((nc, nc), symmetric=True) for _ in model.modes]
+        self.W = [cp.Variable((no, no), symmetric=True) for _ in model.modes]
+        cons = []
+        n = nc + no
+        idx = {m.name: i for i, m in enumerate(model.modes)}
+        self.M = []
+        self.full = [cp.Variable((n, n), symmetric=True) for _ in model.modes] if full else []
+        for i, mode in enumerate(model.modes):
+            Pc, W = self.Pc[i], self.W[i]
+            if full:
+                M = self.full[i]
+                Acal = np.block([[mode.A, mode.B], [np.zeros((no, nc)), mode.F]])
+                blk = Acal.T @ M + M @ Acal + (1 + DELTA) * self.a * M
+            else:
+                M = cp.bmat([[Pc, np.zeros((nc, no))], [np.zeros((no, nc)), W]])
+                top = mode.A.T @ Pc + Pc @ mode.A + (1 + DELTA) * self.a * Pc
+                off = Pc @ mode.B
+                bot = mode.F.T @ W + W @ mode.F + (1 + DELTA) * self.a * W
+                blk = cp.bmat([[top, off], [off.T, bot]])
+            self.M.append(M)
+            cons += [0.5 * (blk + blk.T) << 0, M >> np.eye(n), M << KAPPA * np.eye(n)]
+        self.rho = cp.Variable(nonneg=True) if model.jumps_carry_d else None
+        for (p, q), jump in sorted(model.jumps.items()):
+            Mp, Mq = self.M[idx[p]], self.M[idx[q]]
+            if np.any(jump.E):
+                JE = np.hstack([jump.J, jump.E])
+                lhs = cp.bmat([[self.chi * Mp, np.zeros((n, nd))], [np.zeros((nd, n)), self.rho * np.eye(nd)]])
+                big = lhs - JE.T @ Mq @ JE
+            else:
+                big = self.chi * Mp - jump.J.T @ Mq @ jump.J
+            cons.append(0.5 * (big + big.T) >> 0)
+        self.prob = cp.Problem(cp.Minimize(0), cons)
+
+    def feasible(self, a: float, chi: float) -> bool:
+        cp = self.cp
+        self.a.value = a
+        self.chi.value = chi
+        try:
+            with warnings.catch_warnings():
+                # an inaccurate step is treated as infeasible below; cvxpy's warning adds nothing
+                warnings.simplefilter("ignore")
+                self.prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
+        except cp.error.SolverError:
+            return False
+        return bool(self.prob.status == cp.OPTIMAL)
+
+
+def _min_chi(fz: _Feasibility, a: float, hi: float) -> float | None:
+    if fz.feasible(a, 1.0):
+        return 1.0
+    if not fz.feasible(a, hi):
+        return None
+    lo_l, hi_l = 0.0, math.log(hi)
+    for _ in range(BISECT_STEPS):
+        mid = 0.5 * (lo_l + hi_l)
+        if fz.feasible(a, math.exp(mid)):
+            hi_l = mid
+        else:
+            lo_l = mid
+    return math.exp(hi_l)
+
+
+def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> BoundDesign:
+    """Search a, bisect chi, re-solve at the best pair and verify (module docstring).
+
+    Raises
+    ------
+    NumericalError
+        When no (a, chi) pair is feasible or the final solution fails verification.
+    """
+    a_max = min(2 * min(-float(np.max(np.linalg.eigvals(m.A).real)), -float(np.max(np.linalg.eigvals(m.F).real)))
+                for m in model.modes)
+    if not a_max > 0:
+        raise NumericalError("min-bound: a mode is not Hurwitz")
+    fz = _Feasibility(model, full)
+    cache: dict[float, float] = {}
+
+    def cost(a: float) -> float:
+        if a not in cache:
+            c = _min_chi(fz, a, chi_hi)
+            cache[a] = math.inf if c is None else math.log(c) / a
+        return cache[a]
+
+    lo, hi = 0.02 * a_max, 0.98 * a_max
+    g = (math.sqrt(5) - 1) / 2
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    for _ in range(GOLDEN_STEPS):
+        if cost(x1) <= cost(x2):
+            hi, x2 = x2, x1
+            x1 = hi - g * (hi - lo)
+        else:
+            lo, x1 = x1, x2
+            x2 = lo + g * (hi - lo)
+    best_a = min(cache, key=lambda k: (cache[k], -k))
+    if not math.isfinite(cache[best_a]):
+        raise NumericalError("min-bound: no feasible (a, chi) pair found")
+    chi = math.exp(cache[best_a] * best_a)
+    # the bisection ends on the feasibility boundary, where solves turn inaccurate: back off a little
+    for back in (1e-4, 1e-3, 1e-2, 5e-2):
+        if fz.feasible(best_a * (1 - back), chi * (1 + back)):
+            break
+    else:
+        raise NumericalError("min-bound: the final re-solve near the best (a, chi) is not optimal")
+    Pcs, Ws, aps, gps = [], [], [], []
+    for i, mode in enumerate(model.modes):
+        if full:
+            M = np.array(fz.full[i].value, dtype=float)
+            M = 0.5 * (M + M.T)
+            nc = model.n_c
+            Pc, W = M[:nc, :nc].copy(), M[nc:, nc:].copy()
+            a_p, gamma_p = certified_rate(mode.A, mode.B, mode.F, mode.G, Pc, W, M)
+        else:
+            Pc = np.array(fz.Pc[i].value, dtype=float)
+            W = np.array(fz.W[i].value, dtype=float)
+            Pc, W = 0.5 * (Pc + Pc.T), 0.5 * (W + W.T)
+            a_p, gamma_p = certified_rate(mode.A, mode.B, mode.F, mode.G, Pc, W)
+        for arr in (Pc, W):
+            arr.setflags(write=False)
+        Pcs.append(Pc)
+        Ws.append(W)
+        aps.append(a_p)
+        gps.append(gamma_p)
+    return BoundDesign(tuple(Pcs), tuple(Ws), tuple(aps), tuple(gps), best_a)
+
+
+def certified_rate(A: Array, B: Array, F: Array, G: Array, Pc: Array, W: Array,
+                   M_full: Array | None = None) -> tuple[float, float]:
+    """The exact decay rate of V = z'Mz along z' = [[A, B], [0, F]] z (d = 0), backed off by a relative
+    1e-6, and the smallest gamma with V' <= -a V + gamma |d|^2 for that rate (Schur complement).
+
+    Raises NumericalError when M is not positive definite or the rate is not positive."""
+    nc, no = A.shape[0], F.shape[0]
+    M = sla.block_diag(Pc, W) if M_full is None else M_full
+    if float(np.linalg.eigvalsh(M).min()) <= 0:
+        raise NumericalError("min-bound: a V_p matrix is not positive definite")
+    Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
+    S = -(Acal.T @ M + M @ Acal)
+    S = 0.5 * (S + S.T)
+    a_exact = float(sla.eigh(S, M, eigvals_only=True).min())
+    a = a_exact * (1 - 1e-6)
+    if not a > 0:
+        raise NumericalError("min-bound: certified rate is not positive")
+    N = -(S - a * M)  # upper block of the decrease LMI; negative definite by construction of a
+    Ecal = M @ np.vstack([np.zeros((nc, G.shape[1])), G])
+    gamma = float(np.linalg.eigvalsh(Ecal.T @ np.linalg.solve(-N, Ecal)).max()) if np.any(G) else 0.0
+    return a, max(gamma, 0.0) * (1 + 1e-9)
