@@ -85,7 +85,7 @@ class Sampling(_Frozen):
 
     lambda_: float = Field(alias="lambda")
     c0: float
-    zeta_star: float
+    zeta_star: float | None = Field(description="ln(max(chi, 1)) / c0; null when c0 <= 0 (no bound)")
     chi: float
     chi_chisamp: float
     modes: list[SamplingMode]

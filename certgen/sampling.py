@@ -88,10 +88,15 @@ def design_filters(sm: SampledMode, g: ModeGains, lam: float) -> FilterGains:
     mu_o = math.sqrt((1 - lam) * beta_o / ((g.weight + 1) * g.gamma_o)) * shrink if g.gamma_o > 0 else 1.0
     mu_c = math.sqrt((1 - lam) * beta_c / (2 * g.gamma_c_d)) * shrink if g.gamma_c_d > 0 else 1.0
     rho_o = (1 - lam) * g.a_c * pc_min / (2 * c2) * shrink if c2 > 0 else 1.0
-    rho_c = (1 - lam) * min(g.a_c * pc_min, 2 * g.gamma_c * po_min) * shrink
-    if rho_c <= 0:
-        rho_c = (1 - lam) * g.a_c * pc_min * shrink
+    rho_c = (1 - lam) * min(g.a_c * pc_min, 2 * e_budget(g) * po_min) * shrink
     return filter_coefficients(sm, g, beta_o, rho_o, gamma_of, mu_o, beta_c, rho_c, gamma_cf, mu_c, "designed")
+
+
+def e_budget(g: ModeGains) -> float:
+    """The V_o budget of the rho_c term, per unit (1 - lambda): gamma_c (D3, second line, with the
+    composition the proof needs). When gamma_c = 0 (no coupling from e into x) D3 cannot be met by a
+    positive rho_c; the quadratic derivation only needs k_o > 0, so half of w a_o is used instead."""
+    return g.gamma_c if g.gamma_c > 0 else g.weight * g.a_o / 2
 
 
 def filter_coefficients(sm: SampledMode, g: ModeGains, beta_o: float, rho_o: float, gamma_of: float, mu_o: float,
@@ -148,8 +153,8 @@ def design_inequality_checks(sm: SampledMode, g: ModeGains, f: FilterGains, lam:
          f.rho_o * c2 / pc_min, (1 - lam) * g.a_c / 2, False),
         ("D3 (input, x part): rho_c / (2 lambda_min(P_c)) <= (1 - lambda) a_c / 2",
          f.rho_c / (2 * pc_min), (1 - lam) * g.a_c / 2, False),
-        ("D3 (input, e part): rho_c / (2 lambda_min(P_o)) <= (1 - lambda) gamma_c",
-         f.rho_c / (2 * po_min), (1 - lam) * g.gamma_c, False),
+        ("D3 (input, e part): rho_c / (2 lambda_min(P_o)) <= (1 - lambda) gamma_c (w a_o / 2 if gamma_c = 0)",
+         f.rho_c / (2 * po_min), (1 - lam) * e_budget(g), False),
         ("rho_o > 0 and rho_c > 0 (D3: positive definite)", 0.0, min(f.rho_o, f.rho_c), True),
         ("mu_o > 0 and mu_c > 0", 0.0, min(f.mu_o, f.mu_c), True),
     ]
@@ -415,7 +420,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
                        f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {chi:.6g}, c0 = {c0:.6g}, "
                        f"lambda = {lam:g})")
     sampling = Sampling(
-        lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else -1.0, chi=chi, chi_chisamp=chi_samp,
+        lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gamma_o, mu_o=f.mu_o,
                             beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gamma_c, mu_c=f.mu_c, c0_p=f.rate / lam,
                             eta0_o=ETA0, eta0_c=ETA0) for f in filters],

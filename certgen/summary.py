@@ -36,7 +36,7 @@ def print_summary(cert: Certificate) -> None:
                   f"'{cert.a_mode}')")
     if cert.sampling is not None:
         s = cert.sampling
-        st = Table(title=f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {s.zeta_star:.6g})")
+        st = Table(title=f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {_f(s.zeta_star)})")
         for col in ("mode", "beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"):
             st.add_column(col, justify="right" if col != "mode" else "left")
         for m in s.modes:

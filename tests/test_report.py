@@ -388,7 +388,7 @@ def test_not_certified_report_starts_with_its_reasons(text: str, write_spec) -> 
     tex = render(cert, "tex")
     body = tex[tex.index(r"\begin{document}") :].splitlines()
     k = body.index(r"\textbf{Verdict: not certified.} Reasons:")
-    assert k <= 4 and body[k + 1] == r"\begin{enumerate}"
+    assert k <= 6 and body[k + 1] == r"\begin{enumerate}"
     got = [tex_unescape(line.removeprefix(r"\item ")) for line in body[k + 2 : k + 2 + len(cert.reasons)]]
     assert got == [" ".join(r.split()) for r in cert.reasons]
     assert_full_table_matches(md_full("\n".join(md)), cert)

@@ -598,8 +598,7 @@ def test_paper_printed_gains_mode1_not_certified(write_spec):
 # --- degenerate design: K = 0 on a Hurwitz plant ------------------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason="design_filters' rho_c fallback violates its own D3 (input, e part) "
-                   "check when gamma_c = 0 (K = 0), though every decrease coefficient is positive")
+# Regression: with gamma_c = 0 the rho_c budget on V_o is w a_o / 2 (sampling.e_budget), not zero.
 def test_designed_gains_pass_their_own_design_checks_when_feedback_is_zero():
     path = BAD / "zero_feedback.yaml"
     d = cert_json(analyze(path, OPTS))
