@@ -91,7 +91,7 @@ def fmt(x: float, unit: str) -> str:
 def fmt_stat(s: Stat, unit: str) -> str:
     if s.n == 1:
         return f"{fmt(s.median, unit)} (1 run)"
-    return f"{fmt(s.median, unit)} [{fmt(s.lo, unit)} – {fmt(s.hi, unit)}] ×{s.n}"
+    return f"{fmt(s.median, unit)} ({fmt(s.lo, unit)} – {fmt(s.hi, unit)}, n={s.n})"
 
 
 T0 = time.perf_counter()
@@ -101,8 +101,23 @@ def progress(what: str) -> None:
     print(f"[{time.perf_counter() - T0:6.1f} s] {what}", file=sys.stderr, flush=True)
 
 
-def repeat(fn: Callable[[], float], n: int) -> Stat:
-    return Stat.of([fn() for _ in range(n)])
+#: the whole run must finish in five minutes: repeats beyond the first stop when this is spent
+BUDGET = 240.0
+
+
+def repeat(fn: Callable[[], float], n: int, case_budget: float = 30.0) -> Stat:
+    """Up to ``n`` runs of ``fn`` (which returns its own measurement); at least one, more while the
+    case's and the run's time budgets allow another run of the same length."""
+    xs: list[float] = []
+    start = time.perf_counter()
+    while len(xs) < n:
+        t = time.perf_counter()
+        xs.append(fn())
+        last = time.perf_counter() - t
+        spent = time.perf_counter() - start
+        if spent + last > case_budget or time.perf_counter() - T0 + last > BUDGET:
+            break
+    return Stat.of(xs)
 
 
 def wall(cmd: list[str]) -> float:
@@ -181,16 +196,20 @@ def lmi_rows(sizes: list[tuple[int, int, int]], lyap_sizes: list[tuple[int, int]
     for n, m, reps in sizes:
         progress(f"LMI max-decay n={n} m={m}")
         mats = model_matrices(n, m, workdir)
-        ours, raw = [], []
-        for _ in range(reps):
+        raw: list[float] = []
+
+        def ours_fn(mats: list[np.ndarray] = mats, raw: list[float] = raw) -> float:
             with clarabel_times() as times:
                 t = time.perf_counter()
                 for M in mats:
                     solve_lyapunov(M, "max-decay")
-                ours.append(time.perf_counter() - t)
+                elapsed = time.perf_counter() - t
             raw.append(sum(times))
-        rows.append(Row("LMI max-decay", f"n={n}, m={m} ({len(mats)} SDP pairs)", Stat.of(ours),
-                        "Clarabel solve_time", Stat.of(raw), "s"))
+            return elapsed
+
+        ours = repeat(ours_fn, reps, case_budget=25.0)
+        rows.append(Row("LMI max-decay", f"n={n}, m={m} ({len(mats)} matrices, 2 SDPs each)", ours,
+                        "Clarabel", Stat.of(raw), "s"))
     for n, m in lyap_sizes:
         progress(f"LMI lyapunov n={n} m={m}")
         mats = model_matrices(n, m, workdir)
@@ -209,7 +228,7 @@ def lmi_rows(sizes: list[tuple[int, int, int]], lyap_sizes: list[tuple[int, int]
             return time.perf_counter() - t
 
         rows.append(Row("LMI lyapunov (fixed Q)", f"n={n}, m={m}", repeat(ours_fn, 7),
-                        "scipy solve_continuous_lyapunov", repeat(floor_fn, 7), "s"))
+                        "scipy", repeat(floor_fn, 7), "s"))
     return rows
 
 
@@ -339,7 +358,7 @@ def grid_rows(reps: int) -> list[Row]:
             if agree is not None:
                 note += ", worst = numpy's" if agree else f", WORST DIFFERS ({runs[0].worst} vs {ref_worst})"
             rows.append(Row("grid", f"{case.name}: {label}", Stat.of([r.rate for r in runs]),
-                            "numpy, same formula, chunked", floor, "pts/s", note))
+                            "numpy", floor, "pts/s", note))
     rows.append(peak_row())
     return rows
 
@@ -352,7 +371,7 @@ def peak_row() -> Row:
     data = json.loads(out.stdout.strip().splitlines()[-1])
     pts_mib = PEAK_POINTS * 2 * 8 / 2**20
     return Row("grid", f"paper mode 2, {PEAK_POINTS:.0e} points: auto", Stat.of([data["rate"]]),
-               "numpy, same formula, chunked", Stat.of([data["numpy_rate"]]), "pts/s",
+               "numpy", Stat.of([data["numpy_rate"]]), "pts/s",
                f"engine {data['engine']}; peak RSS {data['peak_mib']:.0f} MiB "
                f"(points alone {pts_mib:.0f} MiB)")
 
@@ -380,20 +399,23 @@ def machine() -> str:
     from certgen import check
 
     cc = check._compiler()
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
     pkgs = ", ".join(f"{p} {version(p)}" for p in ("numpy", "scipy", "cvxpy", "clarabel", "casadi"))
     nproc = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return (f"nproc {nproc}; CPU {cpu}; Python {platform.python_version()} ({platform.machine()}); {pkgs}; "
-            f"gcc {cc[1] if cc else 'absent'}")
+            f"gcc {cc[1] if cc else 'absent'}; load average {load}")
 
 
-HEADERS = ("group", "case", "certgen", "floor", "certgen / floor", "notes")
+HEADERS = ("group", "case", "certgen", "floor", "ratio", "notes")
+FLOORS = """Floors: start-up rows, a bare interpreter (`python -c pass`) or one that imports the heavy
+stack (`python -c "import cvxpy, sympy, casadi"`); LMI max-decay, Clarabel's own `solve_time` summed
+over the same SDPs certgen solved; LMI lyapunov, `scipy.linalg.solve_continuous_lyapunov` on the
+same matrices; grid, plain numpy evaluating the same inequality in chunks of 65536 points. Ratio:
+time rows certgen/floor (lower is better), rate rows certgen/floor (higher is better)."""
 
 
 def cells(r: Row) -> tuple[str, ...]:
-    if r.unit == "pts/s":
-        ratio = f"{r.ratio:.3g}× the floor's rate"
-    else:
-        ratio = f"{r.ratio:.3g}× the floor's time"
+    ratio = f"{r.ratio:.3g}× " + ("rate" if r.unit == "pts/s" else "time")
     floor = f"{r.floor_name}: {fmt_stat(r.floor, r.unit)}"
     return (r.group, r.case, fmt_stat(r.certgen, r.unit), floor, ratio, r.note)
 
@@ -401,7 +423,7 @@ def cells(r: Row) -> tuple[str, ...]:
 def markdown(rows: list[Row], info: str, elapsed: float) -> str:
     lines = ["# certgen benchmarks (`make bench`)", "", f"Machine: {info}", "",
              "Each figure: median [min – max] ×repeats; every floor was measured in the same run. "
-             f"Whole run: {elapsed:.0f} s.", "",
+             f"Whole run: {elapsed:.0f} s.", "", FLOORS.replace("\n", " "), "",
              "| " + " | ".join(HEADERS) + " |", "|" + " --- |" * len(HEADERS)]
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in cells(r)) + " |" for r in rows]
     return "\n".join(lines) + "\n"
@@ -436,7 +458,7 @@ def main() -> None:
     lmi_reps = 1 if args.quick else 3
     sizes = [(n, m, lmi_reps) for n in (2, 10, 20) for m in (2, 10, 20)]
     if not args.quick:
-        sizes.append((50, 2, 1))
+        sizes.insert(0, (50, 2, 1))  # first: the one case that cannot be cut short
     lyap = [(n, m) for n in (2, 10, 20, 50) for m in (2, 10, 20)]
     with tempfile.TemporaryDirectory(prefix="certgen-bench-") as tmp:
         rows = startup_rows(3 if args.quick else 7)

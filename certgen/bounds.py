@@ -21,6 +21,13 @@ from certgen.model import Array, CascadeMode, Model
 SAFETY = 1e-9
 
 
+def round_up(x: float, ulps: int = 4) -> float:
+    """x raised by a few ulps: log and division are correctly rounded to within an ulp each."""
+    for _ in range(ulps):
+        x = math.nextafter(x, math.inf)
+    return x
+
+
 def _lmin(M: Array) -> float:
     return float(np.linalg.eigvalsh(M).min())
 
@@ -138,8 +145,8 @@ class SwitchBound:
     Attributes
     ----------
     chi_bar:
-        The jump gain the bound uses: the smaller valid one of exact and (defchibar), times (1 + eps)
-        when jumps carry d (Theorem 1's split).
+        The jump gain the bound uses: per switch the smaller valid one of exact and (defchibar), times
+        (1 + eps) where that switch's jump carries d (Young's split of the d term), maximised over p != q.
     chi_exact, chi_defchibar:
         Largest generalised eigenvalue of J'M_q J against M_p over p != q, and eq. (defchibar)
         (identity jumps only, else None).
@@ -184,9 +191,9 @@ def switch_bound(model: Model, gains: list[ModeGains], epsilon: float | None) ->
 
     With V_p = z'M_p z and z+ = J z + E d:
     V_q(z+) <= (1 + eps) z'J'M_q J z + (1 + 1/eps) d'E'M_q E d, so chi = (1 + eps) chi_exact and
-    rho = (1 + 1/eps) lambda_max(E'M_q E); Theorem 1 with psi(s) = a s gives
-    zeta* = ln((1 + eps) chi) / a and the condition tau_a > zeta*. Without d (E = 0) the split is not
-    needed and eps -> 0 gives Corollary 1: tau_a > ln(chi_bar) / a.
+    rho = (1 + 1/eps) lambda_max(E'M_q E). Theorem 1 with psi(s) = a s (phi(s) = s^2) then gives
+    tau_a > ln(chi_bar) / a: its own (1 + eps') split of phi may take any eps' > 0 because the condition
+    is strict (docs/derivations.md §3). Without d this is Corollary 1.
     """
     by_name = {g.name: g for g in gains}
     a_mode = min(gains, key=lambda g: g.a_p).name
@@ -216,17 +223,21 @@ def switch_bound(model: Model, gains: list[ModeGains], epsilon: float | None) ->
     chi_exact_max = max(pg.chi_exact for pg in pairs)
     chi_def = (max(pg.chi_ratio for pg in pairs if pg.chi_ratio is not None)
                if all(pg.chi_ratio is not None for pg in pairs) else None)
-    best = min(chi_exact_max, chi_def) if chi_def is not None else chi_exact_max
-    use_exact = chi_def is None or chi_exact_max <= chi_def
-    key = (lambda pg: pg.chi_exact) if use_exact else (lambda pg: pg.chi_ratio or 0.0)
-    setter = max(pairs, key=key)
+
+    def used(pg: PairGain) -> float:
+        # the Young split costs (1 + eps) only on the switches whose jump carries d
+        c = pg.chi_exact if pg.chi_ratio is None else min(pg.chi_exact, pg.chi_ratio)
+        return c * (1 + eps) if (eps is not None and pg.rho > 0) else c
+
+    setter = max(pairs, key=used)
+    chi_bar = used(setter)
     rho = max(pg.rho for pg in pairs)
-    chi_bar = best * (1 + eps) if eps is not None else best
     tau: float | None
     if a <= 0 or not math.isfinite(a):
         tau = None
     else:
-        growth = chi_bar * (1 + eps) if eps is not None else chi_bar
-        tau = max(0.0, math.log(growth) / a) if growth > 1 else 0.0
+        # phi(s) = s^2: the split of phi(chi V + rho |d|^2) in Theorem 1's proof may use any eps' > 0,
+        # so the strict condition tau_a > ln(chi_bar) / a suffices
+        tau = round_up(math.log(chi_bar) / a) if chi_bar > 1 else 0.0
     return SwitchBound(tuple(pairs), chi_exact_max, chi_def, chi_bar, (setter.source, setter.target), rho, eps,
                        a, a_mode, tau)

@@ -95,6 +95,16 @@ class Sampling(_Frozen):
         description="ln(max(chi, 1)) / min_p a_p: Corollary 1's bound for the same loop without sampling")
 
 
+class BoundEntry(_Frozen):
+    """The certified bound under one objective and construction, for the side-by-side comparison."""
+
+    objective: str
+    construction: str
+    tau_a_bound: float | None
+    status: Literal["proved", "passed", "failed", "error"]
+    detail: str = ""
+
+
 class SpecRef(_Frozen):
     name: str
     path: str
@@ -121,6 +131,12 @@ class Certificate(_Frozen):
     tau_a: float | None
     N0: float
     theorem: str
+    objective: str = ""
+    bounds: list[BoundEntry] = Field(default_factory=list)
+    tau_a_periodic_lower: float | None = Field(
+        None, description="largest dwell at which a periodic switching signal is unstable (necessary condition; "
+        "unsampled loop)")
+    regional: bool = Field(False, description="true when the certificate holds only on a declared region")
     checks: list[Check]
     sampling: Sampling | None = None
     V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")

@@ -68,9 +68,9 @@ class GridResult:
 
 #: grid engines, fastest first; ``auto`` picks the first one that applies (see :func:`grid_evaluate`)
 GRID_ENGINES = ("c", "numpy", "casadi")
-#: ``auto`` compiles C only when points x instructions exceeds this: gcc costs ~0.1 s, which the numpy
-#: engine (~2e9 instruction-points per second) spends on about this much work
-C_MIN_WORK = 2e8
+#: ``auto`` compiles C only when points x instructions exceeds this (~0.05 s of numpy-engine work; gcc
+#: takes 0.1-0.3 s once, after which the cached kernel serves every later run of the same margin)
+C_MIN_WORK = 5e7
 #: the C engine handles graphs up to this many instructions (gcc -O3 time grows with the function body)
 C_MAX_INSTRUCTIONS = 50_000
 #: rows per call into the C library, and the threshold above which the call is split over cores

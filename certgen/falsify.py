@@ -36,6 +36,9 @@ Constraints = Callable[[Any], Sequence[Any]]
 FEAS_TOL = 1e-9
 
 IPOPT_OPTIONS: dict[str, object] = {
+    # IPOPT relaxes inequality bounds by 1e-8 by default; its answers would then sit just outside the
+    # flow set and be rejected by the feasibility test, so the relaxation is switched off
+    "ipopt.bound_relax_factor": 0.0,
     "ipopt.print_level": 0,
     "print_time": False,
     "ipopt.sb": "yes",

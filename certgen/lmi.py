@@ -73,6 +73,15 @@ def spectral_abscissa(A: Array) -> float:
     return float(np.max(np.linalg.eigvals(A).real))
 
 
+def round_symmetric(P: Array, digits: int = 15) -> Array:
+    """P rounded to ``digits`` significant digits with the lower triangle mirrored from the upper: the
+    float matrix the certificate reports is then exactly the rational matrix certgen.exact proves."""
+    R = np.array([[float(f"{v:.{digits - 1}e}") for v in row] for row in np.asarray(P, dtype=float)])
+    iu = np.triu_indices(R.shape[0], 1)
+    R[(iu[1], iu[0])] = R[iu]
+    return R
+
+
 class Infeasible(CertgenError):
     """No common quadratic Lyapunov function exists for the vertices (the decay SDP has optimum <= 0)."""
 
@@ -84,7 +93,7 @@ def verify(A: Array | Sequence[Array], P: Array, objective: str, solver: str) ->
     combination A of the vertices has -(A'P + PA) >= lambda_min(Q) I.
     """
     verts = [A] if isinstance(A, np.ndarray) else list(A)
-    P = 0.5 * (P + P.T)
+    P = round_symmetric(P)
     best: tuple[float, Array] | None = None
     for V in verts:
         Q = -(V.T @ P + P @ V)

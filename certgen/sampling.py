@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 import certgen
-from certgen.bounds import SAFETY, ModeGains, exact_chi
+from certgen.bounds import SAFETY, ModeGains, exact_chi, round_up
 from certgen.certificate import Certificate, Check, Sampling, SamplingMode, SpecRef
 from certgen.check import TOL, grid_check, pd_check, psd_check, sample_points
 from certgen.model import Array, Model, SampledMode, build_model
@@ -409,7 +409,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     a_min = min(g.a_p for g in gains)
     c0 = rate / lam if rate > 0 else 0.0
     zeta_star = math.log(max(chi, 1.0)) / c0 if c0 > 0 else math.inf
-    tau_bound = zeta_star / lam if c0 > 0 else None
+    tau_bound = round_up(zeta_star / lam) if c0 > 0 else None
     checks += sampled_checks(model, gains, filters, lam, rate, chi, options.points)
     reasons += failed_check_reasons(checks)
     if tau_bound is None:

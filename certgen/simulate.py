@@ -263,12 +263,12 @@ def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array,
     the step size carries over from one flow interval to the next: between two sampling events there
     are often only one or two steps, and the initial-step heuristic would double the cost.
     """
-    from scipy.integrate import DOP853
+    from scipy.integrate import RK45
     from scipy.optimize import brentq
 
     h0 = min(first_step, t1 - t0) if first_step else None
     try:
-        solver = DOP853(rhs, t0, s0, t1, rtol=opt.rtol, atol=opt.atol, max_step=max_step, first_step=h0)
+        solver = RK45(rhs, t0, s0, t1, rtol=opt.rtol, atol=opt.atol, max_step=max_step, first_step=h0)
         g_old = [ev(t0, s0) for ev in events]
         ts, ys, big = [t0], [s0], 0.0
         while solver.status == "running":

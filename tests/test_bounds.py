@@ -212,8 +212,9 @@ def test_jumps_carrying_d_theorem_1(eps: float, jcx: float, jce: float, jo: floa
     assert sb.chi_bar == pytest.approx((1 + eps) * chi_exact, rel=REL)
     assert sb.rho == pytest.approx(rho, rel=REL)
     assert sb.rho >= rho
-    growth = (1 + eps) * sb.chi_bar
-    want = math.log((1 + eps) ** 2 * chi_exact) / a if growth > 1 else 0.0
+    # phi(s) = s^2 lets Theorem 1's own split take any eps' > 0: one (1 + eps) factor, from Young's
+    # split of the d term of the jump (docs/derivations.md §3)
+    want = math.log((1 + eps) * chi_exact) / a if (1 + eps) * chi_exact > 1 else 0.0
     assert sb.tau_a_bound == pytest.approx(want, rel=REL, abs=1e-12)
 
 

@@ -468,3 +468,18 @@ def test_latex_of_failures_and_hostile_text_compiles(tmp_path: Path, write_spec)
     failed = cert.model_copy(update={"reasons": [*cert.reasons, HOSTILE]})
     log = compile_tex(render(failed, "tex"), tmp_path)
     assert not overfull(log), overfull(log)
+
+
+def test_sampled_report_without_a_bound() -> None:
+    """zeta* is null when c0 <= 0: the report says so, and the null round-trips through the table."""
+    cert = certificate(SPECS / "sampled_double_integrator.yaml")
+    assert cert.sampling is not None
+    sampling = cert.sampling.model_copy(update={"zeta_star": None, "c0": 0.0})
+    broken = cert.model_copy(update={"sampling": sampling, "tau_a_bound": None, "verdict": "not-certified",
+                                     "reasons": ["no ADT bound: the flow-set decrease rate is not positive"]})
+    md = render(broken, "md")
+    assert "Certified ADT bound: none" in "\n".join(md.splitlines()[:8])
+    assert "no finite $\\zeta^*$" in md_section(md, "## Event-triggered sampling rule")
+    table = md_full(md)
+    assert table[("zeta_star", "sampling")] is None and table[("tau_a_bound", "global")] is None
+    assert_full_table_matches(table, broken)

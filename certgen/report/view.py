@@ -34,11 +34,13 @@ MATRIX_MAX = 8
 #: modes per column group of the per-mode constants table (keeps the LaTeX table inside the page)
 MODES_PER_TABLE = 4
 
-MODE_SRC = "docs/derivations.md §1 (per-mode ISS constants)"
-CASCADE_SRC = "docs/derivations.md §2 (cascade constants)"
-JUMP_D_SRC = "docs/derivations.md §3 (jumps carrying d)"
-FILTER_SRC = "docs/derivations.md §4 (sampled-data filters, D1-D3)"
-THM2_SRC = "docs/derivations.md §5 (Theorem 2 bound)"
+# the sections of docs/derivations.md that derive each formula (keep in step with its headings)
+MODE_SRC = "docs/derivations.md §2 (cascade constants)"
+CASCADE_SRC = "docs/derivations.md §3 (jump gain and ADT bound)"
+JUMP_D_SRC = "docs/derivations.md §3 (jumps that carry d)"
+SAMPLED_SRC = "docs/derivations.md §4 (sampled-data model)"
+FILTER_SRC = "docs/derivations.md §5 (sampling design D1-D3)"
+THM2_SRC = "docs/derivations.md §5 (Theorem 2 with psi(s) = c0 s)"
 
 
 class Math(str):
@@ -185,6 +187,7 @@ class SamplingView:
     rows: tuple[ValueRow, ...]
     modes: tuple[SamplingModeView, ...]
     texts: tuple[tuple[str, str], ...]
+    filter_source: Prose
 
 
 @dataclass(frozen=True)
@@ -376,12 +379,12 @@ _MODE_CONSTANTS: tuple[tuple[str, str, str, str, str], ...] = (
      r"4 \lVert P_{c,p} B_p K_p \rVert^2 / (\lambda_{\min}(Q_{c,p}) \lambda_{\min}(P_{o,p}))",
      f"paper §3 Linear Case (erratum: factor $1/\\lambda_{{\\min}}(P_o)$); {MODE_SRC}"),
     ("gamma_c_d", r"\gamma_{c,d,p}", r"4 \lVert P_{c,p} B_{z,p} \rVert^2 / \lambda_{\min}(Q_{c,p})",
-     r"4 \lVert P_{c,p} B_p K_p \rVert^2 / \lambda_{\min}(Q_{c,p})", f"eq. spdotvcpbound (L5); {MODE_SRC}"),
+     r"4 \lVert P_{c,p} B_p K_p \rVert^2 / \lambda_{\min}(Q_{c,p})", f"eq. spdotvcpbound (L5); {SAMPLED_SRC}"),
     ("nu_bar", r"\bar\nu_p", r"\gamma_{c,p} / a_{o,p}", "", f"eq. defbarnu; {MODE_SRC}"),
-    ("weight", r"\nu_p", r"4 \bar\nu_p \text{ (Prop. 2), unless given}", "", f"eq. defVp; {MODE_SRC}"),
+    ("weight", r"\nu_p", r"4 \bar\nu_p \text{ (Prop. 2), unless given}", "", f"Prop. 2, eq. defVp; {MODE_SRC}"),
     ("a_p", r"a_p", r"\min\lbrace a_{c,p},\ a_{o,p} (1 - \bar\nu_p / \nu_p)\rbrace", "",
-     f"eq. defalphapinput; {MODE_SRC}"),
-    ("gamma_p", r"\gamma_p", r"\nu_p \gamma_{o,p}", "", f"Prop. 2 (proof); {MODE_SRC}"),
+     f"paper §3 Linear Case (any $\\nu_p > \\bar\\nu_p$); {MODE_SRC}"),
+    ("gamma_p", r"\gamma_p", r"\nu_p \gamma_{o,p}", "", f"paper §3 Linear Case; {MODE_SRC}"),
 )
 
 
@@ -456,7 +459,8 @@ def _hybrid(cert: Certificate, sampled: bool) -> tuple[ValueRow, ...]:
         ValueRow("chi_exact", Math(r"\chi_{\mathrm{exact}}"), cert.chi_exact,
                  Math(r"\max_{p \ne q} \lambda_{\max}(M_p^{-1} J^\top M_q J),\ "
                       r"M_p = \mathrm{blkdiag}(P_{c,p}, \nu_p P_{o,p})"),
-                 f"eq. VpJumpBound (quadratic case); {CASCADE_SRC}"),
+                 f"eq. chiSamp (exact, quadratic case); {FILTER_SRC.replace('sampling design D1-D3', 'jumps')}"
+                 if sampled else f"eq. VpJumpBound (quadratic case); {CASCADE_SRC}"),
         chi_def,
         ValueRow("chi_bar", Math(r"\bar\chi"), cert.chi_bar, chi_bar_f,
                  f"eq. VpJumpBound; {JUMP_D_SRC if eps else CASCADE_SRC}",
@@ -512,7 +516,8 @@ def _sampling(cert: Certificate) -> SamplingView | None:
         elif value is None or isinstance(value, int | float) and not isinstance(value, bool):
             sym, formula, src = _SAMPLING_SCALARS.get(key, (_tt(key),
                                                              r"\text{see the certificate JSON}", ""))
-            note = "sentinel: no finite $\\zeta^*$" if key == "zeta_star" and value == -1.0 else ""
+            note = ("no finite $\\zeta^*$ ($c_0 \\le 0$)" if key == "zeta_star" and (value is None or value < 0)
+                    else "")
             rows.append(ValueRow(key, Math(sym), value, Math(formula), src, note))
     modes = []
     used = {"name", "beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"}
@@ -531,7 +536,8 @@ def _sampling(cert: Certificate) -> SamplingView | None:
         )
         others = tuple((k, v) for k, v in d.items() if k not in used and (v is None or isinstance(v, int | float)))
         modes.append(SamplingModeView(m.name, filters, events, others))
-    return SamplingView(tuple(rows), tuple(modes), tuple(texts))
+    source = Prose(f"D1 ($\\beta$), D2 ($\\mu$), D3 ($\\rho$), $\\gamma$ the ISS gains of L4-L5; {FILTER_SRC}")
+    return SamplingView(tuple(rows), tuple(modes), tuple(texts), source)
 
 
 # --- checks and the full-precision dump -----------------------------------------------------------

@@ -1,0 +1,140 @@
+"""Exact proofs of the inequalities each bound uses (status ``proved``), built in rational arithmetic.
+
+Cascade (Corollary 1 / Theorem 1): M_p > 0; the quadratic form of V_p' + a_p V_p - gamma_p |d|^2 in
+(x, e, d) is <= 0; the jump forms chi_bar M_p - J'M_q J >= 0 (with rho |d|^2 when jumps carry d).
+Sampled, linear modes (Theorem 2): the flow-set claim with eta at its flow-set minimum (the exact
+reduction of certgen.sampling.flow_matrix) and max(chi, 1) M_p - M_q >= 0. Together with the scalar
+conditions (beta >= lambda c0, mu > 0, compared exactly) these imply every step of the bound for the
+rounded data that the certificate reports (P is rounded to 15 significant digits in certgen.lmi).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+
+from certgen import exact as X
+from certgen.certificate import Check
+
+
+def _check(name: str, mode: str, ok: bool, dim: int) -> Check:
+    return Check(name=name, mode=mode, method="exact", status="proved" if ok else "passed", worst_margin=None,
+                 points=0, detail=(f"LDL^T in exact rational arithmetic on the {dim}x{dim} matrix" if ok else
+                                   "the exact LDL^T test did not go through; only the numeric check stands"))
+
+
+def _M(g: object) -> X.Q:
+    Pc, Po = X.frac(g.P_c), X.frac(g.P_o)  # type: ignore[attr-defined]
+    w = Fraction(g.weight)  # type: ignore[attr-defined]
+    nc, no = len(Pc), len(Po)
+    return X.block([[Pc, X.zeros(nc, no)], [X.zeros(no, nc), X.scale(w, Po)]])
+
+
+def prove_cascade(model: object, gains: list[object], sb: object) -> list[Check]:
+    """Exact checks of the cascade certificate (module docstring)."""
+    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.model import Model
+
+    assert isinstance(model, Model) and isinstance(sb, SwitchBound)
+    nc, no, nd = model.n_c, model.n_o, model.n_d
+    if nc + no + nd > X.MAX_DIM:
+        return []
+    out = []
+    Ms = {}
+    for mode, g in zip(model.modes, gains, strict=True):
+        assert isinstance(g, ModeGains)
+        Pc, Po = X.frac(g.P_c), X.frac(g.P_o)
+        w, a, gam = Fraction(g.weight), Fraction(g.a_p), Fraction(g.gamma_p)
+        A, B, F, G = (X.frac(m) for m in (mode.A, mode.B, mode.F, mode.G))
+        M = _M(g)
+        Ms[g.name] = M
+        out.append(_check("M_p = blkdiag(P_c, weight P_o) > 0", g.name, X.pd(M), nc + no))
+        top = X.add(X.lyapunov_form(A, Pc), X.scale(a, Pc))
+        PcB = X.mul(Pc, B)
+        mid = X.scale(w, X.add(X.lyapunov_form(F, Po), X.scale(a, Po)))
+        PoG = X.scale(w, X.mul(Po, G))
+        N = X.block([[top, PcB, X.zeros(nc, nd)],
+                     [X.tr(PcB), mid, PoG],
+                     [X.zeros(nd, nc), X.tr(PoG), X.scale(-gam, X.eye(nd))]])
+        out.append(_check("V_p' <= -a_p V_p + gamma_p |d|^2 (quadratic form in (x, e, d))", g.name,
+                          X.psd(X.scale(Fraction(-1), N)), nc + no + nd))
+    chi = Fraction(sb.chi_bar)
+    for (p, q), jump in sorted(model.jumps.items()):
+        J = X.frac(jump.J)
+        if np.any(jump.E):
+            JE = X.frac(np.hstack([jump.J, jump.E]))
+            lhs = X.block([[X.scale(chi, Ms[p]), X.zeros(nc + no, nd)],
+                           [X.zeros(nd, nc + no), X.scale(Fraction(sb.rho), X.eye(nd))]])
+            D = X.add(lhs, X.scale(Fraction(-1), X.mul(X.tr(JE), X.mul(Ms[q], JE))))
+            name = "[chi_bar M_p, 0; 0, rho I] - [J E]'M_q[J E] >= 0"
+        else:
+            D = X.add(X.scale(chi, Ms[p]), X.scale(Fraction(-1), X.mul(X.tr(J), X.mul(Ms[q], J))))
+            name = "chi_bar M_p - J'M_q J >= 0"
+        out.append(_check(name, f"{p}->{q}", X.psd(D), len(D)))
+    return out
+
+
+def prove_sampled(model: object, gains: list[object], filters: list[object], rate: float, chi: float) -> list[Check]:
+    """Exact checks of Theorem 2's certificate for linear modes (module docstring)."""
+    from certgen.model import Model
+    from certgen.sampling import FilterGains
+
+    assert isinstance(model, Model)
+    out = []
+    r = Fraction(max(rate, 0.0))
+    for sm, g, f in zip(model.sampled, gains, filters, strict=True):
+        assert isinstance(f, FilterGains)
+        if sm.nonlinear:
+            continue
+        n, ny = sm.A.shape[0], sm.C.shape[0]
+        if 3 * n + ny > X.MAX_DIM:
+            continue
+        beta_o, beta_c = Fraction(f.beta_o), Fraction(f.beta_c)
+        mu_o, mu_c = Fraction(f.mu_o), Fraction(f.mu_c)
+        if not (beta_o >= r and beta_c >= r and mu_o > 0 and mu_c > 0):
+            continue
+        A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
+        Pc, Po, w = X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight)  # type: ignore[attr-defined]
+        I, Z0 = X.eye(n), X.zeros
+
+        def row(*blocks: X.Q) -> X.Q:
+            return X.block([list(blocks)])
+
+        Xm = row(I, Z0(n, n), Z0(n, ny), Z0(n, n))
+        Em = row(Z0(n, n), I, Z0(n, ny), Z0(n, n))
+        Dy = row(Z0(ny, n), Z0(ny, n), X.eye(ny), Z0(ny, n))
+        Dz = row(Z0(n, n), Z0(n, n), Z0(n, ny), I)
+        BK = X.mul(B, K)
+        neg = Fraction(-1)
+        Xdot = X.add(X.mul(A, Xm), X.scale(neg, X.mul(BK, X.add(Xm, Em, Dz))))
+        Edot = X.add(X.mul(X.add(A, X.scale(neg, X.mul(L, C))), Em), X.mul(L, Dy))
+        Y = X.mul(C, Xm)
+        Zs = X.add(Xm, Em)
+
+        def gram(U: X.Q, P: X.Q | None = None, V: X.Q | None = None) -> X.Q:
+            V = U if V is None else V
+            return X.mul(X.tr(U), V if P is None else X.mul(P, V))
+
+        def sym(M: X.Q) -> X.Q:
+            return X.scale(Fraction(1, 2), X.add(M, X.tr(M)))
+
+        vp = X.add(X.scale(w, gram(Em, Po)), gram(Xm, Pc))
+        vdot = sym(X.add(X.scale(2 * w, gram(Em, Po, Edot)), X.scale(Fraction(2), gram(Xm, Pc, Xdot))))
+        eta_o = X.scale(1 / mu_o**2, gram(Dy))
+        eta_c = X.scale(1 / mu_c**2, gram(Dz))
+        eo = X.add(X.scale(-beta_o, eta_o), X.scale(Fraction(f.rho_o), gram(Y)), X.scale(Fraction(f.gamma_o), gram(Dy)))
+        ec = X.add(X.scale(-beta_c, eta_c), X.scale(Fraction(f.rho_c) / 4, gram(Zs)),
+                   X.scale(Fraction(f.gamma_c), gram(Dz)))
+        N = X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), X.scale(neg, X.add(vdot, eo, ec)))
+        out.append(_check("flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c) "
+                          "(exact reduction, eta at its flow-set minimum)", sm.name, X.psd(N), len(N)))
+    names = [g.name for g in gains]  # type: ignore[attr-defined]
+    Ms = {g.name: _M(g) for g in gains}  # type: ignore[attr-defined]
+    c = Fraction(max(chi, 1.0))
+    for p in names:
+        for q in names:
+            if p != q:
+                D = X.add(X.scale(c, Ms[p]), X.scale(Fraction(-1), Ms[q]))
+                out.append(_check("switch (G_sw): max(chi, 1) M_p - M_q >= 0", f"{p}->{q}", X.psd(D), len(D)))
+    return out
