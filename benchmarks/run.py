@@ -185,31 +185,63 @@ def model_matrices(n: int, m: int, workdir: Path) -> list[np.ndarray]:
     return [M for mode in model.modes for M in (mode.F, mode.A)]
 
 
+def max_decay_times(n: int, m: int, reps: int, workdir: Path) -> dict[str, list[float]]:
+    """certgen's max-decay LMI stage for every mode's F and A, and Clarabel's time for the same SDPs."""
+    from certgen.lmi import solve_lyapunov
+
+    solve_lyapunov(np.array([[-1.0, 1.0], [0.0, -2.0]]), "max-decay")  # cvxpy's first-call set-up
+    mats = model_matrices(n, m, workdir)
+    raw: list[float] = []
+    sdps: list[float] = []
+
+    def ours_fn() -> float:
+        with clarabel_times() as times:
+            t = time.perf_counter()
+            for M in mats:
+                solve_lyapunov(M, "max-decay")
+            elapsed = time.perf_counter() - t
+        raw.append(sum(times))
+        sdps.append(len(times))
+        return elapsed
+
+    ours = repeat(ours_fn, reps, case_budget=12.0)
+    return {"ours": [ours.median, ours.lo, ours.hi, ours.n], "raw": raw, "sdps": sdps,
+            "matrices": [len(mats)]}
+
+
+def max_decay_row(n: int, m: int, reps: int, workdir: Path, data: dict[str, list[float]] | None = None,
+                  note: str = "") -> Row:
+    if data is None:
+        progress(f"LMI max-decay n={n} m={m}")
+        data = max_decay_times(n, m, reps, workdir)
+    med, lo, hi, k = data["ours"]
+    case = f"n={n}, m={m} ({int(data['matrices'][0])} matrices, {int(data['sdps'][0])} SDPs)"
+    return Row("LMI max-decay", case, Stat(med, lo, hi, int(k)), "Clarabel", Stat.of(data["raw"]), "s", note)
+
+
+def start_lmi_job(n: int, m: int, workdir: Path) -> subprocess.Popen[str]:
+    """One max-decay case in a parallel process (n = 50 takes minutes: the second core runs it while
+    this process measures everything else; its floor, Clarabel's time, is measured inside it)."""
+    return subprocess.Popen([PY, str(Path(__file__).resolve()), "--lmi-job", str(n), str(m), str(workdir)],
+                            cwd=ROOT, stdout=subprocess.PIPE, text=True)
+
+
+def finish_lmi_job(job: subprocess.Popen[str], n: int, m: int) -> Row:
+    progress(f"waiting for the LMI n={n} m={m} process")
+    out, _ = job.communicate()
+    if job.returncode != 0:
+        raise RuntimeError(f"LMI job n={n} m={m} failed with exit code {job.returncode}")
+    data = json.loads(out.strip().splitlines()[-1])
+    return max_decay_row(n, m, 1, Path(), data, "ran in a parallel process, beside the other rows")
+
+
 def lmi_rows(sizes: list[tuple[int, int, int]], lyap_sizes: list[tuple[int, int]],
              workdir: Path) -> list[Row]:
     from scipy.linalg import solve_continuous_lyapunov
 
     from certgen.lmi import solve_lyapunov
 
-    solve_lyapunov(np.array([[-1.0, 1.0], [0.0, -2.0]]), "max-decay")  # cvxpy's first-call set-up
-    rows = []
-    for n, m, reps in sizes:
-        progress(f"LMI max-decay n={n} m={m}")
-        mats = model_matrices(n, m, workdir)
-        raw: list[float] = []
-
-        def ours_fn(mats: list[np.ndarray] = mats, raw: list[float] = raw) -> float:
-            with clarabel_times() as times:
-                t = time.perf_counter()
-                for M in mats:
-                    solve_lyapunov(M, "max-decay")
-                elapsed = time.perf_counter() - t
-            raw.append(sum(times))
-            return elapsed
-
-        ours = repeat(ours_fn, reps, case_budget=25.0)
-        rows.append(Row("LMI max-decay", f"n={n}, m={m} ({len(mats)} matrices, 2 SDPs each)", ours,
-                        "Clarabel", Stat.of(raw), "s"))
+    rows = [max_decay_row(n, m, reps, workdir) for n, m, reps in sizes]
     for n, m in lyap_sizes:
         progress(f"LMI lyapunov n={n} m={m}")
         mats = model_matrices(n, m, workdir)
@@ -442,28 +474,36 @@ def show(rows: list[Row], info: str, elapsed: float) -> None:
         table.add_column(h, overflow="fold")
     for r in rows:
         table.add_row(*cells(r))
-    Console(width=max(160, Console().width)).print(table)
+    console = Console(width=max(160, Console().width))
+    console.print(table)
+    console.print(FLOORS.replace("\n", " "))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description="certgen benchmarks")
     ap.add_argument("--quick", action="store_true", help="skip n = 50 and use fewer repeats")
     ap.add_argument("--peak", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--lmi-job", nargs=3, metavar=("N", "M", "DIR"), help=argparse.SUPPRESS)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "latest.md")
     args = ap.parse_args()
     if args.peak:
         peak_main()
         return
+    if args.lmi_job:
+        n, m, d = args.lmi_job
+        print(json.dumps(max_decay_times(int(n), int(m), 1, Path(d))))
+        return
     t0 = time.perf_counter()
     lmi_reps = 1 if args.quick else 3
     sizes = [(n, m, lmi_reps) for n in (2, 10, 20) for m in (2, 10, 20)]
-    if not args.quick:
-        sizes.insert(0, (50, 2, 1))  # first: the one case that cannot be cut short
     lyap = [(n, m) for n in (2, 10, 20, 50) for m in (2, 10, 20)]
     with tempfile.TemporaryDirectory(prefix="certgen-bench-") as tmp:
+        job = None if args.quick else start_lmi_job(50, 2, Path(tmp))
         rows = startup_rows(3 if args.quick else 7)
         rows += lmi_rows(sizes, lyap, Path(tmp))
         rows += grid_rows(3 if args.quick else 5)
+        if job is not None:
+            rows.insert(3 + len(sizes), finish_lmi_job(job, 50, 2))
     elapsed = time.perf_counter() - t0
     info = machine()
     show(rows, info, elapsed)

@@ -294,6 +294,19 @@ def _cflags() -> list[str]:
 
 
 _LIBS: dict[str, Callable[..., int]] = {}
+_FAILED: set[str] = set()  # kernels gcc could not build: not retried in this process
+_PRIVATE: list[str] = []  # a per-process directory, when no cache directory is usable
+
+
+def _private_dir() -> str:
+    import atexit
+    import shutil
+    import tempfile
+
+    if not _PRIVATE:
+        _PRIVATE.append(tempfile.mkdtemp(prefix="certgen-grid-"))
+        atexit.register(shutil.rmtree, _PRIVATE[0], True)
+    return _PRIVATE[0]
 
 
 def _c_kernel(prog: _Program, compile_ok: bool) -> Callable[..., int] | None:
@@ -316,13 +329,13 @@ def _c_kernel(prog: _Program, compile_ok: bool) -> Callable[..., int] | None:
     key = hashlib.sha256("\0".join([src, *flags, *cc]).encode()).hexdigest()
     if key in _LIBS:
         return _LIBS[key]
+    if key in _FAILED:
+        return None
     cache = _cache_dir()
-    own_tmp = None
     if cache is None:
         if not compile_ok:
             return None
-        own_tmp = tempfile.mkdtemp(prefix="certgen-grid-")
-        cache = own_tmp
+        cache = _private_dir()
     lib_path = os.path.join(cache, f"grid_{key[:32]}.so")
     if not os.path.exists(lib_path):
         if not compile_ok:
@@ -336,6 +349,7 @@ def _c_kernel(prog: _Program, compile_ok: bool) -> Callable[..., int] | None:
                            check=True)
             os.replace(tmp_lib, lib_path)
         except (OSError, subprocess.SubprocessError):
+            _FAILED.add(key)
             return None
         finally:
             for p in (c_path, tmp_lib):
@@ -344,6 +358,7 @@ def _c_kernel(prog: _Program, compile_ok: bool) -> Callable[..., int] | None:
     try:
         fn = ctypes.CDLL(lib_path).certgen_grid
     except (OSError, AttributeError):
+        _FAILED.add(key)
         return None
     fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.POINTER(ctypes.c_double),
                    ctypes.POINTER(ctypes.c_long), ctypes.POINTER(ctypes.c_long)]
@@ -379,34 +394,21 @@ def _run_c(fn: Callable[..., int], pts: Array) -> tuple[float, int, int]:
     total = pts.shape[0]
     nthreads = _threads() if total >= C_SUPER_CHUNK // 4 else 1
     results: list[tuple[float, int, int]] = []
-    with ThreadPoolExecutor(max_workers=nthreads) if nthreads > 1 else _Serial() as pool:
+    pool = ThreadPoolExecutor(max_workers=nthreads) if nthreads > 1 else None
+    try:
         for start in range(0, total, C_SUPER_CHUNK):
             block = np.ascontiguousarray(pts[start : start + C_SUPER_CHUNK], dtype=np.float64)
+            if pool is None:
+                results.append(part(block, start))
+                continue
             step = -(-block.shape[0] // nthreads)
             futures = [pool.submit(part, block[s : s + step], start + s)
                        for s in range(0, block.shape[0], step)]
             results += [f.result() for f in futures]
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return _combine(results)
-
-
-class _Serial:
-    """The part of the ThreadPoolExecutor interface :func:`_run_c` uses, run in the calling thread."""
-
-    class _Done:
-        def __init__(self, value: tuple[float, int, int]) -> None:
-            self.value = value
-
-        def result(self) -> tuple[float, int, int]:
-            return self.value
-
-    def submit(self, fn: Callable[..., tuple[float, int, int]], *args: object) -> _Serial._Done:
-        return _Serial._Done(fn(*args))
-
-    def __enter__(self) -> _Serial:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
 
 
 def _combine(parts: Sequence[tuple[float, int, int]]) -> tuple[float, int, int]:

@@ -61,15 +61,16 @@ def analyze(
     spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for the reports.")] = None,
     fmt: Annotated[str, typer.Option("--format", help="Comma-separated: json, md, tex.")] = "json,md,tex",
-    objective: Annotated[str | None, typer.Option(help="Override design.objective: lyapunov | max-decay.")] = None,
+    objective: Annotated[str | None, typer.Option(help="lyapunov | max-decay | min-bound.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 20_000,
     tau_a: Annotated[float | None, typer.Option("--tau-a", help="Override dwell.tau_a: is it certified?")] = None,
 ) -> None:
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
     formats = [f.strip() for f in fmt.split(",") if f.strip()]
     bad = [f for f in formats if f not in ("json", "md", "tex")]
-    if bad or (objective is not None and objective not in ("lyapunov", "max-decay")):
-        _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes lyapunov, max-decay")
+    if bad or (objective is not None and objective not in ("lyapunov", "max-decay", "min-bound")):
+        _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes lyapunov, max-decay, "
+             "min-bound")
         raise typer.Exit(EXIT_SPEC)
     code, cert, msg = run_one(spec, objective, points, tau_a)
     if cert is None:
@@ -133,6 +134,47 @@ def schema(
         from certgen.spec.schema import spec_json_schema
 
         typer.echo(json.dumps(spec_json_schema(), indent=2, sort_keys=True))
+
+
+@app.command()
+def simulate(
+    spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
+    tau_a: Annotated[float | None, typer.Option("--tau-a", help="ADT of the signal [1.01 x the bound].")] = None,
+    t_final: Annotated[float | None, typer.Option("--t-final", help="Horizon [3.5 tau_a: three switches].")] = None,
+    switching: Annotated[str, typer.Option(help="periodic | random | list.")] = "periodic",
+    n0: Annotated[float | None, typer.Option("--n0", help="Chatter bound N0 [the spec's dwell.N0].")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the random switching signal.")] = 0,
+    switch_list: Annotated[Path | None, typer.Option("--switch-list", help="CSV time,mode (--switching list).")] = None,
+    eta0: Annotated[float | None, typer.Option("--eta0", help="Initial eta_o = eta_c (> 0) [certificate].")] = None,
+    max_events: Annotated[int, typer.Option("--max-events", min=1, help="Zeno guard: total events.")] = 100_000,
+    points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 2000,
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for trajectory, stats, plots.")] = None,
+) -> None:
+    """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
+    from certgen.simulate import SimOptions, run_simulate
+
+    opts = SimOptions(tau_a=tau_a, t_final=t_final, switching=switching, n0=n0, seed=seed, max_events=max_events,
+                      eta0=(eta0, eta0) if eta0 is not None else None)
+    code, text, msg = run_simulate(spec, opts, out, switch_list, points)
+    if text:
+        typer.echo(text)
+    if msg:
+        _err(msg)
+    raise typer.Exit(code)
+
+
+@app.command("check-switching")
+def check_switching(
+    log: Annotated[Path, typer.Argument(help="CSV with header time,mode: one row per switch.")],
+    tau_a: Annotated[float, typer.Option("--tau-a", help="The average dwell-time to check.")],
+    n0: Annotated[float, typer.Option("--n0", help="The chatter bound N0 (>= 1).")] = 1.0,
+) -> None:
+    """Check a switching log against the ADT definition N(t, s) <= N0 + (t - s)/tau_a (exit 1 if violated)."""
+    from certgen.switching import run_check_switching
+
+    code, text = run_check_switching(log, tau_a, n0)
+    (typer.echo if code < 2 else _err)(text)
+    raise typer.Exit(code)
 
 
 def main() -> None:

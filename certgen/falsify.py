@@ -35,7 +35,7 @@ Constraints = Callable[[Any], Sequence[Any]]
 #: homogeneous of degree 2, so their rounding error scales with |w|^2)
 FEAS_TOL = 1e-9
 
-IPOPT_OPTIONS: dict[str, object] = {
+IPOPT_OPTIONS: dict[str, Any] = {
     # IPOPT relaxes inequality bounds by 1e-8 by default; its answers would then sit just outside the
     # flow set and be rejected by the feasibility test, so the relaxation is switched off
     "ipopt.bound_relax_factor": 0.0,
@@ -188,7 +188,8 @@ def falsify_check(name: str, mode: str | None, margin_builder: Callable[[Any], A
     """:func:`falsify` as a certificate check (method ``falsify``).
 
     ``failed`` with the witness (named coordinates) when the lowest normalised margin is below -TOL,
-    else ``passed`` (a local search proves nothing). ``points`` is the number of IPOPT starts.
+    else ``passed`` (a local search proves nothing). ``points`` is the number of IPOPT starts (at most;
+    infeasible starts are skipped).
     """
     pts = np.atleast_2d(np.asarray(start_points, dtype=float))
     worst, wit = falsify(margin_builder, coords, pts, constraints, max_starts)

@@ -182,7 +182,10 @@ def _best_decay(A: Array, As: Array) -> LyapunovSolution:
         cands.append(lyap)
     if not cands:
         raise NumericalError("max-decay: no verified solution (" + "; ".join(errors) + ")")
-    return max(cands, key=_ratio)
+    best = max(_ratio(c) for c in cands)
+    # the SDP's P is conditioned (it trades BACKOFF of the ratio for it): keep it unless it lost more
+    sdp = [c for c in cands if c.solver == "CLARABEL" and _ratio(c) >= (1 - 2 * BACKOFF) * best]
+    return sdp[0] if sdp else max(cands, key=_ratio)
 
 
 def _solve(prob: object, what: str) -> None:

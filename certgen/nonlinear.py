@@ -200,7 +200,7 @@ def to_casadi(expr: Any, env: dict[Any, Any]) -> Any:
     import sympy as sp
 
     def go(node: Any) -> Any:
-        if node.is_Number:
+        if node.is_Number or node.is_number:
             return float(node)
         if node.is_Symbol:
             return env[node]

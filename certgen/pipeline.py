@@ -42,13 +42,17 @@ def analyze(path: str | Path, options: Options | None = None) -> Certificate:
 
 
 def analyze_loaded(loaded: LoadedSpec, options: Options) -> Certificate:
+    """Run the stages on a loaded spec; spec errors found past loading get the file and line too."""
     from certgen.spec.schema import CascadeSpec
 
-    if isinstance(loaded.spec, CascadeSpec):
-        return _analyze_cascade(loaded, options)
-    from certgen.sampling import analyze_sampled
+    try:
+        if isinstance(loaded.spec, CascadeSpec):
+            return _analyze_cascade(loaded, options)
+        from certgen.sampling import analyze_sampled
 
-    return analyze_sampled(loaded, options)
+        return analyze_sampled(loaded, options)
+    except SpecError as exc:
+        raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
 
 
 @dataclass(frozen=True)
@@ -172,10 +176,76 @@ def failed_check_reasons(checks: list[Check]) -> list[str]:
     return out
 
 
+def min_bound_gains(model: object, full: bool = False) -> tuple[list[object], object]:
+    """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.tighten)."""
+    from dataclasses import replace
+
+    from certgen.bounds import mode_gains
+    from certgen.lmi import verify
+    from certgen.model import Model
+    from certgen.tighten import certified_rate, design_min_bound
+
+    assert isinstance(model, Model)
+    design = design_min_bound(model, full=full)
+    gains: list[object] = []
+    for mode, Pc, W in zip(model.modes, design.P_c, design.W, strict=True):
+        lo = verify(mode.F, W, "min-bound", "CLARABEL")
+        lc = verify(mode.A, Pc, "min-bound", "CLARABEL")
+        a_p, gamma_p = certified_rate(mode.A, mode.B, mode.F, mode.G, lc.P, lo.P)
+        g = mode_gains(mode, lo, lc, weight=1.0)
+        gains.append(replace(g, a_p=a_p, gamma_p=gamma_p))
+    return gains, design
+
+
+def _direct_bound(model: object) -> float | None:
+    """The comparison construction: one full quadratic V_p on (x, e) per mode (not the paper's cascade
+    construction); its rate is verified by a generalised eigenvalue, its chi likewise (identity-type jumps)."""
+    import math
+
+    from certgen.bounds import exact_chi, round_up
+    from certgen.model import Model
+    from certgen.tighten import design_min_bound
+
+    assert isinstance(model, Model)
+    d = design_min_bound(model, full=True)
+    assert d.M_full is not None
+    a = min(d.a_p)
+    Ms = {m.name: M for m, M in zip(model.modes, d.M_full, strict=True)}
+    chi = 1.0
+    for (p, q), jump in model.jumps.items():
+        N = jump.J.T @ Ms[q] @ jump.J
+        chi = max(chi, exact_chi(0.5 * (N + N.T), Ms[p]))
+    return round_up(math.log(chi) / a) if chi > 1 else 0.0
+
+
+def _cascade_design(loaded: LoadedSpec, model: object, objective: str) -> tuple[ModeStage, object | None]:
+    from certgen.bounds import switch_bound
+    from certgen.model import Model
+
+    assert isinstance(model, Model)
+    has_given = any(m.given is not None for m in model.modes)
+    if objective == "min-bound" and not has_given:
+        pre = design_modes(loaded, "lyapunov", sampled=False)  # Hurwitz checks and their messages
+        if pre.reasons:
+            return pre, None
+        gains, _ = min_bound_gains(model)
+        stage = ModeStage(gains, [], [])
+    else:
+        stage = design_modes(loaded, objective if objective != "min-bound" else "max-decay", sampled=False)
+    if stage.reasons:
+        return stage, None
+    eps = getattr(loaded.spec.design, "epsilon", None)
+    return stage, switch_bound(model, stage.gains, eps)  # type: ignore[arg-type]
+
+
 def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
-    from certgen.bounds import ModeGains, switch_bound
+    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.certificate import BoundEntry
     from certgen.check import cascade_checks
+    from certgen.errors import NumericalError
     from certgen.model import build_model
+    from certgen.periodic import periodic_lower_bound
+    from certgen.proofs import prove_cascade
     from certgen.symbolic import build_symbolic
 
     spec = loaded.spec
@@ -186,30 +256,62 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     if model.jumps_carry_d and eps is None:
         raise SpecError("design.epsilon", "required when a jump map has J_d != 0 (Theorem 1's epsilon)",
                         loaded.file, loaded.yaml.line("design"))
-    stage = design_modes(loaded, objective, sampled=False)
+    stage, sb_obj = _cascade_design(loaded, model, objective)
     reasons = list(stage.reasons)
     checks = list(stage.checks)
     ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
     theorem = ("Corollary 1 (linear cascade, quadratic V_p, psi(s) = a s)" if not model.jumps_carry_d
-               else "Theorem 1 with quadratic V_p, psi(s) = a s and the (1 + epsilon) split of the jump bound")
+               else "Theorem 1 with quadratic V_p, psi(s) = a s, and Young's split of the jump's d term")
     gains = [g for g in stage.gains if isinstance(g, ModeGains)]
-    if reasons:
+    if reasons or sb_obj is None:
         return Certificate(
             certgen_version=certgen.__version__, spec=ref, kind=model.kind, verdict="not-certified",
             reasons=reasons, modes=[mode_cert(g) for g in gains], chi_bar=None, chi_exact=None,
             chi_defchibar=None, chi_pair=None, rho=None, epsilon=eps, a=None, a_mode=None, tau_a_bound=None,
-            tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem, checks=checks, solver=solver_info())
-    sb = switch_bound(model, gains, eps)
+            tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem, objective=objective, checks=checks,
+            solver=solver_info())
+    assert isinstance(sb_obj, SwitchBound)
+    sb = sb_obj
     checks += cascade_checks(model, gains, sb, options.points)
+    proofs = prove_cascade(model, gains, sb)
+    checks += proofs
     reasons += failed_check_reasons(checks)
     if sb.tau_a_bound is None:
         reasons.append("no ADT bound: a = min_p a_p is not positive")
     elif tau_a is not None and not tau_a > sb.tau_a_bound:
+        pair = f"{sb.chi_pair[0]}->{sb.chi_pair[1]}" if sb.chi_pair else "-"
         reasons.append(
             f"proposed tau_a = {tau_a:.6g} is not above the certified bound {sb.tau_a_bound:.6g} "
-            f"({theorem}: tau_a > ln(chi_bar)/a with chi_bar = {sb.chi_bar:.6g} set by switch "
-            f"{sb.chi_pair[0] if sb.chi_pair else '-'}->{sb.chi_pair[1] if sb.chi_pair else '-'}, "
+            f"({theorem}: tau_a > ln(chi_bar)/a with chi_bar = {sb.chi_bar:.6g} set by switch {pair}, "
             f"a = {sb.a:.6g} set by mode '{sb.a_mode}')")
+    all_proved = bool(proofs) and all(c.status == "proved" for c in proofs)
+    chosen_status = "failed" if reasons and sb.tau_a_bound is not None and any(
+        c.status == "failed" for c in checks) else ("proved" if all_proved else "passed")
+    bounds = [BoundEntry(objective=objective, construction=_construction(objective), tau_a_bound=sb.tau_a_bound,
+                         status=chosen_status, detail="the certificate's objective")]
+    for other in ("lyapunov", "max-decay", "min-bound"):
+        if other == objective:
+            continue
+        try:
+            st, sbo = _cascade_design(loaded, model, other)
+            val = sbo.tau_a_bound if isinstance(sbo, SwitchBound) and not st.reasons else None
+            bounds.append(BoundEntry(objective=other, construction=_construction(other), tau_a_bound=val,
+                                     status="passed", detail="P verified by eigenvalues; not grid-checked"))
+        except NumericalError as exc:
+            bounds.append(BoundEntry(objective=other, construction=_construction(other), tau_a_bound=None,
+                                     status="error", detail=str(exc)))
+    if not model.jumps_carry_d:
+        try:
+            bounds.append(BoundEntry(objective="min-bound", construction="direct: one full quadratic V_p on (x, e) "
+                                     "per mode (comparison, not the paper's cascade construction)",
+                                     tau_a_bound=_direct_bound(model), status="passed",
+                                     detail="eigenvalue-verified; not part of the certificate"))
+        except NumericalError as exc:
+            bounds.append(BoundEntry(objective="min-bound", construction="direct", tau_a_bound=None, status="error",
+                                     detail=str(exc)))
+    known = [b.tau_a_bound for b in bounds if b.tau_a_bound is not None]
+    t_max = max(known + [1.0]) * 2
+    lower = periodic_lower_bound(model, t_max)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], sb.a, sampled=False)
     return Certificate(
@@ -221,4 +323,11 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         chi_bar=sb.chi_bar, chi_exact=sb.chi_exact, chi_defchibar=sb.chi_defchibar,
         chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
         a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
+        objective=objective, bounds=bounds, tau_a_periodic_lower=lower,
         checks=checks, V=sym.V, W=sym.W, solver=solver_info())
+
+
+def _construction(objective: str) -> str:
+    if objective == "min-bound":
+        return "cascade (block-diagonal V_p = V_c + W_p-weighted V_o), ISS gains from one LMI, bound minimised"
+    return "cascade, the paper's Prop. 2 construction (V_p = 4 nu_bar V_o + V_c, Section 3 constants)"

@@ -96,15 +96,15 @@ def prove_sampled(model: object, gains: list[object], filters: list[object], rat
             continue
         A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
         Pc, Po, w = X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight)  # type: ignore[attr-defined]
-        I, Z0 = X.eye(n), X.zeros
+        eye_n, Z0 = X.eye(n), X.zeros
 
         def row(*blocks: X.Q) -> X.Q:
             return X.block([list(blocks)])
 
-        Xm = row(I, Z0(n, n), Z0(n, ny), Z0(n, n))
-        Em = row(Z0(n, n), I, Z0(n, ny), Z0(n, n))
+        Xm = row(eye_n, Z0(n, n), Z0(n, ny), Z0(n, n))
+        Em = row(Z0(n, n), eye_n, Z0(n, ny), Z0(n, n))
         Dy = row(Z0(ny, n), Z0(ny, n), X.eye(ny), Z0(ny, n))
-        Dz = row(Z0(n, n), Z0(n, n), Z0(n, ny), I)
+        Dz = row(Z0(n, n), Z0(n, n), Z0(n, ny), eye_n)
         BK = X.mul(B, K)
         neg = Fraction(-1)
         Xdot = X.add(X.mul(A, Xm), X.scale(neg, X.mul(BK, X.add(Xm, Em, Dz))))

@@ -321,6 +321,12 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
         out.append(grid_check("flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c)", sm.name,
                               flow_margin_builder(sm, g, f, r), coords, pts,
                               detail=f"real closed loop; lambda c0 = {r!r}; 60% of points on the event boundary"))
+        if sm.nonlinear:
+            from certgen.falsify import falsify_check, flow_set_constraints, worst_points
+
+            margin = flow_margin_builder(sm, g, f, r)
+            out.append(falsify_check(out[-1].name, sm.name, margin, coords, worst_points(margin, pts, 5),
+                                     flow_set_constraints(n, ny, f.mu_o, f.mu_c), detail=f"lambda c0 = {r!r}"))
         N = flow_matrix(sm, g, f, r)
         if N is not None:
             chk = psd_check("flow set (eta at its flow-set minimum): quadratic form >= 0", sm.name, N)
@@ -359,39 +365,28 @@ INTER_EVENT = ("No guaranteed positive lower bound on inter-event times is deriv
                "certgen simulate reports the observed minimum.")
 
 
-def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
-    """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
-    from certgen.pipeline import Options, design_modes, failed_check_reasons, mode_cert, solver_info
-    from certgen.symbolic import build_symbolic
+@dataclass(frozen=True)
+class Theorem2:
+    """Filters, rate, chi and the bound of Theorem 2 for verified mode gains."""
 
-    assert isinstance(options, Options)
-    spec = loaded.spec
-    model = build_model(spec)
-    lam = float(spec.design.lambda_)  # type: ignore[union-attr]
-    objective = options.objective or spec.design.objective
-    tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
-    stage = design_modes(loaded, objective, sampled=True)
-    reasons = list(stage.reasons)
-    checks = list(stage.checks)
-    gains = [g for g in stage.gains if isinstance(g, ModeGains)]
-    ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
-    theorem = "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s)"
-    base = dict(certgen_version=certgen.__version__, spec=ref, kind=model.kind, tau_a=tau_a, N0=spec.dwell.N0,
-                theorem=theorem, solver=solver_info(), epsilon=None, rho=0.0)
-    if reasons:
-        return Certificate(verdict="not-certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
-                           chi_bar=None, chi_exact=None, chi_defchibar=None, chi_pair=None, a=None, a_mode=None,
-                           tau_a_bound=None, checks=checks, **base)  # type: ignore[arg-type]
+    filters: list[FilterGains]
+    rate: float
+    rate_mode: str
+    chi: float
+    chi_exact: float
+    chi_samp: float
+    pair: tuple[str, str] | None
+    c0: float
+    zeta_star: float
+    tau_bound: float | None
+
+
+def theorem2(model: Model, gains: list[ModeGains], lam: float) -> Theorem2:
+    """D1-D3 filters per mode, lambda c0 = min_p r_p, chi (exact and eq. chiSamp) and the ADT bound."""
     by_name = {sm.name: sm for sm in model.sampled}
     filters = [given_filters(by_name[g.name], g, lam) for g in gains]
-    for f in filters:
-        for k, label in (("k_o", "V_o"), ("k_c", "V_c"), ("k_eo", "eta_o"), ("k_ec", "eta_c")):
-            if getattr(f, k) <= 0:
-                reasons.append(f"mode '{f.name}': flow-set decrease fails: the coefficient of {label} in "
-                               f"-d/dt(V_p + eta_o + eta_c) is {getattr(f, k):.6g} (must be > 0)")
     rate_mode = min(filters, key=lambda f: f.rate)
     rate = rate_mode.rate
-    # chi: sup V_q / V_p over p != q (exact), and eq. (chiSamp) in its quadratic form
     chi_exact, chi_samp, pair = 1.0, 1.0, None
     if len(gains) > 1:
         chi_exact, chi_samp = 0.0, 0.0
@@ -406,14 +401,87 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
                 if c > chi_exact:
                     chi_exact, pair = c, (gp.name, gq.name)
     chi = min(chi_exact, chi_samp)
-    a_min = min(g.a_p for g in gains)
     c0 = rate / lam if rate > 0 else 0.0
     zeta_star = math.log(max(chi, 1.0)) / c0 if c0 > 0 else math.inf
     tau_bound = round_up(zeta_star / lam) if c0 > 0 else None
+    return Theorem2(filters, rate, rate_mode.name, chi, chi_exact, chi_samp, pair, c0, zeta_star, tau_bound)
+
+
+def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, tau_bound: float | None,
+                  checks: list[Check], proofs: list[Check]) -> tuple[list[object], float | None]:
+    """Theorem 2's bound under every objective, and the periodic lower bound of the unsampled loop."""
+    from certgen.certificate import BoundEntry
+    from certgen.errors import NumericalError
+    from certgen.periodic import periodic_lower_bound
+    from certgen.pipeline import design_modes
+
+    status = "failed" if any(c.status == "failed" for c in checks) else (
+        "proved" if proofs and all(c.status == "proved" for c in proofs)
+        and not any(sm.nonlinear for sm in model.sampled) else "passed")
+    construction = "Theorem 2, quadratic V_p = 4 nu_bar V_o + V_c with D1-D3 filters (derived, errata fixed)"
+    out: list[object] = [BoundEntry(objective=objective, construction=construction, tau_a_bound=tau_bound,
+                                    status=status, detail="the certificate's objective")]
+    for other in ("lyapunov", "max-decay"):
+        if other == objective or any(sm.nonlinear for sm in model.sampled) and other == "lyapunov":
+            continue
+        try:
+            st = design_modes(loaded, other, sampled=True)
+            gains = [g for g in st.gains if isinstance(g, ModeGains)]
+            val = None if st.reasons else theorem2(model, gains, lam).tau_bound
+            out.append(BoundEntry(objective=other, construction=construction, tau_a_bound=val, status="passed",
+                                  detail="P verified by eigenvalues; not grid-checked"))
+        except NumericalError as exc:
+            out.append(BoundEntry(objective=other, construction=construction, tau_a_bound=None, status="error",
+                                  detail=str(exc)))
+    known = [b.tau_a_bound for b in out if b.tau_a_bound is not None]  # type: ignore[attr-defined]
+    lower = periodic_lower_bound(model, 2 * max(known + [1.0]))
+    return out, lower
+
+
+def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
+    """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
+    from certgen.pipeline import Options, design_modes, failed_check_reasons, mode_cert, solver_info
+    from certgen.symbolic import build_symbolic
+
+    assert isinstance(options, Options)
+    spec = loaded.spec
+    model = build_model(spec)
+    lam = float(spec.design.lambda_)  # type: ignore[union-attr]
+    objective = options.objective or spec.design.objective
+    if objective == "min-bound":  # the bound-minimising search exists for Corollary 1 only (tighten.py)
+        objective = "max-decay"
+    tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
+    stage = design_modes(loaded, objective, sampled=True)
+    reasons = list(stage.reasons)
+    checks = list(stage.checks)
+    gains = [g for g in stage.gains if isinstance(g, ModeGains)]
+    ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
+    theorem = "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s)"
+    base = dict(certgen_version=certgen.__version__, spec=ref, kind=model.kind, tau_a=tau_a, N0=spec.dwell.N0,
+                theorem=theorem, solver=solver_info(), epsilon=None, rho=0.0)
+    if reasons:
+        return Certificate(verdict="not-certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
+                           chi_bar=None, chi_exact=None, chi_defchibar=None, chi_pair=None, a=None, a_mode=None,
+                           tau_a_bound=None, checks=checks, **base)  # type: ignore[arg-type]
+    t2 = theorem2(model, gains, lam)
+    filters, rate, rate_mode, chi, chi_exact, chi_samp, pair = (t2.filters, t2.rate, t2.rate_mode, t2.chi,
+                                                                t2.chi_exact, t2.chi_samp, t2.pair)
+    c0, zeta_star, tau_bound = t2.c0, t2.zeta_star, t2.tau_bound
+    a_min = min(g.a_p for g in gains)
+    for f in filters:
+        for k, label in (("k_o", "V_o"), ("k_c", "V_c"), ("k_eo", "eta_o"), ("k_ec", "eta_c")):
+            if getattr(f, k) <= 0:
+                reasons.append(f"mode '{f.name}': flow-set decrease fails: the coefficient of {label} in "
+                               f"-d/dt(V_p + eta_o + eta_c) is {getattr(f, k):.6g} (must be > 0)")
     checks += sampled_checks(model, gains, filters, lam, rate, chi, options.points)
+    from certgen.proofs import prove_sampled
+
+    proofs = prove_sampled(model, gains, filters, rate, chi)
+    checks += proofs
     reasons += failed_check_reasons(checks)
+    bounds, lower = _side_by_side(loaded, model, objective, lam, tau_bound, checks, proofs)
     if tau_bound is None:
-        reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode.name}') "
+        reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")
     elif tau_a is not None and not tau_a > tau_bound:
         reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {tau_bound:.6g} "
@@ -433,6 +501,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         verdict="not-certified" if reasons else "certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
         chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
         a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
+        objective=objective, bounds=bounds, tau_a_periodic_lower=lower,
         W=sym.W, **base)  # type: ignore[arg-type]
 
 

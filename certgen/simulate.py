@@ -29,6 +29,8 @@ mu_c sqrt(eta_c)); ``events.csv`` (t, j, kind, mode, lhs, rhs: every jump with i
 
 from __future__ import annotations
 
+import csv
+import json
 import math
 from collections import deque
 from collections.abc import Callable
@@ -254,46 +256,78 @@ class _Flow:
     step: float  # largest accepted step, the first-step guess of the next interval
 
 
+def _rms(v: Array) -> float:
+    return float(np.sqrt(np.dot(v, v) / v.size))
+
+
 def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
           events: list[Callable[[float, Array], float]], max_step: float, first_step: float | None) -> _Flow:
     """Integrate from t0 until t1 or the first upward zero crossing of an event function.
 
-    This is ``solve_ivp(..., events=...)`` with terminal, direction +1 events (sign change between
-    accepted steps, then Brent's method on the dense output to 4 eps, as scipy does), written out so that
-    the step size carries over from one flow interval to the next: between two sampling events there
-    are often only one or two steps, and the initial-step heuristic would double the cost.
+    Dormand-Prince 5(4) with scipy's tableau and step-size control (``scipy.integrate.RK45``) and, like
+    ``solve_ivp(..., events=...)`` with terminal direction +1 events, a sign test between accepted steps
+    and Brent's method (to 4 eps) on the step's quartic dense output. Written out because flows between
+    two sampling events are often a single step: solver set-up and the initial-step heuristic of
+    ``solve_ivp`` would dominate, so the step size carries over from one flow interval to the next.
     """
     from scipy.integrate import RK45
     from scipy.optimize import brentq
 
-    h0 = min(first_step, t1 - t0) if first_step else None
-    try:
-        solver = RK45(rhs, t0, s0, t1, rtol=opt.rtol, atol=opt.atol, max_step=max_step, first_step=h0)
-        g_old = [ev(t0, s0) for ev in events]
-        ts, ys, big = [t0], [s0], 0.0
-        while solver.status == "running":
-            t_old = solver.t
-            msg = solver.step()
-            if solver.status == "failed":
-                raise SimulationError(f"integration failed at t = {solver.t:.9g}: {msg}")
-            if not np.all(np.isfinite(solver.y)):
-                raise SimulationError(f"the state is not finite at t = {solver.t:.9g} (blow-up)")
-            big = max(big, float(solver.step_size or 0.0))
-            g_new = [ev(solver.t, solver.y) for ev in events]
-            crossed = [i for i, (a, b) in enumerate(zip(g_old, g_new, strict=True)) if a < 0 <= b]
-            if crossed:
-                dense = solver.dense_output()
-                roots = {i: brentq(lambda tt, i=i: events[i](tt, dense(tt)), t_old, solver.t,
-                                   xtol=4 * np.finfo(float).eps, rtol=4 * np.finfo(float).eps) for i in crossed}
-                t_ev = min(roots.values())
-                ts.append(t_ev)
-                ys.append(dense(t_ev))
-                return _Flow(np.array(ts), np.array(ys).T, [i for i, r in roots.items() if r == t_ev], big)
-            ts.append(solver.t)
-            ys.append(solver.y.copy())
-            g_old = g_new
-    except (ValueError, ArithmeticError) as exc:
-        raise SimulationError(f"integration failed on [{t0:.9g}, {t1:.9g}]: {exc}") from exc
+    tab_a, tab_b, tab_c, tab_e, tab_p = RK45.A, RK45.B, RK45.C, RK45.E, RK45.P
+    rtol, atol, eps = opt.rtol, opt.atol, float(np.finfo(float).eps)
+    t, y = t0, np.array(s0, dtype=float)
+    f = rhs(t, y)
+    k = np.empty((7, y.size))
+    if first_step:
+        h = first_step
+    else:
+        scale = atol + np.abs(y) * rtol
+        d0, d1 = _rms(y / scale), _rms(f / scale)
+        h = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    g_old = [ev(t, y) for ev in events]
+    ts, ys, big = [t], [y], 0.0
+    while t < t1:
+        h = min(h, max_step, t1 - t)
+        rejected = False
+        while True:
+            if h < 10 * eps * max(1.0, abs(t)):
+                raise SimulationError(f"integration failed at t = {t:.9g}: step size below machine precision")
+            k[0] = f
+            for i in range(1, 6):
+                k[i] = rhs(t + tab_c[i] * h, y + h * (k[:i].T @ tab_a[i, :i]))
+            y_new = y + h * (k[:6].T @ tab_b)
+            t_new = t + h if t + h < t1 else t1
+            f_new = rhs(t_new, y_new)
+            k[6] = f_new
+            err = _rms(h * (k.T @ tab_e) / (atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol))
+            if not np.isfinite(err):
+                raise SimulationError(f"the state is not finite after t = {t:.9g} (blow-up)")
+            if err < 1:
+                factor = 10.0 if err == 0 else min(10.0, 0.9 * err ** -0.2)
+                break
+            h *= max(0.2, 0.9 * err ** -0.2)
+            rejected = True
+        g_new = [ev(t_new, y_new) for ev in events]
+        crossed = [i for i, (a, b) in enumerate(zip(g_old, g_new, strict=True)) if a < 0 <= b]
+        big = max(big, h)
+        if crossed:
+            q = k.T @ tab_p
+            t_old, y_old, step = t, y, h
+
+            def dense(tt: float, q: Array = q, t_old: float = t_old, y_old: Array = y_old, step: float = step) -> Array:
+                x = (tt - t_old) / step
+                return y_old + step * (q @ np.array([x, x * x, x**3, x**4]))
+
+            roots = {i: brentq(lambda tt, i=i: events[i](tt, dense(tt)), t_old, t_new, xtol=4 * eps, rtol=4 * eps)
+                     for i in crossed}
+            t_ev = min(roots.values())
+            ts.append(t_ev)
+            ys.append(dense(t_ev))
+            return _Flow(np.array(ts), np.array(ys).T, [i for i, r in roots.items() if r == t_ev], big)
+        t, y, f, g_old = t_new, y_new, f_new, g_new
+        ts.append(t)
+        ys.append(y)
+        h *= min(1.0, factor) if rejected else factor
     return _Flow(np.array(ts), np.array(ys).T, [], big)
 
 
@@ -316,7 +350,7 @@ def _norm(v: Array) -> float:
 
 
 def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: SwitchingSignal, t_final: float,
-                 progress: Callable[[float], None] | None) -> tuple[list[_Seg], list[Event], _Guard]:
+                 progress: Callable[[float, float], None] | None) -> tuple[list[_Seg], list[Event], _Guard]:
     assert cert.sampling is not None
     n = model.n_c
     names = model.mode_names
@@ -381,7 +415,7 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
             t, state = float(ts[-1]), ys[:, -1].copy()
             fired = fl.fired
             if progress is not None:
-                progress(t)
+                progress(t, t_final)
         if period is None:
             # a channel already at (or past) its threshold is in D too; the event search only sees sign changes
             lo, ro, lc, rc = conditions(state)
@@ -417,7 +451,7 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
 
 
 def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: float,
-                 progress: Callable[[float], None] | None) -> tuple[list[_Seg], list[Event], _Guard]:
+                 progress: Callable[[float, float], None] | None) -> tuple[list[_Seg], list[Event], _Guard]:
     nc, no, nd = model.n_c, model.n_o, model.n_d
     names = model.mode_names
     amp = opt.disturbance
@@ -446,7 +480,7 @@ def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: f
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
             t, state = float(ts[-1]), ys[:, -1].copy()
             if progress is not None:
-                progress(t)
+                progress(t, t_final)
         if k < len(sig.times):
             q = sig.modes[k]
             jump = model.jumps[(names[p], names[q])]
@@ -583,7 +617,7 @@ def _statistics(res_kind: str, cols: tuple[str, ...], data: Array, events: list[
 
 
 def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None = None,
-             progress: Callable[[float], None] | None = None) -> SimResult:
+             progress: Callable[[float, float], None] | None = None) -> SimResult:
     """Simulate the certified hybrid closed loop of ``loaded`` and check W along the solution.
 
     Parameters
@@ -595,7 +629,7 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     options:
         :class:`SimOptions`.
     progress:
-        Called with the current time after each integrated segment (the CLI draws a progress bar).
+        Called with (t, t_final) after each integrated flow interval (the CLI draws a progress bar).
 
     Raises
     ------
@@ -650,7 +684,7 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
 
 
 def simulate_path(path: str | Path, options: SimOptions | None = None, points: int = 2000,
-                  progress: Callable[[float], None] | None = None) -> tuple[SimResult, Certificate]:
+                  progress: Callable[[float, float], None] | None = None) -> tuple[SimResult, Certificate]:
     """Load, analyze (``points`` per grid check) and simulate one spec."""
     from certgen.pipeline import Options, analyze_loaded
     from certgen.spec.load import load_spec
@@ -658,3 +692,202 @@ def simulate_path(path: str | Path, options: SimOptions | None = None, points: i
     loaded = load_spec(path)
     cert = analyze_loaded(loaded, Options(points=points))
     return simulate(loaded, cert, options, progress), cert
+
+
+# --- outputs: files, plots, terminal summary ------------------------------------------------------
+
+
+def _fmt(v: object) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else ("-" if v is None else str(v))
+
+
+def summary_text(res: SimResult) -> str:
+    """The statistics as terminal lines (also in stats.json)."""
+    st = res.stats
+    sw = st["switching"]
+    assert isinstance(sw, dict)
+    lines = [f"simulated {res.spec_name} ({res.kind}) on [0, {_fmt(st['t_final'])}]: {st['jumps']} jumps, "
+             f"{st['samples']} samples",
+             f"switching: {sw['kind']}, tau_a = {_fmt(sw['tau_a'])} (certified bound {_fmt(res.tau_a_bound)}), "
+             f"N0 = {_fmt(sw['N0'])}, {sw['switches']} switches; {sw['adt_worst_window']}"]
+    for label, ch in (st.get("sampling") or {}).items():  # type: ignore[attr-defined]
+        lines.append(f"{label} channel: {ch['events']} sampling events, min inter-event time "
+                     f"{_fmt(ch['min_inter_event'])}, mean {_fmt(ch['mean_inter_event'])}")
+    if "max_events_per_unit_time" in st:
+        lines.append(f"most sampling events in a unit time window: {st['max_events_per_unit_time']} "
+                     f"(limit {res.options.max_rate:g}; total limit {res.options.max_events})")
+    reached = (f"yes, at t = {_fmt(st['reached_origin_at'])}" if st["reached_origin"] else "no")
+    lines.append(f"|state| from {_fmt(st['state_norm_initial'])} to {_fmt(st['state_norm_final'])}; reached "
+                 f"{res.options.origin_tol:g} of the origin: {reached}")
+    w = res.w_check
+    verdict = "consistent with the certificate" if w.ok else "VIOLATED"
+    def worst(v: float, at: tuple[float, int]) -> str:
+        return f"{v:.3g} at (t, j) = ({at[0]:.6g}, {at[1]})" if math.isfinite(v) else "none (no such jump)"
+
+    lines.append(f"W along the solution ({verdict}, relative tolerance {res.options.w_rtol:g}): worst relative "
+                 f"increase on flows {worst(w.flow_worst, w.flow_at)}; worst relative change at sampling jumps "
+                 f"{worst(w.sample_worst, w.sample_at)}; worst relative excess of W+ over exp(-2c(zeta - zeta*)) W "
+                 f"= {w.factor:.6g} W at switches {worst(w.switch_worst, w.switch_at)}")
+    lines.append(res.coverage)
+    return "\n".join(lines)
+
+
+def _figure(rows: int, height: float) -> tuple[object, list[object]]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, height), layout="constrained")
+    FigureCanvasAgg(fig)  # the Agg canvas, without touching pyplot's global backend
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def _mark_switches(ax: object, res: SimResult) -> None:
+    for ev in res.events:
+        if ev.kind == "switch":
+            ax.axvline(ev.t, color="0.5", lw=0.8, ls=":")  # type: ignore[attr-defined]
+
+
+def write_plots(res: SimResult, out: Path) -> list[Path]:
+    """PNG plots: the paper's missing Figure (sampled specs), the states, and W with its jumps marked."""
+    paths = []
+    t = res.col("t")
+    if res.kind != "cascade":
+        fig, (a1, a2, a3) = _figure(3, 7.5)
+        for ax, err, thr, lab in ((a1, "err_o", "thr_o", ("|y - y_d|", r"$\bar\mu_{o,\sigma}\sqrt{\eta_o}$")),
+                                  (a2, "err_c", "thr_c", ("|z - z_d|", r"$\bar\mu_{c,\sigma}\sqrt{\eta_c}$"))):
+            e = res.col(err)
+            ax.semilogy(t, np.where(e > 0, e, np.nan), lw=0.6, label=lab[0])  # type: ignore[attr-defined]
+            ax.semilogy(t, res.col(thr), lw=1.0, label=lab[1])  # type: ignore[attr-defined]
+            ax.legend(loc="upper right", fontsize=8)  # type: ignore[attr-defined]
+            _mark_switches(ax, res)
+        a1.set_title("sampling errors against their thresholds (log scale); switches dotted")  # type: ignore[attr-defined]
+        a3.step(t, res.col("mode"), where="post")  # type: ignore[attr-defined]
+        a3.set_yticks(range(len(res.mode_names)), res.mode_names)  # type: ignore[attr-defined]
+        a3.set_ylabel("sigma(t)")  # type: ignore[attr-defined]
+        a3.set_xlabel("t")  # type: ignore[attr-defined]
+        paths.append(out / "sampling_errors.png")
+        fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    fig, (ax,) = _figure(1, 4.0)
+    for c in res.columns:
+        if c[0] in "xze" and c[1:].isdigit():
+            ax.plot(t, res.col(c), lw=0.8, label=c)  # type: ignore[attr-defined]
+    _mark_switches(ax, res)
+    ax.legend(loc="upper right", fontsize=8, ncol=2)  # type: ignore[attr-defined]
+    ax.set_xlabel("t")  # type: ignore[attr-defined]
+    ax.set_title("states (switches dotted)")  # type: ignore[attr-defined]
+    paths.append(out / "states.png")
+    fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    fig, (aw, ae) = _figure(2, 5.0)
+    W = res.col("W")
+    aw.semilogy(t, np.where(W > 0, W, np.nan), lw=0.8, label="W")  # type: ignore[attr-defined]
+    j = res.col("j")
+    for ev in res.events:
+        if ev.kind == "switch":
+            before, after = np.nonzero(j == ev.j)[0], np.nonzero(j == ev.j + 1)[0]
+            if before.size and after.size:
+                aw.plot([ev.t, ev.t], [W[before[-1]], W[after[0]]], "r-o", ms=3)  # type: ignore[attr-defined]
+    aw.set_title(f"W along hybrid time; switching jumps in red (zeta = {res.w_check.zeta:.4g})")  # type: ignore[attr-defined]
+    kinds = [k for k in ("sample_o", "sample_c", "periodic", "switch") if any(e.kind == k for e in res.events)]
+    if kinds:
+        ae.eventplot([[e.t for e in res.events if e.kind == k] for k in kinds], linelengths=0.8,  # type: ignore[attr-defined]
+                     linewidths=0.4)
+        ae.set_yticks(range(len(kinds)), kinds)  # type: ignore[attr-defined]
+    ae.set_xlabel("t (jumps: one tick each)")  # type: ignore[attr-defined]
+    paths.append(out / "lyapunov_W.png")
+    fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    return paths
+
+
+def _json_safe(v: object) -> object:
+    """Standard JSON: non-finite floats (a worst case over no jumps is -inf) become null."""
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, float | np.floating):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer | np.bool_):
+        return v.item()
+    return v
+
+
+def write_outputs(res: SimResult, out: Path) -> list[Path]:
+    """trajectory.csv, events.csv, stats.json and the PNG plots in ``out`` (created if needed)."""
+    out.mkdir(parents=True, exist_ok=True)
+    traj = out / "trajectory.csv"
+    np.savetxt(traj, res.data, delimiter=",", header=",".join(res.columns), comments="", fmt="%.17g")
+    evp = out / "events.csv"
+    with evp.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "j", "kind", "mode", "to", "lhs", "rhs"])
+        for e in res.events:
+            w.writerow([repr(e.t), e.j, e.kind, e.mode, e.to, repr(e.lhs), repr(e.rhs)])
+    stp = out / "stats.json"
+    stats = dict(res.stats, modes=list(res.mode_names), spec=res.spec_name, kind=res.kind)
+    stp.write_text(json.dumps(_json_safe(stats), indent=2, sort_keys=True, allow_nan=False) + "\n", encoding="utf-8")
+    return [traj, evp, stp, *write_plots(res, out)]
+
+
+class ProgressBar:
+    """A rich progress bar over simulated time on stderr; silent when stderr is not a terminal."""
+
+    def __init__(self) -> None:
+        import sys
+
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.progress = Progress(TextColumn("simulating"), BarColumn(), TextColumn("t = {task.completed:.4g}"),
+                                 TimeElapsedColumn(), console=Console(stderr=True),
+                                 disable=not sys.stderr.isatty(), transient=True)
+        self.task = self.progress.add_task("sim", total=None)
+
+    def __enter__(self) -> ProgressBar:
+        self.progress.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.stop()
+
+    def __call__(self, t: float, t_final: float) -> None:
+        self.progress.update(self.task, completed=min(t, t_final), total=t_final)
+
+
+def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
+                 points: int = 2000) -> tuple[int, str, str]:
+    """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
+
+    Exit codes: 0 ran, 2 bad input (spec, options, switching log), 3 numerical failure or internal error.
+    """
+    import dataclasses
+    import os
+
+    from certgen.spec.load import load_spec
+    from certgen.switching import read_switch_csv
+    from certgen.validate import run_spec
+
+    res = run_spec(spec, None, points, None)
+    if res.cert is None:
+        return res.code, "", res.message
+    try:
+        if switch_list is not None:
+            options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
+        loaded = load_spec(spec)
+        with ProgressBar() as bar:
+            sim = simulate(loaded, res.cert, options, bar)
+    except SpecError as exc:
+        return 2, "", f"bad input: {exc.render()}"
+    except NumericalError as exc:
+        return 3, "", f"numerical failure: {spec}: {exc}"
+    except Exception as exc:  # noqa: BLE001 - the contract: anything else is an internal error, exit 3
+        if os.environ.get("CERTGEN_DEBUG"):
+            raise
+        return 3, "", f"internal error: {spec}: {type(exc).__name__}: {exc}"
+    text = summary_text(sim)
+    if out is not None:
+        try:
+            text += "\n" + "\n".join(f"wrote {p}" for p in write_outputs(sim, out))
+        except OSError as exc:
+            return 3, text, f"cannot write the simulation outputs to {out}: {exc}"
+    return 0, text, ""

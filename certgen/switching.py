@@ -301,5 +301,20 @@ def signal_from_log(log: SwitchLog, mode_names: list[str], tau_a: float, n0: flo
     return SwitchingSignal(tuple(times), tuple(modes), initial, tau_a, n0, "list")
 
 
+
+
+def run_check_switching(log: Path, tau_a: float, n0: float) -> tuple[int, str]:
+    """``certgen check-switching``: (exit code, message); 0 ADT holds, 1 it fails, 2 malformed input."""
+    if not (math.isfinite(tau_a) and tau_a > 0) or not (math.isfinite(n0) and n0 >= 1):
+        return 2, f"bad input: need --tau-a > 0 and --n0 >= 1 (got {tau_a!r}, {n0!r})"
+    try:
+        parsed = read_switch_csv(log)
+    except SpecError as exc:
+        return 2, f"bad input: {exc.render()}"
+    ok, worst = check_adt(parsed.times, tau_a, n0)
+    head = f"{log}: {len(parsed.times)} switches, tau_a = {tau_a:g}, N0 = {n0:g}"
+    return (0 if ok else 1), f"{head}\n{worst.describe()}"
+
+
 __all__ = ["ADT_TOL", "AdtCheck", "SwitchLog", "SwitchingSignal", "adt_timer", "check_adt", "periodic_signal",
-           "random_signal", "read_switch_csv", "signal_from_log", "timer_before_switches"]
+           "random_signal", "read_switch_csv", "run_check_switching", "signal_from_log", "timer_before_switches"]

@@ -44,6 +44,7 @@ class BoundDesign:
     a_p: tuple[float, ...]
     gamma_p: tuple[float, ...]
     a_target: float
+    M_full: tuple[Array, ...] | None = None  # the direct construction's full V_p matrices
 
 
 class _Feasibility:
@@ -160,7 +161,7 @@ def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
             break
     else:
         raise NumericalError("min-bound: the final re-solve near the best (a, chi) is not optimal")
-    Pcs, Ws, aps, gps = [], [], [], []
+    Pcs, Ws, aps, gps, fulls = [], [], [], [], []
     for i, mode in enumerate(model.modes):
         if full:
             M = np.array(fz.full[i].value, dtype=float)
@@ -168,6 +169,7 @@ def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
             nc = model.n_c
             Pc, W = M[:nc, :nc].copy(), M[nc:, nc:].copy()
             a_p, gamma_p = certified_rate(mode.A, mode.B, mode.F, mode.G, Pc, W, M)
+            fulls.append(M)
         else:
             Pc = np.array(fz.Pc[i].value, dtype=float)
             W = np.array(fz.W[i].value, dtype=float)
@@ -179,7 +181,7 @@ def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
         Ws.append(W)
         aps.append(a_p)
         gps.append(gamma_p)
-    return BoundDesign(tuple(Pcs), tuple(Ws), tuple(aps), tuple(gps), best_a)
+    return BoundDesign(tuple(Pcs), tuple(Ws), tuple(aps), tuple(gps), best_a, tuple(fulls) if full else None)
 
 
 def certified_rate(A: Array, B: Array, F: Array, G: Array, Pc: Array, W: Array,

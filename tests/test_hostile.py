@@ -332,28 +332,33 @@ def test_random_documents_exit_0_1_or_2(doc: str, scratch: Path) -> None:
 _BASE = YAML(typ="safe", pure=True).load((SPECS / "cascade_two_mode.yaml").read_text())
 
 
+def _leaves(node: object, out: list[tuple[object, object]]) -> list[tuple[object, object]]:
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for k, v in list(items):
+        if isinstance(v, (dict, list)) and v:
+            _leaves(v, out)
+        else:
+            out.append((node, k))
+    return out
+
+
 def _mutate(seed: list[tuple[int, object]]) -> object:
-    """The shipped two-mode cascade with some leaves replaced, keys dropped or added."""
+    """The shipped two-mode cascade with some leaves replaced or dropped, or a key added.
+
+    Most leaves are matrix entries, so most mutations keep the spec valid but change its numbers.
+    """
     import copy
 
     doc = copy.deepcopy(_BASE)
     for pick, value in seed:
-        node, parents = doc, []
-        while isinstance(node, (dict, list)) and node:
-            keys = list(node) if isinstance(node, dict) else list(range(len(node)))
-            k = keys[pick % len(keys)]
-            parents.append((node, k))
-            node = node[k]
-            pick //= 3
-        if not parents:
-            continue
-        parent, k = parents[-1]
-        if value == "<drop>" and isinstance(parent, dict):
-            del parent[k]
+        leaves = _leaves(doc, [])
+        parent, k = leaves[pick % len(leaves)]
+        if value == "<drop>":
+            del parent[k]  # type: ignore[attr-defined]
         elif value == "<add>" and isinstance(parent, dict):
             parent["unexpected"] = 1
         else:
-            parent[k] = value
+            parent[k] = value  # type: ignore[index]
     return doc
 
 

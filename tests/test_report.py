@@ -36,13 +36,14 @@ HYBRID_SYMBOLS = {
     r"\chi_{\mathrm{exact}}": "chi_exact", r"\chi_{\mathrm{defchibar}}": "chi_defchibar",
     r"\chi_{\mathrm{chiSamp}}": "chi_defchibar", r"\bar\chi": "chi_bar", r"\rho": "rho", r"\varepsilon": "epsilon",
     "a": "a", r"\tau_a^*": "tau_a_bound", r"\tau_a": "tau_a", "N_0": "N0",
+    r"\tau_{a,\mathrm{per}}": "tau_a_periodic_lower",
 }
 
 LOW_TAU = """\
 certgen: 1
 name: low-tau
 kind: cascade
-dwell: {tau_a: 1.0, N0: 2}
+dwell: {N0: 2}
 modes:
   - name: fast
     A: [[-1.0, 0.0], [0.0, -2.0]]
@@ -201,6 +202,8 @@ def json_scalars(cert: Certificate) -> dict[tuple[str, str], float | None]:
         out |= scal(m, m["name"])
     for p in data["pairs"]:
         out |= scal(p, f"{p['source']}->{p['target']}")
+    for i, b in enumerate(data.get("bounds") or []):
+        out |= scal(b, f"bounds[{i}]")
     if data.get("sampling"):
         out |= scal(data["sampling"], "sampling")
         for m in data["sampling"]["modes"]:
@@ -230,11 +233,11 @@ def test_markdown_numbers_equal_the_json(spec: Path) -> None:
     verdict = "certified" if cert.verdict == "certified" else "not certified"
     assert lines[2].startswith(f"**Verdict: {verdict}.**")
     head = "\n".join(lines[:4 + len(cert.reasons) * 2])
-    m = re.search(r"Certified ADT bound: \$\\tau_a > ([-0-9.e]+)\$", head)
+    m = re.search(r"Certified ADT bound: \$\\tau_a > ([^$]+)\$", head)
     if cert.tau_a_bound is None:
         assert "Certified ADT bound: none" in head
     else:
-        assert m and float(m.group(1)) == rounded(cert.tau_a_bound)
+        assert m and same(tex_number(f"${m.group(1)}$"), cert.tau_a_bound)
     assert_full_table_matches(md_full(md), cert)
 
     per_mode = md_tables(md_section(md, "### Per-mode constants"))
@@ -298,7 +301,7 @@ def test_latex_numbers_equal_the_json(spec: Path) -> None:
 
 @pytest.mark.parametrize("spec", SHIPPED, ids=lambda p: p.stem)
 def test_reported_bound_follows_from_reported_constants(spec: Path) -> None:
-    """tau_a* recomputed from the a, chi_bar, epsilon (or zeta*, lambda) printed in the report."""
+    """tau_a* recomputed from the a and chi_bar (or zeta* and lambda) printed in the report."""
     cert = certificate(spec)
     full = md_full(render(cert, "md"))
     bound = full[("tau_a_bound", "global")]
@@ -306,9 +309,9 @@ def test_reported_bound_follows_from_reported_constants(spec: Path) -> None:
     if cert.sampling is not None:
         want = full[("zeta_star", "sampling")] / full[("lambda", "sampling")]  # type: ignore[operator]
     else:
-        a, chi, eps = full[("a", "global")], full[("chi_bar", "global")], full[("epsilon", "global")]
-        growth = chi * (1 + eps) if eps is not None else chi  # type: ignore[operator]
-        want = max(0.0, math.log(growth) / a) if growth > 1 else 0.0  # type: ignore[operator]
+        # Corollary 1 / Theorem 1 with psi(s) = a s; with jumps carrying d the (1 + epsilon) is inside chi_bar
+        a, chi = full[("a", "global")], full[("chi_bar", "global")]
+        want = max(0.0, math.log(chi) / a) if chi > 1 else 0.0  # type: ignore[operator]
     assert bound == pytest.approx(want, rel=1e-12)
 
 
@@ -378,6 +381,11 @@ def test_sampling_section_shows_the_rule(spec: Path) -> None:
 
 @pytest.mark.parametrize("text", [LOW_TAU, NOT_HURWITZ], ids=["tau_a-below-bound", "not-hurwitz"])
 def test_not_certified_report_starts_with_its_reasons(text: str, write_spec) -> None:  # type: ignore[no-untyped-def]
+    if text is LOW_TAU:
+        # propose half the certified bound, whatever the design stage finds it to be
+        bound = analyze(write_spec(text), Options(points=1000)).tau_a_bound
+        assert bound is not None and bound > 0
+        text = text.replace("dwell: {N0: 2}", f"dwell: {{N0: 2, tau_a: {bound / 2!r}}}")
     cert = analyze(write_spec(text), Options(points=1000))
     assert cert.verdict == "not-certified" and cert.reasons
     md = render(cert, "md").splitlines()

@@ -144,6 +144,17 @@ class PairRow:
 
 
 @dataclass(frozen=True)
+class BoundRow:
+    """The bound under one objective and construction (the side-by-side comparison)."""
+
+    objective: str
+    construction: str
+    tau_a_bound: float | None
+    status: str
+    detail: str
+
+
+@dataclass(frozen=True)
 class LyapunovView:
     name: str
     P_o: MatrixView
@@ -211,6 +222,9 @@ class ReportView:
     missing_modes: tuple[str, ...]
     hybrid: tuple[ValueRow, ...]
     pairs: tuple[PairRow, ...]
+    bounds: tuple[BoundRow, ...]
+    objective: str
+    regional: bool
     chi_pair: str | None
     a_mode: str | None
     lyapunov: tuple[LyapunovView, ...]
@@ -426,7 +440,9 @@ def _condition(cert: Certificate, sampled: bool, eps: bool) -> Math:
     if sampled:
         return Math(r"\lambda \tau_a > \zeta^* = \ln(\max\lbrace\bar\chi, 1\rbrace) / c_0")
     if eps:
-        return Math(r"\tau_a > \zeta^* = \ln((1 + \varepsilon) \bar\chi) / a")
+        # Theorem 1 with psi(s) = a s: phi(s) = s^2, so its own split of phi may take any eps' > 0 and the
+        # strict condition needs no second (1 + eps) factor (docs/derivations.md §3)
+        return Math(r"\tau_a > \zeta^* = \ln(\bar\chi) / a")
     return Math(r"\tau_a > \ln(\bar\chi) / a")
 
 
@@ -448,10 +464,11 @@ def _hybrid(cert: Certificate, sampled: bool) -> tuple[ValueRow, ...]:
                                 r"{\nu_p \lambda_{\min}(P_{o,p})}, \frac{\lambda_{\max}(P_{c,q})}"
                                 r"{\lambda_{\min}(P_{c,p})}\right\rbrace"),
                            f"eq. defchibar (erratum: $p \\ne q$; identity jumps only); {CASCADE_SRC}")
-        chi_bar_f = Math(r"\bar\chi = (1 + \varepsilon) \chi_{\mathrm{exact}}" if eps and cert.chi_defchibar is None
+        chi_bar_f = Math(r"\bar\chi = \max_{p \ne q} c_{pq} \min\lbrace \chi^{pq}_{\mathrm{exact}}, "
+                         r"\chi^{pq}_{\mathrm{defchibar}}\rbrace,\ c_{pq} = 1 + \varepsilon \text{ if } E_{pq} \ne 0 "
+                         r"\text{ else } 1" if eps
                          else r"\bar\chi = \min\lbrace \chi_{\mathrm{exact}}, \chi_{\mathrm{defchibar}}\rbrace")
-        bound_f = (r"\tau_a^* = \max\lbrace 0, \ln((1 + \varepsilon) \bar\chi) / a\rbrace" if eps
-                   else r"\tau_a^* = \max\lbrace 0, \ln(\bar\chi) / a\rbrace")
+        bound_f = r"\tau_a^* = \max\lbrace 0, \ln(\bar\chi) / a\rbrace \text{ (rounded up by a few ulps)}"
         bound = ValueRow("tau_a_bound", Math(r"\tau_a^*"), cert.tau_a_bound, Math(bound_f),
                          f"{'Theorem 1, eq. condADT' if eps else 'Corollary 1'}; {CASCADE_SRC}")
         a_src = f"§3 Linear Case ($\\psi(s) = a s$, eq. defPhi); {CASCADE_SRC}"
@@ -480,6 +497,11 @@ def _hybrid(cert: Certificate, sampled: bool) -> tuple[ValueRow, ...]:
                  "eq. defADT"),
         ValueRow("N0", Math("N_0"), cert.N0, Math(r"N_0 \text{ from the spec (dwell)}"), "eq. defADT"),
     ]
+    if "tau_a_periodic_lower" in type(cert).model_fields:
+        rows.append(ValueRow("tau_a_periodic_lower", Math(r"\tau_{a,\mathrm{per}}"), cert.tau_a_periodic_lower,
+                             Math(r"\sup\lbrace \tau : \text{a periodic signal of dwell } \tau"
+                                  r" \text{ is unstable}\rbrace"),
+                             "necessary condition: no smaller ADT is certifiable (unsampled loop; not in the paper)"))
     return tuple(rows)
 
 
@@ -569,13 +591,15 @@ def _scalars(model: BaseModel, where: str) -> list[FullRow]:
 
 def full_rows(cert: Certificate) -> tuple[FullRow, ...]:
     """Every scalar number of the certificate outside the checks, found from the field types (so new
-    fields appear without a template change). Scopes: ``global``, a mode, ``p->q``, ``sampling``,
-    ``sampling:<mode>``."""
+    fields appear without a template change). Scopes: ``global``, a mode, ``p->q``, ``bounds[i]``,
+    ``sampling``, ``sampling:<mode>``."""
     rows = _scalars(cert, "global")
     for m in cert.modes:
         rows += _scalars(m, m.name)
     for pc in cert.pairs:
         rows += _scalars(pc, f"{pc.source}->{pc.target}")
+    for i, b in enumerate(getattr(cert, "bounds", None) or []):
+        rows += _scalars(b, f"bounds[{i}]")
     if cert.sampling is not None:
         rows += _scalars(cert.sampling, "sampling")
         for sm in cert.sampling.modes:
@@ -619,6 +643,9 @@ def build_view(cert: Certificate) -> ReportView:
     checks = tuple(CheckRow(c.name, c.mode or "all", c.method, c.status, c.worst_margin, c.points, _witness(c),
                             c.detail) for c in cert.checks)
     counts = tuple((s, sum(c.status == s for c in cert.checks)) for s in ("proved", "passed", "failed"))
+    bounds = tuple(BoundRow(str(getattr(b, "objective", "")), str(getattr(b, "construction", "")),
+                            getattr(b, "tau_a_bound", None), str(getattr(b, "status", "")),
+                            str(getattr(b, "detail", ""))) for b in getattr(cert, "bounds", None) or [])
     assumptions = _SAMPLED_ASSUMPTIONS if sampled else _CASCADE_ASSUMPTIONS
     return ReportView(
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
@@ -626,7 +653,9 @@ def build_view(cert: Certificate) -> ReportView:
         theorem=cert.theorem, condition=_condition(cert, sampled, eps), system=system,
         assumptions=tuple(Assumption(label, Prose(text)) for label, text in assumptions),
         formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,
-        hybrid=_hybrid(cert, sampled), pairs=pairs, chi_pair="->".join(pair) if pair else None,
+        hybrid=_hybrid(cert, sampled), pairs=pairs, bounds=bounds,
+        objective=str(getattr(cert, "objective", "") or ""), regional=bool(getattr(cert, "regional", False)),
+        chi_pair="->".join(pair) if pair else None,
         a_mode=cert.a_mode, lyapunov=lyap, W=Math(cert.W) if cert.W else None, sampling=_sampling(cert),
         checks=checks, check_counts=counts, full=full_rows(cert), solver=tuple(sorted(cert.solver.items())),
         spec_path=cert.spec.path, spec_sha256=cert.spec.sha256, certgen_version=cert.certgen_version,

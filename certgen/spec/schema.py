@@ -16,7 +16,7 @@ Matrix = Annotated[list[Annotated[list[Number], Field(min_length=1, max_length=2
 ExprList = Annotated[list[Annotated[str, Field(max_length=4000)]], Field(min_length=1, max_length=200)]
 Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_-]{0,63}$")]
 
-Objective = Literal["lyapunov", "max-decay"]
+Objective = Literal["lyapunov", "max-decay", "min-bound"]
 
 
 class _Base(BaseModel):
@@ -34,7 +34,7 @@ class CascadeDesign(_Base):
     epsilon: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
         None, description="Theorem 1's epsilon; required when a jump map carries d (J_d != 0)"
     )
-    objective: Objective = "max-decay"
+    objective: Objective = "min-bound"
 
 
 class SampledDesign(_Base):

@@ -1,0 +1,273 @@
+"""certgen simulate: the hybrid closed loop, its events, ADT switching signals and W along the solution.
+
+Tolerances: the integrator runs at rtol 1e-8, atol 1e-12 and locates events to 4 eps in time, so event
+conditions are asserted to a relative 1e-7 and W's flow decrease to a relative 1e-6 (SimOptions.w_rtol).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from certgen.cli import app
+from certgen.model import build_model, sampled_functions
+from certgen.pipeline import Options, analyze_loaded
+from certgen.simulate import SimOptions, SimResult, SimulationError, simulate, summary_text
+from certgen.spec.load import load_spec
+from certgen.switching import (SwitchLog, adt_timer, check_adt, periodic_signal, random_signal,
+                               timer_before_switches)
+from tests.conftest import SPECS
+
+EVENT_RTOL = 1e-7
+W_RTOL = 1e-6
+
+
+def _setup(name: str):  # type: ignore[no-untyped-def]
+    loaded = load_spec(SPECS / name)
+    return loaded, analyze_loaded(loaded, Options(points=1000))
+
+
+@pytest.fixture(scope="module")
+def zt():  # type: ignore[no-untyped-def]
+    return _setup("zhang_tanwani_2019_linear.yaml")
+
+
+@pytest.fixture(scope="module")
+def di():  # type: ignore[no-untyped-def]
+    return _setup("sampled_double_integrator.yaml")
+
+
+@pytest.fixture(scope="module")
+def zt_run(zt) -> SimResult:  # type: ignore[no-untyped-def]
+    """Paper's linear example above the bound: three switches in a burst (allowed by N0 = 3; Theorem 2's
+    bound does not depend on N0), eta0 = 100 so that the early transient needs fewer events."""
+    loaded, cert = zt
+    log = SwitchLog((5.0, 6.0, 7.0), ("mode2_linearised", "paper_mode1", "mode2_linearised"), None, "<test>")
+    return simulate(loaded, cert, SimOptions(tau_a=1.01 * cert.tau_a_bound, n0=3, t_final=45.0, switching="list",
+                                             switch_log=log, eta0=(100.0, 100.0)))
+
+
+@pytest.fixture(scope="module")
+def di_run(di) -> SimResult:  # type: ignore[no-untyped-def]
+    """Double integrator at the defaults: tau_a = 1.01 x bound, periodic switching, 3.5 tau_a horizon."""
+    loaded, cert = di
+    return simulate(loaded, cert, SimOptions())
+
+
+def _state_norm(res: SimResult) -> np.ndarray:
+    cols = [i for i, c in enumerate(res.columns) if c[0] in "xz" and c[1:].isdigit()]
+    return np.linalg.norm(res.data[:, cols], axis=1)
+
+
+@pytest.mark.parametrize("run", ["zt_run", "di_run"])
+def test_state_converges_above_the_bound(run, request):
+    res: SimResult = request.getfixturevalue(run)
+    assert res.tau_a > res.tau_a_bound and res.covered, res.coverage
+    switches = [e for e in res.events if e.kind == "switch"]
+    assert len(switches) >= 3
+    assert res.stats["switching"]["adt_ok"]
+    norm = _state_norm(res)
+    assert norm[-1] <= 1e-3 * norm[0], (norm[0], norm[-1])
+    assert res.stats["reached_origin"]
+    # W is a Lyapunov function of the hybrid loop: it ends far below where it started
+    W = res.col("W")
+    assert W[-1] <= 1e-6 * W[0]
+
+
+@pytest.mark.parametrize("run", ["zt_run", "di_run"])
+def test_events_satisfy_their_conditions(run, request, zt, di):
+    """Every recorded sampling event sits on its threshold (recomputed from the trajectory with the model's
+    maps and the certificate's mu), and every flow sample lies in the flow set."""
+    res: SimResult = request.getfixturevalue(run)
+    loaded, cert = zt if run == "zt_run" else di
+    model = build_model(loaded.spec)
+    fns = [sampled_functions(sm) for sm in model.sampled]
+    mus = {m.name: (m.mu_o, m.mu_c) for m in cert.sampling.modes}
+    n = model.n_c
+    j = res.col("j")
+    last = {int(v): i for i, v in enumerate(j)}
+    xs = [res.columns.index(f"x{i + 1}") for i in range(n)]
+    zs = [res.columns.index(f"z{i + 1}") for i in range(n)]
+    xds = [res.columns.index(f"xd{i + 1}") for i in range(n)]
+    zds = [res.columns.index(f"zd{i + 1}") for i in range(n)]
+    eo, ec = res.columns.index("eta_o"), res.columns.index("eta_c")
+    sampling = [e for e in res.events if e.kind in ("sample_o", "sample_c")]
+    assert len(sampling) > 10
+    for ev in sampling:
+        assert abs(ev.lhs - ev.rhs) <= EVENT_RTOL * ev.rhs, ev
+        row = res.data[last[ev.j]]
+        assert row[0] == ev.t
+        p = model.mode_names.index(ev.mode)
+        mu_o, mu_c = mus[ev.mode]
+        if ev.kind == "sample_o":
+            lhs = np.linalg.norm(fns[p].h(row[xs]) - fns[p].h(row[xds]))
+            rhs = mu_o * math.sqrt(row[eo])
+        else:
+            lhs = np.linalg.norm(row[zs] - row[zds])
+            rhs = mu_c * math.sqrt(row[ec])
+        assert lhs == pytest.approx(rhs, rel=EVENT_RTOL), ev
+    for err, thr in (("err_o", "thr_o"), ("err_c", "thr_c")):
+        assert np.all(res.col(err) <= res.col(thr) * (1 + EVENT_RTOL)), err
+
+
+@pytest.mark.parametrize("run", ["zt_run", "di_run"])
+def test_inter_event_times_positive_and_bursts_bounded(run, request):
+    res: SimResult = request.getfixturevalue(run)
+    for kind in ("sample_o", "sample_c"):
+        ts = np.array([e.t for e in res.events if e.kind == kind])
+        assert ts.size > 2 and np.all(np.diff(ts) > 0), kind
+    all_t = np.sort([e.t for e in res.events if e.kind.startswith("sample")])
+    # independent sliding-window count: events in (t - 1, t] for each event time t
+    burst = int(np.max(np.arange(all_t.size) - np.searchsorted(all_t, all_t - 1.0, side="right") + 1))
+    assert burst == res.stats["max_events_per_unit_time"]
+    assert burst <= res.options.max_rate
+
+
+def test_zeno_guard_stops_with_a_clear_error(di):
+    loaded, cert = di
+    with pytest.raises(SimulationError, match="events in the unit window"):
+        simulate(loaded, cert, SimOptions(t_final=5.0, max_rate=5))
+    with pytest.raises(SimulationError, match="more than 20 sampling events"):
+        simulate(loaded, cert, SimOptions(t_final=5.0, max_events=20))
+
+
+def _independent_w(res: SimResult, cert, model) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """W = exp(2 c0 zeta tau) (V_p + eta_o + eta_c)^2 from the certificate, with tau from the ADT timer."""
+    n = model.n_c
+    x = res.data[:, [res.columns.index(f"x{i + 1}") for i in range(n)]]
+    z = res.data[:, [res.columns.index(f"z{i + 1}") for i in range(n)]]
+    e = z - x
+    p = res.col("mode").astype(int)
+    V = np.empty(len(p))
+    for k, mc in enumerate(cert.modes):
+        sel = p == k
+        Po, Pc = np.array(mc.P_o), np.array(mc.P_c)
+        V[sel] = (mc.weight * np.einsum("ni,ij,nj->n", e[sel], Po, e[sel])
+                  + np.einsum("ni,ij,nj->n", x[sel], Pc, x[sel]))
+    t, j = res.col("t"), res.col("j")
+    tau = adt_timer(res.signal.times, res.tau_a, res.signal.n0, t)
+    # rows just before a switch (same t, lower j) carry the timer before its jump
+    for ev in res.events:
+        if ev.kind == "switch":
+            tau[(t == ev.t) & (j <= ev.j)] += 1.0
+    zeta = 0.5 * (cert.sampling.zeta_star + cert.sampling.lambda_ * res.tau_a)
+    S = V + res.col("eta_o") + res.col("eta_c")
+    return np.exp(2 * cert.sampling.c0 * zeta * tau) * S**2
+
+
+def test_w_non_increasing_along_flows(di_run, di):
+    loaded, cert = di
+    res = di_run
+    W = _independent_w(res, cert, build_model(loaded.spec))
+    np.testing.assert_allclose(res.col("W"), W, rtol=1e-10)
+    j = res.col("j")
+    same = j[1:] == j[:-1]
+    rel = (W[1:] - W[:-1])[same] / W[:-1][same]
+    assert rel.max() <= W_RTOL
+    assert res.w_check.ok and res.w_check.flow_worst <= W_RTOL
+    # switching jumps: W+ <= exp(-2 c0 (zeta - zeta*)) W, with the factor recomputed here
+    zeta = 0.5 * (cert.sampling.zeta_star + cert.sampling.lambda_ * res.tau_a)
+    factor = math.exp(-2 * cert.sampling.c0 * (zeta - cert.sampling.zeta_star))
+    for ev in (e for e in res.events if e.kind == "switch"):
+        before, after = W[np.nonzero(j == ev.j)[0][-1]], W[np.nonzero(j == ev.j + 1)[0][0]]
+        assert after <= factor * before * (1 + W_RTOL)
+
+
+def test_below_the_bound_runs_and_says_it_is_not_covered(zt):
+    loaded, cert = zt
+    res = simulate(loaded, cert, SimOptions(tau_a=2.0, t_final=7.0, eta0=(100.0, 100.0)))
+    assert len([e for e in res.events if e.kind == "switch"]) == 3
+    assert not res.covered and "NOT COVERED" in res.coverage
+    assert "NOT COVERED by the certificate" in summary_text(res)
+
+
+def test_cascade_jumps_apply_J_and_W_decreases():
+    loaded, cert = _setup("cascade_jumps.yaml")
+    model = build_model(loaded.spec)
+    res = simulate(loaded, cert, SimOptions())
+    assert res.covered and res.w_check.ok, res.w_check
+    j, t = res.col("j"), res.col("t")
+    nc = model.n_c
+    cols = [i for i, c in enumerate(res.columns) if c[0] in "xe" and c[1:].isdigit()]
+    switches = [e for e in res.events if e.kind == "switch"]
+    assert len(switches) >= 3
+    for ev in switches:
+        before = res.data[np.nonzero(j == ev.j)[0][-1], cols]
+        after = res.data[np.nonzero(j == ev.j + 1)[0][0], cols]
+        J = model.jumps[(ev.mode, ev.to)].J
+        np.testing.assert_allclose(after, J @ before, rtol=1e-12, atol=1e-15)
+    assert nc == 2 and t[-1] == pytest.approx(res.stats["t_final"])
+    norm = np.linalg.norm(res.data[:, cols], axis=1)
+    assert norm[-1] < norm[0]
+
+
+def _brute_force_ok(times: list[float], tau_a: float, n0: float) -> bool:
+    return all(k - i + 1 <= n0 + (times[k] - times[i]) / tau_a + 1e-9 * (k - i + 2)
+               for i, k in itertools.combinations_with_replacement(range(len(times)), 2))
+
+
+@pytest.mark.parametrize(("n0", "seed"), [(1.0, 0), (1.0, 7), (2.5, 1), (4.0, 2), (4.0, 3)])
+def test_random_signals_satisfy_the_adt_definition(n0, seed):
+    sig = random_signal(3, 2.0, n0, 200.0, seed=seed, mean_gap=0.5)
+    assert len(sig.times) > 40
+    ok, worst = check_adt(sig.times, 2.0, n0)
+    assert ok, worst.describe()
+    assert _brute_force_ok(list(sig.times), 2.0, n0)
+    assert min(timer_before_switches(sig)) >= 1 - 1e-12
+    assert all(a != b for a, b in zip((sig.initial, *sig.modes), sig.modes, strict=False))
+    if n0 >= 2:  # short candidate gaps and a large N0 produce genuine bursts
+        assert worst.count >= 2
+
+
+def test_check_adt_finds_the_worst_window():
+    ok, worst = check_adt([1.0, 1.5, 1.6, 5.0], tau_a=1.0, n0=1.0)
+    assert not ok and (worst.start, worst.end, worst.count) == (1.0, 1.6, 3)
+    assert worst.excess == pytest.approx(3 - (1 + 0.6))
+    assert not _brute_force_ok([1.0, 1.5, 1.6, 5.0], 1.0, 1.0)
+    assert check_adt(periodic_signal(2, 3.0, 1.0, 100.0).times, 3.0, 1.0)[0]
+    assert not check_adt([3.0, 5.9], 3.0, 1.0)[0]
+
+
+def test_check_switching_cli(tmp_path):
+    runner = CliRunner()
+    good = tmp_path / "good.csv"
+    good.write_text("time,mode\n0,a\n2,b\n4.5,a\n6.1,b\n", encoding="utf-8")
+    res = runner.invoke(app, ["check-switching", str(good), "--tau-a", "2", "--n0", "1"])
+    assert res.exit_code == 0, res.output
+    assert "satisfies" in res.output and "worst window" in res.output
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,mode\n1,b\n1.5,a\n1.7,b\n", encoding="utf-8")
+    res = runner.invoke(app, ["check-switching", str(bad), "--tau-a", "2", "--n0", "1"])
+    assert res.exit_code == 1 and "VIOLATES" in res.output and "N(t, s) = 3" in res.output
+    for text, match in (("t,m\n1,a\n", "header"), ("time,mode\nx,a\n", "number"),
+                        ("time,mode\n2,a\n1,b\n", "non-decreasing"), ("time,mode\n1,a\n2,a\n", "already active")):
+        f = tmp_path / "malformed.csv"
+        f.write_text(text, encoding="utf-8")
+        res = runner.invoke(app, ["check-switching", str(f), "--tau-a", "2"])
+        assert res.exit_code == 2 and match in res.output, (text, res.output)
+
+
+def test_cli_simulate_writes_outputs_and_maps_exit_codes(tmp_path):
+    runner = CliRunner()
+    spec = str(SPECS / "sampled_double_integrator.yaml")
+    res = runner.invoke(app, ["simulate", spec, "--t-final", "6", "--switching", "random", "--seed", "3",
+                              "--points", "1000", "-o", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    stats = json.loads((tmp_path / "stats.json").read_text())
+    assert stats["switching"]["kind"] == "random" and stats["sampling"]["output"]["events"] > 0
+    for png in ("sampling_errors.png", "states.png", "lyapunov_W.png"):
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header == stats["columns"]
+    assert "output channel" in res.output
+    assert runner.invoke(app, ["simulate", spec, "--switching", "bogus", "--points", "1000"]).exit_code == 2
+    assert runner.invoke(app, ["simulate", spec, "--switching", "list", "--points", "1000"]).exit_code == 2
+    assert runner.invoke(app, ["simulate", spec, "--tau-a", "-1", "--points", "1000"]).exit_code == 2
+    assert runner.invoke(app, ["simulate", str(tmp_path / "missing.yaml")]).exit_code == 2
+    res = runner.invoke(app, ["simulate", spec, "--max-events", "10", "--points", "1000"])
+    assert res.exit_code == 3 and "numerical failure" in res.output
