@@ -8,7 +8,8 @@ from certgen.certificate import Certificate
 
 
 def write_reports(cert: Certificate, out: Path, formats: list[str]) -> list[Path]:
-    """Write ``<name>.json``, ``<name>.md``, ``<name>.tex`` into ``out``; returns the paths written."""
+    """Write ``<name>.json``, ``<name>.md``, ``<name>.tex`` into ``out`` and, for sampled-data
+    certificates, the event-trigger snippets ``<name>_trigger.py`` and ``<name>_trigger.c``."""
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for fmt in formats:
@@ -21,4 +22,12 @@ def write_reports(cert: Certificate, out: Path, formats: list[str]) -> list[Path
             text = render(cert, fmt)
         path.write_text(text, encoding="utf-8")
         written.append(path)
+    if cert.sampling is not None:
+        from certgen.emit import c_snippet, python_snippet
+
+        stem = cert.spec.name.replace("-", "_")
+        for suffix, text in (("_trigger.py", python_snippet(cert)), ("_trigger.c", c_snippet(cert))):
+            path = out / f"{stem}{suffix}"
+            path.write_text(text, encoding="utf-8")
+            written.append(path)
     return written
