@@ -31,6 +31,8 @@ from certgen.model import Array
 
 #: relative backoff from the optimal decay ratio in the conditioning step of ``max-decay``
 BACKOFF = 0.02
+#: weight of the Frobenius tie-breaker in the conditioning SDP (relative to lambda_min(P))
+TIE_BREAK = 1e-3
 #: lower bound on lambda_min(P) inside the decay SDP (P is normalised to lambda_max(P) <= 1)
 DELTA = 1e-6
 #: Clarabel tolerances (absolute and relative gap, feasibility)
@@ -185,7 +187,9 @@ def _best_decay(A: Array, As: Array) -> LyapunovSolution:
     best = max(_ratio(c) for c in cands)
     # the SDP's P is conditioned (it trades BACKOFF of the ratio for it): keep it unless it lost more
     sdp = [c for c in cands if c.solver == "CLARABEL" and _ratio(c) >= (1 - 2 * BACKOFF) * best]
-    return sdp[0] if sdp else max(cands, key=_ratio)
+    pick = sdp[0] if sdp else max(cands, key=_ratio)
+    # P's scale is free; lambda_min(Q) = 1 (as with Q = I) makes the reported gains comparable
+    return verify(A, np.asarray(pick.P) / pick.min_eig_Q, pick.objective, pick.solver)
 
 
 def _solve(prob: object, what: str) -> None:
@@ -227,6 +231,8 @@ def _max_decay(As: Array | Sequence[Array]) -> Array:
         raise
     t_star = float(t.value)
     s = cp.Variable()
-    prob2 = cp.Problem(cp.Maximize(s), [P >> s * eye, P << (1 + BACKOFF) * t_star * eye, *decay])
+    # a small strictly convex term makes the conditioned P unique (reproducible certificates)
+    prob2 = cp.Problem(cp.Maximize(s - TIE_BREAK * cp.sum_squares(P) / t_star),
+                       [P >> s * eye, P << (1 + BACKOFF) * t_star * eye, *decay])
     _solve(prob2, "max-decay (conditioning)")
     return np.array(P.value, dtype=float)
