@@ -10,6 +10,7 @@ rigorous error bound), violations are ``failed`` with the witness.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -620,21 +621,23 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
             out.append(pd_check(f"Q_{label} = -(A'P_{label} + P_{label}A) > 0", g.name, sol.Q))
         Po, Pc, w = g.P_o, g.P_c, g.weight
 
-        def vo_margin(v: object, mode: object = mode, g: ModeGains = g) -> object:
+        fx, fe = cascade_rhs(mode)
+
+        def vo_margin(v: object, g: ModeGains = g, fe: object = fe) -> object:
             e, d = _split(v, (no, nd))
-            edot = mat(mode.F, e) + mat(mode.G, d)  # type: ignore[attr-defined]
+            edot = fe(e, d)  # type: ignore[operator]
             vdot = 2 * _dot(e, mat(g.P_o, edot))
             return -g.a_o * quad(g.P_o, e) + g.gamma_o * _sumsqr(d) - vdot
 
-        def vc_margin(v: object, mode: object = mode, g: ModeGains = g) -> object:
+        def vc_margin(v: object, g: ModeGains = g, fx: object = fx) -> object:
             x, e = _split(v, (nc, no))
-            xdot = mat(mode.A, x) + mat(mode.B, e)  # type: ignore[attr-defined]
+            xdot = fx(x, e)  # type: ignore[operator]
             return -g.a_c * quad(g.P_c, x) + g.gamma_c * quad(g.P_o, e) - 2 * _dot(x, mat(g.P_c, xdot))
 
-        def vp_margin(v: object, mode: object = mode, g: ModeGains = g) -> object:
+        def vp_margin(v: object, g: ModeGains = g, fx: object = fx, fe: object = fe) -> object:
             x, e, d = _split(v, (nc, no, nd))
-            xdot = mat(mode.A, x) + mat(mode.B, e)  # type: ignore[attr-defined]
-            edot = mat(mode.F, e) + mat(mode.G, d)  # type: ignore[attr-defined]
+            xdot = fx(x, e)  # type: ignore[operator]
+            edot = fe(e, d)  # type: ignore[operator]
             vp = g.weight * quad(g.P_o, e) + quad(g.P_c, x)
             vdot = 2 * g.weight * _dot(e, mat(g.P_o, edot)) + 2 * _dot(x, mat(g.P_c, xdot))
             return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot
@@ -645,14 +648,22 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
         out.append(grid_check("V_o' <= -a_o V_o + gamma_o |d|^2", g.name, vo_margin, es + ds, pts_o))
         out.append(grid_check("V_c' <= -a_c V_c + gamma_c V_o", g.name, vc_margin, xs + es, pts_c))
         out.append(grid_check("V_p' <= -a_p V_p + gamma_p |d|^2", g.name, vp_margin, xs + es + ds, pts_p))
-        # the same inequality as a quadratic form in (x, e, d): it holds iff this matrix is <= 0
+        # the same inequality as a quadratic form in (x, e, d): it holds iff this matrix is <= 0 (for an
+        # LDI at every vertex, the form being affine in the vertex matrices); the worst vertex is kept
         Z = np.zeros
-        big = np.block([
-            [mode.A.T @ Pc + Pc @ mode.A + g.a_p * Pc, Pc @ mode.B, Z((nc, nd))],
-            [mode.B.T @ Pc, w * (mode.F.T @ Po + Po @ mode.F) + g.a_p * w * Po, w * Po @ mode.G],
-            [Z((nd, nc)), w * mode.G.T @ Po, -g.gamma_p * np.eye(nd)],
-        ])
-        out.append(psd_check("V_p' <= -a_p V_p + gamma_p |d|^2 (as a matrix inequality)", g.name, -big))
+        worst: Check | None = None
+        for A, B, F, G in itertools.product(*(mode.vertices(k) for k in "ABFG")):
+            big = np.block([
+                [A.T @ Pc + Pc @ A + g.a_p * Pc, Pc @ B, Z((nc, nd))],
+                [B.T @ Pc, w * (F.T @ Po + Po @ F) + g.a_p * w * Po, w * Po @ G],
+                [Z((nd, nc)), w * G.T @ Po, -g.gamma_p * np.eye(nd)],
+            ])
+            chk = psd_check("V_p' <= -a_p V_p + gamma_p |d|^2 (as a matrix inequality"
+                            + (", every vertex of the enclosure)" if mode.nonlinear else ")"), g.name, -big)
+            if worst is None or (chk.worst_margin or 0.0) < (worst.worst_margin or 0.0):
+                worst = chk
+        assert worst is not None
+        out.append(worst)
     for (p, q), jump in sorted(model.jumps.items()):
         gp, gq = by_name[p], by_name[q]
         Mp, Mq = gp.M(), gq.M()
@@ -677,6 +688,26 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
             out.append(psd_check("[chi_bar M_p, 0; 0, rho I] - [J E]'M_q[J E] >= 0", label,
                                  big - JE.T @ Mq @ JE))
     return out
+
+
+def cascade_rhs(mode: object) -> tuple[Callable[[object, object], object], Callable[[object, object], object]]:
+    """casadi builders of x' = f_c(x, e) and e' = f_o(e, d): the matrices for a linear mode, the parsed
+    expressions (the true vector field, not its enclosure) for a nonlinear one."""
+    from certgen.model import CascadeMode
+
+    assert isinstance(mode, CascadeMode)
+    cx = mode.exprs
+    if cx is None:
+        return (lambda x, e: mat(mode.A, x) + mat(mode.B, e)), (lambda e, d: mat(mode.F, e) + mat(mode.G, d))
+    from certgen.nonlinear import CascadeExprs, casadi_vector
+
+    assert isinstance(cx, CascadeExprs)
+
+    def env(names: tuple[object, ...], vec: object) -> dict[object, object]:
+        return {s: vec[i] for i, s in enumerate(names)}  # type: ignore[index]
+
+    return (lambda x, e: casadi_vector(cx.f_c, {**env(cx.xs, x), **env(cx.es, e)}),
+            lambda e, d: casadi_vector(cx.f_o, {**env(cx.es, e), **env(cx.ds, d)}))
 
 
 def _dot(a: object, b: object) -> object:

@@ -147,6 +147,7 @@ def simulate(
     switch_list: Annotated[Path | None, typer.Option("--switch-list", help="CSV time,mode (--switching list).")] = None,
     eta0: Annotated[float | None, typer.Option("--eta0", help="Initial eta_o = eta_c (> 0) [certificate].")] = None,
     max_events: Annotated[int, typer.Option("--max-events", min=1, help="Zeno guard: total events.")] = 100_000,
+    period: Annotated[float | None, typer.Option(help="Baseline: sample both channels every PERIOD instead.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 2000,
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for trajectory, stats, plots.")] = None,
 ) -> None:
@@ -154,7 +155,8 @@ def simulate(
     from certgen.simulate import SimOptions, run_simulate
 
     opts = SimOptions(tau_a=tau_a, t_final=t_final, switching=switching, n0=n0, seed=seed, max_events=max_events,
-                      eta0=(eta0, eta0) if eta0 is not None else None)
+                      eta0=(eta0, eta0) if eta0 is not None else None, period=period,
+                      sampling="event" if period is None else "periodic")
     code, text, msg = run_simulate(spec, opts, out, switch_list, points)
     if text:
         typer.echo(text)

@@ -47,6 +47,12 @@ class CascadeMode:
     B_set: tuple[Array, ...] | None = None
     F_set: tuple[Array, ...] | None = None
     G_set: tuple[Array, ...] | None = None
+    exprs: object | None = None  # certgen.nonlinear.CascadeExprs for a cascade mode given by expressions
+
+    @property
+    def nonlinear(self) -> bool:
+        """True when the mode's matrices are enclosures (an LDI), not the dynamics themselves."""
+        return self.A_set is not None
 
     def vertices(self, which: str) -> tuple[Array, ...]:
         """The vertex set of ``A``, ``B``, ``F`` or ``G`` (a singleton for linear modes)."""
@@ -124,11 +130,30 @@ def build_model(spec: Spec) -> Model:
     return _sampled(spec)
 
 
+def _cascade_expr_mode(m: object, index: int, nc: int, no: int, nd: int) -> CascadeMode:
+    from certgen import nonlinear as nl
+
+    cx = nl.cascade_exprs(m, index, nc, no, nd)
+    sets = nl.enclose_cascade(cx, m.name)  # type: ignore[attr-defined]
+
+    def centre(vs: tuple[Array, ...]) -> Array:
+        c = np.mean(np.stack(vs), axis=0)
+        c.setflags(write=False)
+        return c
+
+    return CascadeMode(m.name, centre(sets["A"]), centre(sets["B"]), centre(sets["F"]),  # type: ignore[attr-defined]
+                       centre(sets["G"]), m.given, sets["A"], sets["B"], sets["F"], sets["G"], cx)  # type: ignore[attr-defined]
+
+
 def _cascade(spec: CascadeSpec) -> Model:
+    from certgen.spec.load import cascade_dims
+
+    nc, no, nd = cascade_dims(spec)
     modes = tuple(
-        CascadeMode(m.name, _arr(m.A), _arr(m.B), _arr(m.F), _arr(m.G), m.given) for m in spec.modes
+        CascadeMode(m.name, _arr(m.A), _arr(m.B), _arr(m.F), _arr(m.G), m.given) if m.A is not None
+        else _cascade_expr_mode(m, i, nc, no, nd)
+        for i, m in enumerate(spec.modes)
     )
-    nc, no, nd = modes[0].A.shape[0], modes[0].F.shape[0], modes[0].G.shape[1]
     default = None
     pairs = {}
     for jm in spec.jumps or []:

@@ -297,3 +297,63 @@ def unstable_linearisation(F: Callable[[Array], Array], n: int, seed: int = 0) -
 
 __all__ = ["SymbolicMode", "symbolic_mode", "check_lipschitz", "Enclosure", "enclose_mode", "to_casadi",
            "casadi_vector", "numpy_function", "find_equilibria", "unstable_linearisation", "INF"]
+
+
+# --- cascade modes given by expressions -----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CascadeExprs:
+    """x' = f_c(x, e), e' = f_o(e, d) as sympy expressions over their symbols."""
+
+    xs: tuple[Any, ...]
+    es: tuple[Any, ...]
+    ds: tuple[Any, ...]
+    f_c: tuple[Any, ...]
+    f_o: tuple[Any, ...]
+
+
+def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int) -> CascadeExprs:
+    """Parse a cascade mode's f_c, f_o and check them: globally Lipschitz, zero at the origin."""
+    import sympy as sp
+
+    from certgen.spec.expr import make_symbols, parse_expression
+
+    S = make_symbols([f"x{i + 1}" for i in range(nc)] + [f"e{i + 1}" for i in range(no)]
+                     + [f"d{i + 1}" for i in range(nd)])
+    xs = tuple(S[f"x{i + 1}"] for i in range(nc))
+    es = tuple(S[f"e{i + 1}"] for i in range(no))
+    ds = tuple(S[f"d{i + 1}"] for i in range(nd))
+    p = f"modes[{index}]"
+    fc = tuple(parse_expression(t, f"{p}.f_c[{j}]", {s.name: s for s in xs + es}) for j, t in enumerate(m.f_c))
+    fo = tuple(parse_expression(t, f"{p}.f_o[{j}]", {s.name: s for s in es + ds}) for j, t in enumerate(m.f_o))
+    for label, exprs, variables in (("f_c", fc, xs + es), ("f_o", fo, es + ds)):
+        box = jacobian_box(list(exprs), list(variables), {})
+        for j, row in enumerate(box):
+            for v, iv in zip(variables, row, strict=True):
+                if not iv.bounded:
+                    raise SpecError(f"{p}.{label}[{j}]",
+                                    f"{exprs[j]} has an unbounded derivative in {v} over the whole space (not "
+                                    "globally Lipschitz); regional certificates are not supported yet")
+        zero = {v: 0 for v in variables}
+        for j, ex in enumerate(exprs):
+            at0 = sp.simplify(ex.subs(zero, simultaneous=True))
+            if at0 != 0:
+                raise SpecError(f"{p}.{label}[{j}]", f"must vanish at the origin (the paper's f(0, 0) = 0); "
+                                f"it equals {at0} there")
+    return CascadeExprs(xs, es, ds, fc, fo)
+
+
+def enclose_cascade(cx: CascadeExprs, name: str) -> dict[str, tuple[Array, ...]]:
+    """Vertex sets: A of f_c(x, 0) in x, B of f_c in e, F of f_o(e, 0) in e, G of f_o in d (whole space)."""
+    zero_e = {e: 0 for e in cx.es}
+    zero_d = {d: 0 for d in cx.ds}
+    fc0 = [f.subs(zero_e, simultaneous=True) for f in cx.f_c]
+    fo0 = [f.subs(zero_d, simultaneous=True) for f in cx.f_o]
+    boxes = {
+        "A": jacobian_box(fc0, list(cx.xs), {}),
+        "B": jacobian_box(list(cx.f_c), list(cx.es), {}),
+        "F": jacobian_box(fo0, list(cx.es), {}),
+        "G": jacobian_box(list(cx.f_o), list(cx.ds), {}),
+    }
+    return {k: tuple(_vertices(v, f"{k} of mode {name}", name)) for k, v in boxes.items()}

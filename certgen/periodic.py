@@ -41,7 +41,7 @@ def _unstable(model: Model, mats: dict[str, Array], cycle: tuple[str, ...], T: f
 def periodic_lower_bound(model: Model, t_max: float) -> float | None:
     """Largest dwell T in (1e-3, t_max] at which some periodic cycle is unstable (bisection-refined), or
     None when every scanned period is stable. Nonlinear modes are skipped (None)."""
-    if any(s.nonlinear for s in model.sampled) or len(model.modes) < 2:
+    if any(s.nonlinear for s in model.sampled) or any(m.nonlinear for m in model.modes) or len(model.modes) < 2:
         return None
     mats = {m.name: np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]]) for m in model.modes}
     cycles = _cycles(model.mode_names)

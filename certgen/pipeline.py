@@ -29,11 +29,14 @@ class Options:
         Sampled points per grid check.
     tau_a:
         Overrides ``dwell.tau_a`` of the spec.
+    compare:
+        Also compute the bound under the other objectives and constructions (``bounds`` in the JSON).
     """
 
     objective: str | None = None
     points: int = 20_000
     tau_a: float | None = None
+    compare: bool = True
 
 
 def analyze(path: str | Path, options: Options | None = None) -> Certificate:
@@ -189,9 +192,9 @@ def min_bound_gains(model: object, full: bool = False) -> tuple[list[object], ob
     design = design_min_bound(model, full=full)
     gains: list[object] = []
     for mode, Pc, W in zip(model.modes, design.P_c, design.W, strict=True):
-        lo = verify(mode.F, W, "min-bound", "CLARABEL")
-        lc = verify(mode.A, Pc, "min-bound", "CLARABEL")
-        a_p, gamma_p = certified_rate(mode.A, mode.B, mode.F, mode.G, lc.P, lo.P)
+        lo = verify(mode.vertices("F"), W, "min-bound", "CLARABEL")
+        lc = verify(mode.vertices("A"), Pc, "min-bound", "CLARABEL")
+        a_p, gamma_p = certified_rate(mode, lc.P, lo.P)
         g = mode_gains(mode, lo, lc, weight=1.0)
         gains.append(replace(g, a_p=a_p, gamma_p=gamma_p))
     return gains, design
@@ -290,7 +293,7 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     bounds = [BoundEntry(objective=objective, construction=_construction(objective), tau_a_bound=sb.tau_a_bound,
                          status=chosen_status, detail="the certificate's objective")]
     for other in ("lyapunov", "max-decay", "min-bound"):
-        if other == objective:
+        if other == objective or not options.compare:
             continue
         try:
             st, sbo = _cascade_design(loaded, model, other)
@@ -300,7 +303,7 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         except NumericalError as exc:
             bounds.append(BoundEntry(objective=other, construction=_construction(other), tau_a_bound=None,
                                      status="error", detail=str(exc)))
-    if not model.jumps_carry_d:
+    if options.compare and not model.jumps_carry_d:
         try:
             bounds.append(BoundEntry(objective="min-bound", construction="direct: one full quadratic V_p on (x, e) "
                                      "per mode (comparison, not the paper's cascade construction)",

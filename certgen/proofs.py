@@ -50,6 +50,8 @@ def prove_cascade(model: object, gains: list[object], sb: object) -> list[Check]
         M = _M(g)
         Ms[g.name] = M
         out.append(_check("M_p = blkdiag(P_c, weight P_o) > 0", g.name, X.pd(M), nc + no))
+        if mode.nonlinear:
+            continue  # the enclosure's vertices are floating-point interval results: not proved
         top = X.add(X.lyapunov_form(A, Pc), X.scale(a, Pc))
         PcB = X.mul(Pc, B)
         mid = X.scale(w, X.add(X.lyapunov_form(F, Po), X.scale(a, Po)))

@@ -408,7 +408,7 @@ def theorem2(model: Model, gains: list[ModeGains], lam: float) -> Theorem2:
 
 
 def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, tau_bound: float | None,
-                  checks: list[Check], proofs: list[Check]) -> tuple[list[object], float | None]:
+                  checks: list[Check], proofs: list[Check], compare: bool = True) -> tuple[list[object], float | None]:
     """Theorem 2's bound under every objective, and the periodic lower bound of the unsampled loop."""
     from certgen.certificate import BoundEntry
     from certgen.errors import NumericalError
@@ -422,7 +422,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
     out: list[object] = [BoundEntry(objective=objective, construction=construction, tau_a_bound=tau_bound,
                                     status=status, detail="the certificate's objective")]
     for other in ("lyapunov", "max-decay"):
-        if other == objective or any(sm.nonlinear for sm in model.sampled) and other == "lyapunov":
+        if not compare or other == objective or (any(sm.nonlinear for sm in model.sampled) and other == "lyapunov"):
             continue
         try:
             st = design_modes(loaded, other, sampled=True)
@@ -479,7 +479,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     proofs = prove_sampled(model, gains, filters, rate, chi)
     checks += proofs
     reasons += failed_check_reasons(checks)
-    bounds, lower = _side_by_side(loaded, model, objective, lam, tau_bound, checks, proofs)
+    bounds, lower = _side_by_side(loaded, model, objective, lam, tau_bound, checks, proofs, options.compare)
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")

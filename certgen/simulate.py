@@ -39,9 +39,9 @@ from pathlib import Path
 
 import numpy as np
 
-from certgen.certificate import Certificate
+from certgen.certificate import Certificate, SamplingMode
 from certgen.errors import NumericalError, SpecError
-from certgen.model import Array, Model, build_model, sampled_functions
+from certgen.model import Array, Model, SampledFunctions, build_model, sampled_functions
 from certgen.spec.load import LoadedSpec
 from certgen.switching import SwitchingSignal, SwitchLog, check_adt, periodic_signal, random_signal, signal_from_log
 
@@ -82,7 +82,12 @@ class SimOptions:
     origin_tol:
         The state "reached the origin" when |(x, z)| (cascade |(x, e)|) drops below this.
     w_rtol:
-        Relative tolerance of the W checks (integration uses rtol, atol).
+        Relative tolerance of the W checks.
+    rtol, atol:
+        Integration tolerances; ``atol`` is scaled by the current size of the state (|(x, z)| for x and z,
+        eta itself for each filter state) at the start of each flow interval, so that accuracy does not
+        degrade as the solution decays (the event pattern of homogeneous loops is scale invariant, and
+        eta ~ |x|^2 would otherwise fall below a fixed atol long before x does).
     """
 
     tau_a: float | None = None
@@ -223,6 +228,37 @@ def _vec(v: tuple[float, ...] | None, n: int, default: float, what: str) -> Arra
     return a
 
 
+def _sampled_rhs(fn: SampledFunctions, g: SamplingMode, n: int, u: Array, yd: Array,
+                 zd: Array) -> Callable[[float, Array], Array]:
+    """The flow map of (x, z, eta_o, eta_c) for the held u_d = k_p(z_d) and y_d = h_p(x_d)."""
+
+    def rhs(_t: float, s: Array) -> Array:
+        x, z = s[:n], s[n:2 * n]
+        y = fn.h(x)
+        dy, dz = y - yd, z - zd
+        out = np.empty_like(s)
+        out[:n] = fn.f(x, u)
+        out[n:2 * n] = fn.fo(z, u, yd)
+        out[2 * n] = -g.beta_o * s[2 * n] + g.rho_o * np.dot(y, y) + g.gamma_o * np.dot(dy, dy)
+        out[2 * n + 1] = -g.beta_c * s[2 * n + 1] + g.rho_c * np.dot(z, z) / 4 + g.gamma_c * np.dot(dz, dz)
+        return out
+
+    return rhs
+
+
+def _sampled_events(fn: SampledFunctions, g: SamplingMode, n: int, yd: Array,
+                    zd: Array) -> list[Callable[[float, Array], float]]:
+    """|y - y_d| - mu_o sqrt(eta_o) and |z - z_d| - mu_c sqrt(eta_c): the jump sets D_y and D_u."""
+
+    def ev_o(_t: float, s: Array) -> float:
+        return _norm(fn.h(s[:n]) - yd) - g.mu_o * math.sqrt(max(float(s[2 * n]), 0.0))
+
+    def ev_c(_t: float, s: Array) -> float:
+        return _norm(s[n:2 * n] - zd) - g.mu_c * math.sqrt(max(float(s[2 * n + 1]), 0.0))
+
+    return [ev_o, ev_c]
+
+
 class _Guard:
     """Zeno guard: counts sampling events in total and in a sliding unit-time window."""
 
@@ -260,8 +296,18 @@ def _rms(v: Array) -> float:
     return float(np.sqrt(np.dot(v, v) / v.size))
 
 
+def _scaled_atol(s: Array, atol: float, n_filters: int) -> Array:
+    """Per-component absolute tolerance: ``atol`` times |state| for the states, times eta for each filter."""
+    m = s.size - n_filters
+    out = np.empty(s.size)
+    out[:m] = atol * max(float(np.linalg.norm(s[:m])), 1e-300)
+    out[m:] = atol * np.maximum(np.abs(s[m:]), 1e-300)
+    return out
+
+
 def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
-          events: list[Callable[[float, Array], float]], max_step: float, first_step: float | None) -> _Flow:
+          events: list[Callable[[float, Array], float]], max_step: float, first_step: float | None,
+          n_filters: int = 0) -> _Flow:
     """Integrate from t0 until t1 or the first upward zero crossing of an event function.
 
     Dormand-Prince 5(4) with scipy's tableau and step-size control (``scipy.integrate.RK45``) and, like
@@ -274,7 +320,8 @@ def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array,
     from scipy.optimize import brentq
 
     tab_a, tab_b, tab_c, tab_e, tab_p = RK45.A, RK45.B, RK45.C, RK45.E, RK45.P
-    rtol, atol, eps = opt.rtol, opt.atol, float(np.finfo(float).eps)
+    rtol, eps = opt.rtol, float(np.finfo(float).eps)
+    atol = _scaled_atol(s0, opt.atol, n_filters)
     t, y = t0, np.array(s0, dtype=float)
     f = rhs(t, y)
     k = np.empty((7, y.size))
@@ -316,7 +363,7 @@ def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array,
 
             def dense(tt: float, q: Array = q, t_old: float = t_old, y_old: Array = y_old, step: float = step) -> Array:
                 x = (tt - t_old) / step
-                return y_old + step * (q @ np.array([x, x * x, x**3, x**4]))
+                return np.asarray(y_old + step * (q @ np.array([x, x * x, x**3, x**4])), dtype=float)
 
             roots = {i: brentq(lambda tt, i=i: events[i](tt, dense(tt)), t_old, t_new, xtol=4 * eps, rtol=4 * eps)
                      for i in crossed}
@@ -388,27 +435,9 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
             fn, g = fns[p], modes[p]
             u, yd, zd_now = fn.k(zd), fn.h(xd), zd
 
-            def rhs(_t: float, s: Array, fn=fn, g=g, u=u, yd=yd, zd_now=zd_now) -> Array:  # noqa: B008
-                x, z = s[:n], s[n:2 * n]
-                y = fn.h(x)
-                dy, dz = y - yd, z - zd_now
-                out = np.empty_like(s)
-                out[:n] = fn.f(x, u)
-                out[n:2 * n] = fn.fo(z, u, yd)
-                out[2 * n] = -g.beta_o * s[2 * n] + g.rho_o * np.dot(y, y) + g.gamma_o * np.dot(dy, dy)
-                out[2 * n + 1] = -g.beta_c * s[2 * n + 1] + g.rho_c * np.dot(z, z) / 4 + g.gamma_c * np.dot(dz, dz)
-                return out
-
-            evs: list[Callable[[float, Array], float]] = []
-            if period is None:
-                def ev_o(_t: float, s: Array, fn=fn, g=g, yd=yd) -> float:
-                    return _norm(fn.h(s[:n]) - yd) - g.mu_o * math.sqrt(max(s[2 * n], 0.0))
-
-                def ev_c(_t: float, s: Array, g=g, zd_now=zd_now) -> float:
-                    return _norm(s[n:2 * n] - zd_now) - g.mu_c * math.sqrt(max(s[2 * n + 1], 0.0))
-
-                evs = [ev_o, ev_c]
-            fl = _flow(rhs, t, t_end, state, opt, evs, max_step, h_guess)
+            rhs = _sampled_rhs(fn, g, n, u, yd, zd_now)
+            evs = _sampled_events(fn, g, n, yd, zd_now) if period is None else []
+            fl = _flow(rhs, t, t_end, state, opt, evs, max_step, h_guess, n_filters=2)
             ts, ys, h_guess = fl.t, fl.y, fl.step or h_guess
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a), xd.copy(), zd.copy()))
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
@@ -437,7 +466,7 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
             guard.add(t)
             xd, zd = state[:n].copy(), state[n:2 * n].copy()
             j += 1
-            next_sample += period  # type: ignore[operator]
+            next_sample += period
             continue
         if t >= t_sw and k_sw < len(sig.times):
             q = sig.modes[k_sw]
@@ -450,6 +479,15 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
     return segs, events, guard
 
 
+def _cascade_rhs(A: Array, B: Array, F: Array, G: Array, nc: int,
+                 d: Callable[[float], Array] | None) -> Callable[[float, Array], Array]:
+    def rhs(t: float, s: Array) -> Array:
+        x, e = s[:nc], s[nc:]
+        return np.concatenate([A @ x + B @ e, F @ e + G @ d(t) if d is not None else F @ e])
+
+    return rhs
+
+
 def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: float,
                  progress: Callable[[float, float], None] | None) -> tuple[list[_Seg], list[Event], _Guard]:
     nc, no, nd = model.n_c, model.n_o, model.n_d
@@ -457,7 +495,7 @@ def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: f
     amp = opt.disturbance
 
     def d(t: float) -> Array:
-        return amp * np.sin(np.arange(1, nd + 1) * t)
+        return np.asarray(amp * np.sin(np.arange(1, nd + 1) * t), dtype=float)
 
     state = np.concatenate([_vec(opt.x0, nc, 1.0, "x0"), _vec(opt.z0, no, 1.0, "e0")])
     t, j, p, tau = 0.0, 0, sig.initial, sig.n0
@@ -470,9 +508,7 @@ def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: f
             m = model.modes[p]
             A, B, F, G = m.A, m.B, m.F, m.G
 
-            def rhs(tt: float, s: Array, A=A, B=B, F=F, G=G) -> Array:  # noqa: B008
-                x, e = s[:nc], s[nc:]
-                return np.concatenate([A @ x + B @ e, F @ e + G @ d(tt) if amp else F @ e])
+            rhs = _cascade_rhs(A, B, F, G, nc, d if amp else None)
 
             fl = _flow(rhs, t, t_end, state, opt, [], max_step, None)
             ts, ys = fl.t, fl.y
@@ -504,7 +540,8 @@ def _assemble(model: Model, cert: Certificate, segs: list[_Seg], tau_a: float) -
     w = [mc[nm].weight for nm in names]
     if sampled:
         assert cert.sampling is not None
-        c, zstar = cert.sampling.c0, cert.sampling.zeta_star
+        # no bound (zeta* = null): W is still evaluated, with zeta* = 0, for information only
+        c, zstar = cert.sampling.c0, cert.sampling.zeta_star if cert.sampling.zeta_star is not None else 0.0
         zeta = 0.5 * (zstar + cert.sampling.lambda_ * tau_a)
         n = model.n_c
         xs, os_ = [f"x{i + 1}" for i in range(n)], [f"z{i + 1}" for i in range(n)]
@@ -854,6 +891,20 @@ class ProgressBar:
         self.progress.update(self.task, completed=min(t, t_final), total=t_final)
 
 
+def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
+    for name, v in (("--tau-a", opt.tau_a), ("--t-final", opt.t_final)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise SpecError(name, f"must be a positive number; got {v!r}")
+    if opt.n0 is not None and not (math.isfinite(opt.n0) and opt.n0 >= 1):
+        raise SpecError("--n0", f"must be >= 1; got {opt.n0!r}")
+    if opt.switching not in ("periodic", "random", "list"):
+        raise SpecError("--switching", f"expected periodic, random or list; got {opt.switching!r}")
+    if opt.switching == "list" and switch_list is None and opt.switch_log is None:
+        raise SpecError("--switch-list", "--switching list needs --switch-list FILE (CSV time,mode)")
+    if opt.eta0 is not None and not all(math.isfinite(v) and v > 0 for v in opt.eta0):
+        raise SpecError("--eta0", f"must be positive; got {opt.eta0[0]!r}")
+
+
 def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
                  points: int = 2000) -> tuple[int, str, str]:
     """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
@@ -867,6 +918,10 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     from certgen.switching import read_switch_csv
     from certgen.validate import run_spec
 
+    try:  # obviously bad options fail before the (slower) analysis
+        _precheck(options, switch_list)
+    except SpecError as exc:
+        return 2, "", f"bad input: {exc.render()}"
     res = run_spec(spec, None, points, None)
     if res.cert is None:
         return res.code, "", res.message
@@ -891,3 +946,35 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
         except OSError as exc:
             return 3, text, f"cannot write the simulation outputs to {out}: {exc}"
     return 0, text, ""
+
+
+def max_stable_period(loaded: LoadedSpec, cert: Certificate, options: SimOptions, hi: float,
+                      iters: int = 12) -> tuple[float, SimResult | None]:
+    """Largest period h of periodic (time-triggered) sampling of both channels that keeps the same
+    simulated trajectory (initial state, switching signal, horizon) within ``origin_tol`` of the origin at
+    ``t_final``, by bisection on [0, hi] (``hi`` must fail). Returns (h, the run at h).
+
+    A communication baseline for the event rule: t_final / h transmissions per channel. Stability on a
+    finite horizon is an empirical criterion, and the bisection assumes it is monotone in h.
+    """
+    import dataclasses
+
+    def run(h: float) -> SimResult | None:
+        try:
+            res = simulate(loaded, cert, dataclasses.replace(options, sampling="periodic", period=h))
+        except SimulationError:
+            return None
+        final = res.stats["state_norm_final"]
+        return res if isinstance(final, float) and final <= options.origin_tol else None
+
+    if run(hi) is not None:
+        raise SimulationError(f"the bisection needs an unstable upper period; h = {hi:g} is still stable")
+    lo, best = 0.0, None
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        got = run(mid)
+        if got is not None:
+            lo, best = mid, got
+        else:
+            hi = mid
+    return lo, best

@@ -18,6 +18,7 @@ solution is used, and it is verified by eigenvalues before any constant is compu
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from dataclasses import dataclass
@@ -27,12 +28,12 @@ import scipy.linalg as sla
 
 from certgen.errors import NumericalError
 from certgen.lmi import SOLVER_OPTS
-from certgen.model import Array, Model
+from certgen.model import Array, CascadeMode, Model
 
 DELTA = 1e-4  # relative strictness of the decrease LMI (keeps gamma_p finite)
 KAPPA = 1e8  # M_p <= KAPPA I, keeps the solver away from unbounded directions
-BISECT_STEPS = 18
-GOLDEN_STEPS = 12
+BISECT_STEPS = 16
+GOLDEN_STEPS = 10
 
 
 @dataclass(frozen=True)
@@ -67,18 +68,20 @@ class _Feasibility:
         self.full = [cp.Variable((n, n), symmetric=True) for _ in model.modes] if full else []
         for i, mode in enumerate(model.modes):
             Pc, W = self.Pc[i], self.W[i]
-            if full:
-                M = self.full[i]
-                Acal = np.block([[mode.A, mode.B], [np.zeros((no, nc)), mode.F]])
-                blk = Acal.T @ M + M @ Acal + (1 + DELTA) * self.a * M
-            else:
-                M = cp.bmat([[Pc, np.zeros((nc, no))], [np.zeros((no, nc)), W]])
-                top = mode.A.T @ Pc + Pc @ mode.A + (1 + DELTA) * self.a * Pc
-                off = Pc @ mode.B
-                bot = mode.F.T @ W + W @ mode.F + (1 + DELTA) * self.a * W
-                blk = cp.bmat([[top, off], [off.T, bot]])
+            M = self.full[i] if full else cp.bmat([[Pc, np.zeros((nc, no))], [np.zeros((no, nc)), W]])
             self.M.append(M)
-            cons += [0.5 * (blk + blk.T) << 0, M >> np.eye(n), M << KAPPA * np.eye(n)]
+            cons += [M >> np.eye(n), M << KAPPA * np.eye(n)]
+            # the decrease LMI is affine in (A, B, F): imposing it at every vertex covers the whole LDI
+            for A, B, F in vertex_triples(mode):
+                if full:
+                    Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
+                    blk = Acal.T @ M + M @ Acal + (1 + DELTA) * self.a * M
+                else:
+                    top = A.T @ Pc + Pc @ A + (1 + DELTA) * self.a * Pc
+                    off = Pc @ B
+                    bot = F.T @ W + W @ F + (1 + DELTA) * self.a * W
+                    blk = cp.bmat([[top, off], [off.T, bot]])
+                cons.append(0.5 * (blk + blk.T) << 0)
         self.rho = cp.Variable(nonneg=True) if model.jumps_carry_d else None
         for (p, q), jump in sorted(model.jumps.items()):
             Mp, Mq = self.M[idx[p]], self.M[idx[q]]
@@ -128,8 +131,8 @@ def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
     NumericalError
         When no (a, chi) pair is feasible or the final solution fails verification.
     """
-    a_max = min(2 * min(-float(np.max(np.linalg.eigvals(m.A).real)), -float(np.max(np.linalg.eigvals(m.F).real)))
-                for m in model.modes)
+    a_max = min(2 * min(-float(np.max(np.linalg.eigvals(A).real)), -float(np.max(np.linalg.eigvals(F).real)))
+                for m in model.modes for A, _, F in vertex_triples(m))
     if not a_max > 0:
         raise NumericalError("min-bound: a mode is not Hurwitz")
     fz = _Feasibility(model, full)
@@ -168,13 +171,13 @@ def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
             M = 0.5 * (M + M.T)
             nc = model.n_c
             Pc, W = M[:nc, :nc].copy(), M[nc:, nc:].copy()
-            a_p, gamma_p = certified_rate(mode.A, mode.B, mode.F, mode.G, Pc, W, M)
+            a_p, gamma_p = certified_rate(mode, Pc, W, M)
             fulls.append(M)
         else:
             Pc = np.array(fz.Pc[i].value, dtype=float)
             W = np.array(fz.W[i].value, dtype=float)
             Pc, W = 0.5 * (Pc + Pc.T), 0.5 * (W + W.T)
-            a_p, gamma_p = certified_rate(mode.A, mode.B, mode.F, mode.G, Pc, W)
+            a_p, gamma_p = certified_rate(mode, Pc, W)
         for arr in (Pc, W):
             arr.setflags(write=False)
         Pcs.append(Pc)
@@ -184,24 +187,35 @@ def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
     return BoundDesign(tuple(Pcs), tuple(Ws), tuple(aps), tuple(gps), best_a, tuple(fulls) if full else None)
 
 
-def certified_rate(A: Array, B: Array, F: Array, G: Array, Pc: Array, W: Array,
-                   M_full: Array | None = None) -> tuple[float, float]:
-    """The exact decay rate of V = z'Mz along z' = [[A, B], [0, F]] z (d = 0), backed off by a relative
-    1e-6, and the smallest gamma with V' <= -a V + gamma |d|^2 for that rate (Schur complement).
+def vertex_triples(mode: CascadeMode) -> list[tuple[Array, Array, Array]]:
+    """All (A, B, F) vertex combinations of a mode (one triple for a linear mode)."""
+    return list(itertools.product(mode.vertices("A"), mode.vertices("B"), mode.vertices("F")))
+
+
+def certified_rate(mode: CascadeMode, Pc: Array, W: Array, M_full: Array | None = None) -> tuple[float, float]:
+    """The exact decay rate of V = z'Mz along z' = [[A, B], [0, F]] z (d = 0), minimised over the
+    vertices and backed off by a relative 1e-6, and the smallest gamma with V' <= -a V + gamma |d|^2 at
+    that rate over all vertices (Schur complement).
 
     Raises NumericalError when M is not positive definite or the rate is not positive."""
-    nc, no = A.shape[0], F.shape[0]
+    nc, no = mode.A.shape[0], mode.F.shape[0]
     M = sla.block_diag(Pc, W) if M_full is None else M_full
     if float(np.linalg.eigvalsh(M).min()) <= 0:
         raise NumericalError("min-bound: a V_p matrix is not positive definite")
-    Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
-    S = -(Acal.T @ M + M @ Acal)
-    S = 0.5 * (S + S.T)
-    a_exact = float(sla.eigh(S, M, eigvals_only=True).min())
-    a = a_exact * (1 - 1e-6)
+    Ss = []
+    for A, B, F in vertex_triples(mode):
+        Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
+        S = -(Acal.T @ M + M @ Acal)
+        Ss.append(0.5 * (S + S.T))
+    a = min(float(sla.eigh(S, M, eigvals_only=True).min()) for S in Ss) * (1 - 1e-6)
     if not a > 0:
         raise NumericalError("min-bound: certified rate is not positive")
-    N = -(S - a * M)  # upper block of the decrease LMI; negative definite by construction of a
-    Ecal = M @ np.vstack([np.zeros((nc, G.shape[1])), G])
-    gamma = float(np.linalg.eigvalsh(Ecal.T @ np.linalg.solve(-N, Ecal)).max()) if np.any(G) else 0.0
-    return a, max(gamma, 0.0) * (1 + 1e-9)
+    gamma = 0.0
+    for S in Ss:
+        N = -(S - a * M)  # the decrease form at rate a: negative definite at every vertex
+        for G in mode.vertices("G"):
+            if not np.any(G):
+                continue
+            Ecal = M @ np.vstack([np.zeros((nc, G.shape[1])), G])
+            gamma = max(gamma, float(np.linalg.eigvalsh(Ecal.T @ np.linalg.solve(-N, Ecal)).max()))
+    return a, gamma * (1 + 1e-9)

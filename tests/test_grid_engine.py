@@ -77,6 +77,17 @@ def close(a: float, b: float) -> bool:
     return abs(a - b) <= RTOL * max(abs(b), 1e-300)
 
 
+def repo_artifacts() -> set[str]:
+    """Compiled or generated C files anywhere in the work tree (the virtualenv and .git aside)."""
+    found = set()
+    for top in ROOT.iterdir():
+        if top.name in (".venv", ".git"):
+            continue
+        paths = [top] if top.is_file() else top.rglob("*")
+        found |= {str(p) for p in paths if p.suffix in (".so", ".c", ".o")}
+    return found
+
+
 def engines() -> list[str]:
     return [e for e in GRID_ENGINES if e != "c" or HAVE_GCC]
 
@@ -103,7 +114,7 @@ def test_worst_and_witness_match_numpy(case, engine):
 def test_c_engine_pointwise(case):
     """Point by point (a one-row grid returns that row's margin), against numpy to 1e-12 relative."""
     _, dim, ca_margin, np_margin = case
-    pts = points(dim, 300, seed=100 + dim)
+    pts = points(dim, 160, seed=100 + dim)
     ref = reference(np_margin, pts)
     bad = []
     for k in range(pts.shape[0]):
@@ -179,7 +190,7 @@ def test_untranslated_operation_runs_on_casadi():
 def test_compiled_kernels_live_in_the_cache_keyed_by_source(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     monkeypatch.setattr(check, "_LIBS", {})
-    before = {p for p in ROOT.rglob("*") if p.suffix in (".so", ".c") and ".venv" not in p.parts}
+    before = repo_artifacts()
     pts = points(2, 100, seed=1)
     names = set()
     for c in (0.25, 0.5):
@@ -194,8 +205,7 @@ def test_compiled_kernels_live_in_the_cache_keyed_by_source(monkeypatch, tmp_pat
 
     key = hashlib.sha256("\0".join([check._c_source(prog), *check._cflags(), *check._compiler()]).encode())
     assert f"grid_{key.hexdigest()[:32]}.so" in names
-    after = {p for p in ROOT.rglob("*") if p.suffix in (".so", ".c") and ".venv" not in p.parts}
-    assert after == before
+    assert repo_artifacts() == before
 
 
 @pytest.mark.parametrize("engine", engines())

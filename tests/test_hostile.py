@@ -352,20 +352,21 @@ def _mutate(seed: list[tuple[int, object]]) -> object:
     doc = copy.deepcopy(_BASE)
     for pick, value in seed:
         leaves = _leaves(doc, [])
-        parent, k = leaves[pick % len(leaves)]
+        # a multiplicative hash spreads hypothesis's favourite small integers over all leaves
+        parent, k = leaves[(pick * 2654435761) % 4294967296 % len(leaves)]
         if value == "<drop>":
             del parent[k]  # type: ignore[attr-defined]
         elif value == "<add>" and isinstance(parent, dict):
             parent["unexpected"] = 1
         else:
-            parent[k] = value  # type: ignore[index]
+            parent[k] = copy.deepcopy(value)  # type: ignore[index]
     return doc
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.lists(st.tuples(st.integers(0, 10**6), st.one_of(
-    st.floats(-1e3, 1e3), st.sampled_from(["<drop>", "<add>", None, "x", [], {}, [[1.0]], float("nan")]))),
-    min_size=1, max_size=3))
+    st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.integers(-5, 5),
+    st.sampled_from(["<drop>", "<add>", None, "x", [], {}, [[1.0]], float("nan")]))), min_size=1, max_size=3))
 def test_mutated_specs_never_crash(seed: list[tuple[int, object]], scratch: Path) -> None:
     path = scratch / "mutated.yaml"
     path.write_text(_dump(_mutate(seed)), encoding="utf-8")

@@ -43,7 +43,7 @@ LOW_TAU = """\
 certgen: 1
 name: low-tau
 kind: cascade
-dwell: {N0: 2}
+dwell: {N0: 2, tau_a: 1.0e-12}
 modes:
   - name: fast
     A: [[-1.0, 0.0], [0.0, -2.0]]
@@ -379,14 +379,24 @@ def test_sampling_section_shows_the_rule(spec: Path) -> None:
 # --- not certified --------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("text", [LOW_TAU, NOT_HURWITZ], ids=["tau_a-below-bound", "not-hurwitz"])
-def test_not_certified_report_starts_with_its_reasons(text: str, write_spec) -> None:  # type: ignore[no-untyped-def]
-    if text is LOW_TAU:
-        # propose half the certified bound, whatever the design stage finds it to be
-        bound = analyze(write_spec(text), Options(points=1000)).tau_a_bound
-        assert bound is not None and bound > 0
-        text = text.replace("dwell: {N0: 2}", f"dwell: {{N0: 2, tau_a: {bound / 2!r}}}")
-    cert = analyze(write_spec(text), Options(points=1000))
+@pytest.fixture(scope="module")
+def failing(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Certificate]:
+    """Not-certified certificates of specs written to a temporary folder (analysed once per module)."""
+    out = {}
+    for key, text in (("tau_a-below-bound", LOW_TAU), ("not-hurwitz", NOT_HURWITZ)):
+        path = tmp_path_factory.mktemp("specs") / f"{key}.yaml"
+        path.write_text(text, encoding="utf-8")
+        out[key] = analyze(path, Options(points=1000))
+    return out
+
+
+@pytest.mark.parametrize("key", ["tau_a-below-bound", "not-hurwitz"])
+def test_not_certified_report_starts_with_its_reasons(key: str, failing: dict[str, Certificate]) -> None:
+    cert = failing[key]
+    text = NOT_HURWITZ if key == "not-hurwitz" else LOW_TAU
+    if key == "tau_a-below-bound":
+        # tau_a = 1e-12 lies below any positive bound; the bound is positive because chi_bar > 1
+        assert cert.tau_a_bound is not None and cert.tau_a_bound > 1e-12
     assert cert.verdict == "not-certified" and cert.reasons
     md = render(cert, "md").splitlines()
     assert md[2] == "**Verdict: not certified.** Reasons:"
@@ -471,8 +481,8 @@ def test_latex_compiles_without_overfull_lines(spec: Path, tmp_path: Path) -> No
     assert not overfull(log), overfull(log)
 
 
-def test_latex_of_failures_and_hostile_text_compiles(tmp_path: Path, write_spec) -> None:  # type: ignore[no-untyped-def]
-    cert = analyze(write_spec(NOT_HURWITZ), Options(points=1000))
+def test_latex_of_failures_and_hostile_text_compiles(tmp_path: Path, failing: dict[str, Certificate]) -> None:
+    cert = failing["not-hurwitz"]
     failed = cert.model_copy(update={"reasons": [*cert.reasons, HOSTILE]})
     log = compile_tex(render(failed, "tex"), tmp_path)
     assert not overfull(log), overfull(log)

@@ -139,16 +139,56 @@ def check_shapes(spec: Spec) -> None:
         _check_sampled(spec)
 
 
+def cascade_dims(spec: CascadeSpec) -> tuple[int, int, int]:
+    """(n_c, n_o, n_d) from the first mode (matrix or expression form), with the form checked."""
+    m = spec.modes[0]
+    _cascade_form(m, "modes[0]")
+    if m.A is not None:
+        return (_shape(m.A, "modes[0].A")[0], _shape(m.F, "modes[0].F")[0], _shape(m.G, "modes[0].G")[1])
+    nd = m.n_d
+    if nd is None:
+        mats = [q for q in spec.modes if q.G is not None]
+        nd = _shape(mats[0].G, "modes[?].G")[1] if mats else 1
+    return len(m.f_c), len(m.f_o), nd
+
+
+def _cascade_form(m: Any, p: str) -> bool:
+    """True for matrix form; checks that exactly one complete form is given."""
+    mats = [m.A is not None, m.B is not None, m.F is not None, m.G is not None]
+    exprs = [m.f_c is not None, m.f_o is not None]
+    if any(mats) and any(exprs):
+        raise SpecError(p, "give either matrices A, B, F, G or expressions f_c, f_o, not both")
+    if any(mats) and not all(mats):
+        raise SpecError(p, "matrix form needs all of A, B, F, G")
+    if not any(mats) and not all(exprs):
+        raise SpecError(p, "expected matrices A, B, F, G or expressions f_c (in x, e) and f_o (in e, d)")
+    if all(mats) and m.n_d is not None:
+        raise SpecError(f"{p}.n_d", "n_d is for expression modes (matrix modes take it from G)")
+    return all(mats)
+
+
 def _check_cascade(spec: CascadeSpec) -> None:
-    nc = _shape(spec.modes[0].A, "modes[0].A")[0]
-    no = _shape(spec.modes[0].F, "modes[0].F")[0]
-    nd = _shape(spec.modes[0].G, "modes[0].G")[1]
+    from certgen.spec.expr import make_symbols, parse_expression
+
+    nc, no, nd = cascade_dims(spec)
+    xs = [f"x{i + 1}" for i in range(nc)]
+    es = [f"e{i + 1}" for i in range(no)]
+    ds = [f"d{i + 1}" for i in range(nd)]
     for i, m in enumerate(spec.modes):
         p = f"modes[{i}]"
-        expect_shape(m.A, f"{p}.A", nc, nc, f"square n_c x n_c with n_c = {nc}")
-        expect_shape(m.B, f"{p}.B", nc, no, f"n_c x n_o = {nc} x {no}")
-        expect_shape(m.F, f"{p}.F", no, no, f"square n_o x n_o with n_o = {no}")
-        expect_shape(m.G, f"{p}.G", no, nd, f"n_o x n_d = {no} x {nd}")
+        if _cascade_form(m, p):
+            expect_shape(m.A, f"{p}.A", nc, nc, f"square n_c x n_c with n_c = {nc}")
+            expect_shape(m.B, f"{p}.B", nc, no, f"n_c x n_o = {nc} x {no}")
+            expect_shape(m.F, f"{p}.F", no, no, f"square n_o x n_o with n_o = {no}")
+            expect_shape(m.G, f"{p}.G", no, nd, f"n_o x n_d = {no} x {nd}")
+        else:
+            if len(m.f_c) != nc or len(m.f_o) != no or (m.n_d or nd) != nd:
+                raise SpecError(p, f"has (n_c, n_o, n_d) = {(len(m.f_c), len(m.f_o), m.n_d or nd)}; the modes "
+                                f"share {(nc, no, nd)}")
+            for j, t in enumerate(m.f_c):
+                parse_expression(t, f"{p}.f_c[{j}]", make_symbols(xs + es))
+            for j, t in enumerate(m.f_o):
+                parse_expression(t, f"{p}.f_o[{j}]", make_symbols(es + ds))
         if m.given is not None:
             _check_given(m.given, f"{p}.given", nc, no)
     names = {m.name for m in spec.modes}

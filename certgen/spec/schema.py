@@ -71,13 +71,17 @@ class JumpMap(_Base):
 
 
 class CascadeMode(_Base):
-    """x' = A x + B e, e' = F e + G d."""
+    """Either matrices (x' = A x + B e, e' = F e + G d) or expressions f_c (in x, e) and f_o (in e, d)."""
 
     name: Name
-    A: Matrix
-    B: Matrix
-    F: Matrix
-    G: Matrix
+    A: Matrix | None = None
+    B: Matrix | None = None
+    F: Matrix | None = None
+    G: Matrix | None = None
+    f_c: ExprList | None = None
+    f_o: ExprList | None = None
+    n_d: Annotated[int, Field(ge=1, le=200)] | None = Field(
+        None, description="dimension of d for an expression mode (default: that of the matrix modes, else 1)")
     given: Given | None = None
 
 
