@@ -118,7 +118,8 @@ static double certgen_sq_diff(const double *a, const double *b, size_t n) {{
 static void certgen_rates(const certgen_trigger *t, const double *y, const double *y_d, size_t ny,
                           const double *z, const double *z_d, size_t nz, double *deta_o, double *deta_c) {{
     const certgen_gains *g = &CERTGEN_MODES[t->mode];
-    *deta_o = -g->beta_o * t->eta_o + g->rho_o * certgen_sq_diff(y, NULL, ny) + g->gamma_o * certgen_sq_diff(y, y_d, ny);
+    *deta_o = -g->beta_o * t->eta_o + g->rho_o * certgen_sq_diff(y, NULL, ny)
+              + g->gamma_o * certgen_sq_diff(y, y_d, ny);
     *deta_c = -g->beta_c * t->eta_c + g->rho_c * certgen_sq_diff(z, NULL, nz) / 4.0
               + g->gamma_c * certgen_sq_diff(z, z_d, nz);
 }}

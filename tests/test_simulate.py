@@ -272,3 +272,11 @@ def test_cli_simulate_writes_outputs_and_maps_exit_codes(tmp_path):
     assert runner.invoke(app, ["simulate", str(tmp_path / "missing.yaml")]).exit_code == 2
     res = runner.invoke(app, ["simulate", spec, "--max-events", "10", "--points", "1000"])
     assert res.exit_code == 3 and "numerical failure" in res.output
+
+
+def test_cascade_with_disturbance_runs_but_the_w_claims_do_not_apply():
+    loaded, cert = _setup("cascade_jumps.yaml")
+    res = simulate(loaded, cert, SimOptions(disturbance=0.1, t_final=3.0))
+    assert not res.w_check.applicable and "d != 0" in res.w_check.note
+    e = res.data[:, res.columns.index("e1")]
+    assert np.all(np.isfinite(e)) and np.abs(e).max() > 0
