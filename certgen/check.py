@@ -428,18 +428,19 @@ def _run_numpy(prog: _Program, pts: Array) -> tuple[float, int, int]:
     parts: list[tuple[float, int, int]] = []
     with np.errstate(all="ignore"):
         for start in range(0, pts.shape[0], chunk):
-            block = np.asarray(pts[start : start + chunk], dtype=np.float64)
+            # coordinate-major copy: every ufunc below then streams contiguous memory
+            block = np.ascontiguousarray(pts[start : start + chunk].T, dtype=np.float64)
             slots: list[object] = [np.float64(0.0)] * prog.nslots
             for name, out, i0, i1, value in prog.ops:
                 if name == "CONST":
                     slots[out] = np.float64(value)
                 elif name == "INPUT":
-                    slots[out] = block[:, i0]
+                    slots[out] = block[i0]
                 elif i1 >= 0:
                     slots[out] = ops[name](slots[i0], slots[i1])
                 else:
                     slots[out] = ops[name](slots[i0])
-            vals = np.broadcast_to(np.asarray(slots[prog.result], dtype=np.float64), (block.shape[0],))
+            vals = np.broadcast_to(np.asarray(slots[prog.result], dtype=np.float64), (block.shape[1],))
             parts.append(_reduce(vals, start))
     return _combine(parts)
 

@@ -139,13 +139,13 @@ def schema(
 @app.command()
 def simulate(
     spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
-    tau_a: Annotated[float | None, typer.Option("--tau-a", help="ADT of the signal [1.01 x the bound].")] = None,
-    t_final: Annotated[float | None, typer.Option("--t-final", help="Horizon [3.5 tau_a: three switches].")] = None,
+    tau_a: Annotated[float | None, typer.Option("--tau-a", help="ADT (default: 1.01 x the bound).")] = None,
+    t_final: Annotated[float | None, typer.Option("--t-final", help="Horizon (default: 3.5 tau_a).")] = None,
     switching: Annotated[str, typer.Option(help="periodic | random | list.")] = "periodic",
-    n0: Annotated[float | None, typer.Option("--n0", help="Chatter bound N0 [the spec's dwell.N0].")] = None,
+    n0: Annotated[float | None, typer.Option("--n0", help="Chatter bound N0 (default: dwell.N0).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the random switching signal.")] = 0,
     switch_list: Annotated[Path | None, typer.Option("--switch-list", help="CSV time,mode (--switching list).")] = None,
-    eta0: Annotated[float | None, typer.Option("--eta0", help="Initial eta_o = eta_c (> 0) [certificate].")] = None,
+    eta0: Annotated[float | None, typer.Option("--eta0", help="Initial eta_o = eta_c > 0 (default: eta0).")] = None,
     max_events: Annotated[int, typer.Option("--max-events", min=1, help="Zeno guard: total events.")] = 100_000,
     period: Annotated[float | None, typer.Option(help="Baseline: sample both channels every PERIOD instead.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 2000,

@@ -111,7 +111,19 @@ def verify(A: Array | Sequence[Array], P: Array, objective: str, solver: str) ->
     return LyapunovSolution(P, Q, objective, solver, ep, eq)
 
 
+_CACHE: dict[tuple[str, tuple[bytes, ...], tuple[int, ...]], LyapunovSolution] = {}
+
+
 def solve_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None = None) -> LyapunovSolution:
+    """Cached :func:`design_lyapunov` (deterministic in the matrices; results are read-only)."""
+    verts = list(vertices) if vertices is not None else [A]
+    key = (objective, tuple(np.ascontiguousarray(V, dtype=float).tobytes() for V in verts), A.shape)
+    if key not in _CACHE:
+        _CACHE[key] = design_lyapunov(A, objective, vertices)
+    return _CACHE[key]
+
+
+def design_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None = None) -> LyapunovSolution:
     """A verified P for the Hurwitz matrix A (or common to all ``vertices``) under ``objective``.
 
     With several vertices the Lyapunov-equation objective does not apply; ``max-decay`` is used.

@@ -41,7 +41,7 @@ import numpy as np
 
 from certgen.certificate import Certificate, SamplingMode
 from certgen.errors import NumericalError, SpecError
-from certgen.model import Array, Model, SampledFunctions, build_model, sampled_functions
+from certgen.model import Array, CascadeMode, Model, SampledFunctions, build_model, sampled_functions
 from certgen.spec.load import LoadedSpec
 from certgen.switching import SwitchingSignal, SwitchLog, check_adt, periodic_signal, random_signal, signal_from_log
 
@@ -417,6 +417,7 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
     events: list[Event] = []
     guard = _Guard(opt.max_events, opt.max_rate)
     period = opt.period if opt.sampling == "periodic" else None
+    n_sample = 1  # periodic baseline: the k-th sample at k * period (no drift from repeated addition)
     next_sample = period if period is not None else math.inf
     max_step = t_final / 2000
     h_guess: float | None = None
@@ -460,13 +461,14 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
                 j += 1
             if fired:
                 continue
-        elif t >= next_sample:
+        elif t >= next_sample and t < t_final:
             lo, _, lc, _ = conditions(state)
             events.append(Event(t, j, "periodic", names[p], lo, lc))
             guard.add(t)
             xd, zd = state[:n].copy(), state[n:2 * n].copy()
             j += 1
-            next_sample += period
+            n_sample += 1
+            next_sample = n_sample * period
             continue
         if t >= t_sw and k_sw < len(sig.times):
             q = sig.modes[k_sw]
@@ -479,8 +481,27 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
     return segs, events, guard
 
 
-def _cascade_rhs(A: Array, B: Array, F: Array, G: Array, nc: int,
+def _cascade_rhs(m: CascadeMode, nc: int, nd: int,
                  d: Callable[[float], Array] | None) -> Callable[[float, Array], Array]:
+    """x' = f_c(x, e), e' = f_o(e, d): the mode's expressions when it has them, else A x + B e, F e + G d.
+
+    (For a nonlinear mode A, B, F, G are only the centres of Jacobian enclosures, see CascadeMode.)
+    """
+    zero = np.zeros(nd)
+    if m.exprs is not None:
+        from certgen.nonlinear import numpy_function
+
+        ex = m.exprs
+        fc = numpy_function(ex.f_c, ex.xs + ex.es)  # type: ignore[attr-defined]
+        fo = numpy_function(ex.f_o, ex.es + ex.ds)  # type: ignore[attr-defined]
+
+        def rhs_nl(t: float, s: Array) -> Array:
+            x, e = s[:nc], s[nc:]
+            return np.concatenate([fc(x, e), fo(e, d(t) if d is not None else zero)])
+
+        return rhs_nl
+    A, B, F, G = m.A, m.B, m.F, m.G
+
     def rhs(t: float, s: Array) -> Array:
         x, e = s[:nc], s[nc:]
         return np.concatenate([A @ x + B @ e, F @ e + G @ d(t) if d is not None else F @ e])
@@ -505,11 +526,7 @@ def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: f
     bounds = [*sig.times, t_final]
     for k, t_end in enumerate(bounds):
         if t_end > t:
-            m = model.modes[p]
-            A, B, F, G = m.A, m.B, m.F, m.G
-
-            rhs = _cascade_rhs(A, B, F, G, nc, d if amp else None)
-
+            rhs = _cascade_rhs(model.modes[p], nc, nd, d if amp else None)
             fl = _flow(rhs, t, t_end, state, opt, [], max_step, None)
             ts, ys = fl.t, fl.y
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a)))
@@ -591,6 +608,7 @@ def w_checks(cols: tuple[str, ...], data: Array, events: list[Event], c: float, 
     t, j, W = data[:, cols.index("t")], data[:, cols.index("j")], data[:, cols.index("W")]
     same = j[1:] == j[:-1]
     inc = np.where(same, (W[1:] - W[:-1]) / np.maximum(W[:-1], np.finfo(float).tiny), -np.inf)
+    inc = np.where(np.isnan(inc), np.inf, inc)  # W overflowed (inf - inf): count it as an increase
     k = int(np.argmax(inc)) if inc.size else 0
     flow = (float(inc[k]) if inc.size else -np.inf, (float(t[k + 1]), int(j[k + 1])) if inc.size else (0.0, 0))
     factor = math.exp(-2 * c * (zeta - zstar))
@@ -698,14 +716,16 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
                 segs, events, guard = _run_cascade(model, opt, sig, t_final, progress)
         except FloatingPointError as exc:
             raise SimulationError(f"floating-point failure during integration: {exc}") from exc
-    cols, data, c, zeta, zstar = _assemble(model, cert, segs, tau_a)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging run (tau_a far too small) gives W = inf
+        cols, data, c, zeta, zstar = _assemble(model, cert, segs, tau_a)
     adt_ok, _ = check_adt(sig.times, tau_a, n0)
     covered, coverage = _coverage(cert, tau_a, sig, adt_ok, opt.sampling)
     note = coverage
     applicable = covered
     if not sampled and opt.disturbance:
         applicable, note = False, coverage + "; W checks assume d = 0 (here d != 0: W is an ISS function only)"
-    wc = w_checks(cols, data, events, c, zeta, zstar, opt.w_rtol, applicable, note)
+    with np.errstate(over="ignore", invalid="ignore"):
+        wc = w_checks(cols, data, events, c, zeta, zstar, opt.w_rtol, applicable, note)
     stats = _statistics(model.kind, cols, data, events, sig, t_final, opt, guard.worst_burst)
     stats["covered"], stats["coverage"] = covered, coverage
     stats["tau_a_bound"] = cert.tau_a_bound

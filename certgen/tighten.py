@@ -123,7 +123,35 @@ def _min_chi(fz: _Feasibility, a: float, hi: float) -> float | None:
     return math.exp(hi_l)
 
 
+_CACHE: dict[tuple[str, float, bool], BoundDesign] = {}
+
+
+def _model_key(model: Model) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for m in model.modes:
+        for k in "ABFG":
+            for V in m.vertices(k):
+                h.update(np.ascontiguousarray(V, dtype=float).tobytes())
+                h.update(str(V.shape).encode())
+    for key, jump in sorted(model.jumps.items()):
+        h.update(repr(key).encode())
+        h.update(jump.J.tobytes())
+        h.update(jump.E.tobytes())
+    return h.hexdigest()
+
+
 def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> BoundDesign:
+    """Cached :func:`search_min_bound`: the search is deterministic in the model's numbers, and an
+    analysis (and ``validate``) asks for the same design more than once."""
+    key = (_model_key(model), chi_hi, full)
+    if key not in _CACHE:
+        _CACHE[key] = search_min_bound(model, chi_hi, full)
+    return _CACHE[key]
+
+
+def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> BoundDesign:
     """Search a, bisect chi, re-solve at the best pair and verify (module docstring).
 
     Raises

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from certgen.cli import app
 from certgen.model import build_model, sampled_functions
 from certgen.pipeline import Options, analyze_loaded
-from certgen.simulate import SimOptions, SimResult, SimulationError, simulate, summary_text
+from certgen.simulate import SimOptions, SimResult, SimulationError, max_stable_period, simulate, summary_text
 from certgen.spec.load import load_spec
 from certgen.switching import SwitchLog, adt_timer, check_adt, periodic_signal, random_signal, timer_before_switches
 from tests.conftest import SPECS
@@ -39,6 +39,11 @@ def zt():  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="module")
 def di():  # type: ignore[no-untyped-def]
     return _setup("sampled_double_integrator.yaml")
+
+
+@pytest.fixture(scope="module")
+def cj():  # type: ignore[no-untyped-def]
+    return _setup("cascade_jumps.yaml")
 
 
 @pytest.fixture(scope="module")
@@ -187,8 +192,8 @@ def test_below_the_bound_runs_and_says_it_is_not_covered(zt):
     assert "NOT COVERED by the certificate" in summary_text(res)
 
 
-def test_cascade_jumps_apply_J_and_W_decreases():
-    loaded, cert = _setup("cascade_jumps.yaml")
+def test_cascade_jumps_apply_J_and_W_decreases(cj):
+    loaded, cert = cj
     model = build_model(loaded.spec)
     res = simulate(loaded, cert, SimOptions())
     assert res.covered and res.w_check.ok, res.w_check
@@ -274,9 +279,23 @@ def test_cli_simulate_writes_outputs_and_maps_exit_codes(tmp_path):
     assert res.exit_code == 3 and "numerical failure" in res.output
 
 
-def test_cascade_with_disturbance_runs_but_the_w_claims_do_not_apply():
-    loaded, cert = _setup("cascade_jumps.yaml")
+def test_cascade_with_disturbance_runs_but_the_w_claims_do_not_apply(cj):
+    loaded, cert = cj
     res = simulate(loaded, cert, SimOptions(disturbance=0.1, t_final=3.0))
     assert not res.w_check.applicable and "d != 0" in res.w_check.note
     e = res.data[:, res.columns.index("e1")]
     assert np.all(np.isfinite(e)) and np.abs(e).max() > 0
+
+
+def test_periodic_baseline_bisection(di):
+    """Time-triggered sampling of both channels: the bisection returns a period whose run converges, an
+    unstable upper end is required, and the transmissions are t_final / h (one per period)."""
+    loaded, cert = di
+    opts = SimOptions(t_final=30.0, origin_tol=1e-2)
+    with pytest.raises(SimulationError, match="unstable upper period"):
+        max_stable_period(loaded, cert, opts, hi=0.1, iters=1)
+    h, res = max_stable_period(loaded, cert, opts, hi=20.0, iters=6)
+    assert 0 < h < 20.0 and res is not None
+    assert res.stats["state_norm_final"] <= 1e-2
+    assert res.stats["sampling"]["periodic"]["events"] == math.ceil(30.0 / h) - 1
+    assert not res.covered and "periodic sampling is a baseline" in res.coverage

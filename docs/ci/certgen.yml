@@ -1,0 +1,43 @@
+# Example GitHub Actions workflow: certify every spec on each push and pull request.
+# Copy to .github/workflows/certgen.yml. Spec errors and regressions show up as annotations on the
+# spec file and line (--format github); the JUnit report feeds any test-report action.
+#
+# Baseline: commit the certificates of the main branch under baselines/ (made with
+#   certgen analyze specs/<spec>.yaml -o baselines --format json
+# for each spec); validate then fails (exit 1) when a spec's tau_a bound grows by more than
+# --tolerance (relative) or a certified spec stops being certified.
+name: certgen
+
+on:
+  push:
+    paths: ["specs/**", "baselines/**", ".github/workflows/certgen.yml"]
+  pull_request:
+    paths: ["specs/**", "baselines/**", ".github/workflows/certgen.yml"]
+
+permissions:
+  contents: read
+
+jobs:
+  validate:
+    runs-on: ubuntu-latest
+    timeout-minutes: 30
+    steps:
+      - uses: actions/checkout@v4
+      - uses: actions/setup-python@v5
+        with:
+          python-version: "3.11"
+          cache: pip
+      - name: Install certgen
+        run: python -m pip install certgen
+      - name: Validate specs
+        # exit code: the worst outcome, 2 (spec error) over 3 (failure) over 1 (not certified) over 0
+        run: |
+          baseline=""
+          if [ -d baselines ]; then baseline="--baseline baselines --tolerance 1e-6"; fi
+          certgen validate specs/ --format github --junit reports/certgen.xml $baseline
+      - name: Upload JUnit report
+        if: always()
+        uses: actions/upload-artifact@v4
+        with:
+          name: certgen-junit
+          path: reports/certgen.xml
