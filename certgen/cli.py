@@ -64,6 +64,8 @@ def analyze(
     objective: Annotated[str | None, typer.Option(help="lyapunov | max-decay | min-bound.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 20_000,
     tau_a: Annotated[float | None, typer.Option("--tau-a", help="Override dwell.tau_a: is it certified?")] = None,
+    simulate: Annotated[bool, typer.Option("--simulate", help="Also simulate the certified loop and embed "
+                                           "the plots and statistics in the reports (needs -o).")] = False,
 ) -> None:
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
     formats = [f.strip() for f in fmt.split(",") if f.strip()]
@@ -83,11 +85,20 @@ def analyze(
         try:
             from certgen.report import write_reports
 
-            for path in write_reports(cert, out, formats):
+            sim_view = None
+            if simulate:
+                from certgen.simulate import embed_simulation
+
+                sim_view, sim_msg = embed_simulation(spec, cert, out)
+                typer.echo(sim_msg)
+            for path in write_reports(cert, out, formats, sim_view):
                 typer.echo(f"wrote {path}")
         except OSError as exc:
             _err(f"cannot write reports to {out}: {exc}")
             raise typer.Exit(EXIT_FAILURE) from None
+    elif simulate:
+        _err("--simulate needs -o DIR (the plots are files next to the reports)")
+        raise typer.Exit(EXIT_SPEC)
     raise typer.Exit(code)
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from certgen.errors import SpecError
 from certgen.spec.schema import CascadeSpec, Given, SampledSpec, Spec
 
 Array = NDArray[np.float64]
@@ -191,7 +192,10 @@ def _nonlinear_mode(m: object, index: int) -> SampledMode:
 
     sym = nl.symbolic_mode(m, index)
     nl.check_lipschitz(m, index, sym)
-    enc = nl.enclose_mode(sym)
+    try:
+        enc = nl.enclose_mode(sym)
+    except SpecError as exc:
+        raise SpecError(f"modes[{index}]", exc.message) from None
 
     def centre(vs: tuple[Array, ...]) -> Array:
         c = np.mean(np.stack(vs), axis=0)

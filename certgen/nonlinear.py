@@ -122,7 +122,7 @@ def check_lipschitz(m: Any, index: int, sm: SymbolicMode) -> None:
     parts = [("plant.f", sm.f, sm.xs + sm.us), ("plant.h", sm.h, sm.xs), ("observer.f", sm.fo, sm.zs + sm.us + sm.ys),
              ("controller.k", sm.k, sm.zs)]
     for label, exprs, variables in parts:
-        box = jacobian_box(list(exprs), list(variables), {})
+        box = _safe_box(list(exprs), list(variables), f"modes[{index}].{label}")
         for j, row in enumerate(box):
             for v, iv in zip(variables, row, strict=True):
                 if not iv.bounded:
@@ -131,6 +131,17 @@ def check_lipschitz(m: Any, index: int, sm: SymbolicMode) -> None:
                         f"{exprs[j]} has an unbounded derivative in {v} over R^n (not globally Lipschitz); "
                         "certgen certifies such terms only on a declared region, which this version does not "
                         "support yet")
+
+
+def _safe_box(exprs: list[Any], variables: list[Any], path: str) -> list[list[Interval]]:
+    """jacobian_box with arithmetic failures (domain errors, overflow, unsupported powers) as spec errors."""
+    for j, ex in enumerate(exprs):
+        try:
+            jacobian_box([ex], variables, {})
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
+            raise SpecError(f"{path}[{j}]", f"{ex}: cannot enclose its derivative over the whole space ({exc}); "
+                            "certgen needs globally Lipschitz, everywhere-defined terms") from None
+    return jacobian_box(exprs, variables, {})
 
 
 def _vertices(box: list[list[Interval]], what: str, mode: str) -> list[Array]:
@@ -170,6 +181,16 @@ def enclose_mode(sm: SymbolicMode) -> Enclosure:
     import sympy as sp
 
     reasons: list[str] = []
+    origin = {v: 0 for v in (*sm.xs, *sm.es, *sm.ws, *sm.dys)}
+    # the mean-value argument needs F(0, 0) = 0, phi(0, 0, 0) = 0 and h(0) = 0: a constant offset would
+    # leave every Jacobian box unchanged and so go unnoticed by the LMIs
+    for label, exprs in (("x' = f(x, k(x)) at x = 0", sm.F), ("e' at the origin", sm.phi), ("h(0)", sm.h)):
+        for j, ex in enumerate(exprs):
+            at0 = sp.simplify(ex.subs(origin, simultaneous=True))
+            if at0 != 0:
+                raise SpecError(f"mode {sm.name}", f"the origin is not an equilibrium: {label}, component "
+                                f"{j + 1}, equals {at0} (the paper assumes f_c,p(0, 0) = 0, f_o,p(0, 0) = 0 and "
+                                "h_p(0) = 0)")
     zero_w = {w: 0 for w in sm.ws}
     zero_d = {d: 0 for d in sm.dys}
     phi0 = [sp.simplify(p.subs({**zero_d}, simultaneous=True)) for p in sm.phi]
@@ -328,7 +349,7 @@ def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int) -> CascadeExprs
     fc = tuple(parse_expression(t, f"{p}.f_c[{j}]", {s.name: s for s in xs + es}) for j, t in enumerate(m.f_c))
     fo = tuple(parse_expression(t, f"{p}.f_o[{j}]", {s.name: s for s in es + ds}) for j, t in enumerate(m.f_o))
     for label, exprs, variables in (("f_c", fc, xs + es), ("f_o", fo, es + ds)):
-        box = jacobian_box(list(exprs), list(variables), {})
+        box = _safe_box(list(exprs), list(variables), f"{p}.{label}")
         for j, row in enumerate(box):
             for v, iv in zip(variables, row, strict=True):
                 if not iv.bounded:

@@ -403,7 +403,7 @@ def theorem2(model: Model, gains: list[ModeGains], lam: float) -> Theorem2:
     chi = min(chi_exact, chi_samp)
     c0 = rate / lam if rate > 0 else 0.0
     zeta_star = math.log(max(chi, 1.0)) / c0 if c0 > 0 else math.inf
-    tau_bound = round_up(zeta_star / lam) if c0 > 0 else None
+    tau_bound = (round_up(zeta_star / lam) if zeta_star > 0 else 0.0) if c0 > 0 else None
     return Theorem2(filters, rate, rate_mode.name, chi, chi_exact, chi_samp, pair, c0, zeta_star, tau_bound)
 
 
@@ -493,7 +493,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
                             beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gamma_c, mu_c=f.mu_c, c0_p=f.rate / lam,
                             eta0_o=ETA0, eta0_c=ETA0) for f in filters],
         event_rule=event_rule_text(filters), inter_event_lower_bound=INTER_EVENT,
-        corollary1_tau_a_bound=math.log(chi) / a_min if chi > 1 else 0.0)
+        corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], c0, sampled=True)
     a_mode = min(gains, key=lambda g: g.a_p)

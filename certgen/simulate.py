@@ -998,3 +998,38 @@ def max_stable_period(loaded: LoadedSpec, cert: Certificate, options: SimOptions
         else:
             hi = mid
     return lo, best
+
+
+#: horizon cap for ``analyze --simulate`` (the report needs the picture, not the full ADT horizon)
+EMBED_T_MAX = 60.0
+
+
+def embed_simulation(spec: Path, cert: Certificate, out: Path) -> tuple[object | None, str]:
+    """Simulate for ``analyze --simulate``: outputs in ``out/simulation``, a view for the reports.
+
+    Returns (SimulationView or None, a message); a failed simulation does not fail the analysis, the
+    message says why."""
+    from certgen.errors import CertgenError
+    from certgen.report.view import SimulationView
+    from certgen.spec.load import load_spec
+
+    if cert.tau_a_bound is None:
+        return None, "simulation skipped: the certificate has no ADT bound"
+    tau = 1.01 * cert.tau_a_bound if cert.tau_a_bound > 0 else 1.0
+    t_final = min(3.5 * tau, EMBED_T_MAX)
+    try:
+        res = simulate(load_spec(spec), cert, SimOptions(tau_a=tau, t_final=t_final))
+        files = write_outputs(res, out / "simulation")
+    except CertgenError as exc:
+        return None, f"simulation failed: {exc}"
+    captions = {
+        "sampling_errors.png": "Sampling errors against their thresholds (top: |y - y_d| and mu_o sqrt(eta_o); "
+                               "middle: |z - z_d| and mu_c sqrt(eta_c)) and the switching signal (bottom).",
+        "states.png": "States along the hybrid solution.",
+        "lyapunov_W.png": "W along the hybrid time, switching jumps marked.",
+    }
+    figs = tuple((f"simulation/{p.name}", captions.get(p.name, p.name)) for p in files if p.suffix == ".png")
+    note = (f"horizon {t_final:g} s (capped at {EMBED_T_MAX:g} s for the report)" if t_final < 3.5 * tau
+            else f"horizon {t_final:g} s")
+    lines = tuple(summary_text(res).splitlines()) + (note,)
+    return SimulationView(figs, lines), f"simulated: {len(files)} files in {out / 'simulation'}"

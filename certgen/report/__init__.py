@@ -7,7 +7,7 @@ from pathlib import Path
 from certgen.certificate import Certificate
 
 
-def write_reports(cert: Certificate, out: Path, formats: list[str]) -> list[Path]:
+def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: object = None) -> list[Path]:
     """Write ``<name>.json``, ``<name>.md``, ``<name>.tex`` into ``out`` and, for sampled-data
     certificates, the event-trigger snippets ``<name>_trigger.py`` and ``<name>_trigger.c``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -19,7 +19,7 @@ def write_reports(cert: Certificate, out: Path, formats: list[str]) -> list[Path
         else:
             from certgen.report.render import render
 
-            text = render(cert, fmt)
+            text = render(cert, fmt, simulation)
         path.write_text(text, encoding="utf-8")
         written.append(path)
     if cert.sampling is not None:

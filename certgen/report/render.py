@@ -148,7 +148,7 @@ def _environment(fmt: str) -> Any:
     return env
 
 
-def render(cert: Certificate, fmt: str) -> str:
+def render(cert: Certificate, fmt: str, simulation: Any = None) -> str:
     """The report of ``cert`` in ``fmt``.
 
     Parameters
@@ -166,6 +166,6 @@ def render(cert: Certificate, fmt: str) -> str:
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown report format {fmt!r}; expected one of {FORMATS}")
-    view = build_view(cert)
+    view = build_view(cert, simulation)
     template = _environment(fmt).get_template(f"report.{fmt}.j2")
     return str(template.render(v=view))

@@ -238,6 +238,15 @@ class ReportView:
     spec_sha256: str
     certgen_version: str
     safety: float
+    simulation: SimulationView | None = None
+
+
+@dataclass(frozen=True)
+class SimulationView:
+    """``analyze --simulate``: the plots (paths relative to the report) and the statistics lines."""
+
+    figures: tuple[tuple[str, str], ...]
+    lines: tuple[str, ...]
 
 
 # --- numbers and matrices -------------------------------------------------------------------------
@@ -610,7 +619,7 @@ def full_rows(cert: Certificate) -> tuple[FullRow, ...]:
 # --- the whole view -------------------------------------------------------------------------------
 
 
-def build_view(cert: Certificate) -> ReportView:
+def build_view(cert: Certificate, simulation: SimulationView | None = None) -> ReportView:
     """The view model of ``cert`` (reads the spec file ``cert.spec.path`` for the system matrices).
 
     Parameters
@@ -659,4 +668,4 @@ def build_view(cert: Certificate) -> ReportView:
         a_mode=cert.a_mode, lyapunov=lyap, W=Math(cert.W) if cert.W else None, sampling=_sampling(cert),
         checks=checks, check_counts=counts, full=full_rows(cert), solver=tuple(sorted(cert.solver.items())),
         spec_path=cert.spec.path, spec_sha256=cert.spec.sha256, certgen_version=cert.certgen_version,
-        safety=SAFETY)
+        safety=SAFETY, simulation=simulation)
