@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -12,11 +13,12 @@ import pytest
 from ruamel.yaml import YAML
 from typer.testing import CliRunner
 
+from certgen.certificate import Certificate
 from certgen.cli import app, run_one
 from certgen.errors import SpecError
 from certgen.spec.load import load_spec
 from certgen.spec.yamlload import load_yaml
-from certgen.validate import github_annotation
+from certgen.validate import compare_baseline, github_annotation
 from tests.conftest import ASSETS, ROOT, SPECS
 
 BAD = ASSETS / "bad"
@@ -100,25 +102,51 @@ def test_not_certified_is_a_junit_failure_and_exit_1(tmp_path: Path) -> None:
     assert [c.tag for c in case] == ["failure"]
 
 
-def test_severity_order_spec_error_over_failure_over_not_certified(tmp_path: Path) -> None:
-    tight = tmp_path / "tight.yaml"
-    tight.write_text(TWO_MODE.read_text().replace("dwell: {N0: 2}", "dwell: {N0: 2, tau_a: 1.0}"))
-    runner = CliRunner()
-    assert runner.invoke(app, ["validate", str(TWO_MODE), "--points", "1000"]).exit_code == 0
-    assert runner.invoke(app, ["validate", str(TWO_MODE), str(tight), "--points", "1000"]).exit_code == 1
-    assert runner.invoke(app, ["validate", str(tight), str(BAD / "empty_file.yaml"),
-                               "--points", "1000"]).exit_code == 2
-    assert runner.invoke(app, ["validate", str(tmp_path / "empty-dir")]).exit_code == 2
+@pytest.mark.parametrize(("codes", "worst"), [
+    ((0, 0), 0), ((0, 1), 1), ((1, 3, 0), 3), ((3, 2, 1), 2), ((2, 3), 2), ((1, 0, 1), 1)])
+def test_worst_outcome_wins_2_over_3_over_1_over_0(codes: tuple[int, ...], worst: int, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    from certgen.validate import RunResult
+
+    files = [tmp_path / f"s{i}.yaml" for i in range(len(codes))]
+    canned = {str(f): c for f, c in zip(files, codes, strict=True)}
+
+    def fake(spec: Path, *args: object) -> RunResult:
+        code = canned[str(spec)]
+        return RunResult(code, None, f"outcome {code}", str(spec), None, None)
+
+    monkeypatch.setattr("certgen.validate.run_spec", fake)
+    out = tmp_path / "j.xml"
+    res = CliRunner().invoke(app, ["validate", *map(str, files), "--junit", str(out)])
+    assert res.exit_code == worst
+    suite = ET.parse(out).getroot()
+    assert suite.get("errors") == str(sum(c in (2, 3) for c in codes))
+
+
+def test_validate_without_specs_is_bad_input(tmp_path: Path) -> None:
+    (tmp_path / "empty-dir").mkdir()
+    assert CliRunner().invoke(app, ["validate", str(tmp_path / "empty-dir")]).exit_code == 2
+    assert CliRunner().invoke(app, ["validate", str(TWO_MODE), "--format", "xml"]).exit_code == 2
 
 
 # --- baselines ------------------------------------------------------------------------------------
 
-@pytest.fixture()
-def baseline(tmp_path: Path) -> Path:
-    out = tmp_path / "baseline"
+@pytest.fixture(scope="module")
+def analyzed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Certificate]:
+    """One ``analyze -o DIR --format json`` of the two-mode spec, and its certificate."""
+    out = tmp_path_factory.mktemp("analyzed")
     res = CliRunner().invoke(app, ["analyze", str(TWO_MODE), "-o", str(out), "--format", "json",
                                    "--points", "1000"])
     assert res.exit_code == 0, res.output
+    path = out / "cascade-two-mode.json"
+    return path, Certificate.model_validate_json(path.read_text())
+
+
+@pytest.fixture()
+def baseline(analyzed: tuple[Path, Certificate], tmp_path: Path) -> Path:
+    out = tmp_path / "baseline"
+    out.mkdir()
+    shutil.copy(analyzed[0], out / analyzed[0].name)
     return out
 
 
@@ -126,62 +154,74 @@ def _stored(baseline: Path) -> float:
     return float(json.loads((baseline / "cascade-two-mode.json").read_text())["tau_a_bound"])
 
 
-def _store(baseline: Path, bound: float) -> None:
+def _store(baseline: Path, bound: object, verdict: object = "certified") -> None:
     path = baseline / "cascade-two-mode.json"
     data = json.loads(path.read_text())
     data["tau_a_bound"] = bound
+    data["verdict"] = verdict
     path.write_text(json.dumps(data))
 
 
-def _validate(*args: str) -> tuple[int, str]:
-    res = CliRunner().invoke(app, ["validate", str(TWO_MODE), "--points", "1000", *args])
-    return res.exit_code, res.output
-
-
-def test_baseline_unchanged_passes(baseline: Path) -> None:
-    code, out = _validate("--baseline", str(baseline))
-    assert code == 0, out
-
-
-def test_baseline_smaller_stored_bound_is_a_regression(baseline: Path) -> None:
-    new = _stored(baseline)  # as analyze wrote it; validate recomputes the same bound
+def test_baseline_smaller_stored_bound_is_a_regression_end_to_end(baseline: Path) -> None:
+    new = _stored(baseline)  # as analyze wrote it; validate recomputes the same bound (determinism)
     stored = new * 0.5
     _store(baseline, stored)
-    code, out = _validate("--baseline", str(baseline))
-    assert code == 1, out
-    assert "cascade-two-mode.json" in out and str(TWO_MODE) in out
-    assert f"grew from {stored!r} to {new!r}" in out
+    res = CliRunner().invoke(app, ["validate", str(TWO_MODE), "--points", "1000", "--baseline", str(baseline),
+                                   "--junit", str(baseline.parent / "j.xml")])
+    assert res.exit_code == 1, res.output
+    assert str(TWO_MODE) in res.output and "cascade-two-mode.json" in res.output
+    assert f"grew from {stored!r} to {new!r}" in res.output
+    case = next(ET.parse(baseline.parent / "j.xml").getroot().iter("testcase"))
+    assert [c.tag for c in case] == ["failure"]
 
 
-def test_baseline_tolerance_is_relative(baseline: Path) -> None:
-    new = _stored(baseline)
-    _store(baseline, new * (1 - 1e-9))  # the new bound is 1e-9 larger, relatively
-    assert _validate("--baseline", str(baseline))[0] == 0
-    assert _validate("--baseline", str(baseline), "--tolerance", "1e-12")[0] == 1
+def test_baseline_equal_bound_passes(analyzed: tuple[Path, Certificate], baseline: Path) -> None:
+    assert compare_baseline(analyzed[1], baseline, 1e-6).code == 0
+    assert compare_baseline(analyzed[1], baseline, 0.0).code == 0
+
+
+def test_baseline_tolerance_is_relative(analyzed: tuple[Path, Certificate], baseline: Path) -> None:
+    cert = analyzed[1]
+    new = cert.tau_a_bound
+    assert new is not None and new > 0
+    _store(baseline, new * (1 - 1e-9))  # the new bound is about 1e-9 larger, relatively
+    assert compare_baseline(cert, baseline, 1e-6).code == 0
+    assert compare_baseline(cert, baseline, 1e-12).code == 1
     _store(baseline, new * (1 - 1e-3))
-    assert _validate("--baseline", str(baseline))[0] == 1
-    assert _validate("--baseline", str(baseline), "--tolerance", "1e-2")[0] == 0
+    v = compare_baseline(cert, baseline, 1e-6)
+    assert v.code == 1 and f"grew from {new * (1 - 1e-3)!r} to {new!r}" in v.message
+    assert compare_baseline(cert, baseline, 1e-2).code == 0
+    _store(baseline, new * 2)  # a smaller new bound is an improvement
+    assert compare_baseline(cert, baseline, 0.0).code == 0
 
 
-def test_baseline_lost_certificate_is_a_regression(baseline: Path, tmp_path: Path) -> None:
-    spec = tmp_path / "tight.yaml"
-    spec.write_text(TWO_MODE.read_text().replace("dwell: {N0: 2}", "dwell: {N0: 2, tau_a: 1.0}"))
-    res = CliRunner().invoke(app, ["validate", str(spec), "--points", "1000", "--baseline", str(baseline),
-                                   "--tolerance", "1.0"])
-    assert res.exit_code == 1
-    assert "was certified, now not-certified" in res.output
+def test_baseline_lost_certificate_or_bound_is_a_regression(analyzed: tuple[Path, Certificate],
+                                                             baseline: Path) -> None:
+    cert = analyzed[1]
+    worse = cert.model_copy(update={"verdict": "not-certified", "reasons": ["made up"]})
+    v = compare_baseline(worse, baseline, 1.0)
+    assert v.code == 1 and "was certified, now not-certified" in v.message
+    gone = cert.model_copy(update={"tau_a_bound": None})
+    v = compare_baseline(gone, baseline, 1.0)
+    assert v.code == 1 and "now there is none" in v.message
+    _store(baseline, None, "not-certified")  # no stored bound: nothing to regress from
+    assert compare_baseline(gone, baseline, 0.0).code == 0
 
 
-def test_baseline_missing_file_is_not_a_regression_but_a_bad_one_is_bad_input(baseline: Path) -> None:
-    empty = baseline.parent / "empty"
-    empty.mkdir()
-    assert _validate("--baseline", str(empty))[0] == 0
-    (baseline / "cascade-two-mode.json").write_text("{not json")
-    code, out = _validate("--baseline", str(baseline))
-    assert code == 2 and "bad baseline" in out
-    (baseline / "cascade-two-mode.json").write_text(json.dumps({"verdict": "certified", "tau_a_bound": "12"}))
-    assert _validate("--baseline", str(baseline))[0] == 2
-    assert _validate("--baseline", str(baseline / "nope"))[0] == 2
+@pytest.mark.parametrize("content", ["{not json", json.dumps({"verdict": "certified", "tau_a_bound": "12"}),
+                                     json.dumps({"verdict": "maybe", "tau_a_bound": 1.0}),
+                                     json.dumps({"tau_a_bound": 1.0}), json.dumps([1, 2])])
+def test_bad_baseline_is_bad_input(analyzed: tuple[Path, Certificate], baseline: Path, content: str) -> None:
+    (baseline / "cascade-two-mode.json").write_text(content)
+    v = compare_baseline(analyzed[1], baseline, 1e-6)
+    assert v.code == 2 and "bad baseline" in v.message and "cascade-two-mode.json" in v.message
+
+
+def test_missing_baseline_file_is_not_a_regression(analyzed: tuple[Path, Certificate], tmp_path: Path) -> None:
+    v = compare_baseline(analyzed[1], tmp_path, 1e-6)
+    assert v.code == 0 and "no baseline" in v.message
+    res = CliRunner().invoke(app, ["validate", str(BAD / "empty_file.yaml"), "--baseline", str(tmp_path / "no")])
+    assert res.exit_code == 2 and "not a directory" in res.output
 
 
 # --- the spec schema, and the CI files we ship ----------------------------------------------------
