@@ -87,7 +87,7 @@ def analyze(
 
             sim_view = None
             if simulate:
-                from certgen.simulate import embed_simulation
+                from certgen.simreport import embed_simulation
 
                 sim_view, sim_msg = embed_simulation(spec, cert, out)
                 typer.echo(sim_msg)
@@ -163,7 +163,8 @@ def simulate(
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for trajectory, stats, plots.")] = None,
 ) -> None:
     """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
-    from certgen.simulate import SimOptions, run_simulate
+    from certgen.simreport import run_simulate
+    from certgen.simulate import SimOptions
 
     opts = SimOptions(tau_a=tau_a, t_final=t_final, switching=switching, n0=n0, seed=seed, max_events=max_events,
                       eta0=(eta0, eta0) if eta0 is not None else None, period=period,

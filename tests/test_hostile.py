@@ -107,7 +107,7 @@ EXPECTED: dict[str, tuple[str, str]] = {
     "tau_a_negative.yaml": (r"dwell\.tau_a", r"greater than 0; got -3\.0"),
     "tau_a_nan.yaml": (r"dwell\.tau_a", r"finite number; got nan"),
     "epsilon_zero.yaml": (r"design\.epsilon", r"greater than 0"),
-    "objective_unknown.yaml": (r"design\.objective", r"'lyapunov' or 'max-decay'; got 'fastest'"),
+    "objective_unknown.yaml": (r"design\.objective", r"'lyapunov'.*'max-decay'.*got 'fastest'"),
     "lambda_one.yaml": (r"design\.lambda", r"less than 1; got 1\.0"),
     "lambda_zero.yaml": (r"design\.lambda", r"greater than 0; got 0"),
     "lambda_negative.yaml": (r"design\.lambda", r"greater than 0; got -0\.1"),

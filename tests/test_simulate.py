@@ -17,7 +17,8 @@ from typer.testing import CliRunner
 from certgen.cli import app
 from certgen.model import build_model, sampled_functions
 from certgen.pipeline import Options, analyze_loaded
-from certgen.simulate import SimOptions, SimResult, SimulationError, max_stable_period, simulate, summary_text
+from certgen.simreport import summary_text
+from certgen.simulate import SimOptions, SimResult, SimulationError, max_stable_period, simulate
 from certgen.spec.load import load_spec
 from certgen.switching import SwitchLog, adt_timer, check_adt, periodic_signal, random_signal, timer_before_switches
 from tests.conftest import SPECS

@@ -159,7 +159,8 @@ def _cascade_form(m: Any, p: str) -> bool:
     if any(mats) and any(exprs):
         raise SpecError(p, "give either matrices A, B, F, G or expressions f_c, f_o, not both")
     if any(mats) and not all(mats):
-        raise SpecError(p, "matrix form needs all of A, B, F, G")
+        missing = next(k for k, have in zip("ABFG", mats, strict=True) if not have)
+        raise SpecError(f"{p}.{missing}", "required key is missing (the matrix form needs all of A, B, F, G)")
     if not any(mats) and not all(exprs):
         raise SpecError(p, "expected matrices A, B, F, G or expressions f_c (in x, e) and f_o (in e, d)")
     if all(mats) and m.n_d is not None:
@@ -222,7 +223,8 @@ def _sampled_dims(m: Any, p: str) -> tuple[int, int, int]:
     if any(mats) and any(exprs):
         raise SpecError(f"{p}.plant", "give either matrices A, B, C or expressions f, h, not both")
     if any(mats) and not all(mats):
-        raise SpecError(f"{p}.plant", "matrix form needs all of A, B, C")
+        missing = next(k for k, have in zip("ABC", mats, strict=True) if not have)
+        raise SpecError(f"{p}.plant.{missing}", "required key is missing (the matrix form needs all of A, B, C)")
     if not any(mats) and not all(exprs):
         raise SpecError(f"{p}.plant", "expected matrices A, B, C or expressions f (in x, u) and h (in x)")
     if (ob.L is None) == (ob.f is None):

@@ -1,0 +1,268 @@
+"""Outputs of ``certgen simulate``: the trajectory and event files, the plots (the paper's missing
+Figure among them), the terminal summary, the progress bar, the CLI driver and the report embedding
+for ``certgen analyze --simulate``. The hybrid solver itself is :mod:`certgen.simulate`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from certgen.certificate import Certificate
+from certgen.errors import NumericalError, SpecError
+from certgen.simulate import SimOptions, SimResult, simulate
+
+# --- outputs: files, plots, terminal summary ------------------------------------------------------
+
+
+def _fmt(v: object) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else ("-" if v is None else str(v))
+
+
+def summary_text(res: SimResult) -> str:
+    """The statistics as terminal lines (also in stats.json)."""
+    st = res.stats
+    sw = st["switching"]
+    assert isinstance(sw, dict)
+    lines = [f"simulated {res.spec_name} ({res.kind}) on [0, {_fmt(st['t_final'])}]: {st['jumps']} jumps, "
+             f"{st['samples']} samples",
+             f"switching: {sw['kind']}, tau_a = {_fmt(sw['tau_a'])} (certified bound {_fmt(res.tau_a_bound)}), "
+             f"N0 = {_fmt(sw['N0'])}, {sw['switches']} switches; {sw['adt_worst_window']}"]
+    for label, ch in (st.get("sampling") or {}).items():  # type: ignore[attr-defined]
+        lines.append(f"{label} channel: {ch['events']} sampling events, min inter-event time "
+                     f"{_fmt(ch['min_inter_event'])}, mean {_fmt(ch['mean_inter_event'])}")
+    if "max_events_per_unit_time" in st:
+        lines.append(f"most sampling events in a unit time window: {st['max_events_per_unit_time']} "
+                     f"(limit {res.options.max_rate:g}; total limit {res.options.max_events})")
+    reached = (f"yes, at t = {_fmt(st['reached_origin_at'])}" if st["reached_origin"] else "no")
+    lines.append(f"|state| from {_fmt(st['state_norm_initial'])} to {_fmt(st['state_norm_final'])}; reached "
+                 f"{res.options.origin_tol:g} of the origin: {reached}")
+    w = res.w_check
+    verdict = "consistent with the certificate" if w.ok else "VIOLATED"
+    def worst(v: float, at: tuple[float, int]) -> str:
+        return f"{v:.3g} at (t, j) = ({at[0]:.6g}, {at[1]})" if math.isfinite(v) else "none (no such jump)"
+
+    lines.append(f"W along the solution ({verdict}, relative tolerance {res.options.w_rtol:g}): worst relative "
+                 f"increase on flows {worst(w.flow_worst, w.flow_at)}; worst relative change at sampling jumps "
+                 f"{worst(w.sample_worst, w.sample_at)}; worst relative excess of W+ over exp(-2c(zeta - zeta*)) W "
+                 f"= {w.factor:.6g} W at switches {worst(w.switch_worst, w.switch_at)}")
+    lines.append(res.coverage)
+    return "\n".join(lines)
+
+
+def _figure(rows: int, height: float) -> tuple[object, list[object]]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, height), layout="constrained")
+    FigureCanvasAgg(fig)  # the Agg canvas, without touching pyplot's global backend
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def _mark_switches(ax: object, res: SimResult) -> None:
+    for ev in res.events:
+        if ev.kind == "switch":
+            ax.axvline(ev.t, color="0.5", lw=0.8, ls=":")  # type: ignore[attr-defined]
+
+
+def write_plots(res: SimResult, out: Path) -> list[Path]:
+    """PNG plots: the paper's missing Figure (sampled specs), the states, and W with its jumps marked."""
+    paths = []
+    t = res.col("t")
+    if res.kind != "cascade":
+        fig, (a1, a2, a3) = _figure(3, 7.5)
+        for ax, err, thr, lab in ((a1, "err_o", "thr_o", ("|y - y_d|", r"$\bar\mu_{o,\sigma}\sqrt{\eta_o}$")),
+                                  (a2, "err_c", "thr_c", ("|z - z_d|", r"$\bar\mu_{c,\sigma}\sqrt{\eta_c}$"))):
+            e = res.col(err)
+            ax.semilogy(t, np.where(e > 0, e, np.nan), lw=0.6, label=lab[0])  # type: ignore[attr-defined]
+            ax.semilogy(t, res.col(thr), lw=1.0, label=lab[1])  # type: ignore[attr-defined]
+            ax.legend(loc="upper right", fontsize=8)  # type: ignore[attr-defined]
+            _mark_switches(ax, res)
+        a1.set_title("sampling errors against their thresholds (log scale); switches dotted")  # type: ignore[attr-defined]
+        a3.step(t, res.col("mode"), where="post")  # type: ignore[attr-defined]
+        a3.set_yticks(range(len(res.mode_names)), res.mode_names)  # type: ignore[attr-defined]
+        a3.set_ylabel("sigma(t)")  # type: ignore[attr-defined]
+        a3.set_xlabel("t")  # type: ignore[attr-defined]
+        paths.append(out / "sampling_errors.png")
+        fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    fig, (ax,) = _figure(1, 4.0)
+    for c in res.columns:
+        if c[0] in "xze" and c[1:].isdigit():
+            ax.plot(t, res.col(c), lw=0.8, label=c)  # type: ignore[attr-defined]
+    _mark_switches(ax, res)
+    ax.legend(loc="upper right", fontsize=8, ncol=2)  # type: ignore[attr-defined]
+    ax.set_xlabel("t")  # type: ignore[attr-defined]
+    ax.set_title("states (switches dotted)")  # type: ignore[attr-defined]
+    paths.append(out / "states.png")
+    fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    fig, (aw, ae) = _figure(2, 5.0)
+    W = res.col("W")
+    aw.semilogy(t, np.where(W > 0, W, np.nan), lw=0.8, label="W")  # type: ignore[attr-defined]
+    j = res.col("j")
+    for ev in res.events:
+        if ev.kind == "switch":
+            before, after = np.nonzero(j == ev.j)[0], np.nonzero(j == ev.j + 1)[0]
+            if before.size and after.size:
+                aw.plot([ev.t, ev.t], [W[before[-1]], W[after[0]]], "r-o", ms=3)  # type: ignore[attr-defined]
+    aw.set_title(f"W along hybrid time; switching jumps in red (zeta = {res.w_check.zeta:.4g})")  # type: ignore[attr-defined]
+    kinds = [k for k in ("sample_o", "sample_c", "periodic", "switch") if any(e.kind == k for e in res.events)]
+    if kinds:
+        ae.eventplot([[e.t for e in res.events if e.kind == k] for k in kinds], linelengths=0.8,  # type: ignore[attr-defined]
+                     linewidths=0.4)
+        ae.set_yticks(range(len(kinds)), kinds)  # type: ignore[attr-defined]
+    ae.set_xlabel("t (jumps: one tick each)")  # type: ignore[attr-defined]
+    paths.append(out / "lyapunov_W.png")
+    fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    return paths
+
+
+def _json_safe(v: object) -> object:
+    """Standard JSON: non-finite floats (a worst case over no jumps is -inf) become null."""
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, float | np.floating):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer | np.bool_):
+        return v.item()
+    return v
+
+
+def write_outputs(res: SimResult, out: Path) -> list[Path]:
+    """trajectory.csv, events.csv, stats.json and the PNG plots in ``out`` (created if needed)."""
+    out.mkdir(parents=True, exist_ok=True)
+    traj = out / "trajectory.csv"
+    np.savetxt(traj, res.data, delimiter=",", header=",".join(res.columns), comments="", fmt="%.17g")
+    evp = out / "events.csv"
+    with evp.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "j", "kind", "mode", "to", "lhs", "rhs"])
+        for e in res.events:
+            w.writerow([repr(e.t), e.j, e.kind, e.mode, e.to, repr(e.lhs), repr(e.rhs)])
+    stp = out / "stats.json"
+    stats = dict(res.stats, modes=list(res.mode_names), spec=res.spec_name, kind=res.kind)
+    stp.write_text(json.dumps(_json_safe(stats), indent=2, sort_keys=True, allow_nan=False) + "\n", encoding="utf-8")
+    return [traj, evp, stp, *write_plots(res, out)]
+
+
+class ProgressBar:
+    """A rich progress bar over simulated time on stderr; silent when stderr is not a terminal."""
+
+    def __init__(self) -> None:
+        import sys
+
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.progress = Progress(TextColumn("simulating"), BarColumn(), TextColumn("t = {task.completed:.4g}"),
+                                 TimeElapsedColumn(), console=Console(stderr=True),
+                                 disable=not sys.stderr.isatty(), transient=True)
+        self.task = self.progress.add_task("sim", total=None)
+
+    def __enter__(self) -> ProgressBar:
+        self.progress.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.stop()
+
+    def __call__(self, t: float, t_final: float) -> None:
+        self.progress.update(self.task, completed=min(t, t_final), total=t_final)
+
+
+def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
+    for name, v in (("--tau-a", opt.tau_a), ("--t-final", opt.t_final)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise SpecError(name, f"must be a positive number; got {v!r}")
+    if opt.n0 is not None and not (math.isfinite(opt.n0) and opt.n0 >= 1):
+        raise SpecError("--n0", f"must be >= 1; got {opt.n0!r}")
+    if opt.switching not in ("periodic", "random", "list"):
+        raise SpecError("--switching", f"expected periodic, random or list; got {opt.switching!r}")
+    if opt.switching == "list" and switch_list is None and opt.switch_log is None:
+        raise SpecError("--switch-list", "--switching list needs --switch-list FILE (CSV time,mode)")
+    if opt.eta0 is not None and not all(math.isfinite(v) and v > 0 for v in opt.eta0):
+        raise SpecError("--eta0", f"must be positive; got {opt.eta0[0]!r}")
+
+
+def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
+                 points: int = 2000) -> tuple[int, str, str]:
+    """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
+
+    Exit codes: 0 ran, 2 bad input (spec, options, switching log), 3 numerical failure or internal error.
+    """
+    import dataclasses
+    import os
+
+    from certgen.spec.load import load_spec
+    from certgen.switching import read_switch_csv
+    from certgen.validate import run_spec
+
+    try:  # obviously bad options fail before the (slower) analysis
+        _precheck(options, switch_list)
+    except SpecError as exc:
+        return 2, "", f"bad input: {exc.render()}"
+    res = run_spec(spec, None, points, None)
+    if res.cert is None:
+        return res.code, "", res.message
+    try:
+        if switch_list is not None:
+            options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
+        loaded = load_spec(spec)
+        with ProgressBar() as bar:
+            sim = simulate(loaded, res.cert, options, bar)
+    except SpecError as exc:
+        return 2, "", f"bad input: {exc.render()}"
+    except NumericalError as exc:
+        return 3, "", f"numerical failure: {spec}: {exc}"
+    except Exception as exc:  # noqa: BLE001 - the contract: anything else is an internal error, exit 3
+        if os.environ.get("CERTGEN_DEBUG"):
+            raise
+        return 3, "", f"internal error: {spec}: {type(exc).__name__}: {exc}"
+    text = summary_text(sim)
+    if out is not None:
+        try:
+            text += "\n" + "\n".join(f"wrote {p}" for p in write_outputs(sim, out))
+        except OSError as exc:
+            return 3, text, f"cannot write the simulation outputs to {out}: {exc}"
+    return 0, text, ""
+
+
+#: horizon cap for ``analyze --simulate`` (the report needs the picture, not the full ADT horizon)
+EMBED_T_MAX = 60.0
+
+
+def embed_simulation(spec: Path, cert: Certificate, out: Path) -> tuple[object | None, str]:
+    """Simulate for ``analyze --simulate``: outputs in ``out/simulation``, a view for the reports.
+
+    Returns (SimulationView or None, a message); a failed simulation does not fail the analysis, the
+    message says why."""
+    from certgen.errors import CertgenError
+    from certgen.report.view import SimulationView
+    from certgen.spec.load import load_spec
+
+    if cert.tau_a_bound is None:
+        return None, "simulation skipped: the certificate has no ADT bound"
+    tau = 1.01 * cert.tau_a_bound if cert.tau_a_bound > 0 else 1.0
+    t_final = min(3.5 * tau, EMBED_T_MAX)
+    try:
+        res = simulate(load_spec(spec), cert, SimOptions(tau_a=tau, t_final=t_final))
+        files = write_outputs(res, out / "simulation")
+    except CertgenError as exc:
+        return None, f"simulation failed: {exc}"
+    captions = {
+        "sampling_errors.png": "Sampling errors against their thresholds (top: |y - y_d| and mu_o sqrt(eta_o); "
+                               "middle: |z - z_d| and mu_c sqrt(eta_c)) and the switching signal (bottom).",
+        "states.png": "States along the hybrid solution.",
+        "lyapunov_W.png": "W along the hybrid time, switching jumps marked.",
+    }
+    figs = tuple((f"simulation/{p.name}", captions.get(p.name, p.name)) for p in files if p.suffix == ".png")
+    note = (f"horizon {t_final:g} s (capped at {EMBED_T_MAX:g} s for the report)" if t_final < 3.5 * tau
+            else f"horizon {t_final:g} s")
+    lines = tuple(summary_text(res).splitlines()) + (note,)
+    return SimulationView(figs, lines), f"simulated: {len(files)} files in {out / 'simulation'}"
