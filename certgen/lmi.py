@@ -154,9 +154,8 @@ def design_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None =
     scale = float(np.linalg.norm(A, 2))
     As = A / scale
     if objective == "lyapunov":
-        from scipy.linalg import solve_continuous_lyapunov
 
-        P = solve_continuous_lyapunov(As.T, -np.eye(A.shape[0]) / scale)
+        P = _lyap(As, -np.eye(A.shape[0]) / scale)
         sol = verify(A, P, objective, "scipy.linalg.solve_continuous_lyapunov")
     elif objective == "max-decay":
         sol = _best_decay(A, As)
@@ -170,6 +169,16 @@ def design_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None =
     return sol
 
 
+def _lyap(As: Array, rhs: Array) -> Array:
+    """P with As'P + P As = rhs. scipy warns near the imaginary axis (it perturbs the problem); the
+    verification of P and Q afterwards is what decides, so the warning is not an error here."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.asarray(solve_continuous_lyapunov(As.T, rhs), dtype=float)
+
+
 def _ratio(sol: LyapunovSolution) -> float:
     return sol.min_eig_Q / float(np.linalg.eigvalsh(sol.P).max())
 
@@ -178,7 +187,6 @@ def _best_decay(A: Array, As: Array) -> LyapunovSolution:
     """The decay SDP on A / ||A|| and on A, and the Lyapunov-equation P: the verified one with the best
     ratio. Strongly non-normal matrices (optimal P with condition number ~ ||A||^2) defeat the solver
     on one scaling or the other; never return less than the Lyapunov equation gives."""
-    from scipy.linalg import solve_continuous_lyapunov
 
     cands: list[LyapunovSolution] = []
     errors: list[str] = []
@@ -190,7 +198,7 @@ def _best_decay(A: Array, As: Array) -> LyapunovSolution:
             continue
         if sol.min_eig_P > 0 and sol.min_eig_Q > 0:
             cands.append(sol)
-    lyap = verify(A, solve_continuous_lyapunov(As.T, -np.eye(A.shape[0])), "max-decay",
+    lyap = verify(A, _lyap(As, -np.eye(A.shape[0])), "max-decay",
                   "scipy.linalg.solve_continuous_lyapunov (better than the SDP here)")
     if lyap.min_eig_P > 0 and lyap.min_eig_Q > 0:
         cands.append(lyap)
