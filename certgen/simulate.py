@@ -21,7 +21,8 @@ Lyapunov function of the proofs is evaluated along the solution (psi(s) = c s, s
 with zeta* = sampling.zeta_star (sampled) or tau_a_bound (cascade). The certificate claims W' <= 0 on flows,
 W+ = W at sampling jumps and W+ <= exp(-2 c (zeta - zeta*)) W at switches; :func:`w_checks` tests all three.
 
-Output files (:func:`certgen.simreport.write_outputs`): ``trajectory.csv`` (columns in ``stats.json["columns"]``: t, j, mode,
+Output files (:func:`certgen.simreport.write_outputs`): ``trajectory.csv`` (columns in
+``stats.json["columns"]``: t, j, mode,
 the states, tau, V, W, and for sampled specs x_d, z_d, |y - y_d|, mu_o sqrt(eta_o), |z - z_d|,
 mu_c sqrt(eta_c)); ``events.csv`` (t, j, kind, mode, lhs, rhs: every jump with its condition's two sides);
 ``stats.json``; ``sampling_errors.png`` (the paper's missing Figure), ``states.png``, ``lyapunov_W.png``.
