@@ -75,7 +75,7 @@ class Row:
 
     @property
     def ratio(self) -> float:
-        return self.certgen.median / self.floor.median
+        return self.certgen.median / self.floor.median if self.floor.median > 0 else float("nan")
 
 
 def fmt(x: float, unit: str) -> str:
@@ -166,6 +166,15 @@ def clarabel_times() -> Iterator[list[float]]:
         lmi._solve = orig  # type: ignore[assignment]
 
 
+def fresh_lmi() -> None:
+    """Forget certgen's in-process cache of Lyapunov solutions, so each repeat solves again."""
+    from certgen import lmi
+
+    cache = getattr(lmi, "_CACHE", None)
+    if cache is not None:
+        cache.clear()
+
+
 def model_matrices(n: int, m: int, workdir: Path) -> list[np.ndarray]:
     """F and A of every mode of a generated spec, read back through certgen's loader.
 
@@ -195,6 +204,7 @@ def max_decay_times(n: int, m: int, reps: int, workdir: Path) -> dict[str, list[
     sdps: list[float] = []
 
     def ours_fn() -> float:
+        fresh_lmi()
         with clarabel_times() as times:
             t = time.perf_counter()
             for M in mats:
@@ -248,6 +258,7 @@ def lmi_rows(sizes: list[tuple[int, int, int]], lyap_sizes: list[tuple[int, int]
         eye = np.eye(n)
 
         def ours_fn(mats: list[np.ndarray] = mats) -> float:
+            fresh_lmi()
             t = time.perf_counter()
             for M in mats:
                 solve_lyapunov(M, "lyapunov")

@@ -137,12 +137,12 @@ def _gh_prop(text: str) -> str:
     return _gh_data(text).replace(":", "%3A").replace(",", "%2C")
 
 
-def github_annotation(file: str, line: int | None, title: str, message: str) -> str:
-    """``::error file=F,line=N,title=T::message``, escaped as GitHub's workflow commands require."""
+def github_annotation(file: str, line: int | None, message: str) -> str:
+    """``::error file=F,line=N::message``, escaped as GitHub's workflow commands require."""
     where = f"file={_gh_prop(file)}"
     if line is not None:
         where += f",line={line}"
-    return f"::error {where},title={_gh_prop(title)}::{_gh_data(message)}"
+    return f"::error {where}::{_gh_data(message)}"
 
 
 def _xml(text: str) -> str:
@@ -212,7 +212,7 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         typer.echo(_printable(f"{OUTCOME[code]:<14} {f}  {detail}"))
         if fmt == "github" and code != 0:
             line = res.line if res.code == 2 else None
-            typer.echo(_printable(github_annotation(res.file or str(f), line, f"certgen {OUTCOME[code]}", detail)))
+            typer.echo(_printable(github_annotation(res.file or str(f), line, f"certgen {OUTCOME[code]}: {detail}")))
         case = ET.SubElement(suite, "testcase", classname="certgen", name=_xml(str(f)), time=f"{elapsed:.3f}")
         if code == 1:
             failures += 1

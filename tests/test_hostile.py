@@ -15,7 +15,6 @@ import re
 import signal
 import tempfile
 import time
-import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -371,12 +370,7 @@ def _mutate(seed: list[tuple[int, object]]) -> object:
 def test_mutated_specs_never_crash(seed: list[tuple[int, object]], scratch: Path) -> None:
     path = scratch / "mutated.yaml"
     path.write_text(_dump(_mutate(seed)), encoding="utf-8")
-    # The pytest config turns warnings into errors; here we test the CLI as users run it, where a
-    # solver's RuntimeWarning (scipy's "eigenvalue pair ... close to zero") is a warning and the
-    # final verification rejects the inaccurate P. (lmi.py does not translate that warning yet.)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        code, cert, msg = run_one(path, None, 200, None)
+    code, cert, msg = run_one(path, None, 200, None)
     # a mutated spec may be valid, and then a numerical failure (exit 3) is a legitimate outcome;
     # an internal error never is
     assert code in (0, 1, 2, 3)

@@ -204,10 +204,10 @@ def test_verifier_catches_a_tampered_certificate(tmp_path: Path) -> None:
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="bounds.mode_gains: float ** 2 of ||P_o G|| ~ 1e300 raises OverflowError "
+                   reason="bounds.mode_gains: float ** 2 of ||P_c B|| ~ 1e300 raises OverflowError "
                           "(internal error, exit 3) instead of a NumericalError; reported to the lead")
-def test_huge_entries_are_a_numerical_failure_not_an_internal_error(tmp_path: Path) -> None:
-    spec = _write(tmp_path, "huge", _mode("m", "[[-1.0e300, 0.0], [0.0, -1.0e300]]", "[[1.0e300], [0.0]]",
-                                          "[[-1.0e300]]", "[[1.0e300]]"))
+def test_huge_given_P_is_a_numerical_failure_not_an_internal_error(tmp_path: Path) -> None:
+    spec = _write(tmp_path, "huge", _mode("m", I2, "[[1.0], [0.0]]", "[[-1.0]]", "[[1.0]]",
+                                          "{P_c: [[1.0e300, 0.0], [0.0, 1.0e300]]}") + PLAIN)
     code, cert, msg = run_one(spec, None, POINTS, None)
-    assert "internal error" not in msg, msg
+    assert code in (1, 3) and "internal error" not in msg, msg

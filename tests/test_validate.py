@@ -74,19 +74,19 @@ def test_github_annotations_carry_file_and_line(tmp_path: Path) -> None:
     assert len(ann) == len(picks), "one annotation per spec that is not certified, and no injected ones"
     for p, line in zip(picks, ann, strict=True):
         exc = _spec_error(p)
-        m = re.fullmatch(r"::error file=([^,]*)(?:,line=(\d+))?,title=([^:]*)::(.*)", line)
+        m = re.fullmatch(r"::error file=([^,:]*)(?:,line=(\d+))?::(.*)", line)
         assert m is not None, line
         assert m.group(1) == str(p)
         assert m.group(2) == (str(exc.line) if exc.line is not None else None)
-        assert m.group(3) == "certgen spec-error"
-        assert (exc.path or "<document>") in m.group(4)
+        assert m.group(3).startswith("certgen spec-error: spec error: ")
+        assert (exc.path or "<document>") in m.group(3)
     assert not any("pwned" in ln and ln.startswith("::") and "unknown key" not in ln for ln in ann)
 
 
 def test_github_annotation_escapes_workflow_commands() -> None:
-    line = github_annotation("a,b:c.yaml", 3, "t", "50%\nbad\r::error::x")
+    line = github_annotation("a,b:c.yaml", 3, "50%\nbad\r::error::x")
     assert "\n" not in line and "\r" not in line
-    assert line == "::error file=a%2Cb%3Ac.yaml,line=3,title=t::50%25%0Abad%0D::error::x"
+    assert line == "::error file=a%2Cb%3Ac.yaml,line=3::50%25%0Abad%0D::error::x"
 
 
 def test_not_certified_is_a_junit_failure_and_exit_1(tmp_path: Path) -> None:
@@ -97,7 +97,7 @@ def test_not_certified_is_a_junit_failure_and_exit_1(tmp_path: Path) -> None:
                                    "--points", "1000"])
     assert res.exit_code == 1, res.output
     assert "proposed tau_a = 1 is not above the certified bound" in res.stdout
-    assert re.search(rf"^::error file={re.escape(str(spec))},title=certgen not-certified::", res.stdout, re.M)
+    assert re.search(rf"^::error file={re.escape(str(spec))}::certgen not-certified: ", res.stdout, re.M)
     case = next(ET.parse(out).getroot().iter("testcase"))
     assert [c.tag for c in case] == ["failure"]
 

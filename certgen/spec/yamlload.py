@@ -12,6 +12,7 @@ mapping, and the size of the document *after* alias expansion (so alias bombs ne
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -85,12 +86,13 @@ class _Limit(Exception):
         self.path, self.message, self.line = path, message, line
 
 
-def _composer_class() -> type:
+@functools.cache
+def _composer_class() -> Any:
     from ruamel.yaml.composer import Composer
     from ruamel.yaml.events import AliasEvent
     from ruamel.yaml.nodes import MappingNode, ScalarNode, SequenceNode
 
-    class _SafeComposer(Composer):  # type: ignore[misc]
+    class _SafeComposer(Composer):
         """ruamel's composer with limits checked as each node starts (see the module docstring)."""
 
         def __init__(self, loader: Any = None) -> None:
@@ -247,9 +249,8 @@ def load_yaml(text: str, file: str) -> LoadedYaml:
         raise SpecError("", f"spec is larger than {MAX_BYTES} bytes", file)
     for m in _DIRECTIVE.finditer(text):
         if m.group(1) != "1.2":
-            line = text.count("\n", 0, m.start()) + 1
             raise SpecError("", f"only YAML 1.2 is read; found '%YAML {m.group(1)[:10]}' (remove the directive)",
-                            file, line)
+                            file, text.count("\n", 0, m.start()) + 1)
     yaml = YAML(typ="safe", pure=True)
     yaml.Composer = _composer_class()
     try:
