@@ -465,7 +465,7 @@ def cells(r: Row) -> tuple[str, ...]:
 
 def markdown(rows: list[Row], info: str, elapsed: float) -> str:
     lines = ["# certgen benchmarks (`make bench`)", "", f"Machine: {info}", "",
-             "Each figure: median [min – max] ×repeats; every floor was measured in the same run. "
+             "Each figure: median (min – max, n = repeats); every floor was measured in the same run. "
              f"Whole run: {elapsed:.0f} s.", "", FLOORS.replace("\n", " "), "",
              "| " + " | ".join(HEADERS) + " |", "|" + " --- |" * len(HEADERS)]
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in cells(r)) + " |" for r in rows]
@@ -480,7 +480,7 @@ def show(rows: list[Row], info: str, elapsed: float) -> None:
         print(markdown(rows, info, elapsed))
         return
     table = Table(title=f"certgen benchmarks — {info}",
-                  caption=f"median [min – max] ×repeats; whole run {elapsed:.0f} s")
+                  caption=f"median (min – max, n = repeats); whole run {elapsed:.0f} s")
     for h in HEADERS:
         table.add_column(h, overflow="fold")
     for r in rows:

@@ -110,11 +110,18 @@ def mode_gains(
     g_norm = max(_norm2(lyap_o.P @ G) for G in mode.vertices("G"))
     b_norm = max(_norm2(lyap_c.P @ B) for B in mode.vertices("B"))
     a_o = qo / (2 * po_max) * (1 - SAFETY)
-    gamma_o = 2 * g_norm**2 / qo * (1 + SAFETY)
+    with np.errstate(over="ignore"):  # an overflow is caught by the finiteness test below
+        gamma_o = float(2 * np.float64(g_norm) ** 2 / qo * (1 + SAFETY))
+        gamma_c = float(k * np.float64(b_norm) ** 2 / (qc * po_min) * (1 + SAFETY))
+        bz2 = None if B_z is None else float(k * np.float64(
+            max(_norm2(lyap_c.P @ Bz) for Bz in (B_z_set or (B_z,)))) ** 2 / qc * (1 + SAFETY))
     a_c = qc / (2 * pc_max) * (1 - SAFETY)
-    gamma_c = k * b_norm**2 / (qc * po_min) * (1 + SAFETY)
-    bz_norm = 0.0 if B_z is None else max(_norm2(lyap_c.P @ Bz) for Bz in (B_z_set or (B_z,)))
-    gamma_c_d = None if B_z is None else k * bz_norm**2 / qc * (1 + SAFETY)
+    gamma_c_d = bz2
+    bz_norm = 0.0 if bz2 is None else bz2
+    if not all(math.isfinite(v) and v >= 0 for v in (a_o, gamma_o, a_c, gamma_c, bz_norm)) or a_o <= 0:
+        raise NumericalError(f"mode '{mode.name}': ISS constants are not finite positive numbers "
+                             f"(a_o = {a_o!r}, gamma_o = {gamma_o!r}, a_c = {a_c!r}, gamma_c = {gamma_c!r}); "
+                             "the matrices are too badly scaled")
     nu_bar = gamma_c / a_o
     if weight is None:
         weight = 4 * nu_bar if nu_bar > 0 else 1.0

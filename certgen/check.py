@@ -1,8 +1,11 @@
 """Check stage: every inequality the certificate relies on, by eigenvalues and on sampled points.
 
-Grid checks evaluate the *real* vector field through casadi, in fixed-size chunks (``Function.map``),
-so memory is bounded by the chunk. A margin is ``rhs - lhs`` of the inequality divided by |w|^2 (w the
-sampled point), which makes margins comparable across radii; a check fails when its worst margin is
+Grid checks evaluate the *real* vector field: the margin is built as a casadi expression and its
+instruction list runs through one of three engines (``grid_evaluate``): C generated from it and
+compiled with gcc (large grids, or when a kernel is cached), the same instructions replayed in numpy
+(chunks of at most 64 MiB), or casadi's own evaluator for operations outside the translated set. The
+engine and the rate (points/s) go into the check's detail. A NaN margin fails the check. A margin is
+``rhs - lhs`` of the inequality divided by |w|^2 (w the sampled point), which makes margins comparable across radii; a check fails when its worst margin is
 below ``-TOL``. Points: spheres of radii 1e-3 ... 1e3, a box, and the coordinate axes, from a fixed
 seed (determinism). Status words: eigenvalue and grid checks are ``passed`` (floating point, no
 rigorous error bound), violations are ``failed`` with the witness.
@@ -549,15 +552,21 @@ def grid_check(
 ) -> Check:
     """A grid check with its worst margin and, on failure, the witness (named coordinates)."""
     res = grid_evaluate(margin, len(coords), pts)
-    failed = res.worst < -TOL
+    failed = res.worst < -TOL or res.nan_count > 0  # a NaN margin is no evidence of the inequality
     witness = {c: float(v) for c, v in zip(coords, res.witness, strict=True)} if failed else None
+    info = f"engine {res.engine}, {res.rate:.3g} points/s" + (f", {res.nan_count} NaN margins" if res.nan_count else "")
     return Check(name=name, mode=mode, method="grid", status="failed" if failed else "passed",
-                 worst_margin=res.worst, points=res.points, witness=witness, detail=detail)
+                 worst_margin=res.worst, points=res.points, witness=witness,
+                 detail=f"{detail}; {info}" if detail else info)
 
 
 def psd_check(name: str, mode: str | None, M: Array, detail: str = "", scale: float | None = None) -> Check:
     """``M >= 0`` by its smallest eigenvalue (relative to ``scale``, default ||M||)."""
-    M = 0.5 * (M + M.T)
+    with np.errstate(over="ignore", invalid="ignore"):
+        M = 0.5 * (M + M.T)
+    if not np.all(np.isfinite(M)):
+        return Check(name=name, mode=mode, method="lmi", status="failed", worst_margin=None, points=0, witness=None,
+                     detail="the matrix overflows in floating point (badly scaled data)")
     lam = float(np.linalg.eigvalsh(M).min())
     s = scale if scale is not None else max(float(np.linalg.norm(M, 2)), 1e-300)
     ok = lam >= -TOL * s

@@ -184,8 +184,8 @@ def _ratio(sol: LyapunovSolution) -> float:
 
 
 def _best_decay(A: Array, As: Array) -> LyapunovSolution:
-    """The decay SDP on A / ||A|| and on A, and the Lyapunov-equation P: the verified one with the best
-    ratio. Strongly non-normal matrices (optimal P with condition number ~ ||A||^2) defeat the solver
+    """The decay SDP on A / ||A|| (on A only when that fails), and the Lyapunov-equation P: the verified
+    one with the best ratio. Strongly non-normal matrices (optimal P with condition number ~ ||A||^2) defeat the solver
     on one scaling or the other; never return less than the Lyapunov equation gives."""
 
     cands: list[LyapunovSolution] = []
@@ -198,6 +198,7 @@ def _best_decay(A: Array, As: Array) -> LyapunovSolution:
             continue
         if sol.min_eig_P > 0 and sol.min_eig_Q > 0:
             cands.append(sol)
+            break  # the second scaling is only a fallback when the first fails
     lyap = verify(A, _lyap(As, -np.eye(A.shape[0])), "max-decay",
                   "scipy.linalg.solve_continuous_lyapunov (better than the SDP here)")
     if lyap.min_eig_P > 0 and lyap.min_eig_Q > 0:

@@ -65,6 +65,8 @@ class ModeStage:
     gains: list[object]
     reasons: list[str]
     checks: list[Check]
+    objective: str = ""  # the objective actually used (min-bound falls back to max-decay)
+    note: str = ""
 
 
 def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage:
@@ -231,8 +233,16 @@ def _cascade_design(loaded: LoadedSpec, model: object, objective: str) -> tuple[
         pre = design_modes(loaded, "lyapunov", sampled=False)  # Hurwitz checks and their messages
         if pre.reasons:
             return pre, None
-        gains, _ = min_bound_gains(model)
-        stage = ModeStage(gains, [], [])
+        from certgen.errors import NumericalError
+
+        try:
+            gains, _ = min_bound_gains(model)
+            stage = ModeStage(gains, [], [], "min-bound")
+        except NumericalError as exc:
+            # the bound search can fail on hard systems where the per-block design still works
+            fb = design_modes(loaded, "max-decay", sampled=False)
+            stage = ModeStage(fb.gains, fb.reasons, fb.checks, "max-decay",
+                              f"min-bound failed ({exc}); fell back to max-decay")
     else:
         stage = design_modes(loaded, objective if objective != "min-bound" else "max-decay", sampled=False)
     if stage.reasons:
@@ -260,11 +270,15 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         raise SpecError("design.epsilon", "required when a jump map has J_d != 0 (Theorem 1's epsilon)",
                         loaded.file, loaded.yaml.line("design"))
     stage, sb_obj = _cascade_design(loaded, model, objective)
+    if stage.objective:
+        objective = stage.objective
     reasons = list(stage.reasons)
     checks = list(stage.checks)
     ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
     theorem = ("Corollary 1 (linear cascade, quadratic V_p, psi(s) = a s)" if not model.jumps_carry_d
                else "Theorem 1 with quadratic V_p, psi(s) = a s, and Young's split of the jump's d term")
+    if stage.note:
+        theorem += f"; {stage.note}"
     gains = [g for g in stage.gains if isinstance(g, ModeGains)]
     if reasons or sb_obj is None:
         return Certificate(
@@ -275,7 +289,8 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
             solver=solver_info())
     assert isinstance(sb_obj, SwitchBound)
     sb = sb_obj
-    checks += cascade_checks(model, gains, sb, options.points)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow on absurd scales becomes a failed check
+        checks += cascade_checks(model, gains, sb, options.points)
     proofs = prove_cascade(model, gains, sb)
     checks += proofs
     reasons += failed_check_reasons(checks)

@@ -203,9 +203,7 @@ def test_verifier_catches_a_tampered_certificate(tmp_path: Path) -> None:
     assert any("chi_bar" in p for p in verify_certificate(spec, low_chi).problems)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="bounds.mode_gains: float ** 2 of ||P_c B|| ~ 1e300 raises OverflowError "
-                          "(internal error, exit 3) instead of a NumericalError; reported to the lead")
+# Regression: ||P_c B||^2 ~ 1e600 used to raise OverflowError (internal error).
 def test_huge_given_P_is_a_numerical_failure_not_an_internal_error(tmp_path: Path) -> None:
     spec = _write(tmp_path, "huge", _mode("m", I2, "[[1.0], [0.0]]", "[[-1.0]]", "[[1.0]]",
                                           "{P_c: [[1.0e300, 0.0], [0.0, 1.0e300]]}") + PLAIN)
