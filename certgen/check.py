@@ -5,10 +5,11 @@ instruction list runs through one of three engines (``grid_evaluate``): C genera
 compiled with gcc (large grids, or when a kernel is cached), the same instructions replayed in numpy
 (chunks of at most 64 MiB), or casadi's own evaluator for operations outside the translated set. The
 engine and the rate (points/s) go into the check's detail. A NaN margin fails the check. A margin is
-``rhs - lhs`` of the inequality divided by |w|^2 (w the sampled point), which makes margins comparable across radii; a check fails when its worst margin is
-below ``-TOL``. Points: spheres of radii 1e-3 ... 1e3, a box, and the coordinate axes, from a fixed
-seed (determinism). Status words: eigenvalue and grid checks are ``passed`` (floating point, no
-rigorous error bound), violations are ``failed`` with the witness.
+``rhs - lhs`` of the inequality divided by |w|^2 (w the sampled point), which makes margins
+comparable across radii; a check fails when its worst margin is below ``-TOL``. Points: spheres of radii
+1e-3 ... 1e3, a box, and the coordinate axes, from a fixed seed (determinism). Status words: eigenvalue
+and grid checks are ``passed`` (floating point, no rigorous error bound), violations are ``failed`` with
+the witness.
 """
 
 from __future__ import annotations
