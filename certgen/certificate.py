@@ -33,6 +33,7 @@ class Check(_Frozen):
     points: int
     witness: dict[str, float] | None = None
     detail: str = ""
+    rate: float | None = Field(None, exclude=True, description="grid throughput (points/s); timing, not in JSON")
 
 
 class ModeCert(_Frozen):

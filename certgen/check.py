@@ -4,7 +4,7 @@ Grid checks evaluate the *real* vector field: the margin is built as a casadi ex
 instruction list runs through one of three engines (``grid_evaluate``): C generated from it and
 compiled with gcc (large grids, or when a kernel is cached), the same instructions replayed in numpy
 (chunks of at most 64 MiB), or casadi's own evaluator for operations outside the translated set. The
-engine and the rate (points/s) go into the check's detail. A NaN margin fails the check. A margin is
+engine goes into the check's detail, the rate (points/s) into the report footer. A NaN margin fails the check. A margin is
 ``rhs - lhs`` of the inequality divided by |w|^2 (w the sampled point), which makes margins
 comparable across radii; a check fails when its worst margin is below ``-TOL``. Points: spheres of radii
 1e-3 ... 1e3, a box, and the coordinate axes, from a fixed seed (determinism). Status words: eigenvalue
@@ -555,10 +555,11 @@ def grid_check(
     res = grid_evaluate(margin, len(coords), pts)
     failed = res.worst < -TOL or res.nan_count > 0  # a NaN margin is no evidence of the inequality
     witness = {c: float(v) for c, v in zip(coords, res.witness, strict=True)} if failed else None
-    info = f"engine {res.engine}, {res.rate:.3g} points/s" + (f", {res.nan_count} NaN margins" if res.nan_count else "")
+    # the rate is timing, not data: it stays out of the JSON (determinism) and goes to the report footer
+    info = f"engine {res.engine}" + (f", {res.nan_count} NaN margins" if res.nan_count else "")
     return Check(name=name, mode=mode, method="grid", status="failed" if failed else "passed",
                  worst_margin=res.worst, points=res.points, witness=witness,
-                 detail=f"{detail}; {info}" if detail else info)
+                 detail=f"{detail}; {info}" if detail else info, rate=res.rate)
 
 
 def psd_check(name: str, mode: str | None, M: Array, detail: str = "", scale: float | None = None) -> Check:

@@ -78,5 +78,6 @@ def test_floats_round_trip_exactly(spec: Path, certs: dict[Path, Certificate],
         assert repr(float(b)) == repr(a), where
     # and reading the JSON back gives an equal certificate, which writes the same bytes
     back = Certificate.model_validate_json(first_runs[spec])
-    assert back == certs[spec]
+    # equal in everything the JSON carries (grid throughput is timing and deliberately left out)
+    assert back.model_dump(mode="json") == certs[spec].model_dump(mode="json")
     assert back.to_json() == first_runs[spec]

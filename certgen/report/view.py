@@ -239,6 +239,7 @@ class ReportView:
     certgen_version: str
     safety: float
     simulation: SimulationView | None = None
+    grid_rate: str = ""
 
 
 @dataclass(frozen=True)
@@ -619,6 +620,18 @@ def full_rows(cert: Certificate) -> tuple[FullRow, ...]:
 # --- the whole view -------------------------------------------------------------------------------
 
 
+def _grid_rate(cert: Certificate) -> str:
+    """Footer line: grid-check throughput of this run (timing, hence not in the JSON)."""
+    rates = [c.rate for c in cert.checks if c.method == "grid" and c.rate]
+    if not rates:
+        return ""
+    engines = sorted({c.detail.rsplit("engine ", 1)[-1].split(",")[0] for c in cert.checks
+                      if c.method == "grid" and "engine " in c.detail})
+    total = sum(c.points for c in cert.checks if c.method == "grid")
+    return (f"Grid checks: {total} points in {len(rates)} checks, engine {', '.join(engines)}, "
+            f"median {sorted(rates)[len(rates) // 2]:.3g} points/s (this run; not part of the certificate).")
+
+
 def build_view(cert: Certificate, simulation: SimulationView | None = None) -> ReportView:
     """The view model of ``cert`` (reads the spec file ``cert.spec.path`` for the system matrices).
 
@@ -668,4 +681,4 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None) -> R
         a_mode=cert.a_mode, lyapunov=lyap, W=Math(cert.W) if cert.W else None, sampling=_sampling(cert),
         checks=checks, check_counts=counts, full=full_rows(cert), solver=tuple(sorted(cert.solver.items())),
         spec_path=cert.spec.path, spec_sha256=cert.spec.sha256, certgen_version=cert.certgen_version,
-        safety=SAFETY, simulation=simulation)
+        safety=SAFETY, simulation=simulation, grid_rate=_grid_rate(cert))
