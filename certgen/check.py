@@ -4,7 +4,8 @@ Grid checks evaluate the *real* vector field: the margin is built as a casadi ex
 instruction list runs through one of three engines (``grid_evaluate``): C generated from it and
 compiled with gcc (large grids, or when a kernel is cached), the same instructions replayed in numpy
 (chunks of at most 64 MiB), or casadi's own evaluator for operations outside the translated set. The
-engine goes into the check's detail, the rate (points/s) into the report footer. A NaN margin fails the check. A margin is
+engine goes into the check's detail, the rate (points/s) into the report footer. A NaN margin fails
+the check. A margin is
 ``rhs - lhs`` of the inequality divided by |w|^2 (w the sampled point), which makes margins
 comparable across radii; a check fails when its worst margin is below ``-TOL``. Points: spheres of radii
 1e-3 ... 1e3, a box, and the coordinate axes, from a fixed seed (determinism). Status words: eigenvalue
