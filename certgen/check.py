@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,9 @@ TOL = 1e-9
 RADII = (1e-3, 1e-1, 1.0, 1e1, 1e3)
 CHUNK = 4096
 DEFAULT_POINTS = 20_000
+
+# casadi expressions are Any at this boundary: SX, MX or DM depending on the caller
+_Rhs = Callable[[Any, Any], Any]  # a casadi builder of a right-hand side, e.g. (x, e) -> x'
 
 
 def sample_points(dim: int, count: int, seed: int = 0) -> Array:
@@ -477,7 +481,7 @@ def _run_casadi(f: object, pts: Array) -> tuple[float, int, int]:
     return _combine(parts)
 
 
-def grid_evaluate(margin: Callable[[object], object], dim: int, pts: Array,
+def grid_evaluate(margin: Callable[[Any], Any], dim: int, pts: Array,
                   engine: str = "auto") -> GridResult:
     """Worst value of ``margin(w) / |w|^2`` over the rows of ``pts``, and the point that attains it.
 
@@ -516,7 +520,7 @@ def grid_evaluate(margin: Callable[[object], object], dim: int, pts: Array,
         raise ValueError(f"pts has shape {pts.shape}; expected (N, {dim})")
     t0 = time.perf_counter()
     w = ca.SX.sym("w", dim)
-    expr = margin(w) / (ca.sumsqr(w) + 1e-300)  # type: ignore[operator]
+    expr = margin(w) / (ca.sumsqr(w) + 1e-300)
     f = ca.Function("margin", [w], [expr])
     total = pts.shape[0]
     if total == 0:
@@ -547,7 +551,7 @@ def grid_evaluate(margin: Callable[[object], object], dim: int, pts: Array,
 def grid_check(
     name: str,
     mode: str | None,
-    margin: Callable[[object], object],
+    margin: Callable[[Any], Any],
     coords: Sequence[str],
     pts: Array,
     detail: str = "",
@@ -584,23 +588,23 @@ def pd_check(name: str, mode: str | None, M: Array, detail: str = "") -> Check:
                  worst_margin=lam, points=0, witness=None, detail=detail)
 
 
-def quad(M: Array, v: object) -> object:
+def quad(M: Array, v: Any) -> Any:
     """v' M v for a casadi column vector v."""
     import casadi as ca
 
     return ca.dot(v, ca.mtimes(ca.DM(M), v))
 
 
-def mat(M: Array, v: object) -> object:
+def mat(M: Array, v: Any) -> Any:
     import casadi as ca
 
     return ca.mtimes(ca.DM(M), v)
 
 
-def _split(w: object, sizes: Sequence[int]) -> list[object]:
+def _split(w: Any, sizes: Sequence[int]) -> list[Any]:
     out, k = [], 0
     for s in sizes:
-        out.append(w[k : k + s])  # type: ignore[index]
+        out.append(w[k : k + s])
         k += s
     return out
 
@@ -617,7 +621,7 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
     import scipy.linalg as sla
 
     from certgen.bounds import ModeGains, SwitchBound
-    from certgen.model import Model
+    from certgen.model import Jump, Model
 
     assert isinstance(model, Model) and isinstance(sb, SwitchBound)
     nc, no, nd = model.n_c, model.n_o, model.n_d
@@ -636,21 +640,21 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
 
         fx, fe = cascade_rhs(mode)
 
-        def vo_margin(v: object, g: ModeGains = g, fe: object = fe) -> object:
+        def vo_margin(v: Any, g: ModeGains = g, fe: _Rhs = fe) -> Any:
             e, d = _split(v, (no, nd))
-            edot = fe(e, d)  # type: ignore[operator]
+            edot = fe(e, d)
             vdot = 2 * _dot(e, mat(g.P_o, edot))
             return -g.a_o * quad(g.P_o, e) + g.gamma_o * _sumsqr(d) - vdot
 
-        def vc_margin(v: object, g: ModeGains = g, fx: object = fx) -> object:
+        def vc_margin(v: Any, g: ModeGains = g, fx: _Rhs = fx) -> Any:
             x, e = _split(v, (nc, no))
-            xdot = fx(x, e)  # type: ignore[operator]
+            xdot = fx(x, e)
             return -g.a_c * quad(g.P_c, x) + g.gamma_c * quad(g.P_o, e) - 2 * _dot(x, mat(g.P_c, xdot))
 
-        def vp_margin(v: object, g: ModeGains = g, fx: object = fx, fe: object = fe) -> object:
+        def vp_margin(v: Any, g: ModeGains = g, fx: _Rhs = fx, fe: _Rhs = fe) -> Any:
             x, e, d = _split(v, (nc, no, nd))
-            xdot = fx(x, e)  # type: ignore[operator]
-            edot = fe(e, d)  # type: ignore[operator]
+            xdot = fx(x, e)
+            edot = fe(e, d)
             vp = g.weight * quad(g.P_o, e) + quad(g.P_c, x)
             vdot = 2 * g.weight * _dot(e, mat(g.P_o, edot)) + 2 * _dot(x, mat(g.P_c, xdot))
             return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot
@@ -683,10 +687,10 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
         rho = sb.rho if np.any(jump.E) else 0.0
         chi = sb.chi_bar
 
-        def jump_margin(v: object, jump: object = jump, Mp: Array = Mp, Mq: Array = Mq,
-                        rho: float = rho, chi: float = chi) -> object:
+        def jump_margin(v: Any, jump: Jump = jump, Mp: Array = Mp, Mq: Array = Mq,
+                        rho: float = rho, chi: float = chi) -> Any:
             z, d = _split(v, (nc + no, nd))
-            zp = mat(jump.J, z) + mat(jump.E, d)  # type: ignore[attr-defined]
+            zp = mat(jump.J, z) + mat(jump.E, d)
             return chi * quad(Mp, z) + rho * _sumsqr(d) - quad(Mq, zp)
 
         pts = sample_points(nc + no + nd, points, seed + 3)
@@ -703,7 +707,7 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
     return out
 
 
-def cascade_rhs(mode: object) -> tuple[Callable[[object, object], object], Callable[[object, object], object]]:
+def cascade_rhs(mode: object) -> tuple[_Rhs, _Rhs]:
     """casadi builders of x' = f_c(x, e) and e' = f_o(e, d): the matrices for a linear mode, the parsed
     expressions (the true vector field, not its enclosure) for a nonlinear one."""
     from certgen.model import CascadeMode
@@ -716,20 +720,20 @@ def cascade_rhs(mode: object) -> tuple[Callable[[object, object], object], Calla
 
     assert isinstance(cx, CascadeExprs)
 
-    def env(names: tuple[object, ...], vec: object) -> dict[object, object]:
-        return {s: vec[i] for i, s in enumerate(names)}  # type: ignore[index]
+    def env(names: tuple[object, ...], vec: Any) -> dict[object, Any]:
+        return {s: vec[i] for i, s in enumerate(names)}
 
     return (lambda x, e: casadi_vector(cx.f_c, {**env(cx.xs, x), **env(cx.es, e)}),
             lambda e, d: casadi_vector(cx.f_o, {**env(cx.es, e), **env(cx.ds, d)}))
 
 
-def _dot(a: object, b: object) -> object:
+def _dot(a: Any, b: Any) -> Any:
     import casadi as ca
 
     return ca.dot(a, b)
 
 
-def _sumsqr(a: object) -> object:
+def _sumsqr(a: Any) -> Any:
     import casadi as ca
 
     return ca.sumsqr(a)

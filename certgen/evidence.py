@@ -9,6 +9,8 @@ real part (local instability of the smooth piece there).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from certgen.certificate import Check
@@ -23,16 +25,22 @@ def instability_evidence(sm: SampledMode, which: str) -> tuple[list[str], list[C
 
     fns = sampled_functions(sm)
     n = sm.cascade.A.shape[0]
+
+    def closed_loop(x: np.ndarray) -> np.ndarray:
+        return fns.f(x, fns.k(x))
+
+    def error_dynamics(e: np.ndarray) -> np.ndarray:
+        x = np.zeros(n)
+        z = x + e
+        u = fns.k(z)
+        return fns.fo(z, u, fns.h(x)) - fns.f(x, u)
+
+    F: Callable[[np.ndarray], np.ndarray]
     if which == "c":
-        def F(x: np.ndarray) -> np.ndarray:
-            return fns.f(x, fns.k(x))
+        F = closed_loop
         label = "x' = f(x, k(x)) (no sampling errors)"
     else:
-        def F(e: np.ndarray) -> np.ndarray:
-            x = np.zeros(n)
-            z = x + e
-            u = fns.k(z)
-            return fns.fo(z, u, fns.h(x)) - fns.f(x, u)
+        F = error_dynamics
         label = "e' at x = 0, d_y = 0"
     reasons: list[str] = []
     checks: list[Check] = []

@@ -118,8 +118,8 @@ class _Evaluator:
         if node.is_Number:
             return Interval.point(float(node)), zero
         if node.is_number:  # a constant such as E = exp(1) or sqrt(2): one ulp either side of its float
-            v = float(node)
-            return Interval(math.nextafter(v, -INF), math.nextafter(v, INF)), zero
+            c = float(node)
+            return Interval(math.nextafter(c, -INF), math.nextafter(c, INF)), zero
         if node.is_Symbol:
             val = self.box.get(node, Interval(-INF, INF))
             return val, (Interval(1.0, 1.0) if node == self.var else zero)

@@ -23,8 +23,10 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from certgen.errors import CertgenError, NumericalError
 from certgen.model import Array
@@ -66,7 +68,7 @@ class LyapunovSolution:
 class NotHurwitz(CertgenError):
     """A matrix that must be Hurwitz is not; carries its eigenvalues."""
 
-    def __init__(self, eigenvalues: Array) -> None:
+    def __init__(self, eigenvalues: NDArray[np.inexact[Any]]) -> None:
         self.eigenvalues = eigenvalues
         super().__init__(str(eigenvalues))
 
@@ -213,16 +215,16 @@ def _best_decay(A: Array, As: Array) -> LyapunovSolution:
     return verify(A, np.asarray(pick.P) / pick.min_eig_Q, pick.objective, pick.solver)
 
 
-def _solve(prob: object, what: str) -> None:
+def _solve(prob: Any, what: str) -> None:
     import cvxpy as cp
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the status check below is what decides
-            prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)  # type: ignore[attr-defined]
+            prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
     except cp.error.SolverError as exc:
         raise NumericalError(f"{what}: Clarabel failed ({exc})") from exc
-    status = prob.status  # type: ignore[attr-defined]
+    status = prob.status
     if status != cp.OPTIMAL:
         raise NumericalError(f"{what}: solver status {status!r}; only 'optimal' is accepted")
 
@@ -234,7 +236,10 @@ def _max_decay(As: Array | Sequence[Array]) -> Array:
     conditioned, within the solver's tolerances: minimise t subject to A'P + PA <= -I, 0 <= P <= t I
     (ratio 1/t); then keep t <= (1 + BACKOFF) t* and maximise lambda_min(P).
     """
-    import cvxpy as cp
+    import cvxpy
+
+    # cvxpy's atoms (sum_squares, ...) are not visible to mypy through its package exports
+    cp: Any = cvxpy
 
     verts = [As] if isinstance(As, np.ndarray) else list(As)
     n = verts[0].shape[0]

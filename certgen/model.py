@@ -18,7 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from certgen.errors import SpecError
-from certgen.spec.schema import CascadeSpec, Given, SampledSpec, Spec
+from certgen.spec.schema import CascadeMode as CascadeModeSpec
+from certgen.spec.schema import CascadeSpec, Given, JumpMap, SampledSpec, Spec
+from certgen.spec.schema import SampledMode as SampledModeSpec
 
 Array = NDArray[np.float64]
 
@@ -131,19 +133,25 @@ def build_model(spec: Spec) -> Model:
     return _sampled(spec)
 
 
-def _cascade_expr_mode(m: object, index: int, nc: int, no: int, nd: int) -> CascadeMode:
+def _centre(vs: tuple[Array, ...]) -> Array:
+    c = np.asarray(np.mean(np.stack(vs), axis=0), dtype=float)
+    c.setflags(write=False)
+    return c
+
+
+def _cascade_matrix_mode(m: CascadeModeSpec) -> CascadeMode:
+    # check_shapes (spec stage): a matrix mode has all four matrices
+    assert m.A is not None and m.B is not None and m.F is not None and m.G is not None
+    return CascadeMode(m.name, _arr(m.A), _arr(m.B), _arr(m.F), _arr(m.G), m.given)
+
+
+def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int) -> CascadeMode:
     from certgen import nonlinear as nl
 
     cx = nl.cascade_exprs(m, index, nc, no, nd)
-    sets = nl.enclose_cascade(cx, m.name)  # type: ignore[attr-defined]
-
-    def centre(vs: tuple[Array, ...]) -> Array:
-        c = np.mean(np.stack(vs), axis=0)
-        c.setflags(write=False)
-        return c
-
-    return CascadeMode(m.name, centre(sets["A"]), centre(sets["B"]), centre(sets["F"]),  # type: ignore[attr-defined]
-                       centre(sets["G"]), m.given, sets["A"], sets["B"], sets["F"], sets["G"], cx)  # type: ignore[attr-defined]
+    sets = nl.enclose_cascade(cx, m.name)
+    return CascadeMode(m.name, _centre(sets["A"]), _centre(sets["B"]), _centre(sets["F"]),
+                       _centre(sets["G"]), m.given, sets["A"], sets["B"], sets["F"], sets["G"], cx)
 
 
 def _cascade(spec: CascadeSpec) -> Model:
@@ -151,12 +159,12 @@ def _cascade(spec: CascadeSpec) -> Model:
 
     nc, no, nd = cascade_dims(spec)
     modes = tuple(
-        CascadeMode(m.name, _arr(m.A), _arr(m.B), _arr(m.F), _arr(m.G), m.given) if m.A is not None
+        _cascade_matrix_mode(m) if m.A is not None
         else _cascade_expr_mode(m, i, nc, no, nd)
         for i, m in enumerate(spec.modes)
     )
-    default = None
-    pairs = {}
+    default: JumpMap | None = None
+    pairs: dict[tuple[str | None, str | None], JumpMap] = {}
     for jm in spec.jumps or []:
         if jm.from_ is None:
             default = jm
@@ -167,27 +175,27 @@ def _cascade(spec: CascadeSpec) -> Model:
         for q in modes:
             if p.name == q.name:
                 continue
-            jm = pairs.get((p.name, q.name), default)
+            jmap = pairs.get((p.name, q.name), default)
             J = np.eye(nc + no)
             E = np.zeros((nc + no, nd))
-            if jm is not None:
-                if jm.J_c is not None:
-                    J[:nc, :] = np.array(jm.J_c, dtype=float)
-                if jm.J_o is not None:
-                    J[nc:, nc:] = np.array(jm.J_o, dtype=float)
-                if jm.J_d is not None:
-                    E[nc:, :] = np.array(jm.J_d, dtype=float)
+            if jmap is not None:
+                if jmap.J_c is not None:
+                    J[:nc, :] = np.array(jmap.J_c, dtype=float)
+                if jmap.J_o is not None:
+                    J[nc:, nc:] = np.array(jmap.J_o, dtype=float)
+                if jmap.J_d is not None:
+                    E[nc:, :] = np.array(jmap.J_d, dtype=float)
             J.setflags(write=False)
             E.setflags(write=False)
             jumps[(p.name, q.name)] = Jump(J, E)
     return Model("cascade", spec.name, nc, no, nd, modes, (), jumps)
 
 
-def _is_linear(m: object) -> bool:
-    return m.plant.A is not None and m.observer.L is not None and m.controller.K is not None  # type: ignore[attr-defined]
+def _is_linear(m: SampledModeSpec) -> bool:
+    return m.plant.A is not None and m.observer.L is not None and m.controller.K is not None
 
 
-def _nonlinear_mode(m: object, index: int) -> SampledMode:
+def _nonlinear_mode(m: SampledModeSpec, index: int) -> SampledMode:
     from certgen import nonlinear as nl
 
     sym = nl.symbolic_mode(m, index)
@@ -197,13 +205,8 @@ def _nonlinear_mode(m: object, index: int) -> SampledMode:
     except SpecError as exc:
         raise SpecError(f"modes[{index}]", exc.message) from None
 
-    def centre(vs: tuple[Array, ...]) -> Array:
-        c = np.mean(np.stack(vs), axis=0)
-        c.setflags(write=False)
-        return c
-
-    casc = CascadeMode(sym.name, centre(enc.A_c), centre(enc.B), centre(enc.A_o), centre(enc.G),
-                       m.given, enc.A_c, enc.B, enc.A_o, enc.G)  # type: ignore[attr-defined]
+    casc = CascadeMode(sym.name, _centre(enc.A_c), _centre(enc.B), _centre(enc.A_o), _centre(enc.G),
+                       m.given, enc.A_c, enc.B, enc.A_o, enc.G)
     fns = SampledFunctions(
         f=nl.numpy_function(sym.f, sym.xs + sym.us),
         h=nl.numpy_function(sym.h, sym.xs),
@@ -214,9 +217,9 @@ def _nonlinear_mode(m: object, index: int) -> SampledMode:
     zero = np.zeros((sym.n, sym.n))
     nan = _arr(np.full((sym.n, sym.n), np.nan).tolist())
     return SampledMode(sym.name, nan, _arr(np.full((sym.n, sym.nu), np.nan).tolist()),
-                       centre(enc.H), _arr(np.full((sym.n, sym.ny), np.nan).tolist()),
-                       _arr(np.full((sym.nu, sym.n), np.nan).tolist()), casc, centre(enc.B) + zero,
-                       m.given, fns, h_gain, sym, enc.B, enc.reasons, enc)  # type: ignore[attr-defined]
+                       _centre(enc.H), _arr(np.full((sym.n, sym.ny), np.nan).tolist()),
+                       _arr(np.full((sym.nu, sym.n), np.nan).tolist()), casc, _centre(enc.B) + zero,
+                       m.given, fns, h_gain, sym, enc.B, enc.reasons, enc)
 
 
 def _sampled(spec: SampledSpec) -> Model:
@@ -225,6 +228,9 @@ def _sampled(spec: SampledSpec) -> Model:
         if not _is_linear(m):
             sampled.append(_nonlinear_mode(m, index))
             continue
+        # check_shapes (spec stage): a matrix plant has all of A, B, C
+        assert m.plant.A is not None and m.plant.B is not None and m.plant.C is not None
+        assert m.observer.L is not None and m.controller.K is not None  # _is_linear
         A, B, C = _arr(m.plant.A), _arr(m.plant.B), _arr(m.plant.C)
         L, K = _arr(m.observer.L), _arr(m.controller.K)
         BK = B @ K

@@ -27,6 +27,7 @@ from fractions import Fraction
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from certgen.errors import SpecError
 from certgen.interval import INF, Interval, jacobian_box
@@ -298,7 +299,8 @@ def find_equilibria(F: Callable[[Array], Array], n: int, seed: int = 0, starts: 
     return found
 
 
-def unstable_linearisation(F: Callable[[Array], Array], n: int, seed: int = 0) -> tuple[Array, Array] | None:
+def unstable_linearisation(F: Callable[[Array], Array], n: int,
+                           seed: int = 0) -> tuple[Array, NDArray[np.inexact[Any]]] | None:
     """A point near the origin where the (finite-difference) Jacobian has an eigenvalue with positive real
     part, searched along small random directions."""
     rng = np.random.default_rng(seed)

@@ -72,7 +72,7 @@ class ModeStage:
 def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage:
     """P_o, P_c per mode (designed, or verified when ``given``) and the ISS constants of Prop. 2."""
     from certgen.bounds import mode_gains
-    from certgen.lmi import Infeasible, NotHurwitz, solve_lyapunov, verify
+    from certgen.lmi import Infeasible, LyapunovSolution, NotHurwitz, solve_lyapunov, verify
     from certgen.model import build_model
 
     model = build_model(loaded.spec)
@@ -89,6 +89,7 @@ def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage
         for which, A, mname in (("o", mode.F, names[0]), ("c", mode.A, names[1])):
             verts = mode.vertices("F" if which == "o" else "A")
             given = getattr(mode.given, f"P_{which}", None) if mode.given is not None else None
+            sol: LyapunovSolution | None
             if given is not None:
                 P = np.array(given, dtype=float)
                 if not np.allclose(P, P.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(P).max()))):

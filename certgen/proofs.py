@@ -10,12 +10,19 @@ rounded data that the certificate reports (P is rounded to 15 significant digits
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from fractions import Fraction
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from certgen import exact as X
 from certgen.certificate import Check
+
+if TYPE_CHECKING:  # at run time the functions import these themselves, as before
+    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.model import Model, SampledMode
+    from certgen.sampling import FilterGains
 
 
 def _check(name: str, mode: str, ok: bool, dim: int) -> Check:
@@ -24,14 +31,14 @@ def _check(name: str, mode: str, ok: bool, dim: int) -> Check:
                                    "the exact LDL^T test did not go through; only the numeric check stands"))
 
 
-def _M(g: object) -> X.Q:
-    Pc, Po = X.frac(g.P_c), X.frac(g.P_o)  # type: ignore[attr-defined]
-    w = Fraction(g.weight)  # type: ignore[attr-defined]
+def _M(g: ModeGains) -> X.Q:
+    Pc, Po = X.frac(g.P_c), X.frac(g.P_o)
+    w = Fraction(g.weight)
     nc, no = len(Pc), len(Po)
     return X.block([[Pc, X.zeros(nc, no)], [X.zeros(no, nc), X.scale(w, Po)]])
 
 
-def prove_cascade(model: object, gains: list[object], sb: object) -> list[Check]:
+def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> list[Check]:
     """Exact checks of the cascade certificate (module docstring)."""
     from certgen.bounds import ModeGains, SwitchBound
     from certgen.model import Model
@@ -81,7 +88,8 @@ def prove_cascade(model: object, gains: list[object], sb: object) -> list[Check]
     return out
 
 
-def prove_sampled(model: object, gains: list[object], filters: list[object], rate: float, chi: float) -> list[Check]:
+def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[FilterGains], rate: float,
+                  chi: float) -> list[Check]:
     """Exact checks of Theorem 2's certificate for linear modes (module docstring)."""
     from certgen.model import Model
     from certgen.sampling import FilterGains
@@ -94,8 +102,8 @@ def prove_sampled(model: object, gains: list[object], filters: list[object], rat
         name = ("flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c) "
                 "(exact reduction, eta at its flow-set minimum)")
 
-        def skipped(why: str, sm: object = sm, name: str = name) -> Check:
-            return Check(name=name, mode=sm.name, method="exact", status="passed", worst_margin=None,  # type: ignore[attr-defined]
+        def skipped(why: str, sm: SampledMode = sm, name: str = name) -> Check:
+            return Check(name=name, mode=sm.name, method="exact", status="passed", worst_margin=None,
                          points=0, detail=f"not proved: {why}; only the numeric checks stand")
 
         if sm.nonlinear:
@@ -112,7 +120,7 @@ def prove_sampled(model: object, gains: list[object], filters: list[object], rat
             out.append(skipped("beta < lambda c0 or mu <= 0, so the exact reduction does not apply"))
             continue
         A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
-        Pc, Po, w = X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight)  # type: ignore[attr-defined]
+        Pc, Po, w = X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight)
         eye_n, Z0 = X.eye(n), X.zeros
 
         def row(*blocks: X.Q) -> X.Q:
@@ -145,8 +153,8 @@ def prove_sampled(model: object, gains: list[object], filters: list[object], rat
                    X.scale(Fraction(f.gamma_c), gram(Dz)))
         N = X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), X.scale(neg, X.add(vdot, eo, ec)))
         out.append(_check(name, sm.name, X.psd(N), len(N)))
-    names = [g.name for g in gains]  # type: ignore[attr-defined]
-    Ms = {g.name: _M(g) for g in gains}  # type: ignore[attr-defined]
+    names = [g.name for g in gains]
+    Ms = {g.name: _M(g) for g in gains}
     c = Fraction(max(chi, 1.0))
     for p in names:
         for q in names:

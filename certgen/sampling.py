@@ -25,6 +25,7 @@ the filters using the ISS gains gamma_o (of L4) and gamma_c_d (the gain of |d_z|
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from fractions import Fraction
 from typing import Any
@@ -167,7 +168,7 @@ def design_inequality_checks(sm: SampledMode, g: ModeGains, f: FilterGains, lam:
     return out
 
 
-def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float):  # type: ignore[no-untyped-def]
+def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> Callable[[Any], Any]:
     """casadi margin of  S' <= -rate S  on the real closed loop, in w = (x, e, d_y, d_z, s_o, s_c).
 
     The filter states are parametrised as eta = s^2 so the margin is homogeneous of degree 2 in w; the
@@ -178,12 +179,12 @@ def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: flo
     n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
     maps = casadi_maps(sm)
 
-    def margin(w: object) -> object:
+    def margin(w: Any) -> Any:
         import casadi as ca
 
-        x, e = w[0:n], w[n : 2 * n]  # type: ignore[index]
-        dy, dz = w[2 * n : 2 * n + ny], w[2 * n + ny : 3 * n + ny]  # type: ignore[index]
-        so, sc = w[3 * n + ny], w[3 * n + ny + 1]  # type: ignore[index]
+        x, e = w[0:n], w[n : 2 * n]
+        dy, dz = w[2 * n : 2 * n + ny], w[2 * n + ny : 3 * n + ny]
+        so, sc = w[3 * n + ny], w[3 * n + ny + 1]
         eta_o, eta_c = so**2, sc**2
         z = x + e
         y = maps.h(x)
@@ -462,7 +463,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     if reasons:
         return Certificate(verdict="not-certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
                            chi_bar=None, chi_exact=None, chi_defchibar=None, chi_pair=None, a=None, a_mode=None,
-                           tau_a_bound=None, checks=checks, **base)  # type: ignore[arg-type]
+                           tau_a_bound=None, checks=checks, **base)
     t2 = theorem2(model, gains, lam)
     filters, rate, rate_mode, chi, chi_exact, chi_samp, pair = (t2.filters, t2.rate, t2.rate_mode, t2.chi,
                                                                 t2.chi_exact, t2.chi_samp, t2.pair)
@@ -502,7 +503,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
         a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower,
-        W=sym.W, **base)  # type: ignore[arg-type]
+        W=sym.W, **base)
 
 
 __all__ = ["FilterGains", "design_filters", "given_filters", "filter_coefficients", "analyze_sampled",

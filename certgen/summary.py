@@ -39,8 +39,8 @@ def print_summary(cert: Certificate) -> None:
         st = Table(title=f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {_f(s.zeta_star)})")
         for col in ("mode", "beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"):
             st.add_column(col, justify="right" if col != "mode" else "left")
-        for m in s.modes:
-            st.add_row(m.name, *(_f(getattr(m, k)) for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c",
+        for sm in s.modes:
+            st.add_row(sm.name, *(_f(getattr(sm, k)) for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c",
                                                              "rho_c", "gamma_c", "mu_c")))
         con.print(st)
         con.print(s.event_rule)

@@ -52,7 +52,7 @@ def lyapunov_latex(name: str, weight: float, P_o: Array, P_c: Array) -> str:
     vc = quadratic_form(P_c, [f"x{i + 1}" for i in range(n_c)])
     w = sp.Float(float(f"{weight:.{DIGITS}g}"), DIGITS)
     if n_o <= EXPAND_MAX and n_c <= EXPAND_MAX:
-        return str(sp.latex(sp.expand(w * vo + vc)))  # type: ignore[operator]
+        return str(sp.latex(sp.expand(w * vo + vc)))
     return f"{sp.latex(w)} \\, {sp.latex(vo)} + {sp.latex(vc)}"
 
 

@@ -22,6 +22,7 @@ import itertools
 import math
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -52,7 +53,10 @@ class _Feasibility:
     """The parametrised feasibility problem (a, chi) for all modes at once."""
 
     def __init__(self, model: Model, full: bool = False) -> None:
-        import cvxpy as cp
+        import cvxpy
+
+        # cvxpy's atoms (bmat, ...) are not visible to mypy through its package exports
+        cp: Any = cvxpy
 
         self.cp = cp
         self.model = model
@@ -86,6 +90,7 @@ class _Feasibility:
         for (p, q), jump in sorted(model.jumps.items()):
             Mp, Mq = self.M[idx[p]], self.M[idx[q]]
             if np.any(jump.E):
+                assert self.rho is not None  # a jump with E != 0 is what makes model.jumps_carry_d true
                 JE = np.hstack([jump.J, jump.E])
                 lhs = cp.bmat([[self.chi * Mp, np.zeros((n, nd))], [np.zeros((nd, n)), self.rho * np.eye(nd)]])
                 big = lhs - JE.T @ Mq @ JE

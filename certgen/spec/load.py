@@ -144,11 +144,13 @@ def cascade_dims(spec: CascadeSpec) -> tuple[int, int, int]:
     m = spec.modes[0]
     _cascade_form(m, "modes[0]")
     if m.A is not None:
+        assert m.F is not None and m.G is not None  # _cascade_form: the matrix form has all four
         return (_shape(m.A, "modes[0].A")[0], _shape(m.F, "modes[0].F")[0], _shape(m.G, "modes[0].G")[1])
+    assert m.f_c is not None and m.f_o is not None  # _cascade_form: the expression form has both
     nd = m.n_d
     if nd is None:
-        mats = [q for q in spec.modes if q.G is not None]
-        nd = _shape(mats[0].G, "modes[?].G")[1] if mats else 1
+        gs = [q.G for q in spec.modes if q.G is not None]
+        nd = _shape(gs[0], "modes[?].G")[1] if gs else 1
     return len(m.f_c), len(m.f_o), nd
 
 
@@ -178,11 +180,13 @@ def _check_cascade(spec: CascadeSpec) -> None:
     for i, m in enumerate(spec.modes):
         p = f"modes[{i}]"
         if _cascade_form(m, p):
+            assert m.A is not None and m.B is not None and m.F is not None and m.G is not None
             expect_shape(m.A, f"{p}.A", nc, nc, f"square n_c x n_c with n_c = {nc}")
             expect_shape(m.B, f"{p}.B", nc, no, f"n_c x n_o = {nc} x {no}")
             expect_shape(m.F, f"{p}.F", no, no, f"square n_o x n_o with n_o = {no}")
             expect_shape(m.G, f"{p}.G", no, nd, f"n_o x n_d = {no} x {nd}")
         else:
+            assert m.f_c is not None and m.f_o is not None
             if len(m.f_c) != nc or len(m.f_o) != no or (m.n_d or nd) != nd:
                 raise SpecError(p, f"has (n_c, n_o, n_d) = {(len(m.f_c), len(m.f_o), m.n_d or nd)}; the modes "
                                 f"share {(nc, no, nd)}")
@@ -260,10 +264,13 @@ def _check_sampled(spec: SampledSpec) -> None:
                             "(all modes share them)")
         pl, ob, co = m.plant, m.observer, m.controller
         if pl.A is not None:
+            # _sampled_dims: the plant uses one complete form, and so do the observer and controller
+            assert pl.B is not None and pl.C is not None
             expect_shape(pl.A, f"{p}.plant.A", n, n, f"square n x n with n = {n}")
             expect_shape(pl.B, f"{p}.plant.B", n, nu, f"n x n_u = {n} x {nu}")
             expect_shape(pl.C, f"{p}.plant.C", ny, n, f"n_y x n = {ny} x {n}")
         else:
+            assert pl.f is not None and pl.h is not None
             for j, t in enumerate(pl.f):
                 parse_expression(t, f"{p}.plant.f[{j}]", make_symbols(xs + us))
             for j, t in enumerate(pl.h):
@@ -271,6 +278,7 @@ def _check_sampled(spec: SampledSpec) -> None:
         if ob.L is not None:
             expect_shape(ob.L, f"{p}.observer.L", n, ny, f"n x n_y = {n} x {ny}")
         else:
+            assert ob.f is not None
             if len(ob.f) != n:
                 raise SpecError(f"{p}.observer.f", f"has {len(ob.f)} entries; expected n = {n}")
             for j, t in enumerate(ob.f):
@@ -278,6 +286,7 @@ def _check_sampled(spec: SampledSpec) -> None:
         if co.K is not None:
             expect_shape(co.K, f"{p}.controller.K", nu, n, f"n_u x n = {nu} x {n}")
         else:
+            assert co.k is not None
             if len(co.k) != nu:
                 raise SpecError(f"{p}.controller.k", f"has {len(co.k)} entries; expected n_u = {nu}")
             for j, t in enumerate(co.k):
