@@ -171,8 +171,6 @@ def _cascade_form(m: Any, p: str) -> bool:
 
 
 def _check_cascade(spec: CascadeSpec) -> None:
-    from certgen.spec.expr import make_symbols, parse_expression
-
     nc, no, nd = cascade_dims(spec)
     xs = [f"x{i + 1}" for i in range(nc)]
     es = [f"e{i + 1}" for i in range(no)]
@@ -190,10 +188,8 @@ def _check_cascade(spec: CascadeSpec) -> None:
             if len(m.f_c) != nc or len(m.f_o) != no or (m.n_d or nd) != nd:
                 raise SpecError(p, f"has (n_c, n_o, n_d) = {(len(m.f_c), len(m.f_o), m.n_d or nd)}; the modes "
                                 f"share {(nc, no, nd)}")
-            for j, t in enumerate(m.f_c):
-                parse_expression(t, f"{p}.f_c[{j}]", make_symbols(xs + es))
-            for j, t in enumerate(m.f_o):
-                parse_expression(t, f"{p}.f_o[{j}]", make_symbols(es + ds))
+            _parse_all(m.f_c, f"{p}.f_c", xs + es)
+            _parse_all(m.f_o, f"{p}.f_o", es + ds)
         if m.given is not None:
             _check_given(m.given, f"{p}.given", nc, no)
     names = {m.name for m in spec.modes}
@@ -249,7 +245,6 @@ def _sampled_dims(m: Any, p: str) -> tuple[int, int, int]:
 
 
 def _check_sampled(spec: SampledSpec) -> None:
-    from certgen.spec.expr import make_symbols, parse_expression
 
     n, nu, ny = _sampled_dims(spec.modes[0], "modes[0]")
     xs = [f"x{i + 1}" for i in range(n)]
@@ -271,28 +266,31 @@ def _check_sampled(spec: SampledSpec) -> None:
             expect_shape(pl.C, f"{p}.plant.C", ny, n, f"n_y x n = {ny} x {n}")
         else:
             assert pl.f is not None and pl.h is not None
-            for j, t in enumerate(pl.f):
-                parse_expression(t, f"{p}.plant.f[{j}]", make_symbols(xs + us))
-            for j, t in enumerate(pl.h):
-                parse_expression(t, f"{p}.plant.h[{j}]", make_symbols(xs))
+            _parse_all(pl.f, f"{p}.plant.f", xs + us)
+            _parse_all(pl.h, f"{p}.plant.h", xs)
         if ob.L is not None:
             expect_shape(ob.L, f"{p}.observer.L", n, ny, f"n x n_y = {n} x {ny}")
         else:
             assert ob.f is not None
-            if len(ob.f) != n:
-                raise SpecError(f"{p}.observer.f", f"has {len(ob.f)} entries; expected n = {n}")
-            for j, t in enumerate(ob.f):
-                parse_expression(t, f"{p}.observer.f[{j}]", make_symbols(zs + us + ys))
+            _parse_all(ob.f, f"{p}.observer.f", zs + us + ys, ("n", n))
         if co.K is not None:
             expect_shape(co.K, f"{p}.controller.K", nu, n, f"n_u x n = {nu} x {n}")
         else:
             assert co.k is not None
-            if len(co.k) != nu:
-                raise SpecError(f"{p}.controller.k", f"has {len(co.k)} entries; expected n_u = {nu}")
-            for j, t in enumerate(co.k):
-                parse_expression(t, f"{p}.controller.k[{j}]", make_symbols(zs))
+            _parse_all(co.k, f"{p}.controller.k", zs, ("n_u", nu))
         if m.given is not None:
             _check_given(m.given, f"{p}.given", n, n)
+
+
+def _parse_all(exprs: list[str], path: str, names: list[str], length: tuple[str, int] | None = None) -> None:
+    """Parse every expression of a list (the whitelist parser is the only door), checking its length."""
+    from certgen.spec.expr import make_symbols, parse_expression
+
+    if length is not None and len(exprs) != length[1]:
+        raise SpecError(path, f"has {len(exprs)} entries; expected {length[0]} = {length[1]}")
+    symbols = make_symbols(names)
+    for j, t in enumerate(exprs):
+        parse_expression(t, f"{path}[{j}]", symbols)
 
 
 def _check_given(g: Any, p: str, nc: int, no: int) -> None:
