@@ -36,6 +36,7 @@ import certgen
 from certgen.bounds import SAFETY, ModeGains, exact_chi, round_up
 from certgen.certificate import Certificate, Check, Sampling, SamplingMode, SpecRef
 from certgen.check import TOL, grid_check, pd_check, psd_check, sample_points
+from certgen.errors import NumericalError
 from certgen.model import Array, Model, SampledMode, build_model
 from certgen.spec.load import LoadedSpec
 
@@ -305,14 +306,16 @@ def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> A
 
 
 def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGains], lam: float, rate: float,
-                   chi: float, points: int, seed: int = 0) -> list[Check]:
-    """Every inequality Theorem 2's bound uses: D1-D3, the flow-set decrease at the global rate, the jumps."""
+                   chi: float, points: int, seed: int = 0, design_checks: bool = True) -> list[Check]:
+    """Every inequality Theorem 2's bound uses: D1-D3 (when the gains come from them), the flow-set
+    decrease at the global rate, the jumps."""
     out: list[Check] = []
     for sm, g, f in zip(model.sampled, gains, filters, strict=True):
         for label, sol in (("o", g.lyap_o), ("c", g.lyap_c)):
             out.append(pd_check(f"P_{label} > 0", sm.name, sol.P))
             out.append(pd_check(f"Q_{label} > 0", sm.name, sol.Q))
-        out += design_inequality_checks(sm, g, f, lam)
+        if design_checks:
+            out += design_inequality_checks(sm, g, f, lam)
         n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
         coords = ([f"x{i + 1}" for i in range(n)] + [f"e{i + 1}" for i in range(n)]
                   + [f"dy{i + 1}" for i in range(ny)] + [f"dz{i + 1}" for i in range(n)] + ["sqrt_eta_o",
@@ -439,6 +442,43 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
     return out, lower
 
 
+def _min_bound_design(model: Model, lam: float) -> tuple[list[ModeGains], Theorem2]:
+    """Gains, filters, rate and chi from certgen.tighten_sampled, verified, in Theorem 2's terms."""
+    from certgen.bounds import mode_gains
+    from certgen.lmi import verify
+    from certgen.tighten import certified_rate
+    from certgen.tighten_sampled import design_sampled_min_bound
+
+    d = design_sampled_min_bound(model)
+    gains: list[ModeGains] = []
+    filters: list[FilterGains] = []
+    for sm, Pc, W, gk, r in zip(model.sampled, d.P_c, d.W, d.gains, d.rates, strict=True):
+        c = sm.cascade
+        lo = verify(c.vertices("F"), W, "min-bound", "CLARABEL")
+        lc = verify(c.vertices("A"), Pc, "min-bound", "CLARABEL")
+        if lo.min_eig_P <= 0 or lc.min_eig_P <= 0 or lo.min_eig_Q <= 0 or lc.min_eig_Q <= 0:
+            raise NumericalError(f"mode '{sm.name}': the LMI design's P fails verification")
+        g = mode_gains(c, lo, lc, 1.0, sm.B_z, sm.B_z_set)
+        a_p, gamma_p = certified_rate(c, lc.P, lo.P)  # V_p's own ISS rate along the unsampled cascade
+        gains.append(replace(g, a_p=a_p, gamma_p=gamma_p))
+        f = filter_coefficients(sm, g, gk["beta_o"], gk["rho_o"], gk["gamma_o"], 1.0, gk["beta_c"], gk["rho_c"],
+                                gk["gamma_c"], 1.0, "min-bound LMI")
+        filters.append(replace(f, rate=r))
+    rate_f = min(filters, key=lambda f: f.rate)
+    chi_exact, pair = 1.0, None
+    for gp in gains:
+        for gq in gains:
+            if gp.name != gq.name:
+                c2 = exact_chi(gq.M(), gp.M())
+                if c2 > chi_exact or pair is None:
+                    chi_exact, pair = max(c2, chi_exact), (gp.name, gq.name)
+    rate = rate_f.rate
+    c0 = rate / lam
+    zeta_star = math.log(max(chi_exact, 1.0)) / c0
+    tau = round_up(zeta_star / lam) if zeta_star > 0 else 0.0
+    return gains, Theorem2(filters, rate, rate_f.name, chi_exact, chi_exact, chi_exact, pair, c0, zeta_star, tau)
+
+
 def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
     from certgen.pipeline import Options, design_modes, failed_check_reasons, mode_cert, solver_info
@@ -449,7 +489,8 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     model = build_model(spec)
     lam = float(spec.design.lambda_)  # type: ignore[union-attr]
     objective = options.objective or spec.design.objective
-    if objective == "min-bound":  # the bound-minimising search exists for Corollary 1 only (tighten.py)
+    want_min_bound = objective == "min-bound"
+    if want_min_bound:  # the per-block designs below serve as the fallback and for the comparison
         objective = "max-decay"
     tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
     stage = design_modes(loaded, objective, sampled=True)
@@ -464,17 +505,31 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         return Certificate(verdict="not-certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
                            chi_bar=None, chi_exact=None, chi_defchibar=None, chi_pair=None, a=None, a_mode=None,
                            tau_a_bound=None, checks=checks, **base)
-    t2 = theorem2(model, gains, lam)
+    lmi_design = None
+    if want_min_bound and not any(m.given is not None for m in model.modes):
+        try:
+            lmi_design = _min_bound_design(model, lam)
+        except NumericalError as exc:
+            theorem += f"; min-bound failed ({exc}), max-decay used"
+    if lmi_design is not None:
+        gains, t2 = lmi_design
+        objective = "min-bound"
+        theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
+                   "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it)")
+    else:
+        t2 = theorem2(model, gains, lam)
+    base["theorem"] = theorem
     filters, rate, rate_mode, chi, chi_exact, chi_samp, pair = (t2.filters, t2.rate, t2.rate_mode, t2.chi,
                                                                 t2.chi_exact, t2.chi_samp, t2.pair)
     c0, zeta_star, tau_bound = t2.c0, t2.zeta_star, t2.tau_bound
     a_min = min(g.a_p for g in gains)
-    for f in filters:
+    for f in filters if lmi_design is None else []:
         for k, label in (("k_o", "V_o"), ("k_c", "V_c"), ("k_eo", "eta_o"), ("k_ec", "eta_c")):
             if getattr(f, k) <= 0:
                 reasons.append(f"mode '{f.name}': flow-set decrease fails: the coefficient of {label} in "
                                f"-d/dt(V_p + eta_o + eta_c) is {getattr(f, k):.6g} (must be > 0)")
-    checks += sampled_checks(model, gains, filters, lam, rate, chi, options.points)
+    checks += sampled_checks(model, gains, filters, lam, rate, chi, options.points,
+                             design_checks=lmi_design is None)
     from certgen.proofs import prove_sampled
 
     proofs = prove_sampled(model, gains, filters, rate, chi)
