@@ -437,6 +437,18 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
         except NumericalError as exc:
             out.append(BoundEntry(objective=other, construction=construction, tau_a_bound=None, status="error",
                                   detail=str(exc)))
+    if compare and objective != "min-bound" and not any(m.given is not None for m in model.modes):
+        lmi = "Theorem 2, flow-set decrease as one LMI per mode (filters from the LMI, not from D1-D3)"
+        try:
+            _, t2 = _min_bound_design(model, lam)
+            mus = [min(f.mu_o, f.mu_c) for f in t2.filters]
+            out.append(BoundEntry(objective="min-bound", construction=lmi, tau_a_bound=t2.tau_bound, status="passed",
+                                  detail=f"verified by generalised eigenvalues, not grid-checked here; its thresholds "
+                                  f"are small (min mu = {min(mus):.3g}), so it samples far more often: the bound "
+                                  "and the communication trade off"))
+        except NumericalError as exc:
+            out.append(BoundEntry(objective="min-bound", construction=lmi, tau_a_bound=None, status="error",
+                                  detail=str(exc)))
     known = [b.tau_a_bound for b in out if b.tau_a_bound is not None]  # type: ignore[attr-defined]
     lower = periodic_lower_bound(model, 2 * max(known + [1.0]))
     return out, lower
@@ -461,8 +473,8 @@ def _min_bound_design(model: Model, lam: float) -> tuple[list[ModeGains], Theore
         g = mode_gains(c, lo, lc, 1.0, sm.B_z, sm.B_z_set)
         a_p, gamma_p = certified_rate(c, lc.P, lo.P)  # V_p's own ISS rate along the unsampled cascade
         gains.append(replace(g, a_p=a_p, gamma_p=gamma_p))
-        f = filter_coefficients(sm, g, gk["beta_o"], gk["rho_o"], gk["gamma_o"], 1.0, gk["beta_c"], gk["rho_c"],
-                                gk["gamma_c"], 1.0, "min-bound LMI")
+        f = filter_coefficients(sm, g, gk["beta_o"], gk["rho_o"], gk["gamma_o"], gk["mu_o"], gk["beta_c"],
+                                gk["rho_c"], gk["gamma_c"], gk["mu_c"], "min-bound LMI")
         filters.append(replace(f, rate=r))
     rate_f = min(filters, key=lambda f: f.rate)
     chi_exact, pair = 1.0, None
@@ -515,7 +527,8 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         gains, t2 = lmi_design
         objective = "min-bound"
         theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
-                   "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it)")
+                   "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it); the LMI's "
+                   "thresholds are small, so this rule samples much more often than the D1-D3 design")
     else:
         t2 = theorem2(model, gains, lam)
     base["theorem"] = theorem

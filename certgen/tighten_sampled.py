@@ -170,7 +170,8 @@ def design_sampled_min_bound(model: Model, chi_hi: float = 1e8) -> SampledDesign
         raise NumericalError("min-bound (sampled): no feasible (rate, chi) pair found")
     chi = math.exp(cache[best] * best)
     for back in (1e-4, 1e-3, 1e-2, 5e-2):
-        if fz.feasible(best * (1 - back), chi * (1 + back)):
+        best_r = best * (1 - back)
+        if fz.feasible(best_r, chi * (1 + back)):
             break
     else:
         raise NumericalError("min-bound (sampled): the final re-solve near the best pair is not optimal")
@@ -180,9 +181,19 @@ def design_sampled_min_bound(model: Model, chi_hi: float = 1e8) -> SampledDesign
     for i, sm in enumerate(model.sampled):
         Pc = round_symmetric(np.asarray(fz.Pc[i].value, dtype=float))
         W = round_symmetric(np.asarray(fz.W[i].value, dtype=float))
-        g = {k: float(f"{max(float(v.value), 0.0):.15e}") for k, v in fz.g[i].items()}
+        g = {k: max(float(v.value), 0.0) for k, v in fz.g[i].items()}
         g["rho_o"] = max(g["rho_o"], RHO_MIN)
         g["rho_c"] = max(g["rho_c"], RHO_MIN)
+        # N depends on beta and mu only through (beta - r) / mu^2 (module docstring): the solver's large
+        # beta is traded for a smaller threshold at the modes' own time scale, which keeps the filters
+        # non-stiff; the verification below recomputes the rate from the final numbers anyway
+        r_lmi = (1 + DELTA) * best_r
+        for ch in ("o", "c"):
+            beta = g[f"beta_{ch}"]
+            target = min(beta, max(r_max, 2 * r_lmi))
+            g[f"mu_{ch}"] = math.sqrt((target - r_lmi) / (beta - r_lmi)) if beta > target else 1.0
+            g[f"beta_{ch}"] = target
+        g = {k: float(f"{v:.15e}") for k, v in g.items()}
         rates.append(certified_flow_rate(sm, Pc, W, g))
         for arr in (Pc, W):
             arr.setflags(write=False)
@@ -193,16 +204,17 @@ def design_sampled_min_bound(model: Model, chi_hi: float = 1e8) -> SampledDesign
 
 
 def flow_forms(sm: SampledMode, Pc: Array, W: Array, g: dict[str, float]) -> tuple[list[Array], Array]:
-    """The forms N_0 (per vertex, N = N_0 - r S) and S of the module docstring, mu = 1."""
+    """The forms N_0 (per vertex, N = N_0 - r S) and S of the module docstring (eta at |d|^2 / mu^2)."""
     n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
     X, E, Dy, Dz = _selectors(n, ny)
     Z = X + E
-    S = X.T @ Pc @ X + E.T @ W @ E + Dy.T @ Dy + Dz.T @ Dz
+    mo2, mc2 = g.get("mu_o", 1.0) ** 2, g.get("mu_c", 1.0) ** 2
+    S = X.T @ Pc @ X + E.T @ W @ E + Dy.T @ Dy / mo2 + Dz.T @ Dz / mc2
     N0s = []
     for Xdot, Edot, _, _ in _vertex_maps(sm):
         vdot = X.T @ Pc @ Xdot + Xdot.T @ Pc @ X + E.T @ W @ Edot + Edot.T @ W @ E
-        eo = (-g["beta_o"] + g["gamma_o"]) * (Dy.T @ Dy) + g["rho_o"] * sm.h_gain**2 * (X.T @ X)
-        ec = (-g["beta_c"] + g["gamma_c"]) * (Dz.T @ Dz) + (g["rho_c"] / 4) * (Z.T @ Z)
+        eo = (-g["beta_o"] / mo2 + g["gamma_o"]) * (Dy.T @ Dy) + g["rho_o"] * sm.h_gain**2 * (X.T @ X)
+        ec = (-g["beta_c"] / mc2 + g["gamma_c"]) * (Dz.T @ Dz) + (g["rho_c"] / 4) * (Z.T @ Z)
         N0 = -(vdot + eo + ec)
         N0s.append(0.5 * (N0 + N0.T))
     return N0s, 0.5 * (S + S.T)

@@ -608,3 +608,35 @@ def test_designed_gains_pass_their_own_design_checks_when_feedback_is_zero():
     assert min(ks.values()) > 0  # the flow-set decrease the bound needs does hold
     failed = [c["name"] for c in d["checks"] if c["status"] == "failed"]
     assert not failed, failed
+
+
+# --- 6. the min-bound objective: filters from one flow-set LMI per mode -------------------------------
+
+
+@pytest.mark.parametrize("spec", LINEAR_SPECS, ids=lambda p: p.stem)
+def test_min_bound_design_satisfies_the_flow_set_claim_independently(spec):
+    """The LMI-designed rule (D1-D3 not used) must still satisfy the claim the bound rests on, recomputed
+    in numpy from the certificate's numbers, on sampled points and in the exact worst case; and its bound
+    must not be worse than the D1-D3 design's."""
+    cert = analyze(spec, Options(points=1000, compare=False, objective="min-bound"))
+    d = cert_json(cert)
+    assert d["verdict"] == "certified", d["reasons"]
+    assert d["objective"] == "min-bound"
+    lam, mats = read_modes(spec)
+    rate = lam * d["sampling"]["c0"]
+    for i, m in enumerate(mats):
+        Po, Pc, w, f = cert_mode(d, i)
+        assert f.beta_o >= rate and f.beta_c >= rate
+        N = worst_case_form(m, Po, Pc, w, f, rate)
+        assert np.linalg.eigvalsh(N)[0] >= -PTOL * _n2(N), m.name
+        x, e, dy, dz, eo, ec = flow_sample(m, f, 2000, seed=7 + i)
+        s, sdot, size = flow_derivative(m, Po, Pc, w, f, x, e, dy, dz, eo, ec)
+        assert float(np.max((sdot + rate * s) / size)) <= PTOL, m.name
+    Ms = [np.block([[np.array(mc["P_c"]), np.zeros((len(mc["P_c"]), len(mc["P_o"])))],
+                    [np.zeros((len(mc["P_o"]), len(mc["P_c"]))), mc["weight"] * np.array(mc["P_o"])]])
+          for mc in d["modes"]]
+    chi = max(chi_pairs(Ms), 1.0)
+    # chi carries a relative 1e-9 round-up (bounds.exact_chi): an absolute 1e-8 in ln(chi)
+    assert d["tau_a_bound"] == pytest.approx(math.log(chi) / rate, rel=1e-6, abs=1e-8 / rate)
+    assert d["tau_a_bound"] >= math.log(chi) / rate * (1 - 1e-12)  # never rounded down
+    assert d["tau_a_bound"] <= shipped(spec).tau_a_bound * (1 + 1e-9)

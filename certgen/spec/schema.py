@@ -41,7 +41,7 @@ class SampledDesign(_Base):
     lambda_: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] = Field(
         0.5, alias="lambda", description="lambda of D2-D3 and Theorem 2, in (0, 1)"
     )
-    objective: Objective = "min-bound"
+    objective: Objective = "max-decay"
 
 
 class Given(_Base):
