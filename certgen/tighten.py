@@ -21,6 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -100,32 +101,76 @@ class _Feasibility:
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
     def feasible(self, a: float, chi: float) -> bool:
-        cp = self.cp
         self.a.value = a
         self.chi.value = chi
-        try:
-            with warnings.catch_warnings():
-                # an inaccurate step is treated as infeasible below; cvxpy's warning adds nothing
-                warnings.simplefilter("ignore")
-                self.prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
-        except cp.error.SolverError:
-            return False
-        return bool(self.prob.status == cp.OPTIMAL)
+        return solve_optimal(self.prob)
 
 
-def _min_chi(fz: _Feasibility, a: float, hi: float) -> float | None:
-    if fz.feasible(a, 1.0):
+def solve_optimal(prob: Any) -> bool:
+    """Solve a parametrised feasibility problem; only status ``optimal`` counts as feasible (an
+    inaccurate or failed step is infeasible, so cvxpy's warning about it adds nothing)."""
+    import cvxpy as cp
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
+    except cp.error.SolverError:
+        return False
+    return bool(prob.status == cp.OPTIMAL)
+
+
+Feasible = Callable[[float, float], bool]
+
+
+def _min_chi(feasible: Feasible, a: float, hi: float, steps: int) -> float | None:
+    """Smallest feasible chi in [1, hi] for rate a, by bisection on ln(chi); None when hi is infeasible."""
+    if feasible(a, 1.0):
         return 1.0
-    if not fz.feasible(a, hi):
+    if not feasible(a, hi):
         return None
     lo_l, hi_l = 0.0, math.log(hi)
-    for _ in range(BISECT_STEPS):
+    for _ in range(steps):
         mid = 0.5 * (lo_l + hi_l)
-        if fz.feasible(a, math.exp(mid)):
+        if feasible(a, math.exp(mid)):
             hi_l = mid
         else:
             lo_l = mid
     return math.exp(hi_l)
+
+
+def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what: str,
+                   golden_steps: int = GOLDEN_STEPS, bisect_steps: int = BISECT_STEPS) -> tuple[float, float]:
+    """Golden-section search of ln(chi*(a)) / a over a in [lo, hi], chi*(a) by bisection; then a re-solve
+    slightly inside the boundary (where solves turn inaccurate). Returns the (a, chi) re-solved last, so
+    the caller's problem holds that solution.
+
+    Raises NumericalError when no pair is feasible or the final re-solve fails."""
+    cache: dict[float, float] = {}
+
+    def cost(a: float) -> float:
+        if a not in cache:
+            c = _min_chi(feasible, a, chi_hi, bisect_steps)
+            cache[a] = math.inf if c is None else math.log(c) / a
+        return cache[a]
+
+    g = (math.sqrt(5) - 1) / 2
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    for _ in range(golden_steps):
+        if cost(x1) <= cost(x2):
+            hi, x2 = x2, x1
+            x1 = hi - g * (hi - lo)
+        else:
+            lo, x1 = x1, x2
+            x2 = lo + g * (hi - lo)
+    best = min(cache, key=lambda k: (cache[k], -k))
+    if not math.isfinite(cache[best]):
+        raise NumericalError(f"{what}: no feasible (rate, chi) pair found")
+    chi = math.exp(cache[best] * best)
+    for back in (1e-4, 1e-3, 1e-2, 5e-2):
+        if feasible(best * (1 - back), chi * (1 + back)):
+            return best * (1 - back), chi * (1 + back)
+    raise NumericalError(f"{what}: the final re-solve near the best (rate, chi) is not optimal")
 
 
 _CACHE: dict[tuple[str, float, bool], BoundDesign] = {}
@@ -169,34 +214,7 @@ def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
     if not a_max > 0:
         raise NumericalError("min-bound: a mode is not Hurwitz")
     fz = _Feasibility(model, full)
-    cache: dict[float, float] = {}
-
-    def cost(a: float) -> float:
-        if a not in cache:
-            c = _min_chi(fz, a, chi_hi)
-            cache[a] = math.inf if c is None else math.log(c) / a
-        return cache[a]
-
-    lo, hi = 0.02 * a_max, 0.98 * a_max
-    g = (math.sqrt(5) - 1) / 2
-    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-    for _ in range(GOLDEN_STEPS):
-        if cost(x1) <= cost(x2):
-            hi, x2 = x2, x1
-            x1 = hi - g * (hi - lo)
-        else:
-            lo, x1 = x1, x2
-            x2 = lo + g * (hi - lo)
-    best_a = min(cache, key=lambda k: (cache[k], -k))
-    if not math.isfinite(cache[best_a]):
-        raise NumericalError("min-bound: no feasible (a, chi) pair found")
-    chi = math.exp(cache[best_a] * best_a)
-    # the bisection ends on the feasibility boundary, where solves turn inaccurate: back off a little
-    for back in (1e-4, 1e-3, 1e-2, 5e-2):
-        if fz.feasible(best_a * (1 - back), chi * (1 + back)):
-            break
-    else:
-        raise NumericalError("min-bound: the final re-solve near the best (a, chi) is not optimal")
+    best_a, _ = minimise_bound(fz.feasible, 0.02 * a_max, 0.98 * a_max, chi_hi, "min-bound")
     Pcs, Ws, aps, gps, fulls = [], [], [], [], []
     for i, mode in enumerate(model.modes):
         if full:

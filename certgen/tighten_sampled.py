@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,8 +27,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from certgen.errors import NumericalError
-from certgen.lmi import SOLVER_OPTS
 from certgen.model import Array, Model, SampledMode
+from certgen.tighten import minimise_bound, solve_optimal
 
 KAPPA = 1e8
 DELTA = 1e-3
@@ -113,31 +112,9 @@ class _Feasibility:
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
     def feasible(self, r: float, chi: float) -> bool:
-        cp = self.cp
         self.r.value = r
         self.chi.value = chi
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                self.prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
-        except cp.error.SolverError:
-            return False
-        return bool(self.prob.status == cp.OPTIMAL)
-
-
-def _min_chi(fz: _Feasibility, r: float, hi: float) -> float | None:
-    if fz.feasible(r, 1.0):
-        return 1.0
-    if not fz.feasible(r, hi):
-        return None
-    lo_l, hi_l = 0.0, math.log(hi)
-    for _ in range(BISECT_STEPS):
-        mid = 0.5 * (lo_l + hi_l)
-        if fz.feasible(r, math.exp(mid)):
-            hi_l = mid
-        else:
-            lo_l = mid
-    return math.exp(hi_l)
+        return solve_optimal(self.prob)
 
 
 def design_sampled_min_bound(model: Model, chi_hi: float = 1e8) -> SampledDesign:
@@ -147,34 +124,8 @@ def design_sampled_min_bound(model: Model, chi_hi: float = 1e8) -> SampledDesign
     if not r_max > 0:
         raise NumericalError("min-bound (sampled): a mode is not Hurwitz")
     fz = _Feasibility(model)
-    cache: dict[float, float] = {}
-
-    def cost(r: float) -> float:
-        if r not in cache:
-            c = _min_chi(fz, r, chi_hi)
-            cache[r] = math.inf if c is None else math.log(c) / r
-        return cache[r]
-
-    lo, hi = 0.01 * r_max, 0.95 * r_max
-    gr = (math.sqrt(5) - 1) / 2
-    x1, x2 = hi - gr * (hi - lo), lo + gr * (hi - lo)
-    for _ in range(GOLDEN_STEPS):
-        if cost(x1) <= cost(x2):
-            hi, x2 = x2, x1
-            x1 = hi - gr * (hi - lo)
-        else:
-            lo, x1 = x1, x2
-            x2 = lo + gr * (hi - lo)
-    best = min(cache, key=lambda k: (cache[k], -k))
-    if not math.isfinite(cache[best]):
-        raise NumericalError("min-bound (sampled): no feasible (rate, chi) pair found")
-    chi = math.exp(cache[best] * best)
-    for back in (1e-4, 1e-3, 1e-2, 5e-2):
-        best_r = best * (1 - back)
-        if fz.feasible(best_r, chi * (1 + back)):
-            break
-    else:
-        raise NumericalError("min-bound (sampled): the final re-solve near the best pair is not optimal")
+    best_r, chi = minimise_bound(fz.feasible, 0.01 * r_max, 0.95 * r_max, chi_hi, "min-bound (sampled)",
+                                 GOLDEN_STEPS, BISECT_STEPS)
     from certgen.lmi import round_symmetric
 
     Pcs, Ws, gains, rates = [], [], [], []
