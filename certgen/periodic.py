@@ -6,6 +6,8 @@ lie below T. This is a necessary condition, not a certificate. For linear modes 
 z = (x, e), z' = [[A, B], [0, F]] z and jumps z+ = J z, the monodromy matrix of the cycle
 p_1 -> p_2 -> ... -> p_k -> p_1 is prod_i J_{p_i p_(i+1)} exp(A_(p_i) T); the signal is unstable when its
 spectral radius exceeds 1. Cycles: every ordered cycle of distinct modes of length 2..4 (up to rotation).
+Nonlinear modes have no monodromy matrix: their periodic loop is simulated from small initial states,
+renormalised after each cycle, and a positive mean log growth counts as unstable (simulated, not proved).
 """
 
 from __future__ import annotations
@@ -38,11 +40,14 @@ def _unstable(model: Model, mats: dict[str, Array], cycle: tuple[str, ...], T: f
     return float(np.max(np.abs(np.linalg.eigvals(Phi)))) > 1 + 1e-9
 
 
-def periodic_lower_bound(model: Model, t_max: float) -> float | None:
+def periodic_lower_bound(model: Model, t_max: float, simulate: bool = True, key: str | None = None) -> float | None:
     """Largest dwell T in (1e-3, t_max] at which some periodic cycle is unstable (bisection-refined), or
-    None when every scanned period is stable. Nonlinear modes are skipped (None)."""
-    if any(s.nonlinear for s in model.sampled) or any(m.nonlinear for m in model.modes) or len(model.modes) < 2:
+    None when every scanned period is stable. Nonlinear modes: by simulation near the origin
+    (:func:`periodic_lower_bound_simulated`) when ``simulate``, else None."""
+    if len(model.modes) < 2:
         return None
+    if any(s.nonlinear for s in model.sampled) or any(m.nonlinear for m in model.modes):
+        return periodic_lower_bound_simulated(model, t_max, key) if simulate else None
     mats = {m.name: np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]]) for m in model.modes}
     cycles = _cycles(model.mode_names)
     grid = np.geomspace(1e-3, max(t_max, 1e-2), GRID)
@@ -63,4 +68,116 @@ def periodic_lower_bound(model: Model, t_max: float) -> float | None:
                 else:
                     hi = mid
         best = lo if best is None else max(best, lo)
+    return best
+
+
+# --- nonlinear modes: simulation near the origin --------------------------------------------------
+
+SIM_RADIUS = 1e-3
+SIM_CYCLES = 10
+SIM_GRID = 24
+
+
+def _nonlinear_fields(model: Model) -> dict[str, object] | None:
+    """Right-hand sides z' = F_p(z) of the unsampled, disturbance-free loop per mode, z = (x, e)."""
+    from certgen.model import sampled_functions
+    from certgen.nonlinear import numpy_function
+
+    n_c = model.n_c
+    out: dict[str, object] = {}
+    if model.sampled:
+        for sm in model.sampled:
+            fns = sampled_functions(sm)
+
+            def field(z: Array, fns: object = fns, n: int = n_c) -> Array:
+                x, e = z[:n], z[n:]
+                u = fns.k(x + e)  # type: ignore[attr-defined]
+                xdot = fns.f(x, u)  # type: ignore[attr-defined]
+                return np.concatenate([xdot, fns.fo(x + e, u, fns.h(x)) - xdot])  # type: ignore[attr-defined]
+
+            out[sm.name] = field
+        return out
+    for m in model.modes:
+        if m.exprs is None:
+            A = np.block([[m.A, m.B], [np.zeros((m.F.shape[0], n_c)), m.F]])
+            out[m.name] = lambda z, A=A: A @ z
+            continue
+        ex = m.exprs
+        fc = numpy_function(ex.f_c, ex.xs + ex.es)  # type: ignore[attr-defined]
+        fo = numpy_function(ex.f_o, ex.es + ex.ds)  # type: ignore[attr-defined]
+        nd = len(ex.ds)  # type: ignore[attr-defined]
+
+        def cfield(z: Array, fc: object = fc, fo: object = fo, nd: int = nd) -> Array:
+            x, e = z[:n_c], z[n_c:]
+            return np.concatenate([fc(x, e), fo(e, np.zeros(nd))])  # type: ignore[operator]
+
+        out[m.name] = cfield
+    return out
+
+
+def _growth(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: float, seed: int = 0) -> float:
+    """Mean log growth per cycle of the periodic switched loop from small initial states (renormalised to
+    SIM_RADIUS after every cycle): > 0 means the periodic signal destabilises the loop near the origin."""
+    from scipy.integrate import solve_ivp
+
+    rng = np.random.default_rng(seed)
+    dim = model.n_c + model.n_o
+    worst = -np.inf
+    for _ in range(2):
+        z = rng.standard_normal(dim)
+        z *= SIM_RADIUS / np.linalg.norm(z)
+        logs = []
+        for _ in range(SIM_CYCLES):
+            z0 = np.linalg.norm(z)
+            for i, p in enumerate(cycle):
+                q = cycle[(i + 1) % len(cycle)]
+                f = fields[p]
+                sol = solve_ivp(lambda t, v, f=f: f(v), (0.0, T), z, rtol=1e-7, atol=1e-12 * SIM_RADIUS)
+                z = model.jumps[(p, q)].J @ sol.y[:, -1]
+            nz = float(np.linalg.norm(z))
+            logs.append(np.log(max(nz, 1e-300) / z0))
+            z *= SIM_RADIUS / max(nz, 1e-300)
+        worst = max(worst, float(np.mean(logs[SIM_CYCLES // 2 :])))
+    return worst
+
+
+_SIM_CACHE: dict[tuple[str, float], float | None] = {}
+
+
+def periodic_lower_bound_simulated(model: Model, t_max: float, key: str | None = None) -> float | None:
+    """Cached by ``key`` (the spec's sha256; the simulation is deterministic): see :func:`simulated_lower`."""
+    if key is None:
+        return simulated_lower(model, t_max)
+    k = (key, t_max)
+    if k not in _SIM_CACHE:
+        _SIM_CACHE[k] = simulated_lower(model, t_max)
+    return _SIM_CACHE[k]
+
+
+def simulated_lower(model: Model, t_max: float) -> float | None:
+    """For nonlinear modes: the largest dwell T on a log grid at which a simulated periodic cycle grows near
+    the origin (a necessary condition for local, hence global, asymptotic stability; simulated, not
+    proved, and only as fine as the grid)."""
+    fields = _nonlinear_fields(model)
+    if fields is None or len(model.modes) < 2:
+        return None
+    cycles = [c for c in _cycles(model.mode_names) if len(c) <= 3]
+    grid = np.geomspace(1e-2, max(t_max, 0.1), SIM_GRID)
+    best: float | None = None
+    for cyc in cycles:
+        # from long dwell to short: the first unstable period is the largest one on the grid
+        for k in range(len(grid) - 1, -1, -1):
+            T = float(grid[k])
+            if best is not None and T <= best:
+                break
+            if _growth(model, fields, cyc, T) > 1e-3:
+                lo, hi = T, float(grid[k + 1]) if k + 1 < len(grid) else T
+                for _ in range(6):  # refine towards the next, stable, grid point
+                    mid = 0.5 * (lo + hi)
+                    if _growth(model, fields, cyc, mid) > 1e-3:
+                        lo = mid
+                    else:
+                        hi = mid
+                best = lo
+                break
     return best

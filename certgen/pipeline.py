@@ -330,7 +330,7 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
                                      detail=str(exc)))
     known = [b.tau_a_bound for b in bounds if b.tau_a_bound is not None]
     t_max = max(known + [1.0]) * 2
-    lower = periodic_lower_bound(model, t_max)
+    lower = periodic_lower_bound(model, t_max, simulate=options.compare, key=loaded.sha256)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], sb.a, sampled=False)
     return Certificate(
