@@ -3,7 +3,7 @@
 Rows (median over repeats, with min and max):
 
 * start-up: ``certgen --help`` and ``certgen schema`` against ``python -c pass``; ``certgen analyze``
-  of specs/cascade_two_mode.yaml against ``python -c "import cvxpy, sympy, casadi"`` (subprocess wall
+  of the demo spec (specs/zhang_tanwani_2019.yaml) against ``python -c "import cvxpy, sympy, casadi"`` (subprocess wall
   time, so interpreter start and imports count).
 * LMI stage: ``certgen.lmi.solve_lyapunov(., "max-decay")`` for every mode's F and A of a random
   cascade (benchmarks/generate.py) against Clarabel's own ``solve_time`` for the very same SDPs
@@ -43,7 +43,8 @@ from benchmarks.generate import cascade_spec, write_spec  # noqa: E402
 
 PY = sys.executable
 CERTGEN = str(Path(sys.executable).parent / "certgen")
-DEMO = "specs/cascade_two_mode.yaml"
+DEMO = "specs/zhang_tanwani_2019.yaml"  # what `make demo` analyses
+GRID_SPEC = "specs/cascade_two_mode.yaml"  # a cascade whose V_p decrease inequality the grid case times
 GRID_POINTS = 2_000_000
 PEAK_POINTS = 10_000_000
 NUMPY_CHUNK = 65_536
@@ -288,14 +289,14 @@ class GridCase:
 
 
 def vp_case() -> GridCase:
-    """The V_p decrease inequality of mode 0 of the demo spec, with the constants the pipeline designs."""
+    """The V_p decrease inequality of mode 0 of GRID_SPEC, with the constants the pipeline designs."""
     from certgen.bounds import ModeGains
     from certgen.check import _dot, _split, _sumsqr, mat, quad
     from certgen.model import build_model
     from certgen.pipeline import design_modes
     from certgen.spec.load import load_spec
 
-    loaded = load_spec(ROOT / DEMO)
+    loaded = load_spec(ROOT / GRID_SPEC)
     model = build_model(loaded.spec)
     g = design_modes(loaded, "max-decay", sampled=False).gains[0]
     assert isinstance(g, ModeGains)
