@@ -74,8 +74,9 @@ def periodic_lower_bound(model: Model, t_max: float, simulate: bool = True, key:
 # --- nonlinear modes: simulation near the origin --------------------------------------------------
 
 SIM_RADIUS = 1e-3
-SIM_CYCLES = 10
-SIM_GRID = 24
+SIM_CYCLES = 8
+SIM_GRID = 20
+SIM_T_MAX = 20.0
 
 
 def _nonlinear_fields(model: Model) -> dict[str, object] | None:
@@ -123,7 +124,7 @@ def _growth(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: 
     rng = np.random.default_rng(seed)
     dim = model.n_c + model.n_o
     worst = -np.inf
-    for _ in range(2):
+    for _ in range(1):  # a generic direction: the growth rate of the cycle does not depend on it
         z = rng.standard_normal(dim)
         z *= SIM_RADIUS / np.linalg.norm(z)
         logs = []
@@ -162,7 +163,9 @@ def simulated_lower(model: Model, t_max: float) -> float | None:
     if fields is None or len(model.modes) < 2:
         return None
     cycles = [c for c in _cycles(model.mode_names) if len(c) <= 3]
-    grid = np.geomspace(1e-2, max(t_max, 0.1), SIM_GRID)
+    # long dwells are the expensive ones to simulate and, with every mode stable, the unlikely ones to
+    # destabilise: the scan stops at SIM_T_MAX (a lower bound found below it is still a lower bound)
+    grid = np.geomspace(1e-2, min(max(t_max, 0.1), SIM_T_MAX), SIM_GRID)
     best: float | None = None
     for cyc in cycles:
         # from long dwell to short: the first unstable period is the largest one on the grid

@@ -33,8 +33,8 @@ from certgen.tighten import minimise_bound, solve_optimal
 KAPPA = 1e8
 DELTA = 1e-3
 RHO_MIN = 1e-6  # D3 wants rho positive definite; keeps the thresholds from collapsing to zero
-BISECT_STEPS = 14
-GOLDEN_STEPS = 9
+BISECT_STEPS = 12
+GOLDEN_STEPS = 7
 
 
 @dataclass(frozen=True)
