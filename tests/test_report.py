@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -457,9 +458,19 @@ def test_write_reports_writes_all_formats(tmp_path: Path) -> None:
 # --- pdflatex -------------------------------------------------------------------------------------
 
 
+TEX_PACKAGES = ("lmodern.sty", "geometry.sty", "booktabs.sty", "longtable.sty", "graphicx.sty", "amsmath.sty")
+
+
 def compile_tex(tex: str, where: Path) -> str:
     if shutil.which("pdflatex") is None:
         pytest.skip("pdflatex is not installed (apt-get install texlive-latex-base texlive-latex-recommended)")
+    missing = [p for p in TEX_PACKAGES if shutil.which("kpsewhich") and subprocess.run(
+        ["kpsewhich", p], capture_output=True, text=True, check=False).returncode != 0]
+    if missing:
+        # CI installs them (.ci/run); a developer's partial TeX gets a reason instead of a failure
+        if os.environ.get("CI"):
+            pytest.fail(f"LaTeX packages missing in CI: {missing}")
+        pytest.skip(f"LaTeX packages missing: {missing} (apt-get install texlive-latex-recommended lmodern)")
     src = where / "report.tex"
     src.write_text(tex, encoding="utf-8")
     res = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", src.name], cwd=where,
