@@ -123,15 +123,19 @@ def check_lipschitz(m: Any, index: int, sm: SymbolicMode) -> None:
     parts = [("plant.f", sm.f, sm.xs + sm.us), ("plant.h", sm.h, sm.xs), ("observer.f", sm.fo, sm.zs + sm.us + sm.ys),
              ("controller.k", sm.k, sm.zs)]
     for label, exprs, variables in parts:
-        box = _safe_box(list(exprs), list(variables), f"modes[{index}].{label}")
-        for j, row in enumerate(box):
-            for v, iv in zip(variables, row, strict=True):
-                if not iv.bounded:
-                    raise SpecError(
-                        f"modes[{index}].{label}[{j}]",
-                        f"{exprs[j]} has an unbounded derivative in {v} over R^n (not globally Lipschitz); "
-                        "certgen certifies such terms only on a declared region, which this version does not "
-                        "support yet")
+        require_lipschitz(list(exprs), list(variables), f"modes[{index}].{label}")
+
+
+def require_lipschitz(exprs: list[Any], variables: list[Any], path: str) -> None:
+    """Each expression of the list at ``path`` has a bounded Jacobian enclosure over the whole space."""
+    box = _safe_box(exprs, variables, path)
+    for j, row in enumerate(box):
+        for v, iv in zip(variables, row, strict=True):
+            if not iv.bounded:
+                raise SpecError(f"{path}[{j}]",
+                                f"{exprs[j]} has an unbounded derivative in {v} over the whole space (not globally "
+                                "Lipschitz); certgen certifies such terms only on a declared region, which this "
+                                "version does not support yet")
 
 
 def _safe_box(exprs: list[Any], variables: list[Any], path: str) -> list[list[Interval]]:
@@ -351,13 +355,7 @@ def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int) -> CascadeExprs
     fc = tuple(parse_expression(t, f"{p}.f_c[{j}]", {s.name: s for s in xs + es}) for j, t in enumerate(m.f_c))
     fo = tuple(parse_expression(t, f"{p}.f_o[{j}]", {s.name: s for s in es + ds}) for j, t in enumerate(m.f_o))
     for label, exprs, variables in (("f_c", fc, xs + es), ("f_o", fo, es + ds)):
-        box = _safe_box(list(exprs), list(variables), f"{p}.{label}")
-        for j, row in enumerate(box):
-            for v, iv in zip(variables, row, strict=True):
-                if not iv.bounded:
-                    raise SpecError(f"{p}.{label}[{j}]",
-                                    f"{exprs[j]} has an unbounded derivative in {v} over the whole space (not "
-                                    "globally Lipschitz); regional certificates are not supported yet")
+        require_lipschitz(list(exprs), list(variables), f"{p}.{label}")
         zero = {v: 0 for v in variables}
         for j, ex in enumerate(exprs):
             at0 = sp.simplify(ex.subs(zero, simultaneous=True))
