@@ -106,6 +106,20 @@ class BoundEntry(_Frozen):
     detail: str = ""
 
 
+class RegionCert(_Frozen):
+    """What a regional certificate covers (issue 5; docs/derivations.md §9)."""
+
+    box: dict[str, list[float]] = Field(description="the declared box, coordinate -> [lo, hi]")
+    disturbance: float = Field(description="sup_t |d(t)| the claim allows (Euclidean norm)")
+    level: float = Field(description="c*: {V_p <= c*} (cascade) or {V_p + eta_o + eta_c <= c*} (sampled) lies "
+                         "inside the box for every mode")
+    initial_level: float = Field(description="initial states below this level stay in {U <= c*}: c* chi^-N0")
+    limiting_mode: str
+    statement: str
+    disturbance_limit: float | None = Field(None, description="cascade: the sup|d| below which some tau_a keeps "
+                                            "{U <= c*} invariant for this design")
+
+
 class SpecRef(_Frozen):
     name: str
     path: str
@@ -138,6 +152,7 @@ class Certificate(_Frozen):
         None, description="largest dwell at which a periodic switching signal is unstable (necessary condition; "
         "unsampled loop)")
     regional: bool = Field(False, description="true when the certificate holds only on a declared region")
+    region: RegionCert | None = None
     checks: list[Check]
     sampling: Sampling | None = None
     V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")

@@ -611,7 +611,8 @@ def _split(w: Any, sizes: Sequence[int]) -> list[Any]:
 
 def cascade_checks(model: object, gains: Sequence[object], sb: object, points: int = DEFAULT_POINTS,
                    seed: int = 0) -> list[Check]:
-    """Every inequality that Corollary 1 / Theorem 1 uses, by eigenvalues and on sampled points.
+    """Every inequality that Corollary 1 / Theorem 1 uses, by eigenvalues and on sampled points (inside
+    the declared region for a regional certificate, where the enclosures hold).
 
     Per mode: P_o, P_c > 0 and Q_o, Q_c > 0 (lmi); V_o' <= -a_o V_o + gamma_o |d|^2,
     V_c' <= -a_c V_c + gamma_c V_o and V_p' <= -a_p V_p + gamma_p |d|^2 along the real vector field
@@ -659,9 +660,9 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
             vdot = 2 * g.weight * _dot(e, mat(g.P_o, edot)) + 2 * _dot(x, mat(g.P_c, xdot))
             return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot
 
-        pts_o = sample_points(no + nd, points, seed)
-        pts_c = sample_points(nc + no, points, seed + 1)
-        pts_p = sample_points(nc + no + nd, points, seed + 2)
+        pts_o = _points(model, es + ds, points, seed)
+        pts_c = _points(model, xs + es, points, seed + 1)
+        pts_p = _points(model, xs + es + ds, points, seed + 2)
         out.append(grid_check("V_o' <= -a_o V_o + gamma_o |d|^2", g.name, vo_margin, es + ds, pts_o))
         out.append(grid_check("V_c' <= -a_c V_c + gamma_c V_o", g.name, vc_margin, xs + es, pts_c))
         out.append(grid_check("V_p' <= -a_p V_p + gamma_p |d|^2", g.name, vp_margin, xs + es + ds, pts_p))
@@ -693,7 +694,7 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
             zp = mat(jump.J, z) + mat(jump.E, d)
             return chi * quad(Mp, z) + rho * _sumsqr(d) - quad(Mq, zp)
 
-        pts = sample_points(nc + no + nd, points, seed + 3)
+        pts = _points(model, xs + es + ds, points, seed + 3)
         label = f"{p}->{q}"
         out.append(grid_check("V_q(x+, e+) <= chi_bar V_p(x, e) + rho |d|^2", label, jump_margin,
                               xs + es + ds, pts))
@@ -705,6 +706,20 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
             out.append(psd_check("[chi_bar M_p, 0; 0, rho I] - [J E]'M_q[J E] >= 0", label,
                                  big - JE.T @ Mq @ JE))
     return out
+
+
+def _points(model: object, coords: Sequence[str], count: int, seed: int) -> Array:
+    """sample_points, pulled into the model's region when it declares one (disturbance clipped to its bound)."""
+    pts = sample_points(len(coords), count, seed)
+    region = getattr(model, "region", None)
+    if region is None:
+        return pts
+    from certgen.region import Region, box_points
+
+    assert isinstance(region, Region)
+    dmax = region.disturbance
+    clip = {c: (-dmax, dmax) for c in coords if c.startswith("d")}
+    return box_points(pts, coords, region, extra=count // 4, seed=seed, clip=clip)
 
 
 def cascade_rhs(mode: object) -> tuple[_Rhs, _Rhs]:

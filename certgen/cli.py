@@ -161,20 +161,45 @@ def simulate(
     period: Annotated[float | None, typer.Option(help="Baseline: sample both channels every PERIOD instead.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 2000,
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for trajectory, stats, plots.")] = None,
+    x0: Annotated[str | None, typer.Option("--x0", help="Initial plant state, comma-separated (default: ones).")]
+    = None,
+    z0: Annotated[str | None, typer.Option("--z0", help="Initial observer state (cascade: e(0)), comma-separated.")]
+    = None,
+    disturbance: Annotated[float, typer.Option(help="Cascade: amplitude A of d_i(t) = A sin((i + 1) t).")] = 0.0,
 ) -> None:
     """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
     from certgen.simreport import run_simulate
     from certgen.simulate import SimOptions
 
+    try:
+        x0v, z0v = _vector(x0, "--x0"), _vector(z0, "--z0")
+    except ValueError as exc:
+        _err(f"bad input: {exc}")
+        raise typer.Exit(2) from None
     opts = SimOptions(tau_a=tau_a, t_final=t_final, switching=switching, n0=n0, seed=seed, max_events=max_events,
                       eta0=(eta0, eta0) if eta0 is not None else None, period=period,
-                      sampling="event" if period is None else "periodic")
+                      sampling="event" if period is None else "periodic", x0=x0v, z0=z0v, disturbance=disturbance)
     code, text, msg = run_simulate(spec, opts, out, switch_list, points)
     if text:
         typer.echo(text)
     if msg:
         _err(msg)
     raise typer.Exit(code)
+
+
+def _vector(text: str | None, option: str) -> tuple[float, ...] | None:
+    """A comma-separated list of finite numbers (the lengths are checked against the spec later)."""
+    if text is None:
+        return None
+    import math
+
+    try:
+        vals = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        raise ValueError(f"{option}: expected comma-separated numbers, got {text!r}") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"{option}: expected finite numbers, got {text!r}")
+    return vals
 
 
 @app.command("check-switching")

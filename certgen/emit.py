@@ -14,6 +14,12 @@ ASSUMPTION = ("The certificate assumes the event conditions are monitored contin
 KEYS = ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c")
 
 
+def _regional(cert: Certificate) -> str:
+    if cert.region is None:
+        return "Global certificate (no region declared)."
+    return cert.region.statement
+
+
 def python_snippet(cert: Certificate) -> str:
     """A Python module with the filters, the event tests and the switch reset."""
     assert cert.sampling is not None
@@ -24,7 +30,7 @@ def python_snippet(cert: Certificate) -> str:
     eta0 = cert.sampling.modes[0].eta0_o
     return f'''"""Event-triggered sampling rule for {cert.spec.name!r} (certgen {cert.certgen_version}, spec sha256
 {cert.spec.sha256}). Verdict: {cert.verdict}; certified for average dwell time tau_a > {cert.tau_a_bound!r}.
-
+{_regional(cert)}
 {ASSUMPTION}
 
 eta_o' = -beta_o eta_o + rho_o |y|^2 + gamma_o |y - y_d|^2;    send y when |y - y_d| >= mu_o sqrt(eta_o)
@@ -92,6 +98,7 @@ def c_snippet(cert: Certificate) -> str:
     eta0 = modes[0].eta0_o
     return f"""/* Event-triggered sampling rule for "{cert.spec.name}" (certgen {cert.certgen_version}).
  * Spec sha256 {cert.spec.sha256}. Verdict: {cert.verdict}; certified for tau_a > {cert.tau_a_bound!r}.
+ * {_regional(cert).replace("*/", "* /")}
  * {ASSUMPTION}
  * Modes are indexed in spec order: {", ".join(f"{i} = {m.name}" for i, m in enumerate(modes))}.
  */

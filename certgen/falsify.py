@@ -19,7 +19,7 @@ its status is then ``passed`` (DESIGN.md's status words), never ``proved``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -70,6 +70,19 @@ def flow_set_constraints(n: int, ny: int, mu_o: float, mu_c: float) -> Constrain
         return [ca.sumsqr(dy) - mu_o**2 * so**2, ca.sumsqr(dz) - mu_c**2 * sc**2, -so, -sc]
 
     return cons
+
+
+def with_box(cons: Constraints, coords: Sequence[str], box: Mapping[str, tuple[float, float]]) -> Constraints:
+    """``cons`` plus lo <= w_i <= hi for every coordinate the box bounds (a regional claim's domain)."""
+    idx = [(coords.index(c), lo, hi) for c, (lo, hi) in box.items() if c in coords]
+
+    def both(w: Any) -> list[Any]:
+        out = list(cons(w))
+        for i, lo, hi in idx:
+            out += [w[i] - hi, lo - w[i]]
+        return out
+
+    return both
 
 
 def worst_points(margin: Callable[[Any], Any], pts: Array, k: int = 5) -> Array:
@@ -201,4 +214,5 @@ def falsify_check(name: str, mode: str | None, margin_builder: Callable[[Any], A
                  witness=witness, detail=f"{detail}; {note}" if detail else note)
 
 
-__all__ = ["Constraints", "flow_set_constraints", "worst_points", "falsify", "falsify_check", "IPOPT_OPTIONS"]
+__all__ = ["Constraints", "flow_set_constraints", "with_box", "worst_points", "falsify", "falsify_check",
+           "IPOPT_OPTIONS"]

@@ -112,6 +112,15 @@ class Model:
     modes: tuple[CascadeMode, ...]
     sampled: tuple[SampledMode, ...] = ()
     jumps: dict[tuple[str, str], Jump] = field(default_factory=dict)
+    region: object | None = None  # certgen.region.Region when the spec declares one (regional certificate)
+
+    @property
+    def coords(self) -> list[str]:
+        """Names of the state coordinates a region may bound (x, e; for the sampled kind also dy, dz)."""
+        out = [f"x{i + 1}" for i in range(self.n_c)] + [f"e{i + 1}" for i in range(self.n_o)]
+        if self.kind != "cascade":
+            out += [f"dy{i + 1}" for i in range(self.n_d)] + [f"dz{i + 1}" for i in range(self.n_c)]
+        return out
 
     @property
     def mode_names(self) -> list[str]:
@@ -145,22 +154,25 @@ def _cascade_matrix_mode(m: CascadeModeSpec) -> CascadeMode:
     return CascadeMode(m.name, _arr(m.A), _arr(m.B), _arr(m.F), _arr(m.G), m.given)
 
 
-def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int) -> CascadeMode:
+def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int,
+                       region: object = None) -> CascadeMode:
     from certgen import nonlinear as nl
 
-    cx = nl.cascade_exprs(m, index, nc, no, nd)
-    sets = nl.enclose_cascade(cx, m.name)
+    cx = nl.cascade_exprs(m, index, nc, no, nd, region)
+    sets = nl.enclose_cascade(cx, m.name, region)
     return CascadeMode(m.name, _centre(sets["A"]), _centre(sets["B"]), _centre(sets["F"]),
                        _centre(sets["G"]), m.given, sets["A"], sets["B"], sets["F"], sets["G"], cx)
 
 
 def _cascade(spec: CascadeSpec) -> Model:
+    from certgen.region import region_from_spec
     from certgen.spec.load import cascade_dims
 
     nc, no, nd = cascade_dims(spec)
+    region = region_from_spec(spec, [f"x{i + 1}" for i in range(nc)] + [f"e{i + 1}" for i in range(no)])
     modes = tuple(
         _cascade_matrix_mode(m) if m.A is not None
-        else _cascade_expr_mode(m, i, nc, no, nd)
+        else _cascade_expr_mode(m, i, nc, no, nd, region)
         for i, m in enumerate(spec.modes)
     )
     default: JumpMap | None = None
@@ -188,20 +200,22 @@ def _cascade(spec: CascadeSpec) -> Model:
             J.setflags(write=False)
             E.setflags(write=False)
             jumps[(p.name, q.name)] = Jump(J, E)
-    return Model("cascade", spec.name, nc, no, nd, modes, (), jumps)
+    return Model("cascade", spec.name, nc, no, nd, modes, (), jumps, region)
 
 
 def _is_linear(m: SampledModeSpec) -> bool:
     return m.plant.A is not None and m.observer.L is not None and m.controller.K is not None
 
 
-def _nonlinear_mode(m: SampledModeSpec, index: int) -> SampledMode:
+def _nonlinear_mode(m: SampledModeSpec, index: int, region: object = None) -> SampledMode:
     from certgen import nonlinear as nl
 
     sym = nl.symbolic_mode(m, index)
-    nl.check_lipschitz(m, index, sym)
+    if region is None:
+        # with a region the derived enclosures over it are what counts (enclose_mode names what is unbounded)
+        nl.check_lipschitz(m, index, sym)
     try:
-        enc = nl.enclose_mode(sym)
+        enc = nl.enclose_mode(sym, region)
     except SpecError as exc:
         raise SpecError(f"modes[{index}]", exc.message) from None
 
@@ -223,10 +237,16 @@ def _nonlinear_mode(m: SampledModeSpec, index: int) -> SampledMode:
 
 
 def _sampled(spec: SampledSpec) -> Model:
+    from certgen.region import region_from_spec
+    from certgen.spec.load import sampled_dims
+
+    n0, _, ny0 = sampled_dims(spec)
+    region = region_from_spec(spec, [f"x{i + 1}" for i in range(n0)] + [f"e{i + 1}" for i in range(n0)]
+                              + [f"dy{i + 1}" for i in range(ny0)] + [f"dz{i + 1}" for i in range(n0)])
     sampled = []
     for index, m in enumerate(spec.modes):
         if not _is_linear(m):
-            sampled.append(_nonlinear_mode(m, index))
+            sampled.append(_nonlinear_mode(m, index, region))
             continue
         # check_shapes (spec stage): a matrix plant has all of A, B, C
         assert m.plant.A is not None and m.plant.B is not None and m.plant.C is not None
@@ -247,7 +267,7 @@ def _sampled(spec: SampledSpec) -> Model:
                 # G_sw keeps x and z, hence e; it resamples both channels (d_y = d_z = 0 after it).
                 jumps[(p.name, q.name)] = Jump(_arr(np.eye(2 * n).tolist()), _arr(np.zeros((2 * n, ny)).tolist()))
     return Model("sampled-output-feedback", spec.name, n, n, ny, tuple(s.cascade for s in sampled),
-                 tuple(sampled), jumps)
+                 tuple(sampled), jumps, region)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ constants take the worst vertex. An unbounded entry means the term is not global
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
@@ -126,34 +126,49 @@ def check_lipschitz(m: Any, index: int, sm: SymbolicMode) -> None:
         require_lipschitz(list(exprs), list(variables), f"modes[{index}].{label}")
 
 
-def require_lipschitz(exprs: list[Any], variables: list[Any], path: str) -> None:
-    """Each expression of the list at ``path`` has a bounded Jacobian enclosure over the whole space."""
-    box = _safe_box(exprs, variables, path)
-    for j, row in enumerate(box):
+def require_lipschitz(exprs: list[Any], variables: list[Any], path: str,
+                      box: Mapping[Any, Interval] | None = None) -> None:
+    """Each expression of the list at ``path`` has a bounded Jacobian enclosure over ``box`` (default: the
+    whole space; with a declared region, over the region)."""
+    box = box or {}
+    jac = _safe_box(exprs, variables, path, box)
+    for j, row in enumerate(jac):
         for v, iv in zip(variables, row, strict=True):
             if not iv.bounded:
+                if box:
+                    free = sorted(str(u) for u in exprs[j].free_symbols if u not in box)
+                    raise SpecError(f"{path}[{j}]",
+                                    f"{exprs[j]} has an unbounded derivative in {v} on the declared region; "
+                                    f"bound {', '.join(free) or 'its variables'} in region.box")
                 raise SpecError(f"{path}[{j}]",
                                 f"{exprs[j]} has an unbounded derivative in {v} over the whole space (not globally "
-                                "Lipschitz); certgen certifies such terms only on a declared region, which this "
-                                "version does not support yet")
+                                "Lipschitz); certgen certifies such terms only on a declared region: add "
+                                "region: {box: {x1: [lo, hi], ...}} to the spec (the certificate is then regional)")
 
 
-def _safe_box(exprs: list[Any], variables: list[Any], path: str) -> list[list[Interval]]:
+def _safe_box(exprs: list[Any], variables: list[Any], path: str,
+              box: Mapping[Any, Interval] | None = None) -> list[list[Interval]]:
     """jacobian_box with arithmetic failures (domain errors, overflow, unsupported powers) as spec errors."""
+    box = box or {}
+    where = "on the declared region" if box else "over the whole space"
     for j, ex in enumerate(exprs):
         try:
-            jacobian_box([ex], variables, {})
+            jacobian_box([ex], variables, box)
         except (ValueError, OverflowError, ZeroDivisionError) as exc:
-            raise SpecError(f"{path}[{j}]", f"{ex}: cannot enclose its derivative over the whole space ({exc}); "
-                            "certgen needs globally Lipschitz, everywhere-defined terms") from None
-    return jacobian_box(exprs, variables, {})
+            raise SpecError(f"{path}[{j}]", f"{ex}: cannot enclose its derivative {where} ({exc}); "
+                            "certgen needs Lipschitz, everywhere-defined terms") from None
+    return jacobian_box(exprs, variables, box)
 
 
-def _vertices(box: list[list[Interval]], what: str, mode: str) -> list[Array]:
+def _vertices(box: list[list[Interval]], what: str, mode: str, regional: bool = False) -> list[Array]:
     lo = np.array([[iv.lo for iv in row] for row in box], dtype=float)
     hi = np.array([[iv.hi for iv in row] for row in box], dtype=float)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise SpecError(f"mode {mode}", f"{what}: unbounded Jacobian enclosure (not globally Lipschitz)")
+        if regional:
+            raise SpecError("region.box", f"mode {mode}: {what}: the Jacobian enclosure is unbounded on the "
+                            "declared region; bound more coordinates (x, e, dy, dz) in region.box")
+        raise SpecError(f"mode {mode}", f"{what}: unbounded Jacobian enclosure (not globally Lipschitz); add "
+                        "region: {box: ...} for a regional certificate")
     idx = list(zip(*np.nonzero(hi > lo), strict=True))
     if len(idx) > MAX_UNCERTAIN:
         raise SpecError(f"mode {mode}", f"{what}: {len(idx)} uncertain Jacobian entries; at most {MAX_UNCERTAIN}")
@@ -181,9 +196,27 @@ class Enclosure:
     reasons: tuple[str, ...]
 
 
-def enclose_mode(sm: SymbolicMode) -> Enclosure:
-    """The polytopic enclosures of the module docstring; ``reasons`` says why the cascade form fails."""
+def sampled_box(sm: SymbolicMode, region: Any) -> dict[Any, Interval]:
+    """The region as intervals of the enclosure variables x, e, w = e + d_z and d_y ({} when global)."""
+    if region is None:
+        return {}
+    box: dict[Any, Interval] = {}
+    for i, x in enumerate(sm.xs):
+        box[x] = region.interval(f"x{i + 1}")
+    for i, (e, w) in enumerate(zip(sm.es, sm.ws, strict=True)):
+        box[e] = region.interval(f"e{i + 1}")
+        box[w] = box[e] + region.interval(f"dz{i + 1}")
+    for i, d in enumerate(sm.dys):
+        box[d] = region.interval(f"dy{i + 1}")
+    return box
+
+
+def enclose_mode(sm: SymbolicMode, region: Any = None) -> Enclosure:
+    """The polytopic enclosures of the module docstring, over the whole space or over a declared region;
+    ``reasons`` says why the cascade form fails."""
     import sympy as sp
+
+    box = sampled_box(sm, region)
 
     reasons: list[str] = []
     origin = {v: 0 for v in (*sm.xs, *sm.es, *sm.ws, *sm.dys)}
@@ -200,19 +233,19 @@ def enclose_mode(sm: SymbolicMode) -> Enclosure:
     zero_d = {d: 0 for d in sm.dys}
     phi0 = [sp.simplify(p.subs({**zero_d}, simultaneous=True)) for p in sm.phi]
     # (L4) needs e' at d_y = 0 to be free of x and of w (i.e. of d_z): check by the Jacobian enclosure
-    dep = jacobian_box(phi0, list(sm.xs) + list(sm.ws), {})
+    dep = jacobian_box(phi0, list(sm.xs) + list(sm.ws), box)
     if any(not iv.is_zero for row in dep for iv in row):
         reasons.append(f"mode '{sm.name}': the estimation error dynamics e' = {phi0} depend on x or on the input "
                        "sampling error at d_y = 0, so they are not a cascade stage driven by d_y (L4)")
     F0 = [f.subs(zero_w, simultaneous=True) for f in sm.F]
     boxes = {
-        "A_c": jacobian_box(F0, list(sm.xs), {}),
-        "B": jacobian_box(list(sm.F), list(sm.ws), {}),
-        "A_o": jacobian_box(phi0, list(sm.es), {}),
-        "G": jacobian_box(list(sm.phi), list(sm.dys), {}),
-        "H": jacobian_box(list(sm.h), list(sm.xs), {}),
+        "A_c": jacobian_box(F0, list(sm.xs), box),
+        "B": jacobian_box(list(sm.F), list(sm.ws), box),
+        "A_o": jacobian_box(phi0, list(sm.es), box),
+        "G": jacobian_box(list(sm.phi), list(sm.dys), box),
+        "H": jacobian_box(list(sm.h), list(sm.xs), box),
     }
-    verts = {k: tuple(_vertices(v, k, sm.name)) for k, v in boxes.items()}
+    verts = {k: tuple(_vertices(v, k, sm.name, bool(box))) for k, v in boxes.items()}
     return Enclosure(verts["A_c"], verts["B"], verts["A_o"], verts["G"], verts["H"],
                      {k: [[(iv.lo, iv.hi) for iv in row] for row in v] for k, v in boxes.items()}, tuple(reasons))
 
@@ -340,8 +373,20 @@ class CascadeExprs:
     f_o: tuple[Any, ...]
 
 
-def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int) -> CascadeExprs:
-    """Parse a cascade mode's f_c, f_o and check them: globally Lipschitz, zero at the origin."""
+def cascade_box(cx: CascadeExprs | None, region: Any, names: dict[str, Any] | None = None) -> dict[Any, Interval]:
+    """The region as intervals of x, e and d (d in [-sup|d|, sup|d|] per component); {} when global."""
+    if region is None:
+        return {}
+    syms = names if names is not None else {s.name: s for s in (*cx.xs, *cx.es, *cx.ds)}  # type: ignore[union-attr]
+    box = {s: region.interval(k) for k, s in syms.items() if k in region.box}
+    dmax = float(region.disturbance)
+    box.update({s: Interval(-dmax, dmax) for k, s in syms.items() if k.startswith("d")})
+    return box
+
+
+def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int, region: Any = None) -> CascadeExprs:
+    """Parse a cascade mode's f_c, f_o and check them: Lipschitz (globally, or on the declared region),
+    zero at the origin."""
     import sympy as sp
 
     from certgen.spec.expr import make_symbols, parse_expression
@@ -354,8 +399,9 @@ def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int) -> CascadeExprs
     p = f"modes[{index}]"
     fc = tuple(parse_expression(t, f"{p}.f_c[{j}]", {s.name: s for s in xs + es}) for j, t in enumerate(m.f_c))
     fo = tuple(parse_expression(t, f"{p}.f_o[{j}]", {s.name: s for s in es + ds}) for j, t in enumerate(m.f_o))
+    box = cascade_box(None, region, {s.name: s for s in xs + es + ds})
     for label, exprs, variables in (("f_c", fc, xs + es), ("f_o", fo, es + ds)):
-        require_lipschitz(list(exprs), list(variables), f"{p}.{label}")
+        require_lipschitz(list(exprs), list(variables), f"{p}.{label}", box)
         zero = {v: 0 for v in variables}
         for j, ex in enumerate(exprs):
             at0 = sp.simplify(ex.subs(zero, simultaneous=True))
@@ -365,16 +411,18 @@ def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int) -> CascadeExprs
     return CascadeExprs(xs, es, ds, fc, fo)
 
 
-def enclose_cascade(cx: CascadeExprs, name: str) -> dict[str, tuple[Array, ...]]:
-    """Vertex sets: A of f_c(x, 0) in x, B of f_c in e, F of f_o(e, 0) in e, G of f_o in d (whole space)."""
+def enclose_cascade(cx: CascadeExprs, name: str, region: Any = None) -> dict[str, tuple[Array, ...]]:
+    """Vertex sets: A of f_c(x, 0) in x, B of f_c in e, F of f_o(e, 0) in e, G of f_o in d (over the whole
+    space, or over the declared region)."""
+    box = cascade_box(cx, region)
     zero_e = {e: 0 for e in cx.es}
     zero_d = {d: 0 for d in cx.ds}
     fc0 = [f.subs(zero_e, simultaneous=True) for f in cx.f_c]
     fo0 = [f.subs(zero_d, simultaneous=True) for f in cx.f_o]
     boxes = {
-        "A": jacobian_box(fc0, list(cx.xs), {}),
-        "B": jacobian_box(list(cx.f_c), list(cx.es), {}),
-        "F": jacobian_box(fo0, list(cx.es), {}),
-        "G": jacobian_box(list(cx.f_o), list(cx.ds), {}),
+        "A": jacobian_box(fc0, list(cx.xs), box),
+        "B": jacobian_box(list(cx.f_c), list(cx.es), box),
+        "F": jacobian_box(fo0, list(cx.es), box),
+        "G": jacobian_box(list(cx.f_o), list(cx.ds), box),
     }
-    return {k: tuple(_vertices(v, f"{k} of mode {name}", name)) for k, v in boxes.items()}
+    return {k: tuple(_vertices(v, f"{k} of mode {name}", name, bool(box))) for k, v in boxes.items()}

@@ -77,6 +77,10 @@ SIM_RADIUS = 1e-3
 SIM_CYCLES = 8
 SIM_GRID = 20
 SIM_T_MAX = 20.0
+#: a growth seen over SIM_CYCLES is confirmed over this much simulated time (at most SIM_CYCLES_MAX cycles):
+#: eight short cycles of a non-normal but stable loop can show transient growth, which is no instability
+SIM_CONFIRM_T = 20.0
+SIM_CYCLES_MAX = 400
 
 
 def _nonlinear_fields(model: Model) -> dict[str, object] | None:
@@ -116,7 +120,16 @@ def _nonlinear_fields(model: Model) -> dict[str, object] | None:
     return out
 
 
-def _growth(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: float, seed: int = 0) -> float:
+def _unstable_sim(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: float) -> bool:
+    """Growth over SIM_CYCLES cycles, confirmed over about SIM_CONFIRM_T of simulated time."""
+    if _growth(model, fields, cycle, T) <= 1e-3:
+        return False
+    cycles = int(min(max(SIM_CONFIRM_T / (len(cycle) * T), SIM_CYCLES), SIM_CYCLES_MAX))
+    return _growth(model, fields, cycle, T, cycles=cycles) > 1e-3
+
+
+def _growth(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: float, seed: int = 0,
+            cycles: int = SIM_CYCLES) -> float:
     """Mean log growth per cycle of the periodic switched loop from small initial states (renormalised to
     SIM_RADIUS after every cycle): > 0 means the periodic signal destabilises the loop near the origin."""
     from scipy.integrate import solve_ivp
@@ -128,7 +141,7 @@ def _growth(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: 
         z = rng.standard_normal(dim)
         z *= SIM_RADIUS / np.linalg.norm(z)
         logs = []
-        for _ in range(SIM_CYCLES):
+        for _ in range(cycles):
             z0 = np.linalg.norm(z)
             for i, p in enumerate(cycle):
                 q = cycle[(i + 1) % len(cycle)]
@@ -138,7 +151,7 @@ def _growth(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: 
             nz = float(np.linalg.norm(z))
             logs.append(np.log(max(nz, 1e-300) / z0))
             z *= SIM_RADIUS / max(nz, 1e-300)
-        worst = max(worst, float(np.mean(logs[SIM_CYCLES // 2 :])))
+        worst = max(worst, float(np.mean(logs[cycles // 2 :])))
     return worst
 
 
@@ -173,11 +186,11 @@ def simulated_lower(model: Model, t_max: float) -> float | None:
             T = float(grid[k])
             if best is not None and T <= best:
                 break
-            if _growth(model, fields, cyc, T) > 1e-3:
+            if _unstable_sim(model, fields, cyc, T):
                 lo, hi = T, float(grid[k + 1]) if k + 1 < len(grid) else T
                 for _ in range(6):  # refine towards the next, stable, grid point
                     mid = 0.5 * (lo + hi)
-                    if _growth(model, fields, cyc, mid) > 1e-3:
+                    if _unstable_sim(model, fields, cyc, mid):
                         lo = mid
                     else:
                         hi = mid

@@ -6,6 +6,8 @@ tests call this module; nothing here prints.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -270,6 +272,8 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     if model.jumps_carry_d and eps is None:
         raise SpecError("design.epsilon", "required when a jump map has J_d != 0 (Theorem 1's epsilon)",
                         loaded.file, loaded.yaml.line("design"))
+    if model.region is not None and options.objective is None and "objective" not in spec.design.model_fields_set:
+        objective = _best_regional_objective(loaded, model)
     stage, sb_obj = _cascade_design(loaded, model, objective)
     if stage.objective:
         objective = stage.objective
@@ -294,6 +298,16 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         checks += cascade_checks(model, gains, sb, options.points)
     proofs = prove_cascade(model, gains, sb)
     checks += proofs
+    region_cert, region_checks, region_reason, tau_regional = _cascade_region(loaded, model, gains, sb)
+    checks += region_checks
+    proofs += [c for c in region_checks if c.method == "exact"]
+    if region_reason:
+        reasons.append(region_reason)
+    if region_cert is not None:
+        from dataclasses import replace
+
+        sb = replace(sb, tau_a_bound=tau_regional)
+        theorem += "; regional: the invariance argument of docs/derivations.md §9 on the declared region"
     reasons += failed_check_reasons(checks)
     if sb.tau_a_bound is None:
         reasons.append("no ADT bound: a = min_p a_p is not positive")
@@ -314,12 +328,14 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         try:
             st, sbo = _cascade_design(loaded, model, other)
             val = sbo.tau_a_bound if isinstance(sbo, SwitchBound) and not st.reasons else None
+            if model.region is not None and isinstance(sbo, SwitchBound) and val is not None:
+                val = _cascade_region(loaded, model, [g for g in st.gains if isinstance(g, ModeGains)], sbo)[3]
             bounds.append(BoundEntry(objective=other, construction=_construction(other), tau_a_bound=val,
                                      status="passed", detail="P verified by eigenvalues; not grid-checked"))
         except NumericalError as exc:
             bounds.append(BoundEntry(objective=other, construction=_construction(other), tau_a_bound=None,
                                      status="error", detail=str(exc)))
-    if options.compare and not model.jumps_carry_d:
+    if options.compare and not model.jumps_carry_d and model.region is None:
         try:
             bounds.append(BoundEntry(objective="min-bound", construction="direct: one full quadratic V_p on (x, e) "
                                      "per mode (comparison, not the paper's cascade construction)",
@@ -342,8 +358,63 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         chi_bar=sb.chi_bar, chi_exact=sb.chi_exact, chi_defchibar=sb.chi_defchibar,
         chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
         a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
-        objective=objective, bounds=bounds, tau_a_periodic_lower=lower,
-        checks=checks, V=sym.V, W=sym.W, solver=solver_info())
+        objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
+        region=region_cert, checks=checks, V=sym.V, W=sym.W, solver=solver_info())
+
+
+def _best_regional_objective(loaded: LoadedSpec, model: object) -> str:
+    """The objective with the smallest regional bound (the bound-minimising design can have a large ISS
+    gain, which the disturbance term of the regional claim punishes); min-bound when none has a claim."""
+    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.errors import NumericalError
+
+    best, best_tau = "min-bound", math.inf
+    for obj in ("min-bound", "max-decay"):
+        try:
+            st, sbo = _cascade_design(loaded, model, obj)
+        except NumericalError:
+            continue
+        if st.reasons or not isinstance(sbo, SwitchBound):
+            continue
+        tau = _cascade_region(loaded, model, [g for g in st.gains if isinstance(g, ModeGains)], sbo)[3]
+        if tau is not None and tau < best_tau:
+            best, best_tau = st.objective or obj, tau
+    return best
+
+
+def _cascade_region(loaded: LoadedSpec, model: object, gains: Sequence[object],
+                    sb: object) -> tuple[object | None, list[Check], str | None, float | None]:
+    """The regional claim of a cascade spec (certgen.region): its JSON block, its exact containment
+    proofs, the reason when there is none, and the regional ADT bound. All empty without a region."""
+    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.certificate import RegionCert
+    from certgen.model import Model
+    from certgen.region import Region, cascade_claim, containment_checks
+
+    assert isinstance(model, Model) and isinstance(sb, SwitchBound)
+    region = model.region
+    if region is None:
+        return None, [], None, sb.tau_a_bound
+    assert isinstance(region, Region)
+    if model.jumps_carry_d and region.disturbance > 0:
+        raise SpecError("region.disturbance", "a regional certificate with a disturbance needs jump maps without "
+                        "J_d (the jump's d term would need its own invariance argument); set it to 0 or drop J_d")
+    gs = [g for g in gains if isinstance(g, ModeGains)]
+    names = model.coords
+    if sb.a is None or not sb.a > 0:
+        return None, [], "regional certificate: a = min_p a_p is not positive", None
+    claim, why = cascade_claim(region, [(g.name, g.M()) for g in gs], names, sb.a, sb.chi_bar,
+                               max(g.gamma_p for g in gs), float(loaded.spec.dwell.N0))
+    if claim is None:
+        return None, [], f"regional certificate: {why}", None
+    checks: list[Check] = []
+    for g in gs:
+        checks += [c for c in containment_checks(g.name, g.M(), names, region, claim.level)
+                   if isinstance(c, Check)]
+    cert = RegionCert(box={k: [lo, hi] for k, (lo, hi) in region.box.items()}, disturbance=region.disturbance,
+                      level=claim.level, initial_level=claim.initial_level, limiting_mode=claim.limiting,
+                      statement=claim.statement, disturbance_limit=claim.disturbance_limit)
+    return cert, checks, None, claim.tau_a_bound
 
 
 def _construction(objective: str) -> str:

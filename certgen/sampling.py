@@ -321,6 +321,13 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
                   + [f"dy{i + 1}" for i in range(ny)] + [f"dz{i + 1}" for i in range(n)] + ["sqrt_eta_o",
                                                                                          "sqrt_eta_c"])
         pts = flow_points(sm, f, points, seed)
+        region = model.region
+        if region is not None:
+            from certgen.region import Region, box_points
+
+            assert isinstance(region, Region)
+            # radial scaling keeps the flow-set cone |d| <= mu s; large spheres land on the box boundary
+            pts = box_points(pts, coords, region)
         r = max(rate, 0.0)
         out.append(grid_check("flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c)", sm.name,
                               flow_margin_builder(sm, g, f, r), coords, pts,
@@ -329,8 +336,13 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
             from certgen.falsify import falsify_check, flow_set_constraints, worst_points
 
             margin = flow_margin_builder(sm, g, f, r)
+            cons = flow_set_constraints(n, ny, f.mu_o, f.mu_c)
+            if region is not None:
+                from certgen.falsify import with_box
+
+                cons = with_box(cons, coords, region.box)
             out.append(falsify_check(out[-1].name, sm.name, margin, coords, worst_points(margin, pts, 5),
-                                     flow_set_constraints(n, ny, f.mu_o, f.mu_c), detail=f"lambda c0 = {r!r}"))
+                                     cons, detail=f"lambda c0 = {r!r}"))
         N = flow_matrix(sm, g, f, r)
         if N is not None:
             chk = psd_check("flow set (eta at its flow-set minimum): quadratic form >= 0", sm.name, N)
@@ -350,7 +362,7 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
 # --- the whole sampled analysis -------------------------------------------------------------------
 
 
-def event_rule_text(fg: list[FilterGains]) -> str:
+def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = False) -> str:
     lines = ["Event rule (monitored continuously), per active mode p:"]
     for f in fg:
         lines.append(
@@ -359,7 +371,9 @@ def event_rule_text(fg: list[FilterGains]) -> str:
         lines.append(
             f"  {' ' * (len(f.name) + 5)} eta_c' = -{f.beta_c:.6g} eta_c + {f.rho_c:.6g} |z|^2/4 + "
             f"{f.gamma_c:.6g} |z - z_d|^2; send u when |z - z_d| >= {f.mu_c:.6g} sqrt(eta_c)")
-    lines.append(f"  initial filter states eta_o(0) = eta_c(0) = {ETA0:g} (any positive value); at a switch "
+    init = ("(any positive value)" if not regional else
+            "(regional certificate: V(x0, e0) + eta_o(0) + eta_c(0) must lie below the initial level)")
+    lines.append(f"  initial filter states eta_o(0) = eta_c(0) = {eta0:g} {init}; at a switch "
                  "resample both channels (y_d = h_q(x), z_d = z), keep eta_o, eta_c.")
     return "\n".join(lines)
 
@@ -411,57 +425,96 @@ def theorem2(model: Model, gains: list[ModeGains], lam: float) -> Theorem2:
     return Theorem2(filters, rate, rate_mode.name, chi, chi_exact, chi_samp, pair, c0, zeta_star, tau_bound)
 
 
-def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, tau_bound: float | None,
-                  checks: list[Check], proofs: list[Check], compare: bool = True) -> tuple[list[object], float | None]:
-    """Theorem 2's bound under every objective, and the periodic lower bound of the unsampled loop."""
+D13 = "Theorem 2, quadratic V_p = 4 nu_bar V_o + V_c with D1-D3 filters (derived, errata fixed)"
+LMI_FLOOR = ("Theorem 2, flow-set decrease as one LMI per mode (filters from the LMI, not from D1-D3), relative "
+             "thresholds floored at the D1-D3 rule's")
+LMI_FREE = "Theorem 2, flow-set decrease as one LMI per mode, no threshold floor"
+DIRECT = ("direct: one full quadratic form on (x, e) per mode in S, same flow-set LMI and threshold floor "
+          "(comparison, not the paper's cascade construction)")
+
+
+def _thresholds_text(t2: Theorem2) -> str:
+    from certgen.tighten_sampled import floors_of
+
+    th = [v for pair in floors_of(t2.filters) for v in pair]
+    mus = [min(f.mu_o, f.mu_c) for f in t2.filters]
+    return f"min mu = {min(mus):.3g}, min relative threshold theta = {min(th):.3g}"
+
+
+def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, t2: Theorem2, lmi_used: bool,
+                  d13: Theorem2, floors: tuple[tuple[float, float], ...], checks: list[Check], proofs: list[Check],
+                  compare: bool = True) -> tuple[list[object], float | None]:
+    """Theorem 2's bound under every objective and construction, and the periodic lower bound of the
+    unsampled loop. ``t2`` is the certificate's design, ``d13`` the D1-D3 design of the per-block objective
+    (the same as ``t2`` unless the LMI design was chosen) and ``floors`` the relative thresholds of ``d13``."""
     from certgen.certificate import BoundEntry
     from certgen.errors import NumericalError
     from certgen.periodic import periodic_lower_bound
     from certgen.pipeline import design_modes
+    from certgen.tighten_sampled import direct_bound
 
     status = "failed" if any(c.status == "failed" for c in checks) else (
         "proved" if proofs and all(c.status == "proved" for c in proofs)
         and not any(sm.nonlinear for sm in model.sampled) else "passed")
-    construction = "Theorem 2, quadratic V_p = 4 nu_bar V_o + V_c with D1-D3 filters (derived, errata fixed)"
-    out: list[object] = [BoundEntry(objective=objective, construction=construction, tau_a_bound=tau_bound,
-                                    status=status, detail="the certificate's objective")]
+    out: list[object] = [BoundEntry(objective=objective, construction=LMI_FLOOR if lmi_used else D13,
+                                    tau_a_bound=t2.tau_bound, status=status,
+                                    detail="the certificate's objective" + (f"; {_thresholds_text(t2)}"
+                                                                            if lmi_used else ""))]
+    nonlinear = any(sm.nonlinear for sm in model.sampled)
     for other in ("lyapunov", "max-decay"):
-        if not compare or other == objective or (any(sm.nonlinear for sm in model.sampled) and other == "lyapunov"):
+        if not compare or other == objective or (nonlinear and other == "lyapunov"):
+            continue
+        if other == "max-decay" and lmi_used:  # the fallback design, already computed
+            out.append(BoundEntry(objective=other, construction=D13, tau_a_bound=d13.tau_bound, status="passed",
+                                  detail="P verified by eigenvalues; not grid-checked"))
             continue
         try:
             st = design_modes(loaded, other, sampled=True)
             gains = [g for g in st.gains if isinstance(g, ModeGains)]
             val = None if st.reasons else theorem2(model, gains, lam).tau_bound
-            out.append(BoundEntry(objective=other, construction=construction, tau_a_bound=val, status="passed",
+            out.append(BoundEntry(objective=other, construction=D13, tau_a_bound=val, status="passed",
                                   detail="P verified by eigenvalues; not grid-checked"))
         except NumericalError as exc:
-            out.append(BoundEntry(objective=other, construction=construction, tau_a_bound=None, status="error",
+            out.append(BoundEntry(objective=other, construction=D13, tau_a_bound=None, status="error",
                                   detail=str(exc)))
-    if compare and objective != "min-bound" and not any(m.given is not None for m in model.modes):
-        lmi = "Theorem 2, flow-set decrease as one LMI per mode (filters from the LMI, not from D1-D3)"
+    if compare and not any(m.given is not None for m in model.modes):
+        runs: list[tuple[str, str, tuple[tuple[float, float], ...] | None]] = []
+        if not lmi_used:
+            runs.append(("min-bound", LMI_FLOOR, floors))
+        runs.append(("min-bound, no threshold floor", LMI_FREE, None))
+        for name, construction, fl in runs:
+            try:
+                _, t2o = _min_bound_design(model, lam, fl)
+                warn = ("; the bound and the communication trade off: this rule samples far more often"
+                        if fl is None else "")
+                out.append(BoundEntry(objective=name, construction=construction, tau_a_bound=t2o.tau_bound,
+                                      status="passed", detail="verified by generalised eigenvalues, not grid-checked "
+                                      f"here; {_thresholds_text(t2o)}{warn}"))
+            except NumericalError as exc:
+                out.append(BoundEntry(objective=name, construction=construction, tau_a_bound=None, status="error",
+                                      detail=str(exc)))
         try:
-            _, t2 = _min_bound_design(model, lam)
-            mus = [min(f.mu_o, f.mu_c) for f in t2.filters]
-            out.append(BoundEntry(objective="min-bound", construction=lmi, tau_a_bound=t2.tau_bound, status="passed",
-                                  detail=f"verified by generalised eigenvalues, not grid-checked here; its thresholds "
-                                  f"are small (min mu = {min(mus):.3g}), so it samples far more often: the bound "
-                                  "and the communication trade off"))
+            val, _ = direct_bound(model, floors)
+            out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=val, status="passed",
+                                  detail="rate by generalised eigenvalues, chi exact; not part of the certificate"))
         except NumericalError as exc:
-            out.append(BoundEntry(objective="min-bound", construction=lmi, tau_a_bound=None, status="error",
+            out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=None, status="error",
                                   detail=str(exc)))
     known = [b.tau_a_bound for b in out if b.tau_a_bound is not None]  # type: ignore[attr-defined]
     lower = periodic_lower_bound(model, 2 * max(known + [1.0]), simulate=compare, key=loaded.sha256)
     return out, lower
 
 
-def _min_bound_design(model: Model, lam: float) -> tuple[list[ModeGains], Theorem2]:
-    """Gains, filters, rate and chi from certgen.tighten_sampled, verified, in Theorem 2's terms."""
+def _min_bound_design(model: Model, lam: float, floors: tuple[tuple[float, float], ...] | None
+                      ) -> tuple[list[ModeGains], Theorem2]:
+    """Gains, filters, rate and chi from certgen.tighten_sampled, verified, in Theorem 2's terms; ``floors``
+    are the per-mode (theta_o*, theta_c*) the final relative thresholds must reach (None: no floor)."""
     from certgen.bounds import mode_gains
     from certgen.lmi import verify
     from certgen.tighten import certified_rate
     from certgen.tighten_sampled import design_sampled_min_bound
 
-    d = design_sampled_min_bound(model)
+    d = design_sampled_min_bound(model, floors)
     gains: list[ModeGains] = []
     filters: list[FilterGains] = []
     for sm, Pc, W, gk, r in zip(model.sampled, d.P_c, d.W, d.gains, d.rates, strict=True):
@@ -491,6 +544,23 @@ def _min_bound_design(model: Model, lam: float) -> tuple[list[ModeGains], Theore
     return gains, Theorem2(filters, rate, rate_f.name, chi_exact, chi_exact, chi_exact, pair, c0, zeta_star, tau)
 
 
+def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: float, points: int,
+                   lmi: bool) -> tuple[list[Check], list[Check], list[str]]:
+    """The checks and proofs of one design (D1-D3 inequalities only when the filters come from them), with
+    the proofs separately, and the reasons a D1-D3 flow-set decrease coefficient gives."""
+    from certgen.proofs import prove_sampled
+
+    reasons = []
+    for f in [] if lmi else t2.filters:
+        for k, label in (("k_o", "V_o"), ("k_c", "V_c"), ("k_eo", "eta_o"), ("k_ec", "eta_c")):
+            if getattr(f, k) <= 0:
+                reasons.append(f"mode '{f.name}': flow-set decrease fails: the coefficient of {label} in "
+                               f"-d/dt(V_p + eta_o + eta_c) is {getattr(f, k):.6g} (must be > 0)")
+    checks = sampled_checks(model, gains, t2.filters, lam, t2.rate, t2.chi, points, design_checks=not lmi)
+    proofs = prove_sampled(model, gains, t2.filters, t2.rate, t2.chi)
+    return checks + proofs, proofs, reasons
+
+
 def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
     from certgen.pipeline import Options, design_modes, failed_check_reasons, mode_cert, solver_info
@@ -517,38 +587,58 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         return Certificate(verdict="not-certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
                            chi_bar=None, chi_exact=None, chi_defchibar=None, chi_pair=None, a=None, a_mode=None,
                            tau_a_bound=None, checks=checks, **base)
-    lmi_design = None
+    # objective selection (issue 8): the threshold-floored LMI design when its bound is smaller than the D1-D3
+    # design's and it passes every check; otherwise D1-D3 of the per-block objective, and the theorem says why
+    from certgen.tighten_sampled import floors_of
+
+    d13_gains, d13 = gains, theorem2(model, gains, lam)
+    floors = floors_of(d13.filters)
+    lmi_design: tuple[list[ModeGains], Theorem2] | None = None
     if want_min_bound and not any(m.given is not None for m in model.modes):
         try:
-            lmi_design = _min_bound_design(model, lam)
+            cand = _min_bound_design(model, lam, floors)
+            if d13.tau_bound is None or (cand[1].tau_bound is not None and cand[1].tau_bound < d13.tau_bound):
+                lmi_design = cand
+            else:
+                theorem += (f"; the min-bound design's bound {cand[1].tau_bound!r} is not below D1-D3's "
+                            f"{d13.tau_bound!r}, so max-decay is used")
         except NumericalError as exc:
             theorem += f"; min-bound failed ({exc}), max-decay used"
+    new_checks: list[Check] = []
+    proofs: list[Check] = []
     if lmi_design is not None:
         gains, t2 = lmi_design
+        new_checks, proofs, new_reasons = _verify_design(model, gains, t2, lam, options.points, lmi=True)
+        bad = new_reasons + failed_check_reasons(new_checks)
+        if bad:
+            theorem += f"; the min-bound design failed a check ({bad[0]}), max-decay used"
+            lmi_design = None
+    if lmi_design is not None:
         objective = "min-bound"
         theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
-                   "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it); the LMI's "
-                   "thresholds are small, so this rule samples much more often than the D1-D3 design")
+                   "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it) and the "
+                   "relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / (4 beta_c) floored per mode at "
+                   "those of the D1-D3 design, so the rule is never finer than D1-D3's in that sense")
     else:
-        t2 = theorem2(model, gains, lam)
+        gains, t2 = d13_gains, d13
+        new_checks, proofs, new_reasons = _verify_design(model, gains, t2, lam, options.points, lmi=False)
+    reasons += new_reasons
+    checks += new_checks
     base["theorem"] = theorem
     filters, rate, rate_mode, chi, chi_exact, chi_samp, pair = (t2.filters, t2.rate, t2.rate_mode, t2.chi,
                                                                 t2.chi_exact, t2.chi_samp, t2.pair)
     c0, zeta_star, tau_bound = t2.c0, t2.zeta_star, t2.tau_bound
     a_min = min(g.a_p for g in gains)
-    for f in filters if lmi_design is None else []:
-        for k, label in (("k_o", "V_o"), ("k_c", "V_c"), ("k_eo", "eta_o"), ("k_ec", "eta_c")):
-            if getattr(f, k) <= 0:
-                reasons.append(f"mode '{f.name}': flow-set decrease fails: the coefficient of {label} in "
-                               f"-d/dt(V_p + eta_o + eta_c) is {getattr(f, k):.6g} (must be > 0)")
-    checks += sampled_checks(model, gains, filters, lam, rate, chi, options.points,
-                             design_checks=lmi_design is None)
-    from certgen.proofs import prove_sampled
+    from certgen.region import sampled_region
 
-    proofs = prove_sampled(model, gains, filters, rate, chi)
-    checks += proofs
+    region_cert, region_checks, region_reason = sampled_region(model, gains, filters, chi, tau_bound,
+                                                               float(spec.dwell.N0))
+    checks += region_checks
+    if region_reason:
+        reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
-    bounds, lower = _side_by_side(loaded, model, objective, lam, tau_bound, checks, proofs, options.compare)
+    bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
+                                  proofs, options.compare)
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")
@@ -556,12 +646,14 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {tau_bound:.6g} "
                        f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {chi:.6g}, c0 = {c0:.6g}, "
                        f"lambda = {lam:g})")
+    # a regional claim counts the initial filter states in its initial set: start them well inside it
+    eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gamma_o, mu_o=f.mu_o,
                             beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gamma_c, mu_c=f.mu_c, c0_p=f.rate / lam,
-                            eta0_o=ETA0, eta0_c=ETA0) for f in filters],
-        event_rule=event_rule_text(filters), inter_event_lower_bound=INTER_EVENT,
+                            eta0_o=eta0, eta0_c=eta0) for f in filters],
+        event_rule=event_rule_text(filters, eta0, region_cert is not None), inter_event_lower_bound=INTER_EVENT,
         corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], c0, sampled=True)
@@ -570,8 +662,8 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         verdict="not-certified" if reasons else "certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
         chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
         a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
-        objective=objective, bounds=bounds, tau_a_periodic_lower=lower,
-        W=sym.W, **base)
+        objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
+        region=region_cert, W=sym.W, **base)
 
 
 __all__ = ["FilterGains", "design_filters", "given_filters", "filter_coefficients", "analyze_sampled",

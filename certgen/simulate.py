@@ -719,6 +719,16 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
         cols, data, c, zeta, zstar = _assemble(model, cert, segs, tau_a)
     adt_ok, _ = check_adt(sig.times, tau_a, n0)
     covered, coverage = _coverage(cert, tau_a, sig, adt_ok, opt.sampling)
+    if covered and cert.region is not None:
+        # a regional certificate covers only initial states inside its initial set (V, or V + eta for the
+        # sampled kind, below the initial level)
+        start = float(data[0, cols.index("V")]) + (
+            float(data[0, cols.index("eta_o")] + data[0, cols.index("eta_c")]) if sampled else 0.0)
+        if not start < cert.region.initial_level:
+            covered, coverage = False, (f"NOT COVERED: the initial state is outside the regional certificate's "
+                                        f"initial set (value {start:.6g}, level {cert.region.initial_level:.6g})")
+        else:
+            coverage += f"; REGIONAL: initial value {start:.6g} < level {cert.region.initial_level:.6g}"
     note = coverage
     applicable = covered
     if not sampled and opt.disturbance:

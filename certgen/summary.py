@@ -16,10 +16,13 @@ def print_summary(cert: Certificate) -> None:
 
     con = Console(highlight=False, soft_wrap=True)
     colour = "green" if cert.verdict == "certified" else "red"
-    con.print(f"[bold]{cert.spec.name}[/bold] ({cert.kind}): [bold {colour}]{cert.verdict}[/bold {colour}]")
+    scope = " [bold yellow](REGIONAL: on the declared region only)[/bold yellow]" if cert.regional else ""
+    con.print(f"[bold]{cert.spec.name}[/bold] ({cert.kind}): [bold {colour}]{cert.verdict}[/bold {colour}]{scope}")
     bound = "none" if cert.tau_a_bound is None else f"tau_a > {cert.tau_a_bound:.6g}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
     con.print(f"certified ADT bound: {bound}{prop}   ({cert.theorem})")
+    if cert.region is not None:
+        con.print(f"[yellow]{cert.region.statement}[/yellow]")
     for r in cert.reasons:
         con.print(f"  [red]reason:[/red] {r}")
     t = Table(title="modes")

@@ -8,18 +8,30 @@ thresholds fixed at mu_o = mu_c = 1 (the scale of eta is free, so this loses not
 
     N = -r (V_p + |d_y|^2 + |d_z|^2) - (V_p' + eta_o' + eta_c')   at eta = |d|^2,    N >= 0
 
-is affine in (P_c, W, beta_o, beta_c, rho_o, rho_c, gamma_o, gamma_c) for fixed r, and affine in the
-vertex matrices of a nonlinear mode's enclosure (|h(x)|^2 <= h_gain^2 |x|^2 bounds the rho_o term). So
-for fixed (r, chi) the design is an LMI feasibility problem; chi is bisected and r searched outside
-(the cvxpy problem is built once and re-solved with parameters; an inaccurate or failed step counts as
-infeasible). The final solution is verified: the certified rate is the smallest generalised
-eigenvalue of (N_0, S) over the vertices, backed off by 1e-6, and chi the exact generalised eigenvalue.
+is affine in (M, beta_o, beta_c, rho_o, rho_c, gamma_o, gamma_c) for fixed r, with V_p = (x, e)' M (x, e)
+and M = blkdiag(P_c, W) (the paper's cascade form) or, for the direct comparison, one full M; and affine
+in the vertex matrices of a nonlinear mode's enclosure (|h(x)|^2 <= h_gain^2 |x|^2 bounds the rho_o
+term). So for fixed (r, chi) the design is an LMI feasibility problem; chi is bisected and r searched
+outside (the cvxpy problem is built once and re-solved with parameters; an inaccurate or failed step
+counts as infeasible).
+
+Threshold floor. Near the filters' steady state eta_o ~ rho_o |y|^2 / beta_o, an output event fires when
+|d_y|^2 >= theta_o |y|^2 with the relative threshold theta_o = mu_o^2 rho_o / beta_o (input channel:
+theta_c = mu_c^2 rho_c / (4 beta_c)). Without a floor the LMI drives theta towards zero (a rule that
+samples >10^4 times per second). At mu = 1 the floor theta >= theta* is linear: rho_o >= theta_o* beta_o,
+rho_c >= 4 theta_c* beta_c. The rescale below keeps N but not theta (docs/derivations.md §8), so its
+target is chosen so that the floor also holds for the final numbers.
+
+The final solution is verified: the certified rate is the smallest generalised eigenvalue of (N_0, S)
+over the vertices, backed off by 1e-6, and chi the exact generalised eigenvalue (by the caller).
 """
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,19 +45,40 @@ from certgen.tighten import minimise_bound, solve_optimal
 KAPPA = 1e8
 DELTA = 1e-3
 RHO_MIN = 1e-6  # D3 wants rho positive definite; keeps the thresholds from collapsing to zero
+FLOOR_SLACK = 1e-3  # the LMI asks theta >= (1 + FLOOR_SLACK) theta*, so solver tolerance cannot break the floor
 BISECT_STEPS = 12
 GOLDEN_STEPS = 7
+# Upper ends of the chi bisection, tried in turn: at chi = 1e8 (against M <= KAPPA I) Clarabel often stops
+# early or errs, and since a failed solve counts as infeasible, the whole rate then looks infeasible
+# (measured on the shipped specs: the no-floor and direct searches lost most rates to this)
+CHI_HIS = (1e4, 1e8)
+
+Floors = tuple[tuple[float, float], ...]  # (theta_o*, theta_c*) per mode
 
 
 @dataclass(frozen=True)
 class SampledDesign:
-    """Verified per-mode V_p blocks and filter gains (mu = 1), the certified rate and chi."""
+    """Verified per-mode V_p matrices and filter gains, the certified rates and the LMI's chi.
+
+    ``M`` is the (x, e) block of S per mode: blkdiag(P_c, W) for the cascade construction, one full
+    matrix for the direct one (then ``P_c`` and ``W`` are its diagonal blocks, for information only).
+    """
 
     P_c: tuple[Array, ...]
     W: tuple[Array, ...]
     gains: tuple[dict[str, float], ...]
     rates: tuple[float, ...]
     chi: float
+    M: tuple[Array, ...] = ()
+    floors: Floors | None = None
+    full: bool = False
+
+
+def threshold_ratios(g: Mapping[str, float]) -> tuple[float, float]:
+    """The relative thresholds (theta_o, theta_c) = (mu_o^2 rho_o / beta_o, mu_c^2 rho_c / (4 beta_c)) of one
+    mode's filter gains (module docstring): at the filters' steady state an event fires when
+    |d_y|^2 >= theta_o |y|^2, resp. |d_z|^2 >= theta_c |z|^2."""
+    return (g["mu_o"] ** 2 * g["rho_o"] / g["beta_o"], g["mu_c"] ** 2 * g["rho_c"] / (4 * g["beta_c"]))
 
 
 def _selectors(n: int, ny: int) -> tuple[Array, Array, Array, Array]:
@@ -68,34 +101,57 @@ def _vertex_maps(sm: SampledMode) -> list[tuple[Array, Array, Array, Array]]:
     return out
 
 
+def rescale_target(r_lmi: float, r_max: float) -> float:
+    """The beta the solver's filters are rescaled to: the modes' own time scale, and at least 2 r."""
+    return max(r_max, 2 * r_lmi)
+
+
 class _Feasibility:
-    def __init__(self, model: Model) -> None:
+    def __init__(self, model: Model, r_max: float, floors: Floors | None = None, full: bool = False) -> None:
         import cvxpy
 
         cp: Any = cvxpy
         self.cp = cp
+        self.r_max = r_max
         self.r = cp.Parameter(nonneg=True)
         self.chi = cp.Parameter(nonneg=True)
+        self.keep = cp.Parameter(nonneg=True)  # 1 - r_lmi / t: the share of theta the rescale to t keeps
+        r_lmi = (1 + DELTA) * self.r
         n, ny = model.n_c, model.n_d
         dim = 3 * n + ny
         X, E, Dy, Dz = _selectors(n, ny)
+        XE = np.vstack([X, E])
         cons: list[Any] = []
-        self.Pc, self.W, self.g = [], [], []
-        for sm in model.sampled:
-            Pc = cp.Variable((n, n), symmetric=True)
-            W = cp.Variable((n, n), symmetric=True)
+        self.Pc, self.W, self.M, self.g = [], [], [], []
+        for i, sm in enumerate(model.sampled):
+            if full:
+                M = cp.Variable((2 * n, 2 * n), symmetric=True)
+                self.Pc.append(M[:n, :n])
+                self.W.append(M[n:, n:])
+            else:
+                Pc = cp.Variable((n, n), symmetric=True)
+                W = cp.Variable((n, n), symmetric=True)
+                self.Pc.append(Pc)
+                self.W.append(W)
+                M = cp.bmat([[Pc, np.zeros((n, n))], [np.zeros((n, n)), W]])
             g = {k: cp.Variable(nonneg=True) for k in ("beta_o", "beta_c", "rho_o", "rho_c", "gamma_o", "gamma_c")}
-            self.Pc.append(Pc)
-            self.W.append(W)
+            self.M.append(M)
             self.g.append(g)
-            M = cp.bmat([[Pc, np.zeros((n, n))], [np.zeros((n, n)), W]])
             cons += [M >> np.eye(2 * n), M << KAPPA * np.eye(2 * n), g["beta_o"] >= self.r,
                      g["beta_c"] >= self.r, g["rho_o"] >= RHO_MIN, g["rho_c"] >= RHO_MIN]
+            if floors is not None:
+                # theta >= theta* both as solved (mu = 1: rho >= theta* beta, what holds when no rescale is
+                # needed) and after the rescale to t (rho (1 - r/t) >= theta* (beta - r), see _rescale)
+                for ch, th, q in (("o", floors[i][0], 1.0), ("c", floors[i][1], 4.0)):
+                    rho, beta = g[f"rho_{ch}"], g[f"beta_{ch}"]
+                    cons += [rho >= q * (1 + FLOOR_SLACK) * th * beta,
+                             self.keep * rho >= q * (1 + FLOOR_SLACK) * th * (beta - r_lmi)]
             h2 = sm.h_gain**2
             Z = X + E
             for Xdot, Edot, _, _ in _vertex_maps(sm):
-                vp = X.T @ Pc @ X + E.T @ W @ E
-                vdot = X.T @ Pc @ Xdot + Xdot.T @ Pc @ X + E.T @ W @ Edot + Edot.T @ W @ E
+                XEdot = np.vstack([Xdot, Edot])
+                vp = XE.T @ M @ XE
+                vdot = XE.T @ M @ XEdot + XEdot.T @ M @ XE
                 eo = -g["beta_o"] * (Dy.T @ Dy) + g["rho_o"] * h2 * (X.T @ X) + g["gamma_o"] * (Dy.T @ Dy)
                 ec = -g["beta_c"] * (Dz.T @ Dz) + (g["rho_c"] / 4) * (Z.T @ Z) + g["gamma_c"] * (Dz.T @ Dz)
                 # (1 + DELTA) r: strict slack, so that the verified rate of the rounded solution stays >= r
@@ -105,65 +161,176 @@ class _Feasibility:
         for i in range(len(model.sampled)):
             for j in range(len(model.sampled)):
                 if i != j:
-                    Mp = cp.bmat([[self.Pc[i], np.zeros((n, n))], [np.zeros((n, n)), self.W[i]]])
-                    Mq = cp.bmat([[self.Pc[j], np.zeros((n, n))], [np.zeros((n, n)), self.W[j]]])
-                    D = self.chi * Mp - Mq
+                    D = self.chi * self.M[i] - self.M[j]
                     cons.append(0.5 * (D + D.T) >> 0)
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
     def feasible(self, r: float, chi: float) -> bool:
         self.r.value = r
         self.chi.value = chi
+        r_lmi = (1 + DELTA) * r
+        self.keep.value = 1 - r_lmi / rescale_target(r_lmi, self.r_max)
         return solve_optimal(self.prob)
 
 
-def design_sampled_min_bound(model: Model, chi_hi: float = 1e8) -> SampledDesign:
-    """Search r, bisect chi, re-solve near the best pair, verify (module docstring)."""
+def _rescale(g: dict[str, float], r_lmi: float, target: float, floor: tuple[float, float] | None) -> None:
+    """Trade the solver's large beta for a smaller threshold, in place (mu = 1 on entry).
+
+    N depends on beta and mu only through K = (beta - r) / mu^2, so beta -> t, mu^2 = (t - r) / K keeps N.
+    It does not keep theta: theta(t) = mu^2 rho / t = (rho / K) (1 - r / t) grows with t, so the floor
+    theta(t) >= theta* holds iff t >= r / (1 - theta* K / rho) (docs/derivations.md §8). The LMI's floor
+    makes that bound <= beta, so a target in [t, beta] always exists (at worst no rescale at all)."""
+    for ch, quarter in (("o", 1.0), ("c", 0.25)):
+        beta, rho = g[f"beta_{ch}"], g[f"rho_{ch}"]
+        t = min(beta, target)
+        if floor is not None and beta > r_lmi:
+            # half the LMI's slack is kept for the final numbers (rounding to 15 digits comes after this)
+            theta_star = (1 + FLOOR_SLACK / 2) * (floor[0] if ch == "o" else floor[1])
+            need = theta_star * (beta - r_lmi) / (quarter * rho)
+            t = max(t, min(beta, r_lmi / (1 - need))) if need < 1 else beta
+        g[f"mu_{ch}"] = math.sqrt((t - r_lmi) / (beta - r_lmi)) if beta > t else 1.0
+        g[f"beta_{ch}"] = t if beta > t else beta
+
+
+def _model_key(model: Model) -> str:
+    h = hashlib.sha256()
+    for sm in model.sampled:
+        h.update(repr(sm.h_gain).encode())
+        for k in "ABFG":
+            for V in sm.cascade.vertices(k):
+                h.update(np.ascontiguousarray(V, dtype=float).tobytes())
+                h.update(str(V.shape).encode())
+    return h.hexdigest()
+
+
+_CACHE: dict[tuple[str, Floors | None, bool, tuple[float, ...]], SampledDesign] = {}
+
+
+def design_sampled_min_bound(model: Model, floors: Floors | None = None, full: bool = False,
+                             chi_his: tuple[float, ...] = CHI_HIS) -> SampledDesign:
+    """Cached :func:`search_sampled_min_bound`, with each upper end of the chi bisection in ``chi_his`` tried
+    in turn until one succeeds: the search is deterministic in the model's numbers, and one analysis (its
+    side-by-side comparison, ``validate``, the tests) asks for the same design more than once.
+
+    Raises
+    ------
+    NumericalError
+        The last search's error when none succeeds.
+    """
+    key = (_model_key(model), floors, full, chi_his)
+    if key not in _CACHE:
+        err: NumericalError | None = None
+        for chi_hi in chi_his:
+            try:
+                _CACHE[key] = search_sampled_min_bound(model, floors, full, chi_hi)
+                break
+            except NumericalError as exc:
+                err = exc
+        else:
+            assert err is not None
+            raise err
+    return _CACHE[key]
+
+
+def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: bool = False,
+                             chi_hi: float = CHI_HIS[0]) -> SampledDesign:
+    """Search r, bisect chi, re-solve near the best pair, rescale, verify (module docstring).
+
+    Parameters
+    ----------
+    model:
+        The sampled-data model.
+    floors:
+        Per mode (theta_o*, theta_c*): the final relative thresholds are at least these; None for no floor.
+    full:
+        One full quadratic form on (x, e) per mode (direct comparison) instead of blkdiag(P_c, W).
+    chi_hi:
+        Upper end of the chi bisection.
+
+    Raises
+    ------
+    NumericalError
+        When a mode is not Hurwitz, no (r, chi) pair is feasible, or the final numbers fail verification.
+    """
+    from certgen.lmi import round_symmetric
+
+    if floors is not None and len(floors) != len(model.sampled):
+        raise ValueError("one (theta_o, theta_c) floor per mode")
     r_max = min(2 * min(-float(np.max(np.linalg.eigvals(A).real)), -float(np.max(np.linalg.eigvals(F).real)))
                 for sm in model.sampled for A in sm.cascade.vertices("A") for F in sm.cascade.vertices("F"))
     if not r_max > 0:
         raise NumericalError("min-bound (sampled): a mode is not Hurwitz")
-    fz = _Feasibility(model)
+    fz = _Feasibility(model, r_max, floors, full)
     best_r, chi = minimise_bound(fz.feasible, 0.01 * r_max, 0.95 * r_max, chi_hi, "min-bound (sampled)",
                                  GOLDEN_STEPS, BISECT_STEPS)
-    from certgen.lmi import round_symmetric
-
-    Pcs, Ws, gains, rates = [], [], [], []
+    n = model.n_c
+    Pcs, Ws, Ms, gains, rates = [], [], [], [], []
     for i, sm in enumerate(model.sampled):
-        Pc = round_symmetric(np.asarray(fz.Pc[i].value, dtype=float))
-        W = round_symmetric(np.asarray(fz.W[i].value, dtype=float))
+        M = round_symmetric(np.asarray(fz.M[i].value, dtype=float))
+        if not full:
+            M[:n, n:] = 0.0
+            M[n:, :n] = 0.0
         g = {k: max(float(v.value), 0.0) for k, v in fz.g[i].items()}
         g["rho_o"] = max(g["rho_o"], RHO_MIN)
         g["rho_c"] = max(g["rho_c"], RHO_MIN)
-        # N depends on beta and mu only through (beta - r) / mu^2 (module docstring): the solver's large
-        # beta is traded for a smaller threshold at the modes' own time scale, which keeps the filters
-        # non-stiff; the verification below recomputes the rate from the final numbers anyway
         r_lmi = (1 + DELTA) * best_r
-        for ch in ("o", "c"):
-            beta = g[f"beta_{ch}"]
-            target = min(beta, max(r_max, 2 * r_lmi))
-            g[f"mu_{ch}"] = math.sqrt((target - r_lmi) / (beta - r_lmi)) if beta > target else 1.0
-            g[f"beta_{ch}"] = target
+        target = rescale_target(r_lmi, r_max)
+        if floors is not None:
+            # the solver meets the floor only up to its feasibility tolerance, which is not small against a
+            # theta* of 1e-8; raising rho to it exactly costs nothing measurable, and the rate is re-verified
+            for ch, th, q in (("o", floors[i][0], 1.0), ("c", floors[i][1], 4.0)):
+                beta = g[f"beta_{ch}"]
+                need = q * (1 + FLOOR_SLACK) * th * max(beta, (beta - r_lmi) / (1 - r_lmi / target))
+                g[f"rho_{ch}"] = max(g[f"rho_{ch}"], need)
+        # the solver's large beta becomes a smaller threshold at the modes' own time scale, which keeps the
+        # filters non-stiff; the verification below recomputes the rate from the final numbers anyway
+        _rescale(g, r_lmi, target, None if floors is None else floors[i])
         g = {k: float(f"{v:.15e}") for k, v in g.items()}
-        rates.append(certified_flow_rate(sm, Pc, W, g))
-        for arr in (Pc, W):
+        if floors is not None:
+            thetas = threshold_ratios(g)
+            if thetas[0] < floors[i][0] or thetas[1] < floors[i][1]:
+                raise NumericalError(f"min-bound (sampled): mode '{sm.name}': relative thresholds {thetas} below "
+                                     f"the floor {floors[i]}")
+        rates.append(certified_flow_rate(sm, M, g))
+        Pc, W = M[:n, :n].copy(), M[n:, n:].copy()
+        for arr in (Pc, W, M):
             arr.setflags(write=False)
         Pcs.append(Pc)
         Ws.append(W)
+        Ms.append(M)
         gains.append(g)
-    return SampledDesign(tuple(Pcs), tuple(Ws), tuple(gains), tuple(rates), chi)
+    return SampledDesign(tuple(Pcs), tuple(Ws), tuple(gains), tuple(rates), chi, tuple(Ms), floors, full)
 
 
-def flow_forms(sm: SampledMode, Pc: Array, W: Array, g: dict[str, float]) -> tuple[list[Array], Array]:
-    """The forms N_0 (per vertex, N = N_0 - r S) and S of the module docstring (eta at |d|^2 / mu^2)."""
+def direct_bound(model: Model, floors: Floors | None = None) -> tuple[float, SampledDesign]:
+    """The comparison construction: one full quadratic form on (x, e) per mode (not the paper's cascade
+    construction), same flow-set LMI and floor; rate verified by generalised eigenvalues and chi exact
+    (switches leave (x, e) and eta unchanged). Returns (bound, design)."""
+    from certgen.bounds import exact_chi, round_up
+
+    d = design_sampled_min_bound(model, floors, full=True)
+    chi = 1.0
+    for i, Mp in enumerate(d.M):
+        for j, Mq in enumerate(d.M):
+            if i != j:
+                chi = max(chi, exact_chi(Mq, Mp))
+    rate = min(d.rates)
+    return (round_up(math.log(chi) / rate) if chi > 1 else 0.0), d
+
+
+def flow_forms(sm: SampledMode, M: Array, g: Mapping[str, float]) -> tuple[list[Array], Array]:
+    """The forms N_0 (per vertex, N = N_0 - r S) and S of the module docstring (eta at |d|^2 / mu^2), with
+    V_p = (x, e)' M (x, e)."""
     n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
     X, E, Dy, Dz = _selectors(n, ny)
+    XE = np.vstack([X, E])
     Z = X + E
     mo2, mc2 = g.get("mu_o", 1.0) ** 2, g.get("mu_c", 1.0) ** 2
-    S = X.T @ Pc @ X + E.T @ W @ E + Dy.T @ Dy / mo2 + Dz.T @ Dz / mc2
+    S = XE.T @ M @ XE + Dy.T @ Dy / mo2 + Dz.T @ Dz / mc2
     N0s = []
     for Xdot, Edot, _, _ in _vertex_maps(sm):
-        vdot = X.T @ Pc @ Xdot + Xdot.T @ Pc @ X + E.T @ W @ Edot + Edot.T @ W @ E
+        XEdot = np.vstack([Xdot, Edot])
+        vdot = XE.T @ M @ XEdot + XEdot.T @ M @ XE
         eo = (-g["beta_o"] / mo2 + g["gamma_o"]) * (Dy.T @ Dy) + g["rho_o"] * sm.h_gain**2 * (X.T @ X)
         ec = (-g["beta_c"] / mc2 + g["gamma_c"]) * (Dz.T @ Dz) + (g["rho_c"] / 4) * (Z.T @ Z)
         N0 = -(vdot + eo + ec)
@@ -171,10 +338,10 @@ def flow_forms(sm: SampledMode, Pc: Array, W: Array, g: dict[str, float]) -> tup
     return N0s, 0.5 * (S + S.T)
 
 
-def certified_flow_rate(sm: SampledMode, Pc: Array, W: Array, g: dict[str, float]) -> float:
+def certified_flow_rate(sm: SampledMode, M: Array, g: Mapping[str, float]) -> float:
     """The largest r with N_0 - r S >= 0 at every vertex (generalised eigenvalue), backed off by 1e-6,
     and capped by beta (the reduction needs beta >= r). Raises NumericalError when it is not positive."""
-    N0s, S = flow_forms(sm, Pc, W, g)
+    N0s, S = flow_forms(sm, M, g)
     if float(np.linalg.eigvalsh(S).min()) <= 0:
         raise NumericalError("min-bound (sampled): S is not positive definite")
     r = min(float(sla.eigh(N0, S, eigvals_only=True).min()) for N0 in N0s) * (1 - 1e-6)
@@ -182,3 +349,9 @@ def certified_flow_rate(sm: SampledMode, Pc: Array, W: Array, g: dict[str, float
     if not r > 0:
         raise NumericalError("min-bound (sampled): certified flow rate is not positive")
     return r
+
+
+def floors_of(filters: Sequence[Any]) -> Floors:
+    """(theta_o, theta_c) per mode of designed filters (objects with beta_*, rho_*, mu_* attributes)."""
+    return tuple(threshold_ratios({k: float(getattr(f, k)) for k in ("beta_o", "rho_o", "mu_o", "beta_c", "rho_c",
+                                                                         "mu_c")}) for f in filters)

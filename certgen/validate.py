@@ -111,6 +111,9 @@ def compare_baseline(cert: Certificate, baseline: Path, tolerance: float) -> Bas
     problems = []
     if old_verdict == "certified" and cert.verdict != "certified":
         problems.append("was certified, now not-certified")
+    if old_verdict == "certified" and not stored.get("regional", False) and cert.regional:
+        # a global certificate that shrank to a region has lost most of what it claimed
+        problems.append("was a global certificate, now only regional")
     if old is not None and new is None:
         problems.append(f"tau_a_bound was {old!r}, now there is none")
     elif old is not None and new is not None and new - old > tolerance * abs(old):
@@ -195,7 +198,7 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         code, cert = res.code, res.cert
         if cert is not None:
             bound = "none" if cert.tau_a_bound is None else f"{cert.tau_a_bound:.6g}"
-            detail = f"tau_a_bound = {bound}"
+            detail = f"tau_a_bound = {bound}" + (" (REGIONAL)" if cert.regional else "")
             if cert.reasons:
                 detail += "; " + cert.reasons[0]
             if baseline is not None:

@@ -209,6 +209,8 @@ def json_scalars(cert: Certificate) -> dict[tuple[str, str], float | None]:
         out |= scal(data["sampling"], "sampling")
         for m in data["sampling"]["modes"]:
             out |= scal(m, f"sampling:{m['name']}")
+    if data.get("region"):
+        out |= scal(data["region"], "region")
     return out
 
 
@@ -313,6 +315,11 @@ def test_reported_bound_follows_from_reported_constants(spec: Path) -> None:
         # Corollary 1 / Theorem 1 with psi(s) = a s; with jumps carrying d the (1 + epsilon) is inside chi_bar
         a, chi = full[("a", "global")], full[("chi_bar", "global")]
         want = max(0.0, math.log(chi) / a) if chi > 1 else 0.0  # type: ignore[operator]
+        if cert.region is not None and cert.region.disturbance > 0:
+            # the regional claim (docs/derivations.md §9): the flow term chi^N0 gamma d^2 against a c*
+            gamma = max(full[("gamma_p", m.name)] for m in cert.modes)  # type: ignore[type-var]
+            d, c = full[("disturbance", "region")], full[("level", "region")]
+            want /= 1 - max(chi, 1.0) ** full[("N0", "global")] * gamma * d**2 / (a * c)  # type: ignore[operator]
     assert bound == pytest.approx(want, rel=1e-12)
 
 

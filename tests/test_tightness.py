@@ -41,7 +41,7 @@ def test_min_bound_is_never_worse_than_fixed_q(certs, spec):
     assert c.tau_a_bound <= fixed[0].tau_a_bound * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("spec", [p.stem for p in CASCADES if "nonlinear" not in p.stem])
+@pytest.mark.parametrize("spec", [p.stem for p in CASCADES if "f_c:" not in p.read_text()])
 def test_linear_cascade_bounds_are_proved_exactly(certs, spec):
     c = certs[spec]
     exact = [ch for ch in c.checks if ch.method == "exact"]

@@ -225,6 +225,8 @@ class ReportView:
     bounds: tuple[BoundRow, ...]
     objective: str
     regional: bool
+    region_statement: str | None
+    region_facts: tuple[str, ...]
     chi_pair: str | None
     a_mode: str | None
     lyapunov: tuple[LyapunovView, ...]
@@ -449,6 +451,9 @@ def _mode_tables(cert: Certificate) -> tuple[ModeTable, ...]:
 def _condition(cert: Certificate, sampled: bool, eps: bool) -> Math:
     if sampled:
         return Math(r"\lambda \tau_a > \zeta^* = \ln(\max\lbrace\bar\chi, 1\rbrace) / c_0")
+    if cert.region is not None and cert.region.disturbance > 0:
+        # the regional claim: the flow term chi^N0 gamma |d|^2 must lose against a (1 - zeta/tau_a) c* (§9)
+        return Math(r"\tau_a > \frac{\ln\bar\chi / a}{1 - \bar\chi^{N_0}\gamma\bar d^2 / (a c^*)}")
     if eps:
         # Theorem 1 with psi(s) = a s: phi(s) = s^2, so its own split of phi may take any eps' > 0 and the
         # strict condition needs no second (1 + eps) factor (docs/derivations.md §3)
@@ -479,8 +484,12 @@ def _hybrid(cert: Certificate, sampled: bool) -> tuple[ValueRow, ...]:
                          r"\text{ else } 1" if eps
                          else r"\bar\chi = \min\lbrace \chi_{\mathrm{exact}}, \chi_{\mathrm{defchibar}}\rbrace")
         bound_f = r"\tau_a^* = \max\lbrace 0, \ln(\bar\chi) / a\rbrace \text{ (rounded up by a few ulps)}"
-        bound = ValueRow("tau_a_bound", Math(r"\tau_a^*"), cert.tau_a_bound, Math(bound_f),
-                         f"{'Theorem 1, eq. condADT' if eps else 'Corollary 1'}; {CASCADE_SRC}")
+        src = f"{'Theorem 1, eq. condADT' if eps else 'Corollary 1'}; {CASCADE_SRC}"
+        if cert.region is not None and cert.region.disturbance > 0:
+            bound_f = (r"\tau_a^* = \frac{\ln(\bar\chi) / a}{1 - \bar\chi^{N_0}\gamma\bar d^2 / (a c^*)},\ "
+                       r"\gamma = \max_p \gamma_p,\ \bar d = \sup\lvert d\rvert")
+            src = "regional invariance; docs/derivations.md §9 (regional certificates)"
+        bound = ValueRow("tau_a_bound", Math(r"\tau_a^*"), cert.tau_a_bound, Math(bound_f), src)
         a_src = f"§3 Linear Case ($\\psi(s) = a s$, eq. defPhi); {CASCADE_SRC}"
     rows = [
         ValueRow("chi_exact", Math(r"\chi_{\mathrm{exact}}"), cert.chi_exact,
@@ -614,6 +623,8 @@ def full_rows(cert: Certificate) -> tuple[FullRow, ...]:
         rows += _scalars(cert.sampling, "sampling")
         for sm in cert.sampling.modes:
             rows += _scalars(sm, f"sampling:{sm.name}")
+    if cert.region is not None:
+        rows += _scalars(cert.region, "region")
     return tuple(rows)
 
 
@@ -630,6 +641,21 @@ def _grid_rate(cert: Certificate) -> str:
     total = sum(c.points for c in cert.checks if c.method == "grid")
     return (f"Grid checks: {total} points in {len(rates)} checks, engine {', '.join(engines)}, "
             f"median {sorted(rates)[len(rates) // 2]:.3g} points/s (this run; not part of the certificate).")
+
+
+def _region_facts(cert: Certificate) -> tuple[str, ...]:
+    r = cert.region
+    if r is None:
+        return ()
+    box = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in sorted(r.box.items()))
+    facts = [f"declared box: {box}",
+             f"invariant level c* = {r.level:.6g} (set by mode {r.limiting_mode}); every state with V at most c* "
+             "lies in the box (exact containment proofs in the checks)",
+             f"initial states: level below {r.initial_level:.6g} = c* / max(chi, 1)^N0",
+             f"disturbance allowed: sup |d| <= {r.disturbance:g}"]
+    if r.disturbance_limit is not None:
+        facts.append(f"this design tolerates sup |d| < {r.disturbance_limit:.6g} (for large enough tau_a)")
+    return tuple(facts)
 
 
 def build_view(cert: Certificate, simulation: SimulationView | None = None) -> ReportView:
@@ -677,6 +703,8 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None) -> R
         formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,
         hybrid=_hybrid(cert, sampled), pairs=pairs, bounds=bounds,
         objective=str(getattr(cert, "objective", "") or ""), regional=bool(getattr(cert, "regional", False)),
+        region_statement=cert.region.statement if cert.region is not None else None,
+        region_facts=_region_facts(cert),
         chi_pair="->".join(pair) if pair else None,
         a_mode=cert.a_mode, lyapunov=lyap, W=Math(cert.W) if cert.W else None, sampling=_sampling(cert),
         checks=checks, check_counts=counts, full=full_rows(cert), solver=tuple(sorted(cert.solver.items())),

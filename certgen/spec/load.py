@@ -244,6 +244,11 @@ def _sampled_dims(m: Any, p: str) -> tuple[int, int, int]:
     return n, nu, ny
 
 
+def sampled_dims(spec: SampledSpec) -> tuple[int, int, int]:
+    """(n, n_u, n_y) shared by the modes of a sampled spec (from modes[0], its forms checked)."""
+    return _sampled_dims(spec.modes[0], "modes[0]")
+
+
 def _check_sampled(spec: SampledSpec) -> None:
 
     n, nu, ny = _sampled_dims(spec.modes[0], "modes[0]")

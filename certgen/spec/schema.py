@@ -41,7 +41,7 @@ class SampledDesign(_Base):
     lambda_: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] = Field(
         0.5, alias="lambda", description="lambda of D2-D3 and Theorem 2, in (0, 1)"
     )
-    objective: Objective = "max-decay"
+    objective: Objective = "min-bound"
 
 
 class Given(_Base):
@@ -119,6 +119,22 @@ class SampledMode(_Base):
     given: Given | None = None
 
 
+Bounds = Annotated[list[Number], Field(min_length=2, max_length=2)]
+
+
+class Region(_Base):
+    """A declared region for a regional certificate (issue 5): a box on state coordinates.
+
+    Keys of ``box`` are coordinate names (cascade: x1.., e1..; sampled: x1.., e1.. for z - x, dy1.. for
+    y_d - y, dz1.. for z_d - z), values ``[lo, hi]`` with lo < 0 < hi; coordinates not named are
+    unbounded. ``disturbance`` bounds sup_t |d(t)| (Euclidean norm; cascade kind only).
+    """
+
+    box: Annotated[dict[Annotated[str, Field(pattern=r"^(x|e|dy|dz)[1-9][0-9]{0,2}$")], Bounds],
+                   Field(min_length=1, max_length=200)]
+    disturbance: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+
+
 class CascadeSpec(_Base):
     certgen: Literal[1]
     name: Name
@@ -128,6 +144,7 @@ class CascadeSpec(_Base):
     design: CascadeDesign = CascadeDesign()
     modes: Annotated[list[CascadeMode], Field(min_length=1, max_length=64)]
     jumps: Annotated[list[JumpMap], Field(max_length=4096)] | None = None
+    region: Region | None = None
 
 
 class SampledSpec(_Base):
@@ -138,6 +155,7 @@ class SampledSpec(_Base):
     dwell: Dwell = Dwell()
     design: SampledDesign = SampledDesign()
     modes: Annotated[list[SampledMode], Field(min_length=1, max_length=64)]
+    region: Region | None = None
 
 
 Spec = CascadeSpec | SampledSpec

@@ -1,0 +1,232 @@
+"""Issue 8 for sampled-data specs: the default is the tightest certified Theorem-2 bound with a usable rule.
+
+The default objective (``min-bound``) certifies the flow-set decrease as one LMI per mode with the relative
+event thresholds theta_o = mu_o^2 rho_o / beta_o and theta_c = mu_c^2 rho_c / (4 beta_c) floored at those
+of the D1-D3 (max-decay) design. Everything below is recomputed from the certificates' JSON with numpy:
+linear modes from the spec matrices (read with ruamel, not certgen's loader), the nonlinear mode of the
+paper's example from the vertex matrices of its Jacobian enclosure (certgen.model; the enclosure itself
+is tested in test_nonlinear.py).
+
+Tolerances: the certified rate is a generalised eigenvalue backed off by a relative 1e-6, so the flow-set
+form N_0 - r S keeps a margin of about 1e-6 r lambda_min(S); the recomputation is asked for
+lambda_min >= -1e-12 ||N|| (float rounding only) and must fail when r is raised by a relative 1e-3.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from ruamel.yaml import YAML
+
+from certgen.model import build_model
+from certgen.pipeline import Options, analyze
+from certgen.spec.load import load_spec
+from certgen.tighten_sampled import _rescale, direct_bound, threshold_ratios
+from tests.conftest import SPECS
+
+OPTS = Options(points=2000)
+
+
+def _load(path: Path) -> dict[str, Any]:
+    return YAML(typ="safe").load(path.read_text(encoding="utf-8"))
+
+
+SAMPLED = [p for p in sorted(SPECS.glob("*.yaml")) if _load(p).get("kind") == "sampled-output-feedback"]
+LINEAR = [p for p in SAMPLED if all("A" in m["plant"] for m in _load(p)["modes"])]
+
+
+@pytest.fixture(scope="module")
+def certs() -> dict[str, tuple[dict[str, Any], dict[str, Any]]]:
+    """(default certificate, max-decay certificate) per shipped sampled spec, as their JSON."""
+    out = {}
+    for p in SAMPLED:
+        default = json.loads(analyze(p, OPTS).to_json())
+        d13 = json.loads(analyze(p, Options(points=2000, objective="max-decay", compare=False)).to_json())
+        out[p.stem] = (default, d13)
+    return out
+
+
+def _theta(sm: dict[str, Any]) -> tuple[float, float]:
+    # written out here rather than through certgen.tighten_sampled.threshold_ratios: it is the definition
+    return sm["mu_o"] ** 2 * sm["rho_o"] / sm["beta_o"], sm["mu_c"] ** 2 * sm["rho_c"] / (4 * sm["beta_c"])
+
+
+def _vertex_maps(path: Path, i: int) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], float]:
+    """[(A_cl, B_x, F, G)] with x' = A_cl x + B_x (e + d_z), e' = F e + G d_y, and the gain h with |y| <= h |x|."""
+    m = _load(path)["modes"][i]
+    if "A" in m["plant"]:
+        A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
+        L, K = np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float)
+        return [(A - B @ K, -B @ K, A - L @ C, L)], float(np.linalg.norm(C, 2))
+    c = build_model(load_spec(path).spec).sampled[i]
+    verts = [(A, B, F, G) for A in c.cascade.vertices("A") for B in c.cascade.vertices("B")
+             for F in c.cascade.vertices("F") for G in c.cascade.vertices("G")]
+    return verts, c.h_gain
+
+
+def _flow_forms(verts: list[tuple[np.ndarray, ...]], h: float, M: np.ndarray,
+                sm: dict[str, Any]) -> tuple[list[np.ndarray], np.ndarray]:
+    """N_0 per vertex and S in v = (x, e, d_y, d_z), eta at its flow-set minimum |d|^2 / mu^2 (docs §5, §8):
+    -d/dt S = N_0 and the flow-set claim is N_0 - r S >= 0."""
+    A0, _, _, G0 = verts[0]
+    n, ny = A0.shape[0], G0.shape[1]
+    eye = np.eye(3 * n + ny)
+    X, E, Dy, Dz = eye[:n], eye[n : 2 * n], eye[2 * n : 2 * n + ny], eye[2 * n + ny :]
+    XE, Z = np.vstack([X, E]), X + E
+    eo, ec = Dy.T @ Dy / sm["mu_o"] ** 2, Dz.T @ Dz / sm["mu_c"] ** 2
+    S = XE.T @ M @ XE + eo + ec
+    out = []
+    for Acl, Bx, F, G in verts:
+        XEdot = np.vstack([Acl @ X + Bx @ (E + Dz), F @ E + G @ Dy])
+        vdot = XE.T @ M @ XEdot + XEdot.T @ M @ XE
+        eo_dot = -sm["beta_o"] * eo + sm["rho_o"] * h**2 * (X.T @ X) + sm["gamma_o"] * (Dy.T @ Dy)
+        ec_dot = -sm["beta_c"] * ec + sm["rho_c"] * (Z.T @ Z) / 4 + sm["gamma_c"] * (Dz.T @ Dz)
+        N0 = -(vdot + eo_dot + ec_dot)
+        out.append(0.5 * (N0 + N0.T))
+    return out, 0.5 * (S + S.T)
+
+
+def _blockdiag(mc: dict[str, Any]) -> np.ndarray:
+    return sla.block_diag(np.array(mc["P_c"]), mc["weight"] * np.array(mc["P_o"]))
+
+
+@pytest.mark.parametrize("spec", [p.stem for p in SAMPLED])
+def test_default_bound_is_never_worse_than_max_decay(certs, spec):
+    d, d13 = certs[spec]
+    assert d["verdict"] == "certified", d["reasons"]
+    assert d13["verdict"] == "certified", d13["reasons"]
+    assert d["tau_a_bound"] <= d13["tau_a_bound"] * (1 + 1e-12)
+    # and the smallest of the certificate-eligible entries (the no-floor and direct ones are comparisons)
+    eligible = [b["tau_a_bound"] for b in d["bounds"] if b["tau_a_bound"] is not None
+                and b["objective"] in ("lyapunov", "max-decay", "min-bound") and not b["construction"].startswith(
+                    "direct")]
+    assert d["tau_a_bound"] == min(eligible)
+    md = [b for b in d["bounds"] if b["objective"] == "max-decay"]
+    assert md and md[0]["tau_a_bound"] == d13["tau_a_bound"]
+
+
+@pytest.mark.parametrize("spec", [p.stem for p in SAMPLED])
+def test_the_threshold_floor_holds_on_the_final_numbers(certs, spec):
+    d, d13 = certs[spec]
+    assert d["objective"] == "min-bound"  # on every shipped spec the floored LMI beats D1-D3
+    floors = {sm["name"]: _theta(sm) for sm in d13["sampling"]["modes"]}
+    for sm in d["sampling"]["modes"]:
+        th, th_star = _theta(sm), floors[sm["name"]]
+        assert th[0] >= th_star[0] and th[1] >= th_star[1], (sm["name"], th, th_star)
+    nofloor = [b for b in d["bounds"] if b["objective"] == "min-bound, no threshold floor"]
+    assert nofloor and "min mu" in nofloor[0]["detail"]
+
+
+@pytest.mark.parametrize("spec", [p.stem for p in SAMPLED])
+def test_verified_rate_satisfies_the_flow_set_inequality(certs, spec):
+    d, _ = certs[spec]
+    path = SPECS / f"{spec}.yaml"
+    s = d["sampling"]
+    r = s["lambda"] * s["c0"]
+    assert r > 0
+    raised_fails = False
+    for i, (mc, sm) in enumerate(zip(d["modes"], s["modes"], strict=True)):
+        assert sm["beta_o"] >= r and sm["beta_c"] >= r  # the eta = |d|^2 / mu^2 reduction needs beta >= r
+        verts, h = _vertex_maps(path, i)
+        N0s, S = _flow_forms(verts, h, _blockdiag(mc), sm)
+        assert np.linalg.eigvalsh(S)[0] > 0
+        for N0 in N0s:
+            N = N0 - r * S
+            assert np.linalg.eigvalsh(N)[0] >= -1e-12 * np.linalg.norm(N, 2), mc["name"]
+            raised_fails |= bool(np.linalg.eigvalsh(N0 - 1.001 * r * S)[0] < 0)
+        # the mode's own rate is the smallest generalised eigenvalue, backed off by 1e-6
+        r_p = min(float(sla.eigh(N0, S, eigvals_only=True)[0]) for N0 in N0s)
+        assert s["lambda"] * sm["c0_p"] == pytest.approx(r_p * (1 - 1e-6), rel=1e-7)
+    assert raised_fails  # the recomputation is tight: 0.1 % more rate breaks it somewhere
+
+
+@pytest.mark.parametrize("spec", [p.stem for p in SAMPLED])
+def test_bound_is_ln_chi_over_the_rate_with_the_exact_chi(certs, spec):
+    d, _ = certs[spec]
+    Ms = [_blockdiag(mc) for mc in d["modes"]]
+    chi = max(float(sla.eigh(Mq, Mp, eigvals_only=True)[-1]) for Mp in Ms for Mq in Ms if Mp is not Mq)
+    r = d["sampling"]["lambda"] * d["sampling"]["c0"]
+    # chi carries a relative 1e-9 round-up (bounds.exact_chi): an absolute 1e-9 in ln(chi), which matters
+    # when chi is within 1e-4 of 1 (a nearly common S); the bound is rounded up, never down
+    assert d["tau_a_bound"] == pytest.approx(math.log(chi) / r, rel=1e-6, abs=2e-9 / r)
+    assert d["tau_a_bound"] >= math.log(chi) / r * (1 - 1e-12)
+
+
+#: certgen.periodic's simulated lower bound (nonlinear modes) averages the log growth of only 8 cycles; for
+#: short dwells the direction has not converged and the transient growth of a non-normal but stable loop
+#: reads as instability. On sampled_regional both modes coincide near the origin, so no periodic signal is
+#: unstable there, yet it reports 0.074 s (200 cycles give the correct, negative growth). Strict, so that
+#: the mark must go once periodic.py is fixed.
+PERIODIC_BUG = pytest.mark.xfail(strict=True, reason="certgen.periodic: 8-cycle growth estimate reads a stable "
+                                 "non-normal transient as instability (sampled_regional)")
+
+
+@pytest.mark.parametrize("spec", [pytest.param(p.stem, marks=PERIODIC_BUG) if p.stem == "sampled_regional"
+                                  else p.stem for p in SAMPLED])
+def test_periodic_lower_bound_never_exceeds_the_certified_bound(certs, spec):
+    d, d13 = certs[spec]
+    lower = d["tau_a_periodic_lower"]
+    if lower is not None:
+        assert 0 < lower <= d["tau_a_bound"]
+    if spec.startswith("zhang_tanwani"):
+        assert lower is not None  # both modes of the paper's loop are destabilised by fast periodic switching
+
+
+@pytest.mark.parametrize("spec", [p.stem for p in LINEAR])
+def test_direct_bound_is_verified_independently(certs, spec):
+    """The direct comparison (one full quadratic form on (x, e) per mode): its rate satisfies the same
+    flow-set inequality, its chi is exact, and the reported entry is ln(chi) / r, labelled as not the paper's."""
+    d, d13 = certs[spec]
+    path = SPECS / f"{spec}.yaml"
+    entry = [b for b in d["bounds"] if b["construction"].startswith("direct")]
+    assert entry and "not the paper's" in entry[0]["construction"]
+    floors = tuple(_theta(sm) for sm in d13["sampling"]["modes"])
+    val, des = direct_bound(build_model(load_spec(path).spec), floors)  # cached: the certificate's search
+    assert entry[0]["tau_a_bound"] == val
+    rates = []
+    for i, (M, g) in enumerate(zip(des.M, des.gains, strict=True)):
+        assert np.any(M[:2, 2:])  # a genuinely full form, not blkdiag(P_c, W)
+        assert _theta(g)[0] >= floors[i][0] and _theta(g)[1] >= floors[i][1]
+        verts, h = _vertex_maps(path, i)
+        N0s, S = _flow_forms(verts, h, M, g)
+        rates.append(min(float(sla.eigh(N0, S, eigvals_only=True)[0]) for N0 in N0s))
+    r = min(des.rates)
+    assert r <= min(rates) and r == pytest.approx(min(rates) * (1 - 1e-6), rel=1e-7)
+    chi = max(float(sla.eigh(Mq, Mp, eigvals_only=True)[-1]) for Mp in des.M for Mq in des.M if Mp is not Mq)
+    assert val == pytest.approx(math.log(chi) / r, rel=1e-6, abs=2e-9 / r)
+    assert val >= math.log(chi) / r * (1 - 1e-12)
+
+
+def test_rescale_keeps_the_flow_set_form_and_theta_follows_its_closed_form():
+    """beta -> t with mu^2 = (t - r) / (beta - r) keeps K = (beta - r) / mu^2 (so N), and
+    theta(t) = (rho / K)(1 - r / t) < rho / beta: the rescale lowers theta; with a floor the target is raised
+    just enough (docs/derivations.md §8)."""
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        r = float(rng.uniform(0.1, 2))
+        beta = r * float(10 ** rng.uniform(0.5, 5))
+        rho = float(10 ** rng.uniform(-3, 3))
+        t = float(rng.uniform(1.1 * r, beta))
+        g = {"beta_o": beta, "beta_c": beta, "rho_o": rho, "rho_c": rho, "gamma_o": 1.0, "gamma_c": 1.0}
+        _rescale(g, r, t, None)
+        K = beta - r
+        for ch in ("o", "c"):
+            assert g[f"beta_{ch}"] == t
+            assert (g[f"beta_{ch}"] - r) / g[f"mu_{ch}"] ** 2 == pytest.approx(K, rel=1e-12)
+        th = threshold_ratios(g)
+        assert th[0] == pytest.approx(rho / K * (1 - r / t), rel=1e-12) and th[0] < rho / beta
+        assert th[1] == pytest.approx(th[0] / 4, rel=1e-12)
+        # a floor at the un-rescaled theta (what the brief's rho >= theta* beta alone gives): no rescale left
+        floor = (0.999 * rho / beta, 0.999 * rho / (4 * beta))
+        g2 = {"beta_o": beta, "beta_c": beta, "rho_o": rho, "rho_c": rho}
+        _rescale(g2, r, t, floor)
+        th2 = threshold_ratios(g2)
+        assert th2[0] >= floor[0] and th2[1] >= floor[1]
+        assert t <= g2["beta_o"] <= beta
+        assert (g2["beta_o"] - r) / g2["mu_o"] ** 2 == pytest.approx(K, rel=1e-12)
