@@ -660,12 +660,17 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
             vdot = 2 * g.weight * _dot(e, mat(g.P_o, edot)) + 2 * _dot(x, mat(g.P_c, xdot))
             return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot
 
-        pts_o = _points(model, es + ds, points, seed)
-        pts_c = _points(model, xs + es, points, seed + 1)
-        pts_p = _points(model, xs + es + ds, points, seed + 2)
-        out.append(grid_check("V_o' <= -a_o V_o + gamma_o |d|^2", g.name, vo_margin, es + ds, pts_o))
-        out.append(grid_check("V_c' <= -a_c V_c + gamma_c V_o", g.name, vc_margin, xs + es, pts_c))
-        out.append(grid_check("V_p' <= -a_p V_p + gamma_p |d|^2", g.name, vp_margin, xs + es + ds, pts_p))
+        kinks = mode.nonlinear
+        pts_o = _points(model, es + ds, points, seed, kinks)
+        pts_c = _points(model, xs + es, points, seed + 1, kinks)
+        pts_p = _points(model, xs + es + ds, points, seed + 2, kinks)
+        claims = (("V_o' <= -a_o V_o + gamma_o |d|^2", vo_margin, es + ds, pts_o),
+                  ("V_c' <= -a_c V_c + gamma_c V_o", vc_margin, xs + es, pts_c),
+                  ("V_p' <= -a_p V_p + gamma_p |d|^2", vp_margin, xs + es + ds, pts_p))
+        for name, margin, coords, pts in claims:
+            out.append(grid_check(name, g.name, margin, coords, pts))
+            if mode.nonlinear:
+                out.append(_falsify(model, name, g.name, margin, coords, pts))
         # the same inequality as a quadratic form in (x, e, d): it holds iff this matrix is <= 0 (for an
         # LDI at every vertex, the form being affine in the vertex matrices); the worst vertex is kept
         Z = np.zeros
@@ -708,9 +713,33 @@ def cascade_checks(model: object, gains: Sequence[object], sb: object, points: i
     return out
 
 
-def _points(model: object, coords: Sequence[str], count: int, seed: int) -> Array:
-    """sample_points, pulled into the model's region when it declares one (disturbance clipped to its bound)."""
+#: values at and next to the kinks of abs, sign (0) and sat (+-1)
+KINKS = (0.0, 1e-7, -1e-7, 1.0, -1.0, 1 + 1e-7, 1 - 1e-7, -1 + 1e-7, -1 - 1e-7)
+
+
+def _falsify(model: object, name: str, mode: str, margin: Callable[[Any], Any], coords: Sequence[str],
+             pts: Array) -> Check:
+    """IPOPT from the five worst grid points (certgen.falsify), inside the region when one is declared."""
+    from certgen.falsify import falsify_check, with_box, worst_points
+
+    region = getattr(model, "region", None)
+    cons = None
+    if region is not None:
+        dmax = region.disturbance
+        box = {**region.box, **{c: (-dmax, dmax) for c in coords if c.startswith("d")}}
+        cons = with_box(lambda w: [], coords, box)
+    return falsify_check(name, mode, margin, coords, worst_points(margin, pts, 5), cons)
+
+
+def _points(model: object, coords: Sequence[str], count: int, seed: int, kinks: bool = False) -> Array:
+    """sample_points (a tenth of the rows with one coordinate at or next to a kink of abs/sat when
+    ``kinks``), pulled into the model's region when it declares one (disturbance clipped to its bound)."""
     pts = sample_points(len(coords), count, seed)
+    if kinks:
+        rng = np.random.default_rng(seed + 7919)
+        rows = rng.choice(pts.shape[0], pts.shape[0] // 10, replace=False)
+        cols = rng.integers(0, len(coords), rows.size)
+        pts[rows, cols] = rng.choice(KINKS, rows.size)
     region = getattr(model, "region", None)
     if region is None:
         return pts

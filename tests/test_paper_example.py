@@ -44,8 +44,9 @@ def sat(s: np.ndarray) -> np.ndarray:
     return np.clip(s, -1.0, 1.0)
 
 
-def run(spec: Path, out: Path) -> tuple[int, str, dict[str, Any]]:
-    res = CliRunner().invoke(app, ["analyze", str(spec), "--points", "2000", "-o", str(out), "--format", "json"])
+def run(spec: Path, out: Path, *extra: str) -> tuple[int, str, dict[str, Any]]:
+    res = CliRunner().invoke(app, ["analyze", str(spec), "--points", "2000", "-o", str(out), "--format", "json",
+                                   *extra])
     files = list(out.glob("*.json"))
     assert len(files) == 1, res.output
     return res.exit_code, res.output, json.loads(files[0].read_text())
@@ -54,6 +55,13 @@ def run(spec: Path, out: Path) -> tuple[int, str, dict[str, Any]]:
 @pytest.fixture(scope="module")
 def corrected(tmp_path_factory) -> tuple[int, str, dict[str, Any]]:
     return run(SPECS / "zhang_tanwani_2019.yaml", tmp_path_factory.mktemp("corrected"))
+
+
+@pytest.fixture(scope="module")
+def corrected_d13(tmp_path_factory) -> tuple[int, str, dict[str, Any]]:
+    """The D1-D3 design (the default is the threshold-floored LMI design, which D2 does not describe)."""
+    return run(SPECS / "zhang_tanwani_2019.yaml", tmp_path_factory.mktemp("corrected_d13"), "--objective",
+               "max-decay")
 
 
 @pytest.fixture(scope="module")
@@ -134,10 +142,11 @@ def test_theorem2_bound_is_the_closed_form_of_the_certified_constants(corrected)
     assert cert["tau_a_bound"] >= math.log(max(cert["chi_bar"], 1.0)) / (lam * c0)  # rounded up, never down
 
 
-def test_emitted_thresholds_satisfy_D2(corrected) -> None:
+def test_emitted_thresholds_satisfy_D2(corrected_d13) -> None:
     """D2 (quadratic, errata fixed): (w gamma_o + gamma_o^f) mu_o^2 <= (1 - lambda) beta_o and
-    (gamma_c_d + gamma_c^f) mu_c^2 <= (1 - lambda) beta_c, from the certificate's numbers."""
-    _, _, cert = corrected
+    (gamma_c_d + gamma_c^f) mu_c^2 <= (1 - lambda) beta_c, from the D1-D3 certificate's numbers."""
+    code, output, cert = corrected_d13
+    assert code == 0 and cert["objective"] == "max-decay", output
     lam = cert["sampling"]["lambda"]
     for g in cert["modes"]:
         f = by_name(cert["sampling"]["modes"], g["name"])

@@ -318,3 +318,27 @@ def test_sampled_flow_points_stay_in_the_region_and_in_the_flow_set() -> None:
     so, sc = pts[:, 7], pts[:, 8]
     assert np.all(np.linalg.norm(dy, axis=1) <= 0.3 * so * (1 + 1e-12))
     assert np.all(np.linalg.norm(dz, axis=1) <= 0.2 * sc * (1 + 1e-12))
+
+
+def test_falsification_stays_in_the_region_and_finds_a_false_claim() -> None:
+    """A decay rate ten times too large for the softening mode's error: the claim fails inside the box, and
+    IPOPT's witness is inside the box and really violates the claim (numpy on the hand-written field)."""
+    from certgen.check import _falsify, _points
+    from certgen.model import build_model
+    from certgen.spec.load import load_spec
+
+    model = build_model(load_spec(CASCADE).spec)
+
+    def margin(v: Any) -> Any:
+        e, d = v[0], v[1]
+        edot = -2 * e + 0.5 * e**3 + d
+        return -20.0 * e**2 + 1.0 * d**2 - 2 * e * edot  # V_o = e^2, a_o = 20 (true rate is < 4)
+
+    coords = ["e1", "d1"]
+    pts = _points(model, coords, 2000, 0, kinks=True)
+    chk = _falsify(model, "false claim", "softening", margin, coords, pts)
+    assert chk.status == "failed" and chk.witness is not None
+    e, d = chk.witness["e1"], chk.witness["d1"]
+    assert abs(e) <= 0.5 and abs(d) <= 0.0002 * (1 + 1e-12)
+    edot = -2 * e + 0.5 * e**3 + d
+    assert -20.0 * e**2 + d**2 - 2 * e * edot < 0

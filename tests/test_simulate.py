@@ -27,9 +27,9 @@ EVENT_RTOL = 1e-7
 W_RTOL = 1e-6
 
 
-def _setup(name: str):  # type: ignore[no-untyped-def]
+def _setup(name: str, objective: str | None = None):  # type: ignore[no-untyped-def]
     loaded = load_spec(SPECS / name)
-    return loaded, analyze_loaded(loaded, Options(points=1000))
+    return loaded, analyze_loaded(loaded, Options(points=1000, objective=objective))
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,9 @@ def zt():  # type: ignore[no-untyped-def]
 
 @pytest.fixture(scope="module")
 def di():  # type: ignore[no-untyped-def]
-    return _setup("sampled_double_integrator.yaml")
+    # the D1-D3 design: the default LMI design's bound (1e-4 s) makes the default horizon 3.5 tau_a too short
+    # for the convergence, event and baseline claims below
+    return _setup("sampled_double_integrator.yaml", "max-decay")
 
 
 @pytest.fixture(scope="module")
@@ -261,7 +263,14 @@ def test_check_switching_cli(tmp_path):
 
 def test_cli_simulate_writes_outputs_and_maps_exit_codes(tmp_path):
     runner = CliRunner()
-    spec = str(SPECS / "sampled_double_integrator.yaml")
+    # `simulate` analyzes with the spec's objective; pin D1-D3, whose bound (7.8 s) gives the default
+    # horizon 3.5 tau_a the switches and events asserted below (the default LMI design's is 1e-4 s)
+    text = (SPECS / "sampled_double_integrator.yaml").read_text(encoding="utf-8")
+    assert "design: {lambda: 0.5}" in text
+    pinned = tmp_path / "di_max_decay.yaml"
+    pinned.write_text(text.replace("design: {lambda: 0.5}", "design: {lambda: 0.5, objective: max-decay}"),
+                      encoding="utf-8")
+    spec = str(pinned)
     res = runner.invoke(app, ["simulate", spec, "--t-final", "6", "--switching", "random", "--seed", "3",
                               "--points", "1000", "-o", str(tmp_path)])
     assert res.exit_code == 0, res.output

@@ -158,24 +158,14 @@ def test_bound_is_ln_chi_over_the_rate_with_the_exact_chi(certs, spec):
     assert d["tau_a_bound"] >= math.log(chi) / r * (1 - 1e-12)
 
 
-#: certgen.periodic's simulated lower bound (nonlinear modes) averages the log growth of only 8 cycles; for
-#: short dwells the direction has not converged and the transient growth of a non-normal but stable loop
-#: reads as instability. On sampled_regional both modes coincide near the origin, so no periodic signal is
-#: unstable there, yet it reports 0.074 s (200 cycles give the correct, negative growth). Strict, so that
-#: the mark must go once periodic.py is fixed.
-PERIODIC_BUG = pytest.mark.xfail(strict=True, reason="certgen.periodic: 8-cycle growth estimate reads a stable "
-                                 "non-normal transient as instability (sampled_regional)")
-
-
-@pytest.mark.parametrize("spec", [pytest.param(p.stem, marks=PERIODIC_BUG) if p.stem == "sampled_regional"
-                                  else p.stem for p in SAMPLED])
+@pytest.mark.parametrize("spec", [p.stem for p in SAMPLED])
 def test_periodic_lower_bound_never_exceeds_the_certified_bound(certs, spec):
     d, d13 = certs[spec]
     lower = d["tau_a_periodic_lower"]
     if lower is not None:
         assert 0 < lower <= d["tau_a_bound"]
     if spec.startswith("zhang_tanwani"):
-        assert lower is not None  # both modes of the paper's loop are destabilised by fast periodic switching
+        assert lower is not None  # the paper's loops have an unstable periodic signal (near 1.4 s)
 
 
 @pytest.mark.parametrize("spec", [p.stem for p in LINEAR])
@@ -230,3 +220,19 @@ def test_rescale_keeps_the_flow_set_form_and_theta_follows_its_closed_form():
         assert th2[0] >= floor[0] and th2[1] >= floor[1]
         assert t <= g2["beta_o"] <= beta
         assert (g2["beta_o"] - r) / g2["mu_o"] ** 2 == pytest.approx(K, rel=1e-12)
+
+
+def test_a_failed_search_falls_back_to_max_decay_and_says_so(monkeypatch):
+    import certgen.tighten_sampled as ts
+    from certgen.errors import NumericalError
+
+    def fail(*_args: object, **_kw: object) -> None:
+        raise NumericalError("min-bound (sampled): no feasible (rate, chi) pair found")
+
+    monkeypatch.setattr(ts, "design_sampled_min_bound", fail)
+    path = SPECS / "sampled_double_integrator.yaml"
+    c = json.loads(analyze(path, Options(points=1000, compare=False)).to_json())
+    d13 = json.loads(analyze(path, Options(points=1000, objective="max-decay", compare=False)).to_json())
+    assert c["verdict"] == "certified" and c["objective"] == "max-decay"
+    assert "min-bound failed" in c["theorem"] and "no feasible" in c["theorem"]
+    assert c["tau_a_bound"] == d13["tau_a_bound"] and c["sampling"]["modes"] == d13["sampling"]["modes"]
