@@ -166,6 +166,8 @@ def simulate(
     z0: Annotated[str | None, typer.Option("--z0", help="Initial observer state (cascade: e(0)), comma-separated.")]
     = None,
     disturbance: Annotated[float, typer.Option(help="Cascade: amplitude A of d_i(t) = A sin((i + 1) t).")] = 0.0,
+    objective: Annotated[str | None, typer.Option(help="lyapunov | max-decay | min-bound (default: the spec's).")]
+    = None,
 ) -> None:
     """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
     from certgen.simreport import run_simulate
@@ -179,7 +181,10 @@ def simulate(
     opts = SimOptions(tau_a=tau_a, t_final=t_final, switching=switching, n0=n0, seed=seed, max_events=max_events,
                       eta0=(eta0, eta0) if eta0 is not None else None, period=period,
                       sampling="event" if period is None else "periodic", x0=x0v, z0=z0v, disturbance=disturbance)
-    code, text, msg = run_simulate(spec, opts, out, switch_list, points)
+    if objective is not None and objective not in ("lyapunov", "max-decay", "min-bound"):
+        _err(f"bad input: --objective: expected lyapunov, max-decay or min-bound, got {objective!r}")
+        raise typer.Exit(2)
+    code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective)
     if text:
         typer.echo(text)
     if msg:

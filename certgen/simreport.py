@@ -191,7 +191,7 @@ def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
 
 
 def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
-                 points: int = 2000) -> tuple[int, str, str]:
+                 points: int = 2000, objective: str | None = None) -> tuple[int, str, str]:
     """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
 
     Exit codes: 0 ran, 2 bad input (spec, options, switching log), 3 numerical failure or internal error.
@@ -207,7 +207,7 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
         _precheck(options, switch_list)
     except SpecError as exc:
         return 2, "", f"bad input: {exc.render()}"
-    res = run_spec(spec, None, points, None)
+    res = run_spec(spec, objective, points, None)
     if res.cert is None:
         return res.code, "", res.message
     try:

@@ -184,17 +184,26 @@ def _coverage(cert: Certificate, tau_a: float, sig: SwitchingSignal, adt_ok: boo
 
 def _resolve(cert: Certificate, model: Model, opt: SimOptions) -> tuple[float, float, float]:
     bound = cert.tau_a_bound
+    # the certified decay rate of the Lyapunov function the bound rests on (lambda c0, or a)
+    if cert.sampling is not None:
+        rate = cert.sampling.lambda_ * cert.sampling.c0
+    else:
+        rate = cert.a if cert.a is not None else 0.0
+    rate = rate if math.isfinite(rate) and rate > 0 else 1.0
     tau_a = opt.tau_a
     if tau_a is None:
         if bound is None:
             raise SpecError("--tau-a", "the certificate has no ADT bound; give --tau-a explicitly")
-        tau_a = DEFAULT_TAU_FACTOR * bound if bound > 0 else 1.0
+        # just above the bound, but not below a tenth of the decay time: a bound of 1e-4 s would otherwise
+        # mean 10^5 switches before the state has decayed at all (any tau_a above the bound is covered)
+        tau_a = max(DEFAULT_TAU_FACTOR * bound, 0.1 / rate) if bound > 0 else 1.0
     if not (math.isfinite(tau_a) and tau_a > 0):
         raise SpecError("--tau-a", f"must be a positive number; got {tau_a!r}")
     n0 = cert.N0 if opt.n0 is None else opt.n0
     if not (math.isfinite(n0) and n0 >= 1):
         raise SpecError("--n0", f"must be >= 1; got {n0!r}")
-    t_final = opt.t_final if opt.t_final is not None else (DEFAULT_SWITCHES + 0.5) * tau_a
+    # long enough for DEFAULT_SWITCHES switches and for the certified decay of S by e^-5
+    t_final = opt.t_final if opt.t_final is not None else max((DEFAULT_SWITCHES + 0.5) * tau_a, 5.0 / rate)
     if not (math.isfinite(t_final) and t_final > 0):
         raise SpecError("--t-final", f"must be a positive number; got {t_final!r}")
     if opt.sampling not in ("event", "periodic"):
@@ -333,6 +342,11 @@ def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array,
     g_old = [ev(t, y) for ev in events]
     ts, ys, big = [t], [y], 0.0
     while t < t1:
+        if t1 - t <= 10 * eps * max(1.0, abs(t)):
+            # a remainder of rounding size (switch times are sums of floats): the state cannot move over it
+            ts.append(t1)
+            ys.append(y)
+            break
         h = min(h, max_step, t1 - t)
         rejected = False
         while True:

@@ -309,3 +309,26 @@ def test_periodic_baseline_bisection(di):
     assert res.stats["state_norm_final"] <= 1e-2
     assert res.stats["sampling"]["periodic"]["events"] == math.ceil(30.0 / h) - 1
     assert not res.covered and "periodic sampling is a baseline" in res.coverage
+
+
+def test_a_rounding_sized_interval_is_not_an_integration_failure():
+    """Switch times are sums of floats: an interval [t, t + 1 ulp] must end at once, not abort with 'step
+    size below machine precision' (this failed on cascade_three_mode's default dwell 0.0963342052)."""
+    from certgen.simulate import _flow
+
+    t0 = 0.0963342052
+    t1 = np.nextafter(t0, 1.0)
+    s0 = np.array([1.0, -2.0])
+    out = _flow(lambda t, y: -y, t0, t1, s0, SimOptions(), [], 1.0, None)
+    assert out.t[-1] == t1 and np.array_equal(out.y[:, -1], s0)
+
+
+def test_default_run_is_covered_and_long_enough_to_decay():
+    """The default dwell and horizon: tau_a = max(1.01 bound, 0.1 / a), horizon >= 5 / a (S decays by e^-5)."""
+    loaded = load_spec(SPECS / "cascade_three_mode.yaml")
+    cert = analyze_loaded(loaded, Options(points=1000, compare=False))
+    res = simulate(loaded, cert, SimOptions())
+    assert cert.a is not None and cert.tau_a_bound is not None
+    assert res.tau_a == pytest.approx(max(1.01 * cert.tau_a_bound, 0.1 / cert.a), rel=1e-12)
+    assert res.covered
+    assert res.data[-1, 0] >= 5.0 / cert.a * (1 - 1e-12)
