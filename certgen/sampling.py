@@ -443,7 +443,7 @@ def _thresholds_text(t2: Theorem2) -> str:
 
 def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, t2: Theorem2, lmi_used: bool,
                   d13: Theorem2, floors: tuple[tuple[float, float], ...], checks: list[Check], proofs: list[Check],
-                  compare: bool = True) -> tuple[list[object], float | None]:
+                  compare: bool = True, floored: bool = True) -> tuple[list[object], float | None]:
     """Theorem 2's bound under every objective and construction, and the periodic lower bound of the
     unsampled loop. ``t2`` is the certificate's design, ``d13`` the D1-D3 design of the per-block objective
     (the same as ``t2`` unless the LMI design was chosen) and ``floors`` the relative thresholds of ``d13``."""
@@ -456,7 +456,8 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
     status = "failed" if any(c.status == "failed" for c in checks) else (
         "proved" if proofs and all(c.status == "proved" for c in proofs)
         and not any(sm.nonlinear for sm in model.sampled) else "passed")
-    out: list[object] = [BoundEntry(objective=objective, construction=LMI_FLOOR if lmi_used else D13,
+    out: list[object] = [BoundEntry(objective=objective,
+                                    construction=(LMI_FLOOR if floored else LMI_FREE) if lmi_used else D13,
                                     tau_a_bound=t2.tau_bound, status=status,
                                     detail="the certificate's objective" + (f"; {_thresholds_text(t2)}"
                                                                             if lmi_used else ""))]
@@ -479,9 +480,10 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
                                   detail=str(exc)))
     if compare and not any(m.given is not None for m in model.modes):
         runs: list[tuple[str, str, tuple[tuple[float, float], ...] | None]] = []
-        if not lmi_used:
+        if not lmi_used or not floored:
             runs.append(("min-bound", LMI_FLOOR, floors))
-        runs.append(("min-bound, no threshold floor", LMI_FREE, None))
+        if not lmi_used or floored:
+            runs.append(("min-bound, no threshold floor", LMI_FREE, None))
         for name, construction, fl in runs:
             try:
                 _, t2o = _min_bound_design(model, lam, fl)
@@ -593,10 +595,11 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
 
     d13_gains, d13 = gains, theorem2(model, gains, lam)
     floors = floors_of(d13.filters)
+    floored = getattr(spec.design, "threshold_floor", "d1-d3") == "d1-d3"
     lmi_design: tuple[list[ModeGains], Theorem2] | None = None
     if want_min_bound and not any(m.given is not None for m in model.modes):
         try:
-            cand = _min_bound_design(model, lam, floors)
+            cand = _min_bound_design(model, lam, floors if floored else None)
             if d13.tau_bound is None or (cand[1].tau_bound is not None and cand[1].tau_bound < d13.tau_bound):
                 lmi_design = cand
             else:
@@ -618,7 +621,12 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
                    "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it) and the "
                    "relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / (4 beta_c) floored per mode at "
-                   "those of the D1-D3 design, so the rule is never finer than D1-D3's in that sense")
+                   "those of the D1-D3 design, so the rule is never finer than D1-D3's in that sense"
+                   if floored else
+                   "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
+                   "certified directly as one LMI per mode and NO threshold floor (design.threshold_floor: none): "
+                   "the smallest bound, with event thresholds far finer than D1-D3's, so this rule samples far "
+                   "more often")
     else:
         gains, t2 = d13_gains, d13
         new_checks, proofs, new_reasons = _verify_design(model, gains, t2, lam, options.points, lmi=False)
@@ -638,7 +646,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
         reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
-                                  proofs, options.compare)
+                                  proofs, options.compare, floored)
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")

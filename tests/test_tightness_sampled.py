@@ -236,3 +236,27 @@ def test_a_failed_search_falls_back_to_max_decay_and_says_so(monkeypatch):
     assert c["verdict"] == "certified" and c["objective"] == "max-decay"
     assert "min-bound failed" in c["theorem"] and "no feasible" in c["theorem"]
     assert c["tau_a_bound"] == d13["tau_a_bound"] and c["sampling"]["modes"] == d13["sampling"]["modes"]
+
+
+def test_threshold_floor_none_gives_the_smallest_bound_and_keeps_the_floored_one_beside_it(tmp_path: Path) -> None:
+    """design.threshold_floor: none drops the floor constraints, so its bound can only be smaller (1e-9
+    relative for the search); the floored design is then listed as a comparison, and the report of the
+    certificate's relative thresholds shows they are finer than D1-D3's."""
+    data = _load(SPECS / "zhang_tanwani_2019_linear.yaml")
+    data["design"]["threshold_floor"] = "none"
+    path = tmp_path / "nofloor.yaml"
+    with path.open("w") as fh:
+        YAML().dump(data, fh)
+    free = analyze(path, OPTS)
+    floored = analyze(SPECS / "zhang_tanwani_2019_linear.yaml", OPTS)
+    assert free.verdict == "certified" and floored.verdict == "certified"
+    assert free.objective == "min-bound" and "NO threshold floor" in free.theorem
+    assert free.tau_a_bound is not None and floored.tau_a_bound is not None
+    assert free.tau_a_bound <= floored.tau_a_bound * (1 + 1e-9)
+    lmi = [b for b in free.bounds if b.objective.startswith("min-bound") and not b.construction.startswith("direct")]
+    assert free.tau_a_bound <= min(b.tau_a_bound for b in lmi if b.tau_a_bound is not None) * (1 + 1e-9)
+    assert any(b.construction.endswith("floored at the D1-D3 rule's") for b in free.bounds[1:])
+    assert free.sampling is not None and floored.sampling is not None
+    th_free = min(min(threshold_ratios(m.model_dump())) for m in free.sampling.modes)
+    th_floor = min(min(threshold_ratios(m.model_dump())) for m in floored.sampling.modes)
+    assert th_free < th_floor

@@ -42,6 +42,9 @@ class SampledDesign(_Base):
         0.5, alias="lambda", description="lambda of D2-D3 and Theorem 2, in (0, 1)"
     )
     objective: Objective = "min-bound"
+    threshold_floor: Literal["d1-d3", "none"] = Field(
+        "d1-d3", description="min-bound only: floor the relative event thresholds at those of the D1-D3 design "
+        "(default), or none (the smallest bound, with far finer thresholds: many more events)")
 
 
 class Given(_Base):
