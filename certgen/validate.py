@@ -223,6 +223,9 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         elif code in (2, 3):
             errors += 1
             ET.SubElement(case, "error", message=OUTCOME[code]).text = _xml(detail)
+        else:
+            # a passing case still says what it passed with (CI dashboards show system-out)
+            ET.SubElement(case, "system-out").text = _xml(detail)
     suite.set("failures", str(failures))
     suite.set("errors", str(errors))
     suite.set("time", f"{total:.3f}")

@@ -50,7 +50,8 @@ def test_junit_names_every_spec_with_its_outcome(tmp_path: Path) -> None:
         case = cases[str(p)]
         assert code in (0, 1), msg
         if code == 0:
-            assert list(case) == [], f"{p} is certified but its test case is not a pass"
+            assert [child.tag for child in case] == ["system-out"], f"{p} is certified but its test case is not a pass"
+            assert cert is not None and ("REGIONAL" in (case[0].text or "")) == cert.regional
         else:
             assert [child.tag for child in case] == ["failure"]
     for p in bad:
