@@ -647,12 +647,18 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
     r = cert.region
     if r is None:
         return ()
-    box = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in sorted(r.box.items()))
+    from certgen.region import Region
+
+    box = Region({k: (v[0], v[1]) for k, v in r.box.items()}).describe()
+    sampled = cert.sampling is not None
     facts = [f"declared box: {box}",
-             f"invariant level c* = {r.level:.6g} (set by mode {r.limiting_mode}); every state with V at most c* "
-             "lies in the box (exact containment proofs in the checks)",
-             f"initial states: level below {r.initial_level:.6g} = c* / max(chi, 1)^N0",
-             f"disturbance allowed: sup |d| <= {r.disturbance:g}"]
+             f"invariant level c* = {r.level:.6g} (set by mode {r.limiting_mode}); every state with "
+             + ("V + eta_o + eta_c" if sampled else "V") + " at most c* lies in the box"
+             + (" (sampling errors on the flow set included)" if sampled else "")
+             + " (exact containment proofs in the checks)",
+             f"initial states: level below {r.initial_level:.6g} = c* / max(chi, 1)^N0"]
+    if not sampled:
+        facts.append(f"disturbance allowed: sup |d| <= {r.disturbance:g}")
     if r.disturbance_limit is not None:
         facts.append(f"this design tolerates sup |d| < {r.disturbance_limit:.6g} (for large enough tau_a)")
     return tuple(facts)
