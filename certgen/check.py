@@ -726,7 +726,7 @@ def _falsify(model: object, name: str, mode: str, margin: Callable[[Any], Any], 
     cons = None
     if region is not None:
         dmax = region.disturbance
-        box = {**region.box, **{c: (-dmax, dmax) for c in coords if c.startswith("d")}}
+        box = {**region.box, **({c: (-dmax, dmax) for c in coords if c.startswith("d")} if dmax > 0 else {})}
         cons = with_box(lambda w: [], coords, box)
     return falsify_check(name, mode, margin, coords, worst_points(margin, pts, 5), cons)
 
@@ -747,8 +747,22 @@ def _points(model: object, coords: Sequence[str], count: int, seed: int, kinks: 
 
     assert isinstance(region, Region)
     dmax = region.disturbance
-    clip = {c: (-dmax, dmax) for c in coords if c.startswith("d")}
-    return box_points(pts, coords, region, extra=count // 4, seed=seed, clip=clip)
+    # with no disturbance declared the enclosures leave d unbounded (nonlinear.cascade_box): so do the points
+    clip = {c: (-dmax, dmax) for c in coords if c.startswith("d")} if dmax > 0 else {}
+    out = box_points(pts, coords, region, extra=count // 4, seed=seed, clip=clip)
+    if kinks:
+        # the radial scaling moved the kink values: put them back, inside the box
+        rng = np.random.default_rng(seed + 104729)
+        rows = rng.choice(out.shape[0], out.shape[0] // 10, replace=False)
+        cols = rng.integers(0, len(coords), rows.size)
+        out[rows, cols] = rng.choice(KINKS, rows.size)
+        lo = np.array([region.box.get(c, (-np.inf, np.inf))[0] for c in coords])
+        hi = np.array([region.box.get(c, (-np.inf, np.inf))[1] for c in coords])
+        for c, (a, b) in clip.items():
+            j = list(coords).index(c)
+            lo[j], hi[j] = a, b
+        out = np.clip(out, lo, hi)
+    return out
 
 
 def cascade_rhs(mode: object) -> tuple[_Rhs, _Rhs]:

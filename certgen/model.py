@@ -242,7 +242,8 @@ def _sampled(spec: SampledSpec) -> Model:
 
     n0, _, ny0 = sampled_dims(spec)
     region = region_from_spec(spec, [f"x{i + 1}" for i in range(n0)] + [f"e{i + 1}" for i in range(n0)]
-                              + [f"dy{i + 1}" for i in range(ny0)] + [f"dz{i + 1}" for i in range(n0)])
+                              + [f"dy{i + 1}" for i in range(ny0)] + [f"dz{i + 1}" for i in range(n0)],
+                              disturbance=False)
     sampled = []
     for index, m in enumerate(spec.modes):
         if not _is_linear(m):

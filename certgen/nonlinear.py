@@ -21,6 +21,7 @@ constants take the worst vertex. An unbounded entry means the term is not global
 from __future__ import annotations
 
 import itertools
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -136,10 +137,19 @@ def require_lipschitz(exprs: list[Any], variables: list[Any], path: str,
         for v, iv in zip(variables, row, strict=True):
             if not iv.bounded:
                 if box:
-                    free = sorted(str(u) for u in exprs[j].free_symbols if u not in box)
+                    free = sorted(str(u) for u in exprs[j].free_symbols
+                                  if u not in box or not box[u].bounded)
+                    if not free:
+                        raise SpecError(f"{path}[{j}]",
+                                        f"{exprs[j]}: interval arithmetic finds no bound on its derivative in {v} at "
+                                        "some point of the declared region, although every variable in it is bounded "
+                                        "(sqrt or sign at 0, for instance); a box cannot fix this: rewrite the term "
+                                        "(e.g. x1*abs(x1) for x1**2*sign(x1)) or drop it")
+                    what = [f"region.disturbance (for {u})" if re.fullmatch(r"d[0-9]+", u) else f"{u} in region.box"
+                            for u in free]
                     raise SpecError(f"{path}[{j}]",
                                     f"{exprs[j]} has an unbounded derivative in {v} on the declared region; "
-                                    f"bound {', '.join(free) or 'its variables'} in region.box")
+                                    f"declare {', '.join(what)}")
                 raise SpecError(f"{path}[{j}]",
                                 f"{exprs[j]} has an unbounded derivative in {v} over the whole space (not globally "
                                 "Lipschitz); certgen certifies such terms only on a declared region: add "
@@ -160,15 +170,23 @@ def _safe_box(exprs: list[Any], variables: list[Any], path: str,
     return jacobian_box(exprs, variables, box)
 
 
-def _vertices(box: list[list[Interval]], what: str, mode: str, regional: bool = False) -> list[Array]:
+def _vertices(box: list[list[Interval]], what: str, mode: str, regional: bool = False,
+              culprits: str = "") -> list[Array]:
     lo = np.array([[iv.lo for iv in row] for row in box], dtype=float)
     hi = np.array([[iv.hi for iv in row] for row in box], dtype=float)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         if regional:
+            hint = (f"bound {culprits} in region.box" if culprits else
+                    "every variable in it is bounded, so a term is not Lipschitz at some point of the region")
             raise SpecError("region.box", f"mode {mode}: {what}: the Jacobian enclosure is unbounded on the "
-                            "declared region; bound more coordinates (x, e, dy, dz) in region.box")
+                            f"declared region; {hint}")
         raise SpecError(f"mode {mode}", f"{what}: unbounded Jacobian enclosure (not globally Lipschitz); add "
                         "region: {box: ...} for a regional certificate")
+    # interval arithmetic here rounds to nearest, not outward: widen every uncertain entry by a few ulps
+    # (point entries come from exact integer arithmetic and stay points, so no vertex is added)
+    unc = hi > lo
+    lo = np.where(unc, lo - 4 * np.spacing(np.abs(lo)), lo)
+    hi = np.where(unc, hi + 4 * np.spacing(np.abs(hi)), hi)
     idx = list(zip(*np.nonzero(hi > lo), strict=True))
     if len(idx) > MAX_UNCERTAIN:
         raise SpecError(f"mode {mode}", f"{what}: {len(idx)} uncertain Jacobian entries; at most {MAX_UNCERTAIN}")
@@ -211,6 +229,24 @@ def sampled_box(sm: SymbolicMode, region: Any) -> dict[Any, Interval]:
     return box
 
 
+def _culprits(exprs: list[Any], jac: list[list[Interval]], box: Mapping[Any, Interval], sm: SymbolicMode) -> str:
+    """Region coordinates to bound so that the unbounded entries of ``jac`` become bounded: the unbounded
+    free symbols of their rows, in the spec's names (w_i = e_i + d_z,i names both)."""
+    if not box:
+        return ""
+    label = {**{x: f"x{i + 1}" for i, x in enumerate(sm.xs)}, **{e: f"e{i + 1}" for i, e in enumerate(sm.es)},
+             **{w: f"e{i + 1}/dz{i + 1}" for i, w in enumerate(sm.ws)},
+             **{d: f"dy{i + 1}" for i, d in enumerate(sm.dys)}}
+    names: set[str] = set()
+    for ex, row in zip(exprs, jac, strict=True):
+        if all(iv.bounded for iv in row):
+            continue
+        for u in ex.free_symbols:
+            if u in label and not box.get(u, Interval(-INF, INF)).bounded:
+                names.add(label[u])
+    return ", ".join(sorted(names))
+
+
 def enclose_mode(sm: SymbolicMode, region: Any = None) -> Enclosure:
     """The polytopic enclosures of the module docstring, over the whole space or over a declared region;
     ``reasons`` says why the cascade form fails."""
@@ -245,7 +281,9 @@ def enclose_mode(sm: SymbolicMode, region: Any = None) -> Enclosure:
         "G": jacobian_box(list(sm.phi), list(sm.dys), box),
         "H": jacobian_box(list(sm.h), list(sm.xs), box),
     }
-    verts = {k: tuple(_vertices(v, k, sm.name, bool(box))) for k, v in boxes.items()}
+    exprs_of = {"A_c": F0, "B": list(sm.F), "A_o": phi0, "G": list(sm.phi), "H": list(sm.h)}
+    verts = {k: tuple(_vertices(v, k, sm.name, bool(box), _culprits(exprs_of[k], v, box, sm)))
+             for k, v in boxes.items()}
     return Enclosure(verts["A_c"], verts["B"], verts["A_o"], verts["G"], verts["H"],
                      {k: [[(iv.lo, iv.hi) for iv in row] for row in v] for k, v in boxes.items()}, tuple(reasons))
 
@@ -380,7 +418,10 @@ def cascade_box(cx: CascadeExprs | None, region: Any, names: dict[str, Any] | No
     syms = names if names is not None else {s.name: s for s in (*cx.xs, *cx.es, *cx.ds)}  # type: ignore[union-attr]
     box = {s: region.interval(k) for k, s in syms.items() if k in region.box}
     dmax = float(region.disturbance)
-    box.update({s: Interval(-dmax, dmax) for k, s in syms.items() if k.startswith("d")})
+    if dmax > 0:
+        # with no disturbance declared d stays unbounded, so that the reported ISS gains are the global ones
+        # and not the zero gains of d in [0, 0]
+        box.update({s: Interval(-dmax, dmax) for k, s in syms.items() if k.startswith("d")})
     return box
 
 

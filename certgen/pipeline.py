@@ -303,14 +303,18 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     proofs += [c for c in region_checks if c.method == "exact"]
     if region_reason:
         reasons.append(region_reason)
-    if region_cert is not None:
-        from dataclasses import replace
+    from dataclasses import replace
 
+    if region_cert is not None:
         sb = replace(sb, tau_a_bound=tau_regional)
         theorem += "; regional: the invariance argument of docs/derivations.md §9 on the declared region"
+    elif region_reason:
+        # the global formula's number is no bound of a regional spec: report none (the reason says why)
+        sb = replace(sb, tau_a_bound=None)
     reasons += failed_check_reasons(checks)
     if sb.tau_a_bound is None:
-        reasons.append("no ADT bound: a = min_p a_p is not positive")
+        if not region_reason:
+            reasons.append("no ADT bound: a = min_p a_p is not positive")
     elif tau_a is not None and not tau_a > sb.tau_a_bound:
         pair = f"{sb.chi_pair[0]}->{sb.chi_pair[1]}" if sb.chi_pair else "-"
         reasons.append(

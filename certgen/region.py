@@ -64,18 +64,22 @@ def _coord_key(item: tuple[str, object]) -> tuple[int, str, int]:
     return order, head, int(name[len(head):] or 0)
 
 
-def region_from_spec(spec: object, coords: Sequence[str]) -> Region | None:
+def region_from_spec(spec: object, coords: Sequence[str], disturbance: bool = True) -> Region | None:
     """The spec's ``region`` checked against the coordinates of its kind (``None`` when absent).
 
     Raises
     ------
     SpecError
         ``region.box.<name>`` for an unknown coordinate or an interval that does not contain 0 in its
-        interior (the LDI argument runs along the segment from the origin).
+        interior (the LDI argument runs along the segment from the origin); ``region.disturbance`` when
+        the kind has no disturbance input (``disturbance=False``).
     """
     reg = getattr(spec, "region", None)
     if reg is None:
         return None
+    if not disturbance and reg.disturbance > 0:
+        raise SpecError("region.disturbance", "the sampled-output-feedback kind has no external disturbance "
+                        "(its only inputs are the sampling errors, bounded by the event rule); remove it")
     box: dict[str, tuple[float, float]] = {}
     for name, (lo, hi) in reg.box.items():
         if name not in coords:
