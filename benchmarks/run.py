@@ -142,6 +142,10 @@ def startup_rows(reps: int) -> list[Row]:
     rows.append(Row("start-up", f"certgen analyze {Path(DEMO).name}",
                     repeat(lambda: wall([CERTGEN, "analyze", DEMO]), max(3, reps // 2)),
                     "import cvxpy, sympy, casadi", imports, "s", f"exit {ok}, 20k points per grid check"))
+    # the certificate alone: no side-by-side searches, no periodic lower bound (what validate runs)
+    rows.append(Row("start-up", f"certgen analyze --no-compare {Path(DEMO).name}",
+                    repeat(lambda: wall([CERTGEN, "analyze", "--no-compare", DEMO]), max(3, reps // 2)),
+                    "import cvxpy, sympy, casadi", imports, "s", "20k points per grid check"))
     return rows
 
 

@@ -44,7 +44,8 @@ def _root(
     """certgen: ISS Lyapunov certificates and ADT bounds for switched cascades."""
 
 
-def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None) -> tuple[int, Certificate | None, str]:
+def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None,
+            compare: bool = True) -> tuple[int, Certificate | None, str]:
     """Analyze one spec; returns (exit code, certificate or None, message). Never raises.
 
     The classification lives in :func:`certgen.validate.run_spec`, which also returns where a spec
@@ -52,7 +53,7 @@ def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None)
     """
     from certgen.validate import run_spec
 
-    res = run_spec(spec, objective, points, tau_a)
+    res = run_spec(spec, objective, points, tau_a, compare)
     return res.code, res.cert, res.message
 
 
@@ -66,6 +67,9 @@ def analyze(
     tau_a: Annotated[float | None, typer.Option("--tau-a", help="Override dwell.tau_a: is it certified?")] = None,
     simulate: Annotated[bool, typer.Option("--simulate", help="Also simulate the certified loop and embed "
                                            "the plots and statistics in the reports (needs -o).")] = False,
+    compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the bounds under the "
+                                          "other objectives and constructions and the periodic lower bound "
+                                          "(they never change the certificate).")] = True,
 ) -> None:
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
     formats = [f.strip() for f in fmt.split(",") if f.strip()]
@@ -74,7 +78,7 @@ def analyze(
         _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes lyapunov, max-decay, "
              "min-bound")
         raise typer.Exit(EXIT_SPEC)
-    code, cert, msg = run_one(spec, objective, points, tau_a)
+    code, cert, msg = run_one(spec, objective, points, tau_a, compare)
     if cert is None:
         _err(msg)
         raise typer.Exit(code)
@@ -123,11 +127,13 @@ def validate(
              "grew or a lost 'certified' verdict is a regression (exit 1).")] = None,
     tolerance: Annotated[float, typer.Option(min=0.0, help="Relative growth of tau_a_bound allowed "
                                                            "against --baseline.")] = 1e-6,
+    compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the side-by-side bounds "
+                                          "(slower; the verdict and bound do not depend on them).")] = False,
 ) -> None:
     """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
     from certgen.validate import run_validate
 
-    raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance))
+    raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare))
 
 
 @app.command()

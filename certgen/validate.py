@@ -55,14 +55,17 @@ class RunResult:
     path: str | None = None
 
 
-def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None) -> RunResult:
-    """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set)."""
+def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
+             compare: bool = True) -> RunResult:
+    """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
+    ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
+    certificate's own bound or verdict)."""
     from certgen.errors import NumericalError, SpecError
 
     try:
         from certgen.pipeline import Options, analyze
 
-        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a))
+        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare))
     except SpecError as exc:
         return RunResult(2, None, f"spec error: {exc.render()}", exc.file or str(spec), exc.line, exc.path)
     except NumericalError as exc:
@@ -158,7 +161,7 @@ def _printable(text: str) -> str:
 
 
 def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
-                 baseline: Path | None = None, tolerance: float = 1e-6) -> int:
+                 baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False) -> int:
     """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0).
 
     Parameters
@@ -192,7 +195,7 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     total = 0.0
     for f in files:
         start = time.perf_counter()
-        res = run_spec(f, None, points, None)
+        res = run_spec(f, None, points, None, compare)
         elapsed = time.perf_counter() - start
         total += elapsed
         code, cert = res.code, res.cert

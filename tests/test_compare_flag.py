@@ -1,0 +1,31 @@
+"""--no-compare (analyze) and validate's default skip only the side-by-side bounds and the simulated periodic
+lower bound: the certificate's own numbers are identical (exact float equality, same seeds, same solver
+path)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from certgen.cli import app
+from tests.conftest import SPECS
+
+
+def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
+    spec = SPECS / "zhang_tanwani_2019_linear.yaml"
+    outs = {}
+    for flag in ("--compare", "--no-compare"):
+        out = tmp_path / flag.strip("-")
+        res = CliRunner().invoke(app, ["analyze", str(spec), flag, "--points", "1000", "--format", "json", "-o",
+                                       str(out)])
+        assert res.exit_code == 0, res.output
+        outs[flag] = json.loads((out / "zhang-tanwani-2019-linear.json").read_text())
+    full, bare = outs["--compare"], outs["--no-compare"]
+    assert len(full["bounds"]) > 1 and len(bare["bounds"]) == 1
+    # linear modes keep their (cheap, monodromy) lower bound; its scan range follows the bounds compared
+    assert full["tau_a_periodic_lower"] is not None
+    assert bare["tau_a_periodic_lower"] is None or bare["tau_a_periodic_lower"] <= bare["tau_a_bound"]
+    for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
+        assert full[key] == bare[key], key
