@@ -21,3 +21,16 @@ def write_spec(tmp_path: Path):
         return p
 
     return _write
+
+
+def vp_matrix(cert: object, i: int) -> object:
+    """M_p = blkdiag(P_c, weight P_o) of mode i, read from a certificate (V_p(x, e) = z'M_p z)."""
+    import numpy as np
+
+    m = cert.modes[i]  # type: ignore[attr-defined]
+    Pc, Po = np.array(m.P_c), np.array(m.P_o)
+    nc, no = len(Pc), len(Po)
+    M = np.zeros((nc + no, nc + no))
+    M[:nc, :nc] = Pc
+    M[nc:, nc:] = m.weight * Po
+    return M

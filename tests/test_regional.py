@@ -30,7 +30,7 @@ from typer.testing import CliRunner
 from certgen.certificate import Certificate
 from certgen.cli import app
 from certgen.pipeline import Options, analyze
-from tests.conftest import SPECS
+from tests.conftest import SPECS, vp_matrix
 
 OPTS = Options(points=2000)
 CASCADE = SPECS / "cascade_regional.yaml"
@@ -60,13 +60,7 @@ def sampled_cert() -> Certificate:
 
 
 def _M(cert: Certificate, i: int) -> np.ndarray:
-    m = cert.modes[i]
-    Pc, Po = np.array(m.P_c), np.array(m.P_o)
-    nc, no = len(Pc), len(Po)
-    M = np.zeros((nc + no, nc + no))
-    M[:nc, :nc] = Pc
-    M[nc:, nc:] = m.weight * Po
-    return M
+    return vp_matrix(cert, i)  # type: ignore[return-value]
 
 
 def _radius(box: dict[str, list[float]], name: str) -> float:

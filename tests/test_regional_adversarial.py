@@ -37,7 +37,7 @@ from typer.testing import CliRunner
 from certgen.certificate import Certificate
 from certgen.cli import app
 from certgen.pipeline import Options, analyze
-from tests.conftest import SPECS
+from tests.conftest import SPECS, vp_matrix
 
 Arr = np.ndarray
 
@@ -94,13 +94,7 @@ def _with_disturbance(d: float) -> dict[str, Any]:
 
 
 def _M(cert: Certificate, i: int) -> Arr:
-    m = cert.modes[i]
-    Pc, Po = np.array(m.P_c), np.array(m.P_o)
-    nc, no = len(Pc), len(Po)
-    M = np.zeros((nc + no, nc + no))
-    M[:nc, :nc] = Pc
-    M[nc:, nc:] = m.weight * Po
-    return M
+    return vp_matrix(cert, i)  # type: ignore[return-value]
 
 
 @pytest.fixture(scope="module")
