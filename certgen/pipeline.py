@@ -413,8 +413,7 @@ def _cascade_region(loaded: LoadedSpec, model: object, gains: Sequence[object],
         return None, [], f"regional certificate: {why}", None
     checks: list[Check] = []
     for g in gs:
-        checks += [c for c in containment_checks(g.name, g.M(), names, region, claim.level)
-                   if isinstance(c, Check)]
+        checks += containment_checks(g.name, g.M(), names, region, claim.level)
     cert = RegionCert(box={k: [lo, hi] for k, (lo, hi) in region.box.items()}, disturbance=region.disturbance,
                       level=claim.level, initial_level=claim.initial_level, limiting_mode=claim.limiting,
                       statement=claim.statement, disturbance_limit=claim.disturbance_limit)

@@ -263,7 +263,7 @@ def sampled_region(model: object, gains: Sequence[object], filters: Sequence[obj
     checks: list[Check] = []
     for name, M, mu_o, mu_c in forms:
         scale = {**{f"dy{i + 1}": mu_o for i in range(ny)}, **{f"dz{i + 1}": mu_c for i in range(n)}}
-        checks += [c for c in containment_checks(name, M, names, region, claim.level, scale) if isinstance(c, Check)]
+        checks += containment_checks(name, M, names, region, claim.level, scale)
     cert = RegionCert(box={k: [lo, hi] for k, (lo, hi) in region.box.items()}, disturbance=0.0, level=claim.level,
                       initial_level=claim.initial_level, limiting_mode=claim.limiting, statement=claim.statement)
     return cert, checks, None
