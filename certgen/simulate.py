@@ -182,6 +182,28 @@ def _coverage(cert: Certificate, tau_a: float, sig: SwitchingSignal, adt_ok: boo
     return True, f"covered by the certificate: tau_a = {tau_a:.6g} > bound {bound:.6g}, ADT signal, event rule"
 
 
+def _regional_start(cert: Certificate, model: Model, opt: SimOptions, first: int) -> SimOptions:
+    """For a regional certificate without a given initial state: the default direction (x0 = ones; e0 = ones,
+    resp. z0 = 0) scaled into the certified initial set, V(x0, e0) = level/2 (cascade) or level/4 (sampled,
+    whose filter states start at most at level/4 each), so that the default run is one the certificate covers."""
+    import dataclasses
+
+    if cert.region is None or opt.x0 is not None or opt.z0 is not None:
+        return opt
+    m = cert.modes[first]
+    Pc, Po = np.array(m.P_c), np.array(m.P_o)
+    nc, no = len(Pc), len(Po)
+    sampled = model.kind != "cascade"
+    x = np.ones(nc)
+    e = -x if sampled else np.ones(no)  # sampled: z0 = 0, so e0 = z0 - x0
+    v = float(x @ Pc @ x + m.weight * e @ Po @ e)
+    target = cert.region.initial_level * (0.25 if sampled else 0.5)
+    scale = math.sqrt(target / v) if v > 0 else 1.0
+    x0 = tuple(float(t) for t in scale * x)
+    z0 = tuple(0.0 for _ in range(nc)) if sampled else tuple(float(t) for t in scale * e)
+    return dataclasses.replace(opt, x0=x0, z0=z0)
+
+
 def _resolve(cert: Certificate, model: Model, opt: SimOptions) -> tuple[float, float, float]:
     bound = cert.tau_a_bound
     # the certified decay rate of the Lyapunov function the bound rests on (lambda c0, or a)
@@ -721,6 +743,7 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
         raise SimulationError("the certificate lacks Lyapunov data for some modes: " + "; ".join(cert.reasons))
     tau_a, n0, t_final = _resolve(cert, model, opt)
     sig = build_signal(model, opt, tau_a, n0, t_final)
+    opt = _regional_start(cert, model, opt, sig.initial)
     with np.errstate(over="raise", invalid="raise"):
         try:
             if sampled:

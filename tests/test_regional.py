@@ -336,3 +336,22 @@ def test_falsification_stays_in_the_region_and_finds_a_false_claim() -> None:
     assert abs(e) <= 0.5 and abs(d) <= 0.0002 * (1 + 1e-12)
     edot = -2 * e + 0.5 * e**3 + d
     assert -20.0 * e**2 + d**2 - 2 * e * edot < 0
+
+
+def test_default_simulation_of_a_regional_spec_starts_inside_and_stays_in_the_box(
+        cascade_cert: Certificate) -> None:
+    """Without --x0 the default start is scaled into the initial set (V = level/2), so the default run is
+    covered; along it V_sigma <= c* and the box hold (1e-9 relative), checked from the trajectory columns."""
+    from certgen.simulate import SimOptions, simulate
+    from certgen.spec.load import load_spec
+
+    c = cascade_cert
+    assert c.region is not None
+    res = simulate(load_spec(CASCADE), c, SimOptions(t_final=5.0))
+    assert res.covered, res.coverage
+    cols = list(res.columns)
+    V = res.data[:, cols.index("V")]
+    assert V[0] == pytest.approx(c.region.initial_level / 2, rel=1e-9)
+    assert V.max() <= c.region.level * (1 + 1e-9)
+    for name in ("x1", "x2", "e1"):
+        assert np.abs(res.data[:, cols.index(name)]).max() <= _radius(c.region.box, name) * (1 + 1e-9)
