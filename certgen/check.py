@@ -731,38 +731,37 @@ def _falsify(model: object, name: str, mode: str, margin: Callable[[Any], Any], 
     return falsify_check(name, mode, margin, coords, worst_points(margin, pts, 5), cons)
 
 
-def _points(model: object, coords: Sequence[str], count: int, seed: int, kinks: bool = False) -> Array:
-    """sample_points (a tenth of the rows with one coordinate at or next to a kink of abs/sat when
-    ``kinks``), pulled into the model's region when it declares one (disturbance clipped to its bound)."""
-    pts = sample_points(len(coords), count, seed)
-    if kinks:
-        rng = np.random.default_rng(seed + 7919)
-        rows = rng.choice(pts.shape[0], pts.shape[0] // 10, replace=False)
-        cols = rng.integers(0, len(coords), rows.size)
-        pts[rows, cols] = rng.choice(KINKS, rows.size)
-    region = getattr(model, "region", None)
-    if region is None:
-        return pts
-    from certgen.region import Region, box_points
+def set_kinks(pts: Array, rng: np.random.Generator, ncols: int | None = None) -> None:
+    """Put one coordinate (among the first ``ncols``) of a tenth of the rows at or next to a kink of
+    abs/sat (in place): uniform samples almost never land on the switching surfaces."""
+    rows = rng.choice(pts.shape[0], pts.shape[0] // 10, replace=False)
+    cols = rng.integers(0, pts.shape[1] if ncols is None else ncols, rows.size)
+    pts[rows, cols] = rng.choice(KINKS, rows.size)
 
-    assert isinstance(region, Region)
-    dmax = region.disturbance
-    # with no disturbance declared the enclosures leave d unbounded (nonlinear.cascade_box): so do the points
-    clip = {c: (-dmax, dmax) for c in coords if c.startswith("d")} if dmax > 0 else {}
-    out = box_points(pts, coords, region, extra=count // 4, seed=seed, clip=clip)
+
+def _points(model: object, coords: Sequence[str], count: int, seed: int, kinks: bool = False) -> Array:
+    """sample_points, pulled into the model's region when it declares one (disturbance clipped to its
+    bound), then, when ``kinks``, a tenth of the rows with one coordinate at or next to a kink (after the
+    scaling, which would move them; kink values outside the region are clipped back into it)."""
+    pts = sample_points(len(coords), count, seed)
+    region = getattr(model, "region", None)
+    clip: dict[str, tuple[float, float]] = {}
+    if region is not None:
+        from certgen.region import Region, box_points
+
+        assert isinstance(region, Region)
+        dmax = region.disturbance
+        # with no disturbance declared the enclosures leave d unbounded (nonlinear.cascade_box): so do the points
+        clip = {c: (-dmax, dmax) for c in coords if c.startswith("d")} if dmax > 0 else {}
+        pts = box_points(pts, coords, region, extra=count // 4, seed=seed, clip=clip)
     if kinks:
-        # the radial scaling moved the kink values: put them back, inside the box
-        rng = np.random.default_rng(seed + 104729)
-        rows = rng.choice(out.shape[0], out.shape[0] // 10, replace=False)
-        cols = rng.integers(0, len(coords), rows.size)
-        out[rows, cols] = rng.choice(KINKS, rows.size)
-        lo = np.array([region.box.get(c, (-np.inf, np.inf))[0] for c in coords])
-        hi = np.array([region.box.get(c, (-np.inf, np.inf))[1] for c in coords])
-        for c, (a, b) in clip.items():
-            j = list(coords).index(c)
-            lo[j], hi[j] = a, b
-        out = np.clip(out, lo, hi)
-    return out
+        set_kinks(pts, np.random.default_rng(seed + 7919))
+        if region is not None:
+            bounds = {**region.box, **clip}
+            lo = np.array([bounds.get(c, (-np.inf, np.inf))[0] for c in coords])
+            hi = np.array([bounds.get(c, (-np.inf, np.inf))[1] for c in coords])
+            pts = np.clip(pts, lo, hi)
+    return pts
 
 
 def cascade_rhs(mode: object) -> tuple[_Rhs, _Rhs]:

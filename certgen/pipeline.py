@@ -7,8 +7,8 @@ tests call this module; nothing here prints.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -186,8 +186,6 @@ def failed_check_reasons(checks: list[Check]) -> list[str]:
 
 def min_bound_gains(model: object, full: bool = False) -> tuple[list[object], object]:
     """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.tighten)."""
-    from dataclasses import replace
-
     from certgen.bounds import mode_gains
     from certgen.lmi import verify
     from certgen.model import Model
@@ -272,9 +270,17 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     if model.jumps_carry_d and eps is None:
         raise SpecError("design.epsilon", "required when a jump map has J_d != 0 (Theorem 1's epsilon)",
                         loaded.file, loaded.yaml.line("design"))
+    designs: dict[str, tuple[ModeStage, object | None]] = {}
+
+    def design(obj: str) -> tuple[ModeStage, object | None]:
+        # each objective's design is used up to three times (regional choice, certificate, comparison)
+        if obj not in designs:
+            designs[obj] = _cascade_design(loaded, model, obj)
+        return designs[obj]
+
     if model.region is not None and options.objective is None and "objective" not in spec.design.model_fields_set:
-        objective = _best_regional_objective(loaded, model)
-    stage, sb_obj = _cascade_design(loaded, model, objective)
+        objective = _best_regional_objective(loaded, model, design)
+    stage, sb_obj = design(objective)
     if stage.objective:
         objective = stage.objective
     reasons = list(stage.reasons)
@@ -303,8 +309,6 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     proofs += [c for c in region_checks if c.method == "exact"]
     if region_reason:
         reasons.append(region_reason)
-    from dataclasses import replace
-
     if region_cert is not None:
         sb = replace(sb, tau_a_bound=tau_regional)
         theorem += "; regional: the invariance argument of docs/derivations.md §9 on the declared region"
@@ -330,7 +334,7 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         if other == objective or not options.compare:
             continue
         try:
-            st, sbo = _cascade_design(loaded, model, other)
+            st, sbo = design(other)
             val = sbo.tau_a_bound if isinstance(sbo, SwitchBound) and not st.reasons else None
             if model.region is not None and isinstance(sbo, SwitchBound) and val is not None:
                 val = _cascade_region(loaded, model, [g for g in st.gains if isinstance(g, ModeGains)], sbo)[3]
@@ -366,7 +370,8 @@ def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         region=region_cert, checks=checks, V=sym.V, W=sym.W, solver=solver_info())
 
 
-def _best_regional_objective(loaded: LoadedSpec, model: object) -> str:
+def _best_regional_objective(loaded: LoadedSpec, model: object,
+                             design: Callable[[str], tuple[ModeStage, object | None]]) -> str:
     """The objective with the smallest regional bound (the bound-minimising design can have a large ISS
     gain, which the disturbance term of the regional claim punishes); min-bound when none has a claim."""
     from certgen.bounds import ModeGains, SwitchBound
@@ -375,7 +380,7 @@ def _best_regional_objective(loaded: LoadedSpec, model: object) -> str:
     best, best_tau = "min-bound", math.inf
     for obj in ("min-bound", "max-decay"):
         try:
-            st, sbo = _cascade_design(loaded, model, obj)
+            st, sbo = design(obj)
         except NumericalError:
             continue
         if st.reasons or not isinstance(sbo, SwitchBound):

@@ -35,7 +35,7 @@ import numpy as np
 import certgen
 from certgen.bounds import SAFETY, ModeGains, exact_chi, round_up
 from certgen.certificate import Certificate, Check, Sampling, SamplingMode, SpecRef
-from certgen.check import TOL, grid_check, pd_check, psd_check, sample_points
+from certgen.check import TOL, grid_check, pd_check, psd_check, sample_points, set_kinks
 from certgen.errors import NumericalError
 from certgen.model import Array, Model, SampledMode, build_model
 from certgen.spec.load import LoadedSpec
@@ -239,9 +239,6 @@ def casadi_maps(sm: SampledMode) -> CasadiMaps:
     )
 
 
-KINKS = (0.0, 1e-7, -1e-7, 1.0, -1.0, 1 + 1e-7, 1 - 1e-7, -1 + 1e-7, -1 - 1e-7)
-
-
 def flow_points(sm: SampledMode, f: FilterGains, count: int, seed: int, boundary_share: float = 0.6,
                 mu_factor: float = 1.0) -> Array:
     """Points of the flow set: (x, e) on spheres/box, filters over six decades, d's on or inside the
@@ -252,9 +249,7 @@ def flow_points(sm: SampledMode, f: FilterGains, count: int, seed: int, boundary
     base = sample_points(2 * n, count, seed)
     m = base.shape[0]
     if sm.nonlinear:
-        rows = rng.choice(m, m // 10, replace=False)
-        cols = rng.integers(0, 2 * n, rows.size)
-        base[rows, cols] = rng.choice(KINKS, rows.size)
+        set_kinks(base, rng, 2 * n)
     scale = np.linalg.norm(base, axis=1)
     so = scale * 10 ** rng.uniform(-3, 3, m)
     sc = scale * 10 ** rng.uniform(-3, 3, m)
