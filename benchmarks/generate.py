@@ -5,7 +5,7 @@ Usage::
     python benchmarks/generate.py -n 10 -m 20 --seed 0 -o out/bench    # writes out/bench/random_n10_m20.yaml
 
 The spec is written as JSON, which is YAML, so certgen's own loader reads it (the benchmarks load
-every generated spec through ``certgen.spec.load.load_spec`` and ``certgen.model.build_model``).
+every generated spec through ``certgen.spec.load.load_spec`` and ``certgen.model.core.build_model``).
 Modes come from ``numpy.random.default_rng(seed)``: the same (n, m, seed) always gives the same spec.
 """
 

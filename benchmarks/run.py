@@ -5,11 +5,11 @@ Rows (median over repeats, with min and max):
 * start-up: ``certgen --help`` and ``certgen schema`` against ``python -c pass``; ``certgen analyze``
   of the demo spec (specs/zhang_tanwani_2019.yaml) against ``python -c "import cvxpy, sympy, casadi"`` (subprocess wall
   time, so interpreter start and imports count).
-* LMI stage: ``certgen.lmi.solve_lyapunov(., "max-decay")`` for every mode's F and A of a random
+* LMI stage: ``certgen.design.lyapunov.solve_lyapunov(., "max-decay")`` for every mode's F and A of a random
   cascade (benchmarks/generate.py) against Clarabel's own ``solve_time`` for the very same SDPs
-  (recorded by wrapping ``certgen.lmi._solve``); the fixed-Q path (``lyapunov``) against
+  (recorded by wrapping ``certgen.design.lyapunov._solve``); the fixed-Q path (``lyapunov``) against
   ``scipy.linalg.solve_continuous_lyapunov`` on the same matrices.
-* grid checks: points per second of ``certgen.check.grid_evaluate`` against a chunked plain-numpy
+* grid checks: points per second of ``certgen.check.cascade.grid_evaluate`` against a chunked plain-numpy
   evaluation of the same inequality, for the V_p decrease inequality of a mode and the paper's
   nonlinear mode 2 (x1' = x2 + 0.25|x1|, x2' = sat(x1) + u, u = -sat(x1) - 2 x1 - 2 x2).
 
@@ -155,7 +155,7 @@ def startup_rows(reps: int) -> list[Row]:
 @contextlib.contextmanager
 def clarabel_times() -> Iterator[list[float]]:
     """Record Clarabel's ``solve_time`` of every SDP certgen solves while the block runs."""
-    from certgen import lmi
+    from certgen.design import lyapunov as lmi
 
     times: list[float] = []
     orig = lmi._solve
@@ -173,7 +173,7 @@ def clarabel_times() -> Iterator[list[float]]:
 
 def fresh_lmi() -> None:
     """Forget certgen's in-process cache of Lyapunov solutions, so each repeat solves again."""
-    from certgen import lmi
+    from certgen.design import lyapunov as lmi
 
     cache = getattr(lmi, "_CACHE", None)
     if cache is not None:
@@ -185,7 +185,7 @@ def model_matrices(n: int, m: int, workdir: Path) -> list[np.ndarray]:
 
     A spec above the loader's size limit (n = 50, m = 20 is ~3 MB) is validated in memory instead.
     """
-    from certgen.model import build_model
+    from certgen.model.core import build_model
     from certgen.spec.load import load_spec, validate_data
     from certgen.spec.yamlload import MAX_BYTES
 
@@ -201,7 +201,7 @@ def model_matrices(n: int, m: int, workdir: Path) -> list[np.ndarray]:
 
 def max_decay_times(n: int, m: int, reps: int, workdir: Path) -> dict[str, list[float]]:
     """certgen's max-decay LMI stage for every mode's F and A, and Clarabel's time for the same SDPs."""
-    from certgen.lmi import solve_lyapunov
+    from certgen.design.lyapunov import solve_lyapunov
 
     solve_lyapunov(np.array([[-1.0, 1.0], [0.0, -2.0]]), "max-decay")  # cvxpy's first-call set-up
     mats = model_matrices(n, m, workdir)
@@ -254,7 +254,7 @@ def lmi_rows(sizes: list[tuple[int, int, int]], lyap_sizes: list[tuple[int, int]
              workdir: Path) -> list[Row]:
     from scipy.linalg import solve_continuous_lyapunov
 
-    from certgen.lmi import solve_lyapunov
+    from certgen.design.lyapunov import solve_lyapunov
 
     rows = [max_decay_row(n, m, reps, workdir) for n, m, reps in sizes]
     for n, m in lyap_sizes:
@@ -294,10 +294,10 @@ class GridCase:
 
 def vp_case() -> GridCase:
     """The V_p decrease inequality of mode 0 of GRID_SPEC, with the constants the pipeline designs."""
-    from certgen.bounds import ModeGains
-    from certgen.check import _dot, _split, _sumsqr, mat, quad
-    from certgen.model import build_model
-    from certgen.pipeline import design_modes
+    from certgen.bounds.cascade import ModeGains
+    from certgen.check.cascade import _dot, _split, _sumsqr, mat, quad
+    from certgen.model.core import build_model
+    from certgen.pipeline.cascade import design_modes
     from certgen.spec.load import load_spec
 
     loaded = load_spec(ROOT / GRID_SPEC)
@@ -308,7 +308,7 @@ def vp_case() -> GridCase:
     nc, no, nd = model.n_c, model.n_o, model.n_d
     A, B, F, G, Po, Pc = mode.A, mode.B, mode.F, mode.G, g.P_o, g.P_c
 
-    def margin(v: object) -> object:  # as in certgen.check.cascade_checks (vp_margin)
+    def margin(v: object) -> object:  # as in certgen.check.cascade.cascade_checks (vp_margin)
         x, e, d = _split(v, (nc, no, nd))
         xdot = mat(A, x) + mat(B, e)  # type: ignore[operator]
         edot = mat(F, e) + mat(G, d)  # type: ignore[operator]
@@ -382,7 +382,7 @@ def env(name: str, value: str | None) -> Iterator[None]:
 
 
 def grid_rows(reps: int) -> list[Row]:
-    from certgen.check import grid_evaluate, sample_points
+    from certgen.check.cascade import grid_evaluate, sample_points
 
     rows = []
     for case in (vp_case(), paper_mode2_case()):
@@ -425,7 +425,7 @@ def peak_row() -> Row:
 
 
 def peak_main() -> None:
-    from certgen.check import grid_evaluate
+    from certgen.check.cascade import grid_evaluate
 
     case = paper_mode2_case()
     pts = np.random.default_rng(0).standard_normal((PEAK_POINTS, 2))
@@ -444,7 +444,7 @@ def machine() -> str:
         cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), cpu)
     from importlib.metadata import version
 
-    from certgen import check
+    from certgen.check import cascade as check
 
     cc = check._compiler()
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())

@@ -1,3 +1,3 @@
-from certgen.cli import main
+from certgen.cli.app import main
 
 main()

@@ -28,9 +28,9 @@ from itertools import permutations
 import numpy as np
 import pytest
 
-from certgen.bounds import ModeGains, SwitchBound, mode_gains, switch_bound
-from certgen.lmi import solve_lyapunov
-from certgen.model import CascadeMode, Jump, Model
+from certgen.bounds.cascade import ModeGains, SwitchBound, mode_gains, switch_bound
+from certgen.design.lyapunov import solve_lyapunov
+from certgen.model.core import CascadeMode, Jump, Model
 
 REL = 1e-6
 

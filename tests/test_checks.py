@@ -15,10 +15,10 @@ from itertools import permutations
 import numpy as np
 import pytest
 
-from certgen.bounds import ModeGains, mode_gains, switch_bound
-from certgen.check import RADII, TOL, cascade_checks, sample_points
-from certgen.lmi import solve_lyapunov
-from certgen.model import CascadeMode, Jump, Model
+from certgen.bounds.cascade import ModeGains, mode_gains, switch_bound
+from certgen.check.cascade import RADII, TOL, cascade_checks, sample_points
+from certgen.design.lyapunov import solve_lyapunov
+from certgen.model.core import CascadeMode, Jump, Model
 
 POINTS = 2000
 VO = "V_o' <= -a_o V_o + gamma_o |d|^2"

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from certgen.cli import app
+from certgen.cli.app import app
 from tests.conftest import ROOT, SPECS
 
 POINTS = "1000"
@@ -271,7 +271,7 @@ def test_help_does_not_import_heavy_modules(args: list[str]) -> None:
     code = (
         "import sys\n"
         "from typer.testing import CliRunner\n"
-        "from certgen.cli import app\n"
+        "from certgen.cli.app import app\n"
         f"res = CliRunner().invoke(app, {args!r})\n"
         "assert res.exit_code == 0, res.output\n"
         f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from certgen.cli import app
+from certgen.cli.app import app
 from tests.conftest import SPECS
 
 

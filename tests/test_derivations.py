@@ -16,10 +16,10 @@ import pytest
 import scipy.linalg as sla
 from scipy.linalg import solve_continuous_lyapunov
 
-from certgen.bounds import SAFETY, ModeGains, mode_gains, switch_bound
-from certgen.lmi import LyapunovSolution, solve_lyapunov, verify
-from certgen.model import CascadeMode, Jump, Model, build_model
-from certgen.sampling import design_filters
+from certgen.bounds.cascade import SAFETY, ModeGains, mode_gains, switch_bound
+from certgen.design.lyapunov import LyapunovSolution, solve_lyapunov, verify
+from certgen.model.core import CascadeMode, Jump, Model, build_model
+from certgen.pipeline.sampled import design_filters
 from certgen.spec.load import load_spec
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
@@ -259,7 +259,7 @@ def test_W_decreases_on_flows_and_at_switches() -> None:
 
 def test_sampled_error_dynamics_from_plant_and_observer() -> None:
     """§4: with e = z - x, d_y = y_d - y, d_z = z_d - z and u = -K z_d, the plant and observer give
-    e' = (A - LC) e + L d_y and x' = (A - BK) x - BK e - BK d_z; certgen.model builds exactly these."""
+    e' = (A - LC) e + L d_y and x' = (A - BK) x - BK e - BK d_z; certgen.model.core builds exactly these."""
     model = build_model(load_spec(PAPER_SPEC).spec)
     rng = np.random.default_rng(0)
     for sm, casc in zip(model.sampled, model.modes, strict=True):

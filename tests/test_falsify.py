@@ -1,4 +1,4 @@
-"""certgen.falsify: local search (IPOPT) for violations of a claim margin(w) >= 0 beyond the grid.
+"""certgen.check.falsify: local search (IPOPT) for violations of a claim margin(w) >= 0 beyond the grid.
 
 Closed forms used below: on the circle |w| = r, w1^2 + w2^2 - 2c |w1| |w2| has the minimum (1 - c) r^2
 (at |w1| = |w2|), so its normalised minimum is 1 - c. With the flow-set constraint |d_y| <= mu s_o the
@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from certgen.falsify import falsify, falsify_check, flow_set_constraints, worst_points
+from certgen.check.falsify import falsify, falsify_check, flow_set_constraints, worst_points
 
 
 def kinked(c: float):
@@ -138,11 +138,11 @@ def test_worst_points_orders_by_normalised_margin() -> None:
 @pytest.fixture(scope="module")
 def paper_flow():
     """The paper's two modes (corrected spec): flow-set margin, coordinates, grid points and thresholds,
-    built as certgen.sampling.sampled_checks builds them."""
-    from certgen.bounds import ModeGains
-    from certgen.model import build_model
-    from certgen.pipeline import design_modes
-    from certgen.sampling import flow_margin_builder, flow_points, given_filters
+    built as certgen.pipeline.sampled.sampled_checks builds them."""
+    from certgen.bounds.cascade import ModeGains
+    from certgen.model.core import build_model
+    from certgen.pipeline.cascade import design_modes
+    from certgen.pipeline.sampled import flow_margin_builder, flow_points, given_filters
     from certgen.spec.load import load_spec
     from tests.conftest import SPECS
 
@@ -163,7 +163,7 @@ def test_certified_flow_claim_survives_falsification_inside_the_flow_set(paper_f
         starts = worst_points(margin, pts, 5)
         chk = falsify_check("flow set", name, margin, coords, starts, flow_set_constraints(2, 1, f.mu_o, f.mu_c))
         assert chk.status == "passed", chk
-        from certgen.falsify import _normalised
+        from certgen.check.falsify import _normalised
 
         assert chk.worst_margin <= float(_normalised(margin, starts).min())
         # outside the flow set (d's unconstrained) the same claim is false: the constraints matter

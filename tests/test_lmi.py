@@ -1,7 +1,7 @@
 """LMI stage: verified Lyapunov matrices for both objectives, checked by eigenvalues and known optima.
 
 The optimum of the ``max-decay`` ratio r(P) = lambda_min(Q) / lambda_max(P), Q = -(A'P + PA), is
-recomputed independently of certgen.lmi:
+recomputed independently of certgen.design.lyapunov:
 
 * Upper bound for every A: if A v = lambda v (v complex, |v| = 1), then
   v*Qv = -2 Re(lambda) v*Pv, so lambda_min(Q) <= -2 Re(lambda) lambda_max(P) and
@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import scipy.optimize as so
 
-from certgen.lmi import NotHurwitz, solve_lyapunov
+from certgen.design.lyapunov import NotHurwitz, solve_lyapunov
 
 OBJECTIVES = ("lyapunov", "max-decay")
 #: the brief's guarantee for max-decay: within 3 % of the optimal ratio (the code backs off 2 %)

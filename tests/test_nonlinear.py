@@ -1,6 +1,6 @@
 """Nonlinear sampled modes: interval Jacobian enclosures, Lipschitz screening, and verdicts checked in numpy.
 
-Enclosures (certgen.interval) are checked against central finite differences of hand-written numpy
+Enclosures (certgen.numeric.interval) are checked against central finite differences of hand-written numpy
 versions of the same expressions, never against certgen's own evaluation. A central difference
 (f(v + h e_j) - f(v - h e_j)) / 2h is, by Lebourg's mean-value theorem, the j-th component of some
 Clarke generalised gradient on the segment, so it must lie in an enclosure of the partial derivative
@@ -26,9 +26,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from certgen.cli import app
-from certgen.interval import INF, Interval, enclose, enclose_derivative, jacobian_box
-from certgen.pipeline import Options, analyze
+from certgen.cli.app import app
+from certgen.numeric.interval import INF, Interval, enclose, enclose_derivative, jacobian_box
+from certgen.pipeline.cascade import Options, analyze
 from certgen.spec.expr import make_symbols, parse_expression
 from tests.conftest import ASSETS, SPECS
 
@@ -144,7 +144,7 @@ def test_paper_mode2_enclosures_contain_samples_and_are_the_exact_hulls() -> Non
     """The error and state dynamics certgen derives for the paper's mode 2 (symbolic_mode), against the
     hand derivation above; the boxes are the exact hulls of the partial derivatives (derived by hand:
     sat' in [0, 1], |.|' in [-1, 1], each attained)."""
-    from certgen.nonlinear import symbolic_mode
+    from certgen.model.nonlinear import symbolic_mode
     from certgen.spec.load import load_spec
 
     sm = symbolic_mode(load_spec(SPECS / "zhang_tanwani_2019.yaml").spec.modes[1], 1)

@@ -33,7 +33,7 @@ import pytest
 import scipy.linalg as sla
 from typer.testing import CliRunner
 
-from certgen.cli import app
+from certgen.cli.app import app
 from tests.conftest import ASSETS, SPECS
 
 PTOL = 1e-9

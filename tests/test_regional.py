@@ -28,8 +28,8 @@ from ruamel.yaml import YAML
 from typer.testing import CliRunner
 
 from certgen.certificate import Certificate
-from certgen.cli import app
-from certgen.pipeline import Options, analyze
+from certgen.cli.app import app
+from certgen.pipeline.cascade import Options, analyze
 from tests.conftest import SPECS, vp_matrix
 
 OPTS = Options(points=2000)
@@ -160,7 +160,7 @@ def test_solutions_from_the_initial_set_stay_in_the_region(cascade_cert: Certifi
 
 
 def test_enclosures_over_the_region_contain_the_true_jacobian() -> None:
-    from certgen.model import build_model
+    from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(CASCADE).spec)
@@ -182,7 +182,7 @@ def test_enclosures_over_the_region_contain_the_true_jacobian() -> None:
 
 
 def test_exact_containment_rejects_a_level_one_percent_too_large(cascade_cert: Certificate) -> None:
-    from certgen.region import Region, containment_checks
+    from certgen.model.region import Region, containment_checks
 
     c = cascade_cert
     assert c.region is not None
@@ -195,8 +195,8 @@ def test_exact_containment_rejects_a_level_one_percent_too_large(cascade_cert: C
 
 
 def test_grid_points_of_a_regional_spec_stay_in_the_region() -> None:
-    from certgen.check import _points
-    from certgen.model import build_model
+    from certgen.check.cascade import _points
+    from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(CASCADE).spec)
@@ -261,7 +261,7 @@ def test_every_output_says_regional(tmp_path: Path) -> None:
 
 def test_a_global_baseline_that_became_regional_is_a_regression(tmp_path: Path,
                                                                 cascade_cert: Certificate) -> None:
-    from certgen.validate import compare_baseline
+    from certgen.cli.validate import compare_baseline
 
     base = tmp_path / "base"
     base.mkdir()
@@ -294,9 +294,9 @@ def test_sampled_regional_covers_filters_and_sampling_errors(sampled_cert: Certi
 
 
 def test_sampled_flow_points_stay_in_the_region_and_in_the_flow_set() -> None:
-    from certgen.model import build_model
-    from certgen.region import Region, box_points
-    from certgen.sampling import FilterGains, flow_points
+    from certgen.model.core import build_model
+    from certgen.model.region import Region, box_points
+    from certgen.pipeline.sampled import FilterGains, flow_points
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(SAMPLED).spec)
@@ -317,8 +317,8 @@ def test_sampled_flow_points_stay_in_the_region_and_in_the_flow_set() -> None:
 def test_falsification_stays_in_the_region_and_finds_a_false_claim() -> None:
     """A decay rate ten times too large for the softening mode's error: the claim fails inside the box, and
     IPOPT's witness is inside the box and really violates the claim (numpy on the hand-written field)."""
-    from certgen.check import _falsify, _points
-    from certgen.model import build_model
+    from certgen.check.cascade import _falsify, _points
+    from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(CASCADE).spec)
@@ -342,7 +342,7 @@ def test_default_simulation_of_a_regional_spec_starts_inside_and_stays_in_the_bo
         cascade_cert: Certificate) -> None:
     """Without --x0 the default start is scaled into the initial set (V = level/2), so the default run is
     covered; along it V_sigma <= c* and the box hold (1e-9 relative), checked from the trajectory columns."""
-    from certgen.simulate import SimOptions, simulate
+    from certgen.simulate.engine import SimOptions, simulate
     from certgen.spec.load import load_spec
 
     c = cascade_cert

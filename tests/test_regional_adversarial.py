@@ -35,8 +35,8 @@ from ruamel.yaml import YAML
 from typer.testing import CliRunner
 
 from certgen.certificate import Certificate
-from certgen.cli import app
-from certgen.pipeline import Options, analyze
+from certgen.cli.app import app
+from certgen.pipeline.cascade import Options, analyze
 from tests.conftest import SPECS, vp_matrix
 
 Arr = np.ndarray
@@ -268,7 +268,7 @@ def _box_points(rng: np.random.Generator, lo: Arr, hi: Arr, m: int) -> Arr:
 
 
 def test_cascade_enclosures_contain_the_true_increments_on_the_asymmetric_box(tmp_path: Path) -> None:
-    from certgen.model import build_model
+    from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(_write(tmp_path, _with_disturbance(0.05), "encl.yaml")).spec)
@@ -348,7 +348,7 @@ ASYM_FIELDS: dict[str, dict[str, Callable[..., Arr]]] = {
 
 
 def test_sampled_enclosures_contain_the_true_increments_with_w_boxed_as_e_plus_dz(tmp_path: Path) -> None:
-    from certgen.model import build_model
+    from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(_write(tmp_path, SAMPLED_ASYM, "asym.yaml")).spec)

@@ -19,7 +19,7 @@ import mpmath as mp
 import pytest
 
 from certgen.certificate import Certificate
-from certgen.cli import run_one
+from certgen.cli.app import run_one
 from certgen.spec.load import load_spec
 from tests.conftest import SPECS
 

@@ -32,8 +32,8 @@ from ruamel.yaml import YAML
 from typer.testing import CliRunner
 
 from certgen.certificate import Certificate
-from certgen.cli import app
-from certgen.pipeline import Options, analyze
+from certgen.cli.app import app
+from certgen.pipeline.cascade import Options, analyze
 from tests.conftest import ASSETS, SPECS
 
 BAD = ASSETS / "sampled"

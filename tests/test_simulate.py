@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from certgen.cli import app
-from certgen.model import build_model, sampled_functions
-from certgen.pipeline import Options, analyze_loaded
-from certgen.simreport import summary_text
-from certgen.simulate import SimOptions, SimResult, SimulationError, max_stable_period, simulate
+from certgen.cli.app import app
+from certgen.model.core import build_model, sampled_functions
+from certgen.pipeline.cascade import Options, analyze_loaded
+from certgen.simulate.output import summary_text
+from certgen.simulate.engine import SimOptions, SimResult, SimulationError, max_stable_period, simulate
 from certgen.spec.load import load_spec
-from certgen.switching import SwitchLog, adt_timer, check_adt, periodic_signal, random_signal, timer_before_switches
+from certgen.simulate.switching import SwitchLog, adt_timer, check_adt, periodic_signal, random_signal, timer_before_switches
 from tests.conftest import SPECS
 
 EVENT_RTOL = 1e-7
@@ -314,7 +314,7 @@ def test_periodic_baseline_bisection(di):
 def test_a_rounding_sized_interval_is_not_an_integration_failure():
     """Switch times are sums of floats: an interval [t, t + 1 ulp] must end at once, not abort with 'step
     size below machine precision' (this failed on cascade_three_mode's default dwell 0.0963342052)."""
-    from certgen.simulate import _flow
+    from certgen.simulate.engine import _flow
 
     t0 = 0.0963342052
     t1 = np.nextafter(t0, 1.0)

@@ -11,8 +11,8 @@ import pytest
 import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
-from certgen import exact as X
-from certgen.pipeline import Options, analyze
+from certgen.numeric import exact as X
+from certgen.pipeline.cascade import Options, analyze
 from tests.conftest import SPECS
 
 CASCADES = sorted(SPECS.glob("cascade_*.yaml"))
@@ -71,12 +71,12 @@ def test_exact_psd_rejects_a_just_indefinite_matrix():
 
 
 def test_exact_proof_fails_when_the_rate_is_raised_past_feasibility():
-    from certgen.bounds import switch_bound
-    from certgen.model import build_model
-    from certgen.pipeline import min_bound_gains
-    from certgen.proofs import prove_cascade
+    from certgen.bounds.cascade import switch_bound
+    from certgen.model.core import build_model
+    from certgen.pipeline.cascade import min_bound_gains
+    from certgen.check.proofs import prove_cascade
     from certgen.spec import load_spec
-    from certgen.tighten import certified_rate
+    from certgen.design.min_bound import certified_rate
 
     model = build_model(load_spec(SPECS / "cascade_two_mode.yaml").spec)
     gains, _ = min_bound_gains(model)
@@ -109,7 +109,7 @@ def test_periodic_lower_bound_matches_brute_force_simulation(certs):
     c = certs["cascade_two_mode"]
     T = c.tau_a_periodic_lower
     assert T is not None and T > 0
-    from certgen.model import build_model
+    from certgen.model.core import build_model
     from certgen.spec import load_spec
 
     model = build_model(load_spec(SPECS / "cascade_two_mode.yaml").spec)

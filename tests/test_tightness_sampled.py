@@ -4,7 +4,7 @@ The default objective (``min-bound``) certifies the flow-set decrease as one LMI
 event thresholds theta_o = mu_o^2 rho_o / beta_o and theta_c = mu_c^2 rho_c / (4 beta_c) floored at those
 of the D1-D3 (max-decay) design. Everything below is recomputed from the certificates' JSON with numpy:
 linear modes from the spec matrices (read with ruamel, not certgen's loader), the nonlinear mode of the
-paper's example from the vertex matrices of its Jacobian enclosure (certgen.model; the enclosure itself
+paper's example from the vertex matrices of its Jacobian enclosure (certgen.model.core; the enclosure itself
 is tested in test_nonlinear.py).
 
 Tolerances: the certified rate is a generalised eigenvalue backed off by a relative 1e-6, so the flow-set
@@ -24,10 +24,10 @@ import pytest
 import scipy.linalg as sla
 from ruamel.yaml import YAML
 
-from certgen.model import build_model
-from certgen.pipeline import Options, analyze
+from certgen.model.core import build_model
+from certgen.pipeline.cascade import Options, analyze
 from certgen.spec.load import load_spec
-from certgen.tighten_sampled import _rescale, direct_bound, threshold_ratios
+from certgen.design.min_bound_sampled import _rescale, direct_bound, threshold_ratios
 from tests.conftest import SPECS
 
 OPTS = Options(points=2000)
@@ -53,7 +53,7 @@ def certs() -> dict[str, tuple[dict[str, Any], dict[str, Any]]]:
 
 
 def _theta(sm: dict[str, Any]) -> tuple[float, float]:
-    # written out here rather than through certgen.tighten_sampled.threshold_ratios: it is the definition
+    # written out here rather than through certgen.design.min_bound_sampled.threshold_ratios: it is the definition
     return sm["mu_o"] ** 2 * sm["rho_o"] / sm["beta_o"], sm["mu_c"] ** 2 * sm["rho_c"] / (4 * sm["beta_c"])
 
 
@@ -223,7 +223,7 @@ def test_rescale_keeps_the_flow_set_form_and_theta_follows_its_closed_form():
 
 
 def test_a_failed_search_falls_back_to_max_decay_and_says_so(monkeypatch):
-    import certgen.tighten_sampled as ts
+    import certgen.design.min_bound_sampled as ts
     from certgen.errors import NumericalError
 
     def fail(*_args: object, **_kw: object) -> None:

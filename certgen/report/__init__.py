@@ -23,7 +23,7 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
         path.write_text(text, encoding="utf-8")
         written.append(path)
     if cert.sampling is not None:
-        from certgen.emit import c_snippet, python_snippet
+        from certgen.report.emit import c_snippet, python_snippet
 
         stem = cert.spec.name.replace("-", "_")
         for suffix, text in (("_trigger.py", python_snippet(cert)), ("_trigger.c", c_snippet(cert))):

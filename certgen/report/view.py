@@ -300,7 +300,7 @@ def _lines(mats: list[MatrixView], width: int = MATRIX_MAX) -> tuple[tuple[Matri
 
 def _system(cert: Certificate) -> SystemView:
     from certgen.errors import CertgenError
-    from certgen.model import build_model
+    from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
     sampled = cert.sampling is not None or cert.kind == "sampled-output-feedback"
@@ -647,7 +647,7 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
     r = cert.region
     if r is None:
         return ()
-    from certgen.region import Region
+    from certgen.model.region import Region
 
     box = Region({k: (v[0], v[1]) for k, v in r.box.items()}).describe()
     sampled = cert.sampling is not None
@@ -670,14 +670,14 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None) -> R
     Parameters
     ----------
     cert:
-        A certificate from :func:`certgen.pipeline.analyze`.
+        A certificate from :func:`certgen.pipeline.cascade.analyze`.
 
     Returns
     -------
     ReportView
         Frozen data; the templates format it and compute nothing.
     """
-    from certgen.bounds import SAFETY
+    from certgen.bounds.cascade import SAFETY
 
     sampled = cert.sampling is not None or cert.kind == "sampled-output-feedback"
     eps = cert.epsilon is not None

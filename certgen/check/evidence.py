@@ -14,14 +14,14 @@ from collections.abc import Callable
 import numpy as np
 
 from certgen.certificate import Check
-from certgen.model import SampledMode
+from certgen.model.core import SampledMode
 
 
 def instability_evidence(sm: SampledMode, which: str) -> tuple[list[str], list[Check]]:
     """Search the unsampled closed loop (``which == 'c'``: x' = f(x, k(x))) or the error dynamics
     (``'o'``) for equilibria other than the origin and unstable linearisations."""
-    from certgen.model import sampled_functions
-    from certgen.nonlinear import find_equilibria, unstable_linearisation
+    from certgen.model.core import sampled_functions
+    from certgen.model.nonlinear import find_equilibria, unstable_linearisation
 
     fns = sampled_functions(sm)
     n = sm.cascade.A.shape[0]

@@ -53,7 +53,7 @@ def analyze_loaded(loaded: LoadedSpec, options: Options) -> Certificate:
     try:
         if isinstance(loaded.spec, CascadeSpec):
             return _analyze_cascade(loaded, options)
-        from certgen.sampling import analyze_sampled
+        from certgen.pipeline.sampled import analyze_sampled
 
         return analyze_sampled(loaded, options)
     except SpecError as exc:
@@ -73,9 +73,9 @@ class ModeStage:
 
 def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage:
     """P_o, P_c per mode (designed, or verified when ``given``) and the ISS constants of Prop. 2."""
-    from certgen.bounds import mode_gains
-    from certgen.lmi import Infeasible, LyapunovSolution, NotHurwitz, solve_lyapunov, verify
-    from certgen.model import build_model
+    from certgen.bounds.cascade import mode_gains
+    from certgen.design.lyapunov import Infeasible, LyapunovSolution, NotHurwitz, solve_lyapunov, verify
+    from certgen.model.core import build_model
 
     model = build_model(loaded.spec)
     gains: list[object] = []
@@ -127,7 +127,7 @@ def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage
                                         status="failed", worst_margin=None, points=0))
                     sol = None
                 if sol is None and nonlin:
-                    from certgen.evidence import instability_evidence
+                    from certgen.check.evidence import instability_evidence
 
                     ev_reasons, ev_checks = instability_evidence(model.sampled[i], which)
                     reasons += ev_reasons
@@ -148,8 +148,8 @@ def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage
 
 
 def mode_cert(g: object, sampled: bool = False) -> ModeCert:
-    from certgen.bounds import ModeGains
-    from certgen.symbolic import as_rows
+    from certgen.bounds.cascade import ModeGains
+    from certgen.report.symbolic import as_rows
 
     assert isinstance(g, ModeGains)
     return ModeCert(
@@ -185,11 +185,11 @@ def failed_check_reasons(checks: list[Check]) -> list[str]:
 
 
 def min_bound_gains(model: object, full: bool = False) -> tuple[list[object], object]:
-    """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.tighten)."""
-    from certgen.bounds import mode_gains
-    from certgen.lmi import verify
-    from certgen.model import Model
-    from certgen.tighten import certified_rate, design_min_bound
+    """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.design.min_bound)."""
+    from certgen.bounds.cascade import mode_gains
+    from certgen.design.lyapunov import verify
+    from certgen.model.core import Model
+    from certgen.design.min_bound import certified_rate, design_min_bound
 
     assert isinstance(model, Model)
     design = design_min_bound(model, full=full)
@@ -208,9 +208,9 @@ def _direct_bound(model: object) -> float | None:
     construction); its rate is verified by a generalised eigenvalue, its chi likewise (identity-type jumps)."""
     import math
 
-    from certgen.bounds import exact_chi, round_up
-    from certgen.model import Model
-    from certgen.tighten import design_min_bound
+    from certgen.bounds.cascade import exact_chi, round_up
+    from certgen.model.core import Model
+    from certgen.design.min_bound import design_min_bound
 
     assert isinstance(model, Model)
     d = design_min_bound(model, full=True)
@@ -225,8 +225,8 @@ def _direct_bound(model: object) -> float | None:
 
 
 def _cascade_design(loaded: LoadedSpec, model: object, objective: str) -> tuple[ModeStage, object | None]:
-    from certgen.bounds import switch_bound
-    from certgen.model import Model
+    from certgen.bounds.cascade import switch_bound
+    from certgen.model.core import Model
 
     assert isinstance(model, Model)
     has_given = any(m.given is not None for m in model.modes)
@@ -253,14 +253,14 @@ def _cascade_design(loaded: LoadedSpec, model: object, objective: str) -> tuple[
 
 
 def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
-    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.bounds.cascade import ModeGains, SwitchBound
     from certgen.certificate import BoundEntry
-    from certgen.check import cascade_checks
+    from certgen.check.cascade import cascade_checks
     from certgen.errors import NumericalError
-    from certgen.model import build_model
-    from certgen.periodic import periodic_lower_bound
-    from certgen.proofs import prove_cascade
-    from certgen.symbolic import build_symbolic
+    from certgen.model.core import build_model
+    from certgen.bounds.periodic import periodic_lower_bound
+    from certgen.check.proofs import prove_cascade
+    from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
     model = build_model(spec)
@@ -374,7 +374,7 @@ def _best_regional_objective(loaded: LoadedSpec, model: object,
                              design: Callable[[str], tuple[ModeStage, object | None]]) -> str:
     """The objective with the smallest regional bound (the bound-minimising design can have a large ISS
     gain, which the disturbance term of the regional claim punishes); min-bound when none has a claim."""
-    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.bounds.cascade import ModeGains, SwitchBound
     from certgen.errors import NumericalError
 
     best, best_tau = "min-bound", math.inf
@@ -393,12 +393,12 @@ def _best_regional_objective(loaded: LoadedSpec, model: object,
 
 def _cascade_region(loaded: LoadedSpec, model: object, gains: Sequence[object],
                     sb: object) -> tuple[object | None, list[Check], str | None, float | None]:
-    """The regional claim of a cascade spec (certgen.region): its JSON block, its exact containment
+    """The regional claim of a cascade spec (certgen.model.region): its JSON block, its exact containment
     proofs, the reason when there is none, and the regional ADT bound. All empty without a region."""
-    from certgen.bounds import ModeGains, SwitchBound
+    from certgen.bounds.cascade import ModeGains, SwitchBound
     from certgen.certificate import RegionCert
-    from certgen.model import Model
-    from certgen.region import Region, cascade_claim, containment_checks
+    from certgen.model.core import Model
+    from certgen.model.region import Region, cascade_claim, containment_checks
 
     assert isinstance(model, Model) and isinstance(sb, SwitchBound)
     region = model.region

@@ -1,4 +1,4 @@
-"""The command line: a thin typer layer over :mod:`certgen.pipeline`.
+"""The command line: a thin typer layer over :mod:`certgen.pipeline.cascade`.
 
 Exit codes (DESIGN.md): 0 certified, 1 not certified, 2 bad input (spec errors only), 3 numerical or
 internal failure. Heavy modules (sympy, cvxpy, casadi) are imported inside the commands, so
@@ -48,10 +48,10 @@ def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None,
             compare: bool = True) -> tuple[int, Certificate | None, str]:
     """Analyze one spec; returns (exit code, certificate or None, message). Never raises.
 
-    The classification lives in :func:`certgen.validate.run_spec`, which also returns where a spec
+    The classification lives in :func:`certgen.cli.validate.run_spec`, which also returns where a spec
     error is (file, line, YAML path) for CI annotations.
     """
-    from certgen.validate import run_spec
+    from certgen.cli.validate import run_spec
 
     res = run_spec(spec, objective, points, tau_a, compare)
     return res.code, res.cert, res.message
@@ -82,7 +82,7 @@ def analyze(
     if cert is None:
         _err(msg)
         raise typer.Exit(code)
-    from certgen.summary import print_summary
+    from certgen.report.summary import print_summary
 
     print_summary(cert)
     if out is not None:
@@ -91,7 +91,7 @@ def analyze(
 
             sim_view = None
             if simulate:
-                from certgen.simreport import embed_simulation
+                from certgen.simulate.output import embed_simulation
 
                 sim_view, sim_msg = embed_simulation(spec, cert, out)
                 typer.echo(sim_msg)
@@ -131,7 +131,7 @@ def validate(
                                           "(slower; the verdict and bound do not depend on them).")] = False,
 ) -> None:
     """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
-    from certgen.validate import run_validate
+    from certgen.cli.validate import run_validate
 
     raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare))
 
@@ -176,8 +176,8 @@ def simulate(
     = None,
 ) -> None:
     """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
-    from certgen.simreport import run_simulate
-    from certgen.simulate import SimOptions
+    from certgen.simulate.output import run_simulate
+    from certgen.simulate.engine import SimOptions
 
     try:
         x0v, z0v = _vector(x0, "--x0"), _vector(z0, "--z0")
@@ -220,7 +220,7 @@ def check_switching(
     n0: Annotated[float, typer.Option("--n0", help="The chatter bound N0 (>= 1).")] = 1.0,
 ) -> None:
     """Check a switching log against the ADT definition N(t, s) <= N0 + (t - s)/tau_a (exit 1 if violated)."""
-    from certgen.switching import run_check_switching
+    from certgen.simulate.switching import run_check_switching
 
     code, text = run_check_switching(log, tau_a, n0)
     (typer.echo if code < 2 else _err)(text)

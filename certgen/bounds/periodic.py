@@ -17,7 +17,7 @@ import itertools
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.model import Array, Model
+from certgen.model.core import Array, Model
 
 GRID = 240
 
@@ -85,8 +85,8 @@ SIM_CYCLES_MAX = 400
 
 def _nonlinear_fields(model: Model) -> dict[str, object] | None:
     """Right-hand sides z' = F_p(z) of the unsampled, disturbance-free loop per mode, z = (x, e)."""
-    from certgen.model import sampled_functions
-    from certgen.nonlinear import numpy_function
+    from certgen.model.core import sampled_functions
+    from certgen.model.nonlinear import numpy_function
 
     n_c = model.n_c
     out: dict[str, object] = {}

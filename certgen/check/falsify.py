@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from certgen.certificate import Check
-from certgen.check import TOL
-from certgen.model import Array
+from certgen.check.cascade import TOL
+from certgen.model.core import Array
 
 #: w -> expressions that must be <= 0 on the set where the claim is made
 Constraints = Callable[[Any], Sequence[Any]]
@@ -47,7 +47,7 @@ IPOPT_OPTIONS: dict[str, Any] = {
 
 
 def flow_set_constraints(n: int, ny: int, mu_o: float, mu_c: float) -> Constraints:
-    """The flow set of Theorem 2 in the coordinates of ``certgen.sampling.flow_margin_builder``.
+    """The flow set of Theorem 2 in the coordinates of ``certgen.pipeline.sampled.flow_margin_builder``.
 
     Parameters
     ----------
@@ -91,7 +91,7 @@ def worst_points(margin: Callable[[Any], Any], pts: Array, k: int = 5) -> Array:
     Parameters
     ----------
     margin:
-        The claim as a casadi expression builder, as for :func:`certgen.check.grid_check`.
+        The claim as a casadi expression builder, as for :func:`certgen.check.cascade.grid_check`.
     pts:
         Points, one per row.
     k:

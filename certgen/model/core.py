@@ -37,7 +37,7 @@ class CascadeMode:
 
     For a nonlinear mode A, B, F, G are the centres of the Jacobian enclosures (display only) and the
     ``*_set`` tuples hold the vertices of the polytopic differential inclusion that the LMIs and the
-    ISS constants use (certgen.nonlinear).
+    ISS constants use (certgen.model.nonlinear).
     """
 
     name: str
@@ -50,7 +50,7 @@ class CascadeMode:
     B_set: tuple[Array, ...] | None = None
     F_set: tuple[Array, ...] | None = None
     G_set: tuple[Array, ...] | None = None
-    exprs: object | None = None  # certgen.nonlinear.CascadeExprs for a cascade mode given by expressions
+    exprs: object | None = None  # certgen.model.nonlinear.CascadeExprs for a cascade mode given by expressions
 
     @property
     def nonlinear(self) -> bool:
@@ -78,10 +78,10 @@ class SampledMode:
     given: Given | None = None
     functions: SampledFunctions | None = None  # nonlinear modes: their own maps (else linear)
     h_gain: float = 0.0  # |h(x)| <= h_gain |x| (assumption A2 with alpha_h(s) = h_gain s)
-    symbolic: object | None = None  # certgen.nonlinear.SymbolicMode for nonlinear modes
+    symbolic: object | None = None  # certgen.model.nonlinear.SymbolicMode for nonlinear modes
     B_z_set: tuple[Array, ...] | None = None
     reasons: tuple[str, ...] = ()  # why the cascade form (L4)-(L5) fails, if it does
-    enclosure: object | None = None  # certgen.nonlinear.Enclosure
+    enclosure: object | None = None  # certgen.model.nonlinear.Enclosure
 
     @property
     def nonlinear(self) -> bool:
@@ -112,7 +112,7 @@ class Model:
     modes: tuple[CascadeMode, ...]
     sampled: tuple[SampledMode, ...] = ()
     jumps: dict[tuple[str, str], Jump] = field(default_factory=dict)
-    region: object | None = None  # certgen.region.Region when the spec declares one (regional certificate)
+    region: object | None = None  # certgen.model.region.Region when the spec declares one (regional certificate)
 
     @property
     def coords(self) -> list[str]:
@@ -156,7 +156,7 @@ def _cascade_matrix_mode(m: CascadeModeSpec) -> CascadeMode:
 
 def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int,
                        region: object = None) -> CascadeMode:
-    from certgen import nonlinear as nl
+    from certgen.model import nonlinear as nl
 
     cx = nl.cascade_exprs(m, index, nc, no, nd, region)
     sets = nl.enclose_cascade(cx, m.name, region)
@@ -165,7 +165,7 @@ def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int
 
 
 def _cascade(spec: CascadeSpec) -> Model:
-    from certgen.region import region_from_spec
+    from certgen.model.region import region_from_spec
     from certgen.spec.load import cascade_dims
 
     nc, no, nd = cascade_dims(spec)
@@ -208,7 +208,7 @@ def _is_linear(m: SampledModeSpec) -> bool:
 
 
 def _nonlinear_mode(m: SampledModeSpec, index: int, region: object = None) -> SampledMode:
-    from certgen import nonlinear as nl
+    from certgen.model import nonlinear as nl
 
     sym = nl.symbolic_mode(m, index)
     if region is None:
@@ -237,7 +237,7 @@ def _nonlinear_mode(m: SampledModeSpec, index: int, region: object = None) -> Sa
 
 
 def _sampled(spec: SampledSpec) -> Model:
-    from certgen.region import region_from_spec
+    from certgen.model.region import region_from_spec
     from certgen.spec.load import sampled_dims
 
     n0, _, ny0 = sampled_dims(spec)

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from certgen.cli import SEVERITY
+from certgen.cli.app import SEVERITY
 
 if TYPE_CHECKING:
     from certgen.certificate import Certificate
@@ -63,7 +63,7 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
     from certgen.errors import NumericalError, SpecError
 
     try:
-        from certgen.pipeline import Options, analyze
+        from certgen.pipeline.cascade import Options, analyze
 
         cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare))
     except SpecError as exc:

@@ -13,7 +13,7 @@ expressions
     phi - phi_0       = G(.) d_y,  G(.)   in co{vertices of the box of d phi / d d_y over all (x, e, d_y)},
     F(x, 0)           = A_c(x) x,  F(x, w) - F(x, 0) = B(.) w, both with box enclosures,
 
-with the boxes computed by interval arithmetic on the expression trees (certgen.interval), over the
+with the boxes computed by interval arithmetic on the expression trees (certgen.numeric.interval), over the
 whole space. The vertices enter the LMIs (one P per block, common to its vertices), and the ISS
 constants take the worst vertex. An unbounded entry means the term is not globally Lipschitz.
 """
@@ -31,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from certgen.errors import SpecError
-from certgen.interval import INF, Interval, jacobian_box
-from certgen.model import Array
+from certgen.numeric.interval import INF, Interval, jacobian_box
+from certgen.model.core import Array
 
 MAX_UNCERTAIN = 10  # at most 2**10 vertices per block
 

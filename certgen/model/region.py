@@ -15,7 +15,7 @@ extent along coordinate i is sqrt(c (M^-1)_ii)). Then {U <= c*} is forward invar
 is negative at U = c*, and it contains every initial state with V(0) < c* chi^(-N0). Nothing in this
 module trusts the designer: levels are recomputed from the final matrices, and the containment
 {z'Mz <= c} inside |z_i| <= r_i is the matrix inequality M - (c / r_i^2) e_i e_i' >= 0 (Schur), which
-certgen.proofs verifies in exact arithmetic.
+certgen.check.proofs verifies in exact arithmetic.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ import numpy as np
 
 from certgen.certificate import Check, RegionCert
 from certgen.errors import SpecError
-from certgen.interval import INF, Interval
-from certgen.model import Array
+from certgen.numeric.interval import INF, Interval
+from certgen.model.core import Array
 
 #: the level actually certified is c* shrunk by this factor, so that the rational proof of the
 #: containment has room for the rounding of M^-1
@@ -149,7 +149,7 @@ def cascade_claim(region: Region, Ms: Sequence[tuple[str, Array]], names: Sequen
     a, chi, gamma:
         min_p a_p, the jump gain chi_bar and max_p gamma_p (V_p' <= -a_p V_p + gamma_p |d|^2 on R).
     """
-    from certgen.bounds import round_up
+    from certgen.bounds.cascade import round_up
 
     level, limiting = INF, ""
     for name, M in Ms:
@@ -212,7 +212,7 @@ def containment_checks(mode: str, M: Array, names: Sequence[str], region: Region
     else backs the claim."""
     from fractions import Fraction
 
-    from certgen import exact as X
+    from certgen.numeric import exact as X
 
     out: list[Check] = []
     Mq = X.frac(0.5 * (M + M.T))
@@ -247,7 +247,7 @@ def sampled_region(model: object, gains: Sequence[object], filters: Sequence[obj
     """The regional claim of a sampled spec: its JSON block, the exact containment proofs and the reason
     when there is none (all empty without a region). V_p's matrix is M_p on (x, e); the sampling errors
     are bounded on the flow set by |d_y| <= mu_o sqrt(eta_o) <= mu_o sqrt(c*)."""
-    from certgen.model import Model
+    from certgen.model.core import Model
 
     assert isinstance(model, Model)
     region = model.region
@@ -296,7 +296,7 @@ def box_points(pts: Array, coords: Sequence[str], region: Region, extra: int = 0
 
 
 def interval_box(region: Region | None, symbols: Mapping[str, object]) -> dict[object, Interval]:
-    """The region as the ``box`` argument of certgen.interval.jacobian_box (symbol -> Interval)."""
+    """The region as the ``box`` argument of certgen.numeric.interval.jacobian_box (symbol -> Interval)."""
     if region is None:
         return {}
     return {sym: region.interval(name) for name, sym in symbols.items() if name in region.box}

@@ -29,8 +29,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from certgen.errors import NumericalError
-from certgen.lmi import SOLVER_OPTS
-from certgen.model import Array, CascadeMode, Model
+from certgen.design.lyapunov import SOLVER_OPTS
+from certgen.model.core import Array, CascadeMode, Model
 
 DELTA = 1e-4  # relative strictness of the decrease LMI (keeps gamma_p finite)
 KAPPA = 1e8  # M_p <= KAPPA I, keeps the solver away from unbounded directions

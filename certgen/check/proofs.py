@@ -3,9 +3,9 @@
 Cascade (Corollary 1 / Theorem 1): M_p > 0; the quadratic form of V_p' + a_p V_p - gamma_p |d|^2 in
 (x, e, d) is <= 0; the jump forms chi_bar M_p - J'M_q J >= 0 (with rho |d|^2 when jumps carry d).
 Sampled, linear modes (Theorem 2): the flow-set claim with eta at its flow-set minimum (the exact
-reduction of certgen.sampling.flow_matrix) and max(chi, 1) M_p - M_q >= 0. Together with the scalar
+reduction of certgen.pipeline.sampled.flow_matrix) and max(chi, 1) M_p - M_q >= 0. Together with the scalar
 conditions (beta >= lambda c0, mu > 0, compared exactly) these imply every step of the bound for the
-rounded data that the certificate reports (P is rounded to 15 significant digits in certgen.lmi).
+rounded data that the certificate reports (P is rounded to 15 significant digits in certgen.design.lyapunov).
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from certgen import exact as X
+from certgen.numeric import exact as X
 from certgen.certificate import Check
 
 if TYPE_CHECKING:  # at run time the functions import these themselves, as before
-    from certgen.bounds import ModeGains, SwitchBound
-    from certgen.model import Model, SampledMode
-    from certgen.sampling import FilterGains
+    from certgen.bounds.cascade import ModeGains, SwitchBound
+    from certgen.model.core import Model, SampledMode
+    from certgen.pipeline.sampled import FilterGains
 
 
 def _check(name: str, mode: str, ok: bool, dim: int) -> Check:
@@ -40,8 +40,8 @@ def _M(g: ModeGains) -> X.Q:
 
 def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> list[Check]:
     """Exact checks of the cascade certificate (module docstring)."""
-    from certgen.bounds import ModeGains, SwitchBound
-    from certgen.model import Model
+    from certgen.bounds.cascade import ModeGains, SwitchBound
+    from certgen.model.core import Model
 
     assert isinstance(model, Model) and isinstance(sb, SwitchBound)
     nc, no, nd = model.n_c, model.n_o, model.n_d
@@ -91,8 +91,8 @@ def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> 
 def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[FilterGains], rate: float,
                   chi: float) -> list[Check]:
     """Exact checks of Theorem 2's certificate for linear modes (module docstring)."""
-    from certgen.model import Model
-    from certgen.sampling import FilterGains
+    from certgen.model.core import Model
+    from certgen.pipeline.sampled import FilterGains
 
     assert isinstance(model, Model)
     out = []

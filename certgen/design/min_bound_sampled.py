@@ -39,8 +39,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from certgen.errors import NumericalError
-from certgen.model import Array, Model, SampledMode
-from certgen.tighten import minimise_bound, solve_optimal
+from certgen.model.core import Array, Model, SampledMode
+from certgen.design.min_bound import minimise_bound, solve_optimal
 
 KAPPA = 1e8
 DELTA = 1e-3
@@ -252,7 +252,7 @@ def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: b
     NumericalError
         When a mode is not Hurwitz, no (r, chi) pair is feasible, or the final numbers fail verification.
     """
-    from certgen.lmi import round_symmetric
+    from certgen.design.lyapunov import round_symmetric
 
     if floors is not None and len(floors) != len(model.sampled):
         raise ValueError("one (theta_o, theta_c) floor per mode")
@@ -306,7 +306,7 @@ def direct_bound(model: Model, floors: Floors | None = None) -> tuple[float, Sam
     """The comparison construction: one full quadratic form on (x, e) per mode (not the paper's cascade
     construction), same flow-set LMI and floor; rate verified by generalised eigenvalues and chi exact
     (switches leave (x, e) and eta unchanged). Returns (bound, design)."""
-    from certgen.bounds import exact_chi, round_up
+    from certgen.bounds.cascade import exact_chi, round_up
 
     d = design_sampled_min_bound(model, floors, full=True)
     chi = 1.0

@@ -1,7 +1,7 @@
 """Simulation stage: the hybrid closed loop of a certificate, with event detection and ADT switching.
 
 Sampled-output-feedback specs (the hybrid system (eq:bigHybSys) of Section 4): per mode p, with the
-maps of :func:`certgen.model.sampled_functions`,
+maps of :func:`certgen.model.core.sampled_functions`,
 
     x' = f_p(x, k_p(z_d)),  z' = fo_p(z, k_p(z_d), h_p(x_d)),  x_d' = z_d' = 0,
     eta_o' = -beta_o eta_o + rho_o |y|^2 + gamma_o |y - y_d|^2,  eta_c' = -beta_c eta_c + rho_c |z|^2/4 +
@@ -21,7 +21,7 @@ Lyapunov function of the proofs is evaluated along the solution (psi(s) = c s, s
 with zeta* = sampling.zeta_star (sampled) or tau_a_bound (cascade). The certificate claims W' <= 0 on flows,
 W+ = W at sampling jumps and W+ <= exp(-2 c (zeta - zeta*)) W at switches; :func:`w_checks` tests all three.
 
-Output files (:func:`certgen.simreport.write_outputs`): ``trajectory.csv`` (columns in
+Output files (:func:`certgen.simulate.output.write_outputs`): ``trajectory.csv`` (columns in
 ``stats.json["columns"]``: t, j, mode,
 the states, tau, V, W, and for sampled specs x_d, z_d, |y - y_d|, mu_o sqrt(eta_o), |z - z_d|,
 mu_c sqrt(eta_c)); ``events.csv`` (t, j, kind, mode, lhs, rhs: every jump with its condition's two sides);
@@ -40,9 +40,9 @@ import numpy as np
 
 from certgen.certificate import Certificate, SamplingMode
 from certgen.errors import NumericalError, SpecError
-from certgen.model import Array, CascadeMode, Model, SampledFunctions, build_model, sampled_functions
+from certgen.model.core import Array, CascadeMode, Model, SampledFunctions, build_model, sampled_functions
 from certgen.spec.load import LoadedSpec
-from certgen.switching import SwitchingSignal, SwitchLog, check_adt, periodic_signal, random_signal, signal_from_log
+from certgen.simulate.switching import SwitchingSignal, SwitchLog, check_adt, periodic_signal, random_signal, signal_from_log
 
 #: default tau_a: this factor above the certified bound
 DEFAULT_TAU_FACTOR = 1.01
@@ -524,7 +524,7 @@ def _cascade_rhs(m: CascadeMode, nc: int, nd: int,
     """
     zero = np.zeros(nd)
     if m.exprs is not None:
-        from certgen.nonlinear import numpy_function
+        from certgen.model.nonlinear import numpy_function
 
         ex = m.exprs
         fc = numpy_function(ex.f_c, ex.xs + ex.es)  # type: ignore[attr-defined]
@@ -713,7 +713,7 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     Parameters
     ----------
     loaded:
-        The spec (its model gives the dynamics through :func:`certgen.model.sampled_functions`).
+        The spec (its model gives the dynamics through :func:`certgen.model.core.sampled_functions`).
     cert:
         Its certificate (filter gains, P matrices, c0/a, zeta*, tau_a bound).
     options:
@@ -789,7 +789,7 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
 def simulate_path(path: str | Path, options: SimOptions | None = None, points: int = 2000,
                   progress: Callable[[float, float], None] | None = None) -> tuple[SimResult, Certificate]:
     """Load, analyze (``points`` per grid check) and simulate one spec."""
-    from certgen.pipeline import Options, analyze_loaded
+    from certgen.pipeline.cascade import Options, analyze_loaded
     from certgen.spec.load import load_spec
 
     loaded = load_spec(path)

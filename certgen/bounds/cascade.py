@@ -15,8 +15,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from certgen.errors import NumericalError
-from certgen.lmi import LyapunovSolution
-from certgen.model import Array, CascadeMode, Model
+from certgen.design.lyapunov import LyapunovSolution
+from certgen.model.core import Array, CascadeMode, Model
 
 SAFETY = 1e-9
 

@@ -10,7 +10,7 @@ Objectives (``design.objective``):
     0 <= P <= t I. A second SDP then keeps t <= (1 + backoff) t* and maximises lambda_min(P), which
     conditions P (the jump gain chi_bar grows with lambda_max/lambda_min).
 ``min-bound`` (default for cascades)
-    Minimises the certified ADT bound itself over all modes jointly (certgen.tighten).
+    Minimises the certified ADT bound itself over all modes jointly (certgen.design.min_bound).
 
 Solver: cvxpy with Clarabel. Any status other than ``optimal`` is a failure; the final P is verified
 by eigenvalues (P > 0 and Q := -(A'P + PA) > 0) before any constant is computed from it, and the
@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from certgen.errors import CertgenError, NumericalError
-from certgen.model import Array
+from certgen.model.core import Array
 
 #: relative backoff from the optimal decay ratio in the conditioning step of ``max-decay``
 BACKOFF = 0.02
@@ -79,7 +79,7 @@ def spectral_abscissa(A: Array) -> float:
 
 def round_symmetric(P: Array, digits: int = 15) -> Array:
     """P rounded to ``digits`` significant digits with the lower triangle mirrored from the upper: the
-    float matrix the certificate reports is then exactly the rational matrix certgen.exact proves."""
+    float matrix the certificate reports is then exactly the rational matrix certgen.numeric.exact proves."""
     R = np.array([[float(f"{v:.{digits - 1}e}") for v in row] for row in np.asarray(P, dtype=float)])
     iu = np.triu_indices(R.shape[0], 1)
     R[(iu[1], iu[0])] = R[iu]

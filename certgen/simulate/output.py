@@ -1,6 +1,6 @@
 """Outputs of ``certgen simulate``: the trajectory and event files, the plots (the paper's missing
 Figure among them), the terminal summary, the progress bar, the CLI driver and the report embedding
-for ``certgen analyze --simulate``. The hybrid solver itself is :mod:`certgen.simulate`.
+for ``certgen analyze --simulate``. The hybrid solver itself is :mod:`certgen.simulate.engine`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from certgen.certificate import Certificate
 from certgen.errors import NumericalError, SpecError
-from certgen.simulate import SimOptions, SimResult, simulate
+from certgen.simulate.engine import SimOptions, SimResult, simulate
 
 # --- outputs: files, plots, terminal summary ------------------------------------------------------
 
@@ -200,8 +200,8 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     import os
 
     from certgen.spec.load import load_spec
-    from certgen.switching import read_switch_csv
-    from certgen.validate import run_spec
+    from certgen.simulate.switching import read_switch_csv
+    from certgen.cli.validate import run_spec
 
     try:  # obviously bad options fail before the (slower) analysis
         _precheck(options, switch_list)

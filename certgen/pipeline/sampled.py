@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 
 import certgen
-from certgen.bounds import SAFETY, ModeGains, exact_chi, round_up
+from certgen.bounds.cascade import SAFETY, ModeGains, exact_chi, round_up
 from certgen.certificate import Certificate, Check, Sampling, SamplingMode, SpecRef
-from certgen.check import TOL, grid_check, pd_check, psd_check, sample_points, set_kinks
+from certgen.check.cascade import TOL, grid_check, pd_check, psd_check, sample_points, set_kinks
 from certgen.errors import NumericalError
-from certgen.model import Array, Model, SampledMode, build_model
+from certgen.model.core import Array, Model, SampledMode, build_model
 from certgen.spec.load import LoadedSpec
 
 ETA0 = 1.0  # initial filter states (any positive number; D1 and the flow set need eta >= 0)
@@ -175,7 +175,7 @@ def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: flo
     The filter states are parametrised as eta = s^2 so the margin is homogeneous of degree 2 in w; the
     caller puts d_y, d_z inside (or on the boundary of) the flow set |d_y| <= mu_o s_o, |d_z| <= mu_c s_c.
     """
-    from certgen.check import mat
+    from certgen.check.cascade import mat
 
     n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
     maps = casadi_maps(sm)
@@ -217,14 +217,14 @@ class CasadiMaps:
 
 def casadi_maps(sm: SampledMode) -> CasadiMaps:
     """Linear modes through their matrices, nonlinear ones through their parsed expressions."""
-    from certgen.check import mat
+    from certgen.check.cascade import mat
 
     sym = sm.symbolic
     if sym is None:
         return CasadiMaps(f=lambda x, u: mat(sm.A, x) + mat(sm.B, u), h=lambda x: mat(sm.C, x),
                           fo=lambda z, u, y: mat(sm.A, z) + mat(sm.B, u) + mat(sm.L, y - mat(sm.C, z)),
                           k=lambda z: -mat(sm.K, z))
-    from certgen.nonlinear import SymbolicMode, casadi_vector
+    from certgen.model.nonlinear import SymbolicMode, casadi_vector
 
     assert isinstance(sym, SymbolicMode)
 
@@ -318,7 +318,7 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
         pts = flow_points(sm, f, points, seed)
         region = model.region
         if region is not None:
-            from certgen.region import Region, box_points
+            from certgen.model.region import Region, box_points
 
             assert isinstance(region, Region)
             # radial scaling keeps the flow-set cone |d| <= mu s; large spheres land on the box boundary
@@ -328,12 +328,12 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
                               flow_margin_builder(sm, g, f, r), coords, pts,
                               detail=f"real closed loop; lambda c0 = {r!r}; 60% of points on the event boundary"))
         if sm.nonlinear:
-            from certgen.falsify import falsify_check, flow_set_constraints, worst_points
+            from certgen.check.falsify import falsify_check, flow_set_constraints, worst_points
 
             margin = flow_margin_builder(sm, g, f, r)
             cons = flow_set_constraints(n, ny, f.mu_o, f.mu_c)
             if region is not None:
-                from certgen.falsify import with_box
+                from certgen.check.falsify import with_box
 
                 cons = with_box(cons, coords, region.box)
             out.append(falsify_check(out[-1].name, sm.name, margin, coords, worst_points(margin, pts, 5),
@@ -429,7 +429,7 @@ DIRECT = ("direct: one full quadratic form on (x, e) per mode in S, same flow-se
 
 
 def _thresholds_text(t2: Theorem2) -> str:
-    from certgen.tighten_sampled import floors_of
+    from certgen.design.min_bound_sampled import floors_of
 
     th = [v for pair in floors_of(t2.filters) for v in pair]
     mus = [min(f.mu_o, f.mu_c) for f in t2.filters]
@@ -444,9 +444,9 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
     (the same as ``t2`` unless the LMI design was chosen) and ``floors`` the relative thresholds of ``d13``."""
     from certgen.certificate import BoundEntry
     from certgen.errors import NumericalError
-    from certgen.periodic import periodic_lower_bound
-    from certgen.pipeline import design_modes
-    from certgen.tighten_sampled import direct_bound
+    from certgen.bounds.periodic import periodic_lower_bound
+    from certgen.pipeline.cascade import design_modes
+    from certgen.design.min_bound_sampled import direct_bound
 
     status = "failed" if any(c.status == "failed" for c in checks) else (
         "proved" if proofs and all(c.status == "proved" for c in proofs)
@@ -504,12 +504,12 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
 
 def _min_bound_design(model: Model, lam: float, floors: tuple[tuple[float, float], ...] | None
                       ) -> tuple[list[ModeGains], Theorem2]:
-    """Gains, filters, rate and chi from certgen.tighten_sampled, verified, in Theorem 2's terms; ``floors``
+    """Gains, filters, rate and chi from certgen.design.min_bound_sampled, verified, in Theorem 2's terms; ``floors``
     are the per-mode (theta_o*, theta_c*) the final relative thresholds must reach (None: no floor)."""
-    from certgen.bounds import mode_gains
-    from certgen.lmi import verify
-    from certgen.tighten import certified_rate
-    from certgen.tighten_sampled import design_sampled_min_bound
+    from certgen.bounds.cascade import mode_gains
+    from certgen.design.lyapunov import verify
+    from certgen.design.min_bound import certified_rate
+    from certgen.design.min_bound_sampled import design_sampled_min_bound
 
     d = design_sampled_min_bound(model, floors)
     gains: list[ModeGains] = []
@@ -545,7 +545,7 @@ def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: floa
                    lmi: bool) -> tuple[list[Check], list[Check], list[str]]:
     """The checks and proofs of one design (D1-D3 inequalities only when the filters come from them), with
     the proofs separately, and the reasons a D1-D3 flow-set decrease coefficient gives."""
-    from certgen.proofs import prove_sampled
+    from certgen.check.proofs import prove_sampled
 
     reasons = []
     for f in [] if lmi else t2.filters:
@@ -560,8 +560,8 @@ def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: floa
 
 def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
-    from certgen.pipeline import Options, design_modes, failed_check_reasons, mode_cert, solver_info
-    from certgen.symbolic import build_symbolic
+    from certgen.pipeline.cascade import Options, design_modes, failed_check_reasons, mode_cert, solver_info
+    from certgen.report.symbolic import build_symbolic
 
     assert isinstance(options, Options)
     spec = loaded.spec
@@ -586,7 +586,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
                            tau_a_bound=None, checks=checks, **base)
     # objective selection (issue 8): the threshold-floored LMI design when its bound is smaller than the D1-D3
     # design's and it passes every check; otherwise D1-D3 of the per-block objective, and the theorem says why
-    from certgen.tighten_sampled import floors_of
+    from certgen.design.min_bound_sampled import floors_of
 
     d13_gains, d13 = gains, theorem2(model, gains, lam)
     floors = floors_of(d13.filters)
@@ -632,7 +632,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
                                                                 t2.chi_exact, t2.chi_samp, t2.pair)
     c0, zeta_star, tau_bound = t2.c0, t2.zeta_star, t2.tau_bound
     a_min = min(g.a_p for g in gains)
-    from certgen.region import sampled_region
+    from certgen.model.region import sampled_region
 
     region_cert, region_checks, region_reason = sampled_region(model, gains, filters, chi, tau_bound,
                                                                float(spec.dwell.N0))

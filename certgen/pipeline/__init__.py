@@ -1,0 +1,1 @@
+"""certgen.pipeline.cascade."""
