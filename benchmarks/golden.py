@@ -48,7 +48,8 @@ def record(dest: Path, src: Path) -> None:
     def one_spec(spec: Path) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "out"
-            code, so, se = _run(src, ["analyze", str(spec.relative_to(ROOT)), "-o", str(out), "--format", "json,md,tex"], ROOT)
+            args = ["analyze", str(spec.relative_to(ROOT)), "-o", str(out), "--format", "json,md,tex"]
+            code, so, se = _run(src, args, ROOT)
             d = dest / "specs" / spec.stem
             d.mkdir(parents=True, exist_ok=True)
             (d / "exit").write_text(f"{code}\n")

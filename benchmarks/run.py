@@ -297,7 +297,7 @@ def vp_case() -> GridCase:
     from certgen.bounds.cascade import ModeGains
     from certgen.check.cascade import _dot, _split, _sumsqr, mat, quad
     from certgen.model.core import build_model
-    from certgen.pipeline.cascade import design_modes
+    from certgen.pipeline.modes import design_modes
     from certgen.spec.load import load_spec
 
     loaded = load_spec(ROOT / GRID_SPEC)

@@ -8,9 +8,34 @@
 
 A system that merely cannot be certified is not an error: it yields a Certificate whose verdict is
 ``not-certified`` (exit 1). Any other exception is an internal error (exit 3, "internal error").
+:class:`ExitCode` names the codes and :func:`classify` is the one mapping from an exception to a code
+and a message, used by every command.
 """
 
 from __future__ import annotations
+
+import enum
+import os
+
+
+class ExitCode(enum.IntEnum):
+    """The exit codes of every command (DESIGN.md)."""
+
+    OK = 0
+    NOT_CERTIFIED = 1
+    SPEC = 2
+    FAILURE = 3
+
+    @property
+    def severity(self) -> int:
+        """Rank for ``validate``: the worst outcome wins, 2 over 3 over 1 over 0."""
+        return {ExitCode.SPEC: 3, ExitCode.FAILURE: 2, ExitCode.NOT_CERTIFIED: 1, ExitCode.OK: 0}[self]
+
+    @property
+    def outcome(self) -> str:
+        """The word ``validate`` prints for the code."""
+        return {ExitCode.OK: "certified", ExitCode.NOT_CERTIFIED: "not-certified", ExitCode.SPEC: "spec-error",
+                ExitCode.FAILURE: "failure"}[self]
 
 
 class CertgenError(Exception):
@@ -52,3 +77,20 @@ class SpecError(CertgenError, ValueError):
 
 class NumericalError(CertgenError, RuntimeError):
     """A numerical stage failed (solver error, inaccurate final solve, failed verification)."""
+
+
+def classify(exc: Exception, where: str, spec_label: str = "spec error") -> tuple[ExitCode, str]:
+    """The exit code and the one-line message for an exception that ends a command.
+
+    ``where`` names the spec (or the option) the command was working on. A :class:`SpecError` is exit 2
+    (``spec_label``: ``spec error`` for a spec, ``bad input`` for command-line options); a
+    :class:`NumericalError` is exit 3 ("numerical failure"); anything else is exit 3 ("internal error"),
+    re-raised when ``CERTGEN_DEBUG`` is set so that a developer sees the traceback.
+    """
+    if isinstance(exc, SpecError):
+        return ExitCode.SPEC, f"{spec_label}: {exc.render()}"
+    if isinstance(exc, NumericalError):
+        return ExitCode.FAILURE, f"numerical failure: {where}: {exc}"
+    if os.environ.get("CERTGEN_DEBUG"):
+        raise exc
+    return ExitCode.FAILURE, f"internal error: {where}: {type(exc).__name__}: {exc}"

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from certgen.certificate import Certificate
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from tests.conftest import ROOT, SPECS
 
 SPECS_UNDER_TEST = [SPECS / "cascade_jumps.yaml", SPECS / "sampled_double_integrator.yaml"]
@@ -38,7 +38,7 @@ def test_repeated_runs_are_byte_identical(spec: Path, first_runs: dict[Path, str
 def test_other_process_and_hash_seed_give_the_same_bytes(first_runs: dict[Path, str]) -> None:
     code = (
         "import json, sys\n"
-        "from certgen.pipeline.cascade import Options, analyze\n"
+        "from certgen.pipeline import Options, analyze\n"
         "print(json.dumps([analyze(p, Options(points=1000)).to_json() for p in sys.argv[1:]]))\n"
     )
     env = {**os.environ, "PYTHONHASHSEED": "12345"}

@@ -9,8 +9,8 @@ import subprocess
 
 import pytest
 
+from certgen.pipeline import Options, analyze
 from certgen.report.emit import c_snippet, python_snippet
-from certgen.pipeline.cascade import Options, analyze
 from tests.conftest import SPECS
 
 

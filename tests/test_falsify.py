@@ -140,9 +140,10 @@ def paper_flow():
     """The paper's two modes (corrected spec): flow-set margin, coordinates, grid points and thresholds,
     built as certgen.pipeline.sampled.sampled_checks builds them."""
     from certgen.bounds.cascade import ModeGains
+    from certgen.check.sampled import flow_margin_builder, flow_points
+    from certgen.design.filters import given_filters
     from certgen.model.core import build_model
-    from certgen.pipeline.cascade import design_modes
-    from certgen.pipeline.sampled import flow_margin_builder, flow_points, given_filters
+    from certgen.pipeline.modes import design_modes
     from certgen.spec.load import load_spec
     from tests.conftest import SPECS
 

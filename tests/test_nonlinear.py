@@ -28,7 +28,7 @@ from typer.testing import CliRunner
 
 from certgen.cli.app import app
 from certgen.numeric.interval import INF, Interval, enclose, enclose_derivative, jacobian_box
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from certgen.spec.expr import make_symbols, parse_expression
 from tests.conftest import ASSETS, SPECS
 

@@ -29,7 +29,7 @@ from typer.testing import CliRunner
 
 from certgen.certificate import Certificate
 from certgen.cli.app import app
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from tests.conftest import SPECS, vp_matrix
 
 OPTS = Options(points=2000)
@@ -182,7 +182,8 @@ def test_enclosures_over_the_region_contain_the_true_jacobian() -> None:
 
 
 def test_exact_containment_rejects_a_level_one_percent_too_large(cascade_cert: Certificate) -> None:
-    from certgen.model.region import Region, containment_checks
+    from certgen.bounds.regional import containment_checks
+    from certgen.model.region import Region
 
     c = cascade_cert
     assert c.region is not None
@@ -294,9 +295,10 @@ def test_sampled_regional_covers_filters_and_sampling_errors(sampled_cert: Certi
 
 
 def test_sampled_flow_points_stay_in_the_region_and_in_the_flow_set() -> None:
+    from certgen.check.sampled import flow_points
     from certgen.model.core import build_model
     from certgen.model.region import Region, box_points
-    from certgen.pipeline.sampled import FilterGains, flow_points
+    from certgen.pipeline.sampled import FilterGains
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(SAMPLED).spec)

@@ -36,7 +36,7 @@ from typer.testing import CliRunner
 
 from certgen.certificate import Certificate
 from certgen.cli.app import app
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from tests.conftest import SPECS, vp_matrix
 
 Arr = np.ndarray

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from certgen.certificate import Certificate, SpecRef
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from certgen.report import write_reports
 from certgen.report.render import render
 from tests.conftest import SPECS

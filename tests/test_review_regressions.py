@@ -5,7 +5,7 @@ from __future__ import annotations
 from typer.testing import CliRunner
 
 from certgen.cli.app import app
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 
 OFFSET = """certgen: 1
 name: offset

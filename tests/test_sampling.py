@@ -33,7 +33,7 @@ from typer.testing import CliRunner
 
 from certgen.certificate import Certificate
 from certgen.cli.app import app
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from tests.conftest import ASSETS, SPECS
 
 BAD = ASSETS / "sampled"

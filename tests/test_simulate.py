@@ -16,11 +16,18 @@ from typer.testing import CliRunner
 
 from certgen.cli.app import app
 from certgen.model.core import build_model, sampled_functions
-from certgen.pipeline.cascade import Options, analyze_loaded
-from certgen.simulate.output import summary_text
+from certgen.pipeline import Options, analyze_loaded
 from certgen.simulate.engine import SimOptions, SimResult, SimulationError, max_stable_period, simulate
+from certgen.simulate.output import summary_text
+from certgen.simulate.switching import (
+    SwitchLog,
+    adt_timer,
+    check_adt,
+    periodic_signal,
+    random_signal,
+    timer_before_switches,
+)
 from certgen.spec.load import load_spec
-from certgen.simulate.switching import SwitchLog, adt_timer, check_adt, periodic_signal, random_signal, timer_before_switches
 from tests.conftest import SPECS
 
 EVENT_RTOL = 1e-7

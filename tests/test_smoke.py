@@ -8,7 +8,7 @@ import pytest
 from typer.testing import CliRunner
 
 from certgen.cli.app import app
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from tests.conftest import SPECS
 
 

@@ -12,7 +12,7 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from certgen.numeric import exact as X
-from certgen.pipeline.cascade import Options, analyze
+from certgen.pipeline import Options, analyze
 from tests.conftest import SPECS
 
 CASCADES = sorted(SPECS.glob("cascade_*.yaml"))
@@ -72,11 +72,11 @@ def test_exact_psd_rejects_a_just_indefinite_matrix():
 
 def test_exact_proof_fails_when_the_rate_is_raised_past_feasibility():
     from certgen.bounds.cascade import switch_bound
-    from certgen.model.core import build_model
-    from certgen.pipeline.cascade import min_bound_gains
     from certgen.check.proofs import prove_cascade
-    from certgen.spec import load_spec
     from certgen.design.min_bound import certified_rate
+    from certgen.model.core import build_model
+    from certgen.pipeline.modes import min_bound_gains
+    from certgen.spec import load_spec
 
     model = build_model(load_spec(SPECS / "cascade_two_mode.yaml").spec)
     gains, _ = min_bound_gains(model)

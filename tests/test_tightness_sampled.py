@@ -24,10 +24,10 @@ import pytest
 import scipy.linalg as sla
 from ruamel.yaml import YAML
 
-from certgen.model.core import build_model
-from certgen.pipeline.cascade import Options, analyze
-from certgen.spec.load import load_spec
 from certgen.design.min_bound_sampled import _rescale, direct_bound, threshold_ratios
+from certgen.model.core import build_model
+from certgen.pipeline import Options, analyze
+from certgen.spec.load import load_spec
 from tests.conftest import SPECS
 
 OPTS = Options(points=2000)

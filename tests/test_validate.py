@@ -15,10 +15,10 @@ from typer.testing import CliRunner
 
 from certgen.certificate import Certificate
 from certgen.cli.app import app, run_one
+from certgen.cli.validate import compare_baseline, github_annotation
 from certgen.errors import SpecError
 from certgen.spec.load import load_spec
 from certgen.spec.yamlload import load_yaml
-from certgen.cli.validate import compare_baseline, github_annotation
 from tests.conftest import ASSETS, ROOT, SPECS
 
 BAD = ASSETS / "bad"
@@ -107,14 +107,15 @@ def test_not_certified_is_a_junit_failure_and_exit_1(tmp_path: Path) -> None:
     ((0, 0), 0), ((0, 1), 1), ((1, 3, 0), 3), ((3, 2, 1), 2), ((2, 3), 2), ((1, 0, 1), 1)])
 def test_worst_outcome_wins_2_over_3_over_1_over_0(codes: tuple[int, ...], worst: int, tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
-    from certgen.cli.validate import RunResult
+    from certgen.errors import ExitCode
+    from certgen.pipeline.run import RunResult
 
     files = [tmp_path / f"s{i}.yaml" for i in range(len(codes))]
     canned = {str(f): c for f, c in zip(files, codes, strict=True)}
 
     def fake(spec: Path, *args: object) -> RunResult:
         code = canned[str(spec)]
-        return RunResult(code, None, f"outcome {code}", str(spec), None, None)
+        return RunResult(ExitCode(code), None, f"outcome {code}", str(spec), None, None)
 
     monkeypatch.setattr("certgen.cli.validate.run_spec", fake)
     out = tmp_path / "j.xml"

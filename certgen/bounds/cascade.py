@@ -9,35 +9,19 @@ rates are multiplied by (1 - SAFETY), gains and chi_bar by (1 + SAFETY).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.errors import NumericalError
 from certgen.design.lyapunov import LyapunovSolution
-from certgen.model.core import Array, CascadeMode, Model
-
-SAFETY = 1e-9
-
-
-def round_up(x: float, ulps: int = 4) -> float:
-    """x raised by a few ulps: log and division are correctly rounded to within an ulp each."""
-    for _ in range(ulps):
-        x = math.nextafter(x, math.inf)
-    return x
-
-
-def _lmin(M: Array) -> float:
-    return float(np.linalg.eigvalsh(M).min())
-
-
-def _lmax(M: Array) -> float:
-    return float(np.linalg.eigvalsh(M).max())
-
-
-def _norm2(M: Array) -> float:
-    return float(np.linalg.norm(M, 2)) if M.size else 0.0
+from certgen.errors import NumericalError
+from certgen.model.core import CascadeMode, Model
+from certgen.numeric import SAFETY, Array, exact_chi, round_up
+from certgen.numeric import lmax as _lmax
+from certgen.numeric import lmin as _lmin
+from certgen.numeric import norm2 as _norm2
 
 
 @dataclass(frozen=True)
@@ -177,20 +161,32 @@ class SwitchBound:
     tau_a_bound: float | None
 
 
-def exact_chi(N: Array, M: Array) -> float:
-    """Smallest verified chi with chi M - N >= 0 (M > 0): the top generalised eigenvalue, rounded up.
+def jump_gain(M_from: Array, M_to: Array, J: Array | None = None) -> float:
+    """The exact jump gain of one switch: the smallest verified chi with V_q(J z) <= chi V_p(z).
 
-    The candidate is raised by a relative 1e-9, then 10x more until lambda_min(chi M - N) >= 0 holds
-    in floating point.
+    With V_p = z'M_p z this is the top generalised eigenvalue of (J'M_q J, M_p), rounded up
+    (docs/derivations.md §3, "Exact jump gain"; J = I for the sampled loop's switches, §5 "Jumps").
     """
-    lam = float(sla.eigh(N, M, eigvals_only=True).max())
-    bump = 1e-9
-    for _ in range(8):
-        chi = lam + bump * max(abs(lam), 1e-12)
-        if _lmin(chi * M - N) >= 0:
-            return chi
-        bump *= 10
-    raise NumericalError(f"could not verify the jump gain chi = {lam:.6g} (chi M - N not PSD)")
+    N = M_to if J is None else J.T @ M_to @ J
+    return exact_chi(0.5 * (N + N.T), M_from)
+
+
+def worst_pair(gains: Sequence[tuple[tuple[str, str], float]]) -> tuple[float, tuple[str, str] | None]:
+    """The largest gain over ordered mode pairs and the pair that sets it (the first one on a tie).
+
+    Without pairs (one mode, no switch) the gain is 1 and the pair None: chi enters every bound as
+    ln(max(chi, 1)).
+    """
+    best, pair = 1.0, None
+    for pq, c in gains:
+        if pair is None or c > best:
+            best, pair = c, pq
+    return best, pair
+
+
+def identity_switch_gains(Ms: Sequence[tuple[str, Array]]) -> list[tuple[tuple[str, str], float]]:
+    """jump_gain over every ordered pair p != q, in mode order, for switches that keep the state (J = I)."""
+    return [((p, q), jump_gain(Mp, Mq)) for p, Mp in Ms for q, Mq in Ms if p != q]
 
 
 def switch_bound(model: Model, gains: list[ModeGains], epsilon: float | None) -> SwitchBound:
@@ -211,9 +207,7 @@ def switch_bound(model: Model, gains: list[ModeGains], epsilon: float | None) ->
     eps = epsilon if carry_d else None
     pairs: list[PairGain] = []
     for (p, q), jump in sorted(model.jumps.items()):
-        Mp, Mq = by_name[p].M(), by_name[q].M()
-        N = jump.J.T @ Mq @ jump.J
-        chi_e = exact_chi(0.5 * (N + N.T), Mp)
+        chi_e = jump_gain(by_name[p].M(), by_name[q].M(), jump.J)
         ratio = None
         if jump.identity:
             gp, gq = by_name[p], by_name[q]
@@ -223,7 +217,7 @@ def switch_bound(model: Model, gains: list[ModeGains], epsilon: float | None) ->
             ) * (1 + SAFETY)
         rho = 0.0
         if eps is not None and np.any(jump.E):
-            rho = (1 + 1 / eps) * _lmax(jump.E.T @ Mq @ jump.E) * (1 + SAFETY)
+            rho = (1 + 1 / eps) * _lmax(jump.E.T @ by_name[q].M() @ jump.E) * (1 + SAFETY)
         pairs.append(PairGain(p, q, chi_e, ratio, rho))
     if not pairs:
         return SwitchBound((), 1.0, None, 1.0, None, 0.0, eps, a, a_mode, 0.0 if a > 0 else None)

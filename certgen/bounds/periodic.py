@@ -17,7 +17,8 @@ import itertools
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.model.core import Array, Model
+from certgen.model.core import Model
+from certgen.numeric import Array
 
 GRID = 240
 

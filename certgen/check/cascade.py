@@ -23,9 +23,8 @@ from typing import Any
 import numpy as np
 
 from certgen.certificate import Check
-from certgen.model.core import Array
+from certgen.numeric import TOL, Array
 
-TOL = 1e-9
 RADII = (1e-3, 1e-1, 1.0, 1e1, 1e3)
 CHUNK = 4096
 DEFAULT_POINTS = 20_000

@@ -25,8 +25,7 @@ from typing import Any
 import numpy as np
 
 from certgen.certificate import Check
-from certgen.check.cascade import TOL
-from certgen.model.core import Array
+from certgen.numeric import TOL, Array
 
 #: w -> expressions that must be <= 0 on the set where the claim is made
 Constraints = Callable[[Any], Sequence[Any]]

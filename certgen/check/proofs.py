@@ -16,13 +16,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from certgen.numeric import exact as X
 from certgen.certificate import Check
+from certgen.numeric import exact as X
 
 if TYPE_CHECKING:  # at run time the functions import these themselves, as before
     from certgen.bounds.cascade import ModeGains, SwitchBound
+    from certgen.design.filters import FilterGains
     from certgen.model.core import Model, SampledMode
-    from certgen.pipeline.sampled import FilterGains
 
 
 def _check(name: str, mode: str, ok: bool, dim: int) -> Check:
@@ -91,8 +91,8 @@ def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> 
 def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[FilterGains], rate: float,
                   chi: float) -> list[Check]:
     """Exact checks of Theorem 2's certificate for linear modes (module docstring)."""
+    from certgen.design.filters import FilterGains
     from certgen.model.core import Model
-    from certgen.pipeline.sampled import FilterGains
 
     assert isinstance(model, Model)
     out = []

@@ -13,15 +13,14 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from certgen.errors import ExitCode
+
 if TYPE_CHECKING:
     from certgen.certificate import Certificate
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Certify cascade switched systems and design event-triggered sampling (Zhang & Tanwani 2019).")
 
-EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_SPEC, EXIT_FAILURE = 0, 1, 2, 3
-#: validate: the worst outcome wins, in this order (DESIGN.md: 2 over 3 over 1 over 0)
-SEVERITY = {EXIT_SPEC: 3, EXIT_FAILURE: 2, EXIT_NOT_CERTIFIED: 1, EXIT_OK: 0}
 
 
 def _err(msg: str) -> None:
@@ -33,7 +32,7 @@ def _version(value: bool) -> None:
         from certgen import __version__
 
         typer.echo(f"certgen {__version__}")
-        raise typer.Exit(0)
+        raise typer.Exit(ExitCode.OK)
 
 
 @app.callback()
@@ -48,10 +47,10 @@ def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None,
             compare: bool = True) -> tuple[int, Certificate | None, str]:
     """Analyze one spec; returns (exit code, certificate or None, message). Never raises.
 
-    The classification lives in :func:`certgen.cli.validate.run_spec`, which also returns where a spec
+    The classification lives in :func:`certgen.pipeline.run.run_spec`, which also returns where a spec
     error is (file, line, YAML path) for CI annotations.
     """
-    from certgen.cli.validate import run_spec
+    from certgen.pipeline.run import run_spec
 
     res = run_spec(spec, objective, points, tau_a, compare)
     return res.code, res.cert, res.message
@@ -77,7 +76,7 @@ def analyze(
     if bad or (objective is not None and objective not in ("lyapunov", "max-decay", "min-bound")):
         _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes lyapunov, max-decay, "
              "min-bound")
-        raise typer.Exit(EXIT_SPEC)
+        raise typer.Exit(ExitCode.SPEC)
     code, cert, msg = run_one(spec, objective, points, tau_a, compare)
     if cert is None:
         _err(msg)
@@ -91,7 +90,7 @@ def analyze(
 
             sim_view = None
             if simulate:
-                from certgen.simulate.output import embed_simulation
+                from certgen.pipeline.run import embed_simulation
 
                 sim_view, sim_msg = embed_simulation(spec, cert, out)
                 typer.echo(sim_msg)
@@ -99,10 +98,10 @@ def analyze(
                 typer.echo(f"wrote {path}")
         except OSError as exc:
             _err(f"cannot write reports to {out}: {exc}")
-            raise typer.Exit(EXIT_FAILURE) from None
+            raise typer.Exit(ExitCode.FAILURE) from None
     elif simulate:
         _err("--simulate needs -o DIR (the plots are files next to the reports)")
-        raise typer.Exit(EXIT_SPEC)
+        raise typer.Exit(ExitCode.SPEC)
     raise typer.Exit(code)
 
 
@@ -176,20 +175,20 @@ def simulate(
     = None,
 ) -> None:
     """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
-    from certgen.simulate.output import run_simulate
+    from certgen.pipeline.run import run_simulate
     from certgen.simulate.engine import SimOptions
 
     try:
         x0v, z0v = _vector(x0, "--x0"), _vector(z0, "--z0")
     except ValueError as exc:
         _err(f"bad input: {exc}")
-        raise typer.Exit(2) from None
+        raise typer.Exit(ExitCode.SPEC) from None
     opts = SimOptions(tau_a=tau_a, t_final=t_final, switching=switching, n0=n0, seed=seed, max_events=max_events,
                       eta0=(eta0, eta0) if eta0 is not None else None, period=period,
                       sampling="event" if period is None else "periodic", x0=x0v, z0=z0v, disturbance=disturbance)
     if objective is not None and objective not in ("lyapunov", "max-decay", "min-bound"):
         _err(f"bad input: --objective: expected lyapunov, max-decay or min-bound, got {objective!r}")
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.SPEC)
     code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective)
     if text:
         typer.echo(text)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import time
 import xml.etree.ElementTree as ET
@@ -19,62 +18,16 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from certgen.cli.app import SEVERITY
+from certgen.errors import ExitCode
+from certgen.pipeline.run import run_spec
 
 if TYPE_CHECKING:
     from certgen.certificate import Certificate
 
-OUTCOME = {0: "certified", 1: "not-certified", 2: "spec-error", 3: "failure"}
 
 # XML 1.0 forbids most control characters, and lone surrogates (from undecodable file names)
 # cannot be encoded; a report must still be written, so they are replaced.
 _XML_BAD = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """The outcome of analysing one spec.
-
-    Attributes
-    ----------
-    code:
-        The exit code (0, 1, 2, 3).
-    cert:
-        The certificate (codes 0 and 1), else None.
-    message:
-        One line for codes 2 and 3 (``spec error: FILE:LINE: PATH: ...``), empty otherwise.
-    file, line, path:
-        Where a spec error is (``path`` is the YAML path, ``""`` for the whole document).
-    """
-
-    code: int
-    cert: Certificate | None
-    message: str
-    file: str | None = None
-    line: int | None = None
-    path: str | None = None
-
-
-def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
-             compare: bool = True) -> RunResult:
-    """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
-    ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
-    certificate's own bound or verdict)."""
-    from certgen.errors import NumericalError, SpecError
-
-    try:
-        from certgen.pipeline.cascade import Options, analyze
-
-        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare))
-    except SpecError as exc:
-        return RunResult(2, None, f"spec error: {exc.render()}", exc.file or str(spec), exc.line, exc.path)
-    except NumericalError as exc:
-        return RunResult(3, None, f"numerical failure: {spec}: {exc}", str(spec))
-    except Exception as exc:  # noqa: BLE001 - the contract: anything else is an internal error, exit 3
-        if os.environ.get("CERTGEN_DEBUG"):
-            raise
-        return RunResult(3, None, f"internal error: {spec}: {type(exc).__name__}: {exc}", str(spec))
-    return RunResult(0 if cert.verdict == "certified" else 1, cert, "", str(spec))
 
 
 # --- baselines ------------------------------------------------------------------------------------
@@ -84,7 +37,7 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
 class BaselineVerdict:
     """Comparison of a new certificate with the stored one (``code`` 0 = no regression)."""
 
-    code: int
+    code: ExitCode
     message: str
 
 
@@ -98,7 +51,7 @@ def compare_baseline(cert: Certificate, baseline: Path, tolerance: float) -> Bas
     """
     stored_path = baseline / f"{cert.spec.name}.json"
     if not stored_path.is_file():
-        return BaselineVerdict(0, f"no baseline {stored_path}")
+        return BaselineVerdict(ExitCode.OK, f"no baseline {stored_path}")
     try:
         stored = json.loads(stored_path.read_text(encoding="utf-8"))
         old = stored["tau_a_bound"]
@@ -109,7 +62,7 @@ def compare_baseline(cert: Certificate, baseline: Path, tolerance: float) -> Bas
         if old_verdict not in ("certified", "not-certified"):
             raise ValueError(f"verdict is {old_verdict!r}")
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        return BaselineVerdict(2, f"bad baseline {stored_path}: {type(exc).__name__}: {exc}")
+        return BaselineVerdict(ExitCode.SPEC, f"bad baseline {stored_path}: {type(exc).__name__}: {exc}")
     new = cert.tau_a_bound
     problems = []
     if old_verdict == "certified" and cert.verdict != "certified":
@@ -123,8 +76,8 @@ def compare_baseline(cert: Certificate, baseline: Path, tolerance: float) -> Bas
         rel = (new - old) / abs(old) if old else math.inf
         problems.append(f"tau_a_bound grew from {old!r} to {new!r} (relative {rel:.3g} > tolerance {tolerance:g})")
     if problems:
-        return BaselineVerdict(1, f"regression against {stored_path}: " + "; ".join(problems))
-    return BaselineVerdict(0, f"baseline {stored_path}: tau_a_bound {old!r} -> {new!r}")
+        return BaselineVerdict(ExitCode.NOT_CERTIFIED, f"regression against {stored_path}: " + "; ".join(problems))
+    return BaselineVerdict(ExitCode.OK, f"baseline {stored_path}: tau_a_bound {old!r} -> {new!r}")
 
 
 # --- output ---------------------------------------------------------------------------------------
@@ -161,7 +114,7 @@ def _printable(text: str) -> str:
 
 
 def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
-                 baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False) -> int:
+                 baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False) -> ExitCode:
     """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0).
 
     Parameters
@@ -182,14 +135,14 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     """
     if fmt not in ("text", "github"):
         typer.echo(f"validate: --format takes text or github (got {fmt!r})", err=True)
-        return 2
+        return ExitCode.SPEC
     if not files:
         typer.echo("validate: no spec files found", err=True)
-        return 2
+        return ExitCode.SPEC
     if baseline is not None and not baseline.is_dir():
         typer.echo(f"validate: baseline {baseline} is not a directory", err=True)
-        return 2
-    worst = 0
+        return ExitCode.SPEC
+    worst = ExitCode.OK
     suite = ET.Element("testsuite", name="certgen-validate", tests=str(len(files)))
     failures = errors = 0
     total = 0.0
@@ -206,26 +159,26 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
                 detail += "; " + cert.reasons[0]
             if baseline is not None:
                 bv = compare_baseline(cert, baseline, tolerance)
-                if bv.code != 0:
-                    detail = f"{bv.message}; {detail}" if bv.code == 1 else bv.message
-                    if SEVERITY[bv.code] > SEVERITY[code]:
+                if bv.code != ExitCode.OK:
+                    detail = f"{bv.message}; {detail}" if bv.code == ExitCode.NOT_CERTIFIED else bv.message
+                    if bv.code.severity > code.severity:
                         code = bv.code
         else:
             detail = res.message
         detail = _one_line(detail)
-        if SEVERITY[code] > SEVERITY[worst]:
+        if code.severity > worst.severity:
             worst = code
-        typer.echo(_printable(f"{OUTCOME[code]:<14} {f}  {detail}"))
-        if fmt == "github" and code != 0:
-            line = res.line if res.code == 2 else None
-            typer.echo(_printable(github_annotation(res.file or str(f), line, f"certgen {OUTCOME[code]}: {detail}")))
+        typer.echo(_printable(f"{code.outcome:<14} {f}  {detail}"))
+        if fmt == "github" and code != ExitCode.OK:
+            line = res.line if res.code == ExitCode.SPEC else None
+            typer.echo(_printable(github_annotation(res.file or str(f), line, f"certgen {code.outcome}: {detail}")))
         case = ET.SubElement(suite, "testcase", classname="certgen", name=_xml(str(f)), time=f"{elapsed:.3f}")
-        if code == 1:
+        if code == ExitCode.NOT_CERTIFIED:
             failures += 1
-            ET.SubElement(case, "failure", message=OUTCOME[code]).text = _xml(detail)
-        elif code in (2, 3):
+            ET.SubElement(case, "failure", message=code.outcome).text = _xml(detail)
+        elif code in (ExitCode.SPEC, ExitCode.FAILURE):
             errors += 1
-            ET.SubElement(case, "error", message=OUTCOME[code]).text = _xml(detail)
+            ET.SubElement(case, "error", message=code.outcome).text = _xml(detail)
         else:
             # a passing case still says what it passed with (CI dashboards show system-out)
             ET.SubElement(case, "system-out").text = _xml(detail)
@@ -238,5 +191,5 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
             ET.ElementTree(suite).write(junit, encoding="utf-8", xml_declaration=True)
         except OSError as exc:
             typer.echo(f"validate: cannot write {junit}: {exc}", err=True)
-            return 3 if SEVERITY[3] > SEVERITY[worst] else worst
+            return max(worst, ExitCode.FAILURE, key=lambda c: c.severity)
     return worst

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from certgen.errors import CertgenError, NumericalError
-from certgen.model.core import Array
+from certgen.numeric import Array
 
 #: relative backoff from the optimal decay ratio in the conditioning step of ``max-decay``
 BACKOFF = 0.02

@@ -28,9 +28,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.errors import NumericalError
 from certgen.design.lyapunov import SOLVER_OPTS
-from certgen.model.core import Array, CascadeMode, Model
+from certgen.errors import NumericalError
+from certgen.model.core import CascadeMode, Model
+from certgen.numeric import Array
 
 DELTA = 1e-4  # relative strictness of the decrease LMI (keeps gamma_p finite)
 KAPPA = 1e8  # M_p <= KAPPA I, keeps the solver away from unbounded directions

@@ -38,9 +38,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.errors import NumericalError
-from certgen.model.core import Array, Model, SampledMode
 from certgen.design.min_bound import minimise_bound, solve_optimal
+from certgen.errors import NumericalError
+from certgen.model.core import Model, SampledMode
+from certgen.numeric import Array
 
 KAPPA = 1e8
 DELTA = 1e-3
@@ -306,7 +307,7 @@ def direct_bound(model: Model, floors: Floors | None = None) -> tuple[float, Sam
     """The comparison construction: one full quadratic form on (x, e) per mode (not the paper's cascade
     construction), same flow-set LMI and floor; rate verified by generalised eigenvalues and chi exact
     (switches leave (x, e) and eta unchanged). Returns (bound, design)."""
-    from certgen.bounds.cascade import exact_chi, round_up
+    from certgen.numeric import exact_chi, round_up
 
     d = design_sampled_min_bound(model, floors, full=True)
     chi = 1.0

@@ -15,14 +15,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
 from certgen.errors import SpecError
+from certgen.numeric import Array
 from certgen.spec.schema import CascadeMode as CascadeModeSpec
 from certgen.spec.schema import CascadeSpec, Given, JumpMap, SampledSpec, Spec
 from certgen.spec.schema import SampledMode as SampledModeSpec
-
-Array = NDArray[np.float64]
 
 
 def _arr(m: list[list[float]]) -> Array:

@@ -31,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from certgen.errors import SpecError
+from certgen.numeric import Array
 from certgen.numeric.interval import INF, Interval, jacobian_box
-from certgen.model.core import Array
 
 MAX_UNCERTAIN = 10  # at most 2**10 vertices per block
 

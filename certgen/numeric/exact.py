@@ -15,7 +15,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from certgen.model.core import Array
+from certgen.numeric import Array
 
 Q = list[list[Fraction]]
 MAX_DIM = 24

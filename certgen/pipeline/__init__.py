@@ -1,1 +1,10 @@
-"""certgen.pipeline.cascade."""
+"""Orchestration only: builds the Model once and hands typed results from stage to stage.
+
+The public entry points are :func:`analyze` (a path) and :func:`analyze_loaded` (a loaded spec), with
+:class:`Options`.
+"""
+
+from certgen.pipeline.api import analyze, analyze_loaded
+from certgen.pipeline.options import Options
+
+__all__ = ["Options", "analyze", "analyze_loaded"]

@@ -1,206 +1,27 @@
-"""The library API: ``analyze(path)`` runs every stage and returns a Certificate.
-
-spec -> model -> lmi -> bounds -> (sampling) -> symbolic -> check -> Certificate. The CLI and the
-tests call this module; nothing here prints.
-"""
+"""The cascade analysis (Sections 2-3): design, Prop. 2 constants, Corollary 1 / Theorem 1, checks, proofs,
+the regional claim and the side-by-side bounds, assembled into a Certificate."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
-from pathlib import Path
+from dataclasses import replace
 
 import numpy as np
 
 import certgen
-from certgen.certificate import Certificate, Check, ModeCert, PairCert, SpecRef
+from certgen.certificate import Certificate, Check, PairCert, SpecRef
 from certgen.errors import SpecError
-from certgen.spec.load import LoadedSpec, load_spec
-
-
-@dataclass(frozen=True)
-class Options:
-    """Knobs of one analysis.
-
-    Attributes
-    ----------
-    objective:
-        Overrides ``design.objective`` of the spec (``lyapunov`` or ``max-decay``).
-    points:
-        Sampled points per grid check.
-    tau_a:
-        Overrides ``dwell.tau_a`` of the spec.
-    compare:
-        Also compute the bound under the other objectives and constructions (``bounds`` in the JSON).
-    """
-
-    objective: str | None = None
-    points: int = 20_000
-    tau_a: float | None = None
-    compare: bool = True
-
-
-def analyze(path: str | Path, options: Options | None = None) -> Certificate:
-    """Load ``path`` and certify it. Raises SpecError (exit 2) or NumericalError (exit 3)."""
-    return analyze_loaded(load_spec(path), options or Options())
-
-
-def analyze_loaded(loaded: LoadedSpec, options: Options) -> Certificate:
-    """Run the stages on a loaded spec; spec errors found past loading get the file and line too."""
-    from certgen.spec.schema import CascadeSpec
-
-    try:
-        if isinstance(loaded.spec, CascadeSpec):
-            return _analyze_cascade(loaded, options)
-        from certgen.pipeline.sampled import analyze_sampled
-
-        return analyze_sampled(loaded, options)
-    except SpecError as exc:
-        raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
-
-
-@dataclass(frozen=True)
-class ModeStage:
-    """Result of the LMI and bounds stages for all modes (``gains`` empty when a mode failed)."""
-
-    gains: list[object]
-    reasons: list[str]
-    checks: list[Check]
-    objective: str = ""  # the objective actually used (min-bound falls back to max-decay)
-    note: str = ""
-
-
-def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage:
-    """P_o, P_c per mode (designed, or verified when ``given``) and the ISS constants of Prop. 2."""
-    from certgen.bounds.cascade import mode_gains
-    from certgen.design.lyapunov import Infeasible, LyapunovSolution, NotHurwitz, solve_lyapunov, verify
-    from certgen.model.core import build_model
-
-    model = build_model(loaded.spec)
-    gains: list[object] = []
-    reasons: list[str] = []
-    checks: list[Check] = []
-    matrix_names = ("A - L C", "A - B K") if sampled else ("F", "A")
-    for i, mode in enumerate(model.modes):
-        sols = []
-        nonlin = sampled and model.sampled[i].nonlinear
-        names = (("the Jacobian enclosure of e' (at d_y = 0)", "the Jacobian enclosure of x' (at w = 0)")
-                 if nonlin else matrix_names)
-        reasons += list(model.sampled[i].reasons) if sampled else []
-        for which, A, mname in (("o", mode.F, names[0]), ("c", mode.A, names[1])):
-            verts = mode.vertices("F" if which == "o" else "A")
-            given = getattr(mode.given, f"P_{which}", None) if mode.given is not None else None
-            sol: LyapunovSolution | None
-            if given is not None:
-                P = np.array(given, dtype=float)
-                if not np.allclose(P, P.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(P).max()))):
-                    raise SpecError(f"modes[{i}].given.P_{which}", "must be symmetric").located(
-                        loaded.file, loaded.yaml.line(f"modes[{i}].given.P_{which}"))
-                sol = verify(verts, P, "given", "given")
-                if sol.min_eig_P <= 0 or sol.min_eig_Q <= 0:
-                    reasons.append(
-                        f"mode '{mode.name}': given P_{which} fails: lambda_min(P_{which}) = {sol.min_eig_P:.6g}, "
-                        f"lambda_min(-({mname})'P_{which} - P_{which}({mname})) = {sol.min_eig_Q:.6g} "
-                        "(both must be > 0)")
-                    checks.append(Check(name=f"given P_{which} > 0 and Q_{which} > 0", mode=mode.name,
-                                        method="lmi", status="failed",
-                                        worst_margin=min(sol.min_eig_P, sol.min_eig_Q), points=0))
-                    sol = None
-            else:
-                try:
-                    sol = solve_lyapunov(A, objective, verts)
-                except NotHurwitz as exc:
-                    ev = ", ".join(f"{complex(v):.4g}" for v in exc.eigenvalues)
-                    what = (f"a vertex of {mname} is not Hurwitz (eigenvalues {ev}); no common quadratic "
-                            f"Lyapunov function V_{which} exists for the enclosure") if len(verts) > 1 else (
-                            f"{mname} is not Hurwitz (eigenvalues {ev}); no quadratic Lyapunov function "
-                            f"V_{which} exists")
-                    reasons.append(f"mode '{mode.name}': {what}")
-                    checks.append(Check(name=f"{mname} Hurwitz", mode=mode.name, method="lmi", status="failed",
-                                        worst_margin=-float(np.max(exc.eigenvalues.real)), points=0))
-                    sol = None
-                except Infeasible as exc:
-                    reasons.append(f"mode '{mode.name}': no common quadratic Lyapunov function V_{which} for the "
-                                   f"{len(verts)} vertices of {mname} ({exc})")
-                    checks.append(Check(name=f"common P_{which} for {mname}", mode=mode.name, method="lmi",
-                                        status="failed", worst_margin=None, points=0))
-                    sol = None
-                if sol is None and nonlin:
-                    from certgen.check.evidence import instability_evidence
-
-                    ev_reasons, ev_checks = instability_evidence(model.sampled[i], which)
-                    reasons += ev_reasons
-                    checks += ev_checks
-            sols.append(sol)
-        if sols[0] is None or sols[1] is None:
-            continue
-        weight = mode.given.weight if mode.given is not None else None
-        B_z = model.sampled[i].B_z if sampled else None
-        B_z_set = model.sampled[i].B_z_set if sampled else None
-        g = mode_gains(mode, sols[0], sols[1], weight, B_z, B_z_set)
-        if not g.a_p > 0:
-            reasons.append(f"mode '{mode.name}': weight {g.weight:.6g} must exceed nu_bar = {g.nu_bar:.6g} "
-                           "(otherwise a_p <= 0)")
-            continue
-        gains.append(g)
-    return ModeStage(gains, reasons, checks)
-
-
-def mode_cert(g: object, sampled: bool = False) -> ModeCert:
-    from certgen.bounds.cascade import ModeGains
-    from certgen.report.symbolic import as_rows
-
-    assert isinstance(g, ModeGains)
-    return ModeCert(
-        name=g.name, P_o=as_rows(g.P_o), P_c=as_rows(g.P_c), Q_o=as_rows(g.lyap_o.Q), Q_c=as_rows(g.lyap_c.Q),
-        a_o=g.a_o, gamma_o=g.gamma_o, a_c=g.a_c, gamma_c=g.gamma_c, gamma_c_d=g.gamma_c_d, nu_bar=g.nu_bar,
-        weight=g.weight, a_p=g.a_p, gamma_p=g.gamma_p, objective=g.lyap_o.objective, solver=g.lyap_o.solver,
-    )
-
-
-def solver_info() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"certgen": certgen.__version__}
-    for pkg in ("cvxpy", "clarabel", "casadi", "sympy", "numpy", "scipy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:  # pragma: no cover
-            out[pkg] = "absent"
-    return out
-
-
-def failed_check_reasons(checks: list[Check]) -> list[str]:
-    out = []
-    for c in checks:
-        if c.status == "failed":
-            where = f"mode '{c.mode}'" if c.mode and "->" not in c.mode else f"switch {c.mode}"
-            wit = ""
-            if c.witness:
-                wit = " at " + ", ".join(f"{k} = {v:.6g}" for k, v in c.witness.items())
-            margin = f"{c.worst_margin:.6g}" if c.worst_margin is not None else "n/a"
-            out.append(f"{where}: {c.name} fails ({c.method}): worst margin {margin}{wit}")
-    return out
-
-
-def min_bound_gains(model: object, full: bool = False) -> tuple[list[object], object]:
-    """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.design.min_bound)."""
-    from certgen.bounds.cascade import mode_gains
-    from certgen.design.lyapunov import verify
-    from certgen.model.core import Model
-    from certgen.design.min_bound import certified_rate, design_min_bound
-
-    assert isinstance(model, Model)
-    design = design_min_bound(model, full=full)
-    gains: list[object] = []
-    for mode, Pc, W in zip(model.modes, design.P_c, design.W, strict=True):
-        lo = verify(mode.vertices("F"), W, "min-bound", "CLARABEL")
-        lc = verify(mode.vertices("A"), Pc, "min-bound", "CLARABEL")
-        a_p, gamma_p = certified_rate(mode, lc.P, lo.P)
-        g = mode_gains(mode, lo, lc, weight=1.0)
-        gains.append(replace(g, a_p=a_p, gamma_p=gamma_p))
-    return gains, design
+from certgen.pipeline.modes import (
+    ModeStage,
+    design_modes,
+    failed_check_reasons,
+    min_bound_gains,
+    mode_cert,
+    solver_info,
+)
+from certgen.pipeline.options import Options
+from certgen.spec.load import LoadedSpec
 
 
 def _direct_bound(model: object) -> float | None:
@@ -208,19 +29,17 @@ def _direct_bound(model: object) -> float | None:
     construction); its rate is verified by a generalised eigenvalue, its chi likewise (identity-type jumps)."""
     import math
 
-    from certgen.bounds.cascade import exact_chi, round_up
-    from certgen.model.core import Model
+    from certgen.bounds.cascade import jump_gain, worst_pair
     from certgen.design.min_bound import design_min_bound
+    from certgen.model.core import Model
+    from certgen.numeric import round_up
 
     assert isinstance(model, Model)
     d = design_min_bound(model, full=True)
     assert d.M_full is not None
     a = min(d.a_p)
     Ms = {m.name: M for m, M in zip(model.modes, d.M_full, strict=True)}
-    chi = 1.0
-    for (p, q), jump in model.jumps.items():
-        N = jump.J.T @ Ms[q] @ jump.J
-        chi = max(chi, exact_chi(0.5 * (N + N.T), Ms[p]))
+    chi, _ = worst_pair([((p, q), jump_gain(Ms[p], Ms[q], jump.J)) for (p, q), jump in sorted(model.jumps.items())])
     return round_up(math.log(chi) / a) if chi > 1 else 0.0
 
 
@@ -252,14 +71,14 @@ def _cascade_design(loaded: LoadedSpec, model: object, objective: str) -> tuple[
     return stage, switch_bound(model, stage.gains, eps)  # type: ignore[arg-type]
 
 
-def _analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
+def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     from certgen.bounds.cascade import ModeGains, SwitchBound
+    from certgen.bounds.periodic import periodic_lower_bound
     from certgen.certificate import BoundEntry
     from certgen.check.cascade import cascade_checks
+    from certgen.check.proofs import prove_cascade
     from certgen.errors import NumericalError
     from certgen.model.core import build_model
-    from certgen.bounds.periodic import periodic_lower_bound
-    from certgen.check.proofs import prove_cascade
     from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
@@ -396,9 +215,10 @@ def _cascade_region(loaded: LoadedSpec, model: object, gains: Sequence[object],
     """The regional claim of a cascade spec (certgen.model.region): its JSON block, its exact containment
     proofs, the reason when there is none, and the regional ADT bound. All empty without a region."""
     from certgen.bounds.cascade import ModeGains, SwitchBound
+    from certgen.bounds.regional import cascade_claim, containment_checks
     from certgen.certificate import RegionCert
     from certgen.model.core import Model
-    from certgen.model.region import Region, cascade_claim, containment_checks
+    from certgen.model.region import Region
 
     assert isinstance(model, Model) and isinstance(sb, SwitchBound)
     region = model.region

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from certgen.model.core import Array
+from certgen.numeric import Array
 
 EXPAND_MAX = 4
 DIGITS = 4

@@ -677,7 +677,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None) -> R
     ReportView
         Frozen data; the templates format it and compute nothing.
     """
-    from certgen.bounds.cascade import SAFETY
+    from certgen.numeric import SAFETY
 
     sampled = cert.sampling is not None or cert.kind == "sampled-output-feedback"
     eps = cert.epsilon is not None

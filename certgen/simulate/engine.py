@@ -34,15 +34,22 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from certgen.certificate import Certificate, SamplingMode
 from certgen.errors import NumericalError, SpecError
-from certgen.model.core import Array, CascadeMode, Model, SampledFunctions, build_model, sampled_functions
+from certgen.model.core import CascadeMode, Model, SampledFunctions, build_model, sampled_functions
+from certgen.numeric import Array
+from certgen.simulate.switching import (
+    SwitchingSignal,
+    SwitchLog,
+    check_adt,
+    periodic_signal,
+    random_signal,
+    signal_from_log,
+)
 from certgen.spec.load import LoadedSpec
-from certgen.simulate.switching import SwitchingSignal, SwitchLog, check_adt, periodic_signal, random_signal, signal_from_log
 
 #: default tau_a: this factor above the certified bound
 DEFAULT_TAU_FACTOR = 1.01
@@ -784,17 +791,6 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     stats["columns"] = list(cols)
     return SimResult(model.kind, model.name, tuple(model.mode_names), cols, data, tuple(events), sig, tau_a,
                      cert.tau_a_bound, covered, coverage, opt, wc, stats)
-
-
-def simulate_path(path: str | Path, options: SimOptions | None = None, points: int = 2000,
-                  progress: Callable[[float, float], None] | None = None) -> tuple[SimResult, Certificate]:
-    """Load, analyze (``points`` per grid check) and simulate one spec."""
-    from certgen.pipeline.cascade import Options, analyze_loaded
-    from certgen.spec.load import load_spec
-
-    loaded = load_spec(path)
-    cert = analyze_loaded(loaded, Options(points=points))
-    return simulate(loaded, cert, options, progress), cert
 
 
 def max_stable_period(loaded: LoadedSpec, cert: Certificate, options: SimOptions, hi: float,

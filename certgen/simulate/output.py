@@ -12,9 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from certgen.certificate import Certificate
-from certgen.errors import NumericalError, SpecError
-from certgen.simulate.engine import SimOptions, SimResult, simulate
+from certgen.simulate.engine import SimResult
 
 # --- outputs: files, plots, terminal summary ------------------------------------------------------
 
@@ -176,93 +174,3 @@ class ProgressBar:
         self.progress.update(self.task, completed=min(t, t_final), total=t_final)
 
 
-def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
-    for name, v in (("--tau-a", opt.tau_a), ("--t-final", opt.t_final)):
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise SpecError(name, f"must be a positive number; got {v!r}")
-    if opt.n0 is not None and not (math.isfinite(opt.n0) and opt.n0 >= 1):
-        raise SpecError("--n0", f"must be >= 1; got {opt.n0!r}")
-    if opt.switching not in ("periodic", "random", "list"):
-        raise SpecError("--switching", f"expected periodic, random or list; got {opt.switching!r}")
-    if opt.switching == "list" and switch_list is None and opt.switch_log is None:
-        raise SpecError("--switch-list", "--switching list needs --switch-list FILE (CSV time,mode)")
-    if opt.eta0 is not None and not all(math.isfinite(v) and v > 0 for v in opt.eta0):
-        raise SpecError("--eta0", f"must be positive; got {opt.eta0[0]!r}")
-
-
-def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
-                 points: int = 2000, objective: str | None = None) -> tuple[int, str, str]:
-    """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
-
-    Exit codes: 0 ran, 2 bad input (spec, options, switching log), 3 numerical failure or internal error.
-    """
-    import dataclasses
-    import os
-
-    from certgen.spec.load import load_spec
-    from certgen.simulate.switching import read_switch_csv
-    from certgen.cli.validate import run_spec
-
-    try:  # obviously bad options fail before the (slower) analysis
-        _precheck(options, switch_list)
-    except SpecError as exc:
-        return 2, "", f"bad input: {exc.render()}"
-    res = run_spec(spec, objective, points, None)
-    if res.cert is None:
-        return res.code, "", res.message
-    try:
-        if switch_list is not None:
-            options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
-        loaded = load_spec(spec)
-        with ProgressBar() as bar:
-            sim = simulate(loaded, res.cert, options, bar)
-    except SpecError as exc:
-        return 2, "", f"bad input: {exc.render()}"
-    except NumericalError as exc:
-        return 3, "", f"numerical failure: {spec}: {exc}"
-    except Exception as exc:  # noqa: BLE001 - the contract: anything else is an internal error, exit 3
-        if os.environ.get("CERTGEN_DEBUG"):
-            raise
-        return 3, "", f"internal error: {spec}: {type(exc).__name__}: {exc}"
-    text = summary_text(sim)
-    if out is not None:
-        try:
-            text += "\n" + "\n".join(f"wrote {p}" for p in write_outputs(sim, out))
-        except OSError as exc:
-            return 3, text, f"cannot write the simulation outputs to {out}: {exc}"
-    return 0, text, ""
-
-
-#: horizon cap for ``analyze --simulate`` (the report needs the picture, not the full ADT horizon)
-EMBED_T_MAX = 60.0
-
-
-def embed_simulation(spec: Path, cert: Certificate, out: Path) -> tuple[object | None, str]:
-    """Simulate for ``analyze --simulate``: outputs in ``out/simulation``, a view for the reports.
-
-    Returns (SimulationView or None, a message); a failed simulation does not fail the analysis, the
-    message says why."""
-    from certgen.errors import CertgenError
-    from certgen.report.view import SimulationView
-    from certgen.spec.load import load_spec
-
-    if cert.tau_a_bound is None:
-        return None, "simulation skipped: the certificate has no ADT bound"
-    tau = 1.01 * cert.tau_a_bound if cert.tau_a_bound > 0 else 1.0
-    t_final = min(3.5 * tau, EMBED_T_MAX)
-    try:
-        res = simulate(load_spec(spec), cert, SimOptions(tau_a=tau, t_final=t_final))
-        files = write_outputs(res, out / "simulation")
-    except CertgenError as exc:
-        return None, f"simulation failed: {exc}"
-    captions = {
-        "sampling_errors.png": "Sampling errors against their thresholds (top: |y - y_d| and mu_o sqrt(eta_o); "
-                               "middle: |z - z_d| and mu_c sqrt(eta_c)) and the switching signal (bottom).",
-        "states.png": "States along the hybrid solution.",
-        "lyapunov_W.png": "W along the hybrid time, switching jumps marked.",
-    }
-    figs = tuple((f"simulation/{p.name}", captions.get(p.name, p.name)) for p in files if p.suffix == ".png")
-    note = (f"horizon {t_final:g} s (capped at {EMBED_T_MAX:g} s for the report)" if t_final < 3.5 * tau
-            else f"horizon {t_final:g} s")
-    lines = tuple(summary_text(res).splitlines()) + (note,)
-    return SimulationView(figs, lines), f"simulated: {len(files)} files in {out / 'simulation'}"

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from certgen.errors import SpecError
+from certgen.errors import ExitCode, SpecError
 
 #: relative slack of the ADT inequality (floating-point switch times such as k * tau_a sit on the boundary)
 ADT_TOL = 1e-9
@@ -303,17 +303,17 @@ def signal_from_log(log: SwitchLog, mode_names: list[str], tau_a: float, n0: flo
 
 
 
-def run_check_switching(log: Path, tau_a: float, n0: float) -> tuple[int, str]:
+def run_check_switching(log: Path, tau_a: float, n0: float) -> tuple[ExitCode, str]:
     """``certgen check-switching``: (exit code, message); 0 ADT holds, 1 it fails, 2 malformed input."""
     if not (math.isfinite(tau_a) and tau_a > 0) or not (math.isfinite(n0) and n0 >= 1):
-        return 2, f"bad input: need --tau-a > 0 and --n0 >= 1 (got {tau_a!r}, {n0!r})"
+        return ExitCode.SPEC, f"bad input: need --tau-a > 0 and --n0 >= 1 (got {tau_a!r}, {n0!r})"
     try:
         parsed = read_switch_csv(log)
     except SpecError as exc:
-        return 2, f"bad input: {exc.render()}"
+        return ExitCode.SPEC, f"bad input: {exc.render()}"
     ok, worst = check_adt(parsed.times, tau_a, n0)
     head = f"{log}: {len(parsed.times)} switches, tau_a = {tau_a:g}, N0 = {n0:g}"
-    return (0 if ok else 1), f"{head}\n{worst.describe()}"
+    return (ExitCode.OK if ok else ExitCode.NOT_CERTIFIED), f"{head}\n{worst.describe()}"
 
 
 __all__ = ["ADT_TOL", "AdtCheck", "SwitchLog", "SwitchingSignal", "adt_timer", "check_adt", "periodic_signal",

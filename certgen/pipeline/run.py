@@ -1,0 +1,153 @@
+"""Whole runs for the commands: analyze one spec, or analyze and simulate it, with every outcome classified
+onto an exit code by :func:`certgen.errors.classify` (the one mapping). Nothing here prints."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from certgen.certificate import Certificate
+from certgen.errors import ExitCode, SpecError, classify
+from certgen.simulate.engine import SimOptions, SimResult, simulate
+from certgen.simulate.output import ProgressBar, summary_text, write_outputs
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The outcome of analysing one spec.
+
+    Attributes
+    ----------
+    code:
+        The exit code (0, 1, 2, 3).
+    cert:
+        The certificate (codes 0 and 1), else None.
+    message:
+        One line for codes 2 and 3 (``spec error: FILE:LINE: PATH: ...``), empty otherwise.
+    file, line, path:
+        Where a spec error is (``path`` is the YAML path, ``""`` for the whole document).
+    """
+
+    code: ExitCode
+    cert: Certificate | None
+    message: str
+    file: str | None = None
+    line: int | None = None
+    path: str | None = None
+
+
+def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
+             compare: bool = True) -> RunResult:
+    """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
+    ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
+    certificate's own bound or verdict)."""
+    from certgen.pipeline.api import analyze
+    from certgen.pipeline.options import Options
+
+    try:
+        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare))
+    except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
+        code, msg = classify(exc, str(spec))
+        if isinstance(exc, SpecError):
+            return RunResult(code, None, msg, exc.file or str(spec), exc.line, exc.path)
+        return RunResult(code, None, msg, str(spec))
+    return RunResult(ExitCode.OK if cert.verdict == "certified" else ExitCode.NOT_CERTIFIED, cert, "", str(spec))
+
+
+def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
+    for name, v in (("--tau-a", opt.tau_a), ("--t-final", opt.t_final)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise SpecError(name, f"must be a positive number; got {v!r}")
+    if opt.n0 is not None and not (math.isfinite(opt.n0) and opt.n0 >= 1):
+        raise SpecError("--n0", f"must be >= 1; got {opt.n0!r}")
+    if opt.switching not in ("periodic", "random", "list"):
+        raise SpecError("--switching", f"expected periodic, random or list; got {opt.switching!r}")
+    if opt.switching == "list" and switch_list is None and opt.switch_log is None:
+        raise SpecError("--switch-list", "--switching list needs --switch-list FILE (CSV time,mode)")
+    if opt.eta0 is not None and not all(math.isfinite(v) and v > 0 for v in opt.eta0):
+        raise SpecError("--eta0", f"must be positive; got {opt.eta0[0]!r}")
+
+
+def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
+                 points: int = 2000, objective: str | None = None) -> tuple[ExitCode, str, str]:
+    """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
+
+    Exit codes: 0 ran, 2 bad input (spec, options, switching log), 3 numerical failure or internal error.
+    """
+    import dataclasses
+
+    from certgen.simulate.switching import read_switch_csv
+    from certgen.spec.load import load_spec
+
+    try:  # obviously bad options fail before the (slower) analysis
+        _precheck(options, switch_list)
+    except SpecError as exc:
+        return ExitCode.SPEC, "", f"bad input: {exc.render()}"
+    res = run_spec(spec, objective, points, None)
+    if res.cert is None:
+        return res.code, "", res.message
+    try:
+        if switch_list is not None:
+            options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
+        loaded = load_spec(spec)
+        with ProgressBar() as bar:
+            sim = simulate(loaded, res.cert, options, bar)
+    except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
+        code, msg = classify(exc, str(spec), "bad input")
+        return code, "", msg
+    text = summary_text(sim)
+    if out is not None:
+        try:
+            text += "\n" + "\n".join(f"wrote {p}" for p in write_outputs(sim, out))
+        except OSError as exc:
+            return ExitCode.FAILURE, text, f"cannot write the simulation outputs to {out}: {exc}"
+    return ExitCode.OK, text, ""
+
+
+#: horizon cap for ``analyze --simulate`` (the report needs the picture, not the full ADT horizon)
+EMBED_T_MAX = 60.0
+
+
+def embed_simulation(spec: Path, cert: Certificate, out: Path) -> tuple[object | None, str]:
+    """Simulate for ``analyze --simulate``: outputs in ``out/simulation``, a view for the reports.
+
+    Returns (SimulationView or None, a message); a failed simulation does not fail the analysis, the
+    message says why."""
+    from certgen.errors import CertgenError
+    from certgen.report.view import SimulationView
+    from certgen.spec.load import load_spec
+
+    if cert.tau_a_bound is None:
+        return None, "simulation skipped: the certificate has no ADT bound"
+    tau = 1.01 * cert.tau_a_bound if cert.tau_a_bound > 0 else 1.0
+    t_final = min(3.5 * tau, EMBED_T_MAX)
+    try:
+        res = simulate(load_spec(spec), cert, SimOptions(tau_a=tau, t_final=t_final))
+        files = write_outputs(res, out / "simulation")
+    except CertgenError as exc:
+        return None, f"simulation failed: {exc}"
+    captions = {
+        "sampling_errors.png": "Sampling errors against their thresholds (top: |y - y_d| and mu_o sqrt(eta_o); "
+                               "middle: |z - z_d| and mu_c sqrt(eta_c)) and the switching signal (bottom).",
+        "states.png": "States along the hybrid solution.",
+        "lyapunov_W.png": "W along the hybrid time, switching jumps marked.",
+    }
+    figs = tuple((f"simulation/{p.name}", captions.get(p.name, p.name)) for p in files if p.suffix == ".png")
+    note = (f"horizon {t_final:g} s (capped at {EMBED_T_MAX:g} s for the report)" if t_final < 3.5 * tau
+            else f"horizon {t_final:g} s")
+    lines = tuple(summary_text(res).splitlines()) + (note,)
+    return SimulationView(figs, lines), f"simulated: {len(files)} files in {out / 'simulation'}"
+
+
+def simulate_path(path: str | Path, options: SimOptions | None = None, points: int = 2000,
+                  progress: Callable[[float, float], None] | None = None) -> tuple[SimResult, Certificate]:
+    """Load, analyze (``points`` per grid check) and simulate one spec."""
+    from certgen.pipeline.api import analyze_loaded
+    from certgen.pipeline.options import Options
+    from certgen.spec.load import load_spec
+
+    loaded = load_spec(path)
+    cert = analyze_loaded(loaded, Options(points=points))
+    return simulate(loaded, cert, options, progress), cert
