@@ -295,7 +295,8 @@ class GridCase:
 def vp_case() -> GridCase:
     """The V_p decrease inequality of mode 0 of GRID_SPEC, with the constants the pipeline designs."""
     from certgen.bounds.cascade import ModeGains
-    from certgen.check.cascade import _dot, _split, _sumsqr, mat, quad
+    from certgen.check.cascade import _dot, _split, _sumsqr
+    from certgen.check.grid import mat, quad
     from certgen.model.core import build_model
     from certgen.pipeline.modes import design_modes
     from certgen.spec.load import load_spec
@@ -382,7 +383,7 @@ def env(name: str, value: str | None) -> Iterator[None]:
 
 
 def grid_rows(reps: int) -> list[Row]:
-    from certgen.check.cascade import grid_evaluate, sample_points
+    from certgen.check.grid import grid_evaluate, sample_points
 
     rows = []
     for case in (vp_case(), paper_mode2_case()):
@@ -425,7 +426,7 @@ def peak_row() -> Row:
 
 
 def peak_main() -> None:
-    from certgen.check.cascade import grid_evaluate
+    from certgen.check.grid import grid_evaluate
 
     case = paper_mode2_case()
     pts = np.random.default_rng(0).standard_normal((PEAK_POINTS, 2))
@@ -444,7 +445,7 @@ def machine() -> str:
         cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), cpu)
     from importlib.metadata import version
 
-    from certgen.check import cascade as check
+    from certgen.check import grid as check
 
     cc = check._compiler()
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())

@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 
 from certgen.bounds.cascade import ModeGains, mode_gains, switch_bound
-from certgen.check.cascade import RADII, TOL, cascade_checks, sample_points
+from certgen.check.cascade import cascade_checks, sample_points
+from certgen.check.grid import RADII
 from certgen.design.lyapunov import solve_lyapunov
 from certgen.model.core import CascadeMode, Jump, Model
+from certgen.numeric import TOL
 
 POINTS = 2000
 VO = "V_o' <= -a_o V_o + gamma_o |d|^2"

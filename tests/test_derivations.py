@@ -17,7 +17,7 @@ import scipy.linalg as sla
 from scipy.linalg import solve_continuous_lyapunov
 
 from certgen.bounds.cascade import SAFETY, ModeGains, mode_gains, switch_bound
-from certgen.design.filters import design_filters
+from certgen.bounds.filters import design_filters
 from certgen.design.lyapunov import LyapunovSolution, solve_lyapunov, verify
 from certgen.model.core import CascadeMode, Jump, Model, build_model
 from certgen.spec.load import load_spec

@@ -140,8 +140,8 @@ def paper_flow():
     """The paper's two modes (corrected spec): flow-set margin, coordinates, grid points and thresholds,
     built as certgen.pipeline.sampled.sampled_checks builds them."""
     from certgen.bounds.cascade import ModeGains
+    from certgen.bounds.filters import given_filters
     from certgen.check.sampled import flow_margin_builder, flow_points
-    from certgen.design.filters import given_filters
     from certgen.model.core import build_model
     from certgen.pipeline.modes import design_modes
     from certgen.spec.load import load_spec

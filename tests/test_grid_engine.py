@@ -15,8 +15,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from certgen.check import cascade as check
-from certgen.check.cascade import GRID_ENGINES, grid_evaluate
+from certgen.check import grid as check
+from certgen.check.grid import GRID_ENGINES, grid_evaluate
 from tests.conftest import ROOT
 
 RTOL = 1e-12

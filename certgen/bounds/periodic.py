@@ -13,14 +13,18 @@ renormalised after each cycle, and a positive mean log growth counts as unstable
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.model.core import Model
+from certgen.model.core import Model, SampledFunctions
 from certgen.numeric import Array
 
 GRID = 240
+
+#: a vector field z' = F(z) of one mode's unsampled loop
+Field = Callable[[Array], Array]
 
 
 def _cycles(names: list[str]) -> list[tuple[str, ...]]:
@@ -84,44 +88,48 @@ SIM_CONFIRM_T = 20.0
 SIM_CYCLES_MAX = 400
 
 
-def _nonlinear_fields(model: Model) -> dict[str, object] | None:
+def _nonlinear_fields(model: Model) -> dict[str, Field] | None:
     """Right-hand sides z' = F_p(z) of the unsampled, disturbance-free loop per mode, z = (x, e)."""
     from certgen.model.core import sampled_functions
     from certgen.model.nonlinear import numpy_function
 
     n_c = model.n_c
-    out: dict[str, object] = {}
+    out: dict[str, Field] = {}
     if model.sampled:
         for sm in model.sampled:
             fns = sampled_functions(sm)
 
-            def field(z: Array, fns: object = fns, n: int = n_c) -> Array:
+            def field(z: Array, fns: SampledFunctions = fns, n: int = n_c) -> Array:
                 x, e = z[:n], z[n:]
-                u = fns.k(x + e)  # type: ignore[attr-defined]
-                xdot = fns.f(x, u)  # type: ignore[attr-defined]
-                return np.concatenate([xdot, fns.fo(x + e, u, fns.h(x)) - xdot])  # type: ignore[attr-defined]
+                u = fns.k(x + e)
+                xdot = fns.f(x, u)
+                return np.concatenate([xdot, fns.fo(x + e, u, fns.h(x)) - xdot])
 
             out[sm.name] = field
         return out
     for m in model.modes:
         if m.exprs is None:
             A = np.block([[m.A, m.B], [np.zeros((m.F.shape[0], n_c)), m.F]])
-            out[m.name] = lambda z, A=A: A @ z
+
+            def lin(z: Array, A: Array = A) -> Array:
+                return A @ z
+
+            out[m.name] = lin
             continue
         ex = m.exprs
-        fc = numpy_function(ex.f_c, ex.xs + ex.es)  # type: ignore[attr-defined]
-        fo = numpy_function(ex.f_o, ex.es + ex.ds)  # type: ignore[attr-defined]
-        nd = len(ex.ds)  # type: ignore[attr-defined]
+        fc = numpy_function(ex.f_c, ex.xs + ex.es)
+        fo = numpy_function(ex.f_o, ex.es + ex.ds)
+        nd = len(ex.ds)
 
-        def cfield(z: Array, fc: object = fc, fo: object = fo, nd: int = nd) -> Array:
+        def cfield(z: Array, fc: Callable[..., Array] = fc, fo: Callable[..., Array] = fo, nd: int = nd) -> Array:
             x, e = z[:n_c], z[n_c:]
-            return np.concatenate([fc(x, e), fo(e, np.zeros(nd))])  # type: ignore[operator]
+            return np.concatenate([fc(x, e), fo(e, np.zeros(nd))])
 
         out[m.name] = cfield
     return out
 
 
-def _unstable_sim(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: float) -> bool:
+def _unstable_sim(model: Model, fields: dict[str, Field], cycle: tuple[str, ...], T: float) -> bool:
     """Growth over SIM_CYCLES cycles, confirmed over about SIM_CONFIRM_T of simulated time."""
     if _growth(model, fields, cycle, T) <= 1e-3:
         return False
@@ -129,7 +137,7 @@ def _unstable_sim(model: Model, fields: dict[str, object], cycle: tuple[str, ...
     return _growth(model, fields, cycle, T, cycles=cycles) > 1e-3
 
 
-def _growth(model: Model, fields: dict[str, object], cycle: tuple[str, ...], T: float, seed: int = 0,
+def _growth(model: Model, fields: dict[str, Field], cycle: tuple[str, ...], T: float, seed: int = 0,
             cycles: int = SIM_CYCLES) -> float:
     """Mean log growth per cycle of the periodic switched loop from small initial states (renormalised to
     SIM_RADIUS after every cycle): > 0 means the periodic signal destabilises the loop near the origin."""

@@ -24,7 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from certgen.bounds.cascade import ModeGains
+from certgen.bounds.filters import FilterGains
 from certgen.certificate import Check, RegionCert
+from certgen.model.core import Model
 from certgen.model.region import Region
 from certgen.numeric import Array
 from certgen.numeric.interval import INF
@@ -185,21 +188,17 @@ def containment_checks(mode: str, M: Array, names: Sequence[str], region: Region
     return out
 
 
-def sampled_region(model: object, gains: Sequence[object], filters: Sequence[object], chi: float,
+def sampled_region(model: Model, gains: Sequence[ModeGains], filters: Sequence[FilterGains], chi: float,
                    tau_bound: float | None, N0: float) -> tuple[RegionCert | None, list[Check], str | None]:
     """The regional claim of a sampled spec: its JSON block, the exact containment proofs and the reason
     when there is none (all empty without a region). V_p's matrix is M_p on (x, e); the sampling errors
     are bounded on the flow set by |d_y| <= mu_o sqrt(eta_o) <= mu_o sqrt(c*)."""
-    from certgen.model.core import Model
-
-    assert isinstance(model, Model)
     region = model.region
     if region is None:
         return None, [], None
-    assert isinstance(region, Region)
     n, ny = model.n_c, model.n_d
     names = [f"x{i + 1}" for i in range(n)] + [f"e{i + 1}" for i in range(n)]
-    forms = [(g.name, g.M(), f.mu_o, f.mu_c) for g, f in zip(gains, filters, strict=True)]  # type: ignore[attr-defined]
+    forms = [(g.name, g.M(), f.mu_o, f.mu_c) for g, f in zip(gains, filters, strict=True)]
     claim, why = sampled_claim(region, forms, names, chi, N0, tau_bound, ny, n)
     if claim is None:
         return None, [], f"regional certificate: {why}"

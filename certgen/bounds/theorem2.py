@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 from certgen.bounds.cascade import ModeGains, identity_switch_gains, worst_pair
-from certgen.design.filters import FilterGains, given_filters
+from certgen.bounds.filters import FilterGains, given_filters
 from certgen.model.core import Model
 from certgen.numeric import SAFETY, lmax, lmin, round_up
 

@@ -21,7 +21,7 @@ from certgen.numeric import exact as X
 
 if TYPE_CHECKING:  # at run time the functions import these themselves, as before
     from certgen.bounds.cascade import ModeGains, SwitchBound
-    from certgen.design.filters import FilterGains
+    from certgen.bounds.filters import FilterGains
     from certgen.model.core import Model, SampledMode
 
 
@@ -91,7 +91,7 @@ def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> 
 def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[FilterGains], rate: float,
                   chi: float) -> list[Check]:
     """Exact checks of Theorem 2's certificate for linear modes (module docstring)."""
-    from certgen.design.filters import FilterGains
+    from certgen.bounds.filters import FilterGains
     from certgen.model.core import Model
 
     assert isinstance(model, Model)

@@ -13,9 +13,10 @@ from typing import Any
 import numpy as np
 
 from certgen.bounds.cascade import ModeGains
+from certgen.bounds.filters import FilterGains, e_budget
 from certgen.certificate import Check
-from certgen.check.cascade import grid_check, pd_check, psd_check, sample_points, set_kinks
-from certgen.design.filters import FilterGains, e_budget
+from certgen.check.cascade import set_kinks
+from certgen.check.grid import grid_check, pd_check, psd_check, sample_points
 from certgen.model.core import Model, SampledMode
 from certgen.numeric import Array
 from certgen.numeric import lmin as _lmin
@@ -62,7 +63,7 @@ def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: flo
     The filter states are parametrised as eta = s^2 so the margin is homogeneous of degree 2 in w; the
     caller puts d_y, d_z inside (or on the boundary of) the flow set |d_y| <= mu_o s_o, |d_z| <= mu_c s_c.
     """
-    from certgen.check.cascade import mat
+    from certgen.check.grid import mat
 
     n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
     maps = casadi_maps(sm)
@@ -104,7 +105,7 @@ class CasadiMaps:
 
 def casadi_maps(sm: SampledMode) -> CasadiMaps:
     """Linear modes through their matrices, nonlinear ones through their parsed expressions."""
-    from certgen.check.cascade import mat
+    from certgen.check.grid import mat
 
     sym = sm.symbolic
     if sym is None:

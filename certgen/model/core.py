@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from certgen.errors import SpecError
+from certgen.model.nonlinear import CascadeExprs, Enclosure, SymbolicMode
+from certgen.model.region import Region
 from certgen.numeric import Array
 from certgen.spec.schema import CascadeMode as CascadeModeSpec
 from certgen.spec.schema import CascadeSpec, Given, JumpMap, SampledSpec, Spec
@@ -48,7 +50,7 @@ class CascadeMode:
     B_set: tuple[Array, ...] | None = None
     F_set: tuple[Array, ...] | None = None
     G_set: tuple[Array, ...] | None = None
-    exprs: object | None = None  # certgen.model.nonlinear.CascadeExprs for a cascade mode given by expressions
+    exprs: CascadeExprs | None = None  # a cascade mode given by expressions
 
     @property
     def nonlinear(self) -> bool:
@@ -66,24 +68,62 @@ class SampledMode:
     """Plant, observer gain and controller gain of one sampled-output-feedback mode."""
 
     name: str
-    A: Array
-    B: Array
-    C: Array
-    L: Array
-    K: Array
+    linear: LinearLoop | None  # the matrices of a linear mode; None for a mode given by expressions
+    C: Array  # the output matrix, or for a nonlinear mode the centre of the enclosure of dh/dx
     cascade: CascadeMode
     B_z: Array  # gain of the input sampling error d_z in x'
     given: Given | None = None
     functions: SampledFunctions | None = None  # nonlinear modes: their own maps (else linear)
     h_gain: float = 0.0  # |h(x)| <= h_gain |x| (assumption A2 with alpha_h(s) = h_gain s)
-    symbolic: object | None = None  # certgen.model.nonlinear.SymbolicMode for nonlinear modes
+    symbolic: SymbolicMode | None = None  # nonlinear modes: the parsed expressions
     B_z_set: tuple[Array, ...] | None = None
     reasons: tuple[str, ...] = ()  # why the cascade form (L4)-(L5) fails, if it does
-    enclosure: object | None = None  # certgen.model.nonlinear.Enclosure
+    enclosure: Enclosure | None = None  # nonlinear modes: the Jacobian enclosures
 
     @property
     def nonlinear(self) -> bool:
         return self.symbolic is not None
+
+    def _lin(self) -> LinearLoop:
+        if self.linear is None:
+            # a linear-only formula must not meet a mode given by expressions (it used to get NaN matrices)
+            raise LinearOnlyError(f"mode '{self.name}' is given by expressions; it has no matrices A, B, L, K")
+        return self.linear
+
+    @property
+    def A(self) -> Array:
+        """Plant matrix (linear modes only; raises LinearOnlyError otherwise)."""
+        return self._lin().A
+
+    @property
+    def B(self) -> Array:
+        """Input matrix (linear modes only)."""
+        return self._lin().B
+
+    @property
+    def L(self) -> Array:
+        """Observer gain (linear modes only)."""
+        return self._lin().L
+
+    @property
+    def K(self) -> Array:
+        """Controller gain, u = -K z (linear modes only)."""
+        return self._lin().K
+
+
+class LinearOnlyError(TypeError):
+    """A formula for linear modes was applied to a mode given by expressions (an internal error, exit 3)."""
+
+
+@dataclass(frozen=True)
+class LinearLoop:
+    """The matrices of a linear sampled-output-feedback mode: x' = A x + B u, y = C x, L, u = -K z."""
+
+    A: Array
+    B: Array
+    C: Array
+    L: Array
+    K: Array
 
 
 @dataclass(frozen=True)
@@ -110,7 +150,7 @@ class Model:
     modes: tuple[CascadeMode, ...]
     sampled: tuple[SampledMode, ...] = ()
     jumps: dict[tuple[str, str], Jump] = field(default_factory=dict)
-    region: object | None = None  # certgen.model.region.Region when the spec declares one (regional certificate)
+    region: Region | None = None  # when the spec declares one (regional certificate)
 
     @property
     def coords(self) -> list[str]:
@@ -153,7 +193,7 @@ def _cascade_matrix_mode(m: CascadeModeSpec) -> CascadeMode:
 
 
 def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int,
-                       region: object = None) -> CascadeMode:
+                       region: Region | None = None) -> CascadeMode:
     from certgen.model import nonlinear as nl
 
     cx = nl.cascade_exprs(m, index, nc, no, nd, region)
@@ -205,7 +245,7 @@ def _is_linear(m: SampledModeSpec) -> bool:
     return m.plant.A is not None and m.observer.L is not None and m.controller.K is not None
 
 
-def _nonlinear_mode(m: SampledModeSpec, index: int, region: object = None) -> SampledMode:
+def _nonlinear_mode(m: SampledModeSpec, index: int, region: Region | None = None) -> SampledMode:
     from certgen.model import nonlinear as nl
 
     sym = nl.symbolic_mode(m, index)
@@ -227,10 +267,7 @@ def _nonlinear_mode(m: SampledModeSpec, index: int, region: object = None) -> Sa
     )
     h_gain = max(float(np.linalg.norm(H, 2)) for H in enc.H)
     zero = np.zeros((sym.n, sym.n))
-    nan = _arr(np.full((sym.n, sym.n), np.nan).tolist())
-    return SampledMode(sym.name, nan, _arr(np.full((sym.n, sym.nu), np.nan).tolist()),
-                       _centre(enc.H), _arr(np.full((sym.n, sym.ny), np.nan).tolist()),
-                       _arr(np.full((sym.nu, sym.n), np.nan).tolist()), casc, _centre(enc.B) + zero,
+    return SampledMode(sym.name, None, _centre(enc.H), casc, _centre(enc.B) + zero,
                        m.given, fns, h_gain, sym, enc.B, enc.reasons, enc)
 
 
@@ -255,7 +292,7 @@ def _sampled(spec: SampledSpec) -> Model:
         BK = B @ K
         casc = CascadeMode(m.name, _arr((A - BK).tolist()), _arr((-BK).tolist()),
                            _arr((A - L @ C).tolist()), L, m.given)
-        sampled.append(SampledMode(m.name, A, B, C, L, K, casc, _arr((-BK).tolist()), m.given,
+        sampled.append(SampledMode(m.name, LinearLoop(A, B, C, L, K), C, casc, _arr((-BK).tolist()), m.given,
                                    h_gain=float(np.linalg.norm(C, 2))))
     n = sampled[0].cascade.A.shape[0]
     ny = sampled[0].C.shape[0]

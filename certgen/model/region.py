@@ -16,6 +16,7 @@ import numpy as np
 from certgen.errors import SpecError
 from certgen.numeric import Array
 from certgen.numeric.interval import INF, Interval
+from certgen.spec.schema import Spec
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ def _coord_key(item: tuple[str, object]) -> tuple[int, str, int]:
     return order, head, int(name[len(head):] or 0)
 
 
-def region_from_spec(spec: object, coords: Sequence[str], disturbance: bool = True) -> Region | None:
+def region_from_spec(spec: Spec, coords: Sequence[str], disturbance: bool = True) -> Region | None:
     """The spec's ``region`` checked against the coordinates of its kind (``None`` when absent).
 
     Raises

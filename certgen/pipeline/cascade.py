@@ -10,8 +10,10 @@ from dataclasses import replace
 import numpy as np
 
 import certgen
-from certgen.certificate import Certificate, Check, PairCert, SpecRef
+from certgen.bounds.cascade import ModeGains, SwitchBound
+from certgen.certificate import Certificate, Check, PairCert, RegionCert, SpecRef
 from certgen.errors import SpecError
+from certgen.model.core import Model
 from certgen.pipeline.modes import (
     ModeStage,
     design_modes,
@@ -24,17 +26,15 @@ from certgen.pipeline.options import Options
 from certgen.spec.load import LoadedSpec
 
 
-def _direct_bound(model: object) -> float | None:
+def _direct_bound(model: Model) -> float | None:
     """The comparison construction: one full quadratic V_p on (x, e) per mode (not the paper's cascade
     construction); its rate is verified by a generalised eigenvalue, its chi likewise (identity-type jumps)."""
     import math
 
     from certgen.bounds.cascade import jump_gain, worst_pair
     from certgen.design.min_bound import design_min_bound
-    from certgen.model.core import Model
     from certgen.numeric import round_up
 
-    assert isinstance(model, Model)
     d = design_min_bound(model, full=True)
     assert d.M_full is not None
     a = min(d.a_p)
@@ -43,11 +43,9 @@ def _direct_bound(model: object) -> float | None:
     return round_up(math.log(chi) / a) if chi > 1 else 0.0
 
 
-def _cascade_design(loaded: LoadedSpec, model: object, objective: str) -> tuple[ModeStage, object | None]:
+def _cascade_design(loaded: LoadedSpec, model: Model, objective: str) -> tuple[ModeStage, SwitchBound | None]:
     from certgen.bounds.cascade import switch_bound
-    from certgen.model.core import Model
 
-    assert isinstance(model, Model)
     has_given = any(m.given is not None for m in model.modes)
     if objective == "min-bound" and not has_given:
         pre = design_modes(loaded, "lyapunov", sampled=False)  # Hurwitz checks and their messages
@@ -68,11 +66,10 @@ def _cascade_design(loaded: LoadedSpec, model: object, objective: str) -> tuple[
     if stage.reasons:
         return stage, None
     eps = getattr(loaded.spec.design, "epsilon", None)
-    return stage, switch_bound(model, stage.gains, eps)  # type: ignore[arg-type]
+    return stage, switch_bound(model, stage.gains, eps)
 
 
 def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
-    from certgen.bounds.cascade import ModeGains, SwitchBound
     from certgen.bounds.periodic import periodic_lower_bound
     from certgen.certificate import BoundEntry
     from certgen.check.cascade import cascade_checks
@@ -89,9 +86,9 @@ def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
     if model.jumps_carry_d and eps is None:
         raise SpecError("design.epsilon", "required when a jump map has J_d != 0 (Theorem 1's epsilon)",
                         loaded.file, loaded.yaml.line("design"))
-    designs: dict[str, tuple[ModeStage, object | None]] = {}
+    designs: dict[str, tuple[ModeStage, SwitchBound | None]] = {}
 
-    def design(obj: str) -> tuple[ModeStage, object | None]:
+    def design(obj: str) -> tuple[ModeStage, SwitchBound | None]:
         # each objective's design is used up to three times (regional choice, certificate, comparison)
         if obj not in designs:
             designs[obj] = _cascade_design(loaded, model, obj)
@@ -109,7 +106,7 @@ def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
                else "Theorem 1 with quadratic V_p, psi(s) = a s, and Young's split of the jump's d term")
     if stage.note:
         theorem += f"; {stage.note}"
-    gains = [g for g in stage.gains if isinstance(g, ModeGains)]
+    gains = stage.gains
     if reasons or sb_obj is None:
         return Certificate(
             certgen_version=certgen.__version__, spec=ref, kind=model.kind, verdict="not-certified",
@@ -156,7 +153,7 @@ def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
             st, sbo = design(other)
             val = sbo.tau_a_bound if isinstance(sbo, SwitchBound) and not st.reasons else None
             if model.region is not None and isinstance(sbo, SwitchBound) and val is not None:
-                val = _cascade_region(loaded, model, [g for g in st.gains if isinstance(g, ModeGains)], sbo)[3]
+                val = _cascade_region(loaded, model, st.gains, sbo)[3]
             bounds.append(BoundEntry(objective=other, construction=_construction(other), tau_a_bound=val,
                                      status="passed", detail="P verified by eigenvalues; not grid-checked"))
         except NumericalError as exc:
@@ -189,11 +186,10 @@ def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         region=region_cert, checks=checks, V=sym.V, W=sym.W, solver=solver_info())
 
 
-def _best_regional_objective(loaded: LoadedSpec, model: object,
-                             design: Callable[[str], tuple[ModeStage, object | None]]) -> str:
+def _best_regional_objective(loaded: LoadedSpec, model: Model,
+                             design: Callable[[str], tuple[ModeStage, SwitchBound | None]]) -> str:
     """The objective with the smallest regional bound (the bound-minimising design can have a large ISS
     gain, which the disturbance term of the regional claim punishes); min-bound when none has a claim."""
-    from certgen.bounds.cascade import ModeGains, SwitchBound
     from certgen.errors import NumericalError
 
     best, best_tau = "min-bound", math.inf
@@ -204,31 +200,25 @@ def _best_regional_objective(loaded: LoadedSpec, model: object,
             continue
         if st.reasons or not isinstance(sbo, SwitchBound):
             continue
-        tau = _cascade_region(loaded, model, [g for g in st.gains if isinstance(g, ModeGains)], sbo)[3]
+        tau = _cascade_region(loaded, model, st.gains, sbo)[3]
         if tau is not None and tau < best_tau:
             best, best_tau = st.objective or obj, tau
     return best
 
 
-def _cascade_region(loaded: LoadedSpec, model: object, gains: Sequence[object],
-                    sb: object) -> tuple[object | None, list[Check], str | None, float | None]:
+def _cascade_region(loaded: LoadedSpec, model: Model, gains: Sequence[ModeGains],
+                    sb: SwitchBound) -> tuple[RegionCert | None, list[Check], str | None, float | None]:
     """The regional claim of a cascade spec (certgen.model.region): its JSON block, its exact containment
     proofs, the reason when there is none, and the regional ADT bound. All empty without a region."""
-    from certgen.bounds.cascade import ModeGains, SwitchBound
     from certgen.bounds.regional import cascade_claim, containment_checks
-    from certgen.certificate import RegionCert
-    from certgen.model.core import Model
-    from certgen.model.region import Region
 
-    assert isinstance(model, Model) and isinstance(sb, SwitchBound)
     region = model.region
     if region is None:
         return None, [], None, sb.tau_a_bound
-    assert isinstance(region, Region)
     if model.jumps_carry_d and region.disturbance > 0:
         raise SpecError("region.disturbance", "a regional certificate with a disturbance needs jump maps without "
                         "J_d (the jump's d term would need its own invariance argument); set it to 0 or drop J_d")
-    gs = [g for g in gains if isinstance(g, ModeGains)]
+    gs = list(gains)
     names = model.coords
     if sb.a is None or not sb.a > 0:
         return None, [], "regional certificate: a = min_p a_p is not positive", None

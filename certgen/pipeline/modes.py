@@ -8,8 +8,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 import certgen
+from certgen.bounds.cascade import ModeGains
 from certgen.certificate import Check, ModeCert
+from certgen.design.min_bound import BoundDesign
 from certgen.errors import SpecError
+from certgen.model.core import Model
 from certgen.spec.load import LoadedSpec
 
 
@@ -17,7 +20,7 @@ from certgen.spec.load import LoadedSpec
 class ModeStage:
     """Result of the LMI and bounds stages for all modes (``gains`` empty when a mode failed)."""
 
-    gains: list[object]
+    gains: list[ModeGains]
     reasons: list[str]
     checks: list[Check]
     objective: str = ""  # the objective actually used (min-bound falls back to max-decay)
@@ -31,7 +34,7 @@ def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage
     from certgen.model.core import build_model
 
     model = build_model(loaded.spec)
-    gains: list[object] = []
+    gains: list[ModeGains] = []
     reasons: list[str] = []
     checks: list[Check] = []
     matrix_names = ("A - L C", "A - B K") if sampled else ("F", "A")
@@ -100,11 +103,9 @@ def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage
     return ModeStage(gains, reasons, checks)
 
 
-def mode_cert(g: object, sampled: bool = False) -> ModeCert:
-    from certgen.bounds.cascade import ModeGains
+def mode_cert(g: ModeGains, sampled: bool = False) -> ModeCert:
     from certgen.report.symbolic import as_rows
 
-    assert isinstance(g, ModeGains)
     return ModeCert(
         name=g.name, P_o=as_rows(g.P_o), P_c=as_rows(g.P_c), Q_o=as_rows(g.lyap_o.Q), Q_c=as_rows(g.lyap_c.Q),
         a_o=g.a_o, gamma_o=g.gamma_o, a_c=g.a_c, gamma_c=g.gamma_c, gamma_c_d=g.gamma_c_d, nu_bar=g.nu_bar,
@@ -137,16 +138,14 @@ def failed_check_reasons(checks: list[Check]) -> list[str]:
     return out
 
 
-def min_bound_gains(model: object, full: bool = False) -> tuple[list[object], object]:
+def min_bound_gains(model: Model, full: bool = False) -> tuple[list[ModeGains], BoundDesign]:
     """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.design.min_bound)."""
     from certgen.bounds.cascade import mode_gains
     from certgen.design.lyapunov import verify
     from certgen.design.min_bound import certified_rate, design_min_bound
-    from certgen.model.core import Model
 
-    assert isinstance(model, Model)
     design = design_min_bound(model, full=full)
-    gains: list[object] = []
+    gains: list[ModeGains] = []
     for mode, Pc, W in zip(model.modes, design.P_c, design.W, strict=True):
         lo = verify(mode.vertices("F"), W, "min-bound", "CLARABEL")
         lc = verify(mode.vertices("A"), Pc, "min-bound", "CLARABEL")

@@ -29,13 +29,14 @@ from dataclasses import replace
 
 import certgen
 from certgen.bounds.cascade import ModeGains, identity_switch_gains, worst_pair
+from certgen.bounds.filters import ETA0, FilterGains, filter_coefficients
 from certgen.bounds.theorem2 import Theorem2, theorem2, theorem2_bound
-from certgen.certificate import Certificate, Check, Sampling, SamplingMode, SpecRef
+from certgen.certificate import BoundEntry, Certificate, Check, Sampling, SamplingMode, SpecRef
 from certgen.check.sampled import sampled_checks
-from certgen.design.filters import ETA0, FilterGains, filter_coefficients
 from certgen.errors import NumericalError
 from certgen.model.core import Model, build_model
 from certgen.numeric import round_up
+from certgen.pipeline.options import Options
 from certgen.report.rule import INTER_EVENT, event_rule_text
 from certgen.spec.load import LoadedSpec
 
@@ -63,12 +64,11 @@ def _thresholds_text(t2: Theorem2) -> str:
 
 def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, t2: Theorem2, lmi_used: bool,
                   d13: Theorem2, floors: tuple[tuple[float, float], ...], checks: list[Check], proofs: list[Check],
-                  compare: bool = True, floored: bool = True) -> tuple[list[object], float | None]:
+                  compare: bool = True, floored: bool = True) -> tuple[list[BoundEntry], float | None]:
     """Theorem 2's bound under every objective and construction, and the periodic lower bound of the
     unsampled loop. ``t2`` is the certificate's design, ``d13`` the D1-D3 design of the per-block objective
     (the same as ``t2`` unless the LMI design was chosen) and ``floors`` the relative thresholds of ``d13``."""
     from certgen.bounds.periodic import periodic_lower_bound
-    from certgen.certificate import BoundEntry
     from certgen.design.min_bound_sampled import direct_bound
     from certgen.errors import NumericalError
     from certgen.pipeline.modes import design_modes
@@ -76,7 +76,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
     status = "failed" if any(c.status == "failed" for c in checks) else (
         "proved" if proofs and all(c.status == "proved" for c in proofs)
         and not any(sm.nonlinear for sm in model.sampled) else "passed")
-    out: list[object] = [BoundEntry(objective=objective,
+    out: list[BoundEntry] = [BoundEntry(objective=objective,
                                     construction=(LMI_FLOOR if floored else LMI_FREE) if lmi_used else D13,
                                     tau_a_bound=t2.tau_bound, status=status,
                                     detail="the certificate's objective" + (f"; {_thresholds_text(t2)}"
@@ -91,7 +91,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
             continue
         try:
             st = design_modes(loaded, other, sampled=True)
-            gains = [g for g in st.gains if isinstance(g, ModeGains)]
+            gains = st.gains
             val = None if st.reasons else theorem2(model, gains, lam).tau_bound
             out.append(BoundEntry(objective=other, construction=D13, tau_a_bound=val, status="passed",
                                   detail="P verified by eigenvalues; not grid-checked"))
@@ -122,7 +122,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
         except NumericalError as exc:
             out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=None, status="error",
                                   detail=str(exc)))
-    known = [b.tau_a_bound for b in out if b.tau_a_bound is not None]  # type: ignore[attr-defined]
+    known = [b.tau_a_bound for b in out if b.tau_a_bound is not None]
     lower = periodic_lower_bound(model, 2 * max(known + [1.0]), simulate=compare, key=loaded.sha256)
     return out, lower
 
@@ -173,13 +173,11 @@ def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: floa
     return checks + proofs, proofs, reasons
 
 
-def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
+def analyze_sampled(loaded: LoadedSpec, options: Options) -> Certificate:
     """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
     from certgen.pipeline.modes import design_modes, failed_check_reasons, mode_cert, solver_info
-    from certgen.pipeline.options import Options
     from certgen.report.symbolic import build_symbolic
 
-    assert isinstance(options, Options)
     spec = loaded.spec
     model = build_model(spec)
     lam = float(spec.design.lambda_)  # type: ignore[union-attr]
@@ -191,7 +189,7 @@ def analyze_sampled(loaded: LoadedSpec, options: object) -> Certificate:
     stage = design_modes(loaded, objective, sampled=True)
     reasons = list(stage.reasons)
     checks = list(stage.checks)
-    gains = [g for g in stage.gains if isinstance(g, ModeGains)]
+    gains = stage.gains
     ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
     theorem = "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s)"
     base = dict(certgen_version=certgen.__version__, spec=ref, kind=model.kind, tau_a=tau_a, N0=spec.dwell.N0,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from certgen.design.filters import FilterGains
+from certgen.bounds.filters import FilterGains
 
 
 def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = False) -> str:

@@ -534,8 +534,8 @@ def _cascade_rhs(m: CascadeMode, nc: int, nd: int,
         from certgen.model.nonlinear import numpy_function
 
         ex = m.exprs
-        fc = numpy_function(ex.f_c, ex.xs + ex.es)  # type: ignore[attr-defined]
-        fo = numpy_function(ex.f_o, ex.es + ex.ds)  # type: ignore[attr-defined]
+        fc = numpy_function(ex.f_c, ex.xs + ex.es)
+        fo = numpy_function(ex.f_o, ex.es + ex.ds)
 
         def rhs_nl(t: float, s: Array) -> Array:
             x, e = s[:nc], s[nc:]

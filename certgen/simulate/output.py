@@ -9,8 +9,13 @@ import csv
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 from certgen.simulate.engine import SimResult
 
@@ -30,7 +35,8 @@ def summary_text(res: SimResult) -> str:
              f"{st['samples']} samples",
              f"switching: {sw['kind']}, tau_a = {_fmt(sw['tau_a'])} (certified bound {_fmt(res.tau_a_bound)}), "
              f"N0 = {_fmt(sw['N0'])}, {sw['switches']} switches; {sw['adt_worst_window']}"]
-    for label, ch in (st.get("sampling") or {}).items():  # type: ignore[attr-defined]
+    sampling = st.get("sampling")
+    for label, ch in (sampling.items() if isinstance(sampling, dict) else ()):
         lines.append(f"{label} channel: {ch['events']} sampling events, min inter-event time "
                      f"{_fmt(ch['min_inter_event'])}, mean {_fmt(ch['mean_inter_event'])}")
     if "max_events_per_unit_time" in st:
@@ -52,7 +58,7 @@ def summary_text(res: SimResult) -> str:
     return "\n".join(lines)
 
 
-def _figure(rows: int, height: float) -> tuple[object, list[object]]:
+def _figure(rows: int, height: float) -> tuple[Figure, list[Axes]]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -62,10 +68,10 @@ def _figure(rows: int, height: float) -> tuple[object, list[object]]:
     return fig, list(axes)
 
 
-def _mark_switches(ax: object, res: SimResult) -> None:
+def _mark_switches(ax: Axes, res: SimResult) -> None:
     for ev in res.events:
         if ev.kind == "switch":
-            ax.axvline(ev.t, color="0.5", lw=0.8, ls=":")  # type: ignore[attr-defined]
+            ax.axvline(ev.t, color="0.5", lw=0.8, ls=":")
 
 
 def write_plots(res: SimResult, out: Path) -> list[Path]:
@@ -77,45 +83,45 @@ def write_plots(res: SimResult, out: Path) -> list[Path]:
         for ax, err, thr, lab in ((a1, "err_o", "thr_o", ("|y - y_d|", r"$\bar\mu_{o,\sigma}\sqrt{\eta_o}$")),
                                   (a2, "err_c", "thr_c", ("|z - z_d|", r"$\bar\mu_{c,\sigma}\sqrt{\eta_c}$"))):
             e = res.col(err)
-            ax.semilogy(t, np.where(e > 0, e, np.nan), lw=0.6, label=lab[0])  # type: ignore[attr-defined]
-            ax.semilogy(t, res.col(thr), lw=1.0, label=lab[1])  # type: ignore[attr-defined]
-            ax.legend(loc="upper right", fontsize=8)  # type: ignore[attr-defined]
+            ax.semilogy(t, np.where(e > 0, e, np.nan), lw=0.6, label=lab[0])
+            ax.semilogy(t, res.col(thr), lw=1.0, label=lab[1])
+            ax.legend(loc="upper right", fontsize=8)
             _mark_switches(ax, res)
-        a1.set_title("sampling errors against their thresholds (log scale); switches dotted")  # type: ignore[attr-defined]
-        a3.step(t, res.col("mode"), where="post")  # type: ignore[attr-defined]
-        a3.set_yticks(range(len(res.mode_names)), res.mode_names)  # type: ignore[attr-defined]
-        a3.set_ylabel("sigma(t)")  # type: ignore[attr-defined]
-        a3.set_xlabel("t")  # type: ignore[attr-defined]
+        a1.set_title("sampling errors against their thresholds (log scale); switches dotted")
+        a3.step(t, res.col("mode"), where="post")
+        a3.set_yticks(range(len(res.mode_names)), res.mode_names)
+        a3.set_ylabel("sigma(t)")
+        a3.set_xlabel("t")
         paths.append(out / "sampling_errors.png")
-        fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+        fig.savefig(paths[-1], dpi=120)
     fig, (ax,) = _figure(1, 4.0)
     for c in res.columns:
         if c[0] in "xze" and c[1:].isdigit():
-            ax.plot(t, res.col(c), lw=0.8, label=c)  # type: ignore[attr-defined]
+            ax.plot(t, res.col(c), lw=0.8, label=c)
     _mark_switches(ax, res)
-    ax.legend(loc="upper right", fontsize=8, ncol=2)  # type: ignore[attr-defined]
-    ax.set_xlabel("t")  # type: ignore[attr-defined]
-    ax.set_title("states (switches dotted)")  # type: ignore[attr-defined]
+    ax.legend(loc="upper right", fontsize=8, ncol=2)
+    ax.set_xlabel("t")
+    ax.set_title("states (switches dotted)")
     paths.append(out / "states.png")
-    fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    fig.savefig(paths[-1], dpi=120)
     fig, (aw, ae) = _figure(2, 5.0)
     W = res.col("W")
-    aw.semilogy(t, np.where(W > 0, W, np.nan), lw=0.8, label="W")  # type: ignore[attr-defined]
+    aw.semilogy(t, np.where(W > 0, W, np.nan), lw=0.8, label="W")
     j = res.col("j")
     for ev in res.events:
         if ev.kind == "switch":
             before, after = np.nonzero(j == ev.j)[0], np.nonzero(j == ev.j + 1)[0]
             if before.size and after.size:
-                aw.plot([ev.t, ev.t], [W[before[-1]], W[after[0]]], "r-o", ms=3)  # type: ignore[attr-defined]
-    aw.set_title(f"W along hybrid time; switching jumps in red (zeta = {res.w_check.zeta:.4g})")  # type: ignore[attr-defined]
+                aw.plot([ev.t, ev.t], [W[before[-1]], W[after[0]]], "r-o", ms=3)
+    aw.set_title(f"W along hybrid time; switching jumps in red (zeta = {res.w_check.zeta:.4g})")
     kinds = [k for k in ("sample_o", "sample_c", "periodic", "switch") if any(e.kind == k for e in res.events)]
     if kinds:
-        ae.eventplot([[e.t for e in res.events if e.kind == k] for k in kinds], linelengths=0.8,  # type: ignore[attr-defined]
+        ae.eventplot([[e.t for e in res.events if e.kind == k] for k in kinds], linelengths=0.8,
                      linewidths=0.4)
-        ae.set_yticks(range(len(kinds)), kinds)  # type: ignore[attr-defined]
-    ae.set_xlabel("t (jumps: one tick each)")  # type: ignore[attr-defined]
+        ae.set_yticks(range(len(kinds)), kinds)
+    ae.set_xlabel("t (jumps: one tick each)")
     paths.append(out / "lyapunov_W.png")
-    fig.savefig(paths[-1], dpi=120)  # type: ignore[attr-defined]
+    fig.savefig(paths[-1], dpi=120)
     return paths
 
 
