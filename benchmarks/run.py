@@ -158,26 +158,26 @@ def clarabel_times() -> Iterator[list[float]]:
     from certgen.design import lyapunov as lmi
 
     times: list[float] = []
-    orig = lmi._solve
+    orig = lmi.solve_sdp
 
     def recording(prob: object, what: str) -> None:
         orig(prob, what)
         times.append(float(prob.solver_stats.solve_time))  # type: ignore[attr-defined]
 
-    lmi._solve = recording  # type: ignore[assignment]
+    lmi.solve_sdp = recording  # type: ignore[assignment]
     try:
         yield times
     finally:
-        lmi._solve = orig  # type: ignore[assignment]
+        lmi.solve_sdp = orig  # type: ignore[assignment]
 
 
 def fresh_lmi() -> None:
-    """Forget certgen's in-process cache of Lyapunov solutions, so each repeat solves again."""
-    from certgen.design import lyapunov as lmi
+    """Forget certgen's in-process memos of the bound searches, so each repeat solves again (the per-block
+    Lyapunov designs are not memoised)."""
+    from certgen.design import min_bound, min_bound_sampled
 
-    cache = getattr(lmi, "_CACHE", None)
-    if cache is not None:
-        cache.clear()
+    min_bound.DESIGN_MEMO.clear()
+    min_bound_sampled.DESIGN_MEMO.clear()
 
 
 def model_matrices(n: int, m: int, workdir: Path) -> list[np.ndarray]:
@@ -294,8 +294,9 @@ class GridCase:
 
 def vp_case() -> GridCase:
     """The V_p decrease inequality of mode 0 of GRID_SPEC, with the constants the pipeline designs."""
+    import casadi as ca
+
     from certgen.bounds.cascade import ModeGains
-    from certgen.check.cascade import _dot, _split, _sumsqr
     from certgen.check.grid import mat, quad
     from certgen.model.core import build_model
     from certgen.pipeline.modes import design_modes
@@ -303,19 +304,19 @@ def vp_case() -> GridCase:
 
     loaded = load_spec(ROOT / GRID_SPEC)
     model = build_model(loaded.spec)
-    g = design_modes(loaded, "max-decay", sampled=False).gains[0]
+    g = design_modes(loaded, model, "max-decay", sampled=False).gains[0]
     assert isinstance(g, ModeGains)
     mode = model.modes[0]
     nc, no, nd = model.n_c, model.n_o, model.n_d
     A, B, F, G, Po, Pc = mode.A, mode.B, mode.F, mode.G, g.P_o, g.P_c
 
     def margin(v: object) -> object:  # as in certgen.check.cascade.cascade_checks (vp_margin)
-        x, e, d = _split(v, (nc, no, nd))
+        x, e, d = v[:nc], v[nc : nc + no], v[nc + no : nc + no + nd]  # type: ignore[index]
         xdot = mat(A, x) + mat(B, e)  # type: ignore[operator]
         edot = mat(F, e) + mat(G, d)  # type: ignore[operator]
         vp = g.weight * quad(Po, e) + quad(Pc, x)  # type: ignore[operator]
-        vdot = 2 * g.weight * _dot(e, mat(Po, edot)) + 2 * _dot(x, mat(Pc, xdot))  # type: ignore[operator]
-        return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot  # type: ignore[operator]
+        vdot = 2 * g.weight * ca.dot(e, mat(Po, edot)) + 2 * ca.dot(x, mat(Pc, xdot))  # type: ignore[operator]
+        return -g.a_p * vp + g.gamma_p * ca.sumsqr(d) - vdot  # type: ignore[operator]
 
     def numpy_margin(w: np.ndarray) -> np.ndarray:
         x, e, d = w[:, :nc], w[:, nc : nc + no], w[:, nc + no :]
@@ -447,7 +448,7 @@ def machine() -> str:
 
     from certgen.check import grid as check
 
-    cc = check._compiler()
+    cc = check.compiler()
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
     pkgs = ", ".join(f"{p} {version(p)}" for p in ("numpy", "scipy", "cvxpy", "clarabel", "casadi"))
     nproc = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()

@@ -1,4 +1,4 @@
-"""Shared fixtures: paths and a fast analysis helper."""
+"""Shared pytest fixtures (plain helpers and paths live in tests/helpers.py)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-SPECS = ROOT / "specs"
-ASSETS = Path(__file__).resolve().parent / "assets"
+# re-exported only for tests/test_simulate.py, which still imports SPECS from here; drop once it imports
+# from tests.helpers
+from tests.helpers import SPECS  # noqa: F401
 
 
 @pytest.fixture()
@@ -21,16 +21,3 @@ def write_spec(tmp_path: Path):
         return p
 
     return _write
-
-
-def vp_matrix(cert: object, i: int) -> object:
-    """M_p = blkdiag(P_c, weight P_o) of mode i, read from a certificate (V_p(x, e) = z'M_p z)."""
-    import numpy as np
-
-    m = cert.modes[i]  # type: ignore[attr-defined]
-    Pc, Po = np.array(m.P_c), np.array(m.P_o)
-    nc, no = len(Pc), len(Po)
-    M = np.zeros((nc + no, nc + no))
-    M[:nc, :nc] = Pc
-    M[nc:, nc:] = m.weight * Po
-    return M

@@ -21,7 +21,7 @@ import pytest
 from typer.testing import CliRunner
 
 from certgen.cli.app import app
-from tests.conftest import ROOT, SPECS
+from tests.helpers import ROOT, SPECS
 
 POINTS = "1000"
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from certgen.cli.app import app
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 
 def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import pytest
 
 from certgen.certificate import Certificate
 from certgen.pipeline import Options, analyze
-from tests.conftest import ROOT, SPECS
+from tests.helpers import ROOT, SPECS
 
 SPECS_UNDER_TEST = [SPECS / "cascade_jumps.yaml", SPECS / "sampled_double_integrator.yaml"]
 OPTS = Options(points=1000)

@@ -11,7 +11,7 @@ import pytest
 
 from certgen.pipeline import Options, analyze
 from certgen.report.emit import c_snippet, python_snippet
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 
 @pytest.fixture(scope="module")

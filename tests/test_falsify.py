@@ -139,17 +139,16 @@ def test_worst_points_orders_by_normalised_margin() -> None:
 def paper_flow():
     """The paper's two modes (corrected spec): flow-set margin, coordinates, grid points and thresholds,
     built as certgen.pipeline.sampled.sampled_checks builds them."""
-    from certgen.bounds.cascade import ModeGains
     from certgen.bounds.filters import given_filters
     from certgen.check.sampled import flow_margin_builder, flow_points
     from certgen.model.core import build_model
     from certgen.pipeline.modes import design_modes
     from certgen.spec.load import load_spec
-    from tests.conftest import SPECS
+    from tests.helpers import SPECS
 
     loaded = load_spec(SPECS / "zhang_tanwani_2019.yaml")
     model = build_model(loaded.spec)
-    gains = [g for g in design_modes(loaded, "lyapunov", sampled=True).gains if isinstance(g, ModeGains)]
+    gains = design_modes(loaded, model, "lyapunov", sampled=True).gains
     lam = float(loaded.spec.design.lambda_)
     filters = [given_filters(sm, g, lam) for sm, g in zip(model.sampled, gains, strict=True)]
     rate = min(f.rate for f in filters)
@@ -164,9 +163,9 @@ def test_certified_flow_claim_survives_falsification_inside_the_flow_set(paper_f
         starts = worst_points(margin, pts, 5)
         chk = falsify_check("flow set", name, margin, coords, starts, flow_set_constraints(2, 1, f.mu_o, f.mu_c))
         assert chk.status == "passed", chk
-        from certgen.check.falsify import _normalised
+        from certgen.check.falsify import normalised
 
-        assert chk.worst_margin <= float(_normalised(margin, starts).min())
+        assert chk.worst_margin <= float(normalised(margin, starts).min())
         # outside the flow set (d's unconstrained) the same claim is false: the constraints matter
         free = falsify_check("no flow set", name, margin, coords, starts)
         assert free.status == "failed" and free.witness is not None

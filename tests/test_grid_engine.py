@@ -17,10 +17,10 @@ import pytest
 
 from certgen.check import grid as check
 from certgen.check.grid import GRID_ENGINES, grid_evaluate
-from tests.conftest import ROOT
+from tests.helpers import ROOT
 
 RTOL = 1e-12
-HAVE_GCC = check._compiler() is not None
+HAVE_GCC = check.compiler() is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="no gcc on PATH")
 
 
@@ -161,8 +161,8 @@ def test_nan_margins_are_counted_not_hidden():
 
 
 def test_auto_falls_back_without_gcc(monkeypatch):
-    monkeypatch.setattr(check, "_COMPILER", [None])
-    monkeypatch.setattr(check, "_LIBS", {})
+    monkeypatch.setattr(check, "compiler", lambda: None)
+    monkeypatch.setattr(check, "LIBS", {})
     monkeypatch.setattr(check, "C_MIN_WORK", 0.0)
     _, dim, ca_margin, np_margin = CASES[0]
     pts = points(dim, 3_000, seed=5)
@@ -189,7 +189,7 @@ def test_untranslated_operation_runs_on_casadi():
 @needs_gcc
 def test_compiled_kernels_live_in_the_cache_keyed_by_source(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setattr(check, "_LIBS", {})
+    monkeypatch.setattr(check, "LIBS", {})
     before = repo_artifacts()
     pts = points(2, 100, seed=1)
     names = set()
@@ -199,11 +199,11 @@ def test_compiled_kernels_live_in_the_cache_keyed_by_source(monkeypatch, tmp_pat
     assert len(names) == 2  # one kernel per distinct generated source
     w = ca.SX.sym("w", 2)
     f = ca.Function("margin", [w], [(w[1] + 0.5 * ca.fabs(w[0])) / (ca.sumsqr(w) + 1e-300)])
-    prog = check._translate(f, 2)
-    assert prog is not None and "0x1.0000000000000p-1" in check._c_source(prog)
+    prog = check.translate(f, 2)
+    assert prog is not None and "0x1.0000000000000p-1" in check.c_source(prog)
     import hashlib
 
-    key = hashlib.sha256("\0".join([check._c_source(prog), *check._cflags(), *check._compiler()]).encode())
+    key = hashlib.sha256("\0".join([check.c_source(prog), *check.cflags(), *check.compiler()]).encode())
     assert f"grid_{key.hexdigest()[:32]}.so" in names
     assert repo_artifacts() == before
 

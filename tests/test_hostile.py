@@ -27,7 +27,7 @@ from typer.testing import CliRunner
 
 from certgen.cli.app import app, run_one
 from certgen.errors import NumericalError, SpecError
-from tests.conftest import ASSETS, SPECS
+from tests.helpers import ASSETS, SPECS
 
 BAD = ASSETS / "bad"
 #: generous: only there to turn a hang into a failure; rejections take milliseconds
@@ -249,13 +249,13 @@ def _raise(exc: BaseException):  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.parametrize(("target", "exc", "code", "needle"), [
-    ("certgen.pipeline.api.analyze_loaded", RuntimeError("boom"), 3, "internal error"),
-    ("certgen.pipeline.api.analyze_loaded", ValueError("a builtin ValueError, not a SpecError"), 3, "internal error"),
-    ("certgen.pipeline.api.analyze_loaded", KeyError("k"), 3, "internal error"),
+    ("certgen.pipeline.run.run_analysis", RuntimeError("boom"), 3, "internal error"),
+    ("certgen.pipeline.run.run_analysis", ValueError("a builtin ValueError, not a SpecError"), 3, "internal error"),
+    ("certgen.pipeline.run.run_analysis", KeyError("k"), 3, "internal error"),
     ("certgen.design.lyapunov.solve_lyapunov", RuntimeError("solver exploded"), 3, "internal error"),
     ("certgen.bounds.cascade.switch_bound", ZeroDivisionError("float division by zero"), 3, "internal error"),
-    ("certgen.pipeline.api.analyze_loaded", NumericalError("Clarabel failed"), 3, "numerical failure"),
-    ("certgen.pipeline.api.analyze_loaded", SpecError("modes[0].A", "raised by a stage"), 2, "spec error"),
+    ("certgen.pipeline.run.run_analysis", NumericalError("Clarabel failed"), 3, "numerical failure"),
+    ("certgen.pipeline.run.run_analysis", SpecError("modes[0].A", "raised by a stage"), 2, "spec error"),
 ])
 def test_only_spec_errors_exit_2(target: str, exc: BaseException, code: int, needle: str,
                                  sandbox: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
@@ -274,7 +274,7 @@ def test_only_spec_errors_exit_2(target: str, exc: BaseException, code: int, nee
 
 
 def test_debug_mode_reraises_internal_errors(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr("certgen.pipeline.api.analyze_loaded", _raise(RuntimeError("boom")))
+    monkeypatch.setattr("certgen.pipeline.run.run_analysis", _raise(RuntimeError("boom")))
     monkeypatch.setenv("CERTGEN_DEBUG", "1")
     with pytest.raises(RuntimeError, match="boom"):
         run_one(SPECS / "cascade_two_mode.yaml", None, 1000, None)

@@ -30,7 +30,7 @@ from certgen.cli.app import app
 from certgen.numeric.interval import INF, Interval, enclose, enclose_derivative, jacobian_box
 from certgen.pipeline import Options, analyze
 from certgen.spec.expr import make_symbols, parse_expression
-from tests.conftest import ASSETS, SPECS
+from tests.helpers import ASSETS, SPECS
 
 OPTS = Options(points=2000)
 H = 1e-6

@@ -34,7 +34,7 @@ import scipy.linalg as sla
 from typer.testing import CliRunner
 
 from certgen.cli.app import app
-from tests.conftest import ASSETS, SPECS
+from tests.helpers import ASSETS, SPECS
 
 PTOL = 1e-9
 NUM = r"[-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?"

@@ -30,7 +30,7 @@ from typer.testing import CliRunner
 from certgen.certificate import Certificate
 from certgen.cli.app import app
 from certgen.pipeline import Options, analyze
-from tests.conftest import SPECS, vp_matrix
+from tests.helpers import SPECS, vp_matrix
 
 OPTS = Options(points=2000)
 CASCADE = SPECS / "cascade_regional.yaml"
@@ -60,7 +60,7 @@ def sampled_cert() -> Certificate:
 
 
 def _M(cert: Certificate, i: int) -> np.ndarray:
-    return vp_matrix(cert, i)  # type: ignore[return-value]
+    return vp_matrix(cert, i)
 
 
 def _radius(box: dict[str, list[float]], name: str) -> float:
@@ -196,12 +196,12 @@ def test_exact_containment_rejects_a_level_one_percent_too_large(cascade_cert: C
 
 
 def test_grid_points_of_a_regional_spec_stay_in_the_region() -> None:
-    from certgen.check.cascade import _points
+    from certgen.check.cascade import cascade_points
     from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
     model = build_model(load_spec(CASCADE).spec)
-    pts = _points(model, ["x1", "x2", "e1", "d1"], 5000, 0)
+    pts = cascade_points(model, ["x1", "x2", "e1", "d1"], 5000, 0)
     assert np.abs(pts[:, :2]).max() <= 1.0 and np.abs(pts[:, 2]).max() <= 0.5
     assert np.abs(pts[:, 3]).max() <= 0.0002
     # the box boundary is reached (large spheres are pulled onto it), not just the interior
@@ -319,7 +319,7 @@ def test_sampled_flow_points_stay_in_the_region_and_in_the_flow_set() -> None:
 def test_falsification_stays_in_the_region_and_finds_a_false_claim() -> None:
     """A decay rate ten times too large for the softening mode's error: the claim fails inside the box, and
     IPOPT's witness is inside the box and really violates the claim (numpy on the hand-written field)."""
-    from certgen.check.cascade import _falsify, _points
+    from certgen.check.cascade import cascade_points, falsify_in_region
     from certgen.model.core import build_model
     from certgen.spec.load import load_spec
 
@@ -331,8 +331,8 @@ def test_falsification_stays_in_the_region_and_finds_a_false_claim() -> None:
         return -20.0 * e**2 + 1.0 * d**2 - 2 * e * edot  # V_o = e^2, a_o = 20 (true rate is < 4)
 
     coords = ["e1", "d1"]
-    pts = _points(model, coords, 2000, 0, kinks=True)
-    chk = _falsify(model, "false claim", "softening", margin, coords, pts)
+    pts = cascade_points(model, coords, 2000, 0, kinks=True)
+    chk = falsify_in_region(model, "false claim", "softening", margin, coords, pts)
     assert chk.status == "failed" and chk.witness is not None
     e, d = chk.witness["e1"], chk.witness["d1"]
     assert abs(e) <= 0.5 and abs(d) <= 0.0002 * (1 + 1e-12)

@@ -37,7 +37,7 @@ from typer.testing import CliRunner
 from certgen.certificate import Certificate
 from certgen.cli.app import app
 from certgen.pipeline import Options, analyze
-from tests.conftest import SPECS, vp_matrix
+from tests.helpers import SPECS, vp_matrix
 
 Arr = np.ndarray
 
@@ -94,7 +94,7 @@ def _with_disturbance(d: float) -> dict[str, Any]:
 
 
 def _M(cert: Certificate, i: int) -> Arr:
-    return vp_matrix(cert, i)  # type: ignore[return-value]
+    return vp_matrix(cert, i)
 
 
 @pytest.fixture(scope="module")

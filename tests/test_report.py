@@ -23,7 +23,7 @@ from certgen.certificate import Certificate, SpecRef
 from certgen.pipeline import Options, analyze
 from certgen.report import write_reports
 from certgen.report.render import render
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 SHIPPED = sorted(SPECS.glob("*.yaml"))
 DIGITS = 6

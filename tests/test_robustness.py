@@ -21,7 +21,7 @@ import pytest
 from certgen.certificate import Certificate
 from certgen.cli.app import run_one
 from certgen.spec.load import load_spec
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 #: digits of the independent verification
 DPS = 60

@@ -34,7 +34,7 @@ from typer.testing import CliRunner
 from certgen.certificate import Certificate
 from certgen.cli.app import app
 from certgen.pipeline import Options, analyze
-from tests.conftest import ASSETS, SPECS
+from tests.helpers import ASSETS, SPECS
 
 BAD = ASSETS / "sampled"
 #: this file recomputes the D1-D3 design (Theorem 2 as derived), so it pins that objective; the default,

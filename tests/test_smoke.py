@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from certgen.cli.app import app
 from certgen.pipeline import Options, analyze
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 
 @pytest.mark.parametrize("spec", sorted(SPECS.glob("cascade_*.yaml")), ids=lambda p: p.stem)

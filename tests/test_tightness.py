@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from certgen.numeric import exact as X
 from certgen.pipeline import Options, analyze
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 CASCADES = sorted(SPECS.glob("cascade_*.yaml"))
 ALL = sorted(SPECS.glob("*.yaml"))

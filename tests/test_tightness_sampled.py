@@ -24,11 +24,11 @@ import pytest
 import scipy.linalg as sla
 from ruamel.yaml import YAML
 
-from certgen.design.min_bound_sampled import _rescale, direct_bound, threshold_ratios
+from certgen.design.min_bound_sampled import direct_bound, rescale_gains, threshold_ratios
 from certgen.model.core import build_model
 from certgen.pipeline import Options, analyze
 from certgen.spec.load import load_spec
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 OPTS = Options(points=2000)
 
@@ -204,7 +204,7 @@ def test_rescale_keeps_the_flow_set_form_and_theta_follows_its_closed_form():
         rho = float(10 ** rng.uniform(-3, 3))
         t = float(rng.uniform(1.1 * r, beta))
         g = {"beta_o": beta, "beta_c": beta, "rho_o": rho, "rho_c": rho, "gamma_o": 1.0, "gamma_c": 1.0}
-        _rescale(g, r, t, None)
+        rescale_gains(g, r, t, None)
         K = beta - r
         for ch in ("o", "c"):
             assert g[f"beta_{ch}"] == t
@@ -215,7 +215,7 @@ def test_rescale_keeps_the_flow_set_form_and_theta_follows_its_closed_form():
         # a floor at the un-rescaled theta (what the brief's rho >= theta* beta alone gives): no rescale left
         floor = (0.999 * rho / beta, 0.999 * rho / (4 * beta))
         g2 = {"beta_o": beta, "beta_c": beta, "rho_o": rho, "rho_c": rho}
-        _rescale(g2, r, t, floor)
+        rescale_gains(g2, r, t, floor)
         th2 = threshold_ratios(g2)
         assert th2[0] >= floor[0] and th2[1] >= floor[1]
         assert t <= g2["beta_o"] <= beta

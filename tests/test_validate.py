@@ -19,7 +19,7 @@ from certgen.cli.validate import compare_baseline, github_annotation
 from certgen.errors import SpecError
 from certgen.spec.load import load_spec
 from certgen.spec.yamlload import load_yaml
-from tests.conftest import ASSETS, ROOT, SPECS
+from tests.helpers import ASSETS, ROOT, SPECS
 
 BAD = ASSETS / "bad"
 TWO_MODE = SPECS / "cascade_two_mode.yaml"

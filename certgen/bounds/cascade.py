@@ -58,6 +58,26 @@ class ModeGains:
         return np.asarray(sla.block_diag(self.P_c, self.weight * self.P_o))
 
 
+#: The LaTeX of what :func:`mode_gains` computes: key -> (symbol, cascade formula, sampled-kind formula, or ""
+#: when it is the same). The reports typeset these, so that each formula and its code live in one module
+#: (docs/derivations.md §2 and §4 derive them).
+PROP2_LATEX: dict[str, tuple[str, str, str]] = {
+    "a_o": (r"a_{o,p}", r"\lambda_{\min}(Q_{o,p}) / (2 \lambda_{\max}(P_{o,p}))", ""),
+    "gamma_o": (r"\gamma_{o,p}", r"2 \lVert P_{o,p} G_p \rVert^2 / \lambda_{\min}(Q_{o,p})",
+                r"2 \lVert P_{o,p} L_p \rVert^2 / \lambda_{\min}(Q_{o,p})"),
+    "a_c": (r"a_{c,p}", r"\lambda_{\min}(Q_{c,p}) / (2 \lambda_{\max}(P_{c,p}))", ""),
+    "gamma_c": (r"\gamma_{c,p}",
+                r"2 \lVert P_{c,p} B_p \rVert^2 / (\lambda_{\min}(Q_{c,p}) \lambda_{\min}(P_{o,p}))",
+                r"4 \lVert P_{c,p} B_p K_p \rVert^2 / (\lambda_{\min}(Q_{c,p}) \lambda_{\min}(P_{o,p}))"),
+    "gamma_c_d": (r"\gamma_{c,d,p}", r"4 \lVert P_{c,p} B_{z,p} \rVert^2 / \lambda_{\min}(Q_{c,p})",
+                  r"4 \lVert P_{c,p} B_p K_p \rVert^2 / \lambda_{\min}(Q_{c,p})"),
+    "nu_bar": (r"\bar\nu_p", r"\gamma_{c,p} / a_{o,p}", ""),
+    "weight": (r"\nu_p", r"4 \bar\nu_p \text{ (Prop. 2), unless given}", ""),
+    "a_p": (r"a_p", r"\min\lbrace a_{c,p},\ a_{o,p} (1 - \bar\nu_p / \nu_p)\rbrace", ""),
+    "gamma_p": (r"\gamma_p", r"\nu_p \gamma_{o,p}", ""),
+}
+
+
 def mode_gains(
     mode: CascadeMode,
     lyap_o: LyapunovSolution,

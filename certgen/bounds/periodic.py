@@ -168,7 +168,9 @@ _SIM_CACHE: dict[tuple[str, float], float | None] = {}
 
 
 def periodic_lower_bound_simulated(model: Model, t_max: float, key: str | None = None) -> float | None:
-    """Cached by ``key`` (the spec's sha256; the simulation is deterministic): see :func:`simulated_lower`."""
+    """:func:`simulated_lower`, memoised by ``key`` (the spec's sha256; the simulation is deterministic):
+    one analysis asks for each design once (tests/test_single_pass.py counts it); the memo serves repeated
+    analyses of the same numbers in one process (``validate`` over specs that share modes, the test suite)."""
     if key is None:
         return simulated_lower(model, t_max)
     k = (key, t_max)

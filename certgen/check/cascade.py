@@ -83,16 +83,16 @@ def cascade_checks(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, po
             return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot
 
         kinks = mode.nonlinear
-        pts_o = _points(model, es + ds, points, seed, kinks)
-        pts_c = _points(model, xs + es, points, seed + 1, kinks)
-        pts_p = _points(model, xs + es + ds, points, seed + 2, kinks)
+        pts_o = cascade_points(model, es + ds, points, seed, kinks)
+        pts_c = cascade_points(model, xs + es, points, seed + 1, kinks)
+        pts_p = cascade_points(model, xs + es + ds, points, seed + 2, kinks)
         claims = (("V_o' <= -a_o V_o + gamma_o |d|^2", vo_margin, es + ds, pts_o),
                   ("V_c' <= -a_c V_c + gamma_c V_o", vc_margin, xs + es, pts_c),
                   ("V_p' <= -a_p V_p + gamma_p |d|^2", vp_margin, xs + es + ds, pts_p))
         for name, margin, coords, pts in claims:
             out.append(grid_check(name, g.name, margin, coords, pts))
             if mode.nonlinear:
-                out.append(_falsify(model, name, g.name, margin, coords, pts))
+                out.append(falsify_in_region(model, name, g.name, margin, coords, pts))
         # the same inequality as a quadratic form in (x, e, d): it holds iff this matrix is <= 0 (for an
         # LDI at every vertex, the form being affine in the vertex matrices); the worst vertex is kept
         Z = np.zeros
@@ -121,7 +121,7 @@ def cascade_checks(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, po
             zp = mat(jump.J, z) + mat(jump.E, d)
             return chi * quad(Mp, z) + rho * _sumsqr(d) - quad(Mq, zp)
 
-        pts = _points(model, xs + es + ds, points, seed + 3)
+        pts = cascade_points(model, xs + es + ds, points, seed + 3)
         label = f"{p}->{q}"
         out.append(grid_check("V_q(x+, e+) <= chi_bar V_p(x, e) + rho |d|^2", label, jump_margin,
                               xs + es + ds, pts))
@@ -139,8 +139,8 @@ def cascade_checks(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, po
 KINKS = (0.0, 1e-7, -1e-7, 1.0, -1.0, 1 + 1e-7, 1 - 1e-7, -1 + 1e-7, -1 - 1e-7)
 
 
-def _falsify(model: Model, name: str, mode: str, margin: Callable[[Any], Any], coords: Sequence[str],
-             pts: Array) -> Check:
+def falsify_in_region(model: Model, name: str, mode: str, margin: Callable[[Any], Any], coords: Sequence[str],
+                      pts: Array) -> Check:
     """IPOPT from the five worst grid points (certgen.check.falsify), inside the region when one is declared."""
     from certgen.check.falsify import falsify_check, with_box, worst_points
 
@@ -161,7 +161,7 @@ def set_kinks(pts: Array, rng: np.random.Generator, ncols: int | None = None) ->
     pts[rows, cols] = rng.choice(KINKS, rows.size)
 
 
-def _points(model: Model, coords: Sequence[str], count: int, seed: int, kinks: bool = False) -> Array:
+def cascade_points(model: Model, coords: Sequence[str], count: int, seed: int, kinks: bool = False) -> Array:
     """sample_points, pulled into the model's region when it declares one (disturbance clipped to its
     bound), then, when ``kinks``, a tenth of the rows with one coordinate at or next to a kink (after the
     scaling, which would move them; kink values outside the region are clipped back into it)."""

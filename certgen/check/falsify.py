@@ -96,12 +96,13 @@ def worst_points(margin: Callable[[Any], Any], pts: Array, k: int = 5) -> Array:
     k:
         How many to return (fewer when fewer rows have a number as margin).
     """
-    vals = _normalised(margin, pts)
+    vals = normalised(margin, pts)
     order = [int(i) for i in np.argsort(vals, kind="stable") if np.isfinite(vals[i])]
     return np.asarray(pts, dtype=float)[order[:k]]
 
 
-def _normalised(margin: Callable[[Any], Any], pts: Array) -> Array:
+def normalised(margin: Callable[[Any], Any], pts: Array) -> Array:
+    """margin(w)/|w|^2 at every row of ``pts`` (nan at w = 0), evaluated by casadi."""
     import casadi as ca
 
     pts = np.atleast_2d(np.asarray(pts, dtype=float))
@@ -213,5 +214,5 @@ def falsify_check(name: str, mode: str | None, margin_builder: Callable[[Any], A
                  witness=witness, detail=f"{detail}; {note}" if detail else note)
 
 
-__all__ = ["Constraints", "flow_set_constraints", "with_box", "worst_points", "falsify", "falsify_check",
-           "IPOPT_OPTIONS"]
+__all__ = ["Constraints", "flow_set_constraints", "with_box", "worst_points", "normalised", "falsify",
+           "falsify_check", "IPOPT_OPTIONS"]

@@ -137,7 +137,7 @@ def _np_ops() -> dict[str, Callable[..., object]]:
 
 
 @dataclass(frozen=True)
-class _Program:
+class Program:
     """A scalar casadi SX function of one dense vector, as straight-line code over numbered slots.
 
     ``ops`` rows are ``(name, out, in0, in1, value)``: ``CONST`` sets slot ``out`` to ``value``,
@@ -150,7 +150,7 @@ class _Program:
     result: int
 
 
-def _translate(f: Any, dim: int) -> _Program | None:
+def translate(f: Any, dim: int) -> Program | None:
     """The instruction list of ``f`` (casadi's SXFunction introspection), or None if not translatable."""
     import casadi as ca
 
@@ -180,7 +180,7 @@ def _translate(f: Any, dim: int) -> _Program | None:
     if result < 0:
         return None
     nslots = 1 + max([result, *(o for _, o, _, _, _ in ops)])
-    return _Program(dim, tuple(ops), nslots, result)
+    return Program(dim, tuple(ops), nslots, result)
 
 
 def _c_literal(x: float) -> str:
@@ -191,7 +191,7 @@ def _c_literal(x: float) -> str:
     return float.hex(x)
 
 
-def _c_source(prog: _Program) -> str:
+def c_source(prog: Program) -> str:
     """C for ``certgen_grid``: worst margin, its index and the nan count over n rows (row-major pts).
 
     Rows are copied block by block into a coordinate-major buffer so the straight-line body runs as a
@@ -266,7 +266,7 @@ def _cache_dir() -> str | None:
 _COMPILER: list[tuple[str, str] | None] = []
 
 
-def _compiler() -> tuple[str, str] | None:
+def compiler() -> tuple[str, str] | None:
     """(gcc path, version) once per process, or None when no working gcc is on PATH."""
     import shutil
     import subprocess
@@ -285,7 +285,7 @@ def _compiler() -> tuple[str, str] | None:
     return _COMPILER[0]
 
 
-def _cflags() -> list[str]:
+def cflags() -> list[str]:
     """-O3 without fast-math or contraction, so every operation rounds as in casadi; AVX2 when present."""
     import platform
 
@@ -301,7 +301,8 @@ def _cflags() -> list[str]:
     return flags
 
 
-_LIBS: dict[str, Callable[..., int]] = {}
+#: compiled kernels loaded in this process, keyed by the sha256 of source, flags and compiler
+LIBS: dict[str, Callable[..., int]] = {}
 _FAILED: set[str] = set()  # kernels gcc could not build: not retried in this process
 _PRIVATE: list[str] = []  # a per-process directory, when no cache directory is usable
 
@@ -317,7 +318,7 @@ def _private_dir() -> str:
     return _PRIVATE[0]
 
 
-def _c_kernel(prog: _Program, compile_ok: bool) -> Callable[..., int] | None:
+def _c_kernel(prog: Program, compile_ok: bool) -> Callable[..., int] | None:
     """The compiled ``certgen_grid`` for ``prog``, from the cache or (if ``compile_ok``) built now.
 
     The library file is named by the sha256 of the source, flags and compiler, so a cached file is
@@ -329,14 +330,14 @@ def _c_kernel(prog: _Program, compile_ok: bool) -> Callable[..., int] | None:
     import subprocess
     import tempfile
 
-    cc = _compiler()
+    cc = compiler()
     if cc is None or prog.dim > 1024 or len(prog.ops) > C_MAX_INSTRUCTIONS:
         return None
-    src = _c_source(prog)
-    flags = _cflags()
+    src = c_source(prog)
+    flags = cflags()
     key = hashlib.sha256("\0".join([src, *flags, *cc]).encode()).hexdigest()
-    if key in _LIBS:
-        return _LIBS[key]
+    if key in LIBS:
+        return LIBS[key]
     if key in _FAILED:
         return None
     cache = _cache_dir()
@@ -371,7 +372,7 @@ def _c_kernel(prog: _Program, compile_ok: bool) -> Callable[..., int] | None:
     fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.POINTER(ctypes.c_double),
                    ctypes.POINTER(ctypes.c_long), ctypes.POINTER(ctypes.c_long)]
     fn.restype = ctypes.c_int
-    _LIBS[key] = fn
+    LIBS[key] = fn
     return fn
 
 
@@ -428,7 +429,7 @@ def _combine(parts: Sequence[tuple[float, int, int]]) -> tuple[float, int, int]:
     return w, i, nans
 
 
-def _run_numpy(prog: _Program, pts: Array) -> tuple[float, int, int]:
+def _run_numpy(prog: Program, pts: Array) -> tuple[float, int, int]:
     """Replay ``prog`` with numpy ufuncs, one chunk at a time (intermediates bounded by NUMPY_BUDGET)."""
     ops = _np_ops()
     chunk = int(max(256, min(1 << 16, NUMPY_BUDGET // (8 * prog.nslots))))
@@ -523,7 +524,7 @@ def grid_evaluate(margin: Callable[[Any], Any], dim: int, pts: Array,
     total = pts.shape[0]
     if total == 0:
         return GridResult(float("inf"), np.zeros(dim), 0, engine if engine != "auto" else "none", 0.0, 0)
-    prog = _translate(f, dim) if engine != "casadi" else None
+    prog = translate(f, dim) if engine != "casadi" else None
     if engine in ("c", "numpy") and prog is None:
         raise ValueError(f"grid engine {engine!r}: the margin uses an operation outside the translated set")
     ran = "casadi"

@@ -73,14 +73,18 @@ def analyze(
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
     formats = [f.strip() for f in fmt.split(",") if f.strip()]
     bad = [f for f in formats if f not in ("json", "md", "tex")]
-    if bad or (objective is not None and objective not in ("lyapunov", "max-decay", "min-bound")):
-        _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes lyapunov, max-decay, "
-             "min-bound")
+    from certgen.design.objectives import NAMES
+
+    if bad or (objective is not None and objective not in NAMES):
+        _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes {', '.join(NAMES)}")
         raise typer.Exit(ExitCode.SPEC)
-    code, cert, msg = run_one(spec, objective, points, tau_a, compare)
-    if cert is None:
-        _err(msg)
-        raise typer.Exit(code)
+    from certgen.pipeline.run import run_spec
+
+    res = run_spec(spec, objective, points, tau_a, compare)
+    if res.analysis is None:
+        _err(res.message)
+        raise typer.Exit(res.code)
+    cert = res.analysis.certificate
     from certgen.report.summary import print_summary
 
     print_summary(cert)
@@ -92,9 +96,9 @@ def analyze(
             if simulate:
                 from certgen.pipeline.run import embed_simulation
 
-                sim_view, sim_msg = embed_simulation(spec, cert, out)
+                sim_view, sim_msg = embed_simulation(res.analysis, out)
                 typer.echo(sim_msg)
-            for path in write_reports(cert, out, formats, sim_view):
+            for path in write_reports(cert, out, formats, sim_view, res.analysis.model, res.analysis.loaded.spec):
                 typer.echo(f"wrote {path}")
         except OSError as exc:
             _err(f"cannot write reports to {out}: {exc}")
@@ -102,7 +106,7 @@ def analyze(
     elif simulate:
         _err("--simulate needs -o DIR (the plots are files next to the reports)")
         raise typer.Exit(ExitCode.SPEC)
-    raise typer.Exit(code)
+    raise typer.Exit(res.code)
 
 
 def _collect(paths: list[Path]) -> list[Path]:
@@ -186,8 +190,10 @@ def simulate(
     opts = SimOptions(tau_a=tau_a, t_final=t_final, switching=switching, n0=n0, seed=seed, max_events=max_events,
                       eta0=(eta0, eta0) if eta0 is not None else None, period=period,
                       sampling="event" if period is None else "periodic", x0=x0v, z0=z0v, disturbance=disturbance)
-    if objective is not None and objective not in ("lyapunov", "max-decay", "min-bound"):
-        _err(f"bad input: --objective: expected lyapunov, max-decay or min-bound, got {objective!r}")
+    from certgen.design.objectives import NAMES
+
+    if objective is not None and objective not in NAMES:
+        _err(f"bad input: --objective: expected one of {', '.join(NAMES)}, got {objective!r}")
         raise typer.Exit(ExitCode.SPEC)
     code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective)
     if text:
@@ -210,6 +216,23 @@ def _vector(text: str | None, option: str) -> tuple[float, ...] | None:
     if not all(math.isfinite(v) for v in vals):
         raise ValueError(f"{option}: expected finite numbers, got {text!r}")
     return vals
+
+
+@app.command("verify")
+def verify_cmd(
+    cert: Annotated[Path, typer.Argument(help="The certificate JSON (from analyze --format json).")],
+    spec: Annotated[Path, typer.Argument(help="The spec YAML file the certificate was made for.")],
+) -> None:
+    """Re-check every claim of a stored certificate against SPEC without solving anything (exit 0 verified,
+    1 a claim fails, 2 bad input or a certificate of another spec, 3 internal)."""
+    from certgen.check.verify import run_verify
+
+    code, text, msg = run_verify(cert, spec)
+    if text:
+        typer.echo(text)
+    if msg:
+        _err(msg)
+    raise typer.Exit(code)
 
 
 @app.command("check-switching")

@@ -113,16 +113,10 @@ def verify(A: Array | Sequence[Array], P: Array, objective: str, solver: str) ->
     return LyapunovSolution(P, Q, objective, solver, ep, eq)
 
 
-_CACHE: dict[tuple[str, tuple[bytes, ...], tuple[int, ...]], LyapunovSolution] = {}
-
-
 def solve_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None = None) -> LyapunovSolution:
-    """Cached :func:`design_lyapunov` (deterministic in the matrices; results are read-only)."""
-    verts = list(vertices) if vertices is not None else [A]
-    key = (objective, tuple(np.ascontiguousarray(V, dtype=float).tobytes() for V in verts), A.shape)
-    if key not in _CACHE:
-        _CACHE[key] = design_lyapunov(A, objective, vertices)
-    return _CACHE[key]
+    """:func:`design_lyapunov`, the entry point the pipeline uses. Not memoised: each analysis asks for each
+    per-block design once (tests/test_single_pass.py counts it)."""
+    return design_lyapunov(A, objective, vertices)
 
 
 def design_lyapunov(A: Array, objective: str, vertices: Sequence[Array] | None = None) -> LyapunovSolution:
@@ -215,7 +209,8 @@ def _best_decay(A: Array, As: Array) -> LyapunovSolution:
     return verify(A, np.asarray(pick.P) / pick.min_eig_Q, pick.objective, pick.solver)
 
 
-def _solve(prob: Any, what: str) -> None:
+def solve_sdp(prob: Any, what: str) -> None:
+    """Solve a cvxpy problem with Clarabel at SOLVER_OPTS; any status other than optimal is a NumericalError."""
     import cvxpy as cp
 
     try:
@@ -250,7 +245,7 @@ def _max_decay(As: Array | Sequence[Array]) -> Array:
     decay = [0.5 * (ly + ly.T) << -eye for ly in lyaps]
     prob = cp.Problem(cp.Minimize(t), [P >> 0, P << t * eye, *decay])
     try:
-        _solve(prob, "max-decay (decay ratio)")
+        solve_sdp(prob, "max-decay (decay ratio)")
     except NumericalError:
         if len(verts) > 1 and prob.status in ("infeasible", "infeasible_inaccurate"):
             raise Infeasible(f"no P common to the {len(verts)} vertices (solver: {prob.status})") from None
@@ -260,5 +255,5 @@ def _max_decay(As: Array | Sequence[Array]) -> Array:
     # a small strictly convex term makes the conditioned P unique (reproducible certificates)
     prob2 = cp.Problem(cp.Maximize(s - TIE_BREAK * cp.sum_squares(P) / t_star),
                        [P >> s * eye, P << (1 + BACKOFF) * t_star * eye, *decay])
-    _solve(prob2, "max-decay (conditioning)")
+    solve_sdp(prob2, "max-decay (conditioning)")
     return np.array(P.value, dtype=float)

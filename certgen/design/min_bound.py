@@ -174,7 +174,7 @@ def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what
     raise NumericalError(f"{what}: the final re-solve near the best (rate, chi) is not optimal")
 
 
-_CACHE: dict[tuple[str, float, bool], BoundDesign] = {}
+DESIGN_MEMO: dict[tuple[str, float, bool], BoundDesign] = {}
 
 
 def _model_key(model: Model) -> str:
@@ -194,12 +194,13 @@ def _model_key(model: Model) -> str:
 
 
 def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> BoundDesign:
-    """Cached :func:`search_min_bound`: the search is deterministic in the model's numbers, and an
-    analysis (and ``validate``) asks for the same design more than once."""
+    """Memoised :func:`search_min_bound` (deterministic in the model's numbers; results are frozen):
+    one analysis asks for each design once (tests/test_single_pass.py counts it); the memo serves repeated
+    analyses of the same numbers in one process (``validate`` over specs that share modes, the test suite)."""
     key = (_model_key(model), chi_hi, full)
-    if key not in _CACHE:
-        _CACHE[key] = search_min_bound(model, chi_hi, full)
-    return _CACHE[key]
+    if key not in DESIGN_MEMO:
+        DESIGN_MEMO[key] = search_min_bound(model, chi_hi, full)
+    return DESIGN_MEMO[key]
 
 
 def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> BoundDesign:

@@ -142,7 +142,7 @@ class _Feasibility:
                      g["beta_c"] >= self.r, g["rho_o"] >= RHO_MIN, g["rho_c"] >= RHO_MIN]
             if floors is not None:
                 # theta >= theta* both as solved (mu = 1: rho >= theta* beta, what holds when no rescale is
-                # needed) and after the rescale to t (rho (1 - r/t) >= theta* (beta - r), see _rescale)
+                # needed) and after the rescale to t (rho (1 - r/t) >= theta* (beta - r), see rescale_gains)
                 for ch, th, q in (("o", floors[i][0], 1.0), ("c", floors[i][1], 4.0)):
                     rho, beta = g[f"rho_{ch}"], g[f"beta_{ch}"]
                     cons += [rho >= q * (1 + FLOOR_SLACK) * th * beta,
@@ -174,7 +174,7 @@ class _Feasibility:
         return solve_optimal(self.prob)
 
 
-def _rescale(g: dict[str, float], r_lmi: float, target: float, floor: tuple[float, float] | None) -> None:
+def rescale_gains(g: dict[str, float], r_lmi: float, target: float, floor: tuple[float, float] | None) -> None:
     """Trade the solver's large beta for a smaller threshold, in place (mu = 1 on entry).
 
     N depends on beta and mu only through K = (beta - r) / mu^2, so beta -> t, mu^2 = (t - r) / K keeps N.
@@ -204,14 +204,15 @@ def _model_key(model: Model) -> str:
     return h.hexdigest()
 
 
-_CACHE: dict[tuple[str, Floors | None, bool, tuple[float, ...]], SampledDesign] = {}
+DESIGN_MEMO: dict[tuple[str, Floors | None, bool, tuple[float, ...]], SampledDesign] = {}
 
 
 def design_sampled_min_bound(model: Model, floors: Floors | None = None, full: bool = False,
                              chi_his: tuple[float, ...] = CHI_HIS) -> SampledDesign:
     """Cached :func:`search_sampled_min_bound`, with each upper end of the chi bisection in ``chi_his`` tried
-    in turn until one succeeds: the search is deterministic in the model's numbers, and one analysis (its
-    side-by-side comparison, ``validate``, the tests) asks for the same design more than once.
+    in turn until one succeeds. Memoised (deterministic in the model's numbers; results are frozen):
+    one analysis asks for each design once (tests/test_single_pass.py counts it); the memo serves repeated
+    analyses of the same numbers in one process (``validate`` over specs that share modes, the test suite).
 
     Raises
     ------
@@ -219,18 +220,18 @@ def design_sampled_min_bound(model: Model, floors: Floors | None = None, full: b
         The last search's error when none succeeds.
     """
     key = (_model_key(model), floors, full, chi_his)
-    if key not in _CACHE:
+    if key not in DESIGN_MEMO:
         err: NumericalError | None = None
         for chi_hi in chi_his:
             try:
-                _CACHE[key] = search_sampled_min_bound(model, floors, full, chi_hi)
+                DESIGN_MEMO[key] = search_sampled_min_bound(model, floors, full, chi_hi)
                 break
             except NumericalError as exc:
                 err = exc
         else:
             assert err is not None
             raise err
-    return _CACHE[key]
+    return DESIGN_MEMO[key]
 
 
 def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: bool = False,
@@ -285,7 +286,7 @@ def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: b
                 g[f"rho_{ch}"] = max(g[f"rho_{ch}"], need)
         # the solver's large beta becomes a smaller threshold at the modes' own time scale, which keeps the
         # filters non-stiff; the verification below recomputes the rate from the final numbers anyway
-        _rescale(g, r_lmi, target, None if floors is None else floors[i])
+        rescale_gains(g, r_lmi, target, None if floors is None else floors[i])
         g = {k: float(f"{v:.15e}") for k, v in g.items()}
         if floors is not None:
             thetas = threshold_ratios(g)

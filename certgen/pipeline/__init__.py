@@ -4,7 +4,7 @@ The public entry points are :func:`analyze` (a path) and :func:`analyze_loaded` 
 :class:`Options`.
 """
 
-from certgen.pipeline.api import analyze, analyze_loaded
+from certgen.pipeline.api import Analysis, analyze, analyze_loaded, run_analysis
 from certgen.pipeline.options import Options
 
-__all__ = ["Options", "analyze", "analyze_loaded"]
+__all__ = ["Analysis", "Options", "analyze", "analyze_loaded", "run_analysis"]

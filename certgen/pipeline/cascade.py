@@ -12,6 +12,7 @@ import numpy as np
 import certgen
 from certgen.bounds.cascade import ModeGains, SwitchBound
 from certgen.certificate import Certificate, Check, PairCert, RegionCert, SpecRef
+from certgen.design.objectives import OBJECTIVES
 from certgen.errors import SpecError
 from certgen.model.core import Model
 from certgen.pipeline.modes import (
@@ -43,12 +44,13 @@ def _direct_bound(model: Model) -> float | None:
     return round_up(math.log(chi) / a) if chi > 1 else 0.0
 
 
-def _cascade_design(loaded: LoadedSpec, model: Model, objective: str) -> tuple[ModeStage, SwitchBound | None]:
+def _cascade_design(loaded: LoadedSpec, model: Model, objective: str,
+                    per_block: Callable[[str], ModeStage]) -> tuple[ModeStage, SwitchBound | None]:
     from certgen.bounds.cascade import switch_bound
 
     has_given = any(m.given is not None for m in model.modes)
-    if objective == "min-bound" and not has_given:
-        pre = design_modes(loaded, "lyapunov", sampled=False)  # Hurwitz checks and their messages
+    if OBJECTIVES[objective].searches_bound and not has_given:
+        pre = per_block("lyapunov")  # Hurwitz checks and their messages
         if pre.reasons:
             return pre, None
         from certgen.errors import NumericalError
@@ -58,40 +60,46 @@ def _cascade_design(loaded: LoadedSpec, model: Model, objective: str) -> tuple[M
             stage = ModeStage(gains, [], [], "min-bound")
         except NumericalError as exc:
             # the bound search can fail on hard systems where the per-block design still works
-            fb = design_modes(loaded, "max-decay", sampled=False)
+            fb = per_block("max-decay")
             stage = ModeStage(fb.gains, fb.reasons, fb.checks, "max-decay",
                               f"min-bound failed ({exc}); fell back to max-decay")
     else:
-        stage = design_modes(loaded, objective if objective != "min-bound" else "max-decay", sampled=False)
+        stage = per_block(OBJECTIVES[objective].per_block)
     if stage.reasons:
         return stage, None
     eps = getattr(loaded.spec.design, "epsilon", None)
     return stage, switch_bound(model, stage.gains, eps)
 
 
-def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
+def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certificate:
     from certgen.bounds.periodic import periodic_lower_bound
     from certgen.certificate import BoundEntry
     from certgen.check.cascade import cascade_checks
     from certgen.check.proofs import prove_cascade
     from certgen.errors import NumericalError
-    from certgen.model.core import build_model
     from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
-    model = build_model(spec)
     objective = options.objective or spec.design.objective
     tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
     eps = getattr(spec.design, "epsilon", None)
     if model.jumps_carry_d and eps is None:
         raise SpecError("design.epsilon", "required when a jump map has J_d != 0 (Theorem 1's epsilon)",
                         loaded.file, loaded.yaml.line("design"))
+    # Each design is computed once per analysis and asked for up to three times (the regional choice, the
+    # certificate, the comparison); the per-block designs are shared too (min-bound's Hurwitz pre-check is
+    # the lyapunov design, its fallback the max-decay one).
+    stages: dict[str, ModeStage] = {}
     designs: dict[str, tuple[ModeStage, SwitchBound | None]] = {}
 
+    def per_block(obj: str) -> ModeStage:
+        if obj not in stages:
+            stages[obj] = design_modes(loaded, model, obj, sampled=False)
+        return stages[obj]
+
     def design(obj: str) -> tuple[ModeStage, SwitchBound | None]:
-        # each objective's design is used up to three times (regional choice, certificate, comparison)
         if obj not in designs:
-            designs[obj] = _cascade_design(loaded, model, obj)
+            designs[obj] = _cascade_design(loaded, model, obj, per_block)
         return designs[obj]
 
     if model.region is not None and options.objective is None and "objective" not in spec.design.model_fields_set:
@@ -146,7 +154,7 @@ def analyze_cascade(loaded: LoadedSpec, options: Options) -> Certificate:
         c.status == "failed" for c in checks) else ("proved" if all_proved else "passed")
     bounds = [BoundEntry(objective=objective, construction=_construction(objective), tau_a_bound=sb.tau_a_bound,
                          status=chosen_status, detail="the certificate's objective")]
-    for other in ("lyapunov", "max-decay", "min-bound"):
+    for other in OBJECTIVES:
         if other == objective or not options.compare:
             continue
         try:
@@ -193,7 +201,9 @@ def _best_regional_objective(loaded: LoadedSpec, model: Model,
     from certgen.errors import NumericalError
 
     best, best_tau = "min-bound", math.inf
-    for obj in ("min-bound", "max-decay"):
+    # the bound-minimising design first, so that it keeps a tie
+    for obj in sorted((o for o, s in OBJECTIVES.items() if s.regional_candidate),
+                      key=lambda o: not OBJECTIVES[o].searches_bound):
         try:
             st, sbo = design(obj)
         except NumericalError:
@@ -236,6 +246,4 @@ def _cascade_region(loaded: LoadedSpec, model: Model, gains: Sequence[ModeGains]
 
 
 def _construction(objective: str) -> str:
-    if objective == "min-bound":
-        return "cascade (block-diagonal V_p = V_c + W_p-weighted V_o), ISS gains from one LMI, bound minimised"
-    return "cascade, the paper's Prop. 2 construction (V_p = 4 nu_bar V_o + V_c, Section 3 constants)"
+    return OBJECTIVES[objective].cascade_construction

@@ -27,13 +27,11 @@ class ModeStage:
     note: str = ""
 
 
-def design_modes(loaded: LoadedSpec, objective: str, sampled: bool) -> ModeStage:
+def design_modes(loaded: LoadedSpec, model: Model, objective: str, sampled: bool) -> ModeStage:
     """P_o, P_c per mode (designed, or verified when ``given``) and the ISS constants of Prop. 2."""
     from certgen.bounds.cascade import mode_gains
     from certgen.design.lyapunov import Infeasible, LyapunovSolution, NotHurwitz, solve_lyapunov, verify
-    from certgen.model.core import build_model
 
-    model = build_model(loaded.spec)
     gains: list[ModeGains] = []
     reasons: list[str] = []
     checks: list[Check] = []

@@ -10,6 +10,8 @@ from pathlib import Path
 
 from certgen.certificate import Certificate
 from certgen.errors import ExitCode, SpecError, classify
+from certgen.pipeline.api import Analysis, run_analysis
+from certgen.report.view import SimulationView
 from certgen.simulate.engine import SimOptions, SimResult, simulate
 from certgen.simulate.output import ProgressBar, summary_text, write_outputs
 
@@ -28,6 +30,8 @@ class RunResult:
         One line for codes 2 and 3 (``spec error: FILE:LINE: PATH: ...``), empty otherwise.
     file, line, path:
         Where a spec error is (``path`` is the YAML path, ``""`` for the whole document).
+    analysis:
+        The spec, Model and certificate of the run (codes 0 and 1), for the reports and the simulation.
     """
 
     code: ExitCode
@@ -36,6 +40,7 @@ class RunResult:
     file: str | None = None
     line: int | None = None
     path: str | None = None
+    analysis: Analysis | None = None
 
 
 def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
@@ -43,17 +48,20 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
     """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
     ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
     certificate's own bound or verdict)."""
-    from certgen.pipeline.api import analyze
     from certgen.pipeline.options import Options
+    from certgen.spec.load import load_spec
 
     try:
-        cert = analyze(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare))
+        analysis = run_analysis(load_spec(spec), Options(objective=objective, points=points, tau_a=tau_a,
+                                                         compare=compare))
     except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
         code, msg = classify(exc, str(spec))
         if isinstance(exc, SpecError):
             return RunResult(code, None, msg, exc.file or str(spec), exc.line, exc.path)
         return RunResult(code, None, msg, str(spec))
-    return RunResult(ExitCode.OK if cert.verdict == "certified" else ExitCode.NOT_CERTIFIED, cert, "", str(spec))
+    cert = analysis.certificate
+    return RunResult(ExitCode.OK if cert.verdict == "certified" else ExitCode.NOT_CERTIFIED, cert, "", str(spec),
+                     analysis=analysis)
 
 
 def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
@@ -79,21 +87,19 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     import dataclasses
 
     from certgen.simulate.switching import read_switch_csv
-    from certgen.spec.load import load_spec
 
     try:  # obviously bad options fail before the (slower) analysis
         _precheck(options, switch_list)
     except SpecError as exc:
         return ExitCode.SPEC, "", f"bad input: {exc.render()}"
     res = run_spec(spec, objective, points, None)
-    if res.cert is None:
+    if res.analysis is None:
         return res.code, "", res.message
     try:
         if switch_list is not None:
             options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
-        loaded = load_spec(spec)
         with ProgressBar() as bar:
-            sim = simulate(loaded, res.cert, options, bar)
+            sim = simulate(res.analysis.loaded, res.analysis.certificate, options, bar)
     except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
         code, msg = classify(exc, str(spec), "bad input")
         return code, "", msg
@@ -110,21 +116,20 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
 EMBED_T_MAX = 60.0
 
 
-def embed_simulation(spec: Path, cert: Certificate, out: Path) -> tuple[object | None, str]:
+def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | None, str]:
     """Simulate for ``analyze --simulate``: outputs in ``out/simulation``, a view for the reports.
 
     Returns (SimulationView or None, a message); a failed simulation does not fail the analysis, the
     message says why."""
     from certgen.errors import CertgenError
-    from certgen.report.view import SimulationView
-    from certgen.spec.load import load_spec
 
+    cert = analysis.certificate
     if cert.tau_a_bound is None:
         return None, "simulation skipped: the certificate has no ADT bound"
     tau = 1.01 * cert.tau_a_bound if cert.tau_a_bound > 0 else 1.0
     t_final = min(3.5 * tau, EMBED_T_MAX)
     try:
-        res = simulate(load_spec(spec), cert, SimOptions(tau_a=tau, t_final=t_final))
+        res = simulate(analysis.loaded, cert, SimOptions(tau_a=tau, t_final=t_final))
         files = write_outputs(res, out / "simulation")
     except CertgenError as exc:
         return None, f"simulation failed: {exc}"
@@ -144,10 +149,8 @@ def embed_simulation(spec: Path, cert: Certificate, out: Path) -> tuple[object |
 def simulate_path(path: str | Path, options: SimOptions | None = None, points: int = 2000,
                   progress: Callable[[float, float], None] | None = None) -> tuple[SimResult, Certificate]:
     """Load, analyze (``points`` per grid check) and simulate one spec."""
-    from certgen.pipeline.api import analyze_loaded
     from certgen.pipeline.options import Options
     from certgen.spec.load import load_spec
 
-    loaded = load_spec(path)
-    cert = analyze_loaded(loaded, Options(points=points))
-    return simulate(loaded, cert, options, progress), cert
+    analysis = run_analysis(load_spec(path), Options(points=points))
+    return simulate(analysis.loaded, analysis.certificate, options, progress), analysis.certificate

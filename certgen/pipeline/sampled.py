@@ -33,8 +33,9 @@ from certgen.bounds.filters import ETA0, FilterGains, filter_coefficients
 from certgen.bounds.theorem2 import Theorem2, theorem2, theorem2_bound
 from certgen.certificate import BoundEntry, Certificate, Check, Sampling, SamplingMode, SpecRef
 from certgen.check.sampled import sampled_checks
+from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
-from certgen.model.core import Model, build_model
+from certgen.model.core import Model
 from certgen.numeric import round_up
 from certgen.pipeline.options import Options
 from certgen.report.rule import INTER_EVENT, event_rule_text
@@ -82,7 +83,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
                                     detail="the certificate's objective" + (f"; {_thresholds_text(t2)}"
                                                                             if lmi_used else ""))]
     nonlinear = any(sm.nonlinear for sm in model.sampled)
-    for other in ("lyapunov", "max-decay"):
+    for other in (o for o, s in OBJECTIVES.items() if not s.searches_bound):
         if not compare or other == objective or (nonlinear and other == "lyapunov"):
             continue
         if other == "max-decay" and lmi_used:  # the fallback design, already computed
@@ -90,7 +91,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
                                   detail="P verified by eigenvalues; not grid-checked"))
             continue
         try:
-            st = design_modes(loaded, other, sampled=True)
+            st = design_modes(loaded, model, other, sampled=True)
             gains = st.gains
             val = None if st.reasons else theorem2(model, gains, lam).tau_bound
             out.append(BoundEntry(objective=other, construction=D13, tau_a_bound=val, status="passed",
@@ -173,20 +174,19 @@ def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: floa
     return checks + proofs, proofs, reasons
 
 
-def analyze_sampled(loaded: LoadedSpec, options: Options) -> Certificate:
+def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certificate:
     """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
     from certgen.pipeline.modes import design_modes, failed_check_reasons, mode_cert, solver_info
     from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
-    model = build_model(spec)
     lam = float(spec.design.lambda_)  # type: ignore[union-attr]
     objective = options.objective or spec.design.objective
-    want_min_bound = objective == "min-bound"
-    if want_min_bound:  # the per-block designs below serve as the fallback and for the comparison
-        objective = "max-decay"
+    want_min_bound = OBJECTIVES[objective].searches_bound
+    # the per-block designs below serve as the fallback and for the comparison
+    objective = OBJECTIVES[objective].per_block
     tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
-    stage = design_modes(loaded, objective, sampled=True)
+    stage = design_modes(loaded, model, objective, sampled=True)
     reasons = list(stage.reasons)
     checks = list(stage.checks)
     gains = stage.gains

@@ -5,11 +5,18 @@ from __future__ import annotations
 from pathlib import Path
 
 from certgen.certificate import Certificate
+from certgen.model.core import Model
+from certgen.report.view import SimulationView
+from certgen.spec.schema import Spec
 
 
-def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: object = None) -> list[Path]:
+def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: SimulationView | None = None,
+                  model: Model | None = None, spec: Spec | None = None) -> list[Path]:
     """Write ``<name>.json``, ``<name>.md``, ``<name>.tex`` into ``out`` and, for sampled-data
-    certificates, the event-trigger snippets ``<name>_trigger.py`` and ``<name>_trigger.c``."""
+    certificates, the event-trigger snippets ``<name>_trigger.py`` and ``<name>_trigger.c``.
+
+    ``model`` and ``spec`` are the analysis' own (the system section of the reports shows them); without them
+    the spec file named in the certificate is read back, and its hash must match."""
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for fmt in formats:
@@ -19,7 +26,7 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
         else:
             from certgen.report.render import render
 
-            text = render(cert, fmt, simulation)
+            text = render(cert, fmt, simulation, model, spec)
         path.write_text(text, encoding="utf-8")
         written.append(path)
     if cert.sampling is not None:

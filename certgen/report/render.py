@@ -16,7 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from certgen.certificate import Certificate
-from certgen.report.view import DISPLAY_DIGITS, Math, Prose, build_view, tex_number
+from certgen.model.core import Model
+from certgen.report.view import DISPLAY_DIGITS, Math, Prose, SimulationView, build_view, tex_number
+from certgen.spec.schema import Spec
 
 FORMATS = ("md", "tex")
 TEMPLATES = Path(__file__).resolve().parent / "templates"
@@ -148,7 +150,8 @@ def _environment(fmt: str) -> Any:
     return env
 
 
-def render(cert: Certificate, fmt: str, simulation: Any = None) -> str:
+def render(cert: Certificate, fmt: str, simulation: SimulationView | None = None, model: Model | None = None,
+           spec: Spec | None = None) -> str:
     """The report of ``cert`` in ``fmt``.
 
     Parameters
@@ -166,6 +169,6 @@ def render(cert: Certificate, fmt: str, simulation: Any = None) -> str:
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown report format {fmt!r}; expected one of {FORMATS}")
-    view = build_view(cert, simulation)
+    view = build_view(cert, simulation, model, spec)
     template = _environment(fmt).get_template(f"report.{fmt}.j2")
     return str(template.render(v=view))

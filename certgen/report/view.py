@@ -23,7 +23,10 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from certgen.bounds.cascade import PROP2_LATEX
 from certgen.certificate import Certificate, Check
+from certgen.model.core import Model
+from certgen.spec.schema import Spec
 
 #: significant digits of the rounded display (the full-precision table and the JSON keep repr)
 DISPLAY_DIGITS = 6
@@ -298,7 +301,7 @@ def _lines(mats: list[MatrixView], width: int = MATRIX_MAX) -> tuple[tuple[Matri
 # --- the system, read back from the spec ----------------------------------------------------------
 
 
-def _system(cert: Certificate) -> SystemView:
+def _system(cert: Certificate, model: Model | None, spec: Spec | None) -> SystemView:
     from certgen.errors import CertgenError
     from certgen.model.core import build_model
     from certgen.spec.load import load_spec
@@ -310,18 +313,19 @@ def _system(cert: Certificate) -> SystemView:
          Math(r"\dot e = (A_p - L_p C_p) e + L_p d_y,\quad \dot x = (A_p - B_p K_p) x - B_p K_p e - B_p K_p d_z"))
         if sampled else (Math(r"\dot x = A_p x + B_p e,\quad \dot e = F_p e + G_p d"),))
     certified = {m.name for m in cert.modes}
-    try:
-        loaded = load_spec(cert.spec.path)
-    except (CertgenError, OSError) as exc:
-        return SystemView(equations, (), (), Prose(""), f"the spec file {cert.spec.path} could not be read "
-                          f"({type(exc).__name__}); the system matrices are omitted")
-    if loaded.sha256 != cert.spec.sha256:
-        return SystemView(equations, (), (), Prose(""), f"the spec file {cert.spec.path} changed since the "
-                          "analysis (sha256 differs); the system matrices are omitted")
-    model = build_model(loaded.spec)
+    if model is None or spec is None:
+        try:
+            loaded = load_spec(cert.spec.path)
+        except (CertgenError, OSError) as exc:
+            return SystemView(equations, (), (), Prose(""), f"the spec file {cert.spec.path} could not be read "
+                              f"({type(exc).__name__}); the system matrices are omitted")
+        if loaded.sha256 != cert.spec.sha256:
+            return SystemView(equations, (), (), Prose(""), f"the spec file {cert.spec.path} changed since the "
+                              "analysis (sha256 differs); the system matrices are omitted")
+        spec, model = loaded.spec, build_model(loaded.spec)
     modes = []
     if model.sampled:
-        for spec_mode, sm in zip(loaded.spec.modes, model.sampled, strict=True):
+        for spec_mode, sm in zip(spec.modes, model.sampled, strict=True):
             modes.append(_sampled_mode(spec_mode, sm, sm.name in certified))
     else:
         for m in model.modes:
@@ -392,26 +396,22 @@ _SAMPLED_ASSUMPTIONS = (
            "bound of $V_{o,p}$ that the proof needs)."),
 )
 
+#: where each per-mode constant comes from (its formula is :data:`certgen.bounds.cascade.PROP2_LATEX`)
+_MODE_SOURCES: dict[str, str] = {
+    "a_o": f"paper §3 Linear Case; {MODE_SRC}",
+    "gamma_o": f"paper §3 Linear Case; {MODE_SRC}",
+    "a_c": f"paper §3 Linear Case; {MODE_SRC}",
+    "gamma_c": f"paper §3 Linear Case (erratum: factor $1/\\lambda_{{\\min}}(P_o)$); {MODE_SRC}",
+    "gamma_c_d": f"eq. spdotvcpbound (L5); {SAMPLED_SRC}",
+    "nu_bar": f"eq. defbarnu; {MODE_SRC}",
+    "weight": f"Prop. 2, eq. defVp; {MODE_SRC}",
+    "a_p": f"paper §3 Linear Case (any $\\nu_p > \\bar\\nu_p$); {MODE_SRC}",
+    "gamma_p": f"paper §3 Linear Case; {MODE_SRC}",
+}
+
 #: per-mode constants: key, symbol, cascade formula, sampled formula, source
-_MODE_CONSTANTS: tuple[tuple[str, str, str, str, str], ...] = (
-    ("a_o", r"a_{o,p}", r"\lambda_{\min}(Q_{o,p}) / (2 \lambda_{\max}(P_{o,p}))", "",
-     f"paper §3 Linear Case; {MODE_SRC}"),
-    ("gamma_o", r"\gamma_{o,p}", r"2 \lVert P_{o,p} G_p \rVert^2 / \lambda_{\min}(Q_{o,p})",
-     r"2 \lVert P_{o,p} L_p \rVert^2 / \lambda_{\min}(Q_{o,p})", f"paper §3 Linear Case; {MODE_SRC}"),
-    ("a_c", r"a_{c,p}", r"\lambda_{\min}(Q_{c,p}) / (2 \lambda_{\max}(P_{c,p}))", "",
-     f"paper §3 Linear Case; {MODE_SRC}"),
-    ("gamma_c", r"\gamma_{c,p}",
-     r"2 \lVert P_{c,p} B_p \rVert^2 / (\lambda_{\min}(Q_{c,p}) \lambda_{\min}(P_{o,p}))",
-     r"4 \lVert P_{c,p} B_p K_p \rVert^2 / (\lambda_{\min}(Q_{c,p}) \lambda_{\min}(P_{o,p}))",
-     f"paper §3 Linear Case (erratum: factor $1/\\lambda_{{\\min}}(P_o)$); {MODE_SRC}"),
-    ("gamma_c_d", r"\gamma_{c,d,p}", r"4 \lVert P_{c,p} B_{z,p} \rVert^2 / \lambda_{\min}(Q_{c,p})",
-     r"4 \lVert P_{c,p} B_p K_p \rVert^2 / \lambda_{\min}(Q_{c,p})", f"eq. spdotvcpbound (L5); {SAMPLED_SRC}"),
-    ("nu_bar", r"\bar\nu_p", r"\gamma_{c,p} / a_{o,p}", "", f"eq. defbarnu; {MODE_SRC}"),
-    ("weight", r"\nu_p", r"4 \bar\nu_p \text{ (Prop. 2), unless given}", "", f"Prop. 2, eq. defVp; {MODE_SRC}"),
-    ("a_p", r"a_p", r"\min\lbrace a_{c,p},\ a_{o,p} (1 - \bar\nu_p / \nu_p)\rbrace", "",
-     f"paper §3 Linear Case (any $\\nu_p > \\bar\\nu_p$); {MODE_SRC}"),
-    ("gamma_p", r"\gamma_p", r"\nu_p \gamma_{o,p}", "", f"paper §3 Linear Case; {MODE_SRC}"),
-)
+_MODE_CONSTANTS: tuple[tuple[str, str, str, str, str], ...] = tuple(
+    (key, sym, f_c, f_s, _MODE_SOURCES[key]) for key, (sym, f_c, f_s) in PROP2_LATEX.items())
 
 
 def _tt(key: str) -> str:
@@ -664,13 +664,19 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
     return tuple(facts)
 
 
-def build_view(cert: Certificate, simulation: SimulationView | None = None) -> ReportView:
-    """The view model of ``cert`` (reads the spec file ``cert.spec.path`` for the system matrices).
+def build_view(cert: Certificate, simulation: SimulationView | None = None, model: Model | None = None,
+               spec: Spec | None = None) -> ReportView:
+    """The view model of ``cert``.
 
     Parameters
     ----------
     cert:
-        A certificate from :func:`certgen.pipeline.cascade.analyze`.
+        A certificate from :func:`certgen.pipeline.analyze`.
+    simulation:
+        The embedded simulation, if any.
+    model, spec:
+        The analysis' own Model and spec, for the system matrices; without them the spec file
+        ``cert.spec.path`` is read back (and must still have the certificate's sha256).
 
     Returns
     -------
@@ -685,7 +691,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None) -> R
     if cert.tau_a is not None:
         tau_ok = cert.tau_a_bound is not None and cert.tau_a > cert.tau_a_bound
     certified_names = {m.name for m in cert.modes}
-    system = _system(cert)
+    system = _system(cert, model, spec)
     missing = tuple(m.name for m in system.modes if m.name not in certified_names)
     lyap = tuple(
         LyapunovView(m.name, matrix_view("P_{o,p}", m.P_o), matrix_view("P_{c,p}", m.P_c),

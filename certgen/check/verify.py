@@ -1,0 +1,733 @@
+"""Trust without re-solving: re-check every claim of a stored certificate against its spec (issue #17, item 11).
+
+``certgen verify CERT.json SPEC`` reads the certificate's numbers (P matrices, weights, rates, gains, chi,
+rho, filter coefficients, levels, bounds) and the spec's matrices, and checks each claim again. It calls no
+solver and no design function: the spec is loaded (certgen.spec.load) and turned into numbers
+(certgen.model.core.build_model, which for nonlinear modes recomputes the interval enclosure); everything
+else is arithmetic.
+
+Status of a claim:
+
+* ``proved``: exact rational arithmetic (``Fraction`` of each float, LDL^T of the matrix inequality), or a
+  scalar inequality whose logarithm/exponential is evaluated by :mod:`decimal` at 60 significant digits
+  (correctly rounded) and bounded outward by a relative 1e-55 before an exact comparison;
+* ``passed``: checked in floating point only (nonlinear modes: at the vertices of the floating-point
+  interval enclosure, lambda_min >= -1e-9 ||M||; or an exact test that did not go through for a tight
+  matrix while the eigenvalue test holds);
+* ``failed``: the claim is false for the certificate's numbers (the numbers are named);
+* ``not-checked``: the claim needs what a certificate does not carry (grid and falsification evidence of
+  the true nonlinear vector field, the emitted event-rule text), listed so that nothing passes silently.
+
+The inequalities are those of docs/derivations.md §2-§5 and §9, in the form certgen.check.proofs proves them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from decimal import Decimal, localcontext
+from fractions import Fraction
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from certgen.certificate import Certificate, ModeCert, SamplingMode
+from certgen.errors import ExitCode, SpecError
+from certgen.model.core import CascadeMode, Model, SampledMode
+from certgen.numeric import Array
+from certgen.numeric import exact as X
+from certgen.spec.load import LoadedSpec
+
+Status = Literal["proved", "passed", "failed", "not-checked"]
+Method = Literal["exact", "decimal", "float", "none"]
+
+#: floating-point PSD tolerance (relative to ||M||), as certgen's own psd_check
+FLOAT_TOL = 1e-9
+#: digits of the decimal logarithm / exponential, and the outward relative margin put on it
+LOG_DIGITS = 60
+LOG_MARGIN = Fraction(1, 10**55)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the certificate and the outcome of re-checking it."""
+
+    name: str
+    where: str  # "mode m", "switch p->q" or "global"
+    status: Status
+    method: Method
+    detail: str = ""
+
+    def line(self) -> str:
+        text = f"{self.status:<11} [{self.method}] {self.where}: {self.name}"
+        return f"{text} -- {self.detail}" if self.detail else text
+
+
+class VerifyInputError(Exception):
+    """Bad input (exit 2): unreadable certificate, spec error, certificate of another spec."""
+
+
+@dataclass(frozen=True)
+class Verification:
+    claims: tuple[Claim, ...]
+
+    @property
+    def failed(self) -> list[Claim]:
+        return [c for c in self.claims if c.status == "failed"]
+
+    @property
+    def code(self) -> int:
+        return int(ExitCode.NOT_CERTIFIED) if self.failed else int(ExitCode.OK)
+
+    def verdict(self) -> str:
+        n = {s: sum(c.status == s for c in self.claims) for s in ("proved", "passed", "failed", "not-checked")}
+        counts = (f"{n['proved']} proved exactly, {n['passed']} passed numerically (floating point, not proved), "
+                  f"{n['not-checked']} not checked, {n['failed']} failed")
+        if self.failed:
+            first = self.failed[0]
+            return f"verdict: NOT VERIFIED ({counts}); first failure: {first.where}: {first.name}"
+        return f"verdict: VERIFIED ({counts})"
+
+    def render(self) -> str:
+        return "\n".join([c.line() for c in self.claims] + [self.verdict()])
+
+
+# --- arithmetic helpers ------------------------------------------------------------------------------
+
+
+def _f(v: float) -> Fraction:
+    return Fraction(v)
+
+
+def _to_float(M: X.Q) -> Array:
+    return np.array([[float(v) for v in row] for row in M], dtype=float)
+
+
+def _lmin(M: Array) -> float:
+    S = 0.5 * (M + M.T)
+    return float(np.linalg.eigvalsh(S).min()) if S.size else 0.0
+
+
+def _float_psd(M: Array) -> tuple[bool, float]:
+    """lambda_min(M) >= -FLOAT_TOL ||M|| (and the lambda_min)."""
+    lm = _lmin(M)
+    scale = float(np.linalg.norm(M, 2)) if M.size else 0.0
+    return lm >= -FLOAT_TOL * max(scale, 1e-300), lm
+
+
+def _exact_psd(M: X.Q, strict: bool = False) -> tuple[Status, Method, str]:
+    """Exact LDL^T; when it does not go through, the eigenvalue test decides between passed and failed."""
+    if len(M) <= X.MAX_DIM and (X.pd(M) if strict else X.psd(M)):
+        return "proved", "exact", f"LDL^T in rational arithmetic ({len(M)}x{len(M)})"
+    F = _to_float(M)
+    lm = _lmin(F)
+    ok = lm > 0 if strict else _float_psd(F)[0]
+    if ok and not strict:
+        return "passed", "float", (f"the exact LDL^T test did not go through; lambda_min = {lm:.6g} is within the "
+                                   f"floating-point tolerance {FLOAT_TOL:g} ||M||")
+    return "failed", "exact", f"lambda_min = {lm:.6g} (matrix {len(M)}x{len(M)})"
+
+
+def _neg(M: X.Q) -> X.Q:
+    return X.scale(Fraction(-1), M)
+
+
+def _sym_exact(rows: Sequence[Sequence[float]]) -> tuple[X.Q, bool]:
+    M = X.frac(np.asarray(rows, dtype=float))
+    n = len(M)
+    return M, all(M[i][j] == M[j][i] for i in range(n) for j in range(i))
+
+
+def _ln_interval(x: float) -> tuple[Fraction, Fraction]:
+    """An enclosure [lo, hi] of ln(x) for a float x > 0 (decimal ln is correctly rounded)."""
+    with localcontext() as ctx:
+        ctx.prec = LOG_DIGITS
+        d = Fraction(Decimal(x).ln())  # Decimal(float) is exact
+    err = abs(d) * LOG_MARGIN + Fraction(1, 10 ** (LOG_DIGITS + 300))
+    return d - err, d + err
+
+
+def _pow_upper(x: float, p: float) -> Fraction:
+    """An upper bound of x**p (x > 0, p >= 0): exact for integer p, else decimal exp(p ln x) raised outward."""
+    if float(p).is_integer():
+        return _f(x) ** int(p)
+    with localcontext() as ctx:
+        ctx.prec = LOG_DIGITS
+        hi = _ln_interval(x)[1] * _f(p)
+        val = Fraction((Decimal(hi.numerator) / Decimal(hi.denominator)).exp())
+    return val * (1 + Fraction(1, 10**40))
+
+
+# --- the checker -------------------------------------------------------------------------------------
+
+
+class _Checker:
+    def __init__(self, cert: Certificate, loaded: LoadedSpec, model: Model) -> None:
+        self.cert, self.loaded, self.model = cert, loaded, model
+        self.out: list[Claim] = []
+        self.modes = {m.name: m for m in cert.modes}
+        self.M: dict[str, X.Q] = {}
+        self.decrease_ok: dict[str, Status] = {}
+
+    def add(self, name: str, where: str, status: Status, method: Method, detail: str = "") -> Status:
+        self.out.append(Claim(name, where, status, method, detail))
+        return status
+
+    def le(self, name: str, where: str, lhs: Fraction, rhs: Fraction, lhs_text: str, rhs_text: str,
+           method: Method = "exact", strict: bool = False) -> Status:
+        ok = lhs < rhs if strict else lhs <= rhs
+        detail = f"{lhs_text} = {float(lhs):.12g}, {rhs_text} = {float(rhs):.12g}"
+        return self.add(name, where, "proved" if ok else "failed", method, detail)
+
+    # -- per-mode Lyapunov data ------------------------------------------------------------------------
+
+    def lyapunov_data(self, mc: ModeCert) -> tuple[X.Q, X.Q, Fraction] | None:
+        where = f"mode {mc.name}"
+        Pc, sc = _sym_exact(mc.P_c)
+        Po, so = _sym_exact(mc.P_o)
+        good = True
+        for label, ok in (("P_c", sc), ("P_o", so)):
+            if not ok:
+                self.add(f"{label} is symmetric", where, "failed", "exact", "the stored matrix is not symmetric")
+                good = False
+        for label, P in (("P_c", Pc), ("P_o", Po)):
+            st, method, detail = _exact_psd(P, strict=True)
+            if st != "proved":
+                good = False
+            self.add(f"{label} > 0", where, st, method, detail)
+        w = _f(mc.weight)
+        self.le("weight > 0", where, Fraction(0), w, "0", "weight", strict=True)
+        if not good or w <= 0:
+            return None
+        nc, no = len(Pc), len(Po)
+        self.M[mc.name] = X.block([[Pc, X.zeros(nc, no)], [X.zeros(no, nc), X.scale(w, Po)]])
+        return Pc, Po, w
+
+    def q_claims(self, mc: ModeCert, Pc: X.Q, Po: X.Q, A: X.Q, F: X.Q) -> None:
+        """Q_c = -(A'P_c + P_cA) > 0 and Q_o = -(F'P_o + P_oF) > 0, recomputed exactly; the stored Q must match."""
+        where = f"mode {mc.name}"
+        for label, P, Am, stored in (("Q_c", Pc, A, mc.Q_c), ("Q_o", Po, F, mc.Q_o)):
+            Qx = _neg(X.lyapunov_form(Am, P))
+            st, method, detail = _exact_psd(Qx, strict=True)
+            self.add(f"{label} = -(A'P + PA) > 0 (recomputed from P and the spec)", where, st, method, detail)
+            Qf, S = _to_float(Qx), np.asarray(stored, dtype=float)
+            dev = float(np.abs(Qf - S).max()) / max(float(np.abs(Qf).max()), 1e-300)
+            self.add(f"stored {label} equals the recomputed one", where, "passed" if dev <= 1e-8 else "failed",
+                     "float", f"max relative deviation {dev:.3g} (tolerance 1e-8)")
+
+    def cascade_decrease(self, name: str, where: str, Pc: X.Q, Po: X.Q, w: Fraction, a: Fraction,
+                         gam: Fraction, A: X.Q, B: X.Q, F: X.Q, G: X.Q) -> Status:
+        """-[[A'Pc + PcA + a Pc, PcB, 0], [B'Pc, w(F'Po + PoF + a Po), w PoG], [0, w G'Po, -gam I]] >= 0."""
+        nc, nd = len(Pc), len(G[0]) if G and G[0] else 0
+        top = X.add(X.lyapunov_form(A, Pc), X.scale(a, Pc))
+        PcB = X.mul(Pc, B)
+        mid = X.scale(w, X.add(X.lyapunov_form(F, Po), X.scale(a, Po)))
+        PoG = X.scale(w, X.mul(Po, G))
+        N = X.block([[top, PcB, X.zeros(nc, nd)], [X.tr(PcB), mid, PoG],
+                     [X.zeros(nd, nc), X.tr(PoG), X.scale(-gam, X.eye(nd))]])
+        st, method, detail = _exact_psd(_neg(N))
+        return self.add(name, where, st, method, detail)
+
+    def vertex_decrease(self, name: str, where: str, mc: ModeCert, mode: CascadeMode, a: float, gam: float) -> Status:
+        """The same matrix inequality at every vertex of the enclosure, in floating point."""
+        Pc, Po, w = np.asarray(mc.P_c), np.asarray(mc.P_o), mc.weight
+        Pc, Po = 0.5 * (Pc + Pc.T), 0.5 * (Po + Po.T)
+        nc, nd = Pc.shape[0], mode.G.shape[1]
+        worst, count = math.inf, 0
+        for A, B, F, G in itertools.product(*(mode.vertices(k) for k in "ABFG")):
+            big = np.block([
+                [A.T @ Pc + Pc @ A + a * Pc, Pc @ B, np.zeros((nc, nd))],
+                [B.T @ Pc, w * (F.T @ Po + Po @ F) + a * w * Po, w * Po @ G],
+                [np.zeros((nd, nc)), w * G.T @ Po, -gam * np.eye(nd)],
+            ])
+            ok, lm = _float_psd(-big)
+            count += 1
+            scale = float(np.linalg.norm(big, 2))
+            rel = lm / max(scale, 1e-300)
+            worst = min(worst, rel)
+            if not ok:
+                return self.add(name, where, "failed", "float",
+                                f"at vertex {count} of the enclosure: lambda_min = {lm:.6g} (relative {rel:.3g})")
+        return self.add(name, where, "passed", "float",
+                        f"all {count} vertices of the floating-point interval enclosure, worst relative lambda_min "
+                        f"{worst:.3g}; not proved (the enclosure is not computed with directed rounding)")
+
+    # -- cascade kind ----------------------------------------------------------------------------------
+
+    def cascade(self) -> None:
+        model = self.model
+        for mode in model.modes:
+            mc = self.modes[mode.name]
+            where = f"mode {mode.name}"
+            data = self.lyapunov_data(mc)
+            if data is None:
+                self.add("V_p' <= -a_p V_p + gamma_p |d|^2", where, "not-checked", "none",
+                         "V_p is not positive definite")
+                continue
+            Pc, Po, w = data
+            if mode.nonlinear:
+                self.vertex_decrease("V_p' <= -a_p V_p + gamma_p |d|^2 (every vertex of the enclosure)", where,
+                                     mc, mode, mc.a_p, mc.gamma_p)
+                self.add("V_o', V_c' inequalities with a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
+                         "informational constants of a nonlinear mode; the bound uses a_p, gamma_p")
+                self.add("the true vector field lies in the enclosure", where, "passed", "float",
+                         "enclosure recomputed from the spec by interval arithmetic (round to nearest, widened by 4 "
+                         "ulps); not proved")
+                continue
+            A, B, F, G = (X.frac(m) for m in (mode.A, mode.B, mode.F, mode.G))
+            self.q_claims(mc, Pc, Po, A, F)
+            self.cascade_decrease("V_p' <= -a_p V_p + gamma_p |d|^2 (quadratic form in (x, e, d))", where, Pc, Po,
+                                  w, _f(mc.a_p), _f(mc.gamma_p), A, B, F, G)
+            self.l1_l2(mc, Pc, Po, A, B, F, G, None)
+        self.cascade_jumps()
+        self.rate_and_bound()
+
+    def l1_l2(self, mc: ModeCert, Pc: X.Q, Po: X.Q, A: X.Q, B: X.Q, F: X.Q, G: X.Q, Bz: X.Q | None) -> None:
+        """(L1)/(L4): V_o' <= -a_o V_o + gamma_o |d|^2;
+        (L2)/(L5): V_c' <= -a_c V_c + gamma_c V_o (+ gamma_c_d |d_z|^2)."""
+        where = f"mode {mc.name}"
+        no, nd, nc = len(Po), len(G[0]), len(Pc)
+        PoG = X.mul(Po, G)
+        L1 = X.block([[X.add(X.lyapunov_form(F, Po), X.scale(_f(mc.a_o), Po)), PoG],
+                      [X.tr(PoG), X.scale(-_f(mc.gamma_o), X.eye(nd))]])
+        st, method, detail = _exact_psd(_neg(L1))
+        self.add("(L1) V_o' <= -a_o V_o + gamma_o |d|^2", where, st, method, detail)
+        PcB = X.mul(Pc, B)
+        rows = [[X.add(X.lyapunov_form(A, Pc), X.scale(_f(mc.a_c), Pc)), PcB],
+                [X.tr(PcB), X.scale(-_f(mc.gamma_c), Po)]]
+        label = "(L2) V_c' <= -a_c V_c + gamma_c V_o"
+        if Bz is not None:
+            assert mc.gamma_c_d is not None
+            PcBz = X.mul(Pc, Bz)
+            nz = len(Bz[0])
+            rows = [rows[0] + [PcBz], rows[1] + [X.zeros(no, nz)],
+                    [X.tr(PcBz), X.zeros(nz, no), X.scale(-_f(mc.gamma_c_d), X.eye(nz))]]
+            label = "(L5) V_c' <= -a_c V_c + gamma_c V_o + gamma_c_d |d_z|^2"
+        assert len(rows[0][0]) == nc
+        st, method, detail = _exact_psd(_neg(X.block(rows)))
+        self.add(label, where, st, method, detail)
+
+    def cascade_jumps(self) -> None:
+        cert, model = self.cert, self.model
+        if cert.chi_bar is None:
+            self.add("chi_bar", "global", "failed", "none", "the certificate states no chi_bar")
+            return
+        chi, rho = _f(cert.chi_bar), _f(cert.rho or 0.0)
+        nd = model.n_d
+        pairs = {(p.source, p.target): p for p in cert.pairs}
+        for (p, q), jump in sorted(model.jumps.items()):
+            where = f"switch {p}->{q}"
+            if p not in self.M or q not in self.M:
+                self.add("chi_bar M_p - J'M_q J >= 0", where, "not-checked", "none", "V_p or V_q not positive definite")
+                continue
+            Mp, Mq, J = self.M[p], self.M[q], X.frac(jump.J)
+            if np.any(jump.E):
+                JE = X.frac(np.hstack([jump.J, jump.E]))
+                n = len(Mp)
+                lhs = X.block([[X.scale(chi, Mp), X.zeros(n, nd)], [X.zeros(nd, n), X.scale(rho, X.eye(nd))]])
+                D = X.add(lhs, _neg(X.mul(X.tr(JE), X.mul(Mq, JE))))
+                name = "V_q(Jz + Ed) <= chi_bar V_p(z) + rho |d|^2: [chi_bar M_p, 0; 0, rho I] - [J E]'M_q[J E] >= 0"
+            else:
+                D = X.add(X.scale(chi, Mp), _neg(X.mul(X.tr(J), X.mul(Mq, J))))
+                name = "V_q(Jz) <= chi_bar V_p(z): chi_bar M_p - J'M_q J >= 0"
+            st, method, detail = _exact_psd(D)
+            self.add(name, where, st, method, f"chi_bar = {cert.chi_bar!r}; {detail}")
+            pc = pairs.get((p, q))
+            if pc is None:
+                self.add("pair entry present", where, "not-checked", "none", "the certificate lists no entry for it")
+                continue
+            Dp = X.add(X.scale(_f(pc.chi_exact), Mp), _neg(X.mul(X.tr(J), X.mul(Mq, J))))
+            st, method, detail = _exact_psd(Dp)
+            self.add("pair chi_exact: chi_exact M_p - J'M_q J >= 0", where, st, method,
+                     f"chi_exact = {pc.chi_exact!r}; {detail}")
+            if pc.chi_defchibar is not None:
+                self.le("pair chi_defchibar >= chi_exact (so it is a valid gain too)", where, _f(pc.chi_exact),
+                        _f(pc.chi_defchibar), "chi_exact", "chi_defchibar")
+        unknown = sorted(set(pairs) - set(model.jumps))
+        if unknown:
+            self.add("pairs name switches of the spec", "global", "failed", "none", f"unknown pairs {unknown}")
+        if cert.chi_exact is not None and pairs:
+            self.le("chi_exact >= max over pairs of chi_exact", "global", max(_f(p.chi_exact) for p in cert.pairs),
+                    _f(cert.chi_exact), "max pair chi_exact", "chi_exact")
+
+    def rate_and_bound(self) -> None:
+        cert = self.cert
+        a_ps = [(m.name, _f(m.a_p)) for m in cert.modes]
+        if cert.a is None:
+            self.add("a = min_p a_p", "global", "failed", "none", "the certificate states no a")
+            return
+        a = _f(cert.a)
+        amin = min(v for _, v in a_ps)
+        self.le("a <= min_p a_p", "global", a, amin, "a", "min_p a_p")
+        self.le("a > 0", "global", Fraction(0), a, "0", "a", strict=True)
+        if cert.a_mode is not None and cert.a_mode not in self.modes:
+            self.add("a_mode names a mode", "global", "failed", "none", f"unknown mode {cert.a_mode!r}")
+        if cert.chi_bar is None or a <= 0:
+            return
+        self.bound_claim("tau_a_bound >= ln(chi_bar) / a (Corollary 1 / Theorem 1, psi(s) = a s)", cert.tau_a_bound,
+                         cert.chi_bar, a, "a")
+        if cert.region is not None:
+            self.cascade_region(a)
+
+    def bound_claim(self, name: str, bound: float | None, chi: float, rate: Fraction, rate_text: str,
+                    divide: Fraction = Fraction(1)) -> Status:
+        """bound * rate / divide >= ln(max(chi, 1)), with ln enclosed by decimal arithmetic."""
+        if bound is None:
+            return self.add(name, "global", "failed", "none", "the certificate states no bound")
+        if chi <= 1:
+            return self.le(name, "global", Fraction(0), _f(bound), "0 (chi <= 1)", "bound")
+        lo, hi = _ln_interval(chi)
+        lhs = _f(bound) * rate / divide
+        ok = lhs >= hi
+        detail = (f"bound = {bound!r}, ln(chi)/{rate_text} = {float(hi / rate * divide):.17g} (chi = {chi!r}; ln by "
+                  f"decimal at {LOG_DIGITS} digits, bounded outward)")
+        return self.add(name, "global", "proved" if ok else "failed", "decimal", detail)
+
+    # -- regions ---------------------------------------------------------------------------------------
+
+    def region_common(self) -> bool:
+        cert, region = self.cert, self.model.region
+        rc = cert.region
+        assert rc is not None
+        if region is None:
+            self.add("the spec declares the certificate's region", "global", "failed", "none", "the spec has no region")
+            return False
+        same = ({k: tuple(v) for k, v in rc.box.items()} == {k: tuple(v) for k, v in region.box.items()}
+                and rc.disturbance == region.disturbance)
+        self.add("region box and disturbance are the spec's", "global", "proved" if same else "failed", "exact",
+                 f"certificate box {rc.box}, disturbance {rc.disturbance!r}")
+        if not cert.regional:
+            self.add("regional flag", "global", "failed", "none", "a region block without regional: true")
+        return same
+
+    def containment(self, scales: dict[str, dict[str, float]] | None = None) -> None:
+        from certgen.bounds.regional import containment_checks
+
+        rc, region = self.cert.region, self.model.region
+        assert rc is not None and region is not None
+        n = self.model.n_c + self.model.n_o
+        names = self.model.coords[:n]
+        for name in self.M:
+            M = _to_float(self.M[name])
+            # containment_checks works on the float M; M here is exact blkdiag(P_c, w P_o) of the certificate's
+            # numbers, whose float image is exact unless the product w P_o rounds: compare exactly below
+            for chk in containment_checks(name, M, names, region, rc.level, (scales or {}).get(name)):
+                exact_m = all(Fraction(float(v)) == v for row in self.M[name] for v in row)
+                st: Status = chk.status if (exact_m or chk.status == "failed") else "passed"
+                self.add(chk.name, f"mode {name}", st, "exact" if st != "passed" else "float",
+                         chk.detail + ("" if exact_m else " (w P_o was rounded to float)"))
+
+    def initial_level(self, lhs: Fraction, level: Fraction) -> None:
+        """initial_level * max(chi, 1)^N0 <= level: exact, or within the rounding of the float quotient."""
+        name = "initial_level * max(chi, 1)^N0 <= level (initial set inside {U <= c*})"
+        detail = f"initial_level chi^N0 = {float(lhs):.17g}, level = {float(level):.17g}"
+        if lhs <= level:
+            self.add(name, "global", "proved", "exact", detail)
+        elif lhs <= level * (1 + Fraction(1, 10**12)):
+            self.add(name, "global", "passed", "float", detail + " (exceeds the level only by the rounding of the "
+                     "float quotient level / chi^N0, relative < 1e-12)")
+        else:
+            self.add(name, "global", "failed", "exact", detail)
+
+    def cascade_region(self, a: Fraction) -> None:
+        cert = self.cert
+        rc = cert.region
+        assert rc is not None and cert.chi_bar is not None
+        if not self.region_common():
+            return
+        self.containment()
+        chi = max(cert.chi_bar, 1.0)
+        growth = _pow_upper(chi, cert.N0)
+        gamma = max(_f(m.gamma_p) for m in cert.modes)
+        d2 = _f(rc.disturbance) ** 2
+        level = _f(rc.level)
+        self.initial_level(_f(rc.initial_level) * growth, level)
+        slack = 1 - growth * gamma * d2 / (a * level)
+        if slack <= 0:
+            self.add("regional flow decrease at U = c*: a c* > chi^N0 gamma |d|^2", "global", "failed", "exact",
+                     f"slack = {float(slack):.6g}")
+            return
+        self.add("regional flow decrease at U = c*: a c* > chi^N0 gamma |d|^2", "global", "proved", "exact",
+                 f"slack 1 - chi^N0 gamma d^2 / (a c*) = {float(slack):.12g}")
+        self.bound_claim("tau_a_bound >= (ln(chi_bar) / a) / slack (regional bound, derivations §9)",
+                         cert.tau_a_bound, cert.chi_bar, a * slack, "(a slack)")
+        if rc.disturbance_limit is not None:
+            lhs, rhs = _f(rc.disturbance_limit) ** 2 * growth * gamma, a * level
+            st: Status = ("proved" if lhs <= rhs else "passed" if lhs <= rhs * (1 + Fraction(1, 10**12))
+                          else "failed")
+            self.add("disturbance_limit^2 chi^N0 gamma <= a c* (informational)", "global", st,
+                     "exact" if st != "passed" else "float",
+                     f"d_lim^2 chi^N0 gamma = {float(lhs):.17g}, a c* = {float(rhs):.17g}"
+                     + (" (within the rounding of the float square root)" if st == "passed" else ""))
+
+    # -- sampled kind ----------------------------------------------------------------------------------
+
+    def sampled(self) -> None:
+        cert, model = self.cert, self.model
+        smp = cert.sampling
+        if smp is None:
+            self.add("sampling block", "global", "failed", "none", "a sampled-data certificate without sampling data")
+            return
+        lam = _f(smp.lambda_)
+        filt = {f.name: f for f in smp.modes}
+        for sm in model.sampled:
+            where = f"mode {sm.name}"
+            mc = self.modes[sm.name]
+            data = self.lyapunov_data(mc)
+            f = filt.get(sm.name)
+            if f is None:
+                self.add("filter coefficients present", where, "failed", "none", "no sampling entry for the mode")
+                continue
+            if data is None:
+                self.add("flow-set decrease", where, "not-checked", "none", "V_p is not positive definite")
+                continue
+            Pc, Po, w = data
+            r = lam * _f(f.c0_p)
+            name = "flow set: S' <= -lambda c0_p S, S = V_p + eta_o + eta_c (eta at its flow-set minimum)"
+            pre_ok = (_f(f.beta_o) >= r and _f(f.beta_c) >= r and f.mu_o > 0 and f.mu_c > 0)
+            self.add("beta_o, beta_c >= lambda c0_p and mu_o, mu_c > 0 (the reduction applies)", where,
+                     "proved" if pre_ok else "failed", "exact",
+                     f"lambda c0_p = {float(r):.12g}, beta_o = {f.beta_o!r}, beta_c = {f.beta_c!r}")
+            if not pre_ok:
+                continue
+            if sm.nonlinear:
+                self.sampled_vertex_flow(name, where, mc, sm, f, float(r))
+                self.add("(L4)/(L5) constants a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
+                         "informational for a nonlinear mode; Theorem 2 uses the flow-set claim")
+                continue
+            A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
+            BK = X.mul(B, K)
+            Acl, Bc = X.add(A, _neg(BK)), _neg(BK)
+            F = X.add(A, _neg(X.mul(L, C)))
+            self.q_claims(mc, Pc, Po, Acl, F)
+            st, method, detail = _exact_psd(self.flow_matrix(Pc, Po, w, A, C, L, BK, f, r))
+            self.add(name, where, st, method, f"lambda c0_p = {float(r):.12g}; {detail}")
+            self.l1_l2(mc, Pc, Po, Acl, Bc, F, L, Bc)
+            self.cascade_decrease("unsampled loop: V_p' <= -a_p V_p + gamma_p |d_y|^2 (for corollary1_tau_a_bound)",
+                                  where, Pc, Po, w, _f(mc.a_p), _f(mc.gamma_p), Acl, Bc, F, L)
+        self.sampled_jumps_and_bound(lam)
+
+    def flow_matrix(self, Pc: X.Q, Po: X.Q, w: Fraction, A: X.Q, C: X.Q, L: X.Q, BK: X.Q, f: SamplingMode,
+                    r: Fraction) -> X.Q:
+        """N of derivations §5 "The flow-set matrix", in v = (x, e, d_y, d_z), exactly (as proofs.prove_sampled)."""
+        n, ny = len(A), len(C)
+        Z0 = X.zeros
+        eye_n = X.eye(n)
+
+        def row(*blocks: X.Q) -> X.Q:
+            return X.block([list(blocks)])
+
+        Xm = row(eye_n, Z0(n, n), Z0(n, ny), Z0(n, n))
+        Em = row(Z0(n, n), eye_n, Z0(n, ny), Z0(n, n))
+        Dy = row(Z0(ny, n), Z0(ny, n), X.eye(ny), Z0(ny, n))
+        Dz = row(Z0(n, n), Z0(n, n), Z0(n, ny), eye_n)
+        Xdot = X.add(X.mul(A, Xm), _neg(X.mul(BK, X.add(Xm, Em, Dz))))
+        Edot = X.add(X.mul(X.add(A, _neg(X.mul(L, C))), Em), X.mul(L, Dy))
+        Y, Zs = X.mul(C, Xm), X.add(Xm, Em)
+
+        def gram(U: X.Q, P: X.Q | None = None, V: X.Q | None = None) -> X.Q:
+            V = U if V is None else V
+            return X.mul(X.tr(U), V if P is None else X.mul(P, V))
+
+        def sym(M: X.Q) -> X.Q:
+            return X.scale(Fraction(1, 2), X.add(M, X.tr(M)))
+
+        vp = X.add(X.scale(w, gram(Em, Po)), gram(Xm, Pc))
+        vdot = sym(X.add(X.scale(2 * w, gram(Em, Po, Edot)), X.scale(Fraction(2), gram(Xm, Pc, Xdot))))
+        mu_o, mu_c = _f(f.mu_o), _f(f.mu_c)
+        eta_o = X.scale(1 / mu_o**2, gram(Dy))
+        eta_c = X.scale(1 / mu_c**2, gram(Dz))
+        eo = X.add(X.scale(-_f(f.beta_o), eta_o), X.scale(_f(f.rho_o), gram(Y)), X.scale(_f(f.gamma_o), gram(Dy)))
+        ec = X.add(X.scale(-_f(f.beta_c), eta_c), X.scale(_f(f.rho_c) / 4, gram(Zs)), X.scale(_f(f.gamma_c), gram(Dz)))
+        return X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), _neg(X.add(vdot, eo, ec)))
+
+    def sampled_vertex_flow(self, name: str, where: str, mc: ModeCert, sm: SampledMode, f: SamplingMode,
+                            r: float) -> None:
+        """The flow-set matrix at every vertex of the enclosure (|h(x)| <= h_gain |x| bounds the rho_o term)."""
+        n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
+        eye = np.eye(3 * n + ny)
+        Xs, Es, Dy, Dz = eye[:n], eye[n:2 * n], eye[2 * n:2 * n + ny], eye[2 * n + ny:]
+        Pc, Po = np.asarray(mc.P_c), np.asarray(mc.P_o)
+        M = np.block([[0.5 * (Pc + Pc.T), np.zeros((n, n))], [np.zeros((n, n)), mc.weight * 0.5 * (Po + Po.T)]])
+        XE, Z = np.vstack([Xs, Es]), Xs + Es
+        mo2, mc2 = f.mu_o**2, f.mu_c**2
+        S = XE.T @ M @ XE + Dy.T @ Dy / mo2 + Dz.T @ Dz / mc2
+        c = sm.cascade
+        count, worst = 0, math.inf
+        for A, B, F, G in itertools.product(c.vertices("A"), c.vertices("B"), c.vertices("F"), c.vertices("G")):
+            XEdot = np.vstack([A @ Xs + B @ (Es + Dz), F @ Es + G @ Dy])
+            vdot = XE.T @ M @ XEdot + XEdot.T @ M @ XE
+            eo = (-f.beta_o / mo2 + f.gamma_o) * (Dy.T @ Dy) + f.rho_o * sm.h_gain**2 * (Xs.T @ Xs)
+            ec = (-f.beta_c / mc2 + f.gamma_c) * (Dz.T @ Dz) + (f.rho_c / 4) * (Z.T @ Z)
+            N = -(vdot + eo + ec) - r * S
+            ok, lm = _float_psd(0.5 * (N + N.T))
+            count += 1
+            worst = min(worst, lm / max(float(np.linalg.norm(N, 2)), 1e-300))
+            if not ok:
+                self.add(name, where, "failed", "float", f"at vertex {count}: lambda_min = {lm:.6g}")
+                return
+        self.add(name, where, "passed", "float",
+                 f"all {count} vertices of the floating-point interval enclosure (|h(x)| <= {sm.h_gain:.6g} |x|), "
+                 f"worst relative lambda_min {worst:.3g}; not proved. The true loop's grid/falsification evidence "
+                 "is not re-run")
+
+    def sampled_jumps_and_bound(self, lam: Fraction) -> None:
+        cert = self.cert
+        smp = cert.sampling
+        assert smp is not None
+        names = [m.name for m in self.model.sampled]
+        values = [("sampling.chi", smp.chi)]
+        if cert.chi_bar is not None and cert.chi_bar != smp.chi:
+            values.append(("chi_bar", cert.chi_bar))
+        for label, chi in values:
+            c = max(_f(chi), Fraction(1))
+            for p in names:
+                for q in names:
+                    if p == q:
+                        continue
+                    where = f"switch {p}->{q}"
+                    if p not in self.M or q not in self.M:
+                        self.add(f"max({label}, 1) M_p - M_q >= 0", where, "not-checked", "none", "V_p not positive")
+                        continue
+                    st, method, detail = _exact_psd(X.add(X.scale(c, self.M[p]), _neg(self.M[q])))
+                    self.add(f"switch (G_sw): S+ <= max({label}, 1) S: max({label}, 1) M_p - M_q >= 0", where, st,
+                             method, f"{label} = {chi!r}; {detail}")
+        self.le("chi_chisamp >= chi (so (chiSamp) is a valid gain too)", "global", _f(smp.chi), _f(smp.chi_chisamp),
+                "chi", "chi_chisamp")
+        c0 = _f(smp.c0)
+        c0_min = min(_f(f.c0_p) for f in smp.modes) if smp.modes else Fraction(0)
+        self.le("c0 <= min_p c0_p", "global", c0, c0_min, "c0", "min_p c0_p")
+        self.le("c0 > 0", "global", Fraction(0), c0, "0", "c0", strict=True)
+        if c0 <= 0:
+            return
+        self.bound_claim("tau_a_bound >= ln(max(chi, 1)) / (lambda c0) (Theorem 2, psi(s) = c0 s)", cert.tau_a_bound,
+                         smp.chi, lam * c0, "(lambda c0)")
+        if smp.zeta_star is not None:
+            lo, hi = _ln_interval(max(smp.chi, 1.0)) if smp.chi > 1 else (Fraction(0), Fraction(0))
+            zs = _f(smp.zeta_star) * c0
+            ok = lo * (1 - Fraction(1, 10**12)) <= zs <= hi * (1 + Fraction(1, 10**12)) + Fraction(1, 10**300)
+            self.add("zeta_star = ln(max(chi, 1)) / c0 (informational; the bound above does not use it)", "global",
+                     "passed" if ok else "failed", "float",
+                     f"zeta_star = {smp.zeta_star!r}, ln(max(chi, 1))/c0 = {float(hi / c0):.17g} (relative 1e-12)")
+        amin = min(_f(m.a_p) for m in cert.modes)
+        if amin > 0:
+            self.bound_claim("corollary1_tau_a_bound >= ln(max(chi, 1)) / min_p a_p (unsampled loop)",
+                             smp.corollary1_tau_a_bound, smp.chi, amin, "min_p a_p")
+        self.add("event_rule text and emitted trigger snippets", "global", "not-checked", "none",
+                 "formatted from the coefficients above (re-generate them with certgen analyze)")
+        if cert.region is not None and self.region_common():
+            scales = {f.name: {**{f"dy{i + 1}": f.mu_o for i in range(self.model.n_d)},
+                               **{f"dz{i + 1}": f.mu_c for i in range(self.model.n_c)}} for f in smp.modes}
+            self.containment(scales)
+            rc = cert.region
+            growth = _pow_upper(max(smp.chi, 1.0), cert.N0)
+            self.initial_level(_f(rc.initial_level) * growth, _f(rc.level))
+
+    # -- global --------------------------------------------------------------------------------------
+
+    def common(self) -> None:
+        cert = self.cert
+        if cert.verdict != "certified":
+            self.add("verdict is certified", "global", "failed", "none",
+                     f"the certificate's verdict is {cert.verdict!r}: it claims no bound")
+        spec_n0 = float(self.loaded.spec.dwell.N0)
+        self.add("N0 is the spec's", "global", "proved" if cert.N0 == spec_n0 else "failed", "exact",
+                 f"certificate {cert.N0!r}, spec {spec_n0!r}")
+        if cert.tau_a is not None:
+            if cert.tau_a_bound is None:
+                self.add("tau_a > tau_a_bound", "global", "failed", "none", "no bound")
+            else:
+                self.le("proposed tau_a > tau_a_bound", "global", _f(cert.tau_a_bound), _f(cert.tau_a), "tau_a_bound",
+                        "tau_a", strict=True)
+        bad = [c for c in cert.checks if c.status == "failed"]
+        self.add("stored checks: none failed", "global", "failed" if bad else "proved", "exact",
+                 f"{len(cert.checks)} recorded" + (f"; failed: {bad[0].name} ({bad[0].mode})" if bad else ""))
+        kinds = sorted({c.method for c in cert.checks if c.method in ("grid", "falsify", "simulate")})
+        if kinds:
+            self.add(f"stored {', '.join(kinds)} evidence (sampled points of the true vector field)", "global",
+                     "not-checked", "none", "not re-run by verify (certgen analyze re-creates it)")
+        if cert.regional and cert.region is None:
+            self.add("regional certificate has a region block", "global", "failed", "none", "region is null")
+
+
+def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> Verification:
+    """Every claim of ``cert`` re-checked against the spec's numbers (module docstring)."""
+    chk = _Checker(cert, loaded, model)
+    chk.common()
+    if cert.kind == "cascade":
+        chk.cascade()
+    else:
+        chk.sampled()
+    return Verification(tuple(chk.out))
+
+
+def load_inputs(cert_path: Path, spec_path: Path) -> tuple[Certificate, LoadedSpec, Model]:
+    """Read both files; VerifyInputError (exit 2) for anything that is not a certificate of this spec."""
+    from pydantic import ValidationError
+
+    from certgen.model.core import build_model
+    from certgen.spec.load import load_spec
+
+    try:
+        text = cert_path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VerifyInputError(f"cannot read certificate {cert_path}: {exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise VerifyInputError(f"certificate {cert_path} is not JSON: {exc}") from None
+    try:
+        cert = Certificate.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first.get("loc", ()))
+        raise VerifyInputError(f"certificate {cert_path} does not follow the certificate schema: {loc}: "
+                               f"{first.get('msg', '')} ({exc.error_count()} errors)") from None
+    try:
+        loaded = load_spec(spec_path)
+    except SpecError as exc:
+        raise VerifyInputError(f"spec error: {exc.render()}") from None
+    if cert.spec.sha256 != loaded.sha256:
+        raise VerifyInputError(f"certificate {cert_path} is for another spec: its spec sha256 is "
+                               f"{cert.spec.sha256}, {spec_path} has {loaded.sha256} (spec {cert.spec.name!r} at "
+                               f"{cert.spec.path})")
+    try:
+        model = build_model(loaded.spec)
+    except SpecError as exc:
+        raise VerifyInputError(f"spec error: {exc.render()}") from None
+    if cert.kind != model.kind:
+        raise VerifyInputError(f"certificate kind {cert.kind!r} does not match the spec's {model.kind!r}")
+    names = [m.name for m in cert.modes]
+    if names != model.mode_names:
+        raise VerifyInputError(f"certificate modes {names} are not the spec's {model.mode_names}")
+    for m in cert.modes:
+        shapes = (np.shape(m.P_c), np.shape(m.P_o))
+        if shapes != ((model.n_c, model.n_c), (model.n_o, model.n_o)):
+            raise VerifyInputError(f"mode {m.name!r}: P_c, P_o have shapes {shapes}, the spec needs "
+                                   f"({model.n_c}, {model.n_c}) and ({model.n_o}, {model.n_o})")
+    if cert.sampling is not None and [f.name for f in cert.sampling.modes] != model.mode_names:
+        raise VerifyInputError("the certificate's sampling modes are not the spec's modes")
+    return cert, loaded, model
+
+
+def run_verify(cert_path: Path, spec_path: Path) -> tuple[int, str, str]:
+    """(exit code, report for stdout, message for stderr). Never raises: bad input 2, internal errors 3."""
+    try:
+        cert, loaded, model = load_inputs(cert_path, spec_path)
+    except VerifyInputError as exc:
+        return int(ExitCode.SPEC), "", f"bad input: {exc}"
+    except Exception as exc:  # noqa: BLE001 - every other failure is internal (exit 3)
+        return int(ExitCode.FAILURE), "", f"internal error: {type(exc).__name__}: {exc}"
+    try:
+        result = verify_certificate(cert, loaded, model)
+    except Exception as exc:  # noqa: BLE001
+        return int(ExitCode.FAILURE), "", f"internal error: verify {cert_path}: {type(exc).__name__}: {exc}"
+    head = f"verify {cert_path} against {spec_path} ({cert.kind}, {len(cert.modes)} modes)"
+    return result.code, head + "\n" + result.render(), ""
+
+
+__all__ = ["Claim", "Verification", "VerifyInputError", "load_inputs", "run_verify", "verify_certificate"]
