@@ -339,3 +339,81 @@ def test_default_run_is_covered_and_long_enough_to_decay():
     assert res.tau_a == pytest.approx(max(1.01 * cert.tau_a_bound, 0.1 / cert.a), rel=1e-12)
     assert res.covered
     assert res.data[-1, 0] >= 5.0 / cert.a * (1 - 1e-12)
+
+
+# --- the exact (fast) integrator against the RK45 reference ----------------------------------------
+
+#: the two integrators agree on these: event counts within 1 %, the same switches, and the final state to a
+#: relative 1e-5 (both locate events to 4 eps; RK45's rtol 1e-8 per step accumulates over the thousands of
+#: flow intervals, and an event time moved by 1e-12 moves the rest of the solution by about as much)
+CROSS_RTOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def paper():  # type: ignore[no-untyped-def]
+    return _setup("zhang_tanwani_2019.yaml", "max-decay")
+
+
+def _final_state(res: SimResult) -> np.ndarray:
+    cols = [i for i, c in enumerate(res.columns) if (c[0] in "xz" and c[1:].isdigit()) or c.startswith("eta")]
+    return res.data[-1, cols]
+
+
+def _cross_check(loaded, cert, opts: SimOptions) -> tuple[SimResult, SimResult]:  # type: ignore[no-untyped-def]
+    import dataclasses
+
+    fast = simulate(loaded, cert, dataclasses.replace(opts, integrator="exact"))
+    ref = simulate(loaded, cert, dataclasses.replace(opts, integrator="rk45"))
+    for kind in ("sample_o", "sample_c"):
+        nf = sum(e.kind == kind for e in fast.events)
+        nr = sum(e.kind == kind for e in ref.events)
+        assert nr > 10 and abs(nf - nr) <= 0.01 * nr, (kind, nf, nr)
+    sw_f = [(e.t, e.mode, e.to) for e in fast.events if e.kind == "switch"]
+    sw_r = [(e.t, e.mode, e.to) for e in ref.events if e.kind == "switch"]
+    assert sw_f == sw_r and sw_f
+    xf, xr = _final_state(fast), _final_state(ref)
+    np.testing.assert_allclose(xf, xr, rtol=CROSS_RTOL, atol=CROSS_RTOL * np.abs(xr).max())
+    assert fast.data[-1, 0] == ref.data[-1, 0]
+    assert fast.w_check.ok == ref.w_check.ok
+    return fast, ref
+
+
+def test_exact_integrator_matches_rk45_on_the_paper_example(paper):
+    """The nonlinear paper example over 1.5 s with a switch into its nonlinear mode at 0.75 s: the linear
+    mode1 flows by the exact maps, mode2 (sat, abs) by Dormand-Prince."""
+    loaded, cert = paper
+    log = SwitchLog((0.75,), ("mode2",), None, "<test>")
+    fast, _ = _cross_check(loaded, cert, SimOptions(tau_a=1.01 * cert.tau_a_bound, t_final=1.5, switching="list",
+                                                    switch_log=log, x0=(1.0, 1.0)))
+    for ev in fast.events:  # the exact path's events sit on their thresholds too
+        if ev.kind.startswith("sample"):
+            assert abs(ev.lhs - ev.rhs) <= EVENT_RTOL * ev.rhs, ev
+
+
+def test_exact_integrator_matches_rk45_on_a_linear_spec(zt):
+    loaded, cert = zt
+    log = SwitchLog((1.0, 2.0, 3.0), ("mode2_linearised", "paper_mode1", "mode2_linearised"), None, "<test>")
+    _cross_check(loaded, cert, SimOptions(tau_a=1.01 * cert.tau_a_bound, n0=3, t_final=4.0, switching="list",
+                                          switch_log=log, eta0=(100.0, 100.0)))
+
+
+def test_exact_root_search_sees_a_crossing_that_returns_inside_one_step():
+    """A trigger that crosses zero upwards and back down inside one step (negative at both ends): the sign
+    test at the step's ends would miss it; the Bernstein/Descartes count (two sign changes) sends it to the
+    companion-matrix search, which finds the first root."""
+    from certgen.simulate.exact import _first_root
+
+    # P(t) = -(t - 0.3)(t - 0.6) - 1e-3 = -0.181 + 0.9 t - t^2: roots near 0.3035 and 0.5965, P(0), P(1) < 0
+    c = [-0.181, 0.9, -1.0]
+    r = _first_root(c, np.array(c), 1.0, 1e-15)
+    assert r is not None
+    assert r == pytest.approx((0.9 - math.sqrt(0.81 - 0.724)) / 2, rel=1e-12)
+    assert _first_root([-1.0, 0.5, -0.5], np.array([-1.0, 0.5, -0.5]), 1.0, 1e-15) is None  # never crosses
+
+
+def test_unknown_integrator_is_a_spec_error(di):
+    from certgen.errors import SpecError
+
+    loaded, cert = di
+    with pytest.raises(SpecError, match="exact or rk45"):
+        simulate(loaded, cert, SimOptions(t_final=1.0, integrator="euler"))

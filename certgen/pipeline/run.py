@@ -92,7 +92,8 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
         _precheck(options, switch_list)
     except SpecError as exc:
         return ExitCode.SPEC, "", f"bad input: {exc.render()}"
-    res = run_spec(spec, objective, points, None)
+    # the side-by-side comparisons never change the certificate the simulation runs on
+    res = run_spec(spec, objective, points, None, compare=False)
     if res.analysis is None:
         return res.code, "", res.message
     try:

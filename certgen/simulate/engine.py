@@ -41,6 +41,7 @@ from certgen.certificate import Certificate, SamplingMode
 from certgen.errors import NumericalError, SpecError
 from certgen.model.core import CascadeMode, Model, SampledFunctions, build_model, sampled_functions
 from certgen.numeric import Array
+from certgen.simulate.exact import LinearFlow
 from certgen.simulate.switching import (
     SwitchingSignal,
     SwitchLog,
@@ -89,6 +90,11 @@ class SimOptions:
         The state "reached the origin" when |(x, z)| (cascade |(x, e)|) drops below this.
     w_rtol:
         Relative tolerance of the W checks.
+    integrator:
+        ``exact`` [default]: linear modes of sampled specs flow by their exact Taylor/exponential maps with
+        event times from the closed-form triggers (:mod:`certgen.simulate.exact`); nonlinear modes still by
+        the Dormand-Prince 5(4) of :func:`_flow`. ``rk45``: every flow by :func:`_flow` (the reference path,
+        kept for cross-checks). Cascade specs always use :func:`_flow`.
     rtol, atol:
         Integration tolerances; ``atol`` is scaled by the current size of the state (|(x, z)| for x and z,
         eta itself for each filter state) at the start of each flow interval, so that accuracy does not
@@ -114,6 +120,7 @@ class SimOptions:
     max_rate: float = 10_000.0
     origin_tol: float = 1e-3
     w_rtol: float = 1e-6
+    integrator: str = "exact"
 
 
 @dataclass(frozen=True)
@@ -237,6 +244,8 @@ def _resolve(cert: Certificate, model: Model, opt: SimOptions) -> tuple[float, f
         raise SpecError("--t-final", f"must be a positive number; got {t_final!r}")
     if opt.sampling not in ("event", "periodic"):
         raise SpecError("sampling", f"expected event or periodic; got {opt.sampling!r}")
+    if opt.integrator not in ("exact", "rk45"):
+        raise SpecError("integrator", f"expected exact or rk45; got {opt.integrator!r}")
     if opt.sampling == "periodic" and not (opt.period is not None and opt.period > 0):
         raise SpecError("period", "periodic sampling needs a positive period")
     return tau_a, n0, t_final
@@ -420,6 +429,35 @@ def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array,
     return _Flow(np.array(ts), np.array(ys).T, [], big)
 
 
+def _exact_flow(lf: LinearFlow, t0: float, t1: float, s0: Array, xd: Array, zd: Array, events: bool) -> _Flow:
+    """Flow of a linear sampled mode from t0 until t1 or the first upward crossing of a trigger, by the exact
+    maps of :class:`certgen.simulate.exact.LinearFlow` (steps of at most ``lf.h_max``; every crossing inside
+    a step is bracketed, see that module)."""
+    eps = float(np.finfo(float).eps)
+    n = lf.n
+    v = np.concatenate([s0[:n] - xd, s0[n:2 * n] - zd, xd, zd])
+    eta = np.array(s0[2 * n:2 * n + 2], dtype=float)
+    t = t0
+    ts, ys = [t], [np.array(s0, dtype=float)]
+    while t < t1:
+        if t1 - t <= 10 * eps * max(1.0, abs(t)):
+            ts.append(t1)
+            ys.append(ys[-1])
+            break
+        last = t1 - t <= lf.h_max
+        h = t1 - t if last else lf.h_max
+        step, fired, v, eta = lf.step(v, eta, h, events, 4 * eps * max(1.0, abs(t)))
+        y = np.concatenate((v[:n] + xd, v[n:2 * n] + zd, eta))
+        if not np.all(np.isfinite(y)):
+            raise SimulationError(f"the state is not finite after t = {t:.9g} (blow-up)")
+        t = t + step if (fired or not last) else t1
+        ts.append(t)
+        ys.append(y)
+        if fired:
+            return _Flow(np.array(ts), np.array(ys).T, fired, 0.0)
+    return _Flow(np.array(ts), np.array(ys).T, [], 0.0)
+
+
 # --- the two hybrid loops -------------------------------------------------------------------------
 
 
@@ -463,6 +501,12 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
     next_sample = period if period is not None else math.inf
     max_step = t_final / 2000
     h_guess: float | None = None
+    exact: list[LinearFlow | None] = [None] * len(names)
+    if opt.integrator == "exact":
+        for i, sm in enumerate(model.sampled):
+            if sm.linear is not None:
+                lin = sm.linear
+                exact[i] = LinearFlow(lin.A, lin.B, lin.C, lin.L, lin.K, modes[i], max_step)
 
     def conditions(s: Array) -> tuple[float, float, float, float]:
         fn, g = fns[p], modes[p]
@@ -478,9 +522,13 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
             fn, g = fns[p], modes[p]
             u, yd, zd_now = fn.k(zd), fn.h(xd), zd
 
-            rhs = _sampled_rhs(fn, g, n, u, yd, zd_now)
-            evs = _sampled_events(fn, g, n, yd, zd_now) if period is None else []
-            fl = _flow(rhs, t, t_end, state, opt, evs, max_step, h_guess, n_filters=2)
+            lf = exact[p]
+            if lf is not None:
+                fl = _exact_flow(lf, t, t_end, state, xd, zd, period is None)
+            else:
+                rhs = _sampled_rhs(fn, g, n, u, yd, zd_now)
+                evs = _sampled_events(fn, g, n, yd, zd_now) if period is None else []
+                fl = _flow(rhs, t, t_end, state, opt, evs, max_step, h_guess, n_filters=2)
             ts, ys, h_guess = fl.t, fl.y, fl.step or h_guess
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a), xd.copy(), zd.copy()))
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
@@ -614,30 +662,44 @@ def _assemble(model: Model, cert: Certificate, segs: list[_Seg], tau_a: float) -
         xs = [f"x{i + 1}" for i in range(model.n_c)]
         os_ = [f"e{i + 1}" for i in range(model.n_o)]
         cols = ("t", "j", "mode", *xs, *os_, "tau", "V", "W")
-    blocks = []
     smodes = {m.name: m for m in cert.sampling.modes} if sampled and cert.sampling else {}
     fns = [sampled_functions(sm) for sm in model.sampled]
-    for s in segs:
-        nc = model.n_c
-        x = s.y[:nc]
-        e = s.y[nc:2 * nc] - x if sampled else s.y[nc:]
-        V = w[s.p] * np.einsum("in,ij,jn->n", e, Po[s.p], e) + np.einsum("in,ij,jn->n", x, Pc[s.p], x)
-        S = V + (s.y[2 * nc] + s.y[2 * nc + 1] if sampled else 0.0)
-        W = np.exp(2 * c * zeta * s.tau) * S**2
-        head = [s.t, np.full(len(s.t), s.j), np.full(len(s.t), s.p)]
-        if sampled:
-            assert s.xd is not None and s.zd is not None
-            g, fn = smodes[names[s.p]], fns[s.p]
-            yd = fn.h(s.xd)
-            err_o = np.array([_norm(fn.h(x[:, i]) - yd) for i in range(len(s.t))])
-            err_c = np.linalg.norm(s.y[nc:2 * nc] - s.zd[:, None], axis=0)
-            thr_o = g.mu_o * np.sqrt(np.maximum(s.y[2 * nc], 0))
-            thr_c = g.mu_c * np.sqrt(np.maximum(s.y[2 * nc + 1], 0))
-            rest = [np.repeat(s.xd[:, None], len(s.t), 1), np.repeat(s.zd[:, None], len(s.t), 1)]
-            blocks.append(np.vstack([*head, s.y, s.tau, V, W, *rest, err_o, thr_o, err_c, thr_c]).T)
+    # all segments at once (rows in segment order), then per mode
+    lens = [len(s.t) for s in segs]
+    tt = np.concatenate([s.t for s in segs])
+    Y = np.hstack([s.y for s in segs])
+    jj = np.repeat(np.array([s.j for s in segs], dtype=float), lens)
+    pp = np.repeat(np.array([s.p for s in segs]), lens)
+    tau = np.concatenate([s.tau for s in segs])
+    nc = model.n_c
+    x = Y[:nc]
+    e = Y[nc:2 * nc] - x if sampled else Y[nc:]
+    V = np.empty(tt.size)
+    for p in np.unique(pp):
+        sel = pp == p
+        V[sel] = (w[p] * np.einsum("in,ij,jn->n", e[:, sel], Po[p], e[:, sel])
+                  + np.einsum("in,ij,jn->n", x[:, sel], Pc[p], x[:, sel]))
+    S = V + (Y[2 * nc] + Y[2 * nc + 1] if sampled else 0.0)
+    W = np.exp(2 * c * zeta * tau) * S**2
+    head = [tt, jj, pp.astype(float)]
+    if not sampled:
+        return cols, np.vstack([*head, Y, tau, V, W]).T, c, zeta, zstar
+    XD = np.hstack([np.repeat(s.xd[:, None], len(s.t), 1) for s in segs if s.xd is not None])
+    ZD = np.hstack([np.repeat(s.zd[:, None], len(s.t), 1) for s in segs if s.zd is not None])
+    assert XD.shape[1] == tt.size and ZD.shape[1] == tt.size
+    err_o, thr_o, thr_c = np.empty(tt.size), np.empty(tt.size), np.empty(tt.size)
+    for p in np.unique(pp):
+        sel = np.nonzero(pp == p)[0]
+        g, fn, sm = smodes[names[p]], fns[p], model.sampled[p]
+        if sm.linear is not None:
+            err_o[sel] = np.linalg.norm(sm.linear.C @ (x[:, sel] - XD[:, sel]), axis=0)
         else:
-            blocks.append(np.vstack([*head, s.y, s.tau, V, W]).T)
-    return cols, np.vstack(blocks), c, zeta, zstar
+            err_o[sel] = [_norm(fn.h(x[:, i]) - fn.h(XD[:, i])) for i in sel]
+        thr_o[sel] = g.mu_o * np.sqrt(np.maximum(Y[2 * nc, sel], 0))
+        thr_c[sel] = g.mu_c * np.sqrt(np.maximum(Y[2 * nc + 1, sel], 0))
+    err_c = np.linalg.norm(Y[nc:2 * nc] - ZD, axis=0)
+    data = np.vstack([*head, Y, tau, V, W, XD, ZD, err_o, thr_o, err_c, thr_c]).T
+    return cols, data, c, zeta, zstar
 
 
 def w_checks(cols: tuple[str, ...], data: Array, events: list[Event], c: float, zeta: float, zstar: float,
