@@ -319,8 +319,8 @@ def test_flow_set_decrease_of_S(lam: float) -> None:
         po, pc, c2, w = _lmin(g.P_o), _lmin(g.P_c), np.linalg.norm(sm.C, 2) ** 2, g.weight
         k_o = w * g.a_o - g.gamma_c - f.rho_c / (2 * po)
         k_c = g.a_c - f.rho_o * c2 / pc - f.rho_c / (2 * pc)
-        k_eo = f.beta_o - (w * g.gamma_o + f.gamma_o) * f.mu_o**2
-        k_ec = f.beta_c - (g.gamma_c_d + f.gamma_c) * f.mu_c**2
+        k_eo = f.beta_o - (w * g.gamma_o + f.gammaf_o) * f.mu_o**2
+        k_ec = f.beta_c - (g.gamma_c_d + f.gammaf_c) * f.mu_c**2
         for code, derived in ((f.k_o, k_o), (f.k_c, k_c), (f.k_eo, k_eo), (f.k_ec, k_ec)):
             assert code == pytest.approx(derived, rel=1e-12)
         r = min(k_o / w, k_c, k_eo, k_ec)
@@ -341,8 +341,8 @@ def test_flow_set_decrease_of_S(lam: float) -> None:
         S = w * _quad(g.P_o, e) + _quad(g.P_c, x) + eta_o + eta_c
         vp_dot = 2 * w * _form(e, g.P_o, edot) + 2 * _form(x, g.P_c, xdot)
         Sdot = (vp_dot
-                - f.beta_o * eta_o + f.rho_o * (y**2).sum(axis=1) + f.gamma_o * (dy**2).sum(axis=1)
-                - f.beta_c * eta_c + f.rho_c * (zz**2).sum(axis=1) / 4 + f.gamma_c * (dz**2).sum(axis=1))
+                - f.beta_o * eta_o + f.rho_o * (y**2).sum(axis=1) + f.gammaf_o * (dy**2).sum(axis=1)
+                - f.beta_c * eta_c + f.rho_c * (zz**2).sum(axis=1) / 4 + f.gammaf_c * (dz**2).sum(axis=1))
         _assert_le(Sdot, -r * S)
 
 

@@ -32,11 +32,11 @@ class FilterGains:
     name: str
     beta_o: float
     rho_o: float
-    gamma_o: float
+    gammaf_o: float  # the filter's gain of |y - y_d|^2 (gamma_o^f), not the ISS gain gamma_o of (L4)
     mu_o: float
     beta_c: float
     rho_c: float
-    gamma_c: float
+    gammaf_c: float  # the filter's gain of |z - z_d|^2 (gamma_c^f), not the ISS gain gamma_c of (L5)
     mu_c: float
     k_o: float
     k_c: float
@@ -104,10 +104,12 @@ def given_filters(sm: SampledMode, g: ModeGains, lam: float) -> FilterGains:
     given = sm.given
     if given is None:
         return f
-    keys = ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c")
-    vals = {k: getattr(given, k) for k in keys if getattr(given, k) is not None}
+    # the spec's given block names the filter gains as the certificate JSON does (gamma_o, gamma_c)
+    fields = {"beta_o": "beta_o", "rho_o": "rho_o", "gamma_o": "gammaf_o", "mu_o": "mu_o", "beta_c": "beta_c",
+              "rho_c": "rho_c", "gamma_c": "gammaf_c", "mu_c": "mu_c"}
+    vals = {fields[k]: getattr(given, k) for k in fields if getattr(given, k) is not None}
     if not vals:
         return f
     f = replace(f, **vals)
-    return filter_coefficients(sm, g, f.beta_o, f.rho_o, f.gamma_o, f.mu_o, f.beta_c, f.rho_c, f.gamma_c, f.mu_c,
+    return filter_coefficients(sm, g, f.beta_o, f.rho_o, f.gammaf_o, f.mu_o, f.beta_c, f.rho_c, f.gammaf_c, f.mu_c,
                                "given")

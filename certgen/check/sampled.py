@@ -36,9 +36,9 @@ def design_inequality_checks(sm: SampledMode, g: ModeGains, f: FilterGains, lam:
         ("D1: beta_o > 0", 0.0, f.beta_o, True),
         ("D1: beta_c > 0", 0.0, f.beta_c, True),
         ("D2 (output): (w gamma_o + gamma_o^f) mu_o^2 <= (1 - lambda) beta_o",
-         (g.weight * g.gamma_o + f.gamma_o) * f.mu_o**2, (1 - lam) * f.beta_o, False),
+         (g.weight * g.gamma_o + f.gammaf_o) * f.mu_o**2, (1 - lam) * f.beta_o, False),
         ("D2 (input): (gamma_c_d + gamma_c^f) mu_c^2 <= (1 - lambda) beta_c",
-         (g.gamma_c_d + f.gamma_c) * f.mu_c**2, (1 - lam) * f.beta_c, False),
+         (g.gamma_c_d + f.gammaf_c) * f.mu_c**2, (1 - lam) * f.beta_c, False),
         ("D3 (output): rho_o ||C||^2 / lambda_min(P_c) <= (1 - lambda) a_c / 2 (||C||: bound on |h(x)|/|x|)",
          f.rho_o * c2 / pc_min, (1 - lam) * g.a_c / 2, False),
         ("D3 (input, x part): rho_c / (2 lambda_min(P_c)) <= (1 - lambda) a_c / 2",
@@ -85,8 +85,8 @@ def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: flo
         edot = zdot - xdot
         vp = g.weight * ca.dot(e, mat(g.P_o, e)) + ca.dot(x, mat(g.P_c, x))
         vdot = 2 * g.weight * ca.dot(e, mat(g.P_o, edot)) + 2 * ca.dot(x, mat(g.P_c, xdot))
-        eo_dot = -f.beta_o * eta_o + f.rho_o * ca.sumsqr(y) + f.gamma_o * ca.sumsqr(y - y_d)
-        ec_dot = -f.beta_c * eta_c + f.rho_c * ca.sumsqr(z) / 4 + f.gamma_c * ca.sumsqr(z - z_d)
+        eo_dot = -f.beta_o * eta_o + f.rho_o * ca.sumsqr(y) + f.gammaf_o * ca.sumsqr(y - y_d)
+        ec_dot = -f.beta_c * eta_c + f.rho_c * ca.sumsqr(z) / 4 + f.gammaf_c * ca.sumsqr(z - z_d)
         s = vp + eta_o + eta_c
         return -rate * s - (vdot + eo_dot + ec_dot)
 
@@ -181,8 +181,8 @@ def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> A
     vdot = sym(2 * g.weight * E.T @ g.P_o @ Edot + 2 * X.T @ g.P_c @ Xdot)
     eta_o = Dy.T @ Dy / f.mu_o**2
     eta_c = Dz.T @ Dz / f.mu_c**2
-    eo_dot = -f.beta_o * eta_o + f.rho_o * Y.T @ Y + f.gamma_o * Dy.T @ Dy
-    ec_dot = -f.beta_c * eta_c + f.rho_c * Z.T @ Z / 4 + f.gamma_c * Dz.T @ Dz
+    eo_dot = -f.beta_o * eta_o + f.rho_o * Y.T @ Y + f.gammaf_o * Dy.T @ Dy
+    ec_dot = -f.beta_c * eta_c + f.rho_c * Z.T @ Z / 4 + f.gammaf_c * Dz.T @ Dz
     N = -rate * (vp + eta_o + eta_c) - (vdot + eo_dot + ec_dot)
     assert N.shape == (dim, dim)
     return sym(N)

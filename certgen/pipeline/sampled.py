@@ -267,8 +267,8 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
-        modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gamma_o, mu_o=f.mu_o,
-                            beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gamma_c, mu_c=f.mu_c, c0_p=f.rate / lam,
+        modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,
+                            beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gammaf_c, mu_c=f.mu_c, c0_p=f.rate / lam,
                             eta0_o=eta0, eta0_c=eta0) for f in filters],
         event_rule=event_rule_text(filters, eta0, region_cert is not None), inter_event_lower_bound=INTER_EVENT,
         corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0)

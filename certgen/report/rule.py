@@ -9,11 +9,11 @@ def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = F
     lines = ["Event rule (monitored continuously), per active mode p:"]
     for f in fg:
         lines.append(
-            f"  mode {f.name}: eta_o' = -{f.beta_o:.6g} eta_o + {f.rho_o:.6g} |y|^2 + {f.gamma_o:.6g} |y - y_d|^2;"
+            f"  mode {f.name}: eta_o' = -{f.beta_o:.6g} eta_o + {f.rho_o:.6g} |y|^2 + {f.gammaf_o:.6g} |y - y_d|^2;"
             f" send y when |y - y_d| >= {f.mu_o:.6g} sqrt(eta_o)")
         lines.append(
             f"  {' ' * (len(f.name) + 5)} eta_c' = -{f.beta_c:.6g} eta_c + {f.rho_c:.6g} |z|^2/4 + "
-            f"{f.gamma_c:.6g} |z - z_d|^2; send u when |z - z_d| >= {f.mu_c:.6g} sqrt(eta_c)")
+            f"{f.gammaf_c:.6g} |z - z_d|^2; send u when |z - z_d| >= {f.mu_c:.6g} sqrt(eta_c)")
     init = ("(any positive value)" if not regional else
             "(regional certificate: V(x0, e0) + eta_o(0) + eta_c(0) must lie below the initial level)")
     lines.append(f"  initial filter states eta_o(0) = eta_c(0) = {eta0:g} {init}; at a switch "
