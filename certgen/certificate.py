@@ -81,6 +81,48 @@ class SamplingMode(_Frozen):
     eta0_c: float
 
 
+class PeriodicPeriod(_Frozen):
+    """A certified periodic sampler: both channels sampled every ``h`` (clock restarted at each switch)."""
+
+    h: float
+    tau_a_bound: float = Field(description="GUES for every ADT signal with tau_a above it (any N0); 0 for one mode")
+    decay_rate: float = Field(description="a: V decays as exp(-a t) between switches")
+    jump_gain: float = Field(description="mu: V_q <= mu V_p at a switch (sound sup over the sampling clock)")
+
+
+class PeriodicBaseline(_Frozen):
+    """What plain periodic sampling of the same loop achieves (docs/periodic_sampling.md)."""
+
+    h_star: float | None = Field(description="min_p h*_p, the largest period below which periodic sampling of both "
+                                             "channels keeps every mode's loop stable; null if a mode is nonlinear")
+    h_star_modes: dict[str, float | None]
+    method: str
+    certified: list[PeriodicPeriod] = Field(description="certified periods, largest first")
+    note: str
+
+
+class DwellWitness(_Frozen):
+    """A destabilising periodic switching signal (one period), re-checkable by a matrix-exponential product."""
+
+    bound: float = Field(description="its minimum dwell (MDT) or its largest admissible tau_a at n0 (ADT)")
+    n0: float
+    modes: list[str]
+    dwells: list[float]
+    rho: float = Field(description="spectral radius of the period's monodromy (> 1)")
+
+
+class DwellBrackets(_Frozen):
+    """How far the certified dwell-time bounds are from the truth (docs/dwell_time.md); linear cascades only."""
+
+    mdt: float | None = Field(description="certified minimum dwell time (Geromel & Colaneri with exact matrix "
+                                          "exponentials, jump maps included); null when none was certified")
+    mdt_method: str
+    mdt_lower: DwellWitness | None = Field(description="an unstable signal whose dwells are all >= its bound")
+    adt_lower: DwellWitness | None = Field(description="an unstable signal admissible for ADT(bound, N0) at the "
+                                                       "spec's N0 (N0 >= 2 only)")
+    note: str
+
+
 class Sampling(_Frozen):
     model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
 
@@ -94,6 +136,7 @@ class Sampling(_Frozen):
     inter_event_lower_bound: str
     corollary1_tau_a_bound: float = Field(
         description="ln(max(chi, 1)) / min_p a_p: Corollary 1's bound for the same loop without sampling")
+    periodic: PeriodicBaseline | None = None
 
 
 class BoundEntry(_Frozen):
@@ -153,6 +196,8 @@ class Certificate(_Frozen):
         "unsampled loop)")
     regional: bool = Field(False, description="true when the certificate holds only on a declared region")
     region: RegionCert | None = None
+    dwell: DwellBrackets | None = Field(None, description="minimum dwell-time certificate and worst-case lower "
+                                                          "bounds (linear cascades, with the comparisons)")
     checks: list[Check]
     sampling: Sampling | None = None
     V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")

@@ -1,6 +1,6 @@
-"""--no-compare (analyze) and validate's default skip only the side-by-side bounds and the simulated periodic
-lower bound: the certificate's own numbers are identical (exact float equality, same seeds, same solver
-path)."""
+"""--no-compare (analyze) and validate's default skip only the side-by-side bounds, the simulated periodic
+lower bound, the certified periodic samplers and the dwell-time brackets: the certificate's own numbers are
+identical (exact float equality, same seeds, same solver path)."""
 
 from __future__ import annotations
 
@@ -27,5 +27,8 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     # linear modes keep their (cheap, monodromy) lower bound; its scan range follows the bounds compared
     assert full["tau_a_periodic_lower"] is not None
     assert bare["tau_a_periodic_lower"] is None or bare["tau_a_periodic_lower"] <= bare["tau_a_bound"]
+    # the certified periodic samplers are a comparison too: only h* (cheap) is computed without them
+    fp, bp = full["sampling"].pop("periodic"), bare["sampling"].pop("periodic")
+    assert fp["certified"] and not bp["certified"] and fp["h_star"] == bp["h_star"]
     for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
         assert full[key] == bare[key], key

@@ -148,7 +148,8 @@ def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[Fi
         vdot = sym(X.add(X.scale(2 * w, gram(Em, Po, Edot)), X.scale(Fraction(2), gram(Xm, Pc, Xdot))))
         eta_o = X.scale(1 / mu_o**2, gram(Dy))
         eta_c = X.scale(1 / mu_c**2, gram(Dz))
-        eo = X.add(X.scale(-beta_o, eta_o), X.scale(Fraction(f.rho_o), gram(Y)), X.scale(Fraction(f.gammaf_o), gram(Dy)))
+        eo = X.add(X.scale(-beta_o, eta_o), X.scale(Fraction(f.rho_o), gram(Y)),
+                   X.scale(Fraction(f.gammaf_o), gram(Dy)))
         ec = X.add(X.scale(-beta_c, eta_c), X.scale(Fraction(f.rho_c) / 4, gram(Zs)),
                    X.scale(Fraction(f.gammaf_c), gram(Dz)))
         N = X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), X.scale(neg, X.add(vdot, eo, ec)))

@@ -7,14 +7,17 @@ analysis (:func:`run_analysis`); every later stage, the reports and the simulati
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from certgen.certificate import Certificate
 from certgen.errors import SpecError
 from certgen.model.core import Model, build_model
 from certgen.pipeline.options import Options
 from certgen.spec.load import LoadedSpec, load_spec
+from certgen.spec.schema import Spec
 
 
 @dataclass(frozen=True)
@@ -55,3 +58,12 @@ def analyze(path: str | Path, options: Options | None = None) -> Certificate:
 def analyze_loaded(loaded: LoadedSpec, options: Options) -> Certificate:
     """Certify a loaded spec (see :func:`run_analysis`)."""
     return run_analysis(loaded, options).certificate
+
+
+def analyze_source(source: str | Path | Mapping[str, Any] | Spec, options: Options | None = None) -> Analysis:
+    """Analyze a spec given as a path, as Python data (the YAML document as a dict, numpy arrays allowed) or as
+    a :class:`certgen.spec.schema.Spec`."""
+    from certgen.spec.load import load_data
+
+    loaded = load_spec(source) if isinstance(source, str | Path) else load_data(source)
+    return run_analysis(loaded, options or Options())

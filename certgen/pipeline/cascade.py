@@ -11,9 +11,9 @@ import numpy as np
 
 import certgen
 from certgen.bounds.cascade import ModeGains, SwitchBound
-from certgen.certificate import Certificate, Check, PairCert, RegionCert, SpecRef
+from certgen.certificate import Certificate, Check, DwellBrackets, DwellWitness, PairCert, RegionCert, SpecRef
 from certgen.design.objectives import OBJECTIVES
-from certgen.errors import SpecError
+from certgen.errors import NumericalError, SpecError
 from certgen.model.core import Model
 from certgen.pipeline.modes import (
     ModeStage,
@@ -191,7 +191,8 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
         a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
-        region=region_cert, checks=checks, V=sym.V, W=sym.W, solver=solver_info())
+        region=region_cert, dwell=dwell_brackets(model, float(spec.dwell.N0)) if options.compare else None,
+        checks=checks, V=sym.V, W=sym.W, solver=solver_info())
 
 
 def _best_regional_objective(loaded: LoadedSpec, model: Model,
@@ -247,3 +248,49 @@ def _cascade_region(loaded: LoadedSpec, model: Model, gains: Sequence[ModeGains]
 
 def _construction(objective: str) -> str:
     return OBJECTIVES[objective].cascade_construction
+
+
+def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
+    """The minimum dwell-time certificate and the worst-case lower bounds of a linear cascade (docs/dwell_time.md).
+
+    On the stacked state (x, e) with A_p = [[A, B], [0, F]] and the jump maps J (d = 0: the unforced system):
+    Geromel & Colaneri's MDT by bisection with exact matrix exponentials, and destabilising periodic signals
+    found by search (MDT, and ADT at the spec's N0 when N0 >= 2). None for a nonlinear or one-mode spec.
+    """
+    from certgen.bounds import dwell
+
+    if len(model.modes) < 2 or any(m.nonlinear or m.exprs is not None for m in model.modes):
+        return None
+    names = [m.name for m in model.modes]
+    As = [np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]]) for m in model.modes]
+    Js = {(names.index(p), names.index(q)): j.J for (p, q), j in model.jumps.items()}
+
+    def witness(w: dwell.Witness | None) -> DwellWitness | None:
+        if w is None:
+            return None
+        return DwellWitness(bound=w.bound, n0=w.n0, modes=[names[i] for i in w.modes], dwells=list(w.dwells),
+                            rho=w.rho)
+
+    import warnings
+
+    # a comparison never fails the analysis: on badly scaled systems (overflowing exponentials) it is omitted
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mdt = dwell.mdt_certificate(As, Js)
+            # two-dwell cycles on a coarse grid: about 1.5 s each; longer cycles and finer grids cost 10-30 s and
+            # did not raise the bound on the shipped specs or the three published pairs (docs/dwell_time.md)
+            mdt_w = dwell.mdt_lower_bound(As, Js, lengths=(2,), grid=16, starts=4)
+            adt_w = dwell.adt_lower_bound(As, Js, n0, lengths=(2,), grid=16, starts=4) if n0 >= 2 else None
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError):
+        return None
+    finite = [mdt.T] + [v for w in (mdt_w, adt_w) if w is not None for v in (w.bound, w.rho, *w.dwells)]
+    if not all(math.isfinite(v) for v in finite if v != math.inf):
+        return None
+    mdt_lower, adt_lower = witness(mdt_w), witness(adt_w)
+    note = ("MDT: every signal whose dwells are all >= mdt is GUES (Geromel & Colaneri, exact matrix exponentials; "
+            "P verified by eigenvalues in floating point, not proved). With N0 = 1 an ADT signal is exactly an MDT "
+            "signal, so mdt is then also an ADT bound. Lower bounds: destabilising periodic signals found by a local "
+            "search (spectral radius of the monodromy > 1); the true critical values lie between.")
+    return DwellBrackets(mdt=mdt.T if mdt.status == "verified" else None, mdt_method=mdt.method,
+                         mdt_lower=mdt_lower, adt_lower=adt_lower, note=note)

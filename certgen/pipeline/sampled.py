@@ -25,13 +25,25 @@ the filters using the ISS gains gamma_o (of L4) and gamma_c_d (the gain of |d_z|
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import replace
+
+import numpy as np
 
 import certgen
 from certgen.bounds.cascade import ModeGains, identity_switch_gains, worst_pair
 from certgen.bounds.filters import ETA0, FilterGains, filter_coefficients
 from certgen.bounds.theorem2 import Theorem2, theorem2, theorem2_bound
-from certgen.certificate import BoundEntry, Certificate, Check, Sampling, SamplingMode, SpecRef
+from certgen.certificate import (
+    BoundEntry,
+    Certificate,
+    Check,
+    PeriodicBaseline,
+    PeriodicPeriod,
+    Sampling,
+    SamplingMode,
+    SpecRef,
+)
 from certgen.check.sampled import sampled_checks
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
@@ -265,13 +277,14 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                        f"lambda = {lam:g})")
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
+    periodic = periodic_baseline(model, certify=options.compare)
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,
                             beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gammaf_c, mu_c=f.mu_c, c0_p=f.rate / lam,
                             eta0_o=eta0, eta0_c=eta0) for f in filters],
         event_rule=event_rule_text(filters, eta0, region_cert is not None), inter_event_lower_bound=INTER_EVENT,
-        corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0)
+        corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0, periodic=periodic)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], c0, sampled=True)
     a_mode = min(gains, key=lambda g: g.a_p)
@@ -283,3 +296,55 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         region=region_cert, W=sym.W, **base)
 
 
+
+
+#: fractions of h* at which a periodic sampler is certified (largest first; each costs about one second)
+PERIODIC_FRACTIONS = (0.9, 0.75, 0.5, 0.25)
+
+
+def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
+    """h*_p per mode by monodromy and, with ``certify``, the periodic samplers certified at fractions of h*
+    (linear modes only; about a second per fraction, so ``--no-compare`` and ``validate`` skip them).
+
+    The certified periods come from :func:`certgen.bounds.periodic_sampling.certify_periodic`: a clock-dependent
+    quadratic V per mode, verified from its matrices in floating point (docs/periodic_sampling.md).
+    """
+
+    from certgen.bounds import periodic_sampling as ps
+
+    per_mode: dict[str, float | None] = {}
+    for sm in model.sampled:
+        h: float | None = None
+        if not sm.nonlinear:
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                h = float(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0])
+            h = h if math.isfinite(h) else None
+        per_mode[sm.name] = h
+    method = "monodromy of (x, z, y_d, z_d) per mode, scan every 1e-3 s then bisection (stable at scan points)"
+    known = [h for h in per_mode.values() if h is not None]
+    if len(known) < len(per_mode):
+        return PeriodicBaseline(h_star=None, h_star_modes=per_mode, method=method, certified=[],
+                                note="a mode is given by expressions: h* and the periodic certificate need linear "
+                                     "modes (the monodromy is a matrix exponential)")
+    h_star = min(known)
+    modes = [ps.Mode.make(sm.A, sm.B, sm.C, sm.K, sm.L, name=sm.name) for sm in model.sampled]
+    certified: list[PeriodicPeriod] = []
+    if not certify:
+        return PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method, certified=[],
+                                note="periodic samplers not certified in this run (--no-compare or validate; "
+                                     "analyze certifies them)")
+    for frac in PERIODIC_FRACTIONS:
+        try:
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                cert = ps.certify_periodic(modes, frac * h_star, n_lmi=8, n_verify=2000, golden_iters=8)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError):
+            continue  # a comparison never fails the analysis
+        if cert.ok and all(math.isfinite(v) for v in (cert.h, cert.tau_a_bound, cert.a, cert.mu)):
+            certified.append(PeriodicPeriod(h=cert.h, tau_a_bound=cert.tau_a_bound, decay_rate=cert.a,
+                                            jump_gain=cert.mu))
+    note = (f"periodic sampling of both channels every h (clock restarted at each switch), certified at "
+            f"{', '.join(f'{f:g}' for f in PERIODIC_FRACTIONS)} x h*; numerically verified from the Lyapunov "
+            "matrices (floating point, relative margins 1e-9), not proved in rational arithmetic")
+    return PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method, certified=certified, note=note)

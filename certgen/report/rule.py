@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from certgen.bounds.filters import FilterGains
+from certgen.certificate import PeriodicBaseline
 
 
 def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = False) -> str:
@@ -24,3 +25,16 @@ def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = F
 INTER_EVENT = ("No guaranteed positive lower bound on inter-event times is derived for this filter in the "
                "quadratic case (the paper defers to Tanwani & Teel 2015, Thm. 2, under extra assumptions); "
                "certgen simulate reports the observed minimum.")
+
+
+def periodic_text(pb: PeriodicBaseline) -> str:
+    """The periodic baseline in words: h* per mode and the certified periodic samplers with their bounds."""
+    modes = ", ".join(f"{k} {'not computed' if v is None else f'{v:.4g} s'}" for k, v in pb.h_star_modes.items())
+    if pb.h_star is None:
+        return f"Periodic sampling of both channels: h*_p = {modes}; {pb.note}."
+    head = f"Periodic sampling of both channels: h* = {pb.h_star:.4g} s (per mode: {modes}; {pb.method})."
+    if not pb.certified:
+        return f"{head} No periodic sampler certified: {pb.note}."
+    rows = "; ".join(f"every {c.h:.4g} s ({c.h / pb.h_star:.2g} h*): tau_a > {c.tau_a_bound:.4g}"
+                     for c in pb.certified)
+    return f"{head} Certified periodic samplers: {rows} ({pb.note})."

@@ -37,6 +37,12 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"chi_bar = {_f(cert.chi_bar)} (exact {_f(cert.chi_exact)}, eq. defchibar "
                   f"{_f(cert.chi_defchibar)}; set by switch {pair});  a = {_f(cert.a)} (set by mode "
                   f"'{cert.a_mode}')")
+    if cert.dwell is not None:
+        d = cert.dwell
+        low = [f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g})" for w in (d.mdt_lower, d.adt_lower)
+               if w is not None]
+        con.print(f"dwell time: certified MDT {_f(d.mdt)} (Geromel & Colaneri, every dwell >= it); destabilising "
+                  f"periodic signals found at {', '.join(low) if low else 'none'}")
     if cert.sampling is not None:
         s = cert.sampling
         st = Table(title=f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {_f(s.zeta_star)})")
@@ -47,6 +53,10 @@ def print_summary(cert: Certificate) -> None:
                                                              "rho_c", "gamma_c", "mu_c")))
         con.print(st)
         con.print(s.event_rule)
+        if s.periodic is not None:
+            from certgen.report.rule import periodic_text
+
+            con.print(periodic_text(s.periodic))
     failed = [c for c in cert.checks if c.status == "failed"]
     counts = {k: sum(c.status == k for c in cert.checks) for k in ("proved", "passed", "failed")}
     con.print(f"checks: {counts['proved']} proved, {counts['passed']} passed, {counts['failed']} failed")

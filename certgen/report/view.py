@@ -24,7 +24,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from certgen.bounds.cascade import PROP2_LATEX
-from certgen.certificate import Certificate, Check
+from certgen.certificate import Certificate, Check, DwellBrackets
 from certgen.model.core import Model
 from certgen.spec.schema import Spec
 
@@ -577,6 +577,10 @@ def _sampling(cert: Certificate) -> SamplingView | None:
         )
         others = tuple((k, v) for k, v in d.items() if k not in used and (v is None or isinstance(v, int | float)))
         modes.append(SamplingModeView(m.name, filters, events, others))
+    if s.periodic is not None:
+        from certgen.report.rule import periodic_text
+
+        texts.append(("Periodic baseline", periodic_text(s.periodic)))
     source = Prose(f"D1 ($\\beta$), D2 ($\\mu$), D3 ($\\rho$), $\\gamma$ the ISS gains of L4-L5; {FILTER_SRC}")
     return SamplingView(tuple(rows), tuple(modes), tuple(texts), source)
 
@@ -664,6 +668,19 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
     return tuple(facts)
 
 
+def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
+    """The dwell-time bracket beside the ADT bounds: the certified MDT and the destabilising signals found."""
+    rows = [BoundRow("mdt", "minimum dwell time, Geromel & Colaneri with exact matrix exponentials (every dwell "
+                     ">= T; with N0 = 1 the same claim as ADT)", d.mdt, "passed" if d.mdt is not None else "error",
+                     "P verified by eigenvalues (floating point)")]
+    for label, w in (("lower bound (MDT)", d.mdt_lower), ("lower bound (ADT)", d.adt_lower)):
+        if w is not None:
+            sig = ", ".join(f"{m} {t:.4g}" for m, t in zip(w.modes, w.dwells, strict=True))
+            rows.append(BoundRow(label, f"unstable periodic signal (N0 = {w.n0:g}): dwells {sig}", w.bound,
+                                 "lower bound", f"spectral radius of the period's monodromy {w.rho:.9g} > 1"))
+    return tuple(rows)
+
+
 def build_view(cert: Certificate, simulation: SimulationView | None = None, model: Model | None = None,
                spec: Spec | None = None) -> ReportView:
     """The view model of ``cert``.
@@ -706,6 +723,8 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
     bounds = tuple(BoundRow(str(getattr(b, "objective", "")), str(getattr(b, "construction", "")),
                             getattr(b, "tau_a_bound", None), str(getattr(b, "status", "")),
                             str(getattr(b, "detail", ""))) for b in getattr(cert, "bounds", None) or [])
+    if cert.dwell is not None:
+        bounds += _dwell_rows(cert.dwell)
     assumptions = _SAMPLED_ASSUMPTIONS if sampled else _CASCADE_ASSUMPTIONS
     return ReportView(
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",

@@ -83,6 +83,7 @@ def _tokenize(text: str, path: str) -> list[_Tok]:
                 "_": "names may not start with an underscore",
                 ":": "lambda and slicing are not allowed",
                 "=": "assignment and comparison are not allowed",
+                "^": "use ** for powers, e.g. x1**2 (^ is not an operator here)",
             }.get(ch, "allowed are numbers, declared symbols, + - * / ** ( ) , and whitelisted functions")
             raise SpecError(path, f"unexpected character {ch!r} at column {pos + 1}: {hint}")
         kind = m.lastgroup or "op"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,14 +37,36 @@ def _short(value: Any) -> str:
     return shown if len(shown) <= 60 else shown[:57] + "..."
 
 
-def _explain(err: dict[str, Any]) -> str:
+#: at most this many of pydantic's errors are listed in one message
+MAX_ERRORS = 5
+
+
+def _explain(err: dict[str, Any], suggestion: str | None = None) -> str:
     kind = err.get("type", "")
     shown = _short(err.get("input"))
     if kind == "extra_forbidden":
-        return "unknown key (not part of the spec format)"
+        hint = f"; did you mean {suggestion!r}?" if suggestion else ""
+        return f"unknown key (not part of the spec format){hint}"
     if kind == "missing":
         return "required key is missing"
     return f"{err.get('msg', 'invalid value')}; got {shown}"
+
+
+def _typo_suggestions(errors: list[dict[str, Any]]) -> dict[int, str]:
+    """For each unknown key, the missing sibling key it most likely misspells (``obsever`` -> ``observer``)."""
+    import difflib
+
+    out: dict[int, str] = {}
+    for i, err in enumerate(errors):
+        if err.get("type") != "extra_forbidden":
+            continue
+        loc = tuple(err["loc"])
+        missing = [str(e["loc"][-1]) for e in errors
+                   if e.get("type") == "missing" and tuple(e["loc"][:-1]) == loc[:-1]]
+        close = difflib.get_close_matches(str(loc[-1]), missing, n=1, cutoff=0.6)
+        if close:
+            out[i] = close[0]
+    return out
 
 
 def validate_data(data: Any, file: str, yaml: LoadedYaml | None = None) -> Spec:
@@ -67,11 +90,21 @@ def validate_data(data: Any, file: str, yaml: LoadedYaml | None = None) -> Spec:
     try:
         spec = KINDS[kind].model_validate(data)
     except ValidationError as exc:
-        errors = exc.errors()
-        first = errors[0]
-        path = _loc_to_path(tuple(first["loc"]))
-        more = f" (and {len(errors) - 1} more error(s))" if len(errors) > 1 else ""
-        raise SpecError(path, _explain(dict(first)) + more, file, line(path)) from None
+        errors: list[dict[str, Any]] = [dict(e) for e in exc.errors()]
+        typos = _typo_suggestions(errors)
+        # a misspelt key shows up twice (unknown key, missing key); lead with the unknown one and its suggestion
+        order = sorted(range(len(errors)), key=lambda i: (i not in typos, i))
+        dropped = {j for i, s in typos.items() for j, e in enumerate(errors)
+                   if e.get("type") == "missing" and tuple(e["loc"][:-1]) == tuple(errors[i]["loc"][:-1])
+                   and str(e["loc"][-1]) == s}
+        listed = [i for i in order if i not in dropped]
+        first = listed[0]
+        path = _loc_to_path(tuple(errors[first]["loc"]))
+        others = [f"{_loc_to_path(tuple(errors[i]['loc']))}: {_explain(errors[i], typos.get(i))}"
+                  for i in listed[1:MAX_ERRORS]]
+        rest = len(listed) - max(len(others) + 1, 1)
+        more = ("; also " + "; ".join(others) if others else "") + (f" (and {rest} more)" if rest > 0 else "")
+        raise SpecError(path, _explain(errors[first], typos.get(first)) + more, file, line(path)) from None
     try:
         check_shapes(spec)
     except SpecError as exc:
@@ -306,3 +339,31 @@ def _check_given(g: Any, p: str, nc: int, no: int) -> None:
 
 
 __all__ = ["LoadedSpec", "load_spec", "validate_data", "check_shapes", "expect_shape", "SampledSpec"]
+
+
+def _plain(value: Any) -> Any:
+    """Mappings, sequences and numpy arrays as the plain lists, dicts and floats a YAML file would give."""
+    if hasattr(value, "tolist") and callable(value.tolist):  # numpy arrays and scalars
+        return _plain(value.tolist())
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def load_data(data: Mapping[str, Any] | Spec, name: str = "<dict>") -> LoadedSpec:
+    """A spec given as Python data (the YAML document as a dict, numpy arrays allowed) or as a validated Spec.
+
+    The same validation as :func:`load_spec`; errors name ``name`` instead of a file and carry no line. The
+    sha256 is that of the canonical JSON of the data.
+    """
+    import json
+
+    from pydantic import BaseModel
+
+    plain = data.model_dump(mode="json", by_alias=True, exclude_unset=True) if isinstance(data, BaseModel) \
+        else _plain(data)
+    raw = json.dumps(plain, sort_keys=True, separators=(",", ":")).encode()
+    spec = validate_data(plain, name)
+    return LoadedSpec(spec=spec, file=name, sha256=hashlib.sha256(raw).hexdigest(), yaml=LoadedYaml(plain, {}))

@@ -1,0 +1,88 @@
+"""The periodic baseline in sampled certificates (issue #14 item 2): h* by monodromy and the certified periodic
+samplers, re-checked here with an independent construction of the sampled loop (scipy's expm, written apart
+from certgen.bounds.periodic_sampling)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from certgen.model.core import build_model
+from certgen.pipeline import Options, run_analysis
+from certgen.spec.load import load_spec
+from tests.helpers import SPECS
+
+
+def _loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, K: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flow F and sample map R on (x, z, y_d, z_d): x' = A x - B K z_d, z' = A z - B K z_d + L (y_d - C z)."""
+    n, ny = A.shape[0], C.shape[0]
+    F = np.zeros((3 * n + ny, 3 * n + ny))
+    F[:n, :n], F[:n, n + ny + n:] = A, -B @ K
+    F[n:2 * n, n:2 * n], F[n:2 * n, 2 * n:2 * n + ny], F[n:2 * n, 2 * n + ny:] = A - L @ C, L, -B @ K
+    R = np.eye(3 * n + ny)
+    R[2 * n:2 * n + ny, :] = 0.0
+    R[2 * n:2 * n + ny, :n] = C  # y_d := C x
+    R[2 * n + ny:, :] = 0.0
+    R[2 * n + ny:, n:2 * n] = np.eye(n)  # z_d := z
+    return F, R
+
+
+def _rho(M: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+@pytest.fixture(scope="module")
+def linear() -> tuple[object, object]:
+    loaded = load_spec(SPECS / "zhang_tanwani_2019_linear.yaml")
+    analysis = run_analysis(loaded, Options(points=1000, compare=True))
+    return analysis.model, analysis.certificate
+
+
+def test_h_star_is_where_the_limiting_mode_loses_stability(linear: tuple[object, object]) -> None:
+    model, cert = linear
+    pb = cert.sampling.periodic  # type: ignore[attr-defined]
+    assert pb is not None and pb.h_star is not None
+    assert pb.h_star == pytest.approx(min(pb.h_star_modes.values()), rel=0, abs=0)
+    for sm in model.sampled:  # type: ignore[attr-defined]
+        F, R = _loop(sm.A, sm.B, sm.C, sm.K, sm.L)
+        h = pb.h_star_modes[sm.name]
+        # stable on a grid below h*_p (the claim is "for all h' in (0, h*]" at the scan points), unstable just above
+        assert all(_rho(R @ sla.expm(F * t)) < 1 for t in np.linspace(0.02 * h, 0.995 * h, 60))
+        assert _rho(R @ sla.expm(F * 1.005 * h)) > 1
+
+
+def test_certified_periods_are_below_h_star_and_not_vacuous(linear: tuple[object, object]) -> None:
+    _, cert = linear
+    pb = cert.sampling.periodic  # type: ignore[attr-defined]
+    assert pb.certified, pb.note
+    hs = [c.h for c in pb.certified]
+    assert hs == sorted(hs, reverse=True)
+    assert all(h <= pb.h_star for h in hs) and max(hs) >= 0.1 * pb.h_star
+    assert all(c.tau_a_bound > 0 and c.decay_rate > 0 and c.jump_gain >= 1 for c in pb.certified)
+
+
+@pytest.mark.parametrize("factor", [1.05, 2.0])
+def test_switching_slower_than_the_certified_bound_is_stable(linear: tuple[object, object], factor: float) -> None:
+    """A two-mode periodic switching signal with dwell factor x the certified bound, both channels sampled every h
+    and the clock restarted at each switch (the switch resamples both channels): the cycle's monodromy contracts."""
+    model, cert = linear
+    pb = cert.sampling.periodic  # type: ignore[attr-defined]
+    for c in pb.certified:
+        T = factor * c.tau_a_bound
+        k, r = int(T // c.h), T - (T // c.h) * c.h
+        M = np.eye(_loop(*(getattr(model.sampled[0], a) for a in "ABCKL"))[0].shape[0])  # type: ignore[attr-defined]
+        for sm in model.sampled:  # type: ignore[attr-defined]
+            F, R = _loop(sm.A, sm.B, sm.C, sm.K, sm.L)
+            step = R @ sla.expm(F * c.h)
+            M = sla.expm(F * r) @ np.linalg.matrix_power(step, k) @ R @ M
+        assert _rho(M) < 1, (c.h, T)
+
+
+def test_a_nonlinear_mode_gets_no_h_star_and_says_why() -> None:
+    model = build_model(load_spec(SPECS / "zhang_tanwani_2019.yaml").spec)
+    from certgen.pipeline.sampled import periodic_baseline
+
+    pb = periodic_baseline(model)
+    assert pb.h_star is None and pb.certified == [] and "expressions" in pb.note
+    assert any(v is None for v in pb.h_star_modes.values()) and any(v is not None for v in pb.h_star_modes.values())
