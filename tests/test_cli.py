@@ -279,3 +279,18 @@ def test_help_does_not_import_heavy_modules(args: list[str]) -> None:
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "[]"
+
+
+def test_a_closed_pipe_keeps_the_analysis_exit_code() -> None:
+    """`certgen analyze X | head -1` exits with the verdict's code, not rich's 1 (the not-certified code)."""
+    import subprocess
+    import sys
+
+    spec = ROOT / "specs" / "cascade_jumps.yaml"
+    for extra, code in (([], 0), (["--tau-a", "0.01"], 1)):
+        with subprocess.Popen([sys.executable, "-m", "certgen", "analyze", str(spec), "--no-compare", "--points",
+                               "500", *extra], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL) as proc:
+            assert proc.stdout is not None
+            proc.stdout.readline()
+            proc.stdout.close()  # the reader goes away after one line
+            assert proc.wait(timeout=300) == code

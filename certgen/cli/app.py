@@ -27,6 +27,22 @@ def _err(msg: str) -> None:
     typer.echo(msg, err=True)
 
 
+def _stdout_gone() -> None:
+    """The reader closed the pipe (``certgen analyze X | head -1``): drop the rest of the output and keep the
+    analysis' own exit code (click would otherwise exit 1, the not-certified code)."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+
+
+def _say(text: str) -> None:
+    try:
+        typer.echo(text)
+    except BrokenPipeError:
+        _stdout_gone()
+
+
 def _version(value: bool) -> None:
     if value:
         from certgen import __version__
@@ -87,7 +103,10 @@ def analyze(
     cert = res.analysis.certificate
     from certgen.report.summary import print_summary
 
-    print_summary(cert)
+    try:
+        print_summary(cert)
+    except BrokenPipeError:
+        _stdout_gone()
     if out is not None:
         try:
             from certgen.report import write_reports
@@ -97,9 +116,9 @@ def analyze(
                 from certgen.pipeline.run import embed_simulation
 
                 sim_view, sim_msg = embed_simulation(res.analysis, out)
-                typer.echo(sim_msg)
+                _say(sim_msg)
             for path in write_reports(cert, out, formats, sim_view, res.analysis.model, res.analysis.loaded.spec):
-                typer.echo(f"wrote {path}")
+                _say(f"wrote {path}")
         except OSError as exc:
             _err(f"cannot write reports to {out}: {exc}")
             raise typer.Exit(ExitCode.FAILURE) from None
@@ -165,7 +184,8 @@ def simulate(
     n0: Annotated[float | None, typer.Option("--n0", help="Chatter bound N0 (default: dwell.N0).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the random switching signal.")] = 0,
     switch_list: Annotated[Path | None, typer.Option("--switch-list", help="CSV time,mode (--switching list).")] = None,
-    eta0: Annotated[float | None, typer.Option("--eta0", help="Initial eta_o = eta_c > 0 (default: eta0).")] = None,
+    eta0: Annotated[float | None, typer.Option("--eta0", help="Initial eta_o = eta_c > 0 (default: the "
+                                                              "certificate's eta0).")] = None,
     max_events: Annotated[int, typer.Option("--max-events", min=1, help="Zeno guard: total events.")] = 100_000,
     period: Annotated[float | None, typer.Option(help="Baseline: sample both channels every PERIOD instead.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 2000,

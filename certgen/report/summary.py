@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
 from certgen.certificate import Certificate
 
 
@@ -14,7 +17,15 @@ def print_summary(cert: Certificate) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    con = Console(highlight=False, soft_wrap=True)
+    class _Console(Console):
+        def on_broken_pipe(self) -> None:
+            # the reader closed the pipe (`certgen analyze X | head -1`): stop printing but keep the command's
+            # exit code; rich's default exits 1, which is the not-certified code
+            self.quiet = True
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+
+    con = _Console(highlight=False, soft_wrap=True)
     colour = "green" if cert.verdict == "certified" else "red"
     scope = " [bold yellow](REGIONAL: on the declared region only)[/bold yellow]" if cert.regional else ""
     con.print(f"[bold]{cert.spec.name}[/bold] ({cert.kind}): [bold {colour}]{cert.verdict}[/bold {colour}]{scope}")
