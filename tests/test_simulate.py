@@ -321,12 +321,12 @@ def test_periodic_baseline_bisection(di):
 def test_a_rounding_sized_interval_is_not_an_integration_failure():
     """Switch times are sums of floats: an interval [t, t + 1 ulp] must end at once, not abort with 'step
     size below machine precision' (this failed on cascade_three_mode's default dwell 0.0963342052)."""
-    from certgen.simulate.engine import _flow
+    from certgen.simulate.engine import flow
 
     t0 = 0.0963342052
     t1 = np.nextafter(t0, 1.0)
     s0 = np.array([1.0, -2.0])
-    out = _flow(lambda t, y: -y, t0, t1, s0, SimOptions(), [], 1.0, None)
+    out = flow(lambda t, y: -y, t0, t1, s0, SimOptions(), [], 1.0, None)
     assert out.t[-1] == t1 and np.array_equal(out.y[:, -1], s0)
 
 

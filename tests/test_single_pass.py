@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 import certgen.model.core as core
 import certgen.pipeline.api as api
+import certgen.simulate.engine as engine
 import certgen.spec.load as load
 from certgen.cli.app import app
 
@@ -31,6 +32,7 @@ def _counting(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
     counted_build = wrap("build_model", core.build_model)
     monkeypatch.setattr(core, "build_model", counted_build)
     monkeypatch.setattr(api, "build_model", counted_build)
+    monkeypatch.setattr(engine, "build_model", counted_build)
     return counts
 
 
@@ -76,3 +78,17 @@ def test_each_design_is_computed_once_per_analysis(spec: str, monkeypatch: pytes
     analyze(SPECS / spec, Options(points=500))
     assert seen and len(seen) == len(set(seen))
     assert searches and len(searches) == len(set(searches))
+
+
+def test_analyze_with_simulation_and_simulate_read_and_build_once(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    counts = _counting(monkeypatch)
+    spec = str(SPECS / "cascade_two_mode.yaml")
+    res = CliRunner().invoke(app, ["analyze", spec, "-o", str(tmp_path / "a"), "--format", "md", "--no-compare",
+                                   "--points", "500", "--simulate"])
+    assert res.exit_code == 0, res.output
+    assert counts == {"load_spec": 1, "build_model": 1}
+    counts.update(load_spec=0, build_model=0)
+    res = CliRunner().invoke(app, ["simulate", spec, "--points", "500", "--t-final", "5"])
+    assert res.exit_code == 0, res.output
+    assert counts == {"load_spec": 1, "build_model": 1}

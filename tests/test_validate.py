@@ -267,3 +267,20 @@ def test_github_workflow_runs_validate_with_junit() -> None:
     runs = [s.get("run", "") for job in wf["jobs"].values() for s in job["steps"]]
     assert any("certgen validate" in r and "--junit" in r for r in runs)
     assert any("--format github" in r for r in runs)
+
+
+def test_jobs_give_the_same_lines_and_junit_in_the_same_order(tmp_path: Path) -> None:
+    """validate --jobs 2 runs the specs in worker processes; the output and the JUnit cases keep the order and
+    the bytes of --jobs 1 (JUnit times aside, which are measured)."""
+    import re
+
+    specs = [str(SPECS / n) for n in ("cascade_jumps.yaml", "sampled_double_integrator.yaml",
+                                      "cascade_two_mode.yaml")] + [str(BAD / "empty_file.yaml")]
+    outs = {}
+    for jobs in ("1", "2"):
+        junit = tmp_path / f"j{jobs}.xml"
+        res = CliRunner().invoke(app, ["validate", *specs, "--points", "500", "--jobs", jobs, "--junit", str(junit)])
+        assert res.exit_code == 2, res.output  # the bad file wins (2 over 3 over 1 over 0)
+        outs[jobs] = (res.output, re.sub(r'time="[0-9.]+"', 'time=""', junit.read_text()))
+    assert outs["1"] == outs["2"]
+    assert [line.split()[1] for line in outs["1"][0].splitlines()] == specs

@@ -149,13 +149,16 @@ def validate(
              "grew or a lost 'certified' verdict is a regression (exit 1).")] = None,
     tolerance: Annotated[float, typer.Option(min=0.0, help="Relative growth of tau_a_bound allowed "
                                                            "against --baseline.")] = 1e-6,
+    jobs: Annotated[int | None, typer.Option("--jobs", min=1, help="Worker processes (default: the CPUs this "
+                                             "process may use); the output is the same for any number.")] = None,
     compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the side-by-side bounds "
                                           "(slower; the verdict and bound do not depend on them).")] = False,
 ) -> None:
     """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
-    from certgen.cli.validate import run_validate
+    from certgen.cli.validate import default_jobs, run_validate
 
-    raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare))
+    raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare,
+                                  jobs if jobs is not None else default_jobs()))
 
 
 @app.command()

@@ -9,17 +9,19 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import time
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import typer
 
 from certgen.errors import ExitCode
-from certgen.pipeline.run import run_spec
+from certgen.pipeline.run import RunResult, run_spec
 
 if TYPE_CHECKING:
     from certgen.certificate import Certificate
@@ -113,8 +115,26 @@ def _printable(text: str) -> str:
     return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
+def default_jobs() -> int:
+    """The CPUs this process may use (its affinity mask, not the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _analyze_one(args: tuple[str, int, bool]) -> tuple[RunResult, float]:
+    """One spec of a validate run, in a worker process: the result without its Analysis (which holds compiled
+    callables that do not pickle) and the wall time."""
+    file, points, compare = args
+    start = time.perf_counter()
+    res = run_spec(Path(file), None, points, None, compare)
+    return replace(res, analysis=None), time.perf_counter() - start
+
+
 def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
-                 baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False) -> ExitCode:
+                 baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False,
+                 jobs: int = 1) -> ExitCode:
     """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0).
 
     Parameters
@@ -132,6 +152,9 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         Folder of stored certificates ``<spec name>.json``; see :func:`compare_baseline`.
     tolerance:
         Relative growth of ``tau_a_bound`` allowed against the baseline.
+    jobs:
+        Worker processes; the specs are independent, and the lines, the JUnit cases and the exit code come out
+        in the order of ``files`` whatever the number of jobs.
     """
     if fmt not in ("text", "github"):
         typer.echo(f"validate: --format takes text or github (got {fmt!r})", err=True)
@@ -146,10 +169,10 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     suite = ET.Element("testsuite", name="certgen-validate", tests=str(len(files)))
     failures = errors = 0
     total = 0.0
-    for f in files:
-        start = time.perf_counter()
-        res = run_spec(f, None, points, None, compare)
-        elapsed = time.perf_counter() - start
+    tasks = [(str(f), points, compare) for f in files]
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(files))) if jobs > 1 and len(files) > 1 else None
+    outcomes = pool.map(_analyze_one, tasks) if pool is not None else map(_analyze_one, tasks)
+    for f, (res, elapsed) in zip(files, outcomes, strict=True):
         total += elapsed
         code, cert = res.code, res.cert
         if cert is not None:
@@ -182,6 +205,8 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         else:
             # a passing case still says what it passed with (CI dashboards show system-out)
             ET.SubElement(case, "system-out").text = _xml(detail)
+    if pool is not None:
+        pool.shutdown()
     suite.set("failures", str(failures))
     suite.set("errors", str(errors))
     suite.set("time", f"{total:.3f}")

@@ -100,7 +100,7 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
         if switch_list is not None:
             options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
         with ProgressBar() as bar:
-            sim = simulate(res.analysis.loaded, res.analysis.certificate, options, bar)
+            sim = simulate(res.analysis.loaded, res.analysis.certificate, options, bar, res.analysis.model)
     except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
         code, msg = classify(exc, str(spec), "bad input")
         return code, "", msg
@@ -130,7 +130,7 @@ def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | No
     tau = 1.01 * cert.tau_a_bound if cert.tau_a_bound > 0 else 1.0
     t_final = min(3.5 * tau, EMBED_T_MAX)
     try:
-        res = simulate(analysis.loaded, cert, SimOptions(tau_a=tau, t_final=t_final))
+        res = simulate(analysis.loaded, cert, SimOptions(tau_a=tau, t_final=t_final), model=analysis.model)
         files = write_outputs(res, out / "simulation")
     except CertgenError as exc:
         return None, f"simulation failed: {exc}"
@@ -154,4 +154,4 @@ def simulate_path(path: str | Path, options: SimOptions | None = None, points: i
     from certgen.spec.load import load_spec
 
     analysis = run_analysis(load_spec(path), Options(points=points))
-    return simulate(analysis.loaded, analysis.certificate, options, progress), analysis.certificate
+    return simulate(analysis.loaded, analysis.certificate, options, progress, analysis.model), analysis.certificate

@@ -351,7 +351,7 @@ def _scaled_atol(s: Array, atol: float, n_filters: int) -> Array:
     return out
 
 
-def _flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
+def flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
           events: list[Callable[[float, Array], float]], max_step: float, first_step: float | None,
           n_filters: int = 0) -> _Flow:
     """Integrate from t0 until t1 or the first upward zero crossing of an event function.
@@ -528,7 +528,7 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
             else:
                 rhs = _sampled_rhs(fn, g, n, u, yd, zd_now)
                 evs = _sampled_events(fn, g, n, yd, zd_now) if period is None else []
-                fl = _flow(rhs, t, t_end, state, opt, evs, max_step, h_guess, n_filters=2)
+                fl = flow(rhs, t, t_end, state, opt, evs, max_step, h_guess, n_filters=2)
             ts, ys, h_guess = fl.t, fl.y, fl.step or h_guess
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a), xd.copy(), zd.copy()))
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
@@ -617,7 +617,7 @@ def _run_cascade(model: Model, opt: SimOptions, sig: SwitchingSignal, t_final: f
     for k, t_end in enumerate(bounds):
         if t_end > t:
             rhs = _cascade_rhs(model.modes[p], nc, nd, d if amp else None)
-            fl = _flow(rhs, t, t_end, state, opt, [], max_step, None)
+            fl = flow(rhs, t, t_end, state, opt, [], max_step, None)
             ts, ys = fl.t, fl.y
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a)))
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
@@ -776,7 +776,7 @@ def _statistics(res_kind: str, cols: tuple[str, ...], data: Array, events: list[
 
 
 def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None = None,
-             progress: Callable[[float, float], None] | None = None) -> SimResult:
+             progress: Callable[[float, float], None] | None = None, model: Model | None = None) -> SimResult:
     """Simulate the certified hybrid closed loop of ``loaded`` and check W along the solution.
 
     Parameters
@@ -789,6 +789,8 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
         :class:`SimOptions`.
     progress:
         Called with (t, t_final) after each integrated flow interval (the CLI draws a progress bar).
+    model:
+        The analysis' own Model of ``loaded`` (built here when not given).
 
     Raises
     ------
@@ -803,7 +805,7 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     and of the proof of Theorem 2 (constwp2), ADT definition (defADT).
     """
     opt = options or SimOptions()
-    model = build_model(loaded.spec)
+    model = model if model is not None else build_model(loaded.spec)
     sampled = model.kind != "cascade"
     if sampled and cert.sampling is None:
         raise SimulationError("the certificate carries no sampling gains (the design failed: "
