@@ -677,7 +677,7 @@ def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
         if w is not None:
             sig = ", ".join(f"{m} {t:.4g}" for m, t in zip(w.modes, w.dwells, strict=True))
             rows.append(BoundRow(label, f"unstable periodic signal (N0 = {w.n0:g}): dwells {sig}", w.bound,
-                                 "lower bound", f"spectral radius of the period's monodromy {w.rho:.9g} > 1"))
+                                 "passed", f"a lower bound: the monodromy has spectral radius {w.rho:.9g} > 1"))
     return tuple(rows)
 
 
