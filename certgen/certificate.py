@@ -196,6 +196,7 @@ class Certificate(_Frozen):
         "unsampled loop)")
     regional: bool = Field(False, description="true when the certificate holds only on a declared region")
     region: RegionCert | None = None
+    guarantee: str = Field("", description="what the certificate guarantees, in one sentence, with the price")
     dwell: DwellBrackets | None = Field(None, description="minimum dwell-time certificate and worst-case lower "
                                                           "bounds (linear cascades, with the comparisons)")
     checks: list[Check]

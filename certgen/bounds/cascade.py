@@ -262,3 +262,25 @@ def switch_bound(model: Model, gains: list[ModeGains], epsilon: float | None) ->
         tau = round_up(math.log(chi_bar) / a) if chi_bar > 1 else 0.0
     return SwitchBound(tuple(pairs), chi_exact_max, chi_def, chi_bar, (setter.source, setter.target), rho, eps,
                        a, a_mode, tau)
+
+
+def iss_estimate(gains: Sequence[ModeGains], chi_bar: float, a: float, n0: float,
+                 tau_a: float) -> tuple[float, float, float]:
+    """Constants (c, r, g) of |z(t)| <= c e^{-r t} |z(0)| + g sup|d| for every ADT(tau_a, N0) signal, z = (x, e).
+
+    Between switches V' <= -a V + gamma |d|^2; at a switch V_q <= chi V_p. With N(t, s) <= N0 + (t - s)/tau_a,
+    V(t) <= chi^N0 e^{-lam t} V(0) + chi^N0 gamma sup|d|^2 / lam with lam = a - ln(max(chi, 1))/tau_a, and
+    lambda_min(M) |z|^2 <= V <= lambda_max(M) |z|^2 give c = sqrt(chi^N0 lmax/lmin), r = lam/2,
+    g = sqrt(chi^N0 gamma/(lam lmin)) (docs/derivations.md §3, "The ISS estimate"). Identity-type jumps only
+    (no d in the jumps); needs lam > 0.
+    """
+    chi = max(chi_bar, 1.0)
+    lam = a - math.log(chi) / tau_a
+    if not lam > 0:
+        raise ValueError(f"tau_a = {tau_a:g} is not above ln(chi)/a = {math.log(chi) / a:g}")
+    lo = min(_lmin(g.M()) for g in gains)
+    hi = max(_lmax(g.M()) for g in gains)
+    gamma = max(g.gamma_p for g in gains)
+    grow = chi**n0
+    return (math.sqrt(grow * hi / lo) * (1 + SAFETY), lam / 2 * (1 - SAFETY),
+            math.sqrt(grow * gamma / (lam * lo)) * (1 + SAFETY))

@@ -190,6 +190,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         chi_bar=sb.chi_bar, chi_exact=sb.chi_exact, chi_defchibar=sb.chi_defchibar,
         chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
         a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
+        guarantee=_guarantee(model, gains, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons)),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, dwell=dwell_brackets(model, float(spec.dwell.N0)) if options.compare else None,
         checks=checks, V=sym.V, W=sym.W, solver=solver_info())
@@ -294,3 +295,24 @@ def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
             "search (spectral radius of the monodromy > 1); the true critical values lie between.")
     return DwellBrackets(mdt=mdt.T if mdt.status == "verified" else None, mdt_method=mdt.method,
                          mdt_lower=mdt_lower, adt_lower=adt_lower, note=note)
+
+
+def _guarantee(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, n0: float, regional: bool,
+               failed: bool) -> str:
+    """The certificate's claim in one sentence, with the ISS estimate it gives at twice the bound."""
+    from certgen.bounds.cascade import iss_estimate
+
+    if failed or sb.tau_a_bound is None or sb.a is None:
+        return "nothing is certified (see the reasons)"
+    T = sb.tau_a_bound
+    head = (f"every switching signal with average dwell time tau_a > {T:.4g} (for every N0) keeps the switched "
+            "cascade ISS from d")
+    if regional:
+        return head + ", on the declared region only (see the region statement)"
+    if model.jumps_carry_d:
+        return head + " (Theorem 1; the jumps carry d, so no closed-form estimate is given here)"
+    tau = 2 * T if T > 0 else 1.0
+    c, r, g = iss_estimate(gains, sb.chi_bar, sb.a, n0, tau)
+    return (f"{head}; at tau_a = {tau:.4g} with N0 = {n0:g}: |(x, e)(t)| <= {c:.3g} e^(-{r:.3g} t) |(x, e)(0)| + "
+            f"{g:.3g} sup|d| (time in the spec's units; the rate falls to 0 and the gain grows without bound as "
+            "tau_a approaches the bound)")

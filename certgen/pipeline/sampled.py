@@ -292,6 +292,11 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         verdict="not-certified" if reasons else "certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
         chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
         a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
+        guarantee=("nothing is certified (see the reasons)" if reasons or tau_bound is None else
+                   f"with the event rule monitored continuously, every switching signal with average dwell time "
+                   f"tau_a > {tau_bound:.4g} (for every N0) makes the closed loop globally asymptotically stable "
+                   "(Theorem 2: stability, not ISS; no minimum inter-event time is guaranteed)"
+                   + (", on the declared region only" if region_cert is not None else "")),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, W=sym.W, **base)
 

@@ -32,6 +32,8 @@ def print_summary(cert: Certificate) -> None:
     bound = "none" if cert.tau_a_bound is None else f"tau_a > {cert.tau_a_bound:.6g}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
     con.print(f"certified ADT bound: {bound}{prop}   ({cert.theorem})")
+    if cert.guarantee:
+        con.print(f"guarantee: {cert.guarantee}")
     if cert.region is not None:
         con.print(f"[yellow]{cert.region.statement}[/yellow]")
     for r in cert.reasons:

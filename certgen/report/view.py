@@ -217,6 +217,7 @@ class ReportView:
     tau_a: float | None
     tau_a_certified: bool | None
     theorem: str
+    guarantee: str
     condition: Math
     system: SystemView
     assumptions: tuple[Assumption, ...]
@@ -729,6 +730,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
     return ReportView(
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
         reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
+        guarantee=cert.guarantee,
         theorem=cert.theorem, condition=_condition(cert, sampled, eps), system=system,
         assumptions=tuple(Assumption(label, Prose(text)) for label, text in assumptions),
         formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,

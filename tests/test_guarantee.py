@@ -1,0 +1,56 @@
+"""The guarantee sentence (issue #17 item 1) and the ISS estimate it states: |z(t)| <= c e^{-r t}|z(0)| + g sup|d|
+at tau_a = 2 x the bound, checked along simulated solutions of the cascade (scipy, independent of certgen's
+simulator) switched every 2T with a bounded disturbance, from several initial states."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from certgen.pipeline import Options, run_analysis
+from certgen.spec.load import load_spec
+from tests.helpers import SPECS
+
+
+def test_the_iss_estimate_holds_along_switched_solutions() -> None:
+    analysis = run_analysis(load_spec(SPECS / "cascade_two_mode.yaml"), Options(points=500, compare=False))
+    cert, model = analysis.certificate, analysis.model
+    T = cert.tau_a_bound
+    assert T is not None and T > 0
+    m = re.search(r"at tau_a = ([0-9.e+-]+) with N0 = ([0-9.]+): \|\(x, e\)\(t\)\| <= ([0-9.e+-]+) e\^\(-([0-9.e+-]+) t\)"
+                  r" \|\(x, e\)\(0\)\| \+ ([0-9.e+-]+) sup\|d\|", cert.guarantee)
+    assert m, cert.guarantee
+    tau, c, r, g = float(m[1]), float(m[3]), float(m[4]), float(m[5])
+    assert tau == pytest.approx(2 * T, rel=1e-3) and "for every N0" in cert.guarantee
+    mats = [np.block([[md.A, md.B], [np.zeros((md.F.shape[0], md.A.shape[0])), md.F]]) for md in model.modes]
+    Es = [np.vstack([np.zeros((md.A.shape[0], md.G.shape[1])), md.G]) for md in model.modes]
+    rng = np.random.default_rng(0)
+    dmax = 0.3
+    for trial in range(4):
+        z = rng.normal(size=mats[0].shape[0])
+        z0 = float(np.linalg.norm(z))
+        t0, worst = 0.0, -np.inf
+        for k in range(6):  # a periodic signal with dwell tau: ADT(tau, N0) for every N0 >= 1
+            A, E = mats[k % 2], Es[k % 2]
+            w = rng.uniform(0.5, 3.0, size=E.shape[1])
+
+            def rhs(t: float, s: np.ndarray, A: np.ndarray = A, E: np.ndarray = E, w: np.ndarray = w) -> np.ndarray:
+                return A @ s + E @ (dmax * np.sin(w * t))
+
+            sol = solve_ivp(rhs, (t0, t0 + tau), z, rtol=1e-9, atol=1e-12, dense_output=True)
+            ts = np.linspace(t0, t0 + tau, 200)
+            norms = np.linalg.norm(sol.sol(ts), axis=0)
+            bound = c * np.exp(-r * ts) * z0 + g * dmax
+            worst = max(worst, float(np.max(norms / bound)))
+            z, t0 = sol.y[:, -1], t0 + tau
+        assert worst <= 1.0, (trial, worst)
+
+
+def test_a_sampled_certificate_says_stability_not_iss() -> None:
+    analysis = run_analysis(load_spec(SPECS / "zhang_tanwani_2019_linear.yaml"), Options(points=500, compare=False))
+    text = analysis.certificate.guarantee
+    assert "globally asymptotically stable" in text and "not ISS" in text and "monitored continuously" in text
+    assert f"{analysis.certificate.tau_a_bound:.4g}" in text
