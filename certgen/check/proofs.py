@@ -120,39 +120,9 @@ def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[Fi
             out.append(skipped("beta < lambda c0 or mu <= 0, so the exact reduction does not apply"))
             continue
         A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
-        Pc, Po, w = X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight)
-        eye_n, Z0 = X.eye(n), X.zeros
-
-        def row(*blocks: X.Q) -> X.Q:
-            return X.block([list(blocks)])
-
-        Xm = row(eye_n, Z0(n, n), Z0(n, ny), Z0(n, n))
-        Em = row(Z0(n, n), eye_n, Z0(n, ny), Z0(n, n))
-        Dy = row(Z0(ny, n), Z0(ny, n), X.eye(ny), Z0(ny, n))
-        Dz = row(Z0(n, n), Z0(n, n), Z0(n, ny), eye_n)
-        BK = X.mul(B, K)
-        neg = Fraction(-1)
-        Xdot = X.add(X.mul(A, Xm), X.scale(neg, X.mul(BK, X.add(Xm, Em, Dz))))
-        Edot = X.add(X.mul(X.add(A, X.scale(neg, X.mul(L, C))), Em), X.mul(L, Dy))
-        Y = X.mul(C, Xm)
-        Zs = X.add(Xm, Em)
-
-        def gram(U: X.Q, P: X.Q | None = None, V: X.Q | None = None) -> X.Q:
-            V = U if V is None else V
-            return X.mul(X.tr(U), V if P is None else X.mul(P, V))
-
-        def sym(M: X.Q) -> X.Q:
-            return X.scale(Fraction(1, 2), X.add(M, X.tr(M)))
-
-        vp = X.add(X.scale(w, gram(Em, Po)), gram(Xm, Pc))
-        vdot = sym(X.add(X.scale(2 * w, gram(Em, Po, Edot)), X.scale(Fraction(2), gram(Xm, Pc, Xdot))))
-        eta_o = X.scale(1 / mu_o**2, gram(Dy))
-        eta_c = X.scale(1 / mu_c**2, gram(Dz))
-        eo = X.add(X.scale(-beta_o, eta_o), X.scale(Fraction(f.rho_o), gram(Y)),
-                   X.scale(Fraction(f.gammaf_o), gram(Dy)))
-        ec = X.add(X.scale(-beta_c, eta_c), X.scale(Fraction(f.rho_c) / 4, gram(Zs)),
-                   X.scale(Fraction(f.gammaf_c), gram(Dz)))
-        N = X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), X.scale(neg, X.add(vdot, eo, ec)))
+        N = exact_flow_matrix(A, X.mul(B, K), C, L, X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight),
+                              (beta_o, Fraction(f.rho_o), Fraction(f.gammaf_o), mu_o),
+                              (beta_c, Fraction(f.rho_c), Fraction(f.gammaf_c), mu_c), r)
         out.append(_check(name, sm.name, X.psd(N), len(N)))
     names = [g.name for g in gains]
     Ms = {g.name: _M(g) for g in gains}
@@ -163,3 +133,48 @@ def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[Fi
                 D = X.add(X.scale(c, Ms[p]), X.scale(Fraction(-1), Ms[q]))
                 out.append(_check("switch (G_sw): max(chi, 1) M_p - M_q >= 0", f"{p}->{q}", X.psd(D), len(D)))
     return out
+
+
+def exact_flow_matrix(A: X.Q, BK: X.Q, C: X.Q, L: X.Q, Pc: X.Q, Po: X.Q, w: Fraction,
+                      out_filter: tuple[Fraction, Fraction, Fraction, Fraction],
+                      in_filter: tuple[Fraction, Fraction, Fraction, Fraction], r: Fraction) -> X.Q:
+    """N of docs/derivations.md §5 "The flow-set matrix" in v = (x, e, d_y, d_z), in rational arithmetic.
+
+    ``out_filter`` and ``in_filter`` are (beta, rho, gamma^f, mu) of eta_o and eta_c; the claim
+    d/dt(V_p + eta_o + eta_c) <= -r (V_p + eta_o + eta_c) on the flow set holds iff N >= 0 (given beta >= r).
+    The one exact home of this formula: the proofs and ``certgen verify`` both call it.
+    """
+    beta_o, rho_o, gammaf_o, mu_o = out_filter
+    beta_c, rho_c, gammaf_c, mu_c = in_filter
+    n, ny = len(A), len(C)
+    eye_n, Z0 = X.eye(n), X.zeros
+
+    def row(*blocks: X.Q) -> X.Q:
+        return X.block([list(blocks)])
+
+    Xm = row(eye_n, Z0(n, n), Z0(n, ny), Z0(n, n))
+    Em = row(Z0(n, n), eye_n, Z0(n, ny), Z0(n, n))
+    Dy = row(Z0(ny, n), Z0(ny, n), X.eye(ny), Z0(ny, n))
+    Dz = row(Z0(n, n), Z0(n, n), Z0(n, ny), eye_n)
+    neg = Fraction(-1)
+    Xdot = X.add(X.mul(A, Xm), X.scale(neg, X.mul(BK, X.add(Xm, Em, Dz))))
+    Edot = X.add(X.mul(X.add(A, X.scale(neg, X.mul(L, C))), Em), X.mul(L, Dy))
+    Y = X.mul(C, Xm)
+    Zs = X.add(Xm, Em)
+
+    def gram(U: X.Q, P: X.Q | None = None, V: X.Q | None = None) -> X.Q:
+        V = U if V is None else V
+        return X.mul(X.tr(U), V if P is None else X.mul(P, V))
+
+    def sym(M: X.Q) -> X.Q:
+        return X.scale(Fraction(1, 2), X.add(M, X.tr(M)))
+
+    vp = X.add(X.scale(w, gram(Em, Po)), gram(Xm, Pc))
+    vdot = sym(X.add(X.scale(2 * w, gram(Em, Po, Edot)), X.scale(Fraction(2), gram(Xm, Pc, Xdot))))
+    eta_o = X.scale(1 / mu_o**2, gram(Dy))
+    eta_c = X.scale(1 / mu_c**2, gram(Dz))
+    eo = X.add(X.scale(-beta_o, eta_o), X.scale(rho_o, gram(Y)),
+               X.scale(gammaf_o, gram(Dy)))
+    ec = X.add(X.scale(-beta_c, eta_c), X.scale(rho_c / 4, gram(Zs)),
+               X.scale(gammaf_c, gram(Dz)))
+    return X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), X.scale(neg, X.add(vdot, eo, ec)))

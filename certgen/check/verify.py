@@ -36,6 +36,7 @@ from typing import Literal
 import numpy as np
 
 from certgen.certificate import Certificate, ModeCert, SamplingMode
+from certgen.check.proofs import exact_flow_matrix
 from certgen.errors import ExitCode, SpecError
 from certgen.model.core import CascadeMode, Model, SampledMode
 from certgen.numeric import Array
@@ -513,37 +514,9 @@ class _Checker:
 
     def flow_matrix(self, Pc: X.Q, Po: X.Q, w: Fraction, A: X.Q, C: X.Q, L: X.Q, BK: X.Q, f: SamplingMode,
                     r: Fraction) -> X.Q:
-        """N of derivations §5 "The flow-set matrix", in v = (x, e, d_y, d_z), exactly (as proofs.prove_sampled)."""
-        n, ny = len(A), len(C)
-        Z0 = X.zeros
-        eye_n = X.eye(n)
-
-        def row(*blocks: X.Q) -> X.Q:
-            return X.block([list(blocks)])
-
-        Xm = row(eye_n, Z0(n, n), Z0(n, ny), Z0(n, n))
-        Em = row(Z0(n, n), eye_n, Z0(n, ny), Z0(n, n))
-        Dy = row(Z0(ny, n), Z0(ny, n), X.eye(ny), Z0(ny, n))
-        Dz = row(Z0(n, n), Z0(n, n), Z0(n, ny), eye_n)
-        Xdot = X.add(X.mul(A, Xm), _neg(X.mul(BK, X.add(Xm, Em, Dz))))
-        Edot = X.add(X.mul(X.add(A, _neg(X.mul(L, C))), Em), X.mul(L, Dy))
-        Y, Zs = X.mul(C, Xm), X.add(Xm, Em)
-
-        def gram(U: X.Q, P: X.Q | None = None, V: X.Q | None = None) -> X.Q:
-            V = U if V is None else V
-            return X.mul(X.tr(U), V if P is None else X.mul(P, V))
-
-        def sym(M: X.Q) -> X.Q:
-            return X.scale(Fraction(1, 2), X.add(M, X.tr(M)))
-
-        vp = X.add(X.scale(w, gram(Em, Po)), gram(Xm, Pc))
-        vdot = sym(X.add(X.scale(2 * w, gram(Em, Po, Edot)), X.scale(Fraction(2), gram(Xm, Pc, Xdot))))
-        mu_o, mu_c = _f(f.mu_o), _f(f.mu_c)
-        eta_o = X.scale(1 / mu_o**2, gram(Dy))
-        eta_c = X.scale(1 / mu_c**2, gram(Dz))
-        eo = X.add(X.scale(-_f(f.beta_o), eta_o), X.scale(_f(f.rho_o), gram(Y)), X.scale(_f(f.gamma_o), gram(Dy)))
-        ec = X.add(X.scale(-_f(f.beta_c), eta_c), X.scale(_f(f.rho_c) / 4, gram(Zs)), X.scale(_f(f.gamma_c), gram(Dz)))
-        return X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), _neg(X.add(vdot, eo, ec)))
+        """N of derivations §5 "The flow-set matrix" from the certificate's own filter numbers, exactly."""
+        return exact_flow_matrix(A, BK, C, L, Pc, Po, w, (_f(f.beta_o), _f(f.rho_o), _f(f.gamma_o), _f(f.mu_o)),
+                                 (_f(f.beta_c), _f(f.rho_c), _f(f.gamma_c), _f(f.mu_c)), r)
 
     def sampled_vertex_flow(self, name: str, where: str, mc: ModeCert, sm: SampledMode, f: SamplingMode,
                             r: float) -> None:
