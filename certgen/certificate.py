@@ -169,7 +169,14 @@ class SpecRef(_Frozen):
     sha256: str
 
 
+#: the version of the certificate JSON contract; CHANGELOG.md says what each one changed. Baselines stored
+#: with an older version stay comparable: ``validate --baseline`` reads only verdict, tau_a_bound and regional,
+#: which every version has.
+SCHEMA_VERSION = 2
+
+
 class Certificate(_Frozen):
+    schema_version: int = Field(SCHEMA_VERSION, description="version of this JSON contract (CHANGELOG.md)")
     certgen_version: str
     spec: SpecRef
     kind: str

@@ -262,6 +262,26 @@ def test_pre_commit_hook() -> None:
     assert not files.search("specs/readme.md")
 
 
+def test_github_workflow_installs_certgen_from_its_repository(tmp_path: Path) -> None:
+    """The workflow's install step, run here with this checkout as the source, resolves to this package."""
+    import os
+    import subprocess
+    import sys
+
+    wf = YAML(typ="safe", pure=True).load((ROOT / "docs" / "ci" / "certgen.yml").read_text())
+    (install,) = [s["run"] for job in wf["jobs"].values() for s in job["steps"] if "pip install" in s.get("run", "")]
+    assert "${CERTGEN_SOURCE}" in install and "certgen @" in install
+    cmd = install.replace("${CERTGEN_SOURCE}", f"file://{ROOT}").replace("python -m pip", f"{sys.executable} -m pip")
+    report = tmp_path / "report.json"
+    res = subprocess.run(f"{cmd} --dry-run --no-deps --quiet --report {report}", shell=True, capture_output=True,
+                         text=True, timeout=600, env={**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"})
+    assert res.returncode == 0, res.stderr
+    import json
+
+    names = [i["metadata"]["name"] for i in json.loads(report.read_text())["install"]]
+    assert names == ["certgen"]
+
+
 def test_github_workflow_runs_validate_with_junit() -> None:
     wf = YAML(typ="safe", pure=True).load((ROOT / "docs" / "ci" / "certgen.yml").read_text())
     runs = [s.get("run", "") for job in wf["jobs"].values() for s in job["steps"]]

@@ -17,6 +17,11 @@ on:
 permissions:
   contents: read
 
+env:
+  # certgen is installed from its repository (no package index serves it): set this to the repository (and
+  # a tag or commit) you trust, e.g. git+https://github.com/<org>/certgen@v0.1.0
+  CERTGEN_SOURCE: git+https://github.com/<org>/certgen@main
+
 jobs:
   validate:
     runs-on: ubuntu-latest
@@ -28,7 +33,7 @@ jobs:
           python-version: "3.11"
           cache: pip
       - name: Install certgen
-        run: python -m pip install certgen
+        run: python -m pip install "certgen @ ${CERTGEN_SOURCE}"
       - name: Validate specs
         # exit code: the worst outcome, 2 (spec error) over 3 (failure) over 1 (not certified) over 0
         run: |
