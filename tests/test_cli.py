@@ -294,3 +294,24 @@ def test_a_closed_pipe_keeps_the_analysis_exit_code() -> None:
             proc.stdout.readline()
             proc.stdout.close()  # the reader goes away after one line
             assert proc.wait(timeout=300) == code
+
+
+@pytest.mark.parametrize("width", [60, 80, 100, 120])
+def test_terminal_summary_never_cuts_a_number(width: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """At every terminal width each per-mode constant and filter gain is printed whole (no ellipsis) and equals the
+    JSON to its printed digits."""
+    import json
+
+    monkeypatch.setenv("COLUMNS", str(width))
+    res = CliRunner().invoke(app, ["analyze", str(SPECS / "zhang_tanwani_2019_linear.yaml"), "--no-compare",
+                                   "--points", "500", "-o", str(tmp_path), "--format", "json"])
+    assert res.exit_code == 0, res.output
+    assert "…" not in res.output
+    cert = json.loads((tmp_path / "zhang-tanwani-2019-linear.json").read_text())
+    printed = set(re.findall(r"[-+]?\d[\d.]*(?:e[-+]\d+)?", res.output))
+    for m in cert["modes"]:
+        for k in ("a_o", "gamma_o", "a_c", "gamma_c", "nu_bar", "a_p", "gamma_p"):
+            assert f"{m[k]:.6g}" in printed, (width, m["name"], k)
+    for m in cert["sampling"]["modes"]:
+        for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"):
+            assert f"{m[k]:.6g}" in printed, (width, m["name"], k)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 from certgen.certificate import Certificate
 
@@ -12,10 +13,44 @@ def _f(v: float | None) -> str:
     return "-" if v is None else f"{v:.6g}"
 
 
+def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[str, dict[str, float | None]]]) -> None:
+    """A table of numbers that never cuts one: one column per key when the terminal is wide enough, else one
+    column per row (transposed), else one key-value block per row. ``keys`` pairs a field with its header."""
+    from rich.table import Table
+
+    cells = {name: {k: _f(vals.get(k)) for k, _ in keys} for name, vals in rows}
+    # rich draws a column as its widest cell plus 3 (padding and the rule)
+    wide = sum(max(len(h), *(len(cells[n][k]) for n, _ in rows)) + 3 for k, h in keys) + \
+        max(4, *(len(n) for n, _ in rows)) + 4
+    tall = max(len(h) for _, h in keys) + 4 + sum(max(len(n), *(len(cells[n][k]) for k, _ in keys)) + 3
+                                                 for n, _ in rows)
+    if wide <= con.width:
+        t = Table(title=title)
+        t.add_column("mode", no_wrap=True)
+        for _, h in keys:
+            t.add_column(h, justify="right", no_wrap=True)
+        for n, _ in rows:
+            t.add_row(n, *(cells[n][k] for k, _ in keys))
+        con.print(t)
+    elif tall <= con.width:
+        t = Table(title=title)
+        t.add_column("", no_wrap=True)
+        for n, _ in rows:
+            t.add_column(n, justify="right", no_wrap=True)
+        for k, h in keys:
+            t.add_row(h, *(cells[n][k] for n, _ in rows))
+        con.print(t)
+    else:
+        con.print(title)
+        for n, _ in rows:
+            con.print(f"  {n}:")
+            for k, h in keys:
+                con.print(f"    {h} = {cells[n][k]}")
+
+
 def print_summary(cert: Certificate) -> None:
     """Verdict, bound, per-mode constants, sampling rule and failed checks, as rich tables."""
     from rich.console import Console
-    from rich.table import Table
 
     class _Console(Console):
         def on_broken_pipe(self) -> None:
@@ -38,13 +73,10 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"[yellow]{cert.region.statement}[/yellow]")
     for r in cert.reasons:
         con.print(f"  [red]reason:[/red] {r}")
-    t = Table(title="modes")
-    for col in ("mode", "a_o", "gamma_o", "a_c", "gamma_c", "nu_bar", "weight", "a_p", "gamma_p"):
-        t.add_column(col, justify="right" if col != "mode" else "left")
-    for m in cert.modes:
-        t.add_row(m.name, _f(m.a_o), _f(m.gamma_o), _f(m.a_c), _f(m.gamma_c), _f(m.nu_bar), _f(m.weight),
-                  _f(m.a_p), _f(m.gamma_p))
-    con.print(t)
+    mode_keys = ["a_o", "gamma_o", "a_c", "gamma_c", "nu_bar", "weight", "a_p", "gamma_p"]
+    # gamma_o, gamma_c here are ISS gains; the filters' gains below are printed as gammaf_o, gammaf_c
+    _table(con, "modes (ISS constants)", [(k, k) for k in mode_keys],
+           [(m.name, {k: getattr(m, k) for k in mode_keys}) for m in cert.modes])
     if cert.chi_bar is not None:
         pair = "->".join(cert.chi_pair) if cert.chi_pair else "-"
         con.print(f"chi_bar = {_f(cert.chi_bar)} (exact {_f(cert.chi_exact)}, eq. defchibar "
@@ -58,13 +90,10 @@ def print_summary(cert: Certificate) -> None:
                   f"periodic signals found at {', '.join(low) if low else 'none'}")
     if cert.sampling is not None:
         s = cert.sampling
-        st = Table(title=f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {_f(s.zeta_star)})")
-        for col in ("mode", "beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"):
-            st.add_column(col, justify="right" if col != "mode" else "left")
-        for sm in s.modes:
-            st.add_row(sm.name, *(_f(getattr(sm, k)) for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c",
-                                                             "rho_c", "gamma_c", "mu_c")))
-        con.print(st)
+        filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]
+        _table(con, f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {_f(s.zeta_star)})",
+               [(k, k.replace("gamma", "gammaf")) for k in filt],
+               [(sm.name, {k: getattr(sm, k) for k in filt}) for sm in s.modes])
         con.print(s.event_rule)
         if s.periodic is not None:
             from certgen.report.rule import periodic_text
