@@ -86,3 +86,18 @@ def test_a_nonlinear_mode_gets_no_h_star_and_says_why() -> None:
     pb = periodic_baseline(model)
     assert pb.h_star is None and pb.certified == [] and "expressions" in pb.note
     assert any(v is None for v in pb.h_star_modes.values()) and any(v is not None for v in pb.h_star_modes.values())
+
+
+def test_tabuada_observer_loop_a_periodic_sampler_near_h_star_is_certified() -> None:
+    """One mode (no switching, bound 0): the certificate's best periodic sampler runs at >= 0.5 h* (issue #15's
+    stretch target for this spec), below h*, and h* is where the monodromy leaves the unit disc."""
+    analysis = run_analysis(load_spec(SPECS / "tabuada_observer.yaml"), Options(points=500, compare=True))
+    cert = analysis.certificate
+    assert cert.verdict == "certified" and cert.tau_a_bound == 0.0
+    pb = cert.sampling.periodic  # type: ignore[union-attr]
+    assert pb is not None and pb.h_star is not None and pb.certified
+    best = max(c.h for c in pb.certified)
+    assert 0.5 * pb.h_star <= best <= pb.h_star
+    sm = analysis.model.sampled[0]
+    F, R = _loop(sm.A, sm.B, sm.C, sm.K, sm.L)
+    assert _rho(R @ sla.expm(F * best)) < 1 < _rho(R @ sla.expm(F * 1.01 * pb.h_star))

@@ -37,7 +37,9 @@ def _load(path: Path) -> dict[str, Any]:
     return YAML(typ="safe").load(path.read_text(encoding="utf-8"))
 
 
-SAMPLED = [p for p in sorted(SPECS.glob("*.yaml")) if _load(p).get("kind") == "sampled-output-feedback"]
+# switching loops only: a one-mode spec (tabuada_observer) has no bound to minimise (tests/test_periodic_baseline.py)
+SAMPLED = [p for p in sorted(SPECS.glob("*.yaml")) if _load(p).get("kind") == "sampled-output-feedback"
+           and len(_load(p)["modes"]) > 1]
 LINEAR = [p for p in SAMPLED if all("A" in m["plant"] for m in _load(p)["modes"])]
 
 
