@@ -20,8 +20,9 @@ def test_the_iss_estimate_holds_along_switched_solutions() -> None:
     cert, model = analysis.certificate, analysis.model
     T = cert.tau_a_bound
     assert T is not None and T > 0
-    m = re.search(r"at tau_a = ([0-9.e+-]+) with N0 = ([0-9.]+): \|\(x, e\)\(t\)\| <= ([0-9.e+-]+) e\^\(-([0-9.e+-]+) t\)"
-                  r" \|\(x, e\)\(0\)\| \+ ([0-9.e+-]+) sup\|d\|", cert.guarantee)
+    num = r"([0-9.e+-]+)"
+    m = re.search(rf"at tau_a = {num} with N0 = ([0-9.]+): \|\(x, e\)\(t\)\| <= {num} e\^\(-{num} t\)"
+                  rf" \|\(x, e\)\(0\)\| \+ {num} sup\|d\|", cert.guarantee)
     assert m, cert.guarantee
     tau, c, r, g = float(m[1]), float(m[3]), float(m[4]), float(m[5])
     assert tau == pytest.approx(2 * T, rel=1e-3) and "for every N0" in cert.guarantee
