@@ -54,7 +54,6 @@ def cascade_checks(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, po
     out: list[Check] = []
     by_name: dict[str, ModeGains] = {}
     for mode, g in zip(model.modes, gains, strict=True):
-        assert isinstance(g, ModeGains)
         by_name[g.name] = g
         for label, sol in (("o", g.lyap_o), ("c", g.lyap_c)):
             out.append(pd_check(f"P_{label} > 0", g.name, sol.P))
@@ -169,9 +168,8 @@ def cascade_points(model: Model, coords: Sequence[str], count: int, seed: int, k
     region = getattr(model, "region", None)
     clip: dict[str, tuple[float, float]] = {}
     if region is not None:
-        from certgen.model.region import Region, box_points
+        from certgen.model.region import box_points
 
-        assert isinstance(region, Region)
         dmax = region.disturbance
         # with no disturbance declared the enclosures leave d unbounded (nonlinear.cascade_box): so do the points
         clip = {c: (-dmax, dmax) for c in coords if c.startswith("d")} if dmax > 0 else {}

@@ -40,17 +40,13 @@ def _M(g: ModeGains) -> X.Q:
 
 def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> list[Check]:
     """Exact checks of the cascade certificate (module docstring)."""
-    from certgen.bounds.cascade import ModeGains, SwitchBound
-    from certgen.model.core import Model
 
-    assert isinstance(model, Model) and isinstance(sb, SwitchBound)
     nc, no, nd = model.n_c, model.n_o, model.n_d
     if nc + no + nd > X.MAX_DIM:
         return []
     out = []
     Ms = {}
     for mode, g in zip(model.modes, gains, strict=True):
-        assert isinstance(g, ModeGains)
         Pc, Po = X.frac(g.P_c), X.frac(g.P_o)
         w, a, gam = Fraction(g.weight), Fraction(g.a_p), Fraction(g.gamma_p)
         A, B, F, G = (X.frac(m) for m in (mode.A, mode.B, mode.F, mode.G))
@@ -91,14 +87,10 @@ def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> 
 def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[FilterGains], rate: float,
                   chi: float) -> list[Check]:
     """Exact checks of Theorem 2's certificate for linear modes (module docstring)."""
-    from certgen.bounds.filters import FilterGains
-    from certgen.model.core import Model
 
-    assert isinstance(model, Model)
     out = []
     r = Fraction(max(rate, 0.0))
     for sm, g, f in zip(model.sampled, gains, filters, strict=True):
-        assert isinstance(f, FilterGains)
         name = ("flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c) "
                 "(exact reduction, eta at its flow-set minimum)")
 

@@ -206,9 +206,8 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
         pts = flow_points(sm, f, points, seed)
         region = model.region
         if region is not None:
-            from certgen.model.region import Region, box_points
+            from certgen.model.region import box_points
 
-            assert isinstance(region, Region)
             # radial scaling keeps the flow-set cone |d| <= mu s; large spheres land on the box boundary
             pts = box_points(pts, coords, region)
         r = max(rate, 0.0)
