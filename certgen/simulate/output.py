@@ -58,28 +58,49 @@ def summary_text(res: SimResult) -> str:
     return "\n".join(lines)
 
 
-def _figure(rows: int, height: float) -> tuple[Figure, list[Axes]]:
+def _figure(rows: int, height: float, ratios: list[float] | None = None) -> tuple[Figure, list[Axes]]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8.0, height), layout="constrained")
     FigureCanvasAgg(fig)  # the Agg canvas, without touching pyplot's global backend
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False, height_ratios=ratios)[:, 0]
     return fig, list(axes)
 
 
 def _mark_switches(ax: Axes, res: SimResult) -> None:
+    """Switches as dotted lines and the active mode as a shaded band (one grey level per mode)."""
+    t = res.col("t")
+    modes = res.col("mode")
+    if t.size:
+        edges = [0, *(int(i) + 1 for i in np.nonzero(np.diff(modes))[0]), t.size - 1]
+        shades = ("0.97", "0.88", "0.93", "0.83")
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            ax.axvspan(float(t[a]), float(t[b]), color=shades[int(modes[a]) % len(shades)], lw=0, zorder=0)
     for ev in res.events:
         if ev.kind == "switch":
             ax.axvline(ev.t, color="0.5", lw=0.8, ls=":")
 
 
+def _save(fig: Figure, out: Path, stem: str) -> list[Path]:
+    """PNG for the Markdown report and the terminal, PDF and SVG (vector) for the LaTeX report and reviews."""
+    paths = [out / f"{stem}.png", out / f"{stem}.pdf", out / f"{stem}.svg"]
+    fig.savefig(paths[0], dpi=120)
+    # no timestamps or random ids in the vector files, so that a re-run writes the same bytes
+    fig.savefig(paths[1], metadata={"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None})
+    import matplotlib
+
+    with matplotlib.rc_context({"svg.hashsalt": "certgen"}):  # fixed element ids
+        fig.savefig(paths[2], metadata={"Date": None, "Creator": None})
+    return paths
+
+
 def write_plots(res: SimResult, out: Path) -> list[Path]:
-    """PNG plots: the paper's missing Figure (sampled specs), the states, and W with its jumps marked."""
+    """Plots as PNG, PDF and SVG: the paper's missing Figure (sampled specs), the states, and W with its jumps."""
     paths = []
     t = res.col("t")
     if res.kind != "cascade":
-        fig, (a1, a2, a3) = _figure(3, 7.5)
+        fig, (a1, a2, a3) = _figure(3, 7.0, [3.0, 3.0, 1.2])
         for ax, err, thr, lab in ((a1, "err_o", "thr_o", ("|y - y_d|", r"$\bar\mu_{o,\sigma}\sqrt{\eta_o}$")),
                                   (a2, "err_c", "thr_c", ("|z - z_d|", r"$\bar\mu_{c,\sigma}\sqrt{\eta_c}$"))):
             e = res.col(err)
@@ -87,23 +108,24 @@ def write_plots(res: SimResult, out: Path) -> list[Path]:
             ax.semilogy(t, res.col(thr), lw=1.0, label=lab[1])
             ax.legend(loc="upper right", fontsize=8)
             _mark_switches(ax, res)
-        a1.set_title("sampling errors against their thresholds (log scale); switches dotted")
+        a1.set_title("sampling errors and their event thresholds (log scale)")
+        a1.set_ylabel("output channel")
+        a2.set_ylabel("input channel")
         a3.step(t, res.col("mode"), where="post")
         a3.set_yticks(range(len(res.mode_names)), res.mode_names)
-        a3.set_ylabel("sigma(t)")
-        a3.set_xlabel("t")
-        paths.append(out / "sampling_errors.png")
-        fig.savefig(paths[-1], dpi=120)
+        a3.set_ylabel("active mode")
+        a3.set_xlabel("time t (the spec's time unit)")
+        paths += _save(fig, out, "sampling_errors")
     fig, (ax,) = _figure(1, 4.0)
     for c in res.columns:
         if c[0] in "xze" and c[1:].isdigit():
             ax.plot(t, res.col(c), lw=0.8, label=c)
     _mark_switches(ax, res)
     ax.legend(loc="upper right", fontsize=8, ncol=2)
-    ax.set_xlabel("t")
-    ax.set_title("states (switches dotted)")
-    paths.append(out / "states.png")
-    fig.savefig(paths[-1], dpi=120)
+    ax.set_xlabel("time t (the spec's time unit)")
+    ax.set_ylabel("state components")
+    ax.set_title("states along the hybrid solution (modes shaded, switches dotted)")
+    paths += _save(fig, out, "states")
     fig, (aw, ae) = _figure(2, 5.0)
     W = res.col("W")
     aw.semilogy(t, np.where(W > 0, W, np.nan), lw=0.8, label="W")
@@ -113,15 +135,16 @@ def write_plots(res: SimResult, out: Path) -> list[Path]:
             before, after = np.nonzero(j == ev.j)[0], np.nonzero(j == ev.j + 1)[0]
             if before.size and after.size:
                 aw.plot([ev.t, ev.t], [W[before[-1]], W[after[0]]], "r-o", ms=3)
-    aw.set_title(f"W along hybrid time; switching jumps in red (zeta = {res.w_check.zeta:.4g})")
+    aw.set_title(f"W along the solution (zeta = {res.w_check.zeta:.4g}); jumps at switches in red")
+    aw.set_ylabel("W (log scale)")
     kinds = [k for k in ("sample_o", "sample_c", "periodic", "switch") if any(e.kind == k for e in res.events)]
     if kinds:
         ae.eventplot([[e.t for e in res.events if e.kind == k] for k in kinds], linelengths=0.8,
                      linewidths=0.4)
         ae.set_yticks(range(len(kinds)), kinds)
-    ae.set_xlabel("t (jumps: one tick each)")
-    paths.append(out / "lyapunov_W.png")
-    fig.savefig(paths[-1], dpi=120)
+    ae.set_ylabel("jumps")
+    ae.set_xlabel("time t (the spec's time unit); one tick per jump")
+    paths += _save(fig, out, "lyapunov_W")
     return paths
 
 
