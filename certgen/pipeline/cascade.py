@@ -278,7 +278,8 @@ def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
     try:
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            mdt = dwell.mdt_certificate(As, Js)
+            # G&C and G&C on the degree-2 lift (quadratic forms in x (x) x); degree 4 costs minutes on 4 states
+            mdt = dwell.mdt_refined(As, Js, degree=2)
             # two-dwell cycles on a coarse grid: about 1.5 s each; longer cycles and finer grids cost 10-30 s and
             # did not raise the bound on the shipped specs or the three published pairs (docs/dwell_time.md)
             mdt_w = dwell.mdt_lower_bound(As, Js, lengths=(2,), grid=16, starts=4)
@@ -289,7 +290,8 @@ def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
     if not all(math.isfinite(v) for v in finite if v != math.inf):
         return None
     mdt_lower, adt_lower = witness(mdt_w), witness(adt_w)
-    note = ("MDT: every signal whose dwells are all >= mdt is GUES (Geromel & Colaneri, exact matrix exponentials; "
+    note = ("MDT: every signal whose dwells are all >= mdt is GUES (Geromel & Colaneri, exact matrix exponentials, "
+            "on the system or its degree-2 lift, whichever certifies less; "
             "P verified by eigenvalues in floating point, not proved). With N0 = 1 an ADT signal is exactly an MDT "
             "signal, so mdt is then also an ADT bound. Lower bounds: destabilising periodic signals found by a local "
             "search (spectral radius of the monodromy > 1); the true critical values lie between.")

@@ -671,9 +671,9 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
 
 def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
     """The dwell-time bracket beside the ADT bounds: the certified MDT and the destabilising signals found."""
-    rows = [BoundRow("mdt", "minimum dwell time, Geromel & Colaneri with exact matrix exponentials (every dwell "
-                     ">= T; with N0 = 1 the same claim as ADT)", d.mdt, "passed" if d.mdt is not None else "error",
-                     "P verified by eigenvalues (floating point)")]
+    rows = [BoundRow("mdt", f"minimum dwell time, Geromel & Colaneri with exact matrix exponentials "
+                     f"({d.mdt_method}; every dwell >= T; with N0 = 1 the same claim as ADT)", d.mdt,
+                     "passed" if d.mdt is not None else "error", "P verified by eigenvalues (floating point)")]
     for label, w in (("lower bound (MDT)", d.mdt_lower), ("lower bound (ADT)", d.adt_lower)):
         if w is not None:
             sig = ", ".join(f"{m} {t:.4g}" for m, t in zip(w.modes, w.dwells, strict=True))
