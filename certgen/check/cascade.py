@@ -94,14 +94,9 @@ def cascade_checks(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, po
                 out.append(falsify_in_region(model, name, g.name, margin, coords, pts))
         # the same inequality as a quadratic form in (x, e, d): it holds iff this matrix is <= 0 (for an
         # LDI at every vertex, the form being affine in the vertex matrices); the worst vertex is kept
-        Z = np.zeros
         worst: Check | None = None
         for A, B, F, G in itertools.product(*(mode.vertices(k) for k in "ABFG")):
-            big = np.block([
-                [A.T @ Pc + Pc @ A + g.a_p * Pc, Pc @ B, Z((nc, nd))],
-                [B.T @ Pc, w * (F.T @ Po + Po @ F) + g.a_p * w * Po, w * Po @ G],
-                [Z((nd, nc)), w * G.T @ Po, -g.gamma_p * np.eye(nd)],
-            ])
+            big = decrease_matrix(A, B, F, G, Pc, Po, w, g.a_p, g.gamma_p)
             chk = psd_check("V_p' <= -a_p V_p + gamma_p |d|^2 (as a matrix inequality"
                             + (", every vertex of the enclosure)" if mode.nonlinear else ")"), g.name, -big)
             if worst is None or (chk.worst_margin or 0.0) < (worst.worst_margin or 0.0):
@@ -211,3 +206,15 @@ def _sumsqr(a: Any) -> Any:
     import casadi as ca
 
     return ca.sumsqr(a)
+
+
+def decrease_matrix(A: Array, B: Array, F: Array, G: Array, Pc: Array, Po: Array, w: float, a: float,
+                    gamma: float) -> Array:
+    """The matrix of V_p' + a V_p - gamma |d|^2 as a quadratic form in (x, e, d), V_p = x'P_c x + w e'P_o e: the
+    decrease V_p' <= -a V_p + gamma |d|^2 holds iff it is <= 0 (docs/derivations.md §2)."""
+    nc, nd = Pc.shape[0], G.shape[1]
+    return np.asarray(np.block([
+        [A.T @ Pc + Pc @ A + a * Pc, Pc @ B, np.zeros((nc, nd))],
+        [B.T @ Pc, w * (F.T @ Po + Po @ F) + a * w * Po, w * Po @ G],
+        [np.zeros((nd, nc)), w * G.T @ Po, -gamma * np.eye(nd)],
+    ]))

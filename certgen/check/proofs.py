@@ -59,13 +59,7 @@ def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> 
                              worst_margin=None, points=0,
                              detail="not proved: the LDI vertices come from floating-point interval arithmetic"))
             continue
-        top = X.add(X.lyapunov_form(A, Pc), X.scale(a, Pc))
-        PcB = X.mul(Pc, B)
-        mid = X.scale(w, X.add(X.lyapunov_form(F, Po), X.scale(a, Po)))
-        PoG = X.scale(w, X.mul(Po, G))
-        N = X.block([[top, PcB, X.zeros(nc, nd)],
-                     [X.tr(PcB), mid, PoG],
-                     [X.zeros(nd, nc), X.tr(PoG), X.scale(-gam, X.eye(nd))]])
+        N = exact_decrease_matrix(A, B, F, G, Pc, Po, w, a, gam)
         out.append(_check("V_p' <= -a_p V_p + gamma_p |d|^2 (quadratic form in (x, e, d))", g.name,
                           X.psd(X.scale(Fraction(-1), N)), nc + no + nd))
     chi = Fraction(sb.chi_bar)
@@ -170,3 +164,17 @@ def exact_flow_matrix(A: X.Q, BK: X.Q, C: X.Q, L: X.Q, Pc: X.Q, Po: X.Q, w: Frac
     ec = X.add(X.scale(-beta_c, eta_c), X.scale(rho_c / 4, gram(Zs)),
                X.scale(gammaf_c, gram(Dz)))
     return X.add(X.scale(-r, X.add(vp, eta_o, eta_c)), X.scale(neg, X.add(vdot, eo, ec)))
+
+
+def exact_decrease_matrix(A: X.Q, B: X.Q, F: X.Q, G: X.Q, Pc: X.Q, Po: X.Q, w: Fraction, a: Fraction,
+                          gamma: Fraction) -> X.Q:
+    """:func:`certgen.check.cascade.decrease_matrix` in rational arithmetic: V_p' <= -a V_p + gamma |d|^2 iff
+    this is <= 0. The one exact home of the formula: the proofs and ``certgen verify`` both call it."""
+    nc, nd = len(Pc), len(G[0]) if G and G[0] else 0
+    top = X.add(X.lyapunov_form(A, Pc), X.scale(a, Pc))
+    PcB = X.mul(Pc, B)
+    mid = X.scale(w, X.add(X.lyapunov_form(F, Po), X.scale(a, Po)))
+    PoG = X.scale(w, X.mul(Po, G))
+    return X.block([[top, PcB, X.zeros(nc, nd)],
+                    [X.tr(PcB), mid, PoG],
+                    [X.zeros(nd, nc), X.tr(PoG), X.scale(-gamma, X.eye(nd))]])

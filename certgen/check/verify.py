@@ -36,7 +36,8 @@ from typing import Literal
 import numpy as np
 
 from certgen.certificate import Certificate, ModeCert, SamplingMode
-from certgen.check.proofs import exact_flow_matrix
+from certgen.check.cascade import decrease_matrix
+from certgen.check.proofs import exact_decrease_matrix, exact_flow_matrix
 from certgen.errors import ExitCode, SpecError
 from certgen.model.core import CascadeMode, Model, SampledMode
 from certgen.numeric import Array
@@ -223,28 +224,16 @@ class _Checker:
     def cascade_decrease(self, name: str, where: str, Pc: X.Q, Po: X.Q, w: Fraction, a: Fraction,
                          gam: Fraction, A: X.Q, B: X.Q, F: X.Q, G: X.Q) -> Status:
         """-[[A'Pc + PcA + a Pc, PcB, 0], [B'Pc, w(F'Po + PoF + a Po), w PoG], [0, w G'Po, -gam I]] >= 0."""
-        nc, nd = len(Pc), len(G[0]) if G and G[0] else 0
-        top = X.add(X.lyapunov_form(A, Pc), X.scale(a, Pc))
-        PcB = X.mul(Pc, B)
-        mid = X.scale(w, X.add(X.lyapunov_form(F, Po), X.scale(a, Po)))
-        PoG = X.scale(w, X.mul(Po, G))
-        N = X.block([[top, PcB, X.zeros(nc, nd)], [X.tr(PcB), mid, PoG],
-                     [X.zeros(nd, nc), X.tr(PoG), X.scale(-gam, X.eye(nd))]])
-        st, method, detail = _exact_psd(_neg(N))
+        st, method, detail = _exact_psd(_neg(exact_decrease_matrix(A, B, F, G, Pc, Po, w, a, gam)))
         return self.add(name, where, st, method, detail)
 
     def vertex_decrease(self, name: str, where: str, mc: ModeCert, mode: CascadeMode, a: float, gam: float) -> Status:
         """The same matrix inequality at every vertex of the enclosure, in floating point."""
         Pc, Po, w = np.asarray(mc.P_c), np.asarray(mc.P_o), mc.weight
         Pc, Po = 0.5 * (Pc + Pc.T), 0.5 * (Po + Po.T)
-        nc, nd = Pc.shape[0], mode.G.shape[1]
         worst, count = math.inf, 0
         for A, B, F, G in itertools.product(*(mode.vertices(k) for k in "ABFG")):
-            big = np.block([
-                [A.T @ Pc + Pc @ A + a * Pc, Pc @ B, np.zeros((nc, nd))],
-                [B.T @ Pc, w * (F.T @ Po + Po @ F) + a * w * Po, w * Po @ G],
-                [np.zeros((nd, nc)), w * G.T @ Po, -gam * np.eye(nd)],
-            ])
+            big = decrease_matrix(A, B, F, G, Pc, Po, w, a, gam)
             ok, lm = _float_psd(-big)
             count += 1
             scale = float(np.linalg.norm(big, 2))
