@@ -175,6 +175,21 @@ def test_baseline_smaller_stored_bound_is_a_regression_end_to_end(baseline: Path
     assert f"grew from {stored!r} to {new!r}" in res.output
     case = next(ET.parse(baseline.parent / "j.xml").getroot().iter("testcase"))
     assert [c.tag for c in case] == ["failure"]
+    # still certified, with a worse bound: labelled a regression, not "not-certified"
+    assert res.output.startswith("regression ") and "not-certified" not in res.output.split("\n")[0][:20]
+    assert case[0].get("message") == "regression"
+    # --update-baseline stores the new certificate atomically; the next run compares against it and passes
+    res = CliRunner().invoke(app, ["validate", str(TWO_MODE), "--points", "1000", "--baseline", str(baseline),
+                                   "--update-baseline"])
+    assert res.exit_code == 1 and "baseline updated" in res.output, res.output
+    assert _stored(baseline) == new and not list(baseline.glob(".*.tmp"))
+    res = CliRunner().invoke(app, ["validate", str(TWO_MODE), "--points", "1000", "--baseline", str(baseline)])
+    assert res.exit_code == 0, res.output
+
+
+def test_update_baseline_needs_a_baseline_folder() -> None:
+    res = CliRunner().invoke(app, ["validate", str(TWO_MODE), "--update-baseline"])
+    assert res.exit_code == 2 and "--update-baseline needs --baseline" in res.output
 
 
 def test_baseline_equal_bound_passes(analyzed: tuple[Path, Certificate], baseline: Path) -> None:

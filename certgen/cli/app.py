@@ -153,12 +153,14 @@ def validate(
                                              "process may use); the output is the same for any number.")] = None,
     compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the side-by-side bounds "
                                           "(slower; the verdict and bound do not depend on them).")] = False,
+    update_baseline: Annotated[bool, typer.Option("--update-baseline", help="After comparing, store each new "
+                                                  "certificate in --baseline DIR (atomically).")] = False,
 ) -> None:
     """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
     from certgen.cli.validate import default_jobs, run_validate
 
     raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare,
-                                  jobs if jobs is not None else default_jobs()))
+                                  jobs if jobs is not None else default_jobs(), update_baseline))
 
 
 @app.command()

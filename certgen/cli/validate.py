@@ -132,9 +132,24 @@ def _analyze_one(args: tuple[str, int, bool]) -> tuple[RunResult, float]:
     return replace(res, analysis=None), time.perf_counter() - start
 
 
+def _store(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a reader never sees half a file)."""
+    import os
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
                  baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False,
-                 jobs: int = 1) -> ExitCode:
+                 jobs: int = 1, update_baseline: bool = False) -> ExitCode:
     """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0).
 
     Parameters
@@ -155,6 +170,9 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     jobs:
         Worker processes; the specs are independent, and the lines, the JUnit cases and the exit code come out
         in the order of ``files`` whatever the number of jobs.
+    update_baseline:
+        After comparing, store each new certificate as ``baseline/<spec name>.json`` (written atomically: a
+        temporary file, then a rename), so that the next run compares against this one.
     """
     if fmt not in ("text", "github"):
         typer.echo(f"validate: --format takes text or github (got {fmt!r})", err=True)
@@ -162,6 +180,11 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     if not files:
         typer.echo("validate: no spec files found", err=True)
         return ExitCode.SPEC
+    if update_baseline and baseline is None:
+        typer.echo("validate: --update-baseline needs --baseline DIR", err=True)
+        return ExitCode.SPEC
+    if update_baseline and baseline is not None:
+        baseline.mkdir(parents=True, exist_ok=True)
     if baseline is not None and not baseline.is_dir():
         typer.echo(f"validate: baseline {baseline} is not a directory", err=True)
         return ExitCode.SPEC
@@ -175,6 +198,7 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     for f, (res, elapsed) in zip(files, outcomes, strict=True):
         total += elapsed
         code, cert = res.code, res.cert
+        label = ""
         if cert is not None:
             bound = "none" if cert.tau_a_bound is None else f"{cert.tau_a_bound:.6g}"
             detail = f"tau_a_bound = {bound}" + (" (REGIONAL)" if cert.regional else "")
@@ -186,19 +210,26 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
                     detail = f"{bv.message}; {detail}" if bv.code == ExitCode.NOT_CERTIFIED else bv.message
                     if bv.code.severity > code.severity:
                         code = bv.code
+                    if bv.code == ExitCode.NOT_CERTIFIED and cert.verdict == "certified":
+                        # still certified, with a worse bound: not the same news as a lost certificate
+                        label = "regression"
+                if update_baseline:
+                    _store(baseline / f"{cert.spec.name}.json", cert.to_json())
+                    detail += "; baseline updated"
         else:
             detail = res.message
         detail = _one_line(detail)
         if code.severity > worst.severity:
             worst = code
-        typer.echo(_printable(f"{code.outcome:<14} {f}  {detail}"))
+        outcome = label or code.outcome
+        typer.echo(_printable(f"{outcome:<14} {f}  {detail}"))
         if fmt == "github" and code != ExitCode.OK:
             line = res.line if res.code == ExitCode.SPEC else None
-            typer.echo(_printable(github_annotation(res.file or str(f), line, f"certgen {code.outcome}: {detail}")))
+            typer.echo(_printable(github_annotation(res.file or str(f), line, f"certgen {outcome}: {detail}")))
         case = ET.SubElement(suite, "testcase", classname="certgen", name=_xml(str(f)), time=f"{elapsed:.3f}")
         if code == ExitCode.NOT_CERTIFIED:
             failures += 1
-            ET.SubElement(case, "failure", message=code.outcome).text = _xml(detail)
+            ET.SubElement(case, "failure", message=outcome).text = _xml(detail)
         elif code in (ExitCode.SPEC, ExitCode.FAILURE):
             errors += 1
             ET.SubElement(case, "error", message=code.outcome).text = _xml(detail)
