@@ -101,6 +101,53 @@ class PeriodicBaseline(_Frozen):
     note: str
 
 
+class RuleMode(_Frozen):
+    """The thresholds of one mode of a fixed-rate rule (docs/petc.md)."""
+
+    name: str
+    sigma_o: float = Field(description="at a tick the output is sent iff |y - y_d| > sigma_o |y| (0: every tick)")
+    sigma_c: float = Field(description="at a tick the input is sent iff |z - z_d| > sigma_c |z| (0: every tick)")
+
+
+class Communication(_Frozen):
+    """What a rule sent in the standard scenario (docs/petc.md §5): triggered transmissions only."""
+
+    output_mean: float | None = Field(description="mean output inter-event time, (t_last - t_first) / (N - 1), "
+                                                  "over triggered events after the first second (s)")
+    input_mean: float | None = Field(description="the same for the input channel (s)")
+    output_min: float | None
+    input_min: float | None
+    output_events: int
+    input_events: int
+    forced: int = Field(description="transmissions forced by switches (both channels), counted apart")
+    runs: int
+    converged: bool = Field(description="every run reached |x| <= 1e-2 |x0|")
+
+
+class FixedRateRule(_Frozen):
+    """A certified rule for a fixed-rate loop: periodic sampling or periodic event-triggered (PETC).
+
+    Channels are examined only at the ticks k h of one clock, so triggered transmissions of each channel are
+    at least ``h`` apart in every mode: ``min_inter_event = h`` is proved by construction."""
+
+    kind: Literal["periodic", "petc"]
+    h: float = Field(description="tick period (s)")
+    modes: list[RuleMode]
+    tau_a_bound: float = Field(description="GES for every ADT signal with tau_a above it (any N0); 0 for one mode")
+    decay_rate: float = Field(description="a: V decays at least as exp(-a t) between switches, ticks included")
+    jump_gain: float = Field(description="mu: V_q <= mu V_p at a switch, at every clock value")
+    tick_gain: float = Field(description="kappa: V after a tick <= kappa V before it (<= 1 up to rounding)")
+    min_inter_event: float = Field(description="guaranteed minimum time between triggered transmissions (s)")
+    nodes: int = Field(description="clock segments of the piecewise-linear X_p(s)")
+    status: Literal["passed", "proved"]
+    lyapunov: list[list[list[list[float]]]] = Field(description="X_p(s_i) on v = (x, e, d_y, d_z), per mode, at the "
+                                                    "nodes s_i = i h / nodes, i = 0..nodes (V_p = v' X_p(s) v)")
+    multipliers: list[list[list[float]]] = Field(description="S-procedure multipliers per mode, rows (hold, hold), "
+                                                 "(send, hold), (hold, send), (send, send), columns (output, input)")
+    selection: str = Field("", description="why this rule is the recommended one")
+    communication: Communication | None = None
+
+
 class DwellWitness(_Frozen):
     """A destabilising periodic switching signal (one period), re-checkable by a matrix-exponential product."""
 
@@ -120,6 +167,8 @@ class DwellBrackets(_Frozen):
     mdt_lower: DwellWitness | None = Field(description="an unstable signal whose dwells are all >= its bound")
     adt_lower: DwellWitness | None = Field(description="an unstable signal admissible for ADT(bound, N0) at the "
                                                        "spec's N0 (N0 >= 2 only)")
+    mdt_lyapunov: list[list[list[float]]] = Field(default_factory=list, description="P_i of the MDT certificate, "
+                                                  "per mode, on (x, e) or on its lift (mdt_method)")
     note: str
 
 
@@ -137,6 +186,9 @@ class Sampling(_Frozen):
     corollary1_tau_a_bound: float = Field(
         description="ln(max(chi, 1)) / min_p a_p: Corollary 1's bound for the same loop without sampling")
     periodic: PeriodicBaseline | None = None
+    rules: list[FixedRateRule] = Field(default_factory=list, description="certified fixed-rate rules (periodic "
+                                       "and PETC), the recommended one first")
+    rules_note: str = Field("", description="how the recommended fixed-rate rule was chosen, or why there is none")
 
 
 class BoundEntry(_Frozen):
@@ -206,6 +258,9 @@ class Certificate(_Frozen):
     guarantee: str = Field("", description="what the certificate guarantees, in one sentence, with the price")
     dwell: DwellBrackets | None = Field(None, description="minimum dwell-time certificate and worst-case lower "
                                                           "bounds (linear cascades, with the comparisons)")
+    tau_a_bound_n0: float | None = Field(None, description="with the spec's N0 = 1 only: the certified minimum dwell "
+                                         "time, which is then an ADT bound (every dwell >= tau_a), when it is below "
+                                         "the N0-uniform tau_a_bound")
     checks: list[Check]
     sampling: Sampling | None = None
     V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")

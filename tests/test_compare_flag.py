@@ -30,5 +30,9 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     # the certified periodic samplers are a comparison too: only h* (cheap) is computed without them
     fp, bp = full["sampling"].pop("periodic"), bare["sampling"].pop("periodic")
     assert fp["certified"] and not bp["certified"] and fp["h_star"] == bp["h_star"]
+    # the fixed-rate rule search is skipped without the comparisons, and says so
+    fr, br = full["sampling"].pop("rules"), bare["sampling"].pop("rules")
+    assert fr and not br
+    assert "not searched" in bare["sampling"].pop("rules_note") and full["sampling"].pop("rules_note")
     for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
         assert full[key] == bare[key], key

@@ -563,7 +563,7 @@ def _expm_factory(A: Mat) -> Callable[[float], Mat]:
         Vi = np.linalg.inv(V)
 
         def f(t: float) -> Mat:
-            return np.real((V * np.exp(lam * t)) @ Vi)
+            return np.asarray(np.real((V * np.exp(lam * t)) @ Vi), dtype=np.float64)
 
         return f
     return lambda t: np.asarray(sla.expm(A * t), dtype=float)
@@ -827,3 +827,22 @@ def adt_lower_bound(
         # seconds each (N0 = 4 with 10-switch cycles took 80 s).
         lengths = tuple(range(2, min(6, 2 * (int(n0) + 1)) + 1, 2)) if len(As) == 2 else (2, 3, 4)
     return _search(As, Js, float(n0), lengths=lengths, grid=grid, d_max=d_max, starts=starts, seed=seed)
+
+
+def cascade_stack(model: Any) -> tuple[list[Mat], dict[tuple[int, int], Mat], list[str]] | None:
+    """The unforced linear cascade of a ``Model`` on the stacked state ``(x, e)``: ``A_p = [[A, B], [0, F]]``,
+    the jump maps ``J`` keyed by mode indices, and the mode names; None for a nonlinear or one-mode spec."""
+    if len(model.modes) < 2 or any(m.nonlinear or m.exprs is not None for m in model.modes):
+        return None
+    names = [m.name for m in model.modes]
+    As = [np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]]) for m in model.modes]
+    Js = {(names.index(p), names.index(q)): np.asarray(j.J, dtype=float) for (p, q), j in model.jumps.items()}
+    return As, Js, names
+
+
+def gc_margin(As: Sequence[ArrayLike], Js: JumpSpec, P: Sequence[ArrayLike], T: float, degree: int = 1) -> float:
+    """Smallest margin of the Geromel & Colaneri inequalities at ``T`` for given ``P_i`` (on the degree-``degree``
+    lift when ``degree > 1``), in floating point; positive means every signal with dwells ``>= T`` is GUES."""
+    mats, jumps = lift(As, Js, degree) if degree > 1 else _as_systems(As, Js)
+    Ps = [_sym(np.asarray(p, dtype=float)) for p in P]
+    return _gc_verify(mats, jumps, Ps, T, [0.0] * len(mats))

@@ -591,6 +591,69 @@ class _Checker:
 
     # -- global --------------------------------------------------------------------------------------
 
+    def n0_claim(self) -> None:
+        """The N0 = 1 claim: the stored MDT's Geromel & Colaneri inequalities at the stored P, recomputed."""
+        import re
+
+        from certgen.bounds import dwell
+
+        cert = self.cert
+        d = cert.dwell
+        if cert.tau_a_bound_n0 is None:
+            return
+        where = "N0 = 1"
+        if cert.N0 != 1 or d is None or d.mdt is None or cert.tau_a_bound_n0 != d.mdt:
+            self.add("N0 = 1 bound is the certified MDT", where, "failed", "none",
+                     f"N0 = {cert.N0!r}, tau_a_bound_n0 = {cert.tau_a_bound_n0!r}, mdt = {d.mdt if d else None!r}")
+            return
+        stack = dwell.cascade_stack(self.model)
+        m = re.search(r"degree=(\d+)", d.mdt_method)
+        degree = int(m.group(1)) if m else 1
+        if stack is None or len(d.mdt_lyapunov) != len(stack[0]):
+            self.add("MDT certificate: Lyapunov data", where, "failed", "none", "missing or the wrong number of P_i")
+            return
+        try:
+            margin = dwell.gc_margin(stack[0], stack[1], [np.asarray(P) for P in d.mdt_lyapunov], d.mdt, degree)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self.add("MDT certificate: Geromel & Colaneri inequalities", where, "failed", "float", str(exc))
+            return
+        self.add("MDT certificate: Geromel & Colaneri inequalities at the stored P", where,
+                 "passed" if margin > 0 else "failed", "float", f"smallest margin {margin:.6g} (must be > 0)")
+
+    def fixed_rate(self) -> None:
+        """The fixed-rate rules: rate, tick gain, switch gain and bound recomputed from the stored X and tau."""
+        from certgen.bounds.petc import PetcRule, petc_modes
+        from certgen.bounds.petc import verify as petc_verify
+
+        s = self.cert.sampling
+        if s is None or not s.rules:
+            return
+        modes = petc_modes(self.model)
+        for r in s.rules:
+            where = f"rule h = {r.h:g}"
+            if isinstance(modes, str) or [m.name for m in modes] != [m.name for m in r.modes]:
+                self.add("fixed-rate rule matches the spec's modes", where, "failed", "none",
+                         modes if isinstance(modes, str) else "mode names differ")
+                continue
+            rule = PetcRule(r.h, tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes))
+            try:
+                X = [[np.asarray(x, dtype=float) for x in row] for row in r.lyapunov]
+                tau = [np.asarray(t, dtype=float) for t in r.multipliers]
+                v = petc_verify(modes, rule, X, tau)
+            except (ValueError, IndexError, np.linalg.LinAlgError) as exc:
+                self.add("fixed-rate rule: Lyapunov data", where, "failed", "float", str(exc))
+                continue
+            ok_rate = v.a > 0 and r.decay_rate <= v.a
+            self.add("fixed-rate rule: decay rate of V (flow at the vertices, ticks)", where,
+                     "passed" if ok_rate else "failed", "float", f"claimed {r.decay_rate:.12g}, recomputed {v.a:.12g}")
+            self.add("fixed-rate rule: switch gain", where, "passed" if v.mu <= r.jump_gain or len(modes) == 1
+                     else "failed", "float", f"claimed {r.jump_gain:.12g}, recomputed {v.mu:.12g}")
+            self.add("fixed-rate rule: ADT bound", where, "passed" if v.bound <= r.tau_a_bound else "failed",
+                     "float", f"claimed {r.tau_a_bound:.12g}, recomputed {v.bound:.12g}")
+            self.add("fixed-rate rule: minimum inter-event time = h", where,
+                     "proved" if r.min_inter_event <= r.h else "failed", "exact",
+                     f"claimed {r.min_inter_event!r}, h = {r.h!r}")
+
     def common(self) -> None:
         cert = self.cert
         if cert.verdict != "certified":
@@ -622,8 +685,10 @@ def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> V
     chk.common()
     if cert.kind == "cascade":
         chk.cascade()
+        chk.n0_claim()
     else:
         chk.sampled()
+        chk.fixed_rate()
     return Verification(tuple(chk.out))
 
 

@@ -181,6 +181,8 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     lower = periodic_lower_bound(model, t_max, simulate=options.compare, key=loaded.sha256)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], sb.a, sampled=False)
+    brackets = dwell_brackets(model, float(spec.dwell.N0)) if options.compare else None
+    n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons))
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,
@@ -190,9 +192,10 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         chi_bar=sb.chi_bar, chi_exact=sb.chi_exact, chi_defchibar=sb.chi_defchibar,
         chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
         a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
-        guarantee=_guarantee(model, gains, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons)),
+        guarantee=n0_clause + _guarantee(model, gains, sb, float(spec.dwell.N0), region_cert is not None,
+                                         bool(reasons)),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
-        region=region_cert, dwell=dwell_brackets(model, float(spec.dwell.N0)) if options.compare else None,
+        region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
         checks=checks, V=sym.V, W=sym.W, solver=solver_info())
 
 
@@ -260,11 +263,10 @@ def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
     """
     from certgen.bounds import dwell
 
-    if len(model.modes) < 2 or any(m.nonlinear or m.exprs is not None for m in model.modes):
+    stack = dwell.cascade_stack(model)
+    if stack is None:
         return None
-    names = [m.name for m in model.modes]
-    As = [np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]]) for m in model.modes]
-    Js = {(names.index(p), names.index(q)): j.J for (p, q), j in model.jumps.items()}
+    As, Js, names = stack
 
     def witness(w: dwell.Witness | None) -> DwellWitness | None:
         if w is None:
@@ -295,8 +297,23 @@ def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
             "P verified by eigenvalues in floating point, not proved). With N0 = 1 an ADT signal is exactly an MDT "
             "signal, so mdt is then also an ADT bound. Lower bounds: destabilising periodic signals found by a local "
             "search (spectral radius of the monodromy > 1); the true critical values lie between.")
-    return DwellBrackets(mdt=mdt.T if mdt.status == "verified" else None, mdt_method=mdt.method,
-                         mdt_lower=mdt_lower, adt_lower=adt_lower, note=note)
+    ok = mdt.status == "verified"
+    return DwellBrackets(mdt=mdt.T if ok else None, mdt_method=mdt.method,
+                         mdt_lower=mdt_lower, adt_lower=adt_lower, note=note,
+                         mdt_lyapunov=[p[0].tolist() for p in mdt.P] if ok else [])
+
+
+def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, regional: bool,
+              failed: bool) -> tuple[float | None, str]:
+    """With N0 = 1 an ADT signal has every dwell >= tau_a, so a certified minimum dwell time below the N0-uniform
+    bound is the spec's ADT certificate (issue #19; docs/dwell_time.md)."""
+    if (n0 != 1 or brackets is None or brackets.mdt is None or regional or failed or sb.tau_a_bound is None
+            or not brackets.mdt < sb.tau_a_bound):
+        return None, ""
+    T = brackets.mdt
+    return T, (f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {T:.4g}, i.e. "
+               f"every dwell >= {T:.4g}, makes the unforced cascade globally uniformly exponentially stable, hence "
+               "ISS from d (linear modes; minimum dwell time, Geromel & Colaneri); and ")
 
 
 def _guarantee(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, n0: float, regional: bool,

@@ -38,6 +38,7 @@ from certgen.certificate import (
     BoundEntry,
     Certificate,
     Check,
+    FixedRateRule,
     PeriodicBaseline,
     PeriodicPeriod,
     Sampling,
@@ -278,13 +279,19 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     periodic = periodic_baseline(model, certify=options.compare)
+    from certgen.pipeline.rules import recommended_rule
+
+    rules, rules_note = recommended_rule(model, tau_bound if not reasons else None, tau_a,
+                                         periodic.h_star) if options.rules and options.compare else (
+        [], "not searched in this run (--no-compare or validate; analyze searches it)")
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,
                             beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gammaf_c, mu_c=f.mu_c, c0_p=f.rate / lam,
                             eta0_o=eta0, eta0_c=eta0) for f in filters],
         event_rule=event_rule_text(filters, eta0, region_cert is not None), inter_event_lower_bound=INTER_EVENT,
-        corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0, periodic=periodic)
+        corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0, periodic=periodic,
+        rules=rules, rules_note=rules_note)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], c0, sampled=True)
     a_mode = min(gains, key=lambda g: g.a_p)
@@ -296,11 +303,20 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                    f"with the event rule monitored continuously, every switching signal with average dwell time "
                    f"tau_a > {tau_bound:.4g} (for every N0) makes the closed loop globally asymptotically stable "
                    "(Theorem 2: stability, not ISS; no minimum inter-event time is guaranteed)"
-                   + (", on the declared region only" if region_cert is not None else "")),
+                   + (", on the declared region only" if region_cert is not None else "")
+                   + (_rule_clause(rules[0]) if rules else "")),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, W=sym.W, **base)
 
 
+
+
+def _rule_clause(r: FixedRateRule) -> str:
+    what = "sampling both channels every" if r.kind == "periodic" else "a tick rule checked every"
+    bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "its single mode"
+    return (f"; recommended for implementation: {what} h = {r.h:.4g} s on a fixed-rate loop, certified for "
+            f"{bound} (exponential stability), with a guaranteed minimum time of h between triggered transmissions "
+            "on both channels in every mode (transmissions forced by switches apart)")
 
 
 #: fractions of h* at which a periodic sampler is certified (largest first; each costs about one second)

@@ -13,7 +13,8 @@ from certgen.spec.schema import Spec
 def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: SimulationView | None = None,
                   model: Model | None = None, spec: Spec | None = None) -> list[Path]:
     """Write ``<name>.json``, ``<name>.md``, ``<name>.tex`` into ``out`` and, for sampled-data
-    certificates, the event-trigger snippets ``<name>_trigger.py`` and ``<name>_trigger.c``.
+    certificates, the event-trigger snippets ``<name>_trigger.py`` and ``<name>_trigger.c`` and, when a fixed-rate
+    rule is certified, its sources ``<name>_rule.py`` and ``<name>_rule.c`` (docs/petc.md).
 
     ``model`` and ``spec`` are the analysis' own (the system section of the reports shows them); without them
     the spec file named in the certificate is read back, and its hash must match."""
@@ -33,7 +34,13 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
         from certgen.report.emit import c_snippet, python_snippet
 
         stem = cert.spec.name.replace("-", "_")
-        for suffix, text in (("_trigger.py", python_snippet(cert)), ("_trigger.c", c_snippet(cert))):
+        from certgen.report.emit_petc import petc_c, petc_python
+
+        files = [("_trigger.py", python_snippet(cert)), ("_trigger.c", c_snippet(cert))]
+        if cert.sampling.rules:
+            rule = cert.sampling.rules[0]
+            files += [("_rule.py", petc_python(cert, rule)), ("_rule.c", petc_c(cert, rule))]
+        for suffix, text in files:
             path = out / f"{stem}{suffix}"
             path.write_text(text, encoding="utf-8")
             written.append(path)

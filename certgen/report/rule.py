@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from certgen.bounds.filters import FilterGains
-from certgen.certificate import PeriodicBaseline
+from certgen.certificate import FixedRateRule, PeriodicBaseline
 
 
 def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = False) -> str:
@@ -38,3 +38,19 @@ def periodic_text(pb: PeriodicBaseline) -> str:
     rows = "; ".join(f"every {c.h:.4g} s ({c.h / pb.h_star:.2g} h*): tau_a > {c.tau_a_bound:.4g}"
                      for c in pb.certified)
     return f"{head} Certified periodic samplers: {rows} ({pb.note})."
+
+
+def fixed_rate_text(rules: list[FixedRateRule], note: str) -> str:
+    """The recommended fixed-rate rule in words (docs/petc.md §4), or why there is none."""
+    if not rules:
+        return f"Recommended rule for a fixed-rate loop: none ({note})."
+    r = rules[0]
+    what = ("sample both channels every tick" if r.kind == "periodic" else
+            "at each tick send y iff |y - y_d| > sigma_o |y| and u iff |z - z_d| > sigma_c |z|")
+    bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "the single mode"
+    return (f"Recommended rule for a fixed-rate loop: ticks every h = {r.h:.4g} s, {what}; a switch sends both "
+            f"channels and does not restart the clock. Certified for {bound} (global exponential stability, decay "
+            f"rate {r.decay_rate:.3g}/s of V, switch gain {r.jump_gain:.4g}); guaranteed minimum time between "
+            f"triggered transmissions {r.min_inter_event:.4g} s on both channels in every mode (forced ones at "
+            "switches apart). "
+            f"Chosen as {r.selection}.")

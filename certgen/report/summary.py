@@ -67,6 +67,9 @@ def print_summary(cert: Certificate) -> None:
     bound = "none" if cert.tau_a_bound is None else f"tau_a > {cert.tau_a_bound:.6g}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
     con.print(f"certified ADT bound: {bound}{prop}   ({cert.theorem})")
+    if cert.tau_a_bound_n0 is not None:
+        con.print(f"certified for the spec's N0 = 1: tau_a > {cert.tau_a_bound_n0:.6g} (minimum dwell time, Geromel & "
+                  "Colaneri: with N0 = 1 every dwell is >= tau_a)")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
     if cert.region is not None:
@@ -99,6 +102,9 @@ def print_summary(cert: Certificate) -> None:
             from certgen.report.rule import periodic_text
 
             con.print(periodic_text(s.periodic))
+        from certgen.report.rule import fixed_rate_text
+
+        con.print(fixed_rate_text(s.rules, s.rules_note))
     failed = [c for c in cert.checks if c.status == "failed"]
     counts = {k: sum(c.status == k for c in cert.checks) for k in ("proved", "passed", "failed")}
     con.print(f"checks: {counts['proved']} proved, {counts['passed']} passed, {counts['failed']} failed")

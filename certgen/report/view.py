@@ -582,6 +582,9 @@ def _sampling(cert: Certificate) -> SamplingView | None:
         from certgen.report.rule import periodic_text
 
         texts.append(("Periodic baseline", periodic_text(s.periodic)))
+    from certgen.report.rule import fixed_rate_text
+
+    texts.append(("Recommended rule for a fixed-rate loop", fixed_rate_text(s.rules, s.rules_note)))
     source = Prose(f"D1 ($\\beta$), D2 ($\\mu$), D3 ($\\rho$), $\\gamma$ the ISS gains of L4-L5; {FILTER_SRC}")
     return SamplingView(tuple(rows), tuple(modes), tuple(texts), source)
 

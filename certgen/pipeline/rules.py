@@ -1,0 +1,127 @@
+"""Fixed-rate rules in the certificate: the recommended periodic sampler of both channels (docs/petc.md §4).
+
+The policy, stated once (README, "Which rule to implement"): among the periods tried, largest first, the
+recommended rule is the first one certified with an ADT bound at most ``RULE_FACTOR`` times the event rule's
+certified bound (or at most the spec's ``dwell.tau_a`` when one is given). Its mean and minimum inter-event
+times are both ``h`` on each channel, and ``h`` is guaranteed by construction in every mode.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from certgen.bounds.petc import PetcCertificate, PetcMode, PetcRule, certify_petc, petc_modes
+from certgen.certificate import Communication, FixedRateRule, RuleMode
+from certgen.errors import NumericalError
+from certgen.model.core import Model
+
+#: a recommended rule may cost at most this factor on the event rule's certified bound
+RULE_FACTOR = 4.0
+#: periods tried, as fractions of the ceiling (min h* of the linear modes; 1 s when every mode is nonlinear)
+H_FRACTIONS = (0.75, 0.5, 0.35, 0.25, 0.15)
+NODES = 6
+
+
+def _rule(c: PetcCertificate, modes: list[PetcMode], selection: str) -> FixedRateRule:
+    return FixedRateRule(
+        kind="periodic" if c.rule.periodic else "petc", h=c.rule.h,
+        modes=[RuleMode(name=m.name, sigma_o=c.rule.sigma_o[i], sigma_c=c.rule.sigma_c[i])
+               for i, m in enumerate(modes)],
+        tau_a_bound=c.tau_a_bound, decay_rate=c.a, jump_gain=c.mu, tick_gain=c.kappa, min_inter_event=c.rule.h,
+        nodes=c.nodes, status="passed",
+        lyapunov=[[X.tolist() for X in row] for row in c.X],
+        multipliers=[t.tolist() for t in c.tau], selection=selection)
+
+
+_MEMO: dict[tuple[object, ...], tuple[list[FixedRateRule], str]] = {}
+
+
+def _key(modes: list[PetcMode], *rest: object) -> tuple[object, ...]:
+    arrays = tuple((m.name, tuple(a.tobytes() for grp in (m.A_c, m.B_w, m.A_o, m.G) for a in grp), m.C.tobytes())
+                   for m in modes)
+    return (arrays, *rest)
+
+
+def recommended_rule(model: Model, event_bound: float | None, tau_a: float | None,
+                     h_star: float | None) -> tuple[list[FixedRateRule], str]:
+    """The recommended fixed-rate rule (a list of zero or one) and a note on the search.
+
+    Parameters
+    ----------
+    model : Model
+        The sampled-data model.
+    event_bound : float or None
+        The event rule's certified ADT bound (None when it has none).
+    tau_a : float or None
+        The spec's proposed ``dwell.tau_a``, which then is the target.
+    h_star : float or None
+        ``min_p h*_p`` when every mode is linear (else the linear modes' minimum is used, or 1 s).
+    """
+    modes = petc_modes(model)
+    if isinstance(modes, str):
+        return [], f"no fixed-rate rule: {modes}"
+    lin = [m for m, sm in zip(modes, model.sampled, strict=True) if sm.linear is not None]
+    ceiling = h_star
+    if ceiling is None and lin:
+        from certgen.bounds import periodic_sampling as ps
+
+        hs = [ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0] for sm in model.sampled if sm.linear is not None]
+        ceiling = min(hs)
+    if ceiling is None:
+        ceiling = 1.0
+    if not ceiling > 0:
+        return [], "no fixed-rate rule: a mode's loop is unstable for every sampling period (h* = 0)"
+    if len(modes) == 1:
+        target, why = math.inf, "one mode: no switching, so no ADT bound to trade"
+    elif tau_a is not None:
+        target, why = tau_a, f"tau_a = {tau_a:.4g} proposed by the spec"
+    elif event_bound is not None and math.isfinite(event_bound):
+        target = RULE_FACTOR * event_bound
+        why = f"{RULE_FACTOR:g} x the event rule's bound {event_bound:.4g}"
+    else:
+        target, why = math.inf, "no event-rule bound to compare with"
+    key = _key(modes, ceiling, target)
+    if key in _MEMO:
+        # the same loop in the same process (validate, tests): the search is deterministic
+        return _MEMO[key]
+    rules, note = _search(modes, ceiling, target, why)
+    if rules:
+        rules = [rules[0].model_copy(update={"communication": communication(model, rules[0])})]
+    _MEMO[key] = out = (rules, note)
+    return out
+
+
+def communication(model: Model, r: FixedRateRule) -> Communication:
+    """The rule over the standard scenario (docs/petc.md §5), simulated with each mode's own maps."""
+    from certgen.model.core import sampled_functions
+    from certgen.simulate.fixed_rate import scenario
+
+    rule = PetcRule(r.h, tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes))
+    sc = scenario([sampled_functions(sm) for sm in model.sampled], model.n_c, rule, r.tau_a_bound)
+    return Communication(output_mean=sc.output_mean, input_mean=sc.input_mean, output_min=sc.output_min,
+                         input_min=sc.input_min, output_events=sc.output_events, input_events=sc.input_events,
+                         forced=sc.forced, runs=sc.runs, converged=sc.converged)
+
+
+def _search(modes: list[PetcMode], ceiling: float, target: float, why: str) -> tuple[list[FixedRateRule], str]:
+    tried: list[str] = []
+    for f in H_FRACTIONS:
+        h = f * ceiling
+        rule = PetcRule(h, (0.0,) * len(modes), (0.0,) * len(modes))
+        try:
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                c = certify_petc(modes, rule, nodes=NODES, tau_a_max=target)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError) as exc:
+            tried.append(f"h = {h:.4g} s: {exc}")
+            continue
+        if c.ok and c.tau_a_bound <= target:
+            sel = (f"the largest period tried ({', '.join(f'{g:g}' for g in H_FRACTIONS)} x {ceiling:.4g} s) that "
+                   + (f"certifies with tau_a bound <= {target:.4g} ({why})" if math.isfinite(target) else
+                      f"certifies ({why})"))
+            return [_rule(c, modes, sel)], sel
+        tried.append(f"h = {h:.4g} s: " + (f"bound {c.tau_a_bound:.4g} > {target:.4g}" if c.ok else c.reason))
+    return [], "no fixed-rate rule certified: " + "; ".join(tried)

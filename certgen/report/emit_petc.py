@@ -1,0 +1,318 @@
+"""Emit a certified fixed-rate sampling rule (periodic or PETC) as small, dependency-free Python and C sources.
+
+The rule is examined only at the ticks ``k h`` of one global clock. Per active mode, at a tick:
+
+* sensor: send ``y`` (then ``y_d := y``) iff ``sum_j (y_j - y_d_j)^2 > sigma_o^2 sum_j y_j^2``;
+* controller: send ``z`` (then ``z_d := z``; the actuator applies ``u = k(z_d)``) iff
+  ``sum_j (z_j - z_d_j)^2 > sigma_c^2 sum_j z_j^2``;
+
+and at a switch of mode (at any time) both channels are sent and the tick clock keeps running.
+
+Python and C take the same decision bit for bit: ``s2 = sigma * sigma`` is computed here and written with
+``repr`` into both sources (C never squares sigma), both accumulate ``e2`` (squared differences) and ``v2``
+(squares) left to right in a plain loop, and both compare ``e2 > s2 * v2``. The C side must be compiled with
+IEEE double arithmetic (``FLT_EVAL_METHOD == 0``, e.g. SSE2) and without contraction into fused multiply-adds
+(``-ffp-contract=off``).
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+from certgen.certificate import Certificate, FixedRateRule
+
+
+def _s2(rule: FixedRateRule) -> list[tuple[float, float]]:
+    """The squared thresholds per mode, after checking that the rule can be written out faithfully."""
+    if not (math.isfinite(rule.h) and rule.h > 0):
+        raise ValueError(f"tick period h must be positive and finite, got {rule.h!r}")
+    if not rule.modes:
+        raise ValueError("the rule has no modes")
+    names = [m.name for m in rule.modes]
+    if len(set(names)) != len(names):
+        raise ValueError(f"mode names must be unique, got {names!r}")
+    out = []
+    for m in rule.modes:
+        for label, sigma in (("sigma_o", m.sigma_o), ("sigma_c", m.sigma_c)):
+            if not (math.isfinite(sigma) and sigma >= 0):
+                raise ValueError(f"mode {m.name!r}: {label} must be finite and >= 0, got {sigma!r}")
+            if not math.isfinite(sigma * sigma):
+                raise ValueError(f"mode {m.name!r}: {label}^2 overflows, got {sigma!r}")
+        out.append((m.sigma_o * m.sigma_o, m.sigma_c * m.sigma_c))
+    return out
+
+
+def _check_rule_of(cert: Certificate, rule: FixedRateRule) -> None:
+    sampling = cert.sampling
+    if sampling is not None and rule not in sampling.rules:
+        raise ValueError("the rule is not one of the certificate's fixed-rate rules (cert.sampling.rules)")
+
+
+def _coverage(cert: Certificate, rule: FixedRateRule) -> str:
+    if cert.verdict != "certified":
+        return (f"NOT COVERED: the verdict is {cert.verdict!r}, so the certificate guarantees nothing for this "
+                "rule.")
+    return (f"The certificate covers exactly this rule on a fixed-rate loop at period h = {rule.h!r} s: both "
+            "channels are examined only at the ticks k h of ONE global clock, with the strict '>' tests below, "
+            "and a switch of mode forces both transmissions (y_d := y, z_d := z) without restarting the clock. "
+            "Any other implementation (another period, continuous monitoring, a clock restarted at switches, "
+            "'>=' instead of '>', different thresholds) is not covered.")
+
+
+def _header(cert: Certificate, rule: FixedRateRule) -> list[str]:
+    """The header text shared by both sources, one entry per line (not yet escaped)."""
+    region = cert.region.statement if cert.region is not None else "Global certificate (no region declared)."
+    modes = [f"  {i} = {m.name!r}: sigma_o = {m.sigma_o!r}, sigma_c = {m.sigma_c!r}" for i, m in enumerate(rule.modes)]
+    return [
+        f"Fixed-rate sampling rule ({rule.kind}) for spec {cert.spec.name!r}.",
+        "",
+        f"certgen {cert.certgen_version}; spec sha256 {cert.spec.sha256}.",
+        f"Verdict: {cert.verdict}; rule status: {rule.status}; kind: {rule.kind}.",
+        f"Tick period h = {rule.h!r} s. Certified for every average-dwell-time switching signal with",
+        f"tau_a > {rule.tau_a_bound!r} s (any N0).",
+        f"Guaranteed minimum inter-event time of the triggered transmissions: {rule.min_inter_event!r} s.",
+        *textwrap.wrap(region, 110),
+        *textwrap.wrap(_coverage(cert, rule), 110),
+        "",
+        "At every tick k h, in the active mode:",
+        "  sensor:     send y (y_d := y)               iff sum_j (y_j - y_d_j)^2 > sigma_o^2 sum_j y_j^2",
+        "  controller: send z (z_d := z, u = k(z_d))   iff sum_j (z_j - z_d_j)^2 > sigma_c^2 sum_j z_j^2",
+        "At a switch of mode (any time, not only at a tick): send both channels (y_d := y, z_d := z) and change",
+        "the mode; the tick clock is NOT restarted. sigma = 0 sends at every tick where the value changed.",
+        "Modes (index = spec order):",
+        *modes,
+    ]
+
+
+def _py_doc(text: str) -> str:
+    """Escape a text for the inside of a triple-quoted (non-raw) Python string: it decodes back to ``text``."""
+    return text.encode("unicode_escape").decode("ascii").replace('"', '\\"')
+
+
+def _c_comment(text: str) -> str:
+    """Make a text safe inside a C block comment (no ``*/``, ``/*``, trigraphs or line breaks)."""
+    text = "".join(c if c.isprintable() else " " for c in text)
+    return text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+
+
+def petc_python(cert: Certificate, rule: FixedRateRule) -> str:
+    """A dependency-free Python module implementing the fixed-rate rule.
+
+    Parameters
+    ----------
+    cert : Certificate
+        The certificate the rule belongs to (spec, version, verdict and region go into the header).
+    rule : FixedRateRule
+        The certified rule: tick period, per-mode thresholds and bounds.
+
+    Returns
+    -------
+    str
+        Module text defining ``H``, ``MODES`` (name -> ``(s2_o, s2_c)``), ``NAMES``, ``sensor_send``,
+        ``controller_send`` and the class ``FixedRateRule`` (``tick`` and ``switch``).
+
+    Raises
+    ------
+    ValueError
+        If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
+        is not one of ``cert.sampling.rules``.
+    """
+    s2 = _s2(rule)
+    _check_rule_of(cert, rule)
+    doc = "\n".join(_py_doc(line) for line in _header(cert, rule))
+    modes = "\n".join(f"    {m.name!r}: ({o!r}, {c!r}),  # {i}"
+                      for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
+    names = "".join(f"{m.name!r}, " for m in rule.modes)
+    table = "".join(f"({o!r}, {c!r}), " for o, c in s2)
+    return f'''"""{doc}
+"""
+
+from collections.abc import Sequence
+
+#: tick period (s) of the one global clock
+H = {rule.h!r}
+
+#: mode name -> (sigma_o^2, sigma_c^2), written with repr (exact)
+MODES = {{
+{modes}
+}}
+
+#: mode names by index (spec order)
+NAMES = ({names})
+
+_S2 = ({table})
+
+
+def _mode(mode: int) -> int:
+    if not 0 <= mode < len(_S2):
+        raise ValueError(f"mode index must be in 0..{{len(_S2) - 1}}, got {{mode!r}}")
+    return mode
+
+
+def _exceeds(v: Sequence[float], v_d: Sequence[float], s2: float) -> bool:
+    """sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the C source does the same)."""
+    if len(v) != len(v_d):
+        raise ValueError(f"value and held value differ in length: {{len(v)}} != {{len(v_d)}}")
+    e2 = 0.0
+    v2 = 0.0
+    for i in range(len(v)):
+        a = float(v[i])
+        d = a - float(v_d[i])
+        e2 += d * d
+        v2 += a * a
+    return e2 > s2 * v2
+
+
+def sensor_send(mode: int, y: Sequence[float], y_d: Sequence[float]) -> bool:
+    """At a tick in mode index ``mode``: must the output y be sent?"""
+    return _exceeds(y, y_d, _S2[_mode(mode)][0])
+
+
+def controller_send(mode: int, z: Sequence[float], z_d: Sequence[float]) -> bool:
+    """At a tick in mode index ``mode``: must the controller output z be sent (actuator applies u = k(z_d))?"""
+    return _exceeds(z, z_d, _S2[_mode(mode)][1])
+
+
+class FixedRateRule:
+    """Active mode and held values; call ``tick`` every H seconds and ``switch`` at each switch of mode."""
+
+    def __init__(self, mode: int, y_d: Sequence[float], z_d: Sequence[float]) -> None:
+        self.mode = _mode(mode)
+        self.y_d = [float(c) for c in y_d]
+        self.z_d = [float(c) for c in z_d]
+
+    def tick(self, y: Sequence[float], z: Sequence[float]) -> tuple[bool, bool]:
+        """Evaluate both channels at a tick; returns (sent_o, sent_c) and updates the held values."""
+        sent_o = sensor_send(self.mode, y, self.y_d)
+        sent_c = controller_send(self.mode, z, self.z_d)
+        if sent_o:
+            self.y_d = [float(c) for c in y]
+        if sent_c:
+            self.z_d = [float(c) for c in z]
+        return sent_o, sent_c
+
+    def switch(self, mode: int, y: Sequence[float], z: Sequence[float]) -> None:
+        """Switch of mode (at any time): both channels are sent; the tick clock keeps running."""
+        self.mode = _mode(mode)
+        self.y_d = [float(c) for c in y]
+        self.z_d = [float(c) for c in z]
+'''
+
+
+def petc_c(cert: Certificate, rule: FixedRateRule) -> str:
+    """A C99 translation unit implementing the fixed-rate rule (depends only on ``<stddef.h>``).
+
+    Parameters
+    ----------
+    cert : Certificate
+        The certificate the rule belongs to (spec, version, verdict and region go into the header comment).
+    rule : FixedRateRule
+        The certified rule: tick period, per-mode thresholds and bounds.
+
+    Returns
+    -------
+    str
+        C source with ``CERTGEN_H``, the table ``CERTGEN_S2`` of ``{sigma_o^2, sigma_c^2}`` per mode,
+        ``certgen_sensor_send``, ``certgen_controller_send``, the struct ``certgen_rule`` and
+        ``certgen_init``, ``certgen_tick``, ``certgen_switch``. Compile with ``-ffp-contract=off``.
+
+    Raises
+    ------
+    ValueError
+        If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
+        is not one of ``cert.sampling.rules``.
+    """
+    s2 = _s2(rule)
+    _check_rule_of(cert, rule)
+    header = "\n".join((" * " + _c_comment(line)).rstrip() for line in _header(cert, rule))
+    n = len(rule.modes)
+    table = ",\n".join(f"    {{{o!r}, {c!r}}}  /* {i} = {_c_comment(repr(m.name))} */"
+                       for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
+    return f"""/*
+{header}
+ *
+ * Bit-for-bit agreement with the Python module needs IEEE double arithmetic (FLT_EVAL_METHOD == 0) and no
+ * fused multiply-add: compile with -ffp-contract=off (GCC, Clang) or the equivalent.
+ */
+#include <stddef.h>
+
+/* tick period (s) of the one global clock */
+static const double CERTGEN_H = {rule.h!r};
+
+#define CERTGEN_NMODES {n}
+
+/* {{sigma_o^2, sigma_c^2}} per mode index (spec order), written with repr (exact) */
+static const double CERTGEN_S2[CERTGEN_NMODES][2] = {{
+{table}
+}};
+
+/* sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the Python module does the same) */
+static int certgen_exceeds(const double *v, const double *v_d, size_t n, double s2) {{
+    double e2 = 0.0, v2 = 0.0;
+    size_t i;
+    for (i = 0; i < n; ++i) {{
+        double d = v[i] - v_d[i];
+        e2 += d * d;
+        v2 += v[i] * v[i];
+    }}
+    return e2 > s2 * v2;
+}}
+
+/* at a tick: must the output y (ny entries) be sent? A mode outside the table sends (not certified). */
+static int certgen_sensor_send(int mode, const double *y, const double *y_d, size_t ny) {{
+    if (mode < 0 || mode >= CERTGEN_NMODES) return 1;
+    return certgen_exceeds(y, y_d, ny, CERTGEN_S2[mode][0]);
+}}
+
+/* at a tick: must z (nz entries) be sent (actuator applies u = k(z_d))? A mode outside the table sends. */
+static int certgen_controller_send(int mode, const double *z, const double *z_d, size_t nz) {{
+    if (mode < 0 || mode >= CERTGEN_NMODES) return 1;
+    return certgen_exceeds(z, z_d, nz, CERTGEN_S2[mode][1]);
+}}
+
+/* active mode and held values; y_d (ny entries) and z_d (nz entries) point to storage owned by the caller */
+typedef struct {{
+    int mode;
+    double *y_d;
+    double *z_d;
+    size_t ny, nz;
+}} certgen_rule;
+
+/* bind the held-value storage (already holding the initial y_d, z_d); returns -1 for a bad mode, else 0 */
+static int certgen_init(certgen_rule *r, int mode, double *y_d, size_t ny, double *z_d, size_t nz) {{
+    if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
+    r->mode = mode;
+    r->y_d = y_d;
+    r->z_d = z_d;
+    r->ny = ny;
+    r->nz = nz;
+    return 0;
+}}
+
+/* call every CERTGEN_H seconds: bit 0 = y sent, bit 1 = z sent; the held values are updated */
+static int certgen_tick(certgen_rule *r, const double *y, const double *z) {{
+    int out = 0;
+    size_t i;
+    if (certgen_sensor_send(r->mode, y, r->y_d, r->ny)) {{
+        for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
+        out |= 1;
+    }}
+    if (certgen_controller_send(r->mode, z, r->z_d, r->nz)) {{
+        for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
+        out |= 2;
+    }}
+    return out;
+}}
+
+/* at a switch of mode (any time): both channels are sent; the tick clock is NOT restarted.
+ * Returns -1 (and changes nothing) for a mode outside the table, else 0. */
+static int certgen_switch(certgen_rule *r, int mode, const double *y, const double *z) {{
+    size_t i;
+    if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
+    r->mode = mode;
+    for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
+    for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
+    return 0;
+}}
+"""

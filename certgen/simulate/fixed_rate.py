@@ -1,0 +1,220 @@
+"""Simulation of a fixed-rate rule (periodic or PETC) and the standard scenario (docs/petc.md §5).
+
+Independent of the certificate's LMIs: each mode's own maps (plant, output, observer, controller) are
+integrated between ticks with the held values constant.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from certgen.bounds.petc import PetcRule
+from certgen.numeric import Array
+
+# --- simulation of the rule (independent of the LMIs: the raw maps of each mode) ---------------------
+
+
+@dataclass(frozen=True)
+class PetcRun:
+    """Events of one simulated run: triggered transmission times per channel, forced ones, the final norm."""
+
+    output_events: tuple[float, ...]
+    input_events: tuple[float, ...]
+    forced: int
+    final_ratio: float  # |x(T)| / |x(0)|
+    t_final: float
+
+
+def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, switches: Sequence[tuple[float, int]],
+                  t_final: float, *, rtol: float = 1e-9, atol: float = 1e-12, stop_ratio: float = 1e-6) -> PetcRun:
+    """Simulate the loop under the rule with each mode's own maps (``SampledFunctions``: f, h, fo, k).
+
+    ``switches`` lists ``(time, mode index)``; the first entry must be at time 0. Ticks are at ``k h``;
+    a switch forces both transmissions. The run stops at ``t_final`` or once ``|x| <= stop_ratio |x0|``.
+    """
+    from scipy.integrate import solve_ivp
+
+    n = x0.size
+    x, z = np.array(x0, dtype=float), np.array(z0, dtype=float)
+    nx0 = float(np.linalg.norm(x)) or 1.0
+    sw = sorted(switches)
+    p = sw[0][1]
+    fn = fns[p]
+    yd = fn.h(x)
+    zd = z.copy()
+    out_ev: list[float] = []
+    in_ev: list[float] = []
+    forced = 0
+    t = 0.0
+    k = 1
+    si = 1
+    while t < t_final - 1e-12:
+        t_tick = k * rule.h
+        t_sw = sw[si][0] if si < len(sw) else math.inf
+        t_next = min(t_tick, t_sw, t_final)
+        ud = fn.k(zd)
+
+        def rhs(_t: float, s: Array, fn: Any = fn, ud: Array = ud, yd: Array = yd) -> Array:
+            return np.concatenate([fn.f(s[:n], ud), fn.fo(s[n:], ud, yd)])
+
+        if t_next > t:
+            sol = solve_ivp(rhs, (t, t_next), np.concatenate([x, z]), method="DOP853", rtol=rtol, atol=atol)
+            x, z = sol.y[:n, -1].copy(), sol.y[n:, -1].copy()
+        t = t_next
+        if t_sw <= t_tick and t_sw < t_final:
+            p = sw[si][1]
+            fn = fns[p]
+            si += 1
+            yd, zd = fn.h(x), z.copy()
+            forced += 1
+            if t_sw == t_tick:
+                k += 1
+        elif t_tick <= t_final and t == t_tick:
+            k += 1
+            y = fn.h(x)
+            if float(np.sum((y - yd) ** 2)) > rule.sigma_o[p] ** 2 * float(np.sum(y ** 2)):
+                yd = y
+                out_ev.append(t)
+            if float(np.sum((z - zd) ** 2)) > rule.sigma_c[p] ** 2 * float(np.sum(z ** 2)):
+                zd = z.copy()
+                in_ev.append(t)
+        if float(np.linalg.norm(x)) <= stop_ratio * nx0:
+            break
+    return PetcRun(tuple(out_ev), tuple(in_ev), forced, float(np.linalg.norm(x)) / nx0, t)
+
+
+#: the standard scenario's initial plant states: four points on the unit circle (observer at 0)
+SCENARIO_ANGLES: tuple[float, ...] = (0.25 * math.pi, 0.75 * math.pi, 1.25 * math.pi, 1.75 * math.pi)
+SCENARIO_HORIZON = 30.0
+SETTLE_SKIP = 1.0  # inter-event statistics start after the first second (the transient from z0 = 0)
+#: at most this many switches per run: a bound of 1e-4 s would otherwise mean 3e5 switches in 30 s, and any
+#: slower signal is covered by the same ADT certificate
+MAX_SWITCHES = 300
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Communication of a rule over the standard scenario (all runs pooled)."""
+
+    output_mean: float | None
+    input_mean: float | None
+    output_min: float | None
+    input_min: float | None
+    output_events: int
+    input_events: int
+    forced: int
+    runs: int
+    converged: bool
+
+
+def _mean_gap(times: Sequence[float]) -> float | None:
+    ts = [t for t in times if t >= SETTLE_SKIP]
+    return (ts[-1] - ts[0]) / (len(ts) - 1) if len(ts) >= 2 else None
+
+
+def _min_gap(times: Sequence[float]) -> float | None:
+    return float(np.min(np.diff(times))) if len(times) >= 2 else None
+
+
+def switching_signals(n_modes: int, tau_a: float, horizon: float, seed: int = 0) -> list[list[tuple[float, int]]]:
+    """The scenario's switching signals: periodic at ``1.01 tau_a`` through the modes in order, and one random
+    signal with every dwell >= ``1.01 tau_a`` (an exponential extra of mean half of it), so ADT with N0 = 1.
+    The dwell is at least ``horizon / MAX_SWITCHES`` (simulation cost)."""
+    if n_modes == 1 or not math.isfinite(tau_a):
+        return [[(0.0, 0)]]
+    dwell = max(1.01 * tau_a, horizon / MAX_SWITCHES)
+    per = [(k * dwell, k % n_modes) for k in range(int(horizon / dwell) + 1)]
+    rng = np.random.default_rng(seed)
+    t, p, rnd = 0.0, 0, [(0.0, 0)]
+    while True:
+        t += dwell * (1.0 + float(rng.exponential(0.5)))
+        if t >= horizon:
+            break
+        p = (p + 1 + int(rng.integers(0, n_modes - 1))) % n_modes
+        rnd.append((t, p))
+    return [per, rnd]
+
+
+def scenario(fns: Sequence[Any], n: int, rule: PetcRule, tau_a: float,
+             horizon: float = SCENARIO_HORIZON) -> Scenario:
+    """Run the rule from the four initial states under each switching signal of :func:`switching_signals`.
+
+    Per signal, the mean inter-event time of a channel is the average over the four runs of
+    ``(t_last - t_first) / (N - 1)`` over its triggered events after the first second; the worse signal counts.
+    Minima are over all runs; event counts are totals.
+    """
+    means_o: list[float] = []
+    means_i: list[float] = []
+    mins_o: list[float] = []
+    mins_i: list[float] = []
+    n_o = n_i = forced = runs = 0
+    converged = True
+    for sig in switching_signals(len(fns), tau_a, horizon):
+        go: list[float] = []
+        gi: list[float] = []
+        for ang in SCENARIO_ANGLES:
+            x0 = np.zeros(n)
+            x0[0] = math.cos(ang)
+            if n > 1:
+                x0[1] = math.sin(ang)
+            r = simulate_rule(fns, rule, x0, np.zeros(n), sig, horizon)
+            runs += 1
+            forced += r.forced
+            n_o += len(r.output_events)
+            n_i += len(r.input_events)
+            converged = converged and r.final_ratio <= 1e-2
+            for ev, g, mn in ((r.output_events, go, mins_o), (r.input_events, gi, mins_i)):
+                mg = _mean_gap(ev)
+                if mg is not None:
+                    g.append(mg)
+                m = _min_gap(ev)
+                if m is not None:
+                    mn.append(m)
+        if go:
+            means_o.append(float(np.mean(go)))
+        if gi:
+            means_i.append(float(np.mean(gi)))
+    return Scenario(min(means_o) if means_o else None, min(means_i) if means_i else None,
+                    min(mins_o) if mins_o else None, min(mins_i) if mins_i else None,
+                    n_o, n_i, forced, runs, converged)
+
+
+def hstar_simulated(fn: Any, n: int, *, step: float = 0.02, h_max: float = 5.0, horizon: float = 20.0,
+                    bisect: int = 5) -> float:
+    """Estimate of one mode's ``h*`` by simulation (for modes without a monodromy): the first ``h`` on the grid
+    ``step, 2 step, ...`` at which a run of the periodically sampled loop from one of the scenario's initial
+    states fails to reach ``|x| <= 1e-3 |x0|`` within ``horizon``, refined by bisection. An estimate, not a bound:
+    instability from other initial states or between grid points is not excluded."""
+
+    def stable(h: float) -> bool:
+        rule = PetcRule(h, (0.0,), (0.0,))
+        for ang in SCENARIO_ANGLES:
+            x0 = np.zeros(n)
+            x0[0] = math.cos(ang)
+            if n > 1:
+                x0[1] = math.sin(ang)
+            r = simulate_rule([fn], rule, x0, np.zeros(n), [(0.0, 0)], horizon, stop_ratio=1e-3, rtol=1e-7,
+                              atol=1e-10)
+            if not r.final_ratio <= 1e-3:
+                return False
+        return True
+
+    lo = 0.0
+    h = step
+    while h <= h_max and stable(h):
+        lo, h = h, h + step
+    if h > h_max:
+        return lo
+    hi = h
+    for _ in range(bisect):
+        mid = 0.5 * (lo + hi)
+        if stable(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo

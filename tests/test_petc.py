@@ -1,0 +1,208 @@
+"""Fixed-rate rules (docs/petc.md): the certificate's inequalities along independent simulations, h* brackets,
+the recommended rule's policy, and verify's re-check of a stored rule.
+
+Tolerances: V is compared along trajectories with a relative slack of 1e-7 (the integrator's rtol is 1e-10 and
+the matrices are verified with 1e-9 margins)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from certgen.bounds import periodic_sampling as ps
+from certgen.bounds.petc import PetcRule, certify_petc, petc_modes
+from certgen.model.core import build_model, sampled_functions
+from certgen.pipeline.rules import H_FRACTIONS, RULE_FACTOR, recommended_rule
+from certgen.spec.load import load_spec
+from tests.helpers import SPECS
+
+SLACK = 1e-7
+
+
+def _model(name: str):  # type: ignore[no-untyped-def]
+    return build_model(load_spec(SPECS / name).spec)
+
+
+def _V(X: list[np.ndarray], h: float, s: float, v: np.ndarray) -> float:
+    """v' X(s) v with X piecewise linear on the nodes i h / M (written here, not imported)."""
+    M = len(X) - 1
+    u = min(max(s / h * M, 0.0), float(M))
+    i = min(int(math.floor(u)), M - 1)
+    th = u - i
+    Xs = (1 - th) * X[i] + th * X[i + 1]
+    return float(v @ Xs @ v)
+
+
+def _coords(C: np.ndarray, x: np.ndarray, z: np.ndarray, yd: np.ndarray, zd: np.ndarray) -> np.ndarray:
+    return np.concatenate([x, z - x, yd - C @ x, zd - z])
+
+
+@pytest.fixture(scope="module")
+def zt_linear():  # type: ignore[no-untyped-def]
+    model = _model("zhang_tanwani_2019_linear.yaml")
+    modes = petc_modes(model)
+    assert not isinstance(modes, str)
+    cert = certify_petc(modes, PetcRule(0.15, (0.0, 0.0), (0.0, 0.0)), nodes=6)
+    assert cert.ok, cert.reason
+    return model, cert
+
+
+def _run(model, cert, switch_times, modes_seq, x0, t_end, samples=7):  # type: ignore[no-untyped-def]
+    """Simulate the periodically sampled loop with the raw maps; record V before/after ticks and switches and
+    along the flow. Returns the list of (kind, before, after, elapsed)."""
+    h = cert.rule.h
+    fns = [sampled_functions(sm) for sm in model.sampled]
+    Cs = [sm.C for sm in model.sampled]
+    n = model.n_c
+    x, z = np.array(x0, float), np.zeros(n)
+    p = modes_seq[0]
+    yd, zd = fns[p].h(x), z.copy()
+    t, k, si = 0.0, 1, 1
+    out = []
+    while t < t_end - 1e-12:
+        t_tick = k * h
+        t_sw = switch_times[si] if si < len(switch_times) else math.inf
+        t_next = min(t_tick, t_sw, t_end)
+        fn = fns[p]
+        ud = fn.k(zd)
+
+        def rhs(_t, s, fn=fn, ud=ud, yd=yd):  # type: ignore[no-untyped-def]
+            return np.concatenate([fn.f(s[:n], ud), fn.fo(s[n:], ud, yd)])
+
+        sol = solve_ivp(rhs, (t, t_next), np.concatenate([x, z]), method="DOP853", rtol=1e-10, atol=1e-13,
+                        dense_output=True)
+        clock0 = t - (k - 1) * h
+        X = cert.X[p]
+        v0 = _coords(Cs[p], x, z, yd, zd)
+        V0 = _V(list(X), h, clock0, v0)
+        for tt in np.linspace(t, t_next, samples)[1:]:
+            w = sol.sol(tt)
+            V1 = _V(list(X), h, clock0 + tt - t, _coords(Cs[p], w[:n], w[n:], yd, zd))
+            out.append(("flow", V0, V1, tt - t))
+        x, z = sol.y[:n, -1].copy(), sol.y[n:, -1].copy()
+        t = t_next
+        clock = t - (k - 1) * h
+        before = _V(list(X), h, clock, _coords(Cs[p], x, z, yd, zd))
+        if t == t_sw:
+            q = modes_seq[si]
+            si += 1
+            yd, zd = fns[q].h(x), z.copy()
+            after = _V(list(cert.X[q]), h, clock, _coords(Cs[q], x, z, yd, zd))
+            out.append(("switch", before, after, 0.0))
+            p = q
+        elif t == t_tick:
+            k += 1
+            yd, zd = fns[p].h(x), z.copy()
+            after = _V(list(X), h, 0.0, _coords(Cs[p], x, z, yd, zd))
+            out.append(("tick", before, after, 0.0))
+    return out
+
+
+def _assert_inequalities(cert, rec) -> None:  # type: ignore[no-untyped-def]
+    kinds = {r[0] for r in rec}
+    assert {"flow", "tick"} <= kinds
+    a_flow = cert.a + max(0.0, math.log(cert.kappa)) / cert.rule.h  # the flow rate before the tick allowance
+    for kind, b, a, dt in rec:
+        if kind == "flow":
+            assert a <= b * math.exp(-a_flow * dt) * (1 + SLACK) + 1e-300, (kind, b, a, dt)
+        elif kind == "tick":
+            assert a <= cert.kappa * b * (1 + SLACK), (kind, b, a)
+        else:
+            assert a <= cert.mu * b * (1 + SLACK), (kind, b, a)
+
+
+def test_linear_rule_inequalities_hold_along_an_independent_simulation(zt_linear) -> None:  # type: ignore[no-untyped-def]
+    model, cert = zt_linear
+    # switches off the tick grid, one of them inside the first tick interval
+    rec = _run(model, cert, [0.0, 0.07, 1.33, 2.9], [0, 1, 0, 1], [0.6, -0.8], 4.0)
+    assert any(r[0] == "switch" for r in rec)
+    _assert_inequalities(cert, rec)
+
+
+def test_nonlinear_rule_inequalities_hold_with_the_true_maps() -> None:
+    model = _model("zhang_tanwani_2019.yaml")
+    modes = petc_modes(model)
+    assert not isinstance(modes, str)
+    cert = certify_petc(modes, PetcRule(0.1, (0.0, 0.0), (0.0, 0.0)), nodes=6)
+    assert cert.ok, cert.reason
+    # mode 2 is nonlinear (sat, abs): large states exercise the enclosure away from its linearisation
+    rec = _run(model, cert, [0.0, 0.55, 2.05, 3.3], [1, 0, 1, 0], [3.0, -2.0], 4.0)
+    _assert_inequalities(cert, rec)
+
+
+def test_rule_beyond_hstar_is_not_certified_and_half_of_it_is() -> None:
+    model = _model("tabuada_observer.yaml")
+    sm = model.sampled[0]
+    hs = ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0]
+    modes = petc_modes(model)
+    assert not isinstance(modes, str)
+    # the discrete-time loop at 1.05 h* has spectral radius > 1: no Lyapunov function of any kind exists
+    assert not certify_petc(modes, PetcRule(1.05 * hs, (0.0,), (0.0,)), nodes=6).ok
+    good = certify_petc(modes, PetcRule(0.5 * hs, (0.0,), (0.0,)), nodes=6)
+    assert good.ok and good.tau_a_bound == 0.0 and good.a > 0
+
+
+def test_tampered_matrices_change_the_verified_numbers(zt_linear) -> None:  # type: ignore[no-untyped-def]
+    from certgen.bounds.petc import verify
+
+    model, cert = zt_linear
+    modes = petc_modes(model)
+    assert not isinstance(modes, str)
+    v = verify(modes, cert.rule, cert.X, cert.tau)
+    assert v.a == pytest.approx(cert.a, rel=0, abs=0) and v.bound == cert.tau_a_bound
+    X = [list(row) for row in cert.X]
+    X[1][3] = X[1][3] * 0.5  # one node matrix of mode 2 halved: the flow or switch condition must suffer
+    bad = verify(modes, cert.rule, X, cert.tau)
+    assert bad.bound > cert.tau_a_bound * 1.01 or not math.isfinite(bad.bound)
+
+
+@pytest.mark.parametrize("name", ["zhang_tanwani_2019_linear.yaml", "tabuada_observer.yaml",
+                                  "sampled_double_integrator.yaml"])
+def test_recommended_rule_is_between_a_tenth_of_hstar_and_hstar(name: str) -> None:
+    model = _model(name)
+    hs = min(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0] for sm in model.sampled)
+    rules, note = recommended_rule(model, None, None, hs)
+    assert rules, note
+    r = rules[0]
+    assert 0.1 * hs <= r.h <= hs
+    assert r.min_inter_event == r.h
+    # the policy: the largest fraction that certifies (no target here), so the fraction above it failed
+    f = r.h / hs
+    assert any(abs(f - g) < 1e-12 for g in H_FRACTIONS)
+    # issue #14: guaranteed minimum / simulated minimum of triggered events in [0.1, 1] on both channels
+    # (1 + 1e-9: the simulated ticks k h carry rounding of a few ulps of the tick times)
+    com = r.communication
+    assert com is not None and com.converged
+    for sim_min in (com.output_min, com.input_min):
+        assert sim_min is not None
+        assert 0.1 <= r.min_inter_event / sim_min <= 1 + 1e-9
+
+
+def test_policy_respects_the_target_factor() -> None:
+    model = _model("zhang_tanwani_2019.yaml")
+    event_bound = 2.6
+    rules, note = recommended_rule(model, event_bound, None, None)
+    assert rules, note
+    assert rules[0].tau_a_bound <= RULE_FACTOR * event_bound
+    # the unconditional line of issue #15: a bound <= 10 s with h >= 0.037 h* (h* of mode 1 = 0.480 s)
+    assert rules[0].tau_a_bound <= 10.0 and rules[0].h >= 0.037 * 0.480
+
+
+def test_periodic_rule_agrees_with_the_exact_periodic_certificate_in_kind() -> None:
+    """Both analyses certify the same loop at the same h; the clock-restart certificate (expm-based) and the
+    fixed-clock one (piecewise-linear X) differ, but neither may certify where the loop is unstable, and the
+    fixed-clock bound is finite wherever the loop is stable at 0.5 h*."""
+    model = _model("zhang_tanwani_2019_linear.yaml")
+    hs = min(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0] for sm in model.sampled)
+    modes = petc_modes(model)
+    assert not isinstance(modes, str)
+    c = certify_petc(modes, PetcRule(0.5 * hs, (0.0, 0.0), (0.0, 0.0)), nodes=6)
+    assert c.ok and math.isfinite(c.tau_a_bound) and c.tau_a_bound > 0
+    # monodromy of each mode at that h: stable (spectral radius < 1), as the certificate implies
+    for sm in model.sampled:
+        lm = ps.loop_matrices(sm.A, sm.B, sm.C, sm.K, sm.L)
+        assert ps.spectral_radius(lm.S @ sla.expm(lm.F * 0.5 * hs) @ lm.T) < 1
