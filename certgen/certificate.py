@@ -201,6 +201,18 @@ class BoundEntry(_Frozen):
     detail: str = ""
 
 
+class GainCap(_Frozen):
+    """The cap on the ISS gain of a bound-minimising cascade design (docs/derivations.md §8.4)."""
+
+    factor: float = Field(description="cap on gamma_p / lambda_min(M_p) relative to the reference design's")
+    reference: str = Field(description="the design the cap is relative to")
+    reference_gain: dict[str, float] = Field(description="per mode: gamma_p / lambda_min(M_p) of the reference")
+    gain: dict[str, float] = Field(description="per mode: gamma_p / lambda_min(M_p) of the certificate")
+    uncapped_tau_a_bound: float | None = Field(
+        None, description="the bound of the same search without the cap (with the comparisons): the price")
+    uncapped_ratio: float | None = Field(None, description="the uncapped design's largest gain ratio to the reference")
+
+
 class RegionCert(_Frozen):
     """What a regional certificate covers (issue 5; docs/derivations.md §9)."""
 
@@ -261,6 +273,7 @@ class Certificate(_Frozen):
     tau_a_bound_n0: float | None = Field(None, description="with the spec's N0 = 1 only: the certified minimum dwell "
                                          "time, which is then an ADT bound (every dwell >= tau_a), when it is below "
                                          "the N0-uniform tau_a_bound")
+    gain_cap: GainCap | None = Field(None, description="cascade min-bound designs: the ISS gain cap and its price")
     checks: list[Check]
     sampling: Sampling | None = None
     V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")

@@ -32,7 +32,7 @@ from certgen.cli.app import app
 from certgen.pipeline import Options, analyze
 from tests.helpers import SPECS, vp_matrix
 
-OPTS = Options(points=2000)
+OPTS = Options(points=2000, rules=False)  # the fixed-rate rule search is tested in test_petc.py
 CASCADE = SPECS / "cascade_regional.yaml"
 SAMPLED = SPECS / "sampled_regional.yaml"
 

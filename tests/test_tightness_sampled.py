@@ -30,7 +30,7 @@ from certgen.pipeline import Options, analyze
 from certgen.spec.load import load_spec
 from tests.helpers import SPECS
 
-OPTS = Options(points=2000)
+OPTS = Options(points=2000, rules=False)  # the fixed-rate rule search is tested in test_petc.py
 
 
 def _load(path: Path) -> dict[str, Any]:

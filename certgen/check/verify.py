@@ -620,6 +620,25 @@ class _Checker:
         self.add("MDT certificate: Geromel & Colaneri inequalities at the stored P", where,
                  "passed" if margin > 0 else "failed", "float", f"smallest margin {margin:.6g} (must be > 0)")
 
+    def gain_cap(self) -> None:
+        """The ISS gain cap: gamma_p / lambda_min(M_p) recomputed from the stored matrices, within the cap of the
+        stored reference (the reference design itself is not re-derived: it is another design's number)."""
+        from certgen.design.min_bound import normalised_gain
+
+        gc = self.cert.gain_cap
+        if gc is None:
+            return
+        for m in self.cert.modes:
+            M = np.zeros((len(m.P_c) + len(m.P_o),) * 2)
+            nc = len(m.P_c)
+            M[:nc, :nc], M[nc:, nc:] = np.asarray(m.P_c), m.weight * np.asarray(m.P_o)
+            g = normalised_gain(m.gamma_p, M)
+            ref = gc.reference_gain.get(m.name)
+            ok = ref is not None and abs(g - gc.gain.get(m.name, math.nan)) <= 1e-9 * g and g <= gc.factor * ref
+            self.add("ISS gain within the cap (gamma_p / lambda_min(M_p) <= factor x reference)", m.name,
+                     "passed" if ok else "failed", "float",
+                     f"gain {g:.6g}, stored {gc.gain.get(m.name)!r}, cap {gc.factor:g} x {ref!r}")
+
     def fixed_rate(self) -> None:
         """The fixed-rate rules: rate, tick gain, switch gain and bound recomputed from the stored X and tau."""
         from certgen.bounds.petc import PetcRule, petc_modes
@@ -686,6 +705,7 @@ def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> V
     if cert.kind == "cascade":
         chk.cascade()
         chk.n0_claim()
+        chk.gain_cap()
     else:
         chk.sampled()
         chk.fixed_rate()

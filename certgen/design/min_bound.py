@@ -36,6 +36,11 @@ from certgen.numeric import Array
 DELTA = 1e-4  # relative strictness of the decrease LMI (keeps gamma_p finite)
 KAPPA = 1e8  # M_p <= KAPPA I, keeps the solver away from unbounded directions
 BISECT_STEPS = 16
+#: the cascade default's ISS gain may be at most this multiple of the max-decay design's, both normalised by
+#: :func:`normalised_gain` (docs/derivations.md §8, "The ISS gain cap"); imposed at GAIN_CAP_MARGIN of it so that
+#: the solver's feasibility tolerance cannot carry the verified gain past the stated cap
+GAIN_CAP = 1e3
+GAIN_CAP_MARGIN = 0.9
 GOLDEN_STEPS = 10
 
 
@@ -54,7 +59,7 @@ class BoundDesign:
 class _Feasibility:
     """The parametrised feasibility problem (a, chi) for all modes at once."""
 
-    def __init__(self, model: Model, full: bool = False) -> None:
+    def __init__(self, model: Model, full: bool = False, gamma_cap: tuple[float, ...] | None = None) -> None:
         import cvxpy
 
         # cvxpy's atoms (bmat, ...) are not visible to mypy through its package exports
@@ -88,6 +93,23 @@ class _Feasibility:
                     bot = F.T @ W + W @ F + (1 + DELTA) * self.a * W
                     blk = cp.bmat([[top, off], [off.T, bot]])
                 cons.append(0.5 * (blk + blk.T) << 0)
+            if gamma_cap is not None:
+                # V_p' <= -a V_p + cap t |d|^2 at every vertex with M >= t I (t >= 1): this is exactly
+                # gamma_p / lambda_min(M_p) <= cap, the scale-free gain, and stays linear in (M, t)
+                # (the gain is a variable below cap t rather than the constant cap t in the block: a cap of 1e16,
+                # as a poor reference design gives, would otherwise put 1e16 into the LMI and spoil the solve)
+                t, g = cp.Variable(nonneg=True), cp.Variable(nonneg=True)
+                cons += [t >= 1, M >> t * np.eye(n), g <= gamma_cap[i] * t]
+                for A, B, F in vertex_triples(mode):
+                    Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
+                    for G in mode.vertices("G"):
+                        if not np.any(G):
+                            continue
+                        Gcal = np.vstack([np.zeros((nc, G.shape[1])), G])
+                        dec = Acal.T @ M + M @ Acal + self.a * M
+                        cap_blk = cp.bmat([[0.5 * (dec + dec.T), M @ Gcal],
+                                           [Gcal.T @ M, -g * np.eye(G.shape[1])]])
+                        cons.append(0.5 * (cap_blk + cap_blk.T) << 0)
         self.rho = cp.Variable(nonneg=True) if model.jumps_carry_d else None
         for (p, q), jump in sorted(model.jumps.items()):
             Mp, Mq = self.M[idx[p]], self.M[idx[q]]
@@ -174,7 +196,7 @@ def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what
     raise NumericalError(f"{what}: the final re-solve near the best (rate, chi) is not optimal")
 
 
-DESIGN_MEMO: dict[tuple[str, float, bool], BoundDesign] = {}
+DESIGN_MEMO: dict[tuple[str, float, bool, tuple[float, ...] | None], BoundDesign] = {}
 
 
 def _model_key(model: Model) -> str:
@@ -193,18 +215,24 @@ def _model_key(model: Model) -> str:
     return h.hexdigest()
 
 
-def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> BoundDesign:
+def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False,
+                     gamma_cap: tuple[float, ...] | None = None) -> BoundDesign:
     """Memoised :func:`search_min_bound` (deterministic in the model's numbers; results are frozen):
     one analysis asks for each design once (tests/test_single_pass.py counts it); the memo serves repeated
     analyses of the same numbers in one process (``validate`` over specs that share modes, the test suite)."""
-    key = (_model_key(model), chi_hi, full)
+    key = (_model_key(model), chi_hi, full, gamma_cap)
     if key not in DESIGN_MEMO:
-        DESIGN_MEMO[key] = search_min_bound(model, chi_hi, full)
+        DESIGN_MEMO[key] = search_min_bound(model, chi_hi, full, gamma_cap)
     return DESIGN_MEMO[key]
 
 
-def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> BoundDesign:
+def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False,
+                     gamma_cap: tuple[float, ...] | None = None) -> BoundDesign:
     """Search a, bisect chi, re-solve at the best pair and verify (module docstring).
+
+    With ``gamma_cap`` (one number per mode) the LMI also imposes V_p' <= -a V_p + cap_p |d|^2 at the search's
+    rate a, and the certified (a_p, gamma_p) are taken at that rate (docs/derivations.md §8.4): at the exact
+    rate of M_p the gain is unbounded, which is what a bound-minimising design without the cap reports.
 
     Raises
     ------
@@ -215,8 +243,9 @@ def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
                 for m in model.modes for A, _, F in vertex_triples(m))
     if not a_max > 0:
         raise NumericalError("min-bound: a mode is not Hurwitz")
-    fz = _Feasibility(model, full)
+    fz = _Feasibility(model, full, gamma_cap)
     best_a, _ = minimise_bound(fz.feasible, 0.02 * a_max, 0.98 * a_max, chi_hi, "min-bound")
+    rate = best_a if gamma_cap is not None else None
     Pcs, Ws, aps, gps, fulls = [], [], [], [], []
     for i, mode in enumerate(model.modes):
         if full:
@@ -224,13 +253,13 @@ def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
             M = 0.5 * (M + M.T)
             nc = model.n_c
             Pc, W = M[:nc, :nc].copy(), M[nc:, nc:].copy()
-            a_p, gamma_p = certified_rate(mode, Pc, W, M)
+            a_p, gamma_p = certified_rate(mode, Pc, W, M, rate)
             fulls.append(M)
         else:
             Pc = np.array(fz.Pc[i].value, dtype=float)
             W = np.array(fz.W[i].value, dtype=float)
             Pc, W = 0.5 * (Pc + Pc.T), 0.5 * (W + W.T)
-            a_p, gamma_p = certified_rate(mode, Pc, W)
+            a_p, gamma_p = certified_rate(mode, Pc, W, rate=rate)
         for arr in (Pc, W):
             arr.setflags(write=False)
         Pcs.append(Pc)
@@ -240,15 +269,24 @@ def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False) -> B
     return BoundDesign(tuple(Pcs), tuple(Ws), tuple(aps), tuple(gps), best_a, tuple(fulls) if full else None)
 
 
+def normalised_gain(gamma_p: float, M: Array) -> float:
+    """gamma_p / lambda_min(M_p): the gain of V_p' <= -a_p V_p + gamma_p |d|^2 measured in |z|^2 <= V_p / lambda_min.
+
+    Invariant under rescaling V_p (raw gamma_p is not: c V_p has gain c gamma_p), so it is the number that
+    compares two designs; the asymptotic gain of the ISS estimate is sqrt(normalised gain / a_p)."""
+    return float(gamma_p / np.linalg.eigvalsh(M).min())
+
+
 def vertex_triples(mode: CascadeMode) -> list[tuple[Array, Array, Array]]:
     """All (A, B, F) vertex combinations of a mode (one triple for a linear mode)."""
     return list(itertools.product(mode.vertices("A"), mode.vertices("B"), mode.vertices("F")))
 
 
-def certified_rate(mode: CascadeMode, Pc: Array, W: Array, M_full: Array | None = None) -> tuple[float, float]:
+def certified_rate(mode: CascadeMode, Pc: Array, W: Array, M_full: Array | None = None,
+                   rate: float | None = None) -> tuple[float, float]:
     """The exact decay rate of V = z'Mz along z' = [[A, B], [0, F]] z (d = 0), minimised over the
-    vertices and backed off by a relative 1e-6, and the smallest gamma with V' <= -a V + gamma |d|^2 at
-    that rate over all vertices (Schur complement).
+    vertices and backed off by a relative 1e-6 (or ``rate`` when that is smaller), and the smallest gamma
+    with V' <= -a V + gamma |d|^2 at that rate over all vertices (Schur complement).
 
     Raises NumericalError when M is not positive definite or the rate is not positive."""
     nc, no = mode.A.shape[0], mode.F.shape[0]
@@ -261,6 +299,8 @@ def certified_rate(mode: CascadeMode, Pc: Array, W: Array, M_full: Array | None 
         S = -(Acal.T @ M + M @ Acal)
         Ss.append(0.5 * (S + S.T))
     a = min(float(sla.eigh(S, M, eigvals_only=True).min()) for S in Ss) * (1 - 1e-6)
+    if rate is not None:
+        a = min(a, rate)
     if not a > 0:
         raise NumericalError("min-bound: certified rate is not positive")
     gamma = 0.0

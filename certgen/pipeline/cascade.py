@@ -11,7 +11,17 @@ import numpy as np
 
 import certgen
 from certgen.bounds.cascade import ModeGains, SwitchBound
-from certgen.certificate import Certificate, Check, DwellBrackets, DwellWitness, PairCert, RegionCert, SpecRef
+from certgen.certificate import (
+    Certificate,
+    Check,
+    DwellBrackets,
+    DwellWitness,
+    GainCap,
+    PairCert,
+    RegionCert,
+    SpecRef,
+)
+from certgen.design.min_bound import GAIN_CAP, GAIN_CAP_MARGIN, normalised_gain
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError, SpecError
 from certgen.model.core import Model
@@ -44,6 +54,29 @@ def _direct_bound(model: Model) -> float | None:
     return round_up(math.log(chi) / a) if chi > 1 else 0.0
 
 
+def _gain_cap(loaded: LoadedSpec, model: Model, stage: ModeStage, ref: ModeStage, compare: bool,
+              eps: float | None) -> GainCap | None:
+    """The cap record of a capped min-bound certificate, with the uncapped bound as its price."""
+    if stage.objective != "min-bound" or ref.reasons or any(m.given is not None for m in model.modes):
+        return None
+    uncapped, ratio = None, None
+    reference = {g.name: normalised_gain(g.gamma_p, g.M()) for g in ref.gains}
+    if compare:
+        from certgen.bounds.cascade import switch_bound
+
+        try:
+            ugains, _ = min_bound_gains(model)
+            usb = switch_bound(model, ugains, eps)
+            uncapped = (usb.tau_a_bound if model.region is None or usb.tau_a_bound is None
+                        else _cascade_region(loaded, model, ugains, usb)[3])
+            ratio = max(normalised_gain(g.gamma_p, g.M()) / reference[g.name] for g in ugains)
+        except NumericalError:
+            uncapped = None
+    return GainCap(factor=GAIN_CAP, reference="max-decay", reference_gain=reference,
+                   gain={g.name: normalised_gain(g.gamma_p, g.M()) for g in stage.gains},
+                   uncapped_tau_a_bound=uncapped, uncapped_ratio=ratio)
+
+
 def _cascade_design(loaded: LoadedSpec, model: Model, objective: str,
                     per_block: Callable[[str], ModeStage]) -> tuple[ModeStage, SwitchBound | None]:
     from certgen.bounds.cascade import switch_bound
@@ -55,9 +88,14 @@ def _cascade_design(loaded: LoadedSpec, model: Model, objective: str,
             return pre, None
         from certgen.errors import NumericalError
 
+        ref = per_block("max-decay")
+        cap = None if ref.reasons else tuple(GAIN_CAP * GAIN_CAP_MARGIN * normalised_gain(g.gamma_p, g.M())
+                                             for g in ref.gains)
         try:
-            gains, _ = min_bound_gains(model)
-            stage = ModeStage(gains, [], [], "min-bound")
+            gains, _ = min_bound_gains(model, gamma_cap=cap)
+            stage = ModeStage(gains, [], [], "min-bound", "" if cap is None else (
+                f"ISS gain capped at {GAIN_CAP:g} x the max-decay design's (gamma_p / lambda_min(M_p) per mode, "
+                "docs/derivations.md §8)"))
         except NumericalError as exc:
             # the bound search can fail on hard systems where the per-block design still works
             fb = per_block("max-decay")
@@ -167,6 +205,12 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         except NumericalError as exc:
             bounds.append(BoundEntry(objective=other, construction=_construction(other), tau_a_bound=None,
                                      status="error", detail=str(exc)))
+    gcap = _gain_cap(loaded, model, stage, per_block("max-decay"), options.compare, eps)
+    if gcap is not None and gcap.uncapped_tau_a_bound is not None:
+        bounds.append(BoundEntry(objective="min-bound", construction="cascade (block-diagonal V_p), ISS gain "
+                                 f"uncapped: the smallest bound, bought with gamma_p up to {gcap.uncapped_ratio:.3g} x "
+                                 "the max-decay design's (normalised)", tau_a_bound=gcap.uncapped_tau_a_bound,
+                                 status="passed", detail="eigenvalue-verified; not part of the certificate"))
     if options.compare and not model.jumps_carry_d and model.region is None:
         try:
             bounds.append(BoundEntry(objective="min-bound", construction="direct: one full quadratic V_p on (x, e) "
@@ -196,6 +240,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                                          bool(reasons)),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
+        gain_cap=gcap,
         checks=checks, V=sym.V, W=sym.W, solver=solver_info())
 
 

@@ -136,18 +136,21 @@ def failed_check_reasons(checks: list[Check]) -> list[str]:
     return out
 
 
-def min_bound_gains(model: Model, full: bool = False) -> tuple[list[ModeGains], BoundDesign]:
-    """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.design.min_bound)."""
+def min_bound_gains(model: Model, full: bool = False,
+                    gamma_cap: tuple[float, ...] | None = None) -> tuple[list[ModeGains], BoundDesign]:
+    """ModeGains from the min-bound design (block-diagonal V_p, gains from one LMI; certgen.design.min_bound);
+    with ``gamma_cap`` the gains are those at the search's rate, which the cap holds at."""
     from certgen.bounds.cascade import mode_gains
     from certgen.design.lyapunov import verify
     from certgen.design.min_bound import certified_rate, design_min_bound
 
-    design = design_min_bound(model, full=full)
+    design = design_min_bound(model, full=full, gamma_cap=gamma_cap)
+    rate = design.a_target if gamma_cap is not None else None
     gains: list[ModeGains] = []
     for mode, Pc, W in zip(model.modes, design.P_c, design.W, strict=True):
         lo = verify(mode.vertices("F"), W, "min-bound", "CLARABEL")
         lc = verify(mode.vertices("A"), Pc, "min-bound", "CLARABEL")
-        a_p, gamma_p = certified_rate(mode, lc.P, lo.P)
+        a_p, gamma_p = certified_rate(mode, lc.P, lo.P, rate=rate)
         g = mode_gains(mode, lo, lc, weight=1.0)
         gains.append(replace(g, a_p=a_p, gamma_p=gamma_p))
     return gains, design

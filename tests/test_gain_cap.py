@@ -1,0 +1,76 @@
+"""The ISS gain cap on the cascade default (issue #15; docs/derivations.md §8, "The ISS gain cap").
+
+Each claim is recomputed here from the spec's YAML (read with ruamel.yaml, not certgen's model) and the
+certificate's matrices: the pair (a_p, gamma_p) holds as a matrix inequality, and gamma_p / lambda_min(M_p)
+is at most 1e3 times the max-decay design's, which is recomputed from its own certificate the same way.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ruamel.yaml import YAML
+
+from certgen.pipeline import Options, analyze
+from tests.helpers import ASSETS, SPECS, vp_matrix
+
+CAP = 1e3
+# the user loops where the bound-minimising default reached gains of 1e8 to 1e14 (the issue's DC motor,
+# linearised pendulum and mass-spring-damper), and shipped linear cascades
+# (tests/assets/loops: not shipped specs, so that the suite over specs/ stays as fast as it was)
+LOOPS = ASSETS / "loops"
+SPEC_PATHS = [LOOPS / "dc_motor_cascade.yaml", LOOPS / "pendulum_cascade.yaml",
+              LOOPS / "mass_spring_damper_cascade.yaml", SPECS / "cascade_two_mode.yaml", SPECS / "dwell_pair_1.yaml"]
+
+
+def _worst_decrease_eig(raw: dict, i: int, M: np.ndarray, a: float, gamma: float) -> float:
+    """Largest eigenvalue of [[Acal'M + M Acal + a M, M Ecal], [Ecal'M, -gamma I]], relative to |M|."""
+    m = raw["modes"][i]
+    A, B, F, G = (np.array(m[k], dtype=float) for k in "ABFG")
+    nc, no = A.shape[0], F.shape[0]
+    Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
+    Ecal = np.vstack([np.zeros((nc, G.shape[1])), G])
+    top = Acal.T @ M + M @ Acal + a * M
+    big = np.block([[top, M @ Ecal], [Ecal.T @ M, -gamma * np.eye(G.shape[1])]])
+    scale = max(float(np.linalg.norm(M, 2)), gamma)
+    return float(np.linalg.eigvalsh(0.5 * (big + big.T)).max()) / scale
+
+
+def _normalised(cert: object, raw: dict) -> list[float]:
+    out = []
+    for i, mode in enumerate(cert.modes):  # type: ignore[attr-defined]
+        M = vp_matrix(cert, i)
+        # the claimed pair holds (tolerance 1e-9 relative to |M| and gamma: floating point, stated)
+        assert _worst_decrease_eig(raw, i, M, mode.a_p, mode.gamma_p) <= 1e-9, mode.name
+        out.append(mode.gamma_p / float(np.linalg.eigvalsh(M).min()))
+    return out
+
+
+@pytest.mark.parametrize("path", SPEC_PATHS, ids=lambda p: p.stem)
+def test_default_gain_is_within_the_cap_of_max_decay(path: Path) -> None:
+    name = path.name
+    raw = YAML(typ="safe").load(path.read_text())
+    cert = analyze(path, Options(points=500, compare=False))
+    ref = analyze(path, Options(points=500, compare=False, objective="max-decay"))
+    assert cert.verdict == "certified" and cert.objective == "min-bound", cert.theorem
+    got, want = _normalised(cert, raw), _normalised(ref, raw)
+    for g, r, mode in zip(got, want, cert.modes, strict=True):
+        assert g <= CAP * r, f"{name} {mode.name}: normalised gain {g:.3g} > {CAP:g} x max-decay's {r:.3g}"
+    # the record in the certificate is the same number
+    assert cert.gain_cap is not None
+    for g, mode in zip(got, cert.modes, strict=True):
+        assert cert.gain_cap.gain[mode.name] == pytest.approx(g, rel=1e-9)
+
+
+def test_the_price_is_listed_and_small_on_cascade_two_mode() -> None:
+    cert = analyze(SPECS / "cascade_two_mode.yaml", Options(points=500, compare=True))
+    gc = cert.gain_cap
+    assert gc is not None and gc.uncapped_tau_a_bound is not None and gc.uncapped_ratio is not None
+    assert cert.tau_a_bound is not None
+    # the uncapped search's gain is what the cap removes (docs: 2e4 x max-decay's), its bound is listed
+    assert gc.uncapped_ratio > CAP
+    assert any(b.tau_a_bound == gc.uncapped_tau_a_bound and "uncapped" in b.construction for b in cert.bounds)
+    # and the cap costs under 1 % of the bound here (README: 2.1473 -> 2.1491)
+    assert cert.tau_a_bound <= 1.01 * gc.uncapped_tau_a_bound
