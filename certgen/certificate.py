@@ -158,6 +158,17 @@ class DwellWitness(_Frozen):
     rho: float = Field(description="spectral radius of the period's monodromy (> 1)")
 
 
+class DwellBlock(_Frozen):
+    """One diagonal block of the triangular unforced cascade and its dwell-time certificate (docs/dwell_time.md)."""
+
+    states: list[int] = Field(description="[start, stop): the block's coordinates in z = (x, e)")
+    degree: int = Field(description="the lift: V_i(z_b) = w'P_i w, w = U' z_b^(x degree) (U: dwell.sym_basis)")
+    bound: float = Field(description="the block's certified MDT, or its ADT bound ln(jump_gain) / rate")
+    P: list[list[list[float]]] = Field(description="P_i per mode, on the lifted coordinates")
+    rate: float | None = Field(None, description="ADT: the verified rate of every V_i")
+    jump_gain: float | None = Field(None, description="ADT: the verified gain V_j(J x) <= jump_gain V_i(x)")
+
+
 class DwellBrackets(_Frozen):
     """How far the certified dwell-time bounds are from the truth (docs/dwell_time.md); linear cascades only."""
 
@@ -165,10 +176,14 @@ class DwellBrackets(_Frozen):
                                           "exponentials, jump maps included); null when none was certified")
     mdt_method: str
     mdt_lower: DwellWitness | None = Field(description="an unstable signal whose dwells are all >= its bound")
-    adt_lower: DwellWitness | None = Field(description="an unstable signal admissible for ADT(bound, N0) at the "
-                                                       "spec's N0 (N0 >= 2 only)")
-    mdt_lyapunov: list[list[list[float]]] = Field(default_factory=list, description="P_i of the MDT certificate, "
-                                                  "per mode, on (x, e) or on its lift (mdt_method)")
+    adt_lower: DwellWitness | None = Field(description="an unstable signal admissible for ADT(bound, N0) at "
+                                                       "N0 = max(the spec's N0, 2)")
+    mdt_blocks: list[DwellBlock] = Field(default_factory=list, description="the MDT certificate per diagonal block "
+                                         "(mdt is the largest block bound)")
+    adt: float | None = Field(None, description="certified ADT bound for every N0 of the unforced cascade (GUES; "
+                                                "quadratic forms on lifts, per block); null when none")
+    adt_method: str = ""
+    adt_blocks: list[DwellBlock] = Field(default_factory=list, description="the ADT certificate per diagonal block")
     note: str
 
 
@@ -274,6 +289,9 @@ class Certificate(_Frozen):
                                          "time, which is then an ADT bound (every dwell >= tau_a), when it is below "
                                          "the N0-uniform tau_a_bound")
     gain_cap: GainCap | None = Field(None, description="cascade min-bound designs: the ISS gain cap and its price")
+    time_unit: str | None = Field(None, description="the spec's units.time, when it declares one")
+    flags: list[str] = Field(default_factory=list, description="claims that hold but are practically empty, each "
+                             "with its number and the stated relative threshold (certgen.pipeline.flags)")
     checks: list[Check]
     sampling: Sampling | None = None
     V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")

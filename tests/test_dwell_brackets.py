@@ -52,20 +52,118 @@ def test_nonlinear_cascades_get_no_bracket() -> None:
     assert analysis.certificate.dwell is None
 
 
-def _gc_margin_independent(model: object, P: list[np.ndarray], T: float) -> float:
-    """Geromel & Colaneri at T, written here: P_i > 0, A_i'P_i + P_iA_i < 0, (J e^{A_i T})' P_j (J e^{A_i T}) < P_i."""
+def _sym_basis(n: int, d: int) -> np.ndarray:
+    """Orthonormal basis of the symmetric tensors of order d on R^n, written here (one column per monomial)."""
+    import itertools
+
+    cols = []
+    for combo in itertools.combinations_with_replacement(range(n), d):
+        v = np.zeros(n**d)
+        for perm in set(itertools.permutations(combo)):
+            v[np.ravel_multi_index(perm, (n,) * d)] = 1.0
+        cols.append(v / np.linalg.norm(v))
+    return np.array(cols).T
+
+
+def _kron_pow(M: np.ndarray, d: int) -> np.ndarray:
+    out = np.ones((1, 1))
+    for _ in range(d):
+        out = np.kron(out, M)
+    return out
+
+
+def _lifted(A: np.ndarray, d: int) -> np.ndarray:
+    """The generator of w = U'x^(x d) along x' = Ax: U' (sum of I (x) .. (x) A (x) .. (x) I) U."""
+    n = A.shape[0]
+    U = _sym_basis(n, d)
+    S = sum(np.kron(np.kron(_kron_pow(np.eye(n), k), A), _kron_pow(np.eye(n), d - 1 - k)) for k in range(d))
+    return U.T @ S @ U
+
+
+def _lifted_map(M: np.ndarray, d: int) -> np.ndarray:
+    U = _sym_basis(M.shape[0], d)
+    return U.T @ _kron_pow(M, d) @ U
+
+
+def _block(model: object, states: list[int]) -> tuple[list[np.ndarray], dict[tuple[int, int], np.ndarray]]:
+    """The spec's unforced cascade on (x, e), restricted to the coordinates [start, stop), with its jumps."""
+    lo, hi = states
     modes = model.modes  # type: ignore[attr-defined]
-    As = [np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]]) for m in modes]
-    worst = np.inf
-    for i, (mi, A) in enumerate(zip(modes, As, strict=True)):
-        worst = min(worst, np.linalg.eigvalsh(P[i])[0], -np.linalg.eigvalsh(A.T @ P[i] + P[i] @ A)[-1])
+    As = [np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]])[lo:hi, lo:hi] for m in modes]
+    Js = {}
+    for i, mi in enumerate(modes):
         for j, mj in enumerate(modes):
             if i != j:
                 jump = model.jumps.get((mi.name, mj.name))  # type: ignore[attr-defined]
-                J = np.eye(A.shape[0]) if jump is None else jump.J
-                M = J @ sla.expm(A * T)
+                Js[(i, j)] = (np.eye(hi - lo) if jump is None else jump.J[lo:hi, lo:hi])
+    return As, Js
+
+
+def _gc_margin_independent(As: list[np.ndarray], Js: dict[tuple[int, int], np.ndarray], P: list[np.ndarray],
+                           T: float, degree: int) -> float:
+    """Geromel & Colaneri at T on the degree-d lift, written here: P_i > 0, A_i'P_i + P_iA_i < 0,
+    (J e^{A_i T})' P_j (J e^{A_i T}) < P_i, with every matrix lifted by the tensor power."""
+    worst = np.inf
+    for i, A in enumerate(As):
+        Ad = _lifted(A, degree)
+        worst = min(worst, np.linalg.eigvalsh(P[i])[0], -np.linalg.eigvalsh(Ad.T @ P[i] + P[i] @ Ad)[-1])
+        for j in range(len(As)):
+            if i != j:
+                M = _lifted_map(Js[(i, j)] @ sla.expm(A * T), degree)
                 worst = min(worst, -np.linalg.eigvalsh(M.T @ P[j] @ M - P[i])[-1])
     return float(worst)
+
+
+def _adt_of_block(As: list[np.ndarray], Js: dict[tuple[int, int], np.ndarray], P: list[np.ndarray],
+                  degree: int) -> float:
+    """Hespanha & Morse's ln(mu)/a recomputed here: a the smallest generalised eigenvalue of -(A_d'P + PA_d)
+    against P, mu the largest of J_d'P_jJ_d against P_i."""
+    a = min(sla.eigh(-(_lifted(A, degree).T @ Pi + Pi @ _lifted(A, degree)), Pi, eigvals_only=True)[0]
+            for A, Pi in zip(As, P, strict=True))
+    mu = max(sla.eigh(_lifted_map(J, degree).T @ P[j] @ _lifted_map(J, degree), P[i], eigvals_only=True)[-1]
+             for (i, j), J in Js.items())
+    assert a > 0
+    return float(np.log(mu) / a) if mu > 1 else 0.0
+
+
+@pytest.mark.parametrize("spec", ["dwell_pair_3.yaml", "cascade_two_mode.yaml"])
+def test_adt_for_every_n0_is_bracketed_and_recomputed(spec: str) -> None:
+    """Issue #19: the N0-uniform ADT of the unforced cascade (per diagonal block, on lifts) is recomputed here
+    from the stored P, lies above the destabilising N0 = 2 signal found, within 1.2 of it (pair 3: the issue's
+    target; certified <= 10.2), and signals just above both certified bounds have a stable monodromy."""
+    import json
+
+    from certgen.certificate import Certificate
+    from certgen.check.verify import verify_certificate
+
+    loaded = load_spec(SPECS / spec)
+    analysis = run_analysis(loaded, Options(points=500, compare=True))
+    cert, d = analysis.certificate, analysis.certificate.dwell
+    assert d is not None and d.adt is not None and d.adt_lower is not None and d.mdt is not None
+    for blk in d.adt_blocks:
+        As, Js = _block(analysis.model, blk.states)
+        assert _adt_of_block(As, Js, [np.asarray(P) for P in blk.P], blk.degree) <= blk.bound * (1 + 1e-9) + 1e-12
+    assert d.adt == max(blk.bound for blk in d.adt_blocks)
+    assert d.adt_lower.bound <= d.adt <= 1.2 * d.adt_lower.bound
+    if spec == "dwell_pair_3.yaml":
+        assert d.adt <= 10.2
+    # both directions: periodic signals with every dwell just above the MDT, or alternating dwells whose
+    # average is just above the ADT bound (N0 = 2 admissible), have spectral radius < 1 (tolerance 1e-9)
+    names = [m.name for m in analysis.model.modes]
+    for t1 in (1.001 * d.mdt, 1.3 * d.mdt, 3.0 * d.mdt):
+        assert _rho_of_signal(analysis.model, names, [t1, 1.001 * d.mdt]) < 1 + 1e-9
+    T = 1.001 * d.adt
+    for frac in (0.05, 0.3, 0.5):
+        assert _rho_of_signal(analysis.model, names, [2 * T * frac, 2 * T * (1 - frac)]) < 1 + 1e-9
+    # the claim is in the guarantee when it beats Corollary 1, and a hand-edited P fails certgen verify
+    if cert.tau_a_bound is not None and d.adt < cert.tau_a_bound:
+        assert f"tau_a > {d.adt:.4g} (for every N0)" in cert.guarantee
+    data = json.loads(cert.to_json())
+    worst = max(range(len(d.adt_blocks)), key=lambda k: d.adt_blocks[k].bound)
+    P0 = np.asarray(data["dwell"]["adt_blocks"][worst]["P"][0])
+    data["dwell"]["adt_blocks"][worst]["P"][0] = (P0 * 0.2).tolist()
+    bad = verify_certificate(Certificate.model_validate(data), loaded, analysis.model)
+    assert any("ADT certificate at the stored P" in c.name for c in bad.failed)
 
 
 @pytest.mark.parametrize("spec", ["dwell_pair_1.yaml", "dwell_pair_3.yaml"])
@@ -85,14 +183,17 @@ def test_n0_one_gets_its_mdt_as_adt_certificate(spec: str) -> None:
     assert cert.tau_a_bound_n0 == d.mdt and cert.tau_a_bound is not None and d.mdt < cert.tau_a_bound
     assert f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {d.mdt:.4g}" in (
         cert.guarantee)
-    if "lifted" not in d.mdt_method:
-        assert _gc_margin_independent(analysis.model, [np.asarray(P) for P in d.mdt_lyapunov], d.mdt) > 0
+    for blk in d.mdt_blocks:
+        As, Js = _block(analysis.model, blk.states)
+        assert _gc_margin_independent(As, Js, [np.asarray(P) for P in blk.P], blk.bound, blk.degree) > 0
+    assert d.mdt == max(blk.bound for blk in d.mdt_blocks)
     # the certified MDT is above the destabilising signal found (the bracket holds)
     assert d.mdt_lower is not None and d.mdt >= d.mdt_lower.bound
     ok = verify_certificate(cert, loaded, analysis.model)
     assert not ok.failed, [c.line() for c in ok.failed]
     data = json.loads(cert.to_json())
-    P0 = np.asarray(data["dwell"]["mdt_lyapunov"][0])
-    data["dwell"]["mdt_lyapunov"][0] = (P0 * 0.2).tolist()  # a P shrunk by hand: the jump inequality breaks
+    worst = max(range(len(d.mdt_blocks)), key=lambda k: d.mdt_blocks[k].bound)
+    P0 = np.asarray(data["dwell"]["mdt_blocks"][worst]["P"][0])
+    data["dwell"]["mdt_blocks"][worst]["P"][0] = (P0 * 0.2).tolist()  # shrunk by hand: the jump inequality breaks
     bad = verify_certificate(Certificate.model_validate(data), loaded, analysis.model)
-    assert any("Geromel" in c.name for c in bad.failed)
+    assert any("MDT certificate at the stored P" in c.name for c in bad.failed)

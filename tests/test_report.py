@@ -519,3 +519,10 @@ def test_sampled_report_without_a_bound() -> None:
     table = md_full(md)
     assert table[("zeta_star", "sampling")] is None and table[("tau_a_bound", "global")] is None
     assert_full_table_matches(table, broken)
+
+
+@pytest.mark.parametrize("spec", SHIPPED, ids=lambda p: p.stem)
+def test_shipped_defaults_carry_no_flag(spec: Path) -> None:
+    """Issue #15/#17: a shipped default never carries a practically empty claim (certgen.pipeline.flags)."""
+    cert = certificate(spec)
+    assert cert.flags == [], cert.flags

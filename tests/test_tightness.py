@@ -21,7 +21,7 @@ ALL = sorted(SPECS.glob("*.yaml"))
 
 @pytest.fixture(scope="module")
 def certs():
-    return {p.stem: analyze(p, Options(points=1000)) for p in ALL}
+    return {p.stem: analyze(p, Options(points=1000, rules=False)) for p in ALL}  # rules: test_petc.py
 
 
 @pytest.mark.parametrize("spec", [p.stem for p in ALL])

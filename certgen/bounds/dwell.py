@@ -509,6 +509,95 @@ def mdt_refined(
     )
 
 
+@dataclass(frozen=True)
+class AdtCertificate:
+    """A verified N0-uniform average dwell-time certificate of the unforced switched system (§D6).
+
+    Attributes
+    ----------
+    T:
+        ``ln(mu) / a`` (0 when ``mu <= 1``); every signal with average dwell time ``> T``, for every N0, is
+        GUES. ``math.inf`` when nothing was certified.
+    a, mu:
+        The verified rate (``V_i' <= -a V_i`` in every mode) and jump gain (``V_j(J_ij x) <= mu V_i(x)``).
+    P:
+        ``P[i]``: the matrix of ``V_i(z) = z'P_i z`` on the degree-``degree`` lift ``z = U'x^{(x)degree}``.
+    degree, n_solves, status, seconds:
+        The lift, SDP solves, ``"verified"`` or why not, wall time.
+    """
+
+    T: float
+    a: float
+    mu: float
+    P: tuple[Mat, ...]
+    degree: int
+    n_solves: int
+    status: str
+    seconds: float = 0.0
+
+
+def adt_verify(mats: Sequence[Mat], jumps: Mapping[tuple[int, int], Mat], P: Sequence[Mat]) -> tuple[float, float]:
+    """The exact rate and jump gain of given ``P_i`` (generalised eigenvalues, floating point):
+    ``a = min_i lambda_min(-(A_i'P_i + P_iA_i), P_i)``, ``mu = max_{i != j} lambda_max(J_ij'P_jJ_ij, P_i)``."""
+    a = min(float(sla.eigh(_sym(-(A.T @ Pi + Pi @ A)), _sym(Pi), eigvals_only=True).min())
+            for A, Pi in zip(mats, P, strict=True))
+    mu = max(float(sla.eigh(_sym(J.T @ P[j] @ J), _sym(P[i]), eigvals_only=True).max())
+             for (i, j), J in jumps.items())
+    return a, mu
+
+
+def adt_certificate(As: Sequence[ArrayLike], Js: JumpSpec = None, *, degree: int = 1) -> AdtCertificate:
+    """Hespanha & Morse's ADT bound ``ln(mu)/a`` with quadratic ``V_i`` on the degree-``degree`` lift (§D6).
+
+    For fixed ``(a, mu)`` the conditions ``I <= P_i <= 1e8 I``, ``A_i'P_i + P_iA_i + (1 + 1e-4) a P_i <= 0`` and
+    ``J_ij'P_jJ_ij <= mu P_i`` are an LMI; ``mu`` is bisected and ``a`` golden-sectioned
+    (:func:`certgen.design.min_bound.minimise_bound`, an inaccurate solve counting as infeasible). The final
+    ``P_i`` are verified by :func:`adt_verify`, and ``T`` is computed from the verified numbers only.
+    """
+    from certgen.design.min_bound import minimise_bound
+    from certgen.errors import NumericalError
+
+    t0 = time.perf_counter()
+    mats, jumps = lift(As, Js, degree) if degree > 1 else _as_systems(As, Js)
+    n = mats[0].shape[0]
+    a_max = 2 * min(-float(np.max(np.linalg.eigvals(A).real)) for A in mats)
+    if not a_max > 0:
+        return AdtCertificate(math.inf, 0.0, math.inf, (), degree, 0, "a mode is not Hurwitz")
+    cp = _cvxpy()
+    a_par, mu_par = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
+    Ps = [cp.Variable((n, n), symmetric=True) for _ in mats]
+    eye = np.eye(n)
+    cons: list[Any] = []
+    for A, P in zip(mats, Ps, strict=True):
+        dec = A.T @ P + P @ A + (1 + 1e-4) * a_par * P
+        cons += [P >> eye, P << 1e8 * eye, 0.5 * (dec + dec.T) << 0]
+    for (i, j), J in jumps.items():
+        big = mu_par * Ps[i] - J.T @ Ps[j] @ J
+        cons.append(0.5 * (big + big.T) >> 0)
+    prob = cp.Problem(cp.Minimize(0), cons)
+    counter = _Counter()
+
+    def feasible(a: float, mu: float) -> bool:
+        a_par.value, mu_par.value = a, mu
+        return _solve(prob, counter)
+
+    try:
+        minimise_bound(feasible, 0.02 * a_max, 0.98 * a_max, 1e8, "ADT", golden_steps=7, bisect_steps=11)
+    except NumericalError as exc:
+        return AdtCertificate(math.inf, 0.0, math.inf, (), degree, counter.n, str(exc),
+                              time.perf_counter() - t0)
+    P = tuple(_sym(np.asarray(p.value, dtype=float)) for p in Ps)
+    if min(_lmin(p) for p in P) <= 0:
+        return AdtCertificate(math.inf, 0.0, math.inf, (), degree, counter.n, "a P_i is not positive definite",
+                              time.perf_counter() - t0)
+    a, mu = adt_verify(mats, jumps, P)
+    if not a > 0:
+        return AdtCertificate(math.inf, 0.0, math.inf, (), degree, counter.n, "verified rate is not positive",
+                              time.perf_counter() - t0)
+    T = math.log(mu) / a if mu > 1 else 0.0
+    return AdtCertificate(T, a, mu, P, degree, counter.n, "verified", time.perf_counter() - t0)
+
+
 # ---------------------------------------------------------------------------------------------------------
 # periodic signals: admissibility (§D4) and instability (§D5)
 # ---------------------------------------------------------------------------------------------------------
@@ -838,6 +927,94 @@ def cascade_stack(model: Any) -> tuple[list[Mat], dict[tuple[int, int], Mat], li
     As = [np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[0])), m.F]]) for m in model.modes]
     Js = {(names.index(p), names.index(q)): np.asarray(j.J, dtype=float) for (p, q), j in model.jumps.items()}
     return As, Js, names
+
+
+Block = tuple[list[Mat], dict[tuple[int, int], Mat], tuple[int, int]]
+
+#: largest lifted dimension C(n + d - 1, d) tried. Measured on pair 3 (3 states): the ADT search (about 200
+#: solves) takes 2.7 s at dimension 6 and 77 s at 15; the MDT LMI carries expm(A T) as a kron parameter of size
+#: dim^2 x dim^2. Dimension 10 keeps degree 2 on four states and degree 6 on two.
+MAX_LIFT_DIM = 10
+MAX_LIFT_DIM_MDT = 10
+LIFT_DEGREES = (1, 2, 4, 6)
+#: the ADT search costs about 100 SDPs per degree (against about 20 for the MDT bisection), and degree 2 already
+#: brings the three published pairs within 1.04, 1.06 and 1.13 of a destabilising signal (docs/dwell_time.md)
+ADT_DEGREES = (1, 2)
+
+
+def cascade_blocks(model: Any) -> list[Block] | None:
+    """The diagonal blocks of the unforced cascade, each with its coordinates ``[start, stop)`` in ``(x, e)``.
+
+    The cascade is block triangular (``e' = F e``, ``x' = A x + B e``); when no jump map feeds ``x`` into ``e``
+    (``J_ex = 0``, tested exactly) it stays triangular through the jumps, and it is GUES on a class of
+    switching signals exactly when both diagonal blocks are (docs/dwell_time.md §D6): a dwell-time bound of the
+    cascade is the larger of the blocks'. Otherwise the one block is the stacked system. None as
+    :func:`cascade_stack`.
+    """
+    stack = cascade_stack(model)
+    if stack is None:
+        return None
+    As, Js, _ = stack
+    nc, n = model.n_c, As[0].shape[0]
+    full: list[Block] = [(As, Js, (0, n))]
+    if nc == n or any(np.any(J[nc:, :nc]) for J in Js.values()):
+        return full
+    return [([A[:nc, :nc] for A in As], {k: J[:nc, :nc] for k, J in Js.items()}, (0, nc)),
+            ([A[nc:, nc:] for A in As], {k: J[nc:, nc:] for k, J in Js.items()}, (nc, n))]
+
+
+def lift_degrees(n: int, max_dim: int = MAX_LIFT_DIM, degrees: Sequence[int] = LIFT_DEGREES) -> list[int]:
+    """The lift degrees tried on an n-state block: those of ``degrees`` with at most ``max_dim`` coordinates."""
+    return [d for d in degrees if math.comb(n + d - 1, d) <= max_dim]
+
+
+def _blockwise(blocks: Sequence[Block], solve: Callable[[Block, int], tuple[float, Any] | None],
+               max_dim: int, degrees: Sequence[int] = LIFT_DEGREES) -> list[tuple[float, Any, int]] | None:
+    """Per block the best verified ``(T, certificate, degree)``; the cascade's bound is the largest ``T``.
+
+    Every block is solved at degree 1, then only the block that sets the largest bound is lifted further
+    (a lift can only lower its own block's bound), degree after degree, until it no longer sets the max or
+    has no degree left. None when a block has no verified certificate."""
+    out: list[tuple[float, Any, int]] = []
+    for b in blocks:
+        r = solve(b, 1)
+        if r is None:
+            return None
+        out.append((r[0], r[1], 1))
+    left = [[d for d in lift_degrees(b[0][0].shape[0], max_dim, degrees) if d > 1] for b in blocks]
+    while True:
+        i = max(range(len(out)), key=lambda k: out[k][0])
+        if not left[i] or out[i][0] == 0.0:
+            return out
+        d = left[i].pop(0)
+        r = solve(blocks[i], d)
+        if r is not None and r[0] < out[i][0]:
+            out[i] = (r[0], r[1], d)
+
+
+def mdt_blocks(blocks: Sequence[Block]) -> list[tuple[MdtCertificate, int]] | None:
+    """Geromel & Colaneri per block (:func:`_blockwise`), each on the lift that certifies least, with its degree.
+
+    Every lift is sound on its own (a quadratic form of the lifted state is a homogeneous polynomial Lyapunov
+    function of the block); higher degrees are richer but worse conditioned, so a lift is kept only when it
+    verifies a smaller bound."""
+    def solve(b: Block, d: int) -> tuple[float, Any] | None:
+        LA, LJ = lift(b[0], b[1], d) if d > 1 else (b[0], b[1])
+        c = mdt_certificate(LA, LJ)
+        return (c.T, c) if c.status == "verified" and math.isfinite(c.T) else None
+
+    res = _blockwise(blocks, solve, MAX_LIFT_DIM_MDT)
+    return None if res is None else [(c, d) for _, c, d in res]
+
+
+def adt_blocks(blocks: Sequence[Block]) -> list[AdtCertificate] | None:
+    """:func:`adt_certificate` per block (:func:`_blockwise`), each on the lift that certifies least."""
+    def solve(b: Block, d: int) -> tuple[float, Any] | None:
+        c = adt_certificate(b[0], b[1], degree=d)
+        return (c.T, c) if c.status == "verified" and math.isfinite(c.T) else None
+
+    res = _blockwise(blocks, solve, MAX_LIFT_DIM, ADT_DEGREES)
+    return None if res is None else [c for _, c, _ in res]
 
 
 def gc_margin(As: Sequence[ArrayLike], Js: JumpSpec, P: Sequence[ArrayLike], T: float, degree: int = 1) -> float:

@@ -592,33 +592,50 @@ class _Checker:
     # -- global --------------------------------------------------------------------------------------
 
     def n0_claim(self) -> None:
-        """The N0 = 1 claim: the stored MDT's Geromel & Colaneri inequalities at the stored P, recomputed."""
-        import re
-
+        """The dwell-time claims: the stored MDT's Geromel & Colaneri inequalities and the stored ADT's rate and
+        jump gain, recomputed per block from the spec's matrices and the stored P (floating point)."""
         from certgen.bounds import dwell
 
         cert = self.cert
         d = cert.dwell
-        if cert.tau_a_bound_n0 is None:
+        if d is None:
             return
-        where = "N0 = 1"
-        if cert.N0 != 1 or d is None or d.mdt is None or cert.tau_a_bound_n0 != d.mdt:
+        blocks = dwell.cascade_blocks(self.model)
+        where = "dwell"
+        if cert.tau_a_bound_n0 is not None and (cert.N0 != 1 or d.mdt is None or cert.tau_a_bound_n0 != d.mdt):
             self.add("N0 = 1 bound is the certified MDT", where, "failed", "none",
-                     f"N0 = {cert.N0!r}, tau_a_bound_n0 = {cert.tau_a_bound_n0!r}, mdt = {d.mdt if d else None!r}")
-            return
-        stack = dwell.cascade_stack(self.model)
-        m = re.search(r"degree=(\d+)", d.mdt_method)
-        degree = int(m.group(1)) if m else 1
-        if stack is None or len(d.mdt_lyapunov) != len(stack[0]):
-            self.add("MDT certificate: Lyapunov data", where, "failed", "none", "missing or the wrong number of P_i")
-            return
-        try:
-            margin = dwell.gc_margin(stack[0], stack[1], [np.asarray(P) for P in d.mdt_lyapunov], d.mdt, degree)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            self.add("MDT certificate: Geromel & Colaneri inequalities", where, "failed", "float", str(exc))
-            return
-        self.add("MDT certificate: Geromel & Colaneri inequalities at the stored P", where,
-                 "passed" if margin > 0 else "failed", "float", f"smallest margin {margin:.6g} (must be > 0)")
+                     f"N0 = {cert.N0!r}, tau_a_bound_n0 = {cert.tau_a_bound_n0!r}, mdt = {d.mdt!r}")
+        for claim, value, stored in (("MDT", d.mdt, d.mdt_blocks), ("ADT", d.adt, d.adt_blocks)):
+            if value is None:
+                continue
+            if blocks is None or [list(b[2]) for b in blocks] != [sb.states for sb in stored]:
+                self.add(f"{claim} certificate: blocks", where, "failed", "none",
+                         "the stored blocks are not the spec's diagonal blocks")
+                continue
+            if max(sb.bound for sb in stored) != value:
+                self.add(f"{claim} certificate: the bound is the largest block bound", where, "failed", "none",
+                         f"{value!r} against blocks {[sb.bound for sb in stored]!r}")
+                continue
+            for (As, Js, (lo, hi)), sb in zip(blocks, stored, strict=True):
+                label = f"states {lo}-{hi - 1}"
+                try:
+                    P = [np.asarray(p, dtype=float) for p in sb.P]
+                    if claim == "MDT":
+                        margin = dwell.gc_margin(As, Js, P, sb.bound, sb.degree)
+                        ok, detail = margin > 0, f"smallest margin {margin:.6g} (must be > 0)"
+                    else:
+                        mats, jumps = dwell.lift(As, Js, sb.degree) if sb.degree > 1 else (As, Js)
+                        mats, jumps = dwell.lift(mats, jumps, 1)
+                        if len(P) != len(mats) or any(float(np.linalg.eigvalsh(p).min()) <= 0 for p in P):
+                            raise ValueError("a stored P_i is missing or not positive definite")
+                        a, mu = dwell.adt_verify(mats, jumps, P)
+                        T = math.log(mu) / a if mu > 1 else 0.0
+                        ok = a > 0 and T <= sb.bound * (1 + 1e-9) + 1e-12
+                        detail = f"rate {a:.6g}, jump gain {mu:.6g}: ln(mu)/a = {T:.6g} against stored {sb.bound:.6g}"
+                except (ValueError, np.linalg.LinAlgError) as exc:
+                    ok, detail = False, str(exc)
+                self.add(f"{claim} certificate at the stored P ({label}, lift degree {sb.degree})", where,
+                         "passed" if ok else "failed", "float", detail)
 
     def gain_cap(self) -> None:
         """The ISS gain cap: gamma_p / lambda_min(M_p) recomputed from the stored matrices, within the cap of the

@@ -199,7 +199,8 @@ def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what
 DESIGN_MEMO: dict[tuple[str, float, bool, tuple[float, ...] | None], BoundDesign] = {}
 
 
-def _model_key(model: Model) -> str:
+def model_key(model: Model) -> str:
+    """sha256 of a model's vertex matrices and jump maps: the numbers every search depends on."""
     import hashlib
 
     h = hashlib.sha256()
@@ -220,7 +221,7 @@ def design_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False,
     """Memoised :func:`search_min_bound` (deterministic in the model's numbers; results are frozen):
     one analysis asks for each design once (tests/test_single_pass.py counts it); the memo serves repeated
     analyses of the same numbers in one process (``validate`` over specs that share modes, the test suite)."""
-    key = (_model_key(model), chi_hi, full, gamma_cap)
+    key = (model_key(model), chi_hi, full, gamma_cap)
     if key not in DESIGN_MEMO:
         DESIGN_MEMO[key] = search_min_bound(model, chi_hi, full, gamma_cap)
     return DESIGN_MEMO[key]

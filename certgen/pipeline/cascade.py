@@ -14,6 +14,7 @@ from certgen.bounds.cascade import ModeGains, SwitchBound
 from certgen.certificate import (
     Certificate,
     Check,
+    DwellBlock,
     DwellBrackets,
     DwellWitness,
     GainCap,
@@ -25,6 +26,7 @@ from certgen.design.min_bound import GAIN_CAP, GAIN_CAP_MARGIN, normalised_gain
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError, SpecError
 from certgen.model.core import Model
+from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.modes import (
     ModeStage,
     design_modes,
@@ -118,6 +120,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
+    unit = spec.units.time if spec.units is not None else None
     objective = options.objective or spec.design.objective
     tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
     eps = getattr(spec.design, "epsilon", None)
@@ -237,10 +240,11 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
         a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
         guarantee=n0_clause + _guarantee(model, gains, sb, float(spec.dwell.N0), region_cert is not None,
-                                         bool(reasons)),
+                                         bool(reasons), unit),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
-        gain_cap=gcap,
+        gain_cap=gcap, time_unit=unit,
+        flags=[] if reasons else claim_flags(model, sb.tau_a_bound, sb.a, unit),
         checks=checks, V=sym.V, W=sym.W, solver=solver_info())
 
 
@@ -299,17 +303,34 @@ def _construction(objective: str) -> str:
     return OBJECTIVES[objective].cascade_construction
 
 
-def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
-    """The minimum dwell-time certificate and the worst-case lower bounds of a linear cascade (docs/dwell_time.md).
+#: dwell_brackets results by (model numbers, N0): they depend on nothing else, and one process (validate over
+#: specs that share modes, the test suite) asks for the same ones repeatedly; the results are frozen
+_BRACKETS_MEMO: dict[tuple[str, float, tuple[bool, ...]], DwellBrackets | None] = {}
 
-    On the stacked state (x, e) with A_p = [[A, B], [0, F]] and the jump maps J (d = 0: the unforced system):
-    Geromel & Colaneri's MDT by bisection with exact matrix exponentials, and destabilising periodic signals
-    found by search (MDT, and ADT at the spec's N0 when N0 >= 2). None for a nonlinear or one-mode spec.
+
+def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
+    """Memoised :func:`compute_dwell_brackets`."""
+    from certgen.design.min_bound import model_key
+
+    # a nonlinear mode gets no bracket, whatever its enclosure's numbers
+    key = (model_key(model), float(n0), tuple(bool(m.nonlinear or m.exprs is not None) for m in model.modes))
+    if key not in _BRACKETS_MEMO:
+        _BRACKETS_MEMO[key] = compute_dwell_brackets(model, n0)
+    return _BRACKETS_MEMO[key]
+
+
+def compute_dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
+    """The dwell-time certificates and the worst-case lower bounds of a linear cascade (docs/dwell_time.md).
+
+    On the unforced cascade (d = 0), per diagonal block when the jumps keep it triangular: Geromel &
+    Colaneri's MDT and Hespanha & Morse's ADT bound for every N0, each with quadratic forms on the best of a
+    few lifts; and destabilising periodic signals found by search on the stacked system (MDT, and ADT at
+    N0 = max(the spec's N0, 2)). None for a nonlinear or one-mode spec.
     """
     from certgen.bounds import dwell
 
-    stack = dwell.cascade_stack(model)
-    if stack is None:
+    stack, blocks = dwell.cascade_stack(model), dwell.cascade_blocks(model)
+    if stack is None or blocks is None:
         return None
     As, Js, names = stack
 
@@ -325,44 +346,69 @@ def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
     try:
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            # G&C and G&C on the degree-2 lift (quadratic forms in x (x) x); degree 4 costs minutes on 4 states
-            mdt = dwell.mdt_refined(As, Js, degree=2)
+            mdt_res, adt_res = dwell.mdt_blocks(blocks), dwell.adt_blocks(blocks)
             # two-dwell cycles on a coarse grid: about 1.5 s each; longer cycles and finer grids cost 10-30 s and
             # did not raise the bound on the shipped specs or the three published pairs (docs/dwell_time.md)
             mdt_w = dwell.mdt_lower_bound(As, Js, lengths=(2,), grid=16, starts=4)
-            adt_w = dwell.adt_lower_bound(As, Js, n0, lengths=(2,), grid=16, starts=4) if n0 >= 2 else None
+            adt_w = dwell.adt_lower_bound(As, Js, max(n0, 2.0), lengths=(2,), grid=16, starts=4)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError):
         return None
-    finite = [mdt.T] + [v for w in (mdt_w, adt_w) if w is not None for v in (w.bound, w.rho, *w.dwells)]
+    finite = [v for w in (mdt_w, adt_w) if w is not None for v in (w.bound, w.rho, *w.dwells)]
     if not all(math.isfinite(v) for v in finite if v != math.inf):
         return None
-    mdt_lower, adt_lower = witness(mdt_w), witness(adt_w)
-    note = ("MDT: every signal whose dwells are all >= mdt is GUES (Geromel & Colaneri, exact matrix exponentials, "
-            "on the system or its degree-2 lift, whichever certifies less; "
-            "P verified by eigenvalues in floating point, not proved). With N0 = 1 an ADT signal is exactly an MDT "
-            "signal, so mdt is then also an ADT bound. Lower bounds: destabilising periodic signals found by a local "
-            "search (spectral radius of the monodromy > 1); the true critical values lie between.")
-    ok = mdt.status == "verified"
-    return DwellBrackets(mdt=mdt.T if ok else None, mdt_method=mdt.method,
-                         mdt_lower=mdt_lower, adt_lower=adt_lower, note=note,
-                         mdt_lyapunov=[p[0].tolist() for p in mdt.P] if ok else [])
+    mdts = [(b, c, d) for b, (c, d) in zip(blocks, mdt_res, strict=True)] if mdt_res is not None else []
+    adts = [(b, c) for b, c in zip(blocks, adt_res, strict=True)] if adt_res is not None else []
+    mdt_ok, adt_ok = bool(mdts), bool(adts)
+    mdt_blocks = [DwellBlock(states=list(b[2]), degree=d, bound=c.T, P=[p[0].tolist() for p in c.P])
+                  for b, c, d in mdts]
+    adt_blocks = [DwellBlock(states=list(b[2]), degree=c.degree, bound=c.T, P=[p.tolist() for p in c.P],
+                             rate=c.a, jump_gain=c.mu) for b, c in adts]
+    split = "per diagonal block (x, e)" if len(blocks) > 1 else "on the stacked (x, e)"
+    note = ("MDT: every signal whose dwells are all >= mdt is GUES (Geromel & Colaneri with exact matrix "
+            "exponentials); ADT: every signal with average dwell time > adt, for every N0, is GUES (Hespanha & "
+            f"Morse, ln(jump gain) / rate). Both {split}, with quadratic forms on the best of the lifts of degree "
+            f"{', '.join(map(str, dwell.LIFT_DEGREES))} that fit {dwell.MAX_LIFT_DIM} coordinates; P verified by "
+            "eigenvalues in floating point, not proved. With N0 = 1 an ADT signal is exactly an MDT signal, so mdt "
+            "is then also an ADT bound. Lower bounds: destabilising periodic signals found by a local search "
+            "(spectral radius of the monodromy > 1); the true critical values lie between.")
+    return DwellBrackets(
+        mdt=max(c.T for _, c, _ in mdts) if mdt_ok else None,
+        mdt_method="; ".join(f"states {b[2][0]}-{b[2][1] - 1}: gc" + (f"-lifted(degree={d})" if d > 1 else "")
+                             for b, _, d in mdts),
+        mdt_lower=witness(mdt_w), adt_lower=witness(adt_w), note=note, mdt_blocks=mdt_blocks,
+        adt=max(c.T for _, c in adts) if adt_ok else None,
+        adt_method="; ".join(f"states {b[2][0]}-{b[2][1] - 1}: degree {c.degree}" for b, c in adts),
+        adt_blocks=adt_blocks)
 
 
 def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, regional: bool,
               failed: bool) -> tuple[float | None, str]:
-    """With N0 = 1 an ADT signal has every dwell >= tau_a, so a certified minimum dwell time below the N0-uniform
-    bound is the spec's ADT certificate (issue #19; docs/dwell_time.md)."""
-    if (n0 != 1 or brackets is None or brackets.mdt is None or regional or failed or sb.tau_a_bound is None
-            or not brackets.mdt < sb.tau_a_bound):
+    """The dwell-time claims that beat Corollary 1, stated first in the guarantee (issue #19; docs/dwell_time.md).
+
+    With N0 = 1 an ADT signal has every dwell >= tau_a, so a certified minimum dwell time below the N0-uniform
+    bound is the spec's ADT certificate (returned as the first value). A lifted ADT bound below Corollary 1's
+    covers every N0 for the unforced cascade and is stated as such."""
+    if brackets is None or regional or failed or sb.tau_a_bound is None:
         return None, ""
-    T = brackets.mdt
-    return T, (f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {T:.4g}, i.e. "
-               f"every dwell >= {T:.4g}, makes the unforced cascade globally uniformly exponentially stable, hence "
-               "ISS from d (linear modes; minimum dwell time, Geromel & Colaneri); and ")
+    clause, T1 = "", None
+    if n0 == 1 and brackets.mdt is not None and brackets.mdt < sb.tau_a_bound:
+        T1 = brackets.mdt
+        clause += (f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {T1:.4g}, i.e. "
+                   f"every dwell >= {T1:.4g}, makes the unforced cascade globally uniformly exponentially stable, "
+                   "hence ISS from d (linear modes; minimum dwell time, Geromel & Colaneri); and ")
+    if brackets.adt is not None and brackets.adt < sb.tau_a_bound:
+        clause += (f"every switching signal with average dwell time tau_a > {brackets.adt:.4g} (for every N0) makes "
+                   "the unforced cascade globally uniformly exponentially stable, hence ISS from d (linear modes; "
+                   "homogeneous polynomial Lyapunov functions, Hespanha & Morse; the ISS Lyapunov functions V_p "
+                   "below need the larger bound); and ")
+    return T1, clause
+
+
+SPEC_UNITS = "the spec's units"
 
 
 def _guarantee(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, n0: float, regional: bool,
-               failed: bool) -> str:
+               failed: bool, unit: str | None = None) -> str:
     """The certificate's claim in one sentence, with the ISS estimate it gives at twice the bound."""
     from certgen.bounds.cascade import iss_estimate
 
@@ -378,5 +424,5 @@ def _guarantee(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, n0: fl
     tau = 2 * T if T > 0 else 1.0
     c, r, g = iss_estimate(gains, sb.chi_bar, sb.a, n0, tau)
     return (f"{head}; at tau_a = {tau:.4g} with N0 = {n0:g}: |(x, e)(t)| <= {c:.3g} e^(-{r:.3g} t) |(x, e)(0)| + "
-            f"{g:.3g} sup|d| (time in the spec's units; the rate falls to 0 and the gain grows without bound as "
+            f"{g:.3g} sup|d| (time in {unit or SPEC_UNITS}; the rate falls to 0 and the gain grows without bound as "
             "tau_a approaches the bound)")

@@ -50,6 +50,7 @@ from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
 from certgen.model.core import Model
 from certgen.numeric import round_up
+from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.options import Options
 from certgen.report.rule import INTER_EVENT, event_rule_text
 from certgen.spec.load import LoadedSpec
@@ -205,8 +206,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     gains = stage.gains
     ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
     theorem = "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s)"
+    unit = spec.units.time if spec.units is not None else None
     base = dict(certgen_version=certgen.__version__, spec=ref, kind=model.kind, tau_a=tau_a, N0=spec.dwell.N0,
-                theorem=theorem, solver=solver_info(), epsilon=None, rho=0.0)
+                theorem=theorem, solver=solver_info(), epsilon=None, rho=0.0, time_unit=unit)
     if reasons:
         return Certificate(verdict="not-certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
                            chi_bar=None, chi_exact=None, chi_defchibar=None, chi_pair=None, a=None, a_mode=None,
@@ -299,6 +301,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         verdict="not-certified" if reasons else "certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
         chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
         a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
+        flags=[] if reasons else claim_flags(model, tau_bound, rate, unit),
         guarantee=("nothing is certified (see the reasons)" if reasons or tau_bound is None else
                    f"with the event rule monitored continuously, every switching signal with average dwell time "
                    f"tau_a > {tau_bound:.4g} (for every N0) makes the closed loop globally asymptotically stable "

@@ -64,7 +64,8 @@ def print_summary(cert: Certificate) -> None:
     colour = "green" if cert.verdict == "certified" else "red"
     scope = " [bold yellow](REGIONAL: on the declared region only)[/bold yellow]" if cert.regional else ""
     con.print(f"[bold]{cert.spec.name}[/bold] ({cert.kind}): [bold {colour}]{cert.verdict}[/bold {colour}]{scope}")
-    bound = "none" if cert.tau_a_bound is None else f"tau_a > {cert.tau_a_bound:.6g}"
+    unit = f" {cert.time_unit}" if cert.time_unit else ""
+    bound = "none" if cert.tau_a_bound is None else f"tau_a > {cert.tau_a_bound:.6g}{unit}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
     con.print(f"certified ADT bound: {bound}{prop}   ({cert.theorem})")
     if cert.tau_a_bound_n0 is not None:
@@ -72,6 +73,8 @@ def print_summary(cert: Certificate) -> None:
                   "Colaneri: with N0 = 1 every dwell is >= tau_a)")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
+    for flag in cert.flags:
+        con.print(f"[bold yellow]flag:[/bold yellow] {flag}")
     if cert.region is not None:
         con.print(f"[yellow]{cert.region.statement}[/yellow]")
     for r in cert.reasons:
@@ -89,8 +92,9 @@ def print_summary(cert: Certificate) -> None:
         d = cert.dwell
         low = [f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g})" for w in (d.mdt_lower, d.adt_lower)
                if w is not None]
-        con.print(f"dwell time: certified MDT {_f(d.mdt)} (Geromel & Colaneri, every dwell >= it); destabilising "
-                  f"periodic signals found at {', '.join(low) if low else 'none'}")
+        con.print(f"dwell time: certified MDT {_f(d.mdt)} (Geromel & Colaneri, every dwell >= it), ADT {_f(d.adt)} "
+                  f"(every N0, unforced cascade); destabilising periodic signals found at "
+                  f"{', '.join(low) if low else 'none'}")
     if cert.sampling is not None:
         s = cert.sampling
         filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]

@@ -218,6 +218,7 @@ class ReportView:
     tau_a_certified: bool | None
     theorem: str
     guarantee: str
+    flags: tuple[str, ...]
     condition: Math
     system: SystemView
     assumptions: tuple[Assumption, ...]
@@ -676,7 +677,11 @@ def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
     """The dwell-time bracket beside the ADT bounds: the certified MDT and the destabilising signals found."""
     rows = [BoundRow("mdt", f"minimum dwell time, Geromel & Colaneri with exact matrix exponentials "
                      f"({d.mdt_method}; every dwell >= T; with N0 = 1 the same claim as ADT)", d.mdt,
-                     "passed" if d.mdt is not None else "error", "P verified by eigenvalues (floating point)")]
+                     "passed" if d.mdt is not None else "error", "P verified by eigenvalues (floating point)"),
+            BoundRow("adt (every N0)", f"average dwell time of the unforced cascade, Hespanha & Morse ln(mu)/a with "
+                     f"quadratic forms on lifts ({d.adt_method}; GUES, hence ISS for linear modes)", d.adt,
+                     "passed" if d.adt is not None else "error", "rate and jump gain verified by eigenvalues "
+                     "(floating point)")]
     for label, w in (("lower bound (MDT)", d.mdt_lower), ("lower bound (ADT)", d.adt_lower)):
         if w is not None:
             sig = ", ".join(f"{m} {t:.4g}" for m, t in zip(w.modes, w.dwells, strict=True))
@@ -733,7 +738,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
     return ReportView(
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
         reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
-        guarantee=cert.guarantee,
+        guarantee=cert.guarantee, flags=tuple(cert.flags),
         theorem=cert.theorem, condition=_condition(cert, sampled, eps), system=system,
         assumptions=tuple(Assumption(label, Prose(text)) for label, text in assumptions),
         formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,

@@ -30,6 +30,12 @@ class Dwell(_Base):
     N0: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 1.0
 
 
+class Units(_Base):
+    """The unit of time the spec's matrices are written in (printed beside every bound; nothing is converted)."""
+
+    time: Annotated[str, Field(pattern=r"^[A-Za-z]{1,8}$")]
+
+
 class CascadeDesign(_Base):
     epsilon: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
         None, description="Theorem 1's epsilon; required when a jump map carries d (J_d != 0)"
@@ -143,6 +149,7 @@ class CascadeSpec(_Base):
     name: Name
     kind: Literal["cascade"]
     description: Annotated[str, Field(max_length=4000)] | None = None
+    units: Units | None = None
     dwell: Dwell = Dwell()
     design: CascadeDesign = CascadeDesign()
     modes: Annotated[list[CascadeMode], Field(min_length=1, max_length=64)]
@@ -155,6 +162,7 @@ class SampledSpec(_Base):
     name: Name
     kind: Literal["sampled-output-feedback"]
     description: Annotated[str, Field(max_length=4000)] | None = None
+    units: Units | None = None
     dwell: Dwell = Dwell()
     design: SampledDesign = SampledDesign()
     modes: Annotated[list[SampledMode], Field(min_length=1, max_length=64)]
