@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +39,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg as sla
+
+from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -394,20 +395,11 @@ class _JointLMI:
         self.rho2.value = rho2
         self.mu.value = mu
         self.c.value = c
-        cp = self.cp
         self.solves += 1
-        try:
-            with warnings.catch_warnings():
-                # "Solution may be inaccurate" comes with status optimal_inaccurate, rejected just below
-                warnings.simplefilter("ignore")
-                self.prob.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError:
-            self.failed += 1
-            return None
-        if self.prob.status != cp.OPTIMAL:
+        status = solve_status(self.prob, CLARABEL_DEFAULTS)
+        if status != "optimal":
             # "optimal_inaccurate" and friends are treated as infeasible (counted in `failed`)
-            if self.prob.status != cp.INFEASIBLE:
-                self.failed += 1
+            self.failed += status == "failed"
             return None
         return [np.asarray(0.5 * (x.value + x.value.T), dtype=np.float64) for x in self.X]
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 import itertools
 import math
 import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -36,6 +35,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
 from certgen.model.core import Model
 from certgen.numeric import Array
 
@@ -261,20 +261,12 @@ class _Lmi:
 
     def solve(self, a: float, mu: float) -> tuple[tuple[tuple[Array, ...], ...], tuple[Array, ...]] | None:
         """Solve at ``(a, mu)``; the matrices and multipliers on status ``optimal`` only."""
-        cp = self.cp
         self.a.value = a
         self.mu.value = mu
         self.solves += 1
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # inaccurate solves are rejected by status below
-                self.prob.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError:
-            self.failed += 1
-            return None
-        if self.prob.status != cp.OPTIMAL:
-            if self.prob.status != cp.INFEASIBLE:
-                self.failed += 1
+        status = solve_status(self.prob, CLARABEL_DEFAULTS)
+        if status != "optimal":
+            self.failed += status == "failed"
             return None
         Xs = tuple(tuple(np.asarray(_sym(X.value), dtype=float) for X in row) for row in self.X)
         # a periodic rule has no multipliers in its problem (their values stay unset): zeros

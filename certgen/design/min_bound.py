@@ -129,6 +129,28 @@ class _Feasibility:
         return solve_optimal(self.prob)
 
 
+#: Clarabel's own default tolerances (1e-8), which the periodic and fixed-rate certificates were tuned with
+CLARABEL_DEFAULTS: dict[str, float] = {}
+
+
+def solve_status(prob: Any, opts: dict[str, float] | None = None) -> str:
+    """Solve with Clarabel (at ``opts``, default SOLVER_OPTS; ``{}`` is Clarabel's own defaults) and classify:
+    ``"optimal"``, ``"infeasible"`` (a certificate of infeasibility), or ``"failed"`` (a solver error, or any
+    inaccurate or other status). Only ``"optimal"`` may be used; callers that count numerical trouble count
+    ``"failed"``."""
+    import cvxpy as cp
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "Solution may be inaccurate" comes with a status rejected below
+            prob.solve(solver=cp.CLARABEL, **(SOLVER_OPTS if opts is None else opts))
+    except cp.error.SolverError:
+        return "failed"
+    if prob.status == cp.OPTIMAL:
+        return "optimal"
+    return "infeasible" if prob.status == cp.INFEASIBLE else "failed"
+
+
 def solve_optimal(prob: Any) -> bool:
     """Solve a parametrised feasibility problem; only status ``optimal`` counts as feasible (an
     inaccurate or failed step is infeasible, so cvxpy's warning about it adds nothing)."""
