@@ -7,7 +7,9 @@ internal failure. Heavy modules (sympy, cvxpy, casadi) are imported inside the c
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -72,6 +74,29 @@ def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None,
     return res.code, res.cert, res.message
 
 
+@contextlib.contextmanager
+def _progress(name: str) -> Iterator[None]:
+    """A rich status line on stderr naming the stage and the elapsed time, when stderr is a terminal; nothing
+    otherwise (CI logs and pipes see exactly the summary)."""
+    if not sys.stderr.isatty():
+        yield
+        return
+    import time
+
+    from rich.console import Console
+
+    from certgen.pipeline.progress import reporting
+
+    t0 = time.perf_counter()
+    with Console(stderr=True).status(f"{name}: reading the spec") as status:
+
+        def report(what: str) -> None:
+            status.update(f"{name}: {what} ({time.perf_counter() - t0:.0f} s)")
+
+        with reporting(report):
+            yield
+
+
 @app.command()
 def analyze(
     spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
@@ -96,7 +121,8 @@ def analyze(
         raise typer.Exit(ExitCode.SPEC)
     from certgen.pipeline.run import run_spec
 
-    res = run_spec(spec, objective, points, tau_a, compare)
+    with _progress(spec.name):
+        res = run_spec(spec, objective, points, tau_a, compare)
     if res.analysis is None:
         _err(res.message)
         raise typer.Exit(res.code)

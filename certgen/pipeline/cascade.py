@@ -26,6 +26,7 @@ from certgen.design.min_bound import GAIN_CAP, GAIN_CAP_MARGIN, normalised_gain
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError, SpecError
 from certgen.model.core import Model
+from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.modes import (
     ModeStage,
@@ -145,6 +146,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
 
     if model.region is not None and options.objective is None and "objective" not in spec.design.model_fields_set:
         objective = _best_regional_objective(loaded, model, design)
+    progress.stage("Lyapunov design and bound search")
     stage, sb_obj = design(objective)
     if stage.objective:
         objective = stage.objective
@@ -166,7 +168,9 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     assert isinstance(sb_obj, SwitchBound)
     sb = sb_obj
     with np.errstate(over="ignore", invalid="ignore"):  # overflow on absurd scales becomes a failed check
+        progress.stage("grid checks")
         checks += cascade_checks(model, gains, sb, options.points)
+    progress.stage("exact proofs")
     proofs = prove_cascade(model, gains, sb)
     checks += proofs
     region_cert, region_checks, region_reason, tau_regional = _cascade_region(loaded, model, gains, sb)
@@ -195,6 +199,8 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         c.status == "failed" for c in checks) else ("proved" if all_proved else "passed")
     bounds = [BoundEntry(objective=objective, construction=_construction(objective), tau_a_bound=sb.tau_a_bound,
                          status=chosen_status, detail="the certificate's objective")]
+    if options.compare:
+        progress.stage("comparisons (other objectives, uncapped and direct searches)")
     for other in OBJECTIVES:
         if other == objective or not options.compare:
             continue
@@ -225,9 +231,12 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                                      detail=str(exc)))
     known = [b.tau_a_bound for b in bounds if b.tau_a_bound is not None]
     t_max = max(known + [1.0]) * 2
+    progress.stage("periodic lower bound")
     lower = periodic_lower_bound(model, t_max, simulate=options.compare, key=loaded.sha256)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], sb.a, sampled=False)
+    if options.compare:
+        progress.stage("dwell-time brackets (MDT, ADT, destabilising signals)")
     brackets = dwell_brackets(model, float(spec.dwell.N0)) if options.compare else None
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons))
     return Certificate(

@@ -50,6 +50,7 @@ from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
 from certgen.model.core import Model
 from certgen.numeric import round_up
+from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.options import Options
 from certgen.report.rule import INTER_EVENT, event_rule_text
@@ -151,6 +152,7 @@ def _min_bound_design(model: Model, lam: float, floors: tuple[tuple[float, float
     from certgen.design.min_bound import certified_rate
     from certgen.design.min_bound_sampled import design_sampled_min_bound
 
+    progress.stage("bound search (flow-set LMI)")
     d = design_sampled_min_bound(model, floors)
     gains: list[ModeGains] = []
     filters: list[FilterGains] = []
@@ -183,6 +185,7 @@ def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: floa
             if getattr(f, k) <= 0:
                 reasons.append(f"mode '{f.name}': flow-set decrease fails: the coefficient of {label} in "
                                f"-d/dt(V_p + eta_o + eta_c) is {getattr(f, k):.6g} (must be > 0)")
+    progress.stage("grid checks and exact proofs")
     checks = sampled_checks(model, gains, t2.filters, lam, t2.rate, t2.chi, points, design_checks=not lmi)
     proofs = prove_sampled(model, gains, t2.filters, t2.rate, t2.chi)
     return checks + proofs, proofs, reasons
@@ -200,6 +203,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     # the per-block designs below serve as the fallback and for the comparison
     objective = OBJECTIVES[objective].per_block
     tau_a = options.tau_a if options.tau_a is not None else spec.dwell.tau_a
+    progress.stage("Lyapunov design")
     stage = design_modes(loaded, model, objective, sampled=True)
     reasons = list(stage.reasons)
     checks = list(stage.checks)
@@ -269,6 +273,8 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if region_reason:
         reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
+    if options.compare:
+        progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
                                   proofs, options.compare, floored)
     if tau_bound is None:
@@ -280,9 +286,12 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                        f"lambda = {lam:g})")
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
+    progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare)
     from certgen.pipeline.rules import recommended_rule
 
+    if options.rules and options.compare:
+        progress.stage("fixed-rate rule search (docs/petc.md)")
     rules, rules_note = recommended_rule(model, tau_bound if not reasons else None, tau_a,
                                          periodic.h_star) if options.rules and options.compare else (
         [], "not searched in this run (--no-compare or validate; analyze searches it)")
