@@ -60,8 +60,9 @@ def corrected(tmp_path_factory) -> tuple[int, str, dict[str, Any]]:
 @pytest.fixture(scope="module")
 def corrected_d13(tmp_path_factory) -> tuple[int, str, dict[str, Any]]:
     """The D1-D3 design (the default is the threshold-floored LMI design, which D2 does not describe)."""
+    # D2 is about the design's own numbers: the comparisons and the fixed-rate rule search are not needed
     return run(SPECS / "zhang_tanwani_2019.yaml", tmp_path_factory.mktemp("corrected_d13"), "--objective",
-               "max-decay")
+               "max-decay", "--no-compare")
 
 
 @pytest.fixture(scope="module")
