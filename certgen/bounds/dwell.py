@@ -29,7 +29,6 @@ from __future__ import annotations
 import itertools
 import math
 import time
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -151,17 +150,12 @@ def _cvxpy() -> Any:
 
 
 def _solve(prob: Any, counter: _Counter) -> bool:
-    """Solve with Clarabel; anything but status ``optimal`` (including inaccurate) counts as infeasible."""
-    cp = _cvxpy()
+    """Solve with Clarabel at its default tolerances; anything but status ``optimal`` (including inaccurate)
+    counts as infeasible."""
+    from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
+
     counter.n += 1
-    try:
-        with warnings.catch_warnings():
-            # "Solution may be inaccurate" comes with status optimal_inaccurate, rejected just below
-            warnings.simplefilter("ignore")
-            prob.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:
-        return False
-    return bool(prob.status == cp.OPTIMAL)
+    return solve_status(prob, CLARABEL_DEFAULTS) == "optimal"
 
 
 def _bisect(
@@ -511,7 +505,7 @@ def mdt_refined(
 
 @dataclass(frozen=True)
 class AdtCertificate:
-    """A verified N0-uniform average dwell-time certificate of the unforced switched system (§D6).
+    """A verified N0-uniform average dwell-time certificate of the unforced switched system (§D7).
 
     Attributes
     ----------
@@ -547,7 +541,7 @@ def adt_verify(mats: Sequence[Mat], jumps: Mapping[tuple[int, int], Mat], P: Seq
 
 
 def adt_certificate(As: Sequence[ArrayLike], Js: JumpSpec = None, *, degree: int = 1) -> AdtCertificate:
-    """Hespanha & Morse's ADT bound ``ln(mu)/a`` with quadratic ``V_i`` on the degree-``degree`` lift (§D6).
+    """Hespanha & Morse's ADT bound ``ln(mu)/a`` with quadratic ``V_i`` on the degree-``degree`` lift (§D7).
 
     For fixed ``(a, mu)`` the conditions ``I <= P_i <= 1e8 I``, ``A_i'P_i + P_iA_i + (1 + 1e-4) a P_i <= 0`` and
     ``J_ij'P_jJ_ij <= mu P_i`` are an LMI; ``mu`` is bisected and ``a`` golden-sectioned
@@ -558,7 +552,7 @@ def adt_certificate(As: Sequence[ArrayLike], Js: JumpSpec = None, *, degree: int
     from certgen.errors import NumericalError
 
     t0 = time.perf_counter()
-    mats, jumps = lift(As, Js, degree) if degree > 1 else _as_systems(As, Js)
+    mats, jumps = lift(As, Js, degree)
     n = mats[0].shape[0]
     a_max = 2 * min(-float(np.max(np.linalg.eigvals(A).real)) for A in mats)
     if not a_max > 0:
@@ -931,11 +925,10 @@ def cascade_stack(model: Any) -> tuple[list[Mat], dict[tuple[int, int], Mat], li
 
 Block = tuple[list[Mat], dict[tuple[int, int], Mat], tuple[int, int]]
 
-#: largest lifted dimension C(n + d - 1, d) tried. Measured on pair 3 (3 states): the ADT search (about 200
-#: solves) takes 2.7 s at dimension 6 and 77 s at 15; the MDT LMI carries expm(A T) as a kron parameter of size
-#: dim^2 x dim^2. Dimension 10 keeps degree 2 on four states and degree 6 on two.
+#: largest lifted dimension C(n + d - 1, d) tried, for both certificates. Measured on pair 3 (3 states): the ADT
+#: search (about 200 solves) takes 2.7 s at dimension 6 and 77 s at 15, and the MDT LMI carries expm(A T) as a kron
+#: parameter of size dim^2 x dim^2. Dimension 10 keeps degree 2 on four states and degree 6 on two.
 MAX_LIFT_DIM = 10
-MAX_LIFT_DIM_MDT = 10
 LIFT_DEGREES = (1, 2, 4, 6)
 #: the ADT search costs about 100 SDPs per degree (against about 20 for the MDT bisection), and degree 2 already
 #: brings the three published pairs within 1.04, 1.06 and 1.13 of a destabilising signal (docs/dwell_time.md)
@@ -972,9 +965,9 @@ def _blockwise(blocks: Sequence[Block], solve: Callable[[Block, int], tuple[floa
                max_dim: int, degrees: Sequence[int] = LIFT_DEGREES) -> list[tuple[float, Any, int]] | None:
     """Per block the best verified ``(T, certificate, degree)``; the cascade's bound is the largest ``T``.
 
-    Every block is solved at degree 1, then only the block that sets the largest bound is lifted further
-    (a lift can only lower its own block's bound), degree after degree, until it no longer sets the max or
-    has no degree left. None when a block has no verified certificate."""
+    Every block is solved at degree 1; then the block that currently sets the largest bound is lifted one degree
+    further, and the largest is chosen again after each lift (a lift can only lower its own block's bound), until
+    that block has no degree left or a bound of 0. None when a block has no verified certificate."""
     out: list[tuple[float, Any, int]] = []
     for b in blocks:
         r = solve(b, 1)
@@ -999,11 +992,10 @@ def mdt_blocks(blocks: Sequence[Block]) -> list[tuple[MdtCertificate, int]] | No
     function of the block); higher degrees are richer but worse conditioned, so a lift is kept only when it
     verifies a smaller bound."""
     def solve(b: Block, d: int) -> tuple[float, Any] | None:
-        LA, LJ = lift(b[0], b[1], d) if d > 1 else (b[0], b[1])
-        c = mdt_certificate(LA, LJ)
+        c = mdt_certificate(*lift(b[0], b[1], d))
         return (c.T, c) if c.status == "verified" and math.isfinite(c.T) else None
 
-    res = _blockwise(blocks, solve, MAX_LIFT_DIM_MDT)
+    res = _blockwise(blocks, solve, MAX_LIFT_DIM)
     return None if res is None else [(c, d) for _, c, d in res]
 
 
@@ -1020,6 +1012,6 @@ def adt_blocks(blocks: Sequence[Block]) -> list[AdtCertificate] | None:
 def gc_margin(As: Sequence[ArrayLike], Js: JumpSpec, P: Sequence[ArrayLike], T: float, degree: int = 1) -> float:
     """Smallest margin of the Geromel & Colaneri inequalities at ``T`` for given ``P_i`` (on the degree-``degree``
     lift when ``degree > 1``), in floating point; positive means every signal with dwells ``>= T`` is GUES."""
-    mats, jumps = lift(As, Js, degree) if degree > 1 else _as_systems(As, Js)
+    mats, jumps = lift(As, Js, degree)
     Ps = [_sym(np.asarray(p, dtype=float)) for p in P]
     return _gc_verify(mats, jumps, Ps, T, [0.0] * len(mats))

@@ -624,8 +624,7 @@ class _Checker:
                         margin = dwell.gc_margin(As, Js, P, sb.bound, sb.degree)
                         ok, detail = margin > 0, f"smallest margin {margin:.6g} (must be > 0)"
                     else:
-                        mats, jumps = dwell.lift(As, Js, sb.degree) if sb.degree > 1 else (As, Js)
-                        mats, jumps = dwell.lift(mats, jumps, 1)
+                        mats, jumps = dwell.lift(As, Js, sb.degree)
                         if len(P) != len(mats) or any(float(np.linalg.eigvalsh(p).min()) <= 0 for p in P):
                             raise ValueError("a stored P_i is missing or not positive definite")
                         a, mu = dwell.adt_verify(mats, jumps, P)
@@ -646,10 +645,9 @@ class _Checker:
         if gc is None:
             return
         for m in self.cert.modes:
-            M = np.zeros((len(m.P_c) + len(m.P_o),) * 2)
-            nc = len(m.P_c)
-            M[:nc, :nc], M[nc:, nc:] = np.asarray(m.P_c), m.weight * np.asarray(m.P_o)
-            g = normalised_gain(m.gamma_p, M)
+            if m.name not in self.M:
+                continue  # its P_c, P_o or weight already failed above
+            g = normalised_gain(m.gamma_p, _to_float(self.M[m.name]))
             ref = gc.reference_gain.get(m.name)
             ok = ref is not None and abs(g - gc.gain.get(m.name, math.nan)) <= 1e-9 * g and g <= gc.factor * ref
             self.add("ISS gain within the cap (gamma_p / lambda_min(M_p) <= factor x reference)", m.name,

@@ -152,17 +152,9 @@ def solve_status(prob: Any, opts: dict[str, float] | None = None) -> str:
 
 
 def solve_optimal(prob: Any) -> bool:
-    """Solve a parametrised feasibility problem; only status ``optimal`` counts as feasible (an
+    """Solve a parametrised feasibility problem at SOLVER_OPTS; only status ``optimal`` counts as feasible (an
     inaccurate or failed step is infeasible, so cvxpy's warning about it adds nothing)."""
-    import cvxpy as cp
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
-    except cp.error.SolverError:
-        return False
-    return bool(prob.status == cp.OPTIMAL)
+    return solve_status(prob) == "optimal"
 
 
 Feasible = Callable[[float, float], bool]
@@ -254,8 +246,8 @@ def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False,
     """Search a, bisect chi, re-solve at the best pair and verify (module docstring).
 
     With ``gamma_cap`` (one number per mode) the LMI also imposes V_p' <= -a V_p + cap_p |d|^2 at the search's
-    rate a, and the certified (a_p, gamma_p) are taken at that rate (docs/derivations.md §8.4): at the exact
-    rate of M_p the gain is unbounded, which is what a bound-minimising design without the cap reports.
+    rate a, and the certified (a_p, gamma_p) are taken at that rate (docs/derivations.md §8, "The ISS gain cap"): at
+    the exact rate of M_p the gain is unbounded, which is what a bound-minimising design without the cap reports.
 
     Raises
     ------

@@ -58,7 +58,9 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     tau_a : float or None
         The spec's proposed ``dwell.tau_a``, which then is the target.
     h_star : float or None
-        ``min_p h*_p`` when every mode is linear (else the linear modes' minimum is used, or 1 s).
+        The ceiling of the periods tried: the smallest h*_p of the linear modes. None computes it here (by
+        monodromy, as :func:`certgen.pipeline.sampled.periodic_baseline` does), or 1 s when every mode is
+        nonlinear.
     """
     modes = petc_modes(model)
     if isinstance(modes, str):

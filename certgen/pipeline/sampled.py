@@ -290,11 +290,14 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     periodic = periodic_baseline(model, certify=options.compare)
     from certgen.pipeline.rules import recommended_rule
 
+    rules: list[FixedRateRule] = []
+    rules_note = "not searched in this run (--no-compare or validate; analyze searches it)"
     if options.rules and options.compare:
         progress.stage("fixed-rate rule search (docs/petc.md)")
-    rules, rules_note = recommended_rule(model, tau_bound if not reasons else None, tau_a,
-                                         periodic.h_star) if options.rules and options.compare else (
-        [], "not searched in this run (--no-compare or validate; analyze searches it)")
+        # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)
+        linear_hstar = [h for h in periodic.h_star_modes.values() if h is not None]
+        rules, rules_note = recommended_rule(model, tau_bound if not reasons else None, tau_a,
+                                             min(linear_hstar) if linear_hstar else None)
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,

@@ -182,39 +182,3 @@ def scenario(fns: Sequence[Any], n: int, rule: PetcRule, tau_a: float,
     return Scenario(min(means_o) if means_o else None, min(means_i) if means_i else None,
                     min(mins_o) if mins_o else None, min(mins_i) if mins_i else None,
                     n_o, n_i, forced, runs, converged)
-
-
-def hstar_simulated(fn: Any, n: int, *, step: float = 0.02, h_max: float = 5.0, horizon: float = 20.0,
-                    bisect: int = 5) -> float:
-    """Estimate of one mode's ``h*`` by simulation (for modes without a monodromy): the first ``h`` on the grid
-    ``step, 2 step, ...`` at which a run of the periodically sampled loop from one of the scenario's initial
-    states fails to reach ``|x| <= 1e-3 |x0|`` within ``horizon``, refined by bisection. An estimate, not a bound:
-    instability from other initial states or between grid points is not excluded."""
-
-    def stable(h: float) -> bool:
-        rule = PetcRule(h, (0.0,), (0.0,))
-        for ang in SCENARIO_ANGLES:
-            x0 = np.zeros(n)
-            x0[0] = math.cos(ang)
-            if n > 1:
-                x0[1] = math.sin(ang)
-            r = simulate_rule([fn], rule, x0, np.zeros(n), [(0.0, 0)], horizon, stop_ratio=1e-3, rtol=1e-7,
-                              atol=1e-10)
-            if not r.final_ratio <= 1e-3:
-                return False
-        return True
-
-    lo = 0.0
-    h = step
-    while h <= h_max and stable(h):
-        lo, h = h, h + step
-    if h > h_max:
-        return lo
-    hi = h
-    for _ in range(bisect):
-        mid = 0.5 * (lo + hi)
-        if stable(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo
