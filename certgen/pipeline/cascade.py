@@ -217,9 +217,10 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     gcap = _gain_cap(loaded, model, stage, per_block("max-decay"), options.compare, eps)
     if gcap is not None and gcap.uncapped_tau_a_bound is not None:
         bounds.append(BoundEntry(objective="min-bound", construction="cascade (block-diagonal V_p), ISS gain "
-                                 f"uncapped: the smallest bound, bought with gamma_p up to {gcap.uncapped_ratio:.3g} x "
-                                 "the max-decay design's (normalised)", tau_a_bound=gcap.uncapped_tau_a_bound,
-                                 status="passed", detail="eigenvalue-verified; not part of the certificate"))
+                                 f"uncapped: the same search without the cap, with gamma_p up to "
+                                 f"{gcap.uncapped_ratio:.3g} x the max-decay design's (normalised)",
+                                 tau_a_bound=gcap.uncapped_tau_a_bound, status="passed",
+                                 detail="eigenvalue-verified; not part of the certificate"))
     if options.compare and not model.jumps_carry_d and model.region is None:
         try:
             bounds.append(BoundEntry(objective="min-bound", construction="direct: one full quadratic V_p on (x, e) "
@@ -375,11 +376,12 @@ def compute_dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
     split = "per diagonal block (x, e)" if len(blocks) > 1 else "on the stacked (x, e)"
     note = ("MDT: every signal whose dwells are all >= mdt is GUES (Geromel & Colaneri with exact matrix "
             "exponentials); ADT: every signal with average dwell time > adt, for every N0, is GUES (Hespanha & "
-            f"Morse, ln(jump gain) / rate). Both {split}, with quadratic forms on the best of the lifts of degree "
-            f"{', '.join(map(str, dwell.LIFT_DEGREES))} that fit {dwell.MAX_LIFT_DIM} coordinates; P verified by "
-            "eigenvalues in floating point, not proved. With N0 = 1 an ADT signal is exactly an MDT signal, so mdt "
-            "is then also an ADT bound. Lower bounds: destabilising periodic signals found by a local search "
-            "(spectral radius of the monodromy > 1); the true critical values lie between.")
+            f"Morse, ln(jump gain) / rate). Both {split}, with quadratic forms on the best lift that fits "
+            f"{dwell.MAX_LIFT_DIM} coordinates (MDT degree {', '.join(map(str, dwell.LIFT_DEGREES))}; ADT degree "
+            f"{', '.join(map(str, dwell.ADT_DEGREES))}); P verified by eigenvalues in floating point, not proved. "
+            "With N0 = 1 an ADT signal is exactly an MDT signal, so mdt is then also an ADT bound. Lower bounds: "
+            "destabilising periodic signals found by a local search (spectral radius of the monodromy > 1); the "
+            "true critical values lie between.")
     return DwellBrackets(
         mdt=max(c.T for _, c, _ in mdts) if mdt_ok else None,
         mdt_method="; ".join(f"states {b[2][0]}-{b[2][1] - 1}: gc" + (f"-lifted(degree={d})" if d > 1 else "")
