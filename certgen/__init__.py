@@ -7,7 +7,10 @@ is a thin layer over this API::
     import certgen
     cert = certgen.analyze("specs/zhang_tanwani_2019.yaml")          # a path
     cert = certgen.analyze({"certgen": 1, "name": "m", ...})          # the YAML document as a dict
+    cert = certgen.analyze(certgen.switched_linear([A1, A2]))         # numpy matrices (or python-control models)
+    cert = certgen.analyze(certgen.sampled_loop([plant], K=[K], L=[L]))
     print(cert.verdict, cert.tau_a_bound)
+    run = cert.simulate(t_final=20.0)                                 # the certified closed loop
 
 Heavy modules load on first use, so ``import certgen`` stays cheap.
 """
@@ -22,21 +25,35 @@ __version__ = "0.1.0"
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
-    from certgen.certificate import Certificate
-    from certgen.pipeline.api import Analysis
+    from certgen.pipeline.api import Analysis, Result
     from certgen.spec.schema import Spec
 
-__all__ = ["__version__", "analyze", "analysis"]
+__all__ = ["__version__", "analyze", "analysis", "sampled_loop", "switched_linear"]
 
 
-def analyze(spec: str | Path | Mapping[str, Any] | Spec, *, objective: str | None = None, points: int = 20_000,
-            tau_a: float | None = None, compare: bool = True) -> Certificate:
-    """Certify a spec given as a path, a dict (the YAML document; numpy arrays allowed) or a ``Spec``.
+def __getattr__(name: str) -> Any:
+    # the builders import numpy: loaded on first use, like the rest
+    if name in ("sampled_loop", "switched_linear"):
+        from certgen.spec import build
+
+        return getattr(build, name)
+    raise AttributeError(f"module 'certgen' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
+def analyze(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str | None = None,
+            points: int = 20_000, tau_a: float | None = None, compare: bool = True) -> Result:
+    """Certify a spec given as a path, a dict (the YAML document; numpy arrays allowed), a ``Spec``, or
+    python-control models without inputs (the modes of a plain switched linear system).
 
     Parameters
     ----------
     spec:
-        The system (see the README's spec format).
+        The system (see the README's spec format; :func:`certgen.switched_linear` and
+        :func:`certgen.sampled_loop` build the dict from matrices or python-control models).
     objective:
         Overrides ``design.objective``: ``lyapunov``, ``max-decay`` or ``min-bound``.
     points:
@@ -48,8 +65,10 @@ def analyze(spec: str | Path | Mapping[str, Any] | Spec, *, objective: str | Non
 
     Returns
     -------
-    Certificate
-        The certificate (``verdict``, ``tau_a_bound``, per-mode constants, checks); ``to_json()`` gives the JSON.
+    certgen.pipeline.api.Result
+        The certificate (``verdict``, ``tau_a_bound``, per-mode constants, checks); ``to_json()`` gives the JSON,
+        ``simulate(...)`` runs the certified closed loop, ``report("md")`` renders the report, and a notebook
+        shows the report.
 
     Raises
     ------
@@ -58,10 +77,12 @@ def analyze(spec: str | Path | Mapping[str, Any] | Spec, *, objective: str | Non
     certgen.errors.NumericalError
         When a solver or numerical stage fails (exit 3).
     """
-    return analysis(spec, objective=objective, points=points, tau_a=tau_a, compare=compare).certificate
+    from certgen.pipeline.api import Result
+
+    return Result.of(analysis(spec, objective=objective, points=points, tau_a=tau_a, compare=compare))
 
 
-def analysis(spec: str | Path | Mapping[str, Any] | Spec, *, objective: str | None = None, points: int = 20_000,
+def analysis(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str | None = None, points: int = 20_000,
              tau_a: float | None = None, compare: bool = True) -> Analysis:
     """Like :func:`analyze`, but returns the :class:`certgen.pipeline.Analysis` (spec, Model, certificate)."""
     from certgen.pipeline.api import analyze_source

@@ -10,14 +10,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from pydantic import PrivateAttr
 
 from certgen.certificate import Certificate
 from certgen.errors import SpecError
 from certgen.model.core import Model, build_model
 from certgen.pipeline.options import Options
 from certgen.spec.load import LoadedSpec, load_spec
-from certgen.spec.schema import Spec
+
+if TYPE_CHECKING:
+    from certgen.simulate.engine import SimResult
 
 
 @dataclass(frozen=True)
@@ -27,6 +31,55 @@ class Analysis:
     loaded: LoadedSpec
     model: Model
     certificate: Certificate
+
+
+class Result(Certificate):
+    """The certificate returned by :func:`certgen.analyze`, which also remembers its analysis.
+
+    It is a :class:`certgen.certificate.Certificate` (same fields, same ``to_json()`` bytes); on top of it,
+    :meth:`simulate` runs the certified closed loop and :meth:`report` renders a report, and notebooks show
+    the Markdown report (``_repr_markdown_``).
+    """
+
+    _analysis: Analysis | None = PrivateAttr(default=None)
+
+    @classmethod
+    def of(cls, analysis: Analysis) -> Result:
+        """The certificate of ``analysis`` with the analysis attached."""
+        out = cls.model_construct(**{k: getattr(analysis.certificate, k)
+                                     for k in Certificate.model_fields})
+        out._analysis = analysis
+        return out
+
+    def _need(self) -> Analysis:
+        if self._analysis is None:
+            raise ValueError("this certificate was not produced by certgen.analyze in this process (a Result "
+                             "read back from JSON has no model to simulate)")
+        return self._analysis
+
+    def simulate(self, **options: Any) -> SimResult:
+        """Simulate the certified hybrid closed loop (``certgen simulate``; keyword arguments are the fields
+        of :class:`certgen.simulate.engine.SimOptions`, e.g. ``t_final=20.0``, ``x0=(1.0, 0.0)``).
+
+        Returns
+        -------
+        certgen.simulate.engine.SimResult
+            Samples (``col("x1")``), events, the switching signal and the W checks along the solution.
+        """
+        from certgen.simulate.engine import SimOptions, simulate
+
+        a = self._need()
+        return simulate(a.loaded, a.certificate, SimOptions(**options), model=a.model)
+
+    def report(self, fmt: str = "md") -> str:
+        """The report as text: ``md`` (Markdown) or ``tex`` (LaTeX), as ``certgen analyze --format`` writes it."""
+        from certgen.report.render import render
+
+        a = self._need()
+        return render(a.certificate, fmt, model=a.model)
+
+    def _repr_markdown_(self) -> str:
+        return self.report("md") if self._analysis is not None else f"certgen certificate: **{self.verdict}**"
 
 
 def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
@@ -60,10 +113,20 @@ def analyze_loaded(loaded: LoadedSpec, options: Options) -> Certificate:
     return run_analysis(loaded, options).certificate
 
 
-def analyze_source(source: str | Path | Mapping[str, Any] | Spec, options: Options | None = None) -> Analysis:
-    """Analyze a spec given as a path, as Python data (the YAML document as a dict, numpy arrays allowed) or as
-    a :class:`certgen.spec.schema.Spec`."""
+def analyze_source(source: Any, options: Options | None = None) -> Analysis:
+    """Analyze a spec given as a path, as Python data (the YAML document as a dict, numpy arrays allowed), as
+    a :class:`certgen.spec.schema.Spec`, or as python-control state-space models without inputs (one, or a
+    sequence: the modes of a plain switched linear system, :func:`certgen.spec.build.switched_linear`)."""
+    from certgen.spec.build import is_state_space, switched_linear
     from certgen.spec.load import load_data
+    from certgen.spec.schema import CascadeSpec, SampledSpec
 
+    if is_state_space(source):
+        source = switched_linear([source])
+    elif isinstance(source, list | tuple) and source and all(is_state_space(s) for s in source):
+        source = switched_linear(source)
+    elif not isinstance(source, str | Path | Mapping | CascadeSpec | SampledSpec):
+        raise TypeError(f"expected a spec path, a dict, a certgen Spec or state-space models, got "
+                        f"{type(source).__name__} (a plant with inputs: certgen.sampled_loop(plants, K, L))")
     loaded = load_spec(source) if isinstance(source, str | Path) else load_data(source)
     return run_analysis(loaded, options or Options())

@@ -106,6 +106,8 @@ def validate_data(data: Any, file: str, yaml: LoadedYaml | None = None) -> Spec:
         more = ("; also " + "; ".join(others) if others else "") + (f" (and {rest} more)" if rest > 0 else "")
         raise SpecError(path, _explain(errors[first], typos.get(first)) + more, file, line(path)) from None
     try:
+        if isinstance(spec, CascadeSpec):
+            spec = plain_modes(spec)
         check_shapes(spec)
     except SpecError as exc:
         raise exc.located(file, line(exc.path)) from None
@@ -158,6 +160,63 @@ def expect_shape(m: list[list[float]], path: str, rows: int | None, cols: int | 
         want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
         raise SpecError(path, f"has shape ({r}, {c}); expected {want} ({what})")
     return r, c
+
+
+def _is_plain(m: Any) -> bool:
+    return m.A is not None and all(getattr(m, k) is None for k in ("B", "F", "G", "f_c", "f_o"))
+
+
+def plain_modes(spec: CascadeSpec) -> CascadeSpec:
+    """A cascade spec whose modes give ``A`` alone (x' = A_p x), completed with a decoupled error stage.
+
+    The stage is e' = -f e + d with n_o = n_d = 1, B = 0 and f = 2 max(1, max_p |A_p|_2) (docs/derivations.md
+    §10): x never sees e, so every claim about (x, e) holds for x' = A_p x, and the
+    stage's decay rate (near 2f) is twice the largest rate any quadratic V of the x-block can have
+    (A'P + PA <= -aP forces a <= -2 Re(lambda) <= 2|A|_2), so it does not limit the bound.
+    Jump maps ``J`` (x+ = J x) become J_c = [J 0]. A spec mixing plain and cascade modes is rejected.
+    """
+    import numpy as np
+
+    plain = [_is_plain(m) for m in spec.modes]
+    if not any(plain):
+        for j, jm in enumerate(spec.jumps or []):
+            if jm.J is not None:
+                raise SpecError(f"jumps[{j}].J", "J is for plain switched linear modes (A only); a cascade "
+                                "mode's jump is J_c, J_o, J_d")
+        return spec
+    if not all(plain):
+        i = plain.index(False)
+        raise SpecError(f"modes[{i}]", f"mode {spec.modes[i].name!r} is a cascade mode but modes[{plain.index(True)}] "
+                        "gives A alone (a plain switched linear mode): give every mode A alone, or every mode "
+                        "A, B, F, G")
+    n = _shape(spec.modes[0].A, "modes[0].A")[0]  # type: ignore[arg-type]
+    for i, m in enumerate(spec.modes):
+        expect_shape(m.A, f"modes[{i}].A", n, n, f"square n x n with n = {n}")  # type: ignore[arg-type]
+    f = 2.0 * max([1.0] + [float(np.linalg.norm(np.asarray(m.A, dtype=float), 2)) for m in spec.modes])
+    modes = [m.model_copy(update={"B": [[0.0]] * n, "F": [[-f]], "G": [[1.0]]}) for m in spec.modes]
+    jumps = None
+    if spec.jumps is not None:
+        jumps = []
+        for j, jm in enumerate(spec.jumps):
+            if jm.J_c is not None or jm.J_o is not None or jm.J_d is not None:
+                raise SpecError(f"jumps[{j}]", "plain switched linear modes take J (x+ = J x), not J_c, J_o, J_d")
+            if jm.J is None:
+                raise SpecError(f"jumps[{j}].J", "required key is missing (x+ = J x, n x n)")
+            expect_shape(jm.J, f"jumps[{j}].J", n, n, f"n x n = {n} x {n}")
+            jumps.append(jm.model_copy(update={"J": None, "J_c": [list(r) + [0.0] for r in jm.J]}))
+    return spec.model_copy(update={"modes": modes, "jumps": jumps})
+
+
+def plain_stage(loaded: LoadedSpec) -> float | None:
+    """The rate f of the stage :func:`plain_modes` added, when the spec's modes gave ``A`` alone; else None."""
+    if not isinstance(loaded.spec, CascadeSpec) or not isinstance(loaded.yaml.data, Mapping):
+        return None
+    raw = loaded.yaml.data.get("modes")
+    if not isinstance(raw, list) or not raw or not all(isinstance(m, Mapping) and "A" in m and not
+                                                     {"B", "F", "G", "f_c", "f_o"} & set(m) for m in raw):
+        return None
+    F = loaded.spec.modes[0].F
+    return None if F is None else -float(F[0][0])
 
 
 def check_shapes(spec: Spec) -> None:
@@ -338,7 +397,8 @@ def _check_given(g: Any, p: str, nc: int, no: int) -> None:
         expect_shape(g.P_c, f"{p}.P_c", nc, nc, f"square {nc} x {nc}")
 
 
-__all__ = ["LoadedSpec", "load_spec", "validate_data", "check_shapes", "expect_shape", "SampledSpec"]
+__all__ = ["LoadedSpec", "load_spec", "plain_modes", "plain_stage", "validate_data", "check_shapes", "expect_shape",
+           "SampledSpec"]
 
 
 def _plain(value: Any) -> Any:

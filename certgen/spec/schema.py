@@ -70,17 +70,22 @@ class Given(_Base):
 
 
 class JumpMap(_Base):
-    """x+ = J_c [x; e], e+ = J_o e + J_d d at a switch from ``from`` to ``to`` (all switches if absent)."""
+    """x+ = J_c [x; e], e+ = J_o e + J_d d at a switch from ``from`` to ``to`` (all switches if absent).
+
+    For plain switched linear modes (``A`` only), ``J`` gives x+ = J x instead.
+    """
 
     from_: Name | None = Field(None, alias="from")
     to: Name | None = None
+    J: Matrix | None = None
     J_c: Matrix | None = None
     J_o: Matrix | None = None
     J_d: Matrix | None = None
 
 
 class CascadeMode(_Base):
-    """Either matrices (x' = A x + B e, e' = F e + G d) or expressions f_c (in x, e) and f_o (in e, d)."""
+    """Either matrices (x' = A x + B e, e' = F e + G d), expressions f_c (in x, e) and f_o (in e, d), or ``A``
+    alone: a plain switched linear mode x' = A x (every mode of the spec then gives ``A`` alone)."""
 
     name: Name
     A: Matrix | None = None
