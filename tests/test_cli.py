@@ -315,3 +315,20 @@ def test_terminal_summary_never_cuts_a_number(width: int, tmp_path: Path, monkey
     for m in cert["sampling"]["modes"]:
         for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"):
             assert f"{m[k]:.6g}" in printed, (width, m["name"], k)
+
+
+def test_format_lists_exactly_what_is_written(tmp_path: Path) -> None:
+    """Issue 17 item 9: --format json writes the JSON only; ``code`` (in the default) adds the trigger sources."""
+    spec = SPECS / "tabuada_observer.yaml"
+    only = tmp_path / "json"
+    res = CliRunner().invoke(app, ["analyze", str(spec), "-o", str(only), "--format", "json", "--no-compare",
+                                   "--points", "500"])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in only.iterdir()) == ["tabuada-observer.json"]
+    both = tmp_path / "default"
+    res = CliRunner().invoke(app, ["analyze", str(spec), "-o", str(both), "--no-compare", "--points", "500"])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in both.iterdir()) == ["tabuada-observer.json", "tabuada-observer.md",
+                                                      "tabuada-observer.tex", "tabuada_observer_trigger.c",
+                                                      "tabuada_observer_trigger.py"]
+    assert (both / "tabuada-observer.json").read_bytes() == (only / "tabuada-observer.json").read_bytes()

@@ -341,6 +341,43 @@ def test_default_run_is_covered_and_long_enough_to_decay():
     assert res.data[-1, 0] >= 5.0 / cert.a * (1 - 1e-12)
 
 
+def _default_run_shows_what_it_should(res: SimResult) -> None:
+    """Issue 17: a default run shows >= 3 switches and |state| <= 1e-2 |state(0)| at its end, or says why not."""
+    hz = res.stats["horizon"]
+    assert isinstance(hz, dict) and hz["default"]
+    ratio = res.stats["state_norm_final"] / res.stats["state_norm_initial"]
+    switches = sum(e.kind == "switch" for e in res.events)
+    if hz["note"] == "":
+        assert switches >= 3 and ratio <= 1e-2, (switches, ratio)
+        assert hz["converged"]
+    assert f"default horizon {res.stats['t_final']:.6g}" in summary_text(res)
+
+
+@pytest.mark.parametrize("name", ["cascade_two_mode.yaml", "sampled_double_integrator.yaml", "dwell_pair_2.yaml"])
+def test_default_horizon_grows_until_the_state_has_converged(name: str) -> None:
+    loaded = load_spec(SPECS / name)
+    cert = analyze_loaded(loaded, Options(points=1000, compare=False))
+    res = simulate(loaded, cert, SimOptions())
+    _default_run_shows_what_it_should(res)
+    assert res.stats["horizon"]["note"] == ""  # these shipped specs converge within the default growth
+    hz = res.stats["horizon"]
+    # doubling: the horizon is first * 2^k, and the run before the last one had not converged yet
+    k = math.log2(hz["t_final"] / hz["first"])
+    assert abs(k - round(k)) < 1e-9 and 0 <= k <= 4
+
+
+def test_a_default_run_that_cannot_converge_says_why() -> None:
+    """Periodic switching of pair 2 at dwell 0.7 (below its certified ADT, above its MDT lower bound 0.607)
+    decays too slowly for 16 x the first horizon: the run stops there and says so."""
+    loaded = load_spec(SPECS / "dwell_pair_2.yaml")
+    cert = analyze_loaded(loaded, Options(points=1000, compare=False))
+    res = simulate(loaded, cert, SimOptions(tau_a=0.7))
+    _default_run_shows_what_it_should(res)
+    hz = res.stats["horizon"]
+    assert not hz["converged"] and "give --t-final" in hz["note"]
+    assert hz["t_final"] == pytest.approx(16 * hz["first"], rel=1e-12)
+
+
 # --- the exact (fast) integrator against the RK45 reference ----------------------------------------
 
 #: the two integrators agree on these: event counts within 1 %, the same switches, and the final state to a

@@ -101,7 +101,8 @@ def _progress(name: str) -> Iterator[None]:
 def analyze(
     spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for the reports.")] = None,
-    fmt: Annotated[str, typer.Option("--format", help="Comma-separated: json, md, tex.")] = "json,md,tex",
+    fmt: Annotated[str, typer.Option("--format", help="Comma-separated: json, md, tex, code (the trigger and "
+                                     "rule sources of a sampled loop).")] = "json,md,tex,code",
     objective: Annotated[str | None, typer.Option(help="lyapunov | max-decay | min-bound.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 20_000,
     tau_a: Annotated[float | None, typer.Option("--tau-a", help="Override dwell.tau_a: is it certified?")] = None,
@@ -113,11 +114,11 @@ def analyze(
 ) -> None:
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
     formats = [f.strip() for f in fmt.split(",") if f.strip()]
-    bad = [f for f in formats if f not in ("json", "md", "tex")]
+    bad = [f for f in formats if f not in ("json", "md", "tex", "code")]
     from certgen.design.objectives import NAMES
 
     if bad or (objective is not None and objective not in NAMES):
-        _err(f"bad option: --format takes json, md, tex (got {bad}); --objective takes {', '.join(NAMES)}")
+        _err(f"bad option: --format takes json, md, tex, code (got {bad}); --objective takes {', '.join(NAMES)}")
         raise typer.Exit(ExitCode.SPEC)
     from certgen.pipeline.run import run_spec
 

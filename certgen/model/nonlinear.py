@@ -247,6 +247,27 @@ def _culprits(exprs: list[Any], jac: list[list[Interval]], box: Mapping[Any, Int
     return ", ".join(sorted(names))
 
 
+def _l4_hint(sm: SymbolicMode, dep: list[list[Interval]]) -> str:
+    """What to try when e' depends on x or d_z: the observer must copy the plant's terms so that they cancel."""
+    cols = list(sm.xs) + list(sm.ws)
+    bad = [cols[j] for j in range(len(cols)) if any(not row[j].is_zero for row in dep)]
+    measured = {x: f"y{k + 1}" for k, h in enumerate(sm.h) for x in sm.xs if h == x}
+    tips = []
+    for u in bad:
+        if u in sm.xs:
+            i = sm.xs.index(u)
+            tips.append(f"x{i + 1} is measured: write the plant's terms in x{i + 1} in the observer as the same terms "
+                        f"in {measured[u]} (e.g. sin(x{i + 1}) in the plant, sin({measured[u]}) in the observer)"
+                        if u in measured else
+                        f"x{i + 1} is not measured: the observer must copy the plant's terms in x{i + 1} as the same "
+                        f"terms in z{i + 1}, so that their difference depends on e{i + 1} only")
+        else:
+            k = sm.ws.index(u) + 1
+            tips.append(f"e' depends on z{k} through the held input (w{k} = e{k} + dz{k}): the observer must "
+                        "apply the held input u exactly as the plant does (the same terms in u)")
+    return "try: " + "; ".join(tips) if tips else "try: make the observer copy the plant's nonlinear terms"
+
+
 def enclose_mode(sm: SymbolicMode, region: Any = None) -> Enclosure:
     """The polytopic enclosures of the module docstring, over the whole space or over a declared region;
     ``reasons`` says why the cascade form fails."""
@@ -272,7 +293,8 @@ def enclose_mode(sm: SymbolicMode, region: Any = None) -> Enclosure:
     dep = jacobian_box(phi0, list(sm.xs) + list(sm.ws), box)
     if any(not iv.is_zero for row in dep for iv in row):
         reasons.append(f"mode '{sm.name}': the estimation error dynamics e' = {phi0} depend on x or on the input "
-                       "sampling error at d_y = 0, so they are not a cascade stage driven by d_y (L4)")
+                       "sampling error at d_y = 0, so they are not a cascade stage driven by d_y (L4); "
+                       + _l4_hint(sm, dep))
     F0 = [f.subs(zero_w, simultaneous=True) for f in sm.F]
     boxes = {
         "A_c": jacobian_box(F0, list(sm.xs), box),

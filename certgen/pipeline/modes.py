@@ -67,16 +67,20 @@ def design_modes(loaded: LoadedSpec, model: Model, objective: str, sampled: bool
                 except NotHurwitz as exc:
                     ev = ", ".join(f"{complex(v):.4g}" for v in exc.eigenvalues)
                     what = (f"a vertex of {mname} is not Hurwitz (eigenvalues {ev}); no common quadratic "
-                            f"Lyapunov function V_{which} exists for the enclosure") if len(verts) > 1 else (
+                            f"Lyapunov function V_{which} exists for the enclosure; {_enclosure_hint(loaded)}"
+                            ) if len(verts) > 1 else (
                             f"{mname} is not Hurwitz (eigenvalues {ev}); no quadratic Lyapunov function "
-                            f"V_{which} exists")
+                            f"V_{which} exists; try: " + (("an observer gain L that makes A - L C Hurwitz" if which == "o"
+                                                           else "a feedback gain K that makes A - B K Hurwitz")
+                                                          if sampled else f"a Hurwitz {mname} (Theorem 1 and "
+                                                          "Corollary 1 need every mode stable on its own)"))
                     reasons.append(f"mode '{mode.name}': {what}")
                     checks.append(Check(name=f"{mname} Hurwitz", mode=mode.name, method="lmi", status="failed",
                                         worst_margin=-float(np.max(exc.eigenvalues.real)), points=0))
                     sol = None
                 except Infeasible as exc:
                     reasons.append(f"mode '{mode.name}': no common quadratic Lyapunov function V_{which} for the "
-                                   f"{len(verts)} vertices of {mname} ({exc})")
+                                   f"{len(verts)} vertices of {mname} ({exc}); {_enclosure_hint(loaded)}")
                     checks.append(Check(name=f"common P_{which} for {mname}", mode=mode.name, method="lmi",
                                         status="failed", worst_margin=None, points=0))
                     sol = None
@@ -121,6 +125,15 @@ def solver_info() -> dict[str, str]:
         except PackageNotFoundError:  # pragma: no cover
             out[pkg] = "absent"
     return out
+
+
+def _enclosure_hint(loaded: LoadedSpec) -> str:
+    """What to try when the vertices of a Jacobian enclosure admit no common quadratic Lyapunov function."""
+    if loaded.spec.region is not None:
+        return ("try: a smaller region.box (the enclosure is taken over the box, so a smaller box gives "
+                "fewer and closer vertices), or weaker nonlinear terms")
+    return ("try: a region (region.box) on which the nonlinear terms vary less (a regional certificate), or "
+            "weaker nonlinear terms")
 
 
 def failed_check_reasons(checks: list[Check]) -> list[str]:

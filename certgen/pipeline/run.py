@@ -113,12 +113,9 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     return ExitCode.OK, text, ""
 
 
-#: horizon cap for ``analyze --simulate`` (the report needs the picture, not the full ADT horizon)
-EMBED_T_MAX = 60.0
-
-
 def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | None, str]:
-    """Simulate for ``analyze --simulate``: outputs in ``out/simulation``, a view for the reports.
+    """Simulate for ``analyze --simulate`` with the defaults of ``certgen simulate`` (one default for both):
+    outputs in ``out/simulation``, a view for the reports.
 
     Returns (SimulationView or None, a message); a failed simulation does not fail the analysis, the
     message says why."""
@@ -127,10 +124,8 @@ def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | No
     cert = analysis.certificate
     if cert.tau_a_bound is None:
         return None, "simulation skipped: the certificate has no ADT bound"
-    tau = 1.01 * cert.tau_a_bound if cert.tau_a_bound > 0 else 1.0
-    t_final = min(3.5 * tau, EMBED_T_MAX)
     try:
-        res = simulate(analysis.loaded, cert, SimOptions(tau_a=tau, t_final=t_final), model=analysis.model)
+        res = simulate(analysis.loaded, cert, SimOptions(), model=analysis.model)
         files = write_outputs(res, out / "simulation")
     except CertgenError as exc:
         return None, f"simulation failed: {exc}"
@@ -141,9 +136,7 @@ def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | No
         "lyapunov_W.png": "W along the hybrid time, switching jumps marked.",
     }
     figs = tuple((f"simulation/{p.name}", captions.get(p.name, p.name)) for p in files if p.suffix == ".png")
-    note = (f"horizon {t_final:g} s (capped at {EMBED_T_MAX:g} s for the report)" if t_final < 3.5 * tau
-            else f"horizon {t_final:g} s")
-    lines = tuple(summary_text(res).splitlines()) + (note,)
+    lines = tuple(summary_text(res).splitlines())
     return SimulationView(figs, lines), f"simulated: {len(files)} files in {out / 'simulation'}"
 
 

@@ -56,6 +56,10 @@ from certgen.spec.load import LoadedSpec
 DEFAULT_TAU_FACTOR = 1.01
 #: default horizon: this many periodic switches fit before t_final
 DEFAULT_SWITCHES = 3
+#: the default horizon runs until |state| <= CONVERGED |state(0)| (issue 17: a default run must show convergence)
+CONVERGED = 1e-2
+#: ... but grows to at most this multiple of the first horizon
+HORIZON_GROWTH = 16.0
 
 
 class SimulationError(NumericalError):
@@ -71,7 +75,10 @@ class SimOptions:
     tau_a:
         ADT of the switching signal [1.01 x the certified bound].
     t_final:
-        Horizon [just over 3 tau_a, so that periodic switching gives 3 switches].
+        Horizon [just over 3 tau_a, so that periodic switching gives 3 switches, then, when the state has not
+        decayed to ``CONVERGED`` = 1e-2 of its initial norm, doubled until it has (at most ``HORIZON_GROWTH``
+        = 16 times the first horizon, and half the event budget); ``stats["horizon"]`` says which, and why a
+        default run did not converge].
     switching:
         ``periodic`` | ``random`` | ``list`` (then ``switch_log`` is required).
     n0:
@@ -813,6 +820,46 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     if not cert.modes or len(cert.modes) != len(model.modes):
         raise SimulationError("the certificate lacks Lyapunov data for some modes: " + "; ".join(cert.reasons))
     tau_a, n0, t_final = _resolve(cert, model, opt)
+    res = _simulate(loaded, cert, opt, progress, model, tau_a, n0, t_final)
+    if opt.t_final is not None:
+        res.stats["horizon"] = {"default": False, "t_final": t_final}
+        return res
+    # the default horizon: at least DEFAULT_SWITCHES switches, then doubled until |state| <= CONVERGED |state(0)|
+    # (each run from t = 0, so the whole costs at most twice the last run), within HORIZON_GROWTH x the first
+    # horizon and half the event budget
+    first, ratio = t_final, _ratio(res)
+    horizon: dict[str, object] = {"default": True, "first": first, "converged_below": CONVERGED}
+    while CONVERGED < ratio < 1.0 and 2.0 * t_final <= HORIZON_GROWTH * first * (1 + 1e-12):
+        n_ev = sum(e.kind != "switch" for e in res.events)
+        if 2 * n_ev > 0.5 * opt.max_events:
+            break
+        t_final *= 2.0
+        res = _simulate(loaded, cert, opt, progress, model, tau_a, n0, t_final)
+        ratio = _ratio(res)
+    horizon["t_final"] = t_final
+    horizon["converged"] = ratio <= CONVERGED
+    switches = sum(e.kind == "switch" for e in res.events)
+    why = ""
+    if ratio > CONVERGED:
+        why = (f"|state| is {ratio:.3g} x its initial value at t = {t_final:.4g}: " +
+               ("the run grows (tau_a is not above what this loop needs)" if ratio >= 1.0 else
+                f"the default horizon stops at {HORIZON_GROWTH:g} x the first one (or the event budget); "
+                "give --t-final for a longer run"))
+    elif switches < DEFAULT_SWITCHES:
+        why = f"{switches} switches only: the run converged before the next switch"
+    horizon["note"] = why
+    res.stats["horizon"] = horizon
+    return res
+
+
+def _ratio(res: SimResult) -> float:
+    a, b = float(res.stats["state_norm_initial"]), float(res.stats["state_norm_final"])  # type: ignore[arg-type]
+    return b / a if a > 0 else 0.0
+
+
+def _simulate(loaded: LoadedSpec, cert: Certificate, opt: SimOptions, progress: Callable[[float, float], None] | None,
+              model: Model, tau_a: float, n0: float, t_final: float) -> SimResult:
+    sampled = model.kind != "cascade"
     sig = build_signal(model, opt, tau_a, n0, t_final)
     opt = _regional_start(cert, model, opt, sig.initial)
     with np.errstate(over="raise", invalid="raise"):

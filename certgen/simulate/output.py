@@ -45,6 +45,11 @@ def summary_text(res: SimResult) -> str:
     reached = (f"yes, at t = {_fmt(st['reached_origin_at'])}" if st["reached_origin"] else "no")
     lines.append(f"|state| from {_fmt(st['state_norm_initial'])} to {_fmt(st['state_norm_final'])}; reached "
                  f"{res.options.origin_tol:g} of the origin: {reached}")
+    hz = st.get("horizon")
+    if isinstance(hz, dict) and hz.get("default"):
+        lines.append(f"default horizon {_fmt(hz['t_final'])} (first {_fmt(hz['first'])}): " +
+                     ("converged to 1e-2 of the initial |state|" if hz["converged"] else "") +
+                     (("; " if hz["converged"] else "") + str(hz["note"]) if hz["note"] else ""))
     w = res.w_check
     verdict = "consistent with the certificate" if w.ok else "VIOLATED"
     def worst(v: float, at: tuple[float, int]) -> str:
