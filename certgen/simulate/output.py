@@ -79,9 +79,14 @@ def _mark_switches(ax: Axes, res: SimResult) -> None:
     modes = res.col("mode")
     if t.size:
         edges = [0, *(int(i) + 1 for i in np.nonzero(np.diff(modes))[0]), t.size - 1]
-        shades = ("0.97", "0.88", "0.93", "0.83")
+        shades = ("0.93", "0.80", "0.87", "0.74")
+        named: set[int] = set()
         for a, b in zip(edges[:-1], edges[1:], strict=True):
-            ax.axvspan(float(t[a]), float(t[b]), color=shades[int(modes[a]) % len(shades)], lw=0, zorder=0)
+            m = int(modes[a])
+            # the first band of each mode carries its name, so the legend says which shade is which mode
+            label = f"mode {res.mode_names[m]}" if m not in named and m < len(res.mode_names) else None
+            named.add(m)
+            ax.axvspan(float(t[a]), float(t[b]), color=shades[m % len(shades)], lw=0, zorder=0, label=label)
     for ev in res.events:
         if ev.kind == "switch":
             ax.axvline(ev.t, color="0.5", lw=0.8, ls=":")
@@ -131,7 +136,9 @@ def write_plots(res: SimResult, out: Path) -> list[Path]:
     ax.set_ylabel("state components")
     ax.set_title("states along the hybrid solution (modes shaded, switches dotted)")
     paths += _save(fig, out, "states")
-    fig, (aw, ae) = _figure(2, 5.0)
+    labels = {"sample_o": "output sent", "sample_c": "input sent", "periodic": "periodic sample", "switch": "switch"}
+    kinds = [k for k in labels if any(e.kind == k for e in res.events)]
+    fig, (aw, ae) = _figure(2, 5.0, [3.0, 0.4 + 0.5 * max(1, len(kinds))])
     W = res.col("W")
     aw.semilogy(t, np.where(W > 0, W, np.nan), lw=0.8, label="W")
     j = res.col("j")
@@ -140,13 +147,14 @@ def write_plots(res: SimResult, out: Path) -> list[Path]:
             before, after = np.nonzero(j == ev.j)[0], np.nonzero(j == ev.j + 1)[0]
             if before.size and after.size:
                 aw.plot([ev.t, ev.t], [W[before[-1]], W[after[0]]], "r-o", ms=3)
-    aw.set_title(f"W along the solution (zeta = {res.w_check.zeta:.4g}); jumps at switches in red")
+    aw.set_title("the hybrid Lyapunov function W along the solution; its jumps at switches in red")
     aw.set_ylabel("W (log scale)")
-    kinds = [k for k in ("sample_o", "sample_c", "periodic", "switch") if any(e.kind == k for e in res.events)]
     if kinds:
-        ae.eventplot([[e.t for e in res.events if e.kind == k] for k in kinds], linelengths=0.8,
-                     linewidths=0.4)
-        ae.set_yticks(range(len(kinds)), kinds)
+        # one row per kind: eventplot puts every row at the same height unless given the offsets
+        ae.eventplot([[e.t for e in res.events if e.kind == k] for k in kinds], lineoffsets=list(range(len(kinds))),
+                     linelengths=0.8, linewidths=0.4)
+        ae.set_yticks(range(len(kinds)), [labels[k] for k in kinds])
+        ae.set_ylim(-0.6, len(kinds) - 0.4)
     ae.set_ylabel("jumps")
     ae.set_xlabel("time t (the spec's time unit); one tick per jump")
     paths += _save(fig, out, "lyapunov_W")
