@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/certgen analyze $(DEMO_SPEC) -o out/demo --format json,md,tex
+	$(VENV)/bin/certgen analyze $(DEMO_SPEC) -o out/demo --format json,md,tex,code
 
 test: $(STAMP)
 	$(PY) -m pytest -q
