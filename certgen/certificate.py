@@ -96,6 +96,9 @@ class PeriodicBaseline(_Frozen):
     h_star: float | None = Field(description="min_p h*_p, the largest period below which periodic sampling of both "
                                              "channels keeps every mode's loop stable; null if a mode is nonlinear")
     h_star_modes: dict[str, float | None]
+    h_star_estimates: dict[str, float | None] = Field(
+        default_factory=dict, description="nonlinear modes, with the comparisons: h*_p estimated by simulation "
+        "(growth of the loop near the origin; evidence, not a certificate; docs/periodic_sampling.md)")
     method: str
     certified: list[PeriodicPeriod] = Field(description="certified periods, largest first")
     note: str
@@ -289,6 +292,10 @@ class Certificate(_Frozen):
                                          "time, which is then an ADT bound (every dwell >= tau_a), when it is below "
                                          "the N0-uniform tau_a_bound")
     gain_cap: GainCap | None = Field(None, description="cascade min-bound designs: the ISS gain cap and its price")
+    mode_dependent_adt: dict[str, float] | None = Field(
+        None, description="cascade kind, global certificates: a bound tau_p per mode; every signal with "
+        "N_p(s, t) <= N0 + T_p(s, t) / tau_p for each mode p (N_p: switches out of p in (s, t], T_p: time in p) and "
+        "tau_p above these makes the unforced cascade GUES (same V_p; docs/derivations.md §3)")
     time_unit: str | None = Field(None, description="the spec's units.time, when it declares one")
     flags: list[str] = Field(default_factory=list, description="claims that hold but are practically empty, each "
                              "with its number and the stated relative threshold (certgen.pipeline.flags)")

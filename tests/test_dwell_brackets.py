@@ -197,3 +197,44 @@ def test_n0_one_gets_its_mdt_as_adt_certificate(spec: str) -> None:
     data["dwell"]["mdt_blocks"][worst]["P"][0] = (P0 * 0.2).tolist()  # shrunk by hand: the jump inequality breaks
     bad = verify_certificate(Certificate.model_validate(data), loaded, analysis.model)
     assert any("MDT certificate at the stored P" in c.name for c in bad.failed)
+
+
+# --- mode-dependent ADT (docs/derivations.md §3) -------------------------------------------------------
+
+
+def test_mode_dependent_adt_holds_along_exact_periodic_signals() -> None:
+    """Each tau_p is at most the uniform bound, and a periodic signal whose dwell in mode p is just above tau_p
+    contracts V over its period by at least prod_p mu_p e^(-a_p d_p) (recomputed with matrix exponentials and
+    generalised eigenvalues from the certificate's M_p, independently of the certgen code that found tau_p)."""
+    import certgen
+    from certgen.model.core import build_model
+    from tests.helpers import vp_matrix
+
+    spec = SPECS / "cascade_three_mode.yaml"
+    cert = certgen.analyze(spec, points=500, compare=False)
+    md = cert.mode_dependent_adt
+    assert md is not None and cert.tau_a_bound is not None
+    assert all(v <= cert.tau_a_bound * (1 + 1e-12) for v in md.values())
+    model = build_model(load_spec(spec).spec)
+    names = [m.name for m in cert.modes]
+    Ms = [vp_matrix(cert, i) for i in range(len(names))]
+    mus = []
+    for i, p in enumerate(names):
+        # mu_p recomputed: the top generalised eigenvalue of (J' M_q J, M_p) over the switches out of p
+        mu = max([1.0] + [float(sla.eigh(model.jumps[(p, q)].J.T @ Ms[j] @ model.jumps[(p, q)].J, Ms[i],
+                                         eigvals_only=True)[-1]) for j, q in enumerate(names) if q != p])
+        assert md[p] >= np.log(mu) / cert.modes[i].a_p * (1 - 1e-9)
+        mus.append(mu)
+    # the cycle 0 -> 1 -> ... -> 0 with dwell 1.01 tau_p in mode p: V_0 after one period <= factor * V_0 before
+    Phi = np.eye(len(Ms[0]))
+    factor = 1.0
+    for i, p in enumerate(names):
+        m = model.modes[i]
+        flow = np.block([[m.A, m.B], [np.zeros((m.F.shape[0], m.A.shape[1])), m.F]])
+        dwell = 1.01 * max(md[p], 1e-12)
+        q = names[(i + 1) % len(names)]
+        Phi = model.jumps[(p, q)].J @ sla.expm(flow * dwell) @ Phi
+        factor *= mus[i] * np.exp(-cert.modes[i].a_p * dwell)
+    growth = float(sla.eigh(Phi.T @ Ms[0] @ Phi, Ms[0], eigvals_only=True)[-1])
+    assert factor < 1.0
+    assert growth <= factor * (1 + 1e-9), (growth, factor)

@@ -15,6 +15,7 @@ import re
 import signal
 import tempfile
 import time
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -370,7 +371,10 @@ def _mutate(seed: list[tuple[int, object]]) -> object:
 def test_mutated_specs_never_crash(seed: list[tuple[int, object]], scratch: Path) -> None:
     path = scratch / "mutated.yaml"
     path.write_text(_dump(_mutate(seed)), encoding="utf-8")
-    code, cert, msg = run_one(path, None, 200, None)
+    # the comparisons (about 1 s per valid spec) run on one example in four, picked by the seed, so that they
+    # meet mutated numbers too without tripling the test's cost
+    compare = zlib.crc32(repr(seed).encode()) % 4 == 0
+    code, cert, msg = run_one(path, None, 200, None, compare)
     # a mutated spec may be valid, and then a numerical failure (exit 3) is a legitimate outcome;
     # an internal error never is
     assert code in (0, 1, 2, 3)

@@ -39,7 +39,7 @@ from tests.helpers import ASSETS, SPECS
 BAD = ASSETS / "sampled"
 #: this file recomputes the D1-D3 design (Theorem 2 as derived), so it pins that objective; the default,
 #: the threshold-floored LMI design, is tested in test_tightness_sampled.py (and in section 6 below)
-OPTS = Options(points=2000, objective="max-decay", rules=False)  # rules: test_petc.py
+OPTS = Options(points=2000, objective="max-decay", compare=False)  # comparisons: test_tightness_sampled.py
 #: relative tolerance on recomputed gains and bounds
 RTOL = 1e-7
 #: relative tolerance on pointwise inequalities (scaled by the absolute size of their terms)

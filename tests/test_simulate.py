@@ -36,7 +36,7 @@ W_RTOL = 1e-6
 
 def _setup(name: str, objective: str | None = None):  # type: ignore[no-untyped-def]
     loaded = load_spec(SPECS / name)
-    return loaded, analyze_loaded(loaded, Options(points=1000, objective=objective, rules=False))
+    return loaded, analyze_loaded(loaded, Options(points=1000, objective=objective, compare=False))
 
 
 @pytest.fixture(scope="module")

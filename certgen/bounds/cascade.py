@@ -284,3 +284,26 @@ def iss_estimate(gains: Sequence[ModeGains], chi_bar: float, a: float, n0: float
     grow = chi**n0
     return (math.sqrt(grow * hi / lo) * (1 + SAFETY), lam / 2 * (1 - SAFETY),
             math.sqrt(grow * gamma / (lam * lo)) * (1 + SAFETY))
+
+
+def mode_dependent_adt(sb: SwitchBound, gains: Sequence[ModeGains]) -> dict[str, float]:
+    """Mode-dependent ADT bounds (as in Zhao, Zhang, Shi & Liu, IEEE TAC 57(7), 2012) for the unforced cascade.
+
+    With mu_p = max(1, max_q chi_pq) over the switches out of p (the jump gains of the certificate, d = 0, so no
+    Young split) and a_p the decay rate of V_p, every switching signal with N_p(s, t) <= N0 + T_p(s, t) / tau_p
+    for all s < t and every mode p (N_p: switches out of p in (s, t]; T_p: time spent in p there), with
+    tau_p > ln(mu_p) / a_p, makes the unforced cascade GUES (docs/derivations.md §3, "Mode-dependent ADT"):
+    ln V(t) - ln V(s) <= sum_p [N0 ln mu_p - T_p (a_p - ln(mu_p) / tau_p)].
+
+    Returns
+    -------
+    dict
+        ``{mode: bound on tau_p}``, each at most the uniform Corollary 1 bound ln(chi_bar)/a.
+    """
+    out: dict[str, float] = {}
+    for g in gains:
+        chis = [pg.chi_exact if pg.chi_ratio is None else min(pg.chi_exact, pg.chi_ratio)
+                for pg in sb.pairs if pg.source == g.name]
+        mu = max([1.0] + chis)
+        out[g.name] = round_up(math.log(mu) / g.a_p) if mu > 1 and g.a_p > 0 else (0.0 if g.a_p > 0 else math.inf)
+    return out

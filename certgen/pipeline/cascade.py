@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 import certgen
-from certgen.bounds.cascade import ModeGains, SwitchBound
+from certgen.bounds.cascade import ModeGains, SwitchBound, mode_dependent_adt
 from certgen.certificate import (
     Certificate,
     Check,
@@ -258,6 +258,8 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
         gain_cap=gcap, time_unit=unit,
+        mode_dependent_adt=(mode_dependent_adt(sb, gains) if not reasons and region_cert is None
+                            and sb.tau_a_bound is not None and len(gains) > 1 else None),
         flags=[] if reasons else claim_flags(model, sb.tau_a_bound, sb.a, unit),
         checks=checks, V=sym.V, W=sym.W, solver=solver_info())
 

@@ -95,6 +95,9 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"dwell time: certified MDT {_f(d.mdt)} (Geromel & Colaneri, every dwell >= it), ADT {_f(d.adt)} "
                   f"(every N0, unforced cascade); destabilising periodic signals found at "
                   f"{', '.join(low) if low else 'none'}")
+    if cert.mode_dependent_adt:
+        con.print("mode-dependent ADT (unforced cascade, N_p(s, t) <= N0 + T_p(s, t) / tau_p, switches out of p): "
+                  + ", ".join(f"tau_{k} > {_f(v)}" for k, v in cert.mode_dependent_adt.items()))
     if cert.sampling is not None:
         s = cert.sampling
         filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]
