@@ -32,7 +32,8 @@ from certgen.pipeline import Options, analyze
 from certgen.spec.expr import make_symbols, parse_expression
 from tests.helpers import ASSETS, SPECS
 
-#: no comparisons: the claims tested here are the certificate's own (comparisons: test_tightness*.py, rules: test_petc.py)
+#: no comparisons: the claims tested here are the certificate's own (comparisons: test_tightness*.py,
+#: rules: test_petc.py)
 OPTS = Options(points=2000, compare=False)
 H = 1e-6
 FD_TOL = 1e-6

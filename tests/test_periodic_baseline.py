@@ -86,6 +86,28 @@ def test_a_nonlinear_mode_gets_no_h_star_and_says_why() -> None:
     pb = periodic_baseline(model)
     assert pb.h_star is None and pb.certified == [] and "expressions" in pb.note
     assert any(v is None for v in pb.h_star_modes.values()) and any(v is not None for v in pb.h_star_modes.values())
+    # the nonlinear mode gets a labelled simulated estimate, of the order of the linear mode's exact h*
+    est = pb.h_star_estimates["mode2"]
+    assert est is not None and "evidence, not a certificate" in pb.note
+    assert 0.5 * pb.h_star_modes["mode1"] < est < 1.5 * pb.h_star_modes["mode1"]  # type: ignore[operator]
+
+
+@pytest.mark.parametrize("spec", ["zhang_tanwani_2019_linear.yaml", "sampled_double_integrator.yaml"])
+def test_simulated_h_star_estimate_is_within_its_stated_accuracy_on_linear_modes(spec: str) -> None:
+    """The simulated estimate (used for nonlinear modes) against the exact monodromy h* of linear modes: within
+    the accuracy docs/periodic_sampling.md states (-10 % / +5 %), and the growth it rests on has the sign of
+    ln rho(monodromy) well away from h* (at 0.8 h* and 1.2 h*)."""
+    from certgen.bounds import periodic_sampling as ps
+    from certgen.model.core import sampled_functions
+    from certgen.simulate.fixed_rate import hstar_estimate, hstar_growth
+
+    model = build_model(load_spec(SPECS / spec).spec)
+    for sm in model.sampled:
+        exact = float(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0])
+        fn = sampled_functions(sm)
+        est = hstar_estimate(fn, model.n_c)
+        assert est is not None and 0.9 * exact <= est <= 1.05 * exact, (sm.name, est, exact)
+        assert hstar_growth(fn, model.n_c, 0.8 * exact) < 0 < hstar_growth(fn, model.n_c, 1.2 * exact)
 
 
 def test_tabuada_observer_loop_a_periodic_sampler_near_h_star_is_certified() -> None:

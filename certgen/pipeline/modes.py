@@ -66,14 +66,16 @@ def design_modes(loaded: LoadedSpec, model: Model, objective: str, sampled: bool
                     sol = solve_lyapunov(A, objective, verts)
                 except NotHurwitz as exc:
                     ev = ", ".join(f"{complex(v):.4g}" for v in exc.eigenvalues)
+                    if sampled:
+                        fix = ("an observer gain L that makes A - L C Hurwitz" if which == "o"
+                               else "a feedback gain K that makes A - B K Hurwitz")
+                    else:
+                        fix = f"a Hurwitz {mname} (Theorem 1 and Corollary 1 need every mode stable on its own)"
                     what = (f"a vertex of {mname} is not Hurwitz (eigenvalues {ev}); no common quadratic "
                             f"Lyapunov function V_{which} exists for the enclosure; {_enclosure_hint(loaded)}"
                             ) if len(verts) > 1 else (
                             f"{mname} is not Hurwitz (eigenvalues {ev}); no quadratic Lyapunov function "
-                            f"V_{which} exists; try: " + (("an observer gain L that makes A - L C Hurwitz" if which == "o"
-                                                           else "a feedback gain K that makes A - B K Hurwitz")
-                                                          if sampled else f"a Hurwitz {mname} (Theorem 1 and "
-                                                          "Corollary 1 need every mode stable on its own)"))
+                            f"V_{which} exists; try: {fix}")
                     reasons.append(f"mode '{mode.name}': {what}")
                     checks.append(Check(name=f"{mname} Hurwitz", mode=mode.name, method="lmi", status="failed",
                                         worst_margin=-float(np.max(exc.eigenvalues.real)), points=0))

@@ -360,9 +360,22 @@ def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
     method = "monodromy of (x, z, y_d, z_d) per mode, scan every 1e-3 s then bisection (stable at scan points)"
     known = [h for h in per_mode.values() if h is not None]
     if len(known) < len(per_mode):
-        return PeriodicBaseline(h_star=None, h_star_modes=per_mode, method=method, certified=[],
+        estimates: dict[str, float | None] = {}
+        if certify:
+            from certgen.model.core import sampled_functions
+            from certgen.simulate.fixed_rate import hstar_estimate
+
+            for sm in model.sampled:
+                if sm.nonlinear:
+                    with np.errstate(all="ignore"):
+                        estimates[sm.name] = hstar_estimate(sampled_functions(sm), model.n_c)
+        shown = ", ".join(f"{k} {v:.4g} s" if v is not None else f"{k} none found" for k, v in estimates.items())
+        return PeriodicBaseline(h_star=None, h_star_modes=per_mode, h_star_estimates=estimates, method=method,
+                                certified=[],
                                 note="a mode is given by expressions: h* and the periodic certificate need linear "
-                                     "modes (the monodromy is a matrix exponential)")
+                                     "modes (the monodromy is a matrix exponential)" + (
+                                         f"; simulated estimate of h*_p (evidence, not a certificate): {shown}"
+                                         if estimates else ""))
     h_star = min(known)
     modes = [ps.Mode.make(sm.A, sm.B, sm.C, sm.K, sm.L, name=sm.name) for sm in model.sampled]
     certified: list[PeriodicPeriod] = []

@@ -28,14 +28,17 @@ class PetcRun:
     forced: int
     final_ratio: float  # |x(T)| / |x(0)|
     t_final: float
+    final_state: tuple[float, ...] = ()  # (x, z) at t_final
 
 
 def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, switches: Sequence[tuple[float, int]],
-                  t_final: float, *, rtol: float = 1e-9, atol: float = 1e-12, stop_ratio: float = 1e-6) -> PetcRun:
+                  t_final: float, *, rtol: float = 1e-9, atol: float = 1e-12, stop_ratio: float = 1e-6,
+                  blowup: float = math.inf) -> PetcRun:
     """Simulate the loop under the rule with each mode's own maps (``SampledFunctions``: f, h, fo, k).
 
     ``switches`` lists ``(time, mode index)``; the first entry must be at time 0. Ticks are at ``k h``;
-    a switch forces both transmissions. The run stops at ``t_final`` or once ``|x| <= stop_ratio |x0|``.
+    a switch forces both transmissions. The run stops at ``t_final``, once ``|x| <= stop_ratio |x0|``, or once
+    ``|(x, z)| >= blowup |x0|``.
     """
     from scipy.integrate import solve_ivp
 
@@ -83,9 +86,11 @@ def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, swit
             if float(np.sum((z - zd) ** 2)) > rule.sigma_c[p] ** 2 * float(np.sum(z ** 2)):
                 zd = z.copy()
                 in_ev.append(t)
-        if float(np.linalg.norm(x)) <= stop_ratio * nx0:
+        if float(np.linalg.norm(x)) <= stop_ratio * nx0 or float(np.hypot(np.linalg.norm(x), np.linalg.norm(z))) \
+                >= blowup * nx0:
             break
-    return PetcRun(tuple(out_ev), tuple(in_ev), forced, float(np.linalg.norm(x)) / nx0, t)
+    return PetcRun(tuple(out_ev), tuple(in_ev), forced, float(np.linalg.norm(x)) / nx0, t,
+                   tuple(float(v) for v in np.concatenate([x, z])))
 
 
 #: the standard scenario's initial plant states: four points on the unit circle (observer at 0)
@@ -182,3 +187,68 @@ def scenario(fns: Sequence[Any], n: int, rule: PetcRule, tau_a: float,
     return Scenario(min(means_o) if means_o else None, min(means_i) if means_i else None,
                     min(mins_o) if mins_o else None, min(mins_i) if mins_i else None,
                     n_o, n_i, forced, runs, converged)
+
+
+#: the simulated h* estimate of a nonlinear mode: start radius, periods per chunk, chunks, growth threshold
+HSTAR_RADIUS = 1e-3
+HSTAR_PERIODS = 8
+HSTAR_CHUNK_T = 1.0
+HSTAR_CHUNKS = 10
+#: a period counts as stable when the loop shrinks by at least this log-factor per sampling period (a margin,
+#: so that slow transients near h* do not pass for decay: the estimate errs low)
+HSTAR_GROWTH = -1e-3
+HSTAR_STEPS = 6
+
+
+def hstar_growth(fn: Any, n: int, h: float, seed: int = 0) -> float:
+    """Mean log growth per sampling period, over chunks of max(HSTAR_PERIODS, HSTAR_CHUNK_T / h) periods, of one
+    mode's loop, both channels sampled
+    every h, from a state of norm HSTAR_RADIUS renormalised after each chunk (the second half of the chunks
+    counts). Chaining runs is exact: each run starts at a tick, where both channels are sampled anyway."""
+    rng = np.random.default_rng(seed)
+    s = rng.standard_normal(2 * n)
+    s *= HSTAR_RADIUS / np.linalg.norm(s)
+    rule = PetcRule(h, (0.0,), (0.0,))
+    # a chunk lasts at least HSTAR_CHUNK_T, so that short periods also see the slow dynamics
+    periods = max(HSTAR_PERIODS, math.ceil(HSTAR_CHUNK_T / h))
+    logs = []
+    for _ in range(HSTAR_CHUNKS):
+        run = simulate_rule([fn], rule, s[:n], s[n:], [(0.0, 0)], periods * h, rtol=1e-7, atol=1e-14,
+                            stop_ratio=0.0)
+        end = np.array(run.final_state)
+        ne = float(np.linalg.norm(end))
+        if not (math.isfinite(ne) and ne > 0):
+            return math.inf if not math.isfinite(ne) else -math.inf
+        logs.append(math.log(ne / HSTAR_RADIUS) / periods)
+        s = end * (HSTAR_RADIUS / ne)
+    return float(np.mean(logs[HSTAR_CHUNKS // 2:]))
+
+
+def hstar_estimate(fn: Any, n: int, h_first: float = 0.05, h_max: float = 10.0) -> float | None:
+    """A simulated estimate of h*_p for one nonlinear mode: the largest period h at which the loop with both
+    channels sampled every h shrinks near the origin (:func:`hstar_growth` <= HSTAR_GROWTH per period),
+    found by doubling h from ``h_first`` to the first growing period, then HSTAR_STEPS bisection steps, with
+    stability assumed monotone in h.
+
+    Evidence, not a certificate: local behaviour near the origin (where sat is linear), a finite number of
+    periods, and a search that assumes monotonicity (docs/periodic_sampling.md). None when ``h_first`` already
+    grows or ``h_max`` still does not.
+    """
+    def stable(h: float) -> bool:
+        return hstar_growth(fn, n, h) <= HSTAR_GROWTH
+
+    if not stable(h_first):
+        return None
+    lo = h_first
+    while stable(2 * lo):
+        lo *= 2
+        if lo > h_max:
+            return None
+    hi = 2 * lo
+    for _ in range(HSTAR_STEPS):
+        mid = 0.5 * (lo + hi)
+        if stable(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
