@@ -254,7 +254,7 @@ class SpecRef(_Frozen):
 #: the version of the certificate JSON contract; CHANGELOG.md says what each one changed. Baselines stored
 #: with an older version stay comparable: ``validate --baseline`` reads only verdict, tau_a_bound and regional,
 #: which every version has.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 
 class Certificate(_Frozen):
