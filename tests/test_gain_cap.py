@@ -28,6 +28,12 @@ SPEC_PATHS = [LOOPS / "dc_motor_cascade.yaml", LOOPS / "pendulum_cascade.yaml",
 def _worst_decrease_eig(raw: dict, i: int, M: np.ndarray, a: float, gamma: float) -> float:
     """Largest eigenvalue of [[Acal'M + M Acal + a M, M Ecal], [Ecal'M, -gamma I]], relative to |M|."""
     m = raw["modes"][i]
+    if "B" not in m:
+        # a plain switched linear mode (A alone): the documented stage e' = -f e + d, B = 0,
+        # f = 2 max(1, max_p |A_p|_2) (docs/derivations.md §10), written out here from the spec's own matrices
+        f = 2.0 * max([1.0] + [float(np.linalg.norm(np.array(q["A"], dtype=float), 2)) for q in raw["modes"]])
+        n = len(m["A"])
+        m = {"A": m["A"], "B": [[0.0]] * n, "F": [[-f]], "G": [[1.0]]}
     A, B, F, G = (np.array(m[k], dtype=float) for k in "ABFG")
     nc, no = A.shape[0], F.shape[0]
     Acal = np.block([[A, B], [np.zeros((no, nc)), F]])

@@ -273,10 +273,6 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if region_reason:
         reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
-    if options.compare:
-        progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
-    bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
-                                  proofs, options.compare, floored)
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")
@@ -286,6 +282,10 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                        f"lambda = {lam:g})")
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
+    if options.compare:
+        progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
+    bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
+                                  proofs, options.compare, floored)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare)
     from certgen.pipeline.rules import recommended_rule
@@ -338,14 +338,11 @@ def _rule_clause(r: FixedRateRule) -> str:
 PERIODIC_FRACTIONS = (0.9, 0.75, 0.5, 0.25)
 
 
-def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
-    """h*_p per mode by monodromy and, with ``certify``, the periodic samplers certified at fractions of h*
-    (linear modes only; about a second per fraction, so ``--no-compare`` and ``validate`` skip them).
+_HSTAR_MEMO: dict[tuple[int, str], float | None] = {}
 
-    The certified periods come from :func:`certgen.bounds.periodic_sampling.certify_periodic`: a clock-dependent
-    quadratic V per mode, verified from its matrices in floating point (docs/periodic_sampling.md).
-    """
 
+def hstar_modes(model: Model) -> dict[str, float | None]:
+    """h*_p per mode by monodromy (docs/periodic_sampling.md §P2); None for a nonlinear mode."""
     from certgen.bounds import periodic_sampling as ps
 
     per_mode: dict[str, float | None] = {}
@@ -357,6 +354,22 @@ def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
                 h = float(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0])
             h = h if math.isfinite(h) else None
         per_mode[sm.name] = h
+    return per_mode
+
+
+def periodic_baseline(model: Model, certify: bool = True,
+                      per_mode: dict[str, float | None] | None = None) -> PeriodicBaseline:
+    """h*_p per mode by monodromy and, with ``certify``, the periodic samplers certified at fractions of h*
+    (linear modes only; about a second per fraction, so ``--no-compare`` and ``validate`` skip them).
+
+    The certified periods come from :func:`certgen.bounds.periodic_sampling.certify_periodic`: a clock-dependent
+    quadratic V per mode, verified from its matrices in floating point (docs/periodic_sampling.md). ``per_mode``
+    is :func:`hstar_modes` when the caller has it already.
+    """
+
+    from certgen.bounds import periodic_sampling as ps
+
+    per_mode = hstar_modes(model) if per_mode is None else per_mode
     method = "monodromy of (x, z, y_d, z_d) per mode, scan every 1e-3 s then bisection (stable at scan points)"
     known = [h for h in per_mode.values() if h is not None]
     if len(known) < len(per_mode):
@@ -367,8 +380,12 @@ def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
 
             for sm in model.sampled:
                 if sm.nonlinear:
-                    with np.errstate(all="ignore"):
-                        estimates[sm.name] = hstar_estimate(sampled_functions(sm), model.n_c)
+                    # deterministic (fixed seed): one estimate per mode and process (validate, the tests)
+                    key = (model.n_c, repr(sm.symbolic))
+                    if key not in _HSTAR_MEMO:
+                        with np.errstate(all="ignore"):
+                            _HSTAR_MEMO[key] = hstar_estimate(sampled_functions(sm), model.n_c)
+                    estimates[sm.name] = _HSTAR_MEMO[key]
         shown = ", ".join(f"{k} {v:.4g} s" if v is not None else f"{k} none found" for k, v in estimates.items())
         return PeriodicBaseline(h_star=None, h_star_modes=per_mode, h_star_estimates=estimates, method=method,
                                 certified=[],
