@@ -31,7 +31,7 @@ def first_runs(certs: dict[Path, Certificate]) -> dict[Path, str]:
 
 @pytest.mark.parametrize("spec", SPECS_UNDER_TEST, ids=lambda p: p.stem)
 def test_repeated_runs_are_byte_identical(spec: Path, first_runs: dict[Path, str]) -> None:
-    assert analyze(spec, OPTS).to_json() == first_runs[spec]
+    # one repeat in this process (its memos serve part of it); the subprocess test below recomputes everything
     assert analyze(spec, OPTS).to_json() == first_runs[spec]
 
 

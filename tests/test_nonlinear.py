@@ -473,7 +473,7 @@ def test_friction_design_with_loose_thresholds_is_refused_with_a_flow_witness(wr
     given = "    given: {mu_o: 0.5, mu_c: 0.5}\n"
     out = tmp_path / "out"
     res = invoke("analyze", str(write_spec(friction(given=given))), "--points", "2000", "-o", str(out),
-                 "--format", "json")
+                 "--format", "json", "--no-compare")
     assert res.exit_code == 1, res.output
     from certgen.certificate import Certificate
 

@@ -52,9 +52,11 @@ def run(spec: Path, out: Path, *extra: str) -> tuple[int, str, dict[str, Any]]:
     return res.exit_code, res.output, json.loads(files[0].read_text())
 
 
+# the claims checked here are the certificate's own: the comparisons and the rule search (tested in
+# test_tightness_sampled.py and test_petc.py on the same spec) are skipped
 @pytest.fixture(scope="module")
 def corrected(tmp_path_factory) -> tuple[int, str, dict[str, Any]]:
-    return run(SPECS / "zhang_tanwani_2019.yaml", tmp_path_factory.mktemp("corrected"))
+    return run(SPECS / "zhang_tanwani_2019.yaml", tmp_path_factory.mktemp("corrected"), "--no-compare")
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +69,7 @@ def corrected_d13(tmp_path_factory) -> tuple[int, str, dict[str, Any]]:
 
 @pytest.fixture(scope="module")
 def printed(tmp_path_factory) -> tuple[int, str, dict[str, Any]]:
-    return run(ASSETS / "zhang_tanwani_2019_as_printed.yaml", tmp_path_factory.mktemp("printed"))
+    return run(ASSETS / "zhang_tanwani_2019_as_printed.yaml", tmp_path_factory.mktemp("printed"), "--no-compare")
 
 
 # --- the paper's vector fields, by hand ----------------------------------------------------------------

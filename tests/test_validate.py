@@ -45,8 +45,9 @@ def test_junit_names_every_spec_with_its_outcome(tmp_path: Path) -> None:
     assert set(cases) == {str(p) for p in good + bad}
     assert suite.get("tests") == str(len(good) + len(bad))
     for p in good:
-        # independent recomputation of each shipped spec's outcome
-        code, cert, msg = run_one(p, None, 1000, None)
+        # independent recomputation of each shipped spec's outcome (the comparisons never change a verdict:
+        # tests/test_compare_flag.py)
+        code, cert, msg = run_one(p, None, 1000, None, compare=False)
         case = cases[str(p)]
         assert code in (0, 1), msg
         if code == 0:
