@@ -76,7 +76,7 @@ class Result(Certificate):
         from certgen.report.render import render
 
         a = self._need()
-        return render(a.certificate, fmt, model=a.model)
+        return render(a.certificate, fmt, model=a.model, spec=a.loaded.spec)
 
     def _repr_markdown_(self) -> str:
         return self.report("md") if self._analysis is not None else f"certgen certificate: **{self.verdict}**"

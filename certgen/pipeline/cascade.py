@@ -157,9 +157,10 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                else "Theorem 1 with quadratic V_p, psi(s) = a s, and Young's split of the jump's d term")
     if stage.note:
         theorem += f"; {stage.note}"
-    if plain_stage(loaded) is not None:
+    f_plain = plain_stage(loaded)
+    if f_plain is not None:
         theorem += (f"; plain switched linear modes x' = A_p x: certgen added the decoupled stage e' = "
-                    f"-{plain_stage(loaded):.4g} e + d (B = 0, so e and d never act on x; every claim holds for "
+                    f"-{f_plain:.4g} e + d (B = 0, so e and d never act on x; every claim holds for "
                     "x' = A_p x with e = 0, and the ISS gains are those of the added stage)")
     gains = stage.gains
     if reasons or sb_obj is None:

@@ -273,6 +273,10 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if region_reason:
         reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
+    if options.compare:
+        progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
+    bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
+                                  proofs, options.compare, floored)
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")
@@ -282,10 +286,6 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                        f"lambda = {lam:g})")
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
-    if options.compare:
-        progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
-    bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
-                                  proofs, options.compare, floored)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare)
     from certgen.pipeline.rules import recommended_rule
@@ -341,8 +341,15 @@ PERIODIC_FRACTIONS = (0.9, 0.75, 0.5, 0.25)
 _HSTAR_MEMO: dict[tuple[int, str], float | None] = {}
 
 
-def hstar_modes(model: Model) -> dict[str, float | None]:
-    """h*_p per mode by monodromy (docs/periodic_sampling.md §P2); None for a nonlinear mode."""
+def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
+    """h*_p per mode by monodromy and, with ``certify``, the periodic samplers certified at fractions of h*
+    (linear modes only; about a second per fraction, so ``--no-compare`` and ``validate`` skip them), or, for
+    nonlinear modes, a simulated estimate of h*_p (docs/periodic_sampling.md §P4).
+
+    The certified periods come from :func:`certgen.bounds.periodic_sampling.certify_periodic`: a clock-dependent
+    quadratic V per mode, verified from its matrices in floating point (docs/periodic_sampling.md).
+    """
+
     from certgen.bounds import periodic_sampling as ps
 
     per_mode: dict[str, float | None] = {}
@@ -354,22 +361,6 @@ def hstar_modes(model: Model) -> dict[str, float | None]:
                 h = float(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0])
             h = h if math.isfinite(h) else None
         per_mode[sm.name] = h
-    return per_mode
-
-
-def periodic_baseline(model: Model, certify: bool = True,
-                      per_mode: dict[str, float | None] | None = None) -> PeriodicBaseline:
-    """h*_p per mode by monodromy and, with ``certify``, the periodic samplers certified at fractions of h*
-    (linear modes only; about a second per fraction, so ``--no-compare`` and ``validate`` skip them).
-
-    The certified periods come from :func:`certgen.bounds.periodic_sampling.certify_periodic`: a clock-dependent
-    quadratic V per mode, verified from its matrices in floating point (docs/periodic_sampling.md). ``per_mode``
-    is :func:`hstar_modes` when the caller has it already.
-    """
-
-    from certgen.bounds import periodic_sampling as ps
-
-    per_mode = hstar_modes(model) if per_mode is None else per_mode
     method = "monodromy of (x, z, y_d, z_d) per mode, scan every 1e-3 s then bisection (stable at scan points)"
     known = [h for h in per_mode.values() if h is not None]
     if len(known) < len(per_mode):

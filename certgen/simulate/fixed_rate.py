@@ -32,13 +32,11 @@ class PetcRun:
 
 
 def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, switches: Sequence[tuple[float, int]],
-                  t_final: float, *, rtol: float = 1e-9, atol: float = 1e-12, stop_ratio: float = 1e-6,
-                  blowup: float = math.inf) -> PetcRun:
+                  t_final: float, *, rtol: float = 1e-9, atol: float = 1e-12, stop_ratio: float = 1e-6) -> PetcRun:
     """Simulate the loop under the rule with each mode's own maps (``SampledFunctions``: f, h, fo, k).
 
     ``switches`` lists ``(time, mode index)``; the first entry must be at time 0. Ticks are at ``k h``;
-    a switch forces both transmissions. The run stops at ``t_final``, once ``|x| <= stop_ratio |x0|``, or once
-    ``|(x, z)| >= blowup |x0|``.
+    a switch forces both transmissions. The run stops at ``t_final`` or once ``|x| <= stop_ratio |x0|``.
     """
     from scipy.integrate import solve_ivp
 
@@ -86,8 +84,7 @@ def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, swit
             if float(np.sum((z - zd) ** 2)) > rule.sigma_c[p] ** 2 * float(np.sum(z ** 2)):
                 zd = z.copy()
                 in_ev.append(t)
-        if float(np.linalg.norm(x)) <= stop_ratio * nx0 or float(np.hypot(np.linalg.norm(x), np.linalg.norm(z))) \
-                >= blowup * nx0:
+        if float(np.linalg.norm(x)) <= stop_ratio * nx0:
             break
     return PetcRun(tuple(out_ev), tuple(in_ev), forced, float(np.linalg.norm(x)) / nx0, t,
                    tuple(float(v) for v in np.concatenate([x, z])))
@@ -201,10 +198,10 @@ HSTAR_STEPS = 6
 
 
 def hstar_growth(fn: Any, n: int, h: float, seed: int = 0) -> float:
-    """Mean log growth per sampling period, over chunks of max(HSTAR_PERIODS, HSTAR_CHUNK_T / h) periods, of one
-    mode's loop, both channels sampled
-    every h, from a state of norm HSTAR_RADIUS renormalised after each chunk (the second half of the chunks
-    counts). Chaining runs is exact: each run starts at a tick, where both channels are sampled anyway."""
+    """Mean log growth per sampling period of one mode's loop, both channels sampled every h, from a state of norm
+    HSTAR_RADIUS renormalised after each chunk of max(HSTAR_PERIODS, HSTAR_CHUNK_T / h) periods (the second half
+    of the chunks counts). Chaining runs is exact: each run starts at a tick, where both channels are sampled
+    anyway."""
     rng = np.random.default_rng(seed)
     s = rng.standard_normal(2 * n)
     s *= HSTAR_RADIUS / np.linalg.norm(s)

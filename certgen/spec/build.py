@@ -85,7 +85,7 @@ def switched_linear(A: Sequence[Any], *, names: Sequence[str] | None = None, jum
     -------
     dict
         A ``kind: cascade`` document whose modes give ``A`` only; the loader adds the decoupled error
-        stage (docs/derivations.md, "plain switched linear modes").
+        stage (docs/derivations.md §10).
     """
     mats: list[list[list[float]]] = []
     for i, a in enumerate(A):
