@@ -23,8 +23,8 @@ from certgen.numeric import Array
 
 GRID = 240
 
-#: a vector field z' = F(z) of one mode's unsampled loop
-Field = Callable[[Array], Array]
+#: z(T) from z(0) for one mode's unsampled loop, at the given tolerances
+Flow = Callable[..., Array]
 
 
 def _cycles(names: list[str]) -> list[tuple[str, ...]]:
@@ -88,48 +88,38 @@ SIM_CONFIRM_T = 20.0
 SIM_CYCLES_MAX = 400
 
 
-def _nonlinear_fields(model: Model) -> dict[str, Field] | None:
-    """Right-hand sides z' = F_p(z) of the unsampled, disturbance-free loop per mode, z = (x, e)."""
+def _nonlinear_flows(model: Model) -> dict[str, Flow] | None:
+    """z(T) from z(0) of the unsampled, disturbance-free loop per mode, z = (x, e): exact for a linear mode,
+    CVODES for a mode given by expressions (certgen.model.flows)."""
     from certgen.model.core import sampled_functions
-    from certgen.model.nonlinear import numpy_function
+    from certgen.model.flows import LinearFlow, cascade_flow, linear_matrix, loop_flow
 
     n_c = model.n_c
-    out: dict[str, Field] = {}
+    out: dict[str, Flow] = {}
     if model.sampled:
         for sm in model.sampled:
-            fns = sampled_functions(sm)
+            if sm.symbolic is None:
+                fns = sampled_functions(sm)
 
-            def field(z: Array, fns: SampledFunctions = fns, n: int = n_c) -> Array:
-                x, e = z[:n], z[n:]
-                u = fns.k(x + e)
-                xdot = fns.f(x, u)
-                return np.concatenate([xdot, fns.fo(x + e, u, fns.h(x)) - xdot])
+                def field(z: Array, fns: SampledFunctions = fns, n: int = n_c) -> Array:
+                    x, e = z[:n], z[n:]
+                    u = fns.k(x + e)
+                    xdot = fns.f(x, u)
+                    return np.concatenate([xdot, fns.fo(x + e, u, fns.h(x)) - xdot])
 
-            out[sm.name] = field
+                out[sm.name] = LinearFlow(linear_matrix(field, 2 * n_c))
+                continue
+            out[sm.name] = loop_flow(sm.symbolic)
         return out
     for m in model.modes:
         if m.exprs is None:
-            A = np.block([[m.A, m.B], [np.zeros((m.F.shape[0], n_c)), m.F]])
-
-            def lin(z: Array, A: Array = A) -> Array:
-                return A @ z
-
-            out[m.name] = lin
+            out[m.name] = LinearFlow(np.block([[m.A, m.B], [np.zeros((m.F.shape[0], n_c)), m.F]]))
             continue
-        ex = m.exprs
-        fc = numpy_function(ex.f_c, ex.xs + ex.es)
-        fo = numpy_function(ex.f_o, ex.es + ex.ds)
-        nd = len(ex.ds)
-
-        def cfield(z: Array, fc: Callable[..., Array] = fc, fo: Callable[..., Array] = fo, nd: int = nd) -> Array:
-            x, e = z[:n_c], z[n_c:]
-            return np.concatenate([fc(x, e), fo(e, np.zeros(nd))])
-
-        out[m.name] = cfield
+        out[m.name] = cascade_flow(m.exprs)
     return out
 
 
-def _unstable_sim(model: Model, fields: dict[str, Field], cycle: tuple[str, ...], T: float) -> bool:
+def _unstable_sim(model: Model, fields: dict[str, Flow], cycle: tuple[str, ...], T: float) -> bool:
     """Growth over SIM_CYCLES cycles, confirmed over about SIM_CONFIRM_T of simulated time."""
     if _growth(model, fields, cycle, T) <= 1e-3:
         return False
@@ -137,12 +127,10 @@ def _unstable_sim(model: Model, fields: dict[str, Field], cycle: tuple[str, ...]
     return _growth(model, fields, cycle, T, cycles=cycles) > 1e-3
 
 
-def _growth(model: Model, fields: dict[str, Field], cycle: tuple[str, ...], T: float, seed: int = 0,
+def _growth(model: Model, fields: dict[str, Flow], cycle: tuple[str, ...], T: float, seed: int = 0,
             cycles: int = SIM_CYCLES) -> float:
     """Mean log growth per cycle of the periodic switched loop from small initial states (renormalised to
     SIM_RADIUS after every cycle): > 0 means the periodic signal destabilises the loop near the origin."""
-    from scipy.integrate import solve_ivp
-
     rng = np.random.default_rng(seed)
     dim = model.n_c + model.n_o
     worst = -np.inf
@@ -154,9 +142,7 @@ def _growth(model: Model, fields: dict[str, Field], cycle: tuple[str, ...], T: f
             z0 = np.linalg.norm(z)
             for i, p in enumerate(cycle):
                 q = cycle[(i + 1) % len(cycle)]
-                f = fields[p]
-                sol = solve_ivp(lambda t, v, f=f: f(v), (0.0, T), z, rtol=1e-7, atol=1e-12 * SIM_RADIUS)
-                z = model.jumps[(p, q)].J @ sol.y[:, -1]
+                z = model.jumps[(p, q)].J @ fields[p](z, T, rtol=1e-7, atol=1e-12 * SIM_RADIUS)
             nz = float(np.linalg.norm(z))
             logs.append(np.log(max(nz, 1e-300) / z0))
             z *= SIM_RADIUS / max(nz, 1e-300)
@@ -183,7 +169,7 @@ def simulated_lower(model: Model, t_max: float) -> float | None:
     """For nonlinear modes: the largest dwell T on a log grid at which a simulated periodic cycle grows near
     the origin (a necessary condition for local, hence global, asymptotic stability; simulated, not
     proved, and only as fine as the grid)."""
-    fields = _nonlinear_fields(model)
+    fields = _nonlinear_flows(model)
     if fields is None or len(model.modes) < 2:
         return None
     cycles = [c for c in _cycles(model.mode_names) if len(c) <= 3]

@@ -430,6 +430,9 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
     v1 = verify(modes, rule, *sol1)
     if P == 1:
         return done(math.isfinite(v1.bound), v1, sol1, "" if math.isfinite(v1.bound) else "verification failed")
+    if not a_max > 0:
+        # every fraction of a zero ceiling is rate 0, where no switch gain gives a bound: nothing to solve
+        return done(False, reason="no switch gain verified at any rate tried")
     # 2. the switch gain at fractions of the ceiling (bisection on ln mu). With a target bound, one solve at
     # the largest admissible mu decides a fraction, and a short bisection below it tightens the bound.
     lmi = _Lmi(modes, rule, nodes)

@@ -160,35 +160,122 @@ def solve_optimal(prob: Any) -> bool:
 Feasible = Callable[[float, float], bool]
 
 
-def _min_chi(feasible: Feasible, a: float, hi: float, steps: int) -> float | None:
-    """Smallest feasible chi in [1, hi] for rate a, by bisection on ln(chi); None when hi is infeasible."""
-    if feasible(a, 1.0):
-        return 1.0
-    if not feasible(a, hi):
-        return None
-    lo_l, hi_l = 0.0, math.log(hi)
-    for _ in range(steps):
-        mid = 0.5 * (lo_l + hi_l)
-        if feasible(a, math.exp(mid)):
-            hi_l = mid
+class _ChiGrid:
+    """The grid of ln(chi) values a bisection of ``steps`` steps on [0, ln(hi)] can return, with each value
+    computed exactly as that bisection computes it (0.5 (lo + hi) along the unique path to it), so that a
+    search over grid indices returns the very float the plain bisection would."""
+
+    def __init__(self, hi: float, steps: int) -> None:
+        self.top = 1 << steps
+        self._val: dict[int, float] = {0: 0.0, self.top: math.log(hi)}
+
+    def value(self, k: int) -> float:
+        if k not in self._val:
+            low = k & -k  # k sits at the bisection node halfway between k - low and k + low
+            self._val[k] = 0.5 * (self.value(k - low) + self.value(k + low))
+        return self._val[k]
+
+
+def _min_chi_index(feasible: Feasible, a: float, grid: _ChiGrid, guess: int | None) -> int | None:
+    """Smallest grid index k whose chi = exp(grid.value(k)) is feasible at rate a (feasibility is monotone
+    in chi), or None when the top of the grid is infeasible.
+
+    Without a guess this is the plain bisection (chi = 1 first, then the top, then halving). With a guess (the
+    answer at a nearby rate) it probes the guess and gallops away from it by doubling steps until the answer
+    is bracketed, then bisects the bracket: the same index under monotone feasibility, in about
+    2 log2|k - guess| + 2 solves instead of the bisection's steps + 2."""
+    def ok(k: int) -> bool:
+        return feasible(a, math.exp(grid.value(k)))
+
+    if guess is None:
+        if ok(0):
+            return 0
+        if not ok(grid.top):
+            return None
+        lo, hi = 0, grid.top
+    elif ok(guess):
+        hi, step, lo = guess, 1, -1
+        while True:
+            k = max(hi - step, 0)
+            if ok(k):
+                hi = k
+                if k == 0:
+                    return 0
+                step *= 2
+            else:
+                lo = k
+                break
+    else:
+        lo, step = guess, 1
+        while True:
+            k = min(lo + step, grid.top)
+            if ok(k):
+                hi = k
+                break
+            if k == grid.top:
+                return None
+            lo, step = k, 2 * step
+    while hi - lo > 1:
+        # the bisection node between lo and hi: the grid index with the most trailing zeros in (lo, hi)
+        mid = _node_between(lo, hi)
+        if ok(mid):
+            hi = mid
         else:
-            lo_l = mid
-    return math.exp(hi_l)
+            lo = mid
+    return hi
+
+
+def _node_between(lo: int, hi: int) -> int:
+    """The index in (lo, hi) with the most trailing zero bits (a mid of the bisection tree; any index in
+    between would do for correctness, this one keeps the probes on values the plain bisection also uses)."""
+    bit = 1 << (hi - 1).bit_length()
+    while bit > 1:
+        k = (lo // bit + 1) * bit
+        if k < hi:
+            return k
+        bit >>= 1
+    return lo + 1
+
+
+def _predict(found: dict[float, int], a: float, top: int) -> int | None:
+    """The grid index at rate a interpolated through the (up to) three nearest rates already searched:
+    chi*(a) is smooth in a, so a quadratic through close neighbours lands within a few cells, where the
+    gallop of :func:`_min_chi_index` is short. Only a guess: the search's answer does not depend on it. None
+    (the plain bisection) before two rates are known: one neighbour alone is usually farther off than the
+    bisection is long."""
+    if len(found) < 2:
+        return None
+    near = sorted(found, key=lambda b: abs(b - a))[:3]
+    est = 0.0
+    for i, bi in enumerate(near):
+        w = 1.0
+        for j, bj in enumerate(near):
+            if j != i:
+                w *= (a - bj) / (bi - bj)
+        est += w * found[bi]
+    return int(min(max(round(est), 0), top)) if math.isfinite(est) else found[near[0]]
 
 
 def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what: str,
                    golden_steps: int = GOLDEN_STEPS, bisect_steps: int = BISECT_STEPS) -> tuple[float, float]:
-    """Golden-section search of ln(chi*(a)) / a over a in [lo, hi], chi*(a) by bisection; then a re-solve
-    slightly inside the boundary (where solves turn inaccurate). Returns the (a, chi) re-solved last, so
-    the caller's problem holds that solution.
+    """Golden-section search of ln(chi*(a)) / a over a in [lo, hi], chi*(a) by bisection on ln(chi) (each
+    rate after the first starts from the answer at the nearest rate already searched: the same grid, the same
+    answer, fewer solves); then a re-solve slightly inside the boundary (where solves turn inaccurate). Returns
+    the (a, chi) re-solved last, so the caller's problem holds that solution.
 
     Raises NumericalError when no pair is feasible or the final re-solve fails."""
     cache: dict[float, float] = {}
+    grid = _ChiGrid(chi_hi, bisect_steps)
+    found: dict[float, int] = {}
 
     def cost(a: float) -> float:
         if a not in cache:
-            c = _min_chi(feasible, a, chi_hi, bisect_steps)
-            cache[a] = math.inf if c is None else math.log(c) / a
+            guess = _predict(found, a, grid.top)
+            k = _min_chi_index(feasible, a, grid, guess)
+            if k is not None:
+                found[a] = k
+            # log(exp(v)) as the chi the solver saw, so that chi below is exactly the one solved at
+            cache[a] = math.inf if k is None else math.log(math.exp(grid.value(k))) / a
         return cache[a]
 
     g = (math.sqrt(5) - 1) / 2

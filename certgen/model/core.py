@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from certgen.errors import SpecError
+from certgen.model.flows import HeldFlow
 from certgen.model.nonlinear import CascadeExprs, Enclosure, SymbolicMode
 from certgen.model.region import Region
 from certgen.numeric import Array
@@ -264,6 +265,7 @@ def _nonlinear_mode(m: SampledModeSpec, index: int, region: Region | None = None
         h=nl.numpy_function(sym.h, sym.xs),
         fo=nl.numpy_function(sym.fo, sym.zs + sym.us + sym.ys),
         k=nl.numpy_function(sym.k, sym.zs),
+        held=HeldFlow(sym.n, sym.nu, sym.ny, symbolic=sym),
     )
     h_gain = max(float(np.linalg.norm(H, 2)) for H in enc.H)
     zero = np.zeros((sym.n, sym.n))
@@ -318,6 +320,8 @@ class SampledFunctions:
     h: Callable[[Array], Array]
     fo: Callable[[Array, Array, Array], Array]
     k: Callable[[Array], Array]
+    #: the mode between samples, held values constant (exact for linear modes, CVODES otherwise)
+    held: HeldFlow | None = None
 
 
 def sampled_functions(sm: SampledMode) -> SampledFunctions:
@@ -330,4 +334,5 @@ def sampled_functions(sm: SampledMode) -> SampledFunctions:
         h=lambda x: C @ x,
         fo=lambda z, u, y: A @ z + B @ u + L @ (y - C @ z),
         k=lambda z: -K @ z,
+        held=HeldFlow(A.shape[0], B.shape[1], C.shape[0], linear=(A, B, C, L)),
     )

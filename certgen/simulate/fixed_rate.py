@@ -31,6 +31,22 @@ class PetcRun:
     final_state: tuple[float, ...] = ()  # (x, z) at t_final
 
 
+def _segment(fn: Any, s: Array, ud: Array, yd: Array, dt: float, rtol: float, atol: float) -> Array:
+    """(x, z) after ``dt`` with the held values constant: the mode's compiled flow (exact for a linear mode,
+    CVODES otherwise), or a Python right-hand side under DOP853 for maps without one."""
+    if fn.held is not None:
+        return np.asarray(fn.held(s, ud, yd, dt, rtol, atol), dtype=float)
+    from scipy.integrate import solve_ivp
+
+    n = s.size // 2
+
+    def rhs(_t: float, v: Array) -> Array:
+        return np.concatenate([fn.f(v[:n], ud), fn.fo(v[n:], ud, yd)])
+
+    sol = solve_ivp(rhs, (0.0, dt), s, method="DOP853", rtol=rtol, atol=atol)
+    return np.asarray(sol.y[:, -1], dtype=float)
+
+
 def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, switches: Sequence[tuple[float, int]],
                   t_final: float, *, rtol: float = 1e-9, atol: float = 1e-12, stop_ratio: float = 1e-6) -> PetcRun:
     """Simulate the loop under the rule with each mode's own maps (``SampledFunctions``: f, h, fo, k).
@@ -38,8 +54,6 @@ def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, swit
     ``switches`` lists ``(time, mode index)``; the first entry must be at time 0. Ticks are at ``k h``;
     a switch forces both transmissions. The run stops at ``t_final`` or once ``|x| <= stop_ratio |x0|``.
     """
-    from scipy.integrate import solve_ivp
-
     n = x0.size
     x, z = np.array(x0, dtype=float), np.array(z0, dtype=float)
     nx0 = float(np.linalg.norm(x)) or 1.0
@@ -59,13 +73,9 @@ def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, swit
         t_sw = sw[si][0] if si < len(sw) else math.inf
         t_next = min(t_tick, t_sw, t_final)
         ud = fn.k(zd)
-
-        def rhs(_t: float, s: Array, fn: Any = fn, ud: Array = ud, yd: Array = yd) -> Array:
-            return np.concatenate([fn.f(s[:n], ud), fn.fo(s[n:], ud, yd)])
-
         if t_next > t:
-            sol = solve_ivp(rhs, (t, t_next), np.concatenate([x, z]), method="DOP853", rtol=rtol, atol=atol)
-            x, z = sol.y[:n, -1].copy(), sol.y[n:, -1].copy()
+            s = _segment(fn, np.concatenate([x, z]), ud, yd, t_next - t, rtol, atol)
+            x, z = s[:n].copy(), s[n:].copy()
         t = t_next
         if t_sw <= t_tick and t_sw < t_final:
             p = sw[si][1]

@@ -1,0 +1,65 @@
+"""The warm-started search for the smallest feasible chi (certgen.design.min_bound) against the plain bisection it
+replaces: the same float for every threshold and every guess, under a monotone oracle, and fewer oracle calls
+when the guess is near (the point of the warm start)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from certgen.design.min_bound import _ChiGrid, _min_chi_index
+
+
+def _plain_bisection(feasible, a: float, hi: float, steps: int) -> float | None:  # type: ignore[no-untyped-def]
+    """The search as it was before the warm start (written out here, not imported)."""
+    if feasible(a, 1.0):
+        return 1.0
+    if not feasible(a, hi):
+        return None
+    lo_l, hi_l = 0.0, math.log(hi)
+    for _ in range(steps):
+        mid = 0.5 * (lo_l + hi_l)
+        if feasible(a, math.exp(mid)):
+            hi_l = mid
+        else:
+            lo_l = mid
+    return math.exp(hi_l)
+
+
+def test_warm_search_returns_the_plain_bisections_float_for_every_guess() -> None:
+    rng = np.random.default_rng(7)
+    for hi, steps in ((1e8, 16), (1e8, 11), (1e12, 16)):
+        grid = _ChiGrid(hi, steps)
+        # thresholds on ln(chi): below 0 (chi = 1 feasible), inside, above ln(hi) (nothing feasible), and exactly
+        # on grid values, where a rounding difference between two ways of computing the grid would show
+        ts = [-1.0, 0.0, math.log(hi) + 1.0] + list(rng.uniform(0, math.log(hi), 30))
+        ts += [grid.value(int(k)) for k in rng.integers(1, grid.top, 10)]
+        for t in ts:
+            def feasible(_a: float, chi: float, t: float = t) -> bool:
+                return math.log(chi) >= t
+
+            ref = _plain_bisection(feasible, 1.0, hi, steps)
+            for guess in [None, 0, grid.top, *rng.integers(0, grid.top + 1, 6)]:
+                k = _min_chi_index(feasible, 1.0, grid, None if guess is None else int(guess))
+                got = None if k is None else math.exp(grid.value(k))
+                assert got == ref, (hi, steps, t, guess, got, ref)
+
+
+def test_a_near_guess_costs_fewer_solves_than_the_bisection() -> None:
+    hi, steps = 1e8, 16
+    grid = _ChiGrid(hi, steps)
+    t = 0.4 * math.log(hi)
+    calls = [0]
+
+    def feasible(_a: float, chi: float) -> bool:
+        calls[0] += 1
+        return math.log(chi) >= t
+
+    k = _min_chi_index(feasible, 1.0, grid, None)
+    assert k is not None and calls[0] == steps + 2
+    for off in (0, 1, -1, 5, -20):
+        calls[0] = 0
+        assert _min_chi_index(feasible, 1.0, grid, k + off) == k
+        # a guess within d cells: a probe, a gallop of about log2 d doublings and a bisection of the bracket
+        assert calls[0] <= 2 * math.ceil(math.log2(abs(off) + 1)) + 2, (off, calls[0])
