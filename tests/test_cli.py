@@ -83,7 +83,7 @@ def test_non_hurwitz_mode_exits_1_naming_mode_and_eigenvalues(write_spec, tmp_pa
     assert "mode 'second'" in lines[0] and V in lines[0]
     np.testing.assert_allclose(parse_eigenvalues(lines[0]), np.sort_complex(np.linalg.eigvals(matrix)),
                                rtol=1e-3, atol=1e-4)  # printed with 4 significant digits
-    cert = json.loads((out / "cli-test.json").read_text())
+    cert = json.loads((out / "cli_test.json").read_text())
     assert cert["verdict"] == "not-certified"
     assert cert["tau_a_bound"] is None
     assert any("second" in r and "not Hurwitz" in r for r in cert["reasons"])
@@ -94,7 +94,7 @@ def _bound_of(write_spec, tmp_path) -> tuple[float, dict]:
     out = tmp_path / "ref"
     res = analyze(write_spec(two_mode(), "ref.yaml"), "-o", str(out), "--format", "json")
     assert res.exit_code == 0, res.output
-    cert = json.loads((out / "cli-test.json").read_text())
+    cert = json.loads((out / "cli_test.json").read_text())
     return float(cert["tau_a_bound"]), cert
 
 
@@ -307,7 +307,7 @@ def test_terminal_summary_never_cuts_a_number(width: int, tmp_path: Path, monkey
                                    "--points", "500", "-o", str(tmp_path), "--format", "json"])
     assert res.exit_code == 0, res.output
     assert "…" not in res.output
-    cert = json.loads((tmp_path / "zhang-tanwani-2019-linear.json").read_text())
+    cert = json.loads((tmp_path / "zhang_tanwani_2019_linear.json").read_text())
     printed = set(re.findall(r"[-+]?\d[\d.]*(?:e[-+]\d+)?", res.output))
     for m in cert["modes"]:
         for k in ("a_o", "gamma_o", "a_c", "gamma_c", "nu_bar", "a_p", "gamma_p"):
@@ -324,11 +324,11 @@ def test_format_lists_exactly_what_is_written(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["analyze", str(spec), "-o", str(only), "--format", "json", "--no-compare",
                                    "--points", "500"])
     assert res.exit_code == 0, res.output
-    assert sorted(p.name for p in only.iterdir()) == ["tabuada-observer.json"]
+    assert sorted(p.name for p in only.iterdir()) == ["tabuada_observer.json"]
     both = tmp_path / "default"
     res = CliRunner().invoke(app, ["analyze", str(spec), "-o", str(both), "--no-compare", "--points", "500"])
     assert res.exit_code == 0, res.output
-    assert sorted(p.name for p in both.iterdir()) == ["tabuada-observer.json", "tabuada-observer.md",
-                                                      "tabuada-observer.tex", "tabuada_observer_trigger.c",
+    assert sorted(p.name for p in both.iterdir()) == ["tabuada_observer.json", "tabuada_observer.md",
+                                                      "tabuada_observer.tex", "tabuada_observer_trigger.c",
                                                       "tabuada_observer_trigger.py"]
-    assert (both / "tabuada-observer.json").read_bytes() == (only / "tabuada-observer.json").read_bytes()
+    assert (both / "tabuada_observer.json").read_bytes() == (only / "tabuada_observer.json").read_bytes()

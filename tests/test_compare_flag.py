@@ -21,7 +21,7 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
         res = CliRunner().invoke(app, ["analyze", str(spec), flag, "--points", "1000", "--format", "json", "-o",
                                        str(out)])
         assert res.exit_code == 0, res.output
-        outs[flag] = json.loads((out / "zhang-tanwani-2019-linear.json").read_text())
+        outs[flag] = json.loads((out / "zhang_tanwani_2019_linear.json").read_text())
     full, bare = outs["--compare"], outs["--no-compare"]
     assert len(full["bounds"]) > 1 and len(bare["bounds"]) == 1
     # linear modes keep their (cheap, monodromy) lower bound; its scan range follows the bounds compared

@@ -146,3 +146,51 @@ def test_result_simulates_and_renders_its_own_analysis() -> None:
     run = cert.simulate(t_final=3.0)
     assert run.tau_a_bound == cert.tau_a_bound and run.w_check.ok
     assert float(run.data[-1, 0]) == 3.0
+
+
+def test_notebook_card_shows_the_certificate_to_its_printed_digits_and_escapes_spec_text() -> None:
+    """The HTML card parses, names the verdict, prints the bound, the bracket and (sampled) the recommended
+    rule to six significant digits of the JSON's numbers, and spec text cannot inject markup."""
+    from html.parser import HTMLParser
+
+    from certgen.report.html import card
+
+    class Text(HTMLParser):
+        def __init__(self) -> None:
+            super().__init__()
+            self.parts: list[str] = []
+            self.tags: list[str] = []
+
+        def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+            self.tags.append(tag)
+
+        def handle_data(self, data: str) -> None:
+            self.parts.append(data)
+
+    cert = certgen.analyze(SPEC, points=500, compare=False)
+    html = cert._repr_html_()
+    p = Text()
+    p.feed(html)
+    text = " ".join(" ".join(p.parts).split())
+    assert p.tags[0] == "div" and "script" not in p.tags
+    assert cert.verdict in text and f"{cert.tau_a_bound:.6g}" in text and cert.guarantee.split()[0] in text
+    # a guarantee sentence with markup in it (as a hostile spec's text might carry) stays text
+    hostile = cert.model_copy(update={"guarantee": "<script>alert(1)</script> & more"})
+    q = Text()
+    q.feed(card(hostile))
+    assert "script" not in q.tags and "<script>alert(1)</script> & more" in "".join(q.parts)
+
+
+def test_notebook_card_of_a_sampled_loop_names_its_recommended_rule() -> None:
+    import math
+
+    from certgen.report.html import card_context
+
+    cert = certgen.analyze(SPECS / "tabuada_observer.yaml", points=500)
+    assert cert.sampling is not None and cert.sampling.rules
+    rule = cert.sampling.rules[0]
+    numbers = dict(card_context(cert)["numbers"])
+    label = next(k for k in numbers if k.startswith("recommended"))
+    assert math.isclose(float(numbers[label].split()[0]), rule.h, rel_tol=5e-6)
+    assert math.isclose(float(numbers["its guaranteed minimum inter-event time"].split()[0]), rule.min_inter_event,
+                        rel_tol=5e-6)

@@ -251,10 +251,10 @@ def test_every_output_says_regional(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["analyze", str(CASCADE), "--points", "1000", "-o", str(out)])
     assert res.exit_code == 0, res.output
     assert "REGIONAL" in res.output
-    cert = json.loads((out / "cascade-regional.json").read_text())
+    cert = json.loads((out / "cascade_regional.json").read_text())
     assert cert["regional"] is True and cert["region"]["level"] > 0
     for ext in ("md", "tex"):
-        text = (out / f"cascade-regional.{ext}").read_text()
+        text = (out / f"cascade_regional.{ext}").read_text()
         assert "Regional certificate" in text and "REGIONAL certificate" in text
     val = CliRunner().invoke(app, ["validate", str(CASCADE), "--points", "1000"])
     assert val.exit_code == 0 and "REGIONAL" in val.output
@@ -268,7 +268,7 @@ def test_a_global_baseline_that_became_regional_is_a_regression(tmp_path: Path,
     base.mkdir()
     stored = json.loads(cascade_cert.to_json())
     stored["regional"] = False
-    (base / "cascade-regional.json").write_text(json.dumps(stored))
+    (base / "cascade_regional.json").write_text(json.dumps(stored))
     verdict = compare_baseline(cascade_cert, base, 0.0)
     assert verdict.code == 1 and "regional" in verdict.message
 

@@ -457,7 +457,9 @@ def test_unknown_format_is_rejected() -> None:
 def test_write_reports_writes_all_formats(tmp_path: Path) -> None:
     cert = certificate(SPECS / "cascade_two_mode.yaml")
     paths = write_reports(cert, tmp_path, ["json", "md", "tex"])
-    assert [p.name for p in paths] == [f"{cert.spec.name}.{f}" for f in ("json", "md", "tex")]
+    # one stem for every file: the spec's name with "-" as "_" (cascade-two-mode -> cascade_two_mode.json)
+    assert "-" in cert.spec.name
+    assert [p.name for p in paths] == [f"{cert.spec.name.replace('-', '_')}.{f}" for f in ("json", "md", "tex")]
     assert_full_table_matches(md_full(paths[1].read_text(encoding="utf-8")), cert)
     assert json.loads(paths[0].read_text())["tau_a_bound"] == cert.tau_a_bound
 

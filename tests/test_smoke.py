@@ -24,6 +24,6 @@ def test_cli_analyze_writes_json(tmp_path):
     res = CliRunner().invoke(app, ["analyze", str(SPECS / "cascade_two_mode.yaml"), "-o", str(tmp_path),
                                    "--format", "json", "--points", "1000"])
     assert res.exit_code == 0, res.output
-    data = json.loads((tmp_path / "cascade-two-mode.json").read_text())
+    data = json.loads((tmp_path / "cascade_two_mode.json").read_text())
     assert data["verdict"] == "certified"
     assert data["tau_a_bound"] > 0

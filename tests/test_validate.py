@@ -141,7 +141,7 @@ def analyzed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Certificat
     res = CliRunner().invoke(app, ["analyze", str(TWO_MODE), "-o", str(out), "--format", "json",
                                    "--points", "1000"])
     assert res.exit_code == 0, res.output
-    path = out / "cascade-two-mode.json"
+    path = out / "cascade_two_mode.json"
     return path, Certificate.model_validate_json(path.read_text())
 
 
@@ -154,11 +154,11 @@ def baseline(analyzed: tuple[Path, Certificate], tmp_path: Path) -> Path:
 
 
 def _stored(baseline: Path) -> float:
-    return float(json.loads((baseline / "cascade-two-mode.json").read_text())["tau_a_bound"])
+    return float(json.loads((baseline / "cascade_two_mode.json").read_text())["tau_a_bound"])
 
 
 def _store(baseline: Path, bound: object, verdict: object = "certified") -> None:
-    path = baseline / "cascade-two-mode.json"
+    path = baseline / "cascade_two_mode.json"
     data = json.loads(path.read_text())
     data["tau_a_bound"] = bound
     data["verdict"] = verdict
@@ -172,7 +172,7 @@ def test_baseline_smaller_stored_bound_is_a_regression_end_to_end(baseline: Path
     res = CliRunner().invoke(app, ["validate", str(TWO_MODE), "--points", "1000", "--baseline", str(baseline),
                                    "--junit", str(baseline.parent / "j.xml")])
     assert res.exit_code == 1, res.output
-    assert str(TWO_MODE) in res.output and "cascade-two-mode.json" in res.output
+    assert str(TWO_MODE) in res.output and "cascade_two_mode.json" in res.output
     assert f"grew from {stored!r} to {new!r}" in res.output
     case = next(ET.parse(baseline.parent / "j.xml").getroot().iter("testcase"))
     assert [c.tag for c in case] == ["failure"]
@@ -230,9 +230,30 @@ def test_baseline_lost_certificate_or_bound_is_a_regression(analyzed: tuple[Path
                                      json.dumps({"verdict": "maybe", "tau_a_bound": 1.0}),
                                      json.dumps({"tau_a_bound": 1.0}), json.dumps([1, 2])])
 def test_bad_baseline_is_bad_input(analyzed: tuple[Path, Certificate], baseline: Path, content: str) -> None:
-    (baseline / "cascade-two-mode.json").write_text(content)
+    (baseline / "cascade_two_mode.json").write_text(content)
     v = compare_baseline(analyzed[1], baseline, 1e-6)
-    assert v.code == 2 and "bad baseline" in v.message and "cascade-two-mode.json" in v.message
+    assert v.code == 2 and "bad baseline" in v.message and "cascade_two_mode.json" in v.message
+
+
+def test_baseline_under_the_earlier_file_name_is_read_and_update_writes_the_new_one(
+        analyzed: tuple[Path, Certificate], baseline: Path) -> None:
+    """Migration: a baseline stored as <spec name>.json (before every file shared the stem with "_") still
+    counts, the line says which file it read, and --update-baseline writes <stem>.json; the new name wins."""
+    new_name = baseline / "cascade_two_mode.json"
+    legacy = baseline / "cascade-two-mode.json"
+    new_name.rename(legacy)
+    data = json.loads(legacy.read_text())
+    data["tau_a_bound"] = 0.5 * data["tau_a_bound"]
+    legacy.write_text(json.dumps(data))
+    v = compare_baseline(analyzed[1], baseline, 1e-6)
+    assert v.code == 1 and "cascade-two-mode.json" in v.message and "earlier file name" in v.message
+    res = CliRunner().invoke(app, ["validate", str(TWO_MODE), "--points", "1000", "--baseline", str(baseline),
+                                   "--update-baseline"])
+    assert res.exit_code == 1 and "baseline updated" in res.output, res.output
+    assert json.loads(new_name.read_text())["tau_a_bound"] == analyzed[1].tau_a_bound
+    # both files present: the new name is the one compared (the stale legacy file would regress)
+    again = compare_baseline(analyzed[1], baseline, 1e-6)
+    assert again.code == 0 and "cascade_two_mode.json" in again.message and "earlier" not in again.message
 
 
 def test_missing_baseline_file_is_not_a_regression(analyzed: tuple[Path, Certificate], tmp_path: Path) -> None:

@@ -44,14 +44,20 @@ class BaselineVerdict:
 
 
 def compare_baseline(cert: Certificate, baseline: Path, tolerance: float) -> BaselineVerdict:
-    """Compare ``cert`` with ``baseline/<spec name>.json`` (as written by ``analyze --format json``).
+    """Compare ``cert`` with ``baseline/<stem>.json`` (as written by ``analyze --format json``; ``<stem>`` is
+    :func:`certgen.report.report_stem` of the spec name). A baseline stored by an earlier certgen under the
+    spec name itself (``cascade-two-mode.json``) is read when no ``<stem>.json`` exists, and the message says so;
+    ``--update-baseline`` writes ``<stem>.json``.
 
     A regression (code 1) is a ``tau_a_bound`` that grew by more than ``tolerance`` relative to the
     stored one (a bound that disappeared counts as grown), or a stored ``certified`` verdict that is now
     ``not-certified``. An unreadable or malformed baseline is bad input (code 2). No stored file is
     not a regression (code 0, with a note).
     """
-    stored_path = baseline / f"{cert.spec.name}.json"
+    stored_path = baseline_path(baseline, cert.spec.name)
+    legacy = baseline / f"{cert.spec.name}.json"
+    if not stored_path.is_file() and legacy.is_file():
+        stored_path = legacy
     if not stored_path.is_file():
         return BaselineVerdict(ExitCode.OK, f"no baseline {stored_path}")
     try:
@@ -77,9 +83,20 @@ def compare_baseline(cert: Certificate, baseline: Path, tolerance: float) -> Bas
     elif old is not None and new is not None and new - old > tolerance * abs(old):
         rel = (new - old) / abs(old) if old else math.inf
         problems.append(f"tau_a_bound grew from {old!r} to {new!r} (relative {rel:.3g} > tolerance {tolerance:g})")
+    old_name = (f" (the earlier file name; --update-baseline writes "
+                f"{baseline_path(baseline, cert.spec.name).name})" if stored_path == legacy != baseline_path(
+                    baseline, cert.spec.name) else "")
     if problems:
-        return BaselineVerdict(ExitCode.NOT_CERTIFIED, f"regression against {stored_path}: " + "; ".join(problems))
-    return BaselineVerdict(ExitCode.OK, f"baseline {stored_path}: tau_a_bound {old!r} -> {new!r}")
+        return BaselineVerdict(ExitCode.NOT_CERTIFIED, f"regression against {stored_path}{old_name}: "
+                               + "; ".join(problems))
+    return BaselineVerdict(ExitCode.OK, f"baseline {stored_path}{old_name}: tau_a_bound {old!r} -> {new!r}")
+
+
+def baseline_path(baseline: Path, name: str) -> Path:
+    """Where the baseline of spec ``name`` is stored: the JSON file name ``analyze`` writes."""
+    from certgen.report import report_stem
+
+    return baseline / f"{report_stem(name)}.json"
 
 
 # --- output ---------------------------------------------------------------------------------------
@@ -164,14 +181,14 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     points:
         Sampled points per grid check.
     baseline:
-        Folder of stored certificates ``<spec name>.json``; see :func:`compare_baseline`.
+        Folder of stored certificates ``<stem>.json``; see :func:`compare_baseline`.
     tolerance:
         Relative growth of ``tau_a_bound`` allowed against the baseline.
     jobs:
         Worker processes; the specs are independent, and the lines, the JUnit cases and the exit code come out
         in the order of ``files`` whatever the number of jobs.
     update_baseline:
-        After comparing, store each new certificate as ``baseline/<spec name>.json`` (written atomically: a
+        After comparing, store each new certificate as ``baseline/<stem>.json`` (written atomically: a
         temporary file, then a rename), so that the next run compares against this one.
     """
     if fmt not in ("text", "github"):
@@ -214,7 +231,7 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
                         # still certified, with a worse bound: not the same news as a lost certificate
                         label = "regression"
                 if update_baseline:
-                    _store(baseline / f"{cert.spec.name}.json", cert.to_json())
+                    _store(baseline_path(baseline, cert.spec.name), cert.to_json())
                     detail += "; baseline updated"
         else:
             detail = res.message

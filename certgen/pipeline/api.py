@@ -37,8 +37,9 @@ class Result(Certificate):
     """The certificate returned by :func:`certgen.analyze`, which also remembers its analysis.
 
     It is a :class:`certgen.certificate.Certificate` (same fields, same ``to_json()`` bytes); on top of it,
-    :meth:`simulate` runs the certified closed loop and :meth:`report` renders a report, and notebooks show
-    the Markdown report (``_repr_markdown_``).
+    :meth:`simulate` runs the certified closed loop and :meth:`report` renders a report; notebooks show an HTML
+    card of the certificate (``_repr_html_``), and front ends without HTML the Markdown report
+    (``_repr_markdown_``).
     """
 
     _analysis: Analysis | None = PrivateAttr(default=None)
@@ -80,6 +81,13 @@ class Result(Certificate):
 
     def _repr_markdown_(self) -> str:
         return self.report("md") if self._analysis is not None else f"certgen certificate: **{self.verdict}**"
+
+    def _repr_html_(self) -> str:
+        """The notebook card (:func:`certgen.report.html.card`): verdict, guarantee, bounds, rule, flags, checks.
+        Notebooks prefer it to the Markdown report, which :meth:`report` gives in full."""
+        from certgen.report.html import card
+
+        return card(self)
 
 
 def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:

@@ -10,21 +10,28 @@ from certgen.report.view import SimulationView
 from certgen.spec.schema import Spec
 
 
+def report_stem(name: str) -> str:
+    """The file stem of every file written for spec ``name``: ``-`` becomes ``_``, so that the JSON, the reports
+    and the generated sources share one name and the sources are importable Python modules."""
+    return name.replace("-", "_")
+
+
 def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: SimulationView | None = None,
                   model: Model | None = None, spec: Spec | None = None) -> list[Path]:
-    """Write ``<name>.json``, ``<name>.md``, ``<name>.tex`` into ``out`` (the formats listed) and, with ``code``
-    listed and a sampled-data certificate, the event-trigger snippets ``<name>_trigger.py`` and
-    ``<name>_trigger.c`` and, when a fixed-rate rule is certified, its sources ``<name>_rule.py`` and
-    ``<name>_rule.c`` (docs/petc.md); in these four, ``-`` in the name becomes ``_`` (a Python module name).
+    """Write ``<stem>.json``, ``<stem>.md``, ``<stem>.tex`` into ``out`` (the formats listed) and, with ``code``
+    listed and a sampled-data certificate, the event-trigger snippets ``<stem>_trigger.py`` and
+    ``<stem>_trigger.c`` and, when a fixed-rate rule is certified, its sources ``<stem>_rule.py`` and
+    ``<stem>_rule.c`` (docs/petc.md); ``<stem>`` is :func:`report_stem` of the spec's name.
 
     ``model`` and ``spec`` are the analysis' own (the system section of the reports shows them); without them
     the spec file named in the certificate is read back, and its hash must match."""
     out.mkdir(parents=True, exist_ok=True)
+    stem = report_stem(cert.spec.name)
     written = []
     for fmt in formats:
         if fmt == "code":
             continue
-        path = out / f"{cert.spec.name}.{fmt}"
+        path = out / f"{stem}.{fmt}"
         if fmt == "json":
             text = cert.to_json()
         else:
@@ -35,8 +42,6 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
         written.append(path)
     if cert.sampling is not None and "code" in formats:
         from certgen.report.emit import c_snippet, python_snippet
-
-        stem = cert.spec.name.replace("-", "_")
         from certgen.report.emit_petc import petc_c, petc_python
 
         files = [("_trigger.py", python_snippet(cert)), ("_trigger.c", c_snippet(cert))]
