@@ -332,3 +332,21 @@ def test_format_lists_exactly_what_is_written(tmp_path: Path) -> None:
                                                       "tabuada_observer.tex", "tabuada_observer_trigger.c",
                                                       "tabuada_observer_trigger.py"]
     assert (both / "tabuada_observer.json").read_bytes() == (only / "tabuada_observer.json").read_bytes()
+
+
+@pytest.mark.parametrize("cmd", ["analyze", "validate", "simulate", "verify", "schema"])
+def test_help_shows_no_value_for_flags_and_names_arguments_as_the_text_does(cmd: str) -> None:
+    """Issue #17 item 10: a flag takes no value, so its help must not show one ("<bool>"); arguments are named
+    in capitals as the command's text names them (SPEC), and the defaults stated are the ones the code uses."""
+    res = CliRunner().invoke(app, [cmd, "--help"], terminal_width=80)
+    assert res.exit_code == 0, res.output
+    assert "<bool>" not in res.output and "{spec}" not in res.output
+    assert max(len(line) for line in res.output.splitlines()) <= 80
+    if cmd == "simulate":
+        from certgen.bounds.filters import ETA0
+        from certgen.simulate.engine import CONVERGED, HORIZON_GROWTH
+
+        text = " ".join(res.output.split())
+        m = re.search(r"\|state\| <= ([0-9.e+-]+) \|state\(0\)\|, at most ([0-9.]+) times", text)
+        assert m is not None and float(m.group(1)) == CONVERGED and float(m.group(2)) == HORIZON_GROWTH
+        assert f"{ETA0:g} in certgen's designs" in text

@@ -20,7 +20,8 @@ from certgen.errors import ExitCode
 if TYPE_CHECKING:
     from certgen.certificate import Certificate
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+# plain click help (no rich panels): flags show no "<bool>" value and the text wraps cleanly in 80-column CI logs
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Certify cascade switched systems and design event-triggered sampling (Zhang & Tanwani 2019).")
 
 
@@ -99,7 +100,7 @@ def _progress(name: str) -> Iterator[None]:
 
 @app.command()
 def analyze(
-    spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
+    spec: Annotated[Path, typer.Argument(metavar="SPEC", help="The spec YAML file.")],
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for the reports.")] = None,
     fmt: Annotated[str, typer.Option("--format", help="Comma-separated: json, md, tex, code (the trigger and "
                                      "rule sources of a sampled loop).")] = "json,md,tex,code",
@@ -167,7 +168,8 @@ def _collect(paths: list[Path]) -> list[Path]:
 
 @app.command()
 def validate(
-    paths: Annotated[list[Path], typer.Argument(help="Spec files or folders (searched for *.yaml, *.yml).")],
+    paths: Annotated[list[Path], typer.Argument(metavar="PATHS",
+                                                help="Spec files or folders (searched for *.yaml, *.yml).")],
     junit: Annotated[Path | None, typer.Option(help="Write JUnit XML, one test case per spec.")] = None,
     fmt: Annotated[str, typer.Option("--format", help="text | github (workflow annotations).")] = "text",
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 5_000,
@@ -209,15 +211,18 @@ def schema(
 
 @app.command()
 def simulate(
-    spec: Annotated[Path, typer.Argument(help="The spec YAML file.")],
+    spec: Annotated[Path, typer.Argument(metavar="SPEC", help="The spec YAML file.")],
     tau_a: Annotated[float | None, typer.Option("--tau-a", help="ADT (default: 1.01 x the bound).")] = None,
-    t_final: Annotated[float | None, typer.Option("--t-final", help="Horizon (default: 3.5 tau_a).")] = None,
+    t_final: Annotated[float | None, typer.Option("--t-final", help="Horizon (default: just over 3 tau_a, "
+                                                                      "doubled until |state| <= 1e-2 |state(0)|, "
+                                                                      "at most 16 times).")] = None,
     switching: Annotated[str, typer.Option(help="periodic | random | list.")] = "periodic",
     n0: Annotated[float | None, typer.Option("--n0", help="Chatter bound N0 (default: dwell.N0).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the random switching signal.")] = 0,
     switch_list: Annotated[Path | None, typer.Option("--switch-list", help="CSV time,mode (--switching list).")] = None,
     eta0: Annotated[float | None, typer.Option("--eta0", help="Initial eta_o = eta_c > 0 (default: the "
-                                                              "certificate's eta0).")] = None,
+                                                              "certificate's eta0_o, eta0_c; 1 in certgen's "
+                                                              "designs).")] = None,
     max_events: Annotated[int, typer.Option("--max-events", min=1, help="Zeno guard: total events.")] = 100_000,
     period: Annotated[float | None, typer.Option(help="Baseline: sample both channels every PERIOD instead.")] = None,
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 2000,
@@ -272,8 +277,8 @@ def _vector(text: str | None, option: str) -> tuple[float, ...] | None:
 
 @app.command("verify")
 def verify_cmd(
-    cert: Annotated[Path, typer.Argument(help="The certificate JSON (from analyze --format json).")],
-    spec: Annotated[Path, typer.Argument(help="The spec YAML file the certificate was made for.")],
+    cert: Annotated[Path, typer.Argument(metavar="CERT", help="The certificate JSON (from analyze --format json).")],
+    spec: Annotated[Path, typer.Argument(metavar="SPEC", help="The spec YAML file the certificate was made for.")],
 ) -> None:
     """Re-check every claim of a stored certificate against SPEC without solving anything (exit 0 verified,
     1 a claim fails, 2 bad input or a certificate of another spec, 3 internal)."""
@@ -289,7 +294,7 @@ def verify_cmd(
 
 @app.command("check-switching")
 def check_switching(
-    log: Annotated[Path, typer.Argument(help="CSV with header time,mode: one row per switch.")],
+    log: Annotated[Path, typer.Argument(metavar="LOG", help="CSV with header time,mode: one row per switch.")],
     tau_a: Annotated[float, typer.Option("--tau-a", help="The average dwell-time to check.")],
     n0: Annotated[float, typer.Option("--n0", help="The chatter bound N0 (>= 1).")] = 1.0,
 ) -> None:
