@@ -13,6 +13,7 @@ import os
 import re
 import time
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -140,6 +141,18 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _cost_guess(file: str) -> float:
+    """A rough rank of a spec's analysis time, read from its text: sampled-data loops (Theorem 2's search, the
+    fixed-rate rule) before cascades, modes given by expressions (enclosures, simulations) before matrices."""
+    try:
+        text = Path(file).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return 0.0
+    sampled = "sampled-output-feedback" in text
+    expressions = bool(re.search(r"^\s+(f|h|k|f_c|f_o):", text, re.MULTILINE))
+    return 4.0 * sampled + 2.0 * expressions + len(text) / 1e5
+
+
 def _analyze_one(args: tuple[str, int, bool]) -> tuple[RunResult, float]:
     """One spec of a validate run, in a worker process: the result without its Analysis (which holds compiled
     callables that do not pickle) and the wall time."""
@@ -210,8 +223,25 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     failures = errors = 0
     total = 0.0
     tasks = [(str(f), points, compare) for f in files]
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(files))) if jobs > 1 and len(files) > 1 else None
-    outcomes = pool.map(_analyze_one, tasks) if pool is not None else map(_analyze_one, tasks)
+    pool = None
+    if jobs > 1 and len(files) > 1:
+        # the stack is imported once here, before the workers fork, so that each worker starts with it (about
+        # 1.5 s of imports per worker otherwise); nothing has run yet, so no lock is held across the fork
+        import casadi  # noqa: F401
+        import cvxpy  # noqa: F401
+        import scipy.linalg  # noqa: F401
+        import sympy  # noqa: F401
+
+        import certgen.pipeline.api  # noqa: F401
+
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(files)))
+    if pool is not None:
+        # longest first (a guess from the file: the slow analyses are the sampled and the nonlinear ones), so
+        # that the slowest spec does not start last and run alone; results are read back in file order
+        futures = {t[0]: pool.submit(_analyze_one, t) for t in sorted(tasks, key=lambda t: -_cost_guess(t[0]))}
+        outcomes: Iterator[tuple[RunResult, float]] = (futures[t[0]].result() for t in tasks)
+    else:
+        outcomes = map(_analyze_one, tasks)
     for f, (res, elapsed) in zip(files, outcomes, strict=True):
         total += elapsed
         code, cert = res.code, res.cert
