@@ -215,9 +215,7 @@ def _sym(M: Any) -> Any:
 
 
 class _Lmi:
-    """The feasibility SDP of docs/petc.md §2, compiled once per set of modes and thresholds; ``a``, ``mu`` and
-    the clock step's inverse ``nodes / h`` are parameters, so one compile serves every period tried (the rule
-    search tries several, and the compile of a mode with many enclosure vertices costs about a second)."""
+    """The feasibility SDP of docs/petc.md §2, compiled once per rule; ``a`` and ``mu`` are parameters."""
 
     def __init__(self, modes: Sequence[PetcMode], rule: PetcRule, nodes: int, switches: bool = True) -> None:
         import cvxpy
@@ -225,10 +223,8 @@ class _Lmi:
         cp: Any = cvxpy
         self.cp = cp
         self.P = len(modes)
-        self.nodes = nodes
         N = modes[0].dim
-        self.inv_delta = cp.Parameter(nonneg=True)
-        self.inv_delta.value = 1.0 / (rule.h / nodes)  # the value cvxpy multiplies by for '/ (h / nodes)'
+        delta = rule.h / nodes
         self.a = cp.Parameter(nonneg=True)
         self.mu = cp.Parameter(nonneg=True)
         self.X = [[cp.Variable((N, N), symmetric=True) for _ in range(nodes + 1)] for _ in modes]
@@ -240,7 +236,7 @@ class _Lmi:
             cons += [X >> eye for X in Xs]
             Fs = m.flow_vertices()
             for i in range(nodes):
-                D = (Xs[i + 1] - Xs[i]) * self.inv_delta
+                D = (Xs[i + 1] - Xs[i]) / delta
                 for X in (Xs[i], Xs[i + 1]):
                     for F in Fs:
                         cons.append(-_sym(D + F.T @ X + X @ F + self.a * X) >> 0)
@@ -262,12 +258,6 @@ class _Lmi:
         self.prob = cp.Problem(cp.Minimize(0), cons)
         self.solves = 0
         self.failed = 0
-
-    def at(self, h: float) -> _Lmi:
-        """The same problem for tick period ``h``, its solve counters reset."""
-        self.inv_delta.value = 1.0 / (h / self.nodes)
-        self.solves = self.failed = 0
-        return self
 
     def solve(self, a: float, mu: float) -> tuple[tuple[tuple[Array, ...], ...], tuple[Array, ...]] | None:
         """Solve at ``(a, mu)``; the matrices and multipliers on status ``optimal`` only."""
@@ -359,21 +349,9 @@ def verify(modes: Sequence[PetcMode], rule: PetcRule, X: Sequence[Sequence[Array
     return Verified(flow_rate, kappa, mu, a, bound)
 
 
-def _compiled(cache: dict[tuple[object, ...], _Lmi] | None, key: tuple[object, ...], modes: Sequence[PetcMode],
-              rule: PetcRule, nodes: int, switches: bool) -> _Lmi:
-    """The problem of ``key`` for ``rule.h``, compiled on first use (the structure depends on the thresholds,
-    the periodic flag they imply and the node count, not on h)."""
-    if cache is None:
-        return _Lmi(modes, rule, nodes, switches)
-    if key not in cache:
-        cache[key] = _Lmi(modes, rule, nodes, switches)
-    return cache[key].at(rule.h)
-
-
 def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, rate_steps: int = 3,
                  fractions: Sequence[float] = (0.4, 0.7), ln_mu_tol: float = 0.1,
-                 tau_a_max: float | None = None, compiled: dict[tuple[object, ...], _Lmi] | None = None
-                 ) -> PetcCertificate:
+                 tau_a_max: float | None = None) -> PetcCertificate:
     """Certify the rule on the switched loop, with the smallest ADT bound the search finds.
 
     First the largest flow rate ``a_max`` feasible without the switch conditions (bisection), then for
@@ -396,9 +374,6 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
         Bisection tolerance on ``ln mu``.
     tau_a_max : float, optional
         Stop as soon as a verified bound at or below this value is found.
-    compiled : dict, optional
-        The compiled problems of earlier calls on the same ``modes`` (a caller trying several periods passes one
-        dict to every call); filled here.
 
     Returns
     -------
@@ -424,7 +399,7 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
     firsts: list[Any] = []
     for p, m in enumerate(modes):
         one = PetcRule(rule.h, (rule.sigma_o[p],), (rule.sigma_c[p],))
-        lm = _compiled(compiled, ("mode", p, one.sigma_o, one.sigma_c, nodes), [m], one, nodes, False)
+        lm = _Lmi([m], one, nodes, switches=False)
         s0 = lm.solve(0.0, 1.0)
         lms.append(lm)
         firsts.append(s0)
@@ -460,7 +435,7 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
         return done(False, reason="no switch gain verified at any rate tried")
     # 2. the switch gain at fractions of the ceiling (bisection on ln mu). With a target bound, one solve at
     # the largest admissible mu decides a fraction, and a short bisection below it tightens the bound.
-    lmi = _compiled(compiled, ("all", rule.sigma_o, rule.sigma_c, nodes), modes, rule, nodes, True)
+    lmi = _Lmi(modes, rule, nodes)
     cands: list[tuple[Verified, Any]] = []
     for f in fractions:
         a = f * a_max

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
 
 import numpy as np
 
@@ -111,14 +110,13 @@ def communication(model: Model, r: FixedRateRule) -> Communication:
 
 def _search(modes: list[PetcMode], ceiling: float, target: float, why: str) -> tuple[list[FixedRateRule], str]:
     tried: list[str] = []
-    compiled: dict[tuple[object, ...], Any] = {}  # one compile per problem for every period tried
     for f in H_FRACTIONS:
         h = f * ceiling
         rule = PetcRule(h, (0.0,) * len(modes), (0.0,) * len(modes))
         try:
             with np.errstate(all="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                c = certify_petc(modes, rule, nodes=NODES, tau_a_max=target, compiled=compiled)
+                c = certify_petc(modes, rule, nodes=NODES, tau_a_max=target)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError) as exc:
             tried.append(f"h = {h:.4g} s: {exc}")
             continue
