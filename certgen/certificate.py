@@ -254,7 +254,7 @@ class SpecRef(_Frozen):
 #: the version of the certificate JSON contract; CHANGELOG.md says what each one changed. Baselines stored
 #: with an older version stay comparable: ``validate --baseline`` reads only verdict, tau_a_bound and regional,
 #: which every version has.
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 
 class Certificate(_Frozen):
@@ -297,6 +297,9 @@ class Certificate(_Frozen):
         "N_p(s, t) <= N0 + T_p(s, t) / tau_p for each mode p (N_p: switches out of p in (s, t], T_p: time in p) and "
         "tau_p above these makes the unforced cascade GUES (same V_p; docs/derivations.md §3)")
     time_unit: str | None = Field(None, description="the spec's units.time, when it declares one")
+    parameters: dict[str, float] | None = Field(
+        None, description="the spec's named parameters at the values this certificate holds for (only those values: "
+        "a declared range is not covered)")
     flags: list[str] = Field(default_factory=list, description="claims that hold but are practically empty, each "
                              "with its number and the stated relative threshold (certgen.pipeline.flags)")
     checks: list[Check]

@@ -137,7 +137,7 @@ MALFORMED = [
     ("nan", two_mode(A2="[[-1.0, .nan], [0.0, -0.5]]"), "modes[1].A[0][1]", ".nan"),
     ("inf", two_mode(F2="[[-.inf]]"), "modes[1].F[0][0]", "-.inf"),
     ("string", two_mode(A2="[[-1.0, 2.0], [abc, -0.5]]"), "modes[1].A[1][0]", "abc"),
-    ("quoted-number", two_mode(A2='[[-1.0, "2.0"], [0.0, -0.5]]'), "modes[1].A[0][1]", '"2.0"'),
+    ("quoted-word", two_mode(A2='[[-1.0, "two"], [0.0, -0.5]]'), "modes[1].A[0][1]", '"two"'),
     ("bool", two_mode(F2="[[true]]"), "modes[1].F[0][0]", "[[true]]"),
     ("duplicate-name", two_mode().replace("name: second", "name: first"), "modes[1].name",
      "name: first\n    A: [[-1.0, 2"),

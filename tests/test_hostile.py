@@ -85,7 +85,7 @@ EXPECTED: dict[str, tuple[str, str]] = {
     "modes_mapping.yaml": (r"modes", r"valid list"),
     # values: types, shapes, numbers, sizes
     "matrix_as_string.yaml": (r"modes\[0\]\.A", r"valid list"),
-    "entry_string.yaml": (r"modes\[1\]\.A\[0\]\[1\]", r"valid number; got '1\.0'"),
+    "entry_string.yaml": (r"modes\[1\]\.A\[0\]\[1\]", r"unknown name 'one'"),
     "entry_bool.yaml": (r"modes\[1\]\.G\[0\]\[0\]", r"valid number; got True"),
     "entry_null.yaml": (r"modes\[1\]\.F\[0\]\[0\]", r"valid number; got None"),
     "entry_nan.yaml": (r"modes\[0\]\.F\[0\]\[0\]", r"finite number; got nan"),

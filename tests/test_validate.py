@@ -280,8 +280,10 @@ def test_shipped_specs_validate_against_the_schema(spec: Path, spec_schema: dict
     jsonschema.validate(data, spec_schema, cls=jsonschema.Draft202012Validator)
 
 
+# entry_string.yaml is not here: a matrix entry may be a string (an expression of the spec's parameters), which a
+# schema cannot check; the loader rejects its unknown name (tests/test_hostile.py)
 @pytest.mark.parametrize("name", ["unknown_key_top.yaml", "modes_empty.yaml", "lambda_one.yaml",
-                                  "N0_below_one.yaml", "entry_string.yaml", "objective_unknown.yaml"])
+                                  "N0_below_one.yaml", "entry_bool.yaml", "objective_unknown.yaml"])
 def test_schema_rejects_bad_specs_too(name: str, spec_schema: dict[str, object]) -> None:
     data = load_yaml((BAD / name).read_text(encoding="utf-8"), name).data
     with pytest.raises(jsonschema.ValidationError):

@@ -732,7 +732,7 @@ def load_inputs(cert_path: Path, spec_path: Path) -> tuple[Certificate, LoadedSp
     from pydantic import ValidationError
 
     from certgen.model.core import build_model
-    from certgen.spec.load import load_spec
+    from certgen.spec.load import load_spec, load_spec_at
 
     try:
         text = cert_path.read_text(encoding="utf-8")
@@ -750,7 +750,8 @@ def load_inputs(cert_path: Path, spec_path: Path) -> tuple[Certificate, LoadedSp
         raise VerifyInputError(f"certificate {cert_path} does not follow the certificate schema: {loc}: "
                                f"{first.get('msg', '')} ({exc.error_count()} errors)") from None
     try:
-        loaded = load_spec(spec_path)
+        # a certificate of a parameter point (certgen sweep) is checked at the values it records
+        loaded = load_spec_at(spec_path, cert.parameters) if cert.parameters else load_spec(spec_path)
     except SpecError as exc:
         raise VerifyInputError(f"spec error: {exc.render()}") from None
     if cert.spec.sha256 != loaded.sha256:

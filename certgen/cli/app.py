@@ -174,7 +174,7 @@ def validate(
     fmt: Annotated[str, typer.Option("--format", help="text | github (workflow annotations).")] = "text",
     points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 5_000,
     baseline: Annotated[Path | None, typer.Option(
-        help="Folder of stored certificates <spec name>.json (from analyze --format json); a bound that "
+        help="Folder of stored certificates <stem>.json (from analyze --format json); a bound that "
              "grew or a lost 'certified' verdict is a regression (exit 1).")] = None,
     tolerance: Annotated[float, typer.Option(min=0.0, help="Relative growth of tau_a_bound allowed "
                                                            "against --baseline.")] = 1e-6,
@@ -190,6 +190,29 @@ def validate(
 
     raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare,
                                   jobs if jobs is not None else default_jobs(), update_baseline))
+
+
+@app.command()
+def sweep(
+    spec: Annotated[Path, typer.Argument(metavar="SPEC", help="A spec with a parameters block.")],
+    param: Annotated[list[str] | None, typer.Option("--param", help="name=lo:hi:n (n values, ends included) or "
+                                                    "name=v1,v2,...; repeat for a grid (default: the declared "
+                                                    "ranges, 11 values each, for one or two parameters).")] = None,
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="Directory for the table, the figure and the "
+                                             "point cache (default: <stem>_sweep).")] = None,
+    points: Annotated[int, typer.Option(min=100, max=10_000_000, help="Sampled points per grid check.")] = 2000,
+    compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the side-by-side bounds "
+                                          "at every point (slower).")] = False,
+    jobs: Annotated[int | None, typer.Option("--jobs", min=1, help="Worker processes (default: the CPUs this "
+                                             "process may use); the table is the same for any number.")] = None,
+) -> None:
+    """Analyze SPEC at every point of a parameter grid: a table (CSV; Parquet with pyarrow) and a figure. Each
+    point's certificate holds at its own values only. Exit: the worst point (2 over 3 over 1 over 0)."""
+    from certgen.cli.sweep import run_sweep_command
+    from certgen.cli.validate import default_jobs
+
+    raise typer.Exit(run_sweep_command(spec, param or [], out, points, compare,
+                                       jobs if jobs is not None else default_jobs()))
 
 
 @app.command()

@@ -103,10 +103,15 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
         if isinstance(loaded.spec, CascadeSpec):
             from certgen.pipeline.cascade import analyze_cascade
 
-            return Analysis(loaded, model, analyze_cascade(loaded, model, options))
-        from certgen.pipeline.sampled import analyze_sampled
+            cert = analyze_cascade(loaded, model, options)
+        else:
+            from certgen.pipeline.sampled import analyze_sampled
 
-        return Analysis(loaded, model, analyze_sampled(loaded, model, options))
+            cert = analyze_sampled(loaded, model, options)
+        if loaded.spec.parameters:
+            cert = cert.model_copy(update={"parameters": {n: float(p.value)
+                                                          for n, p in loaded.spec.parameters.items()}})
+        return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
 

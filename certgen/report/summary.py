@@ -73,6 +73,9 @@ def print_summary(cert: Certificate) -> None:
                   "Colaneri: with N0 = 1 every dwell is >= tau_a)")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
+    if cert.parameters:
+        con.print("parameters (the certificate holds at these values only, not over a declared range): "
+                  + ", ".join(f"{k} = {v:.6g}" for k, v in cert.parameters.items()))
     for flag in cert.flags:
         con.print(f"[bold yellow]flag:[/bold yellow] {flag}")
     if cert.region is not None:

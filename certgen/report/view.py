@@ -219,6 +219,7 @@ class ReportView:
     theorem: str
     guarantee: str
     flags: tuple[str, ...]
+    parameters: str  # "m = 1, k = 2" at the values the certificate holds for, or ""
     condition: Math
     system: SystemView
     assumptions: tuple[Assumption, ...]
@@ -739,6 +740,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
         reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
         guarantee=cert.guarantee, flags=tuple(cert.flags),
+        parameters=", ".join(f"{k} = {v:.6g}" for k, v in (cert.parameters or {}).items()),
         theorem=cert.theorem, condition=_condition(cert, sampled, eps), system=system,
         assumptions=tuple(Assumption(label, Prose(text)) for label, text in assumptions),
         formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,

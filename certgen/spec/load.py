@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from certgen.errors import SpecError
+from certgen.spec.parameters import parameter_values, substitute
 from certgen.spec.schema import KINDS, CascadeSpec, SampledSpec, Spec
 from certgen.spec.yamlload import MAX_BYTES, LoadedYaml, join_path, load_yaml
 
@@ -87,6 +88,11 @@ def validate_data(data: Any, file: str, yaml: LoadedYaml | None = None) -> Spec:
     # isinstance first: a list or mapping here is unhashable and would crash the lookup
     if not isinstance(kind, str) or kind not in KINDS:
         raise SpecError("kind", f"expected one of {sorted(KINDS)}, got {_short(kind)}", file, line("kind"))
+    try:
+        # parameters first: matrix entries that are expressions of them become numbers before validation
+        data = substitute(data, parameter_values(data))
+    except SpecError as exc:
+        raise exc.located(file, line(exc.path)) from None
     try:
         spec = KINDS[kind].model_validate(data)
     except ValidationError as exc:
@@ -410,6 +416,22 @@ def _plain(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_plain(v) for v in value]
     return value
+
+
+def load_spec_at(path: str | Path, values: Mapping[str, float]) -> LoadedSpec:
+    """:func:`load_spec` with the parameters set to ``values`` (a sweep point, or the values a certificate
+    records): same file, same sha256 (that of the file), the spec validated at those values."""
+    from certgen.spec.parameters import with_values
+
+    loaded = load_spec(path)
+    if not values:
+        return loaded
+    try:
+        data = with_values(loaded.yaml.data, values)
+    except SpecError as exc:
+        raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
+    spec = validate_data(data, loaded.file, loaded.yaml)
+    return LoadedSpec(spec=spec, file=loaded.file, sha256=loaded.sha256, yaml=loaded.yaml)
 
 
 def load_data(data: Mapping[str, Any] | Spec, name: str = "<dict>") -> LoadedSpec:

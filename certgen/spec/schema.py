@@ -149,12 +149,26 @@ class Region(_Base):
     disturbance: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
 
 
+class Parameter(_Base):
+    """A named parameter (certgen.spec.parameters): its value, and the range a sweep maps (never certified as a
+    whole: a certificate holds at the values it was computed at)."""
+
+    value: Number
+    range: Annotated[list[Number], Field(min_length=2, max_length=2)] | None = None
+    unit: Annotated[str, Field(pattern=r"^[A-Za-z0-9/*^. -]{1,16}$")] | None = None
+
+
+Parameters = Annotated[dict[Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9]{0,31}$")], Parameter],
+                       Field(min_length=1, max_length=32)]
+
+
 class CascadeSpec(_Base):
     certgen: Literal[1]
     name: Name
     kind: Literal["cascade"]
     description: Annotated[str, Field(max_length=4000)] | None = None
     units: Units | None = None
+    parameters: Parameters | None = None
     dwell: Dwell = Dwell()
     design: CascadeDesign = CascadeDesign()
     modes: Annotated[list[CascadeMode], Field(min_length=1, max_length=64)]
@@ -168,6 +182,7 @@ class SampledSpec(_Base):
     kind: Literal["sampled-output-feedback"]
     description: Annotated[str, Field(max_length=4000)] | None = None
     units: Units | None = None
+    parameters: Parameters | None = None
     dwell: Dwell = Dwell()
     design: SampledDesign = SampledDesign()
     modes: Annotated[list[SampledMode], Field(min_length=1, max_length=64)]
@@ -186,6 +201,22 @@ def spec_json_schema() -> dict[str, object]:
     from pydantic import TypeAdapter
 
     schema = TypeAdapter(Annotated[Spec, Field(discriminator="kind")]).json_schema(by_alias=True)
+    _matrix_entries_may_be_expressions(schema)
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "certgen spec, format version 1"
     return schema
+
+
+def _matrix_entries_may_be_expressions(node: object) -> None:
+    """In the JSON Schema, a matrix entry is a number or an expression string (of the spec's parameters and
+    pi, evaluated before validation: certgen.spec.parameters), in place."""
+    if isinstance(node, dict):
+        items = node.get("items")
+        if (node.get("type") == "array" and isinstance(items, dict) and items.get("type") == "array"
+                and isinstance(items.get("items"), dict) and items["items"].get("type") == "number"):
+            items["items"] = {"anyOf": [{"type": "number"}, {"type": "string", "maxLength": 4000}]}
+        for v in node.values():
+            _matrix_entries_may_be_expressions(v)
+    elif isinstance(node, list):
+        for v in node:
+            _matrix_entries_may_be_expressions(v)

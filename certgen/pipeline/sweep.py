@@ -1,0 +1,284 @@
+"""``certgen sweep``: the certificate over a grid of parameter values, one ordinary analysis per point.
+
+Each point is the spec with its named parameters set to the point's values (certgen.spec.parameters) and
+analysed like ``certgen analyze`` would: its certificate holds for those values only. The sweep maps where a
+family certifies and what it costs (bound, rate, ISS gain); it does not certify the family as a whole.
+
+Every point is content-addressed: its key is the sha256 of the spec file's bytes, the point's values, the
+analysis options and the versions of certgen, cvxpy and Clarabel, and its certificate is stored under
+``cache/<key>.json`` (written atomically, as soon as the point is done). A killed sweep loses only the points
+that were running; a re-run reads the others back.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from itertools import product
+from pathlib import Path
+from typing import Any
+
+from certgen.errors import ExitCode, SpecError
+
+#: at most this many points per sweep (a 31 x 31 map is 961)
+MAX_POINTS = 10_000
+DEFAULT_STEPS = 11
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept parameter and its values."""
+
+    name: str
+    values: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Row:
+    """One point of the sweep: the parameter values and what the analysis found there."""
+
+    values: tuple[float, ...]
+    outcome: str  # certified | not-certified | bad-input | failure
+    tau_a_bound: float | None
+    rate: float | None
+    chi_bar: float | None
+    gain: float | None  # the largest ISS gain gamma_p over the modes (cascades), else None
+    detail: str
+    cached: bool
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A finished sweep: axes, rows in grid order (the last axis fastest), the exit code it implies."""
+
+    spec_name: str
+    axes: tuple[Axis, ...]
+    rows: tuple[Row, ...]
+
+    @property
+    def code(self) -> ExitCode:
+        """0 every point certified, 1 some point not certified, 2 bad input at a point, 3 a failure (worst)."""
+        codes = {"certified": ExitCode.OK, "not-certified": ExitCode.NOT_CERTIFIED, "bad-input": ExitCode.SPEC,
+                 "failure": ExitCode.FAILURE}
+        return max((codes[r.outcome] for r in self.rows), key=lambda c: c.severity, default=ExitCode.OK)
+
+
+def parse_axis(text: str) -> Axis:
+    """``name=lo:hi:n`` (n equally spaced values, ends included) or ``name=v1,v2,...``.
+
+    Raises
+    ------
+    SpecError
+        With path ``--param`` and what was expected.
+    """
+    m = re.match(r"^([A-Za-z][A-Za-z0-9]{0,31})=(.+)$", text.strip())
+    if m is None:
+        raise SpecError("--param", f"expected name=lo:hi:n or name=v1,v2,..., got {text!r}")
+    name, body = m.group(1), m.group(2)
+    try:
+        if ":" in body:
+            lo_s, hi_s, n_s = body.split(":")
+            lo, hi, n = float(lo_s), float(hi_s), int(n_s)
+            if n < 1 or not (math.isfinite(lo) and math.isfinite(hi)) or (n > 1 and not lo < hi):
+                raise ValueError
+            vals = tuple(lo + (hi - lo) * i / (n - 1) for i in range(n)) if n > 1 else (lo,)
+        else:
+            vals = tuple(float(v) for v in body.split(","))
+            if not all(math.isfinite(v) for v in vals):
+                raise ValueError
+    except ValueError:
+        raise SpecError("--param", f"{name}: expected lo:hi:n with lo < hi and n >= 1, or finite values v1,v2,...; "
+                        f"got {body!r}") from None
+    return Axis(name, vals)
+
+
+def default_axes(spec_data: dict[str, Any]) -> tuple[Axis, ...]:
+    """Without ``--param``: each declared range with DEFAULT_STEPS points, when one or two parameters have one."""
+    from certgen.spec.parameters import parameter_ranges
+
+    ranges = parameter_ranges(spec_data)
+    if not 1 <= len(ranges) <= 2:
+        declared = ", ".join(sorted(ranges)) or "none"
+        raise SpecError("--param", f"give the parameters to sweep (--param name=lo:hi:n); parameters with a range: "
+                        f"{declared} (a default grid needs one or two)")
+    return tuple(Axis(n, tuple(lo + (hi - lo) * i / (DEFAULT_STEPS - 1) for i in range(DEFAULT_STEPS)))
+                 for n, (lo, hi) in ranges.items())
+
+
+def point_key(spec_sha: str, names: Sequence[str], values: Sequence[float], points: int, compare: bool) -> str:
+    """The content address of one point (see the module docstring)."""
+    from importlib.metadata import version
+
+    import certgen
+
+    doc = {"spec": spec_sha, "point": [[n, repr(float(v))] for n, v in zip(names, values, strict=True)],
+           "points": points, "compare": compare, "certgen": certgen.__version__,
+           "cvxpy": version("cvxpy"), "clarabel": version("clarabel")}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def _row_of(values: tuple[float, ...], cert_json: str | None, outcome: str, detail: str, cached: bool) -> Row:
+    if cert_json is None:
+        return Row(values, outcome, None, None, None, None, detail, cached)
+    d = json.loads(cert_json)
+    gains = [m.get("gamma_p") for m in d.get("modes", []) if m.get("gamma_p") is not None]
+    reasons = d.get("reasons") or []
+    return Row(values, d["verdict"], d.get("tau_a_bound"), d.get("a"), d.get("chi_bar"),
+               max(gains) if gains else None, reasons[0] if reasons else detail, cached)
+
+
+def _analyze_point(args: tuple[str, tuple[str, ...], tuple[float, ...], int, bool]) -> tuple[str, str | None, str]:
+    """One point, in a worker process: (outcome, certificate JSON or None, message)."""
+    from certgen.errors import NumericalError
+    from certgen.pipeline.api import run_analysis
+    from certgen.pipeline.options import Options
+    from certgen.spec.load import load_spec_at
+
+    file, names, values, points, compare = args
+    try:
+        loaded = load_spec_at(file, dict(zip(names, values, strict=True)))
+        cert = run_analysis(loaded, Options(points=points, compare=compare)).certificate
+    except SpecError as exc:
+        return "bad-input", None, exc.render()
+    except (NumericalError, ArithmeticError, ValueError, RuntimeError) as exc:
+        return "failure", None, f"{type(exc).__name__}: {exc}"
+    return cert.verdict, cert.to_json(), ""
+
+
+def _store(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path | None = None, points: int = 2000,
+              compare: bool = False, jobs: int = 1,
+              progress: Callable[[int, int], None] | None = None) -> Sweep:
+    """Analyse ``spec`` at every point of the grid ``axes`` (default: :func:`default_axes`).
+
+    Parameters
+    ----------
+    spec : path
+        A spec with a ``parameters`` block naming every swept parameter.
+    axes : sequence of Axis, optional
+        One or more axes; the grid is their product, the last axis varying fastest.
+    cache : Path, optional
+        Folder of the content-addressed certificates (no cache without one).
+    points, compare :
+        As for ``certgen analyze`` (``compare`` off by default: the sweep reads verdicts and bounds).
+    jobs : int
+        Worker processes (1: in this process).
+    progress : callable, optional
+        Called with (points done, points in all) after each point.
+
+    Raises
+    ------
+    SpecError
+        For a spec that does not load, an axis naming no declared parameter, or a grid above MAX_POINTS.
+    """
+    from certgen.spec.load import load_spec
+
+    base = load_spec(spec)  # the spec itself must load (at its own values) before any point runs
+    declared = set(base.yaml.data.get("parameters") or {})
+    axes = tuple(axes) if axes else default_axes(base.yaml.data)
+    for ax in axes:
+        if ax.name not in declared:
+            raise SpecError("--param", f"{ax.name!r} is not a parameter of {base.file}; declared: "
+                            f"{', '.join(sorted(declared)) or 'none'}", base.file)
+    if len({ax.name for ax in axes}) != len(axes):
+        raise SpecError("--param", "a parameter is swept twice", base.file)
+    grid = list(product(*(ax.values for ax in axes)))
+    if len(grid) > MAX_POINTS:
+        raise SpecError("--param", f"{len(grid)} points; at most {MAX_POINTS} allowed", base.file)
+    names = tuple(ax.name for ax in axes)
+    keys = [point_key(base.sha256, names, vals, points, compare) for vals in grid]
+    results: dict[int, Row] = {}
+    todo: list[int] = []
+    for i, (vals, key) in enumerate(zip(grid, keys, strict=True)):
+        path = cache / f"{key}.json" if cache is not None else None
+        if path is not None and path.is_file():
+            try:
+                text = path.read_text(encoding="utf-8")
+                results[i] = _row_of(tuple(vals), text, "", "", True)
+                continue
+            except (OSError, ValueError, KeyError):
+                pass  # an unreadable entry is recomputed (and overwritten)
+        todo.append(i)
+    done = len(results)
+    if progress is not None:
+        progress(done, len(grid))
+    tasks = [(str(spec), names, tuple(grid[i]), points, compare) for i in todo]
+    outcomes: Iterator[tuple[str, str | None, str]]
+    pool = None
+    if jobs > 1 and len(tasks) > 1:
+        import certgen.pipeline.api  # noqa: F401  (imported before the fork: the workers start with the stack)
+
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)))
+        outcomes = pool.map(_analyze_point, tasks)
+    else:
+        outcomes = map(_analyze_point, tasks)
+    try:
+        for i, (outcome, cert_json, message) in zip(todo, outcomes, strict=True):
+            if cert_json is not None and cache is not None:
+                _store(cache / f"{keys[i]}.json", cert_json)
+            results[i] = _row_of(tuple(grid[i]), cert_json, outcome, message, False)
+            done += 1
+            if progress is not None:
+                progress(done, len(grid))
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    return Sweep(base.spec.name, axes, tuple(results[i] for i in range(len(grid))))
+
+
+COLUMNS = ("outcome", "tau_a_bound", "rate", "chi_bar", "gain", "cached", "detail")
+
+
+def _cell(v: object) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def write_csv(sweep: Sweep, path: Path, with_cached: bool = False) -> Path:
+    """The table: one row per point in grid order, floats as repr (round-trip). The ``cached`` column is left
+    out unless asked for, so that a resumed sweep writes the same bytes as an uninterrupted one."""
+    import csv
+
+    cols = [c for c in COLUMNS if with_cached or c != "cached"]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow([*(ax.name for ax in sweep.axes), *cols])
+        for r in sweep.rows:
+            w.writerow([*(repr(v) for v in r.values), *(_cell(getattr(r, c)) for c in cols)])
+    return path
+
+
+def write_parquet(sweep: Sweep, path: Path) -> Path | None:
+    """The same table as Parquet when pyarrow is installed (None otherwise)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return None
+    cols: dict[str, list[object]] = {ax.name: [r.values[k] for r in sweep.rows] for k, ax in enumerate(sweep.axes)}
+    for c in COLUMNS:
+        if c != "cached":
+            cols[c] = [getattr(r, c) for r in sweep.rows]
+    pq.write_table(pa.table(cols), path)
+    return path
+
+
+__all__ = ["Axis", "Row", "Sweep", "default_axes", "parse_axis", "point_key", "run_sweep", "write_csv",
+           "write_parquet"]
