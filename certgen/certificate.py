@@ -299,7 +299,10 @@ class Certificate(_Frozen):
     time_unit: str | None = Field(None, description="the spec's units.time, when it declares one")
     parameters: dict[str, float] | None = Field(
         None, description="the spec's named parameters at the values this certificate holds for (only those values: "
-        "a declared range is not covered)")
+        "a declared range is not covered unless parameter_box says so)")
+    parameter_box: dict[str, list[float]] | None = Field(
+        None, description="ROBUST: the certificate holds for every parameter value in this box, constant or varying "
+        "in time (one V_p per mode at every vertex of an enclosing polytope, docs/derivations.md §11)")
     flags: list[str] = Field(default_factory=list, description="claims that hold but are practically empty, each "
                              "with its number and the stated relative threshold (certgen.pipeline.flags)")
     checks: list[Check]

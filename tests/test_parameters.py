@@ -62,7 +62,7 @@ def test_expressions_of_parameters_certify_as_the_same_numbers(tmp_path: Path) -
     par = _write(tmp_path, "par", PARAMETRIC.format(name="fam", m=m, th=0.5, damping="-(th**2 + 0.35)/m"))
     num = _write(tmp_path, "num", NUMERIC.format(name="fam", a21=repr(-2.0 / m), b21=repr(-18.0 / m),
                                                  a22=repr(-(0.25 + 0.35) / m)))
-    a, b = _cert(par), _cert(num)
+    a, b = _cert(par, m=m, k=2.0, th=0.5), _cert(num)  # at fixed values (the ranges dropped: one point)
     assert a.parameters == {"m": m, "k": 2.0, "th": 0.5} and b.parameters is None
     da, db = json.loads(a.to_json()), json.loads(b.to_json())
     for d in (da, db):
@@ -164,3 +164,77 @@ def test_parse_axis(text: str, values: tuple[float, ...]) -> None:
 def test_parse_axis_rejects(text: str) -> None:
     with pytest.raises(SpecError):
         parse_axis(text)
+
+
+# --- a certificate over the parameter box (issue #18 item 2, cascade specs) ------------------------------------
+
+
+def _fixed_with_given(tmp: Path, robust, values: dict[str, float], i: int) -> Path:  # type: ignore[no-untyped-def]
+    """The family at fixed ``values`` (no ranges), numbers only, with the robust certificate's V_p given."""
+    from ruamel.yaml import YAML
+
+    y = YAML(typ="safe")
+    data = y.load(FAMILY.read_text())
+    m, k, c = 1.0, values["k"], values["c"]
+    data.pop("parameters")
+    data["name"] = f"point-{i}"
+    for mode, factor in zip(data["modes"], (1.0, 4.0), strict=True):
+        mode["A"] = [[0.0, 1.0], [-factor * k / m, -c / m]]
+        mc = next(x for x in robust.modes if x.name == mode["name"])
+        mode["given"] = {"P_c": mc.P_c, "P_o": mc.P_o, "weight": mc.weight}
+    p = tmp / f"point{i}.yaml"
+    with p.open("w") as fh:
+        y.dump(data, fh)
+    return p
+
+
+def test_robust_certificate_holds_at_every_vertex_and_at_random_points_of_the_box(tmp_path: Path) -> None:
+    """Independent of the vertex argument: at each corner of the box and at 20 random points, the fixed-parameter
+    analysis with the robust certificate's V_p given (designing nothing) certifies, and the robust bound is no
+    smaller than the one certgen finds at the nominal values alone (a family claim costs at least as much)."""
+    import numpy as np
+
+    robust = _cert(FAMILY)
+    assert robust.verdict == "certified" and robust.parameter_box == {"k": [1.5, 3.0], "c": [1.5, 2.5]}
+    assert robust.guarantee.startswith("for every parameter value in the box")
+    rng = np.random.default_rng(3)
+    pts = [{"k": k, "c": c} for k in (1.5, 3.0) for c in (1.5, 2.5)]
+    pts += [{"k": float(rng.uniform(1.5, 3.0)), "c": float(rng.uniform(1.5, 2.5))} for _ in range(20)]
+    for i, pt in enumerate(pts):
+        cert = _cert(_fixed_with_given(tmp_path, robust, pt, i))
+        assert cert.verdict == "certified", (pt, cert.reasons)
+    nominal = _cert(FAMILY, k=2.0, c=2.0)
+    assert nominal.parameter_box is None and robust.tau_a_bound >= nominal.tau_a_bound  # type: ignore[operator]
+
+
+def test_robust_negative_control_is_not_certified_and_names_the_unstable_point(tmp_path: Path) -> None:
+    """The issue's control: damping th^2 - 0.01, th in [-1, 1]: stable at the vertices th = +-1, unstable at
+    th = 0. th^2 is not multi-affine, so it is enclosed by intervals ([-0.01, 0.99] contains the unstable value),
+    and the analysis must not certify; it reports a sampled point."""
+    spec = _write(tmp_path, "neg", PARAMETRIC.format(name="neg", m=1.0, th=1.0, damping="-(th**2 - 0.01)/m"))
+    cert = run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate
+    assert cert.verdict == "not-certified" and cert.parameter_box is not None
+    assert any("over the box: the least stable sampled parameter point is" in r for r in cert.reasons)
+    res = CliRunner().invoke(app, ["analyze", str(spec), "--no-compare", "--points", "500"])
+    assert res.exit_code == 1 and "ROBUST" in res.output
+
+
+def test_robust_certificate_verifies_and_a_sampled_loop_with_a_range_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["analyze", str(FAMILY), "-o", str(out), "--format", "json", "--no-compare",
+                                   "--points", "500"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(app, ["verify", str(out / "msd_family.json"), str(FAMILY)])
+    assert res.exit_code == 0 and "VERIFIED" in res.output, res.output
+    sampled = (SPECS / "tabuada_observer.yaml").read_text().replace(
+        "kind: sampled-output-feedback",
+        "kind: sampled-output-feedback\nparameters:\n  g: {value: 1.0, range: [0.5, 2]}")
+    bad = _write(tmp_path, "sampled", sampled)
+    with pytest.raises(SpecError) as exc:
+        run_analysis(load_spec(bad), Options(points=500, compare=False))
+    assert exc.value.path == "parameters.g.range" and "certgen sweep" in str(exc.value)
+    res = CliRunner().invoke(app, ["analyze", str(bad), "--no-compare"])
+    assert res.exit_code == 2 and "parameters.g.range" in res.output, res.output
+    # the same loop swept: each point is analysed at fixed values (g unused by the matrices: one bound)
+    sweep = run_sweep(bad, [Axis("g", (0.5, 2.0))], None, points=500)
+    assert [r.outcome for r in sweep.rows] == ["certified", "certified"]

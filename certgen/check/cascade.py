@@ -5,6 +5,7 @@ with IPOPT falsification for nonlinear modes. A margin is ``rhs - lhs`` divided 
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -60,38 +61,48 @@ def cascade_checks(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, po
             out.append(pd_check(f"Q_{label} = -(A'P_{label} + P_{label}A) > 0", g.name, sol.Q))
         Po, Pc, w = g.P_o, g.P_c, g.weight
 
-        fx, fe = cascade_rhs(mode)
+        # a mode over a parameter box is checked at its nominal matrices and at every sampled parameter point
+        rhss = [cascade_rhs(mode)] + [_matrix_rhs(*mats) for mats in (mode.samples or ())]
+        at = "" if mode.samples is None else f" (nominal and {len(mode.samples)} sampled parameter points)"
 
-        def vo_margin(v: Any, g: ModeGains = g, fe: _Rhs = fe) -> Any:
-            e, d = _split(v, (no, nd))
-            edot = fe(e, d)
-            vdot = 2 * _dot(e, mat(g.P_o, edot))
-            return -g.a_o * quad(g.P_o, e) + g.gamma_o * _sumsqr(d) - vdot
+        def vo_margin(fx: _Rhs, fe: _Rhs, g: ModeGains = g) -> Callable[[Any], Any]:
+            def m(v: Any) -> Any:
+                e, d = _split(v, (no, nd))
+                edot = fe(e, d)
+                vdot = 2 * _dot(e, mat(g.P_o, edot))
+                return -g.a_o * quad(g.P_o, e) + g.gamma_o * _sumsqr(d) - vdot
+            return m
 
-        def vc_margin(v: Any, g: ModeGains = g, fx: _Rhs = fx) -> Any:
-            x, e = _split(v, (nc, no))
-            xdot = fx(x, e)
-            return -g.a_c * quad(g.P_c, x) + g.gamma_c * quad(g.P_o, e) - 2 * _dot(x, mat(g.P_c, xdot))
+        def vc_margin(fx: _Rhs, fe: _Rhs, g: ModeGains = g) -> Callable[[Any], Any]:
+            def m(v: Any) -> Any:
+                x, e = _split(v, (nc, no))
+                xdot = fx(x, e)
+                return -g.a_c * quad(g.P_c, x) + g.gamma_c * quad(g.P_o, e) - 2 * _dot(x, mat(g.P_c, xdot))
+            return m
 
-        def vp_margin(v: Any, g: ModeGains = g, fx: _Rhs = fx, fe: _Rhs = fe) -> Any:
-            x, e, d = _split(v, (nc, no, nd))
-            xdot = fx(x, e)
-            edot = fe(e, d)
-            vp = g.weight * quad(g.P_o, e) + quad(g.P_c, x)
-            vdot = 2 * g.weight * _dot(e, mat(g.P_o, edot)) + 2 * _dot(x, mat(g.P_c, xdot))
-            return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot
+        def vp_margin(fx: _Rhs, fe: _Rhs, g: ModeGains = g) -> Callable[[Any], Any]:
+            def m(v: Any) -> Any:
+                x, e, d = _split(v, (nc, no, nd))
+                xdot = fx(x, e)
+                edot = fe(e, d)
+                vp = g.weight * quad(g.P_o, e) + quad(g.P_c, x)
+                vdot = 2 * g.weight * _dot(e, mat(g.P_o, edot)) + 2 * _dot(x, mat(g.P_c, xdot))
+                return -g.a_p * vp + g.gamma_p * _sumsqr(d) - vdot
+            return m
 
-        kinks = mode.nonlinear
+        kinks = mode.nonlinear and mode.exprs is not None
         pts_o = cascade_points(model, es + ds, points, seed, kinks)
         pts_c = cascade_points(model, xs + es, points, seed + 1, kinks)
         pts_p = cascade_points(model, xs + es + ds, points, seed + 2, kinks)
         claims = (("V_o' <= -a_o V_o + gamma_o |d|^2", vo_margin, es + ds, pts_o),
                   ("V_c' <= -a_c V_c + gamma_c V_o", vc_margin, xs + es, pts_c),
                   ("V_p' <= -a_p V_p + gamma_p |d|^2", vp_margin, xs + es + ds, pts_p))
-        for name, margin, coords, pts in claims:
-            out.append(grid_check(name, g.name, margin, coords, pts))
-            if mode.nonlinear:
-                out.append(falsify_in_region(model, name, g.name, margin, coords, pts))
+        for name, make, coords, pts in claims:
+            results = [grid_check(name + at, g.name, make(fx, fe), coords, pts) for fx, fe in rhss]
+            out.append(min(results, key=lambda c: c.worst_margin if c.worst_margin is not None else math.inf))
+            if mode.nonlinear and mode.exprs is not None:
+                fx0, fe0 = rhss[0]
+                out.append(falsify_in_region(model, name, g.name, make(fx0, fe0), coords, pts))
         # the same inequality as a quadratic form in (x, e, d): it holds iff this matrix is <= 0 (for an
         # LDI at every vertex, the form being affine in the vertex matrices); the worst vertex is kept
         worst: Check | None = None
@@ -177,6 +188,11 @@ def cascade_points(model: Model, coords: Sequence[str], count: int, seed: int, k
             hi = np.array([bounds.get(c, (-np.inf, np.inf))[1] for c in coords])
             pts = np.clip(pts, lo, hi)
     return pts
+
+
+def _matrix_rhs(A: Array, B: Array, F: Array, G: Array) -> tuple[_Rhs, _Rhs]:
+    """x' = A x + B e and e' = F e + G d as casadi builders, for given matrices."""
+    return (lambda x, e: mat(A, x) + mat(B, e)), (lambda e, d: mat(F, e) + mat(G, d))
 
 
 def cascade_rhs(mode: CascadeMode) -> tuple[_Rhs, _Rhs]:

@@ -751,7 +751,8 @@ def load_inputs(cert_path: Path, spec_path: Path) -> tuple[Certificate, LoadedSp
                                f"{first.get('msg', '')} ({exc.error_count()} errors)") from None
     try:
         # a certificate of a parameter point (certgen sweep) is checked at the values it records
-        loaded = load_spec_at(spec_path, cert.parameters) if cert.parameters else load_spec(spec_path)
+        loaded = (load_spec_at(spec_path, cert.parameters) if cert.parameters and cert.parameter_box is None
+                  else load_spec(spec_path))
     except SpecError as exc:
         raise VerifyInputError(f"spec error: {exc.render()}") from None
     if cert.spec.sha256 != loaded.sha256:
@@ -759,7 +760,7 @@ def load_inputs(cert_path: Path, spec_path: Path) -> tuple[Certificate, LoadedSp
                                f"{cert.spec.sha256}, {spec_path} has {loaded.sha256} (spec {cert.spec.name!r} at "
                                f"{cert.spec.path})")
     try:
-        model = build_model(loaded.spec)
+        model = build_model(loaded.spec, loaded.family)
     except SpecError as exc:
         raise VerifyInputError(f"spec error: {exc.render()}") from None
     if cert.kind != model.kind:

@@ -21,6 +21,7 @@ from certgen.model.flows import HeldFlow
 from certgen.model.nonlinear import CascadeExprs, Enclosure, SymbolicMode
 from certgen.model.region import Region
 from certgen.numeric import Array
+from certgen.spec.parameters import Family
 from certgen.spec.schema import CascadeMode as CascadeModeSpec
 from certgen.spec.schema import CascadeSpec, Given, JumpMap, SampledSpec, Spec
 from certgen.spec.schema import SampledMode as SampledModeSpec
@@ -52,6 +53,8 @@ class CascadeMode:
     F_set: tuple[Array, ...] | None = None
     G_set: tuple[Array, ...] | None = None
     exprs: CascadeExprs | None = None  # a cascade mode given by expressions
+    #: a mode over a parameter box: (A, B, F, G) at sampled parameter points (the true matrices there)
+    samples: tuple[tuple[Array, Array, Array, Array], ...] | None = None
 
     @property
     def nonlinear(self) -> bool:
@@ -174,10 +177,17 @@ class Model:
         return any(bool(np.any(j.E)) for j in self.jumps.values())
 
 
-def build_model(spec: Spec) -> Model:
-    """Turn a validated spec into numeric per-mode data (shapes were checked by the spec stage)."""
+def build_model(spec: Spec, family: Family | None = None) -> Model:
+    """Turn a validated spec into numeric per-mode data (shapes were checked by the spec stage).
+
+    With ``family`` (a cascade spec over a parameter box, certgen.spec.parameters) a mode whose matrices depend
+    on the ranged parameters becomes a polytopic inclusion: its ``*_set`` are the family's vertex matrices
+    (every LMI and ISS constant is taken at every vertex, as for a nonlinear mode's enclosure) and ``samples``
+    the matrices at sampled parameter points, where the grid checks evaluate the claims."""
     if isinstance(spec, CascadeSpec):
-        return _cascade(spec)
+        return _cascade(spec, family)
+    if family is not None:
+        raise SpecError("parameters", "a parameter box is implemented for cascade specs only")
     return _sampled(spec)
 
 
@@ -187,10 +197,20 @@ def _centre(vs: tuple[Array, ...]) -> Array:
     return c
 
 
-def _cascade_matrix_mode(m: CascadeModeSpec) -> CascadeMode:
+def _cascade_matrix_mode(m: CascadeModeSpec, index: int, family: Family | None) -> CascadeMode:
     # check_shapes (spec stage): a matrix mode has all four matrices
     assert m.A is not None and m.B is not None and m.F is not None and m.G is not None
-    return CascadeMode(m.name, _arr(m.A), _arr(m.B), _arr(m.F), _arr(m.G), m.given)
+    nominal = {"A": _arr(m.A), "B": _arr(m.B), "F": _arr(m.F), "G": _arr(m.G)}
+    paths = {k: f"modes[{index}].{k}" for k in "ABFG"}
+    if family is None or not any(p in family.vertices for p in paths.values()):
+        return CascadeMode(m.name, nominal["A"], nominal["B"], nominal["F"], nominal["G"], m.given)
+    # every set is given (a singleton where the matrix is fixed): a mode with any set is an inclusion throughout
+    sets = {k: tuple(_arr(v) for v in family.vertices[p]) if p in family.vertices else (nominal[k],)
+            for k, p in paths.items()}
+    samples = tuple(tuple(_arr(s[paths[k]]) if paths[k] in s else nominal[k] for k in "ABFG")
+                    for s in family.samples)
+    return CascadeMode(m.name, nominal["A"], nominal["B"], nominal["F"], nominal["G"], m.given,
+                       sets["A"], sets["B"], sets["F"], sets["G"], samples=samples)  # type: ignore[arg-type]
 
 
 def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int,
@@ -203,14 +223,14 @@ def _cascade_expr_mode(m: CascadeModeSpec, index: int, nc: int, no: int, nd: int
                        _centre(sets["G"]), m.given, sets["A"], sets["B"], sets["F"], sets["G"], cx)
 
 
-def _cascade(spec: CascadeSpec) -> Model:
+def _cascade(spec: CascadeSpec, family: Family | None = None) -> Model:
     from certgen.model.region import region_from_spec
     from certgen.spec.load import cascade_dims
 
     nc, no, nd = cascade_dims(spec)
     region = region_from_spec(spec, [f"x{i + 1}" for i in range(nc)] + [f"e{i + 1}" for i in range(no)])
     modes = tuple(
-        _cascade_matrix_mode(m) if m.A is not None
+        _cascade_matrix_mode(m, i, family) if m.A is not None
         else _cascade_expr_mode(m, i, nc, no, nd, region)
         for i, m in enumerate(spec.modes)
     )

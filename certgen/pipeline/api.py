@@ -99,7 +99,11 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
     from certgen.spec.schema import CascadeSpec
 
     try:
-        model = build_model(loaded.spec)
+        if not loaded.fixed_point:
+            from certgen.spec.parameters import refuse_range
+
+            refuse_range(loaded.yaml.data)
+        model = build_model(loaded.spec, loaded.family)
         if isinstance(loaded.spec, CascadeSpec):
             from certgen.pipeline.cascade import analyze_cascade
 
@@ -111,9 +115,46 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
         if loaded.spec.parameters:
             cert = cert.model_copy(update={"parameters": {n: float(p.value)
                                                           for n, p in loaded.spec.parameters.items()}})
+        if loaded.family is not None:
+            cert = _robust(cert, loaded, model)
         return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
+
+
+def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
+    """Label a certificate over a parameter box (what it claims, how the box was covered) and, when it failed,
+    the sampled parameter point where a mode is least stable (docs/derivations.md §11)."""
+    import numpy as np
+
+    fam = loaded.family
+    assert fam is not None
+    box = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in fam.box.items())
+    how = "; ".join(f"{p}: {m}" for p, m in fam.methods.items())
+    upd: dict[str, Any] = {
+        "parameter_box": {n: [lo, hi] for n, (lo, hi) in fam.box.items()},
+        "theorem": f"{cert.theorem}; ROBUST over the parameter box {box} (the LMIs at the vertices of an enclosing "
+                   f"polytope: {how}; docs/derivations.md §11)",
+    }
+    if cert.verdict == "certified" and cert.guarantee:
+        upd["guarantee"] = (f"for every parameter value in the box {box}, constant or varying in time: "
+                            + cert.guarantee)
+    elif cert.verdict != "certified":
+        worst: tuple[float, str, dict[str, float]] = (-np.inf, "", {})
+        for mode in model.modes:
+            for pt, (A, B, F, _) in zip(fam.sample_points, mode.samples or (), strict=False):
+                Acal = np.block([[A, B], [np.zeros((F.shape[0], A.shape[0])), F]])
+                ab = float(np.max(np.linalg.eigvals(Acal).real))
+                if ab > worst[0]:
+                    worst = (ab, mode.name, pt)
+        if worst[1]:
+            at = ", ".join(f"{n} = {v:.6g}" for n, v in worst[2].items())
+            upd["reasons"] = [*cert.reasons, f"over the box: the least stable sampled parameter point is {at} (mode "
+                              f"'{worst[1]}', largest eigenvalue real part {worst[0]:.4g}"
+                              + ("; the family contains an unstable system)" if worst[0] >= 0 else
+                                 "; every sampled point is stable, so no common V_p was found for the whole box: "
+                                 "try a smaller box, or certgen sweep for the values)")]
+    return cert.model_copy(update=upd)
 
 
 def analyze(path: str | Path, options: Options | None = None) -> Certificate:

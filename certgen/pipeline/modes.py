@@ -130,7 +130,12 @@ def solver_info() -> dict[str, str]:
 
 
 def _enclosure_hint(loaded: LoadedSpec) -> str:
-    """What to try when the vertices of a Jacobian enclosure admit no common quadratic Lyapunov function."""
+    """What to try when the vertices of a Jacobian enclosure (or of a parameter box) admit no common quadratic
+    Lyapunov function."""
+    if loaded.family is not None:
+        return ("try: a smaller parameter box (parameters.*.range; the vertices are taken over the box), entries "
+                "affine in the ranged parameters (k/m with m ranged is enclosed by intervals, which loses the "
+                "correlation between entries), or certgen sweep for a certificate per value")
     if loaded.spec.region is not None:
         return ("try: a smaller region.box (the enclosure is taken over the box, so a smaller box gives "
                 "fewer and closer vertices), or weaker nonlinear terms")

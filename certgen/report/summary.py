@@ -18,6 +18,8 @@ def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[s
     column per row (transposed), else one key-value block per row. ``keys`` pairs a field with its header."""
     from rich.table import Table
 
+    if not rows:  # a not-certified analysis may have no certified mode to tabulate
+        return
     cells = {name: {k: _f(vals.get(k)) for k, _ in keys} for name, vals in rows}
     # rich draws a column as its widest cell plus 3 (padding and the rule)
     wide = sum(max(len(h), *(len(cells[n][k]) for n, _ in rows)) + 3 for k, h in keys) + \
@@ -73,7 +75,12 @@ def print_summary(cert: Certificate) -> None:
                   "Colaneri: with N0 = 1 every dwell is >= tau_a)")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
-    if cert.parameters:
+    if cert.parameter_box:
+        con.print("[bold yellow]ROBUST[/bold yellow] over the parameter box "
+                  + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in cert.parameter_box.items())
+                  + " (every value, constant or varying in time); nominal values "
+                  + ", ".join(f"{k} = {v:.6g}" for k, v in (cert.parameters or {}).items()))
+    elif cert.parameters:
         con.print("parameters (the certificate holds at these values only, not over a declared range): "
                   + ", ".join(f"{k} = {v:.6g}" for k, v in cert.parameters.items()))
     for flag in cert.flags:

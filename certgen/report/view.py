@@ -325,7 +325,7 @@ def _system(cert: Certificate, model: Model | None, spec: Spec | None) -> System
         if loaded.sha256 != cert.spec.sha256:
             return SystemView(equations, (), (), Prose(""), f"the spec file {cert.spec.path} changed since the "
                               "analysis (sha256 differs); the system matrices are omitted")
-        spec, model = loaded.spec, build_model(loaded.spec)
+        spec, model = loaded.spec, build_model(loaded.spec, loaded.family)
     modes = []
     if model.sampled:
         for spec_mode, sm in zip(spec.modes, model.sampled, strict=True):
@@ -740,7 +740,10 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
         reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
         guarantee=cert.guarantee, flags=tuple(cert.flags),
-        parameters=", ".join(f"{k} = {v:.6g}" for k, v in (cert.parameters or {}).items()),
+        parameters=("ROBUST over the box " + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]"
+                                                       for k, (lo, hi) in cert.parameter_box.items())
+                    + "; nominal " if cert.parameter_box else "")
+        + ", ".join(f"{k} = {v:.6g}" for k, v in (cert.parameters or {}).items()),
         theorem=cert.theorem, condition=_condition(cert, sampled, eps), system=system,
         assumptions=tuple(Assumption(label, Prose(text)) for label, text in assumptions),
         formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,

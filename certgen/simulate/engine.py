@@ -812,7 +812,7 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     and of the proof of Theorem 2 (constwp2), ADT definition (defADT).
     """
     opt = options or SimOptions()
-    model = model if model is not None else build_model(loaded.spec)
+    model = model if model is not None else build_model(loaded.spec, loaded.family)
     sampled = model.kind != "cascade"
     if sampled and cert.sampling is None:
         raise SimulationError("the certificate carries no sampling gains (the design failed: "

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from certgen.errors import SpecError
-from certgen.spec.parameters import parameter_values, substitute
+from certgen.spec.parameters import Family, family, parameter_values, substitute
 from certgen.spec.schema import KINDS, CascadeSpec, SampledSpec, Spec
 from certgen.spec.yamlload import MAX_BYTES, LoadedYaml, join_path, load_yaml
 
@@ -22,6 +22,10 @@ class LoadedSpec:
     file: str
     sha256: str
     yaml: LoadedYaml
+    #: the parameter box when parameters have ranges (a certificate over the box: certgen.spec.parameters)
+    family: Family | None = None
+    #: one point of the family (load_spec_at): the parameters at fixed values, any range ignored
+    fixed_point: bool = False
 
 
 def _loc_to_path(loc: tuple[Any, ...]) -> str:
@@ -145,7 +149,18 @@ def load_spec(path: str | Path) -> LoadedSpec:
         raise SpecError("", f"spec is not UTF-8 text (byte {exc.start})", file) from exc
     yaml = load_yaml(text, file)
     spec = validate_data(yaml.data, file, yaml)
-    return LoadedSpec(spec=spec, file=file, sha256=hashlib.sha256(raw).hexdigest(), yaml=yaml)
+    return LoadedSpec(spec=spec, file=file, sha256=hashlib.sha256(raw).hexdigest(), yaml=yaml,
+                      family=_family(yaml.data, file, yaml))
+
+
+def _family(data: Any, file: str, yaml: LoadedYaml | None) -> Family | None:
+    """The spec's parameter box, located errors (validate_data has checked the parameters block)."""
+    if not isinstance(data, dict) or not data.get("parameters"):
+        return None
+    try:
+        return family(data, parameter_values(data))
+    except SpecError as exc:
+        raise exc.located(file, yaml.line(exc.path) if yaml is not None else None) from None
 
 
 # --- shapes ---------------------------------------------------------------------------------------
@@ -431,7 +446,7 @@ def load_spec_at(path: str | Path, values: Mapping[str, float]) -> LoadedSpec:
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
     spec = validate_data(data, loaded.file, loaded.yaml)
-    return LoadedSpec(spec=spec, file=loaded.file, sha256=loaded.sha256, yaml=loaded.yaml)
+    return LoadedSpec(spec=spec, file=loaded.file, sha256=loaded.sha256, yaml=loaded.yaml, fixed_point=True)
 
 
 def load_data(data: Mapping[str, Any] | Spec, name: str = "<dict>") -> LoadedSpec:
@@ -448,4 +463,5 @@ def load_data(data: Mapping[str, Any] | Spec, name: str = "<dict>") -> LoadedSpe
         else _plain(data)
     raw = json.dumps(plain, sort_keys=True, separators=(",", ":")).encode()
     spec = validate_data(plain, name)
-    return LoadedSpec(spec=spec, file=name, sha256=hashlib.sha256(raw).hexdigest(), yaml=LoadedYaml(plain, {}))
+    return LoadedSpec(spec=spec, file=name, sha256=hashlib.sha256(raw).hexdigest(), yaml=LoadedYaml(plain, {}),
+                      family=_family(plain, name, None))

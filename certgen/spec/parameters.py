@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from certgen.errors import SpecError
@@ -79,8 +80,8 @@ def parameter_ranges(data: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
 
 
 def with_values(data: Mapping[str, Any], values: Mapping[str, float]) -> dict[str, Any]:
-    """A copy of the spec data with the parameters set to ``values`` (a sweep point); the ranges are kept, and
-    a value outside its range is allowed here (a sweep may go beyond the declared family, and says so)."""
+    """A copy of the spec data with the parameters set to ``values`` and every range dropped: one point of the
+    family (a sweep point, or the values a point's certificate records), analysed at fixed values."""
     import copy
 
     out = copy.deepcopy(dict(data))
@@ -91,9 +92,9 @@ def with_values(data: Mapping[str, Any], values: Mapping[str, float]) -> dict[st
         if name not in block or not isinstance(block[name], dict):
             raise SpecError(f"parameters.{name}", f"no such parameter; declared: {', '.join(sorted(block))}")
         block[name]["value"] = float(v)
-        rng = block[name].get("range")
-        if isinstance(rng, list) and len(rng) == 2 and not rng[0] <= v <= rng[1]:
-            block[name]["range"] = [min(rng[0], float(v)), max(rng[1], float(v))]
+    for entry in block.values():
+        if isinstance(entry, dict):
+            entry.pop("range", None)
     return out
 
 
@@ -142,4 +143,147 @@ def _shown(values: Mapping[str, float]) -> str:
     return ", ".join(f"{n} = {v:g}" for n, v in values.items()) or "no parameters"
 
 
-__all__ = ["MAX_PARAMETERS", "parameter_ranges", "parameter_values", "substitute", "with_values"]
+#: at most this many vertex matrices per matrix, and vertex combinations (A, B, F, G) per mode
+MAX_VERTICES = 256
+MAX_COMBINATIONS = 4096
+#: parameter points at which the grid checks evaluate the true matrices (besides the nominal values)
+SAMPLES = 16
+
+
+@dataclass(frozen=True)
+class Family:
+    """A cascade spec over a parameter box (docs/derivations.md §11).
+
+    ``vertices[path]`` are matrices whose convex hull contains the matrix at ``path`` (``modes[0].A``) for
+    every parameter value in the box; ``samples`` are the matrices at ``sample_points`` (random points of the
+    box, seeded), which the grid checks use; ``methods[path]`` says how the hull was obtained.
+    """
+
+    box: dict[str, tuple[float, float]]
+    vertices: dict[str, tuple[list[list[float]], ...]]
+    methods: dict[str, str]
+    sample_points: tuple[dict[str, float], ...]
+    samples: tuple[dict[str, list[list[float]]], ...]
+
+
+def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | None:
+    """The family of a cascade spec whose parameters have ranges (None when none has one).
+
+    An entry that is multi-affine in the ranged parameters (affine in each separately: ``-k/m`` with m fixed,
+    ``a*b``) takes its values at the box's vertices, and the matrix lies in the hull of the matrices at the
+    vertices (a multi-affine map sends the box into the hull of its vertex images). Any other entry (``k/m``
+    with m ranged, ``th**2``) is enclosed by interval arithmetic over the box (certgen.numeric.interval) and
+    its interval's end points are combined with the vertices: a sound, coarser hull.
+
+    Raises
+    ------
+    SpecError
+        A range on a sampled-data spec, a ranged parameter in a jump map or a given matrix, an entry that is
+        unbounded over the box, or more vertices than MAX_VERTICES / MAX_COMBINATIONS.
+    """
+    import itertools
+
+    import numpy as np
+    import sympy as sp
+
+    from certgen.numeric.interval import Interval, enclose
+    from certgen.spec.expr import make_symbols, parse_expression
+
+    box = parameter_ranges(data)
+    if not box or data.get("kind") != "cascade":
+        # a sampled-data loop over a range is refused when it is analysed (refuse_range), not when it is loaded:
+        # certgen sweep loads it to analyse its points
+        return None
+    symbols = make_symbols([*values, "pi"])
+    fixed = {symbols[n]: sp.Float(v, 17) for n, v in values.items() if n not in box}
+    fixed[symbols["pi"]] = sp.pi
+    ranged = [symbols[n] for n in box]
+    out_v: dict[str, tuple[list[list[float]], ...]] = {}
+    methods: dict[str, str] = {}
+    rng = np.random.default_rng(0)
+    points = [{n: float(lo + (hi - lo) * rng.random()) for n, (lo, hi) in box.items()} for _ in range(SAMPLES)]
+    exprs: dict[str, list[list[Any]]] = {}
+
+    def matrices(node: Any, path: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if not (k == "parameters" and path == ""):
+                    matrices(v, f"{path}.{k}" if path else str(k))
+        elif isinstance(node, list):
+            if node and all(isinstance(r, list) for r in node):
+                if any(isinstance(v, str) for r in node for v in r):
+                    exprs[path] = [[parse_expression(v, f"{path}[{i}][{j}]", symbols).subs(fixed)
+                                    if isinstance(v, str) else sp.Float(v, 17) for j, v in enumerate(r)]
+                                   for i, r in enumerate(node)]
+            else:
+                for i, v in enumerate(node):
+                    matrices(v, f"{path}[{i}]")
+
+    matrices(dict(data), "")
+    for path, mat in exprs.items():
+        dep = {s for r in mat for e in r for s in e.free_symbols if s in ranged}
+        if not dep:
+            continue
+        if not re.match(r"^modes\[[0-9]+\]\.[ABFG]$", path):
+            raise SpecError(path, "a ranged parameter here (a jump map or a given matrix) is not supported over a "
+                            "range; write this matrix at fixed values, or sweep (certgen sweep)")
+        affine: set[Any] = set()
+        intervals: list[tuple[int, int, Interval]] = []
+        for i, r in enumerate(mat):
+            for j, e in enumerate(r):
+                es = {s for s in e.free_symbols if s in ranged}
+                if not es:
+                    continue
+                if e.is_polynomial(*es) and all(sp.degree(e, s) <= 1 for s in es):
+                    affine |= es
+                    continue
+                iv = enclose(e, {s: Interval(box[s.name][0], box[s.name][1]) for s in es})
+                if not iv.bounded:
+                    raise SpecError(f"{path}[{i}][{j}]", f"{e} is unbounded over the parameter box "
+                                    f"({_shown_box(box)}); narrow the range")
+                intervals.append((i, j, iv))
+        avars = sorted(affine, key=lambda s: s.name)
+        count = 2 ** (len(avars) + len(intervals))
+        if count > MAX_VERTICES:
+            raise SpecError(path, f"{count} vertex matrices over the box (at most {MAX_VERTICES}); fewer ranged "
+                            "parameters in this matrix")
+        verts = []
+        for corner in itertools.product(*[(box[s.name][0], box[s.name][1]) for s in avars]):
+            at = dict(zip(avars, corner, strict=True))
+            for ends in itertools.product(*[(iv.lo, iv.hi) for _, _, iv in intervals]):
+                over = {(i, j): v for (i, j, _), v in zip(intervals, ends, strict=True)}
+                verts.append([[over[(i, j)] if (i, j) in over else float(e.subs(at).evalf(17))
+                               for j, e in enumerate(r)] for i, r in enumerate(mat)])
+        out_v[path] = tuple(verts)
+        methods[path] = (f"the {len(verts)} matrices at the box's vertices" if not intervals else
+                         f"{len(verts)} matrices: box vertices x interval end points of {len(intervals)} entries "
+                         "not multi-affine in the parameters")
+    for i in {int(re.match(r"^modes\[([0-9]+)\]", p).group(1)) for p in out_v}:  # type: ignore[union-attr]
+        combos = 1
+        for k in "ABFG":
+            combos *= len(out_v.get(f"modes[{i}].{k}", ((),)))
+        if combos > MAX_COMBINATIONS:
+            raise SpecError(f"modes[{i}]", f"{combos} vertex combinations (A, B, F, G) (at most {MAX_COMBINATIONS})")
+    samples = []
+    for pt in points:
+        at = {symbols[n]: v for n, v in pt.items()}
+        samples.append({path: [[float(e.subs(at).evalf(17)) for e in r] for r in mat] for path, mat in exprs.items()
+                        if path in out_v})
+    return Family(box, out_v, methods, tuple(points), tuple(samples))
+
+
+def refuse_range(data: Mapping[str, Any]) -> None:
+    """Raise the SpecError of a sampled-data spec analysed over its declared ranges (not implemented)."""
+    box = parameter_ranges(data)
+    if box and data.get("kind") != "cascade":
+        raise SpecError(f"parameters.{next(iter(box))}.range", "a certificate over a parameter range is implemented "
+                        "for cascade specs; for this sampled-data loop sweep the values (certgen sweep) or drop the "
+                        "range")
+
+
+def _shown_box(box: Mapping[str, tuple[float, float]]) -> str:
+    return ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in box.items())
+
+
+__all__ = ["MAX_PARAMETERS", "Family", "family", "parameter_ranges", "parameter_values", "refuse_range",
+           "substitute", "with_values"]
