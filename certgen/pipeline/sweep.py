@@ -61,6 +61,9 @@ class Sweep:
     spec_name: str
     axes: tuple[Axis, ...]
     rows: tuple[Row, ...]
+    units: tuple[tuple[str, str], ...] = ()  # (parameter, unit) of the swept parameters that declare one
+    box: tuple[tuple[str, float, float], ...] = ()  # the declared ranges of the swept parameters
+    time_unit: str | None = None
 
     @property
     def code(self) -> ExitCode:
@@ -237,7 +240,12 @@ def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path 
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    return Sweep(base.spec.name, axes, tuple(results[i] for i in range(len(grid))))
+    block = base.yaml.data.get("parameters") or {}
+    units = tuple((n, str(block[n]["unit"])) for n in names if isinstance(block.get(n), dict) and block[n].get("unit"))
+    box = tuple((n, float(block[n]["range"][0]), float(block[n]["range"][1])) for n in names
+                if isinstance(block.get(n), dict) and block[n].get("range"))
+    time_unit = base.spec.units.time if base.spec.units is not None else None
+    return Sweep(base.spec.name, axes, tuple(results[i] for i in range(len(grid))), units, box, time_unit)
 
 
 COLUMNS = ("outcome", "tau_a_bound", "rate", "chi_bar", "gain", "cached", "detail")

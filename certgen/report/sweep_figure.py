@@ -23,6 +23,13 @@ def write_figure(sweep: Any, stem: Path) -> list[Path]:
     axes = sweep.axes
     if len(axes) not in (1, 2):
         return []
+    units = dict(sweep.units)
+    box = {n: (lo, hi) for n, lo, hi in sweep.box}
+    tu = f" ({sweep.time_unit})" if sweep.time_unit else ""
+
+    def label(name: str) -> str:
+        return f"{name} ({units[name]})" if name in units else name
+
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     ok = [r.outcome == "certified" and r.tau_a_bound is not None for r in sweep.rows]
     if len(axes) == 1:
@@ -37,8 +44,10 @@ def write_figure(sweep: Any, stem: Path) -> list[Path]:
         if bad:
             top = max((g[1] for g in good), default=1.0)
             ax.plot(bad, [top] * len(bad), "x", color="#c0392b", ms=7, label="not certified")
-        ax.set_xlabel(axes[0].name)
-        ax.set_ylabel("tau_a bound")
+        if axes[0].name in box:
+            ax.axvspan(*box[axes[0].name], color="#f0c419", alpha=0.15, label="declared range")
+        ax.set_xlabel(label(axes[0].name))
+        ax.set_ylabel(f"certified tau_a bound{tu}")
         ax.legend(loc="best")
     else:
         nx, ny = len(axes[0].values), len(axes[1].values)
@@ -49,16 +58,20 @@ def write_figure(sweep: Any, stem: Path) -> list[Path]:
                 z[j, i] = math.log10(r.tau_a_bound)
         gx, gy = np.array(axes[0].values), np.array(axes[1].values)
         mesh = ax.pcolormesh(gx, gy, np.ma.masked_invalid(z), shading="nearest", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label="log10 tau_a bound")
+        fig.colorbar(mesh, ax=ax, label=f"log10 certified tau_a bound{tu}")
         nan = np.isnan(z)
         if nan.any():
             ax.pcolor(gx, gy, np.ma.masked_where(~nan, np.ones_like(z)), shading="nearest", cmap="Greys",
                       vmin=0, vmax=3, hatch="xx", alpha=0.6)
             ax.plot([], [], "s", color="#bbbbbb", label="not certified")
+        if axes[0].name in box and axes[1].name in box:
+            (x0, x1), (y0, y1) = box[axes[0].name], box[axes[1].name]
+            ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="#f0c419", lw=2, label="declared range")
+        if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper right")
-        ax.set_xlabel(axes[0].name)
-        ax.set_ylabel(axes[1].name)
-    ax.set_title(f"{sweep.spec_name}: certificate over the sweep")
+        ax.set_xlabel(label(axes[0].name))
+        ax.set_ylabel(label(axes[1].name))
+    ax.set_title(f"{sweep.spec_name}: the certificate of each point")
     out = []
     for ext in ("png", "svg"):
         path = stem.with_suffix(f".{ext}")
