@@ -9,6 +9,9 @@ Rows (median over repeats, with min and max):
   cascade (benchmarks/generate.py) against Clarabel's own ``solve_time`` for the very same SDPs
   (recorded by wrapping ``certgen.design.lyapunov._solve``); the fixed-Q path (``lyapunov``) against
   ``scipy.linalg.solve_continuous_lyapunov`` on the same matrices.
+* speed (issue #16): the default and ``--no-compare`` analyze of the demo (median of 5) against the import
+  floor, ``validate specs/`` and a 25-point ``sweep`` with ``--jobs 2`` against ``--jobs 1``, and the paper's
+  ``simulate`` over 30 s.
 * grid checks: points per second of ``certgen.check.cascade.grid_evaluate`` against a chunked plain-numpy
   evaluation of the same inequality, for the V_p decrease inequality of a mode and the paper's
   nonlinear mode 2 (x1' = x2 + 0.25|x1|, x2' = sat(x1) + u, u = -sat(x1) - 2 x1 - 2 x2).
@@ -146,6 +149,46 @@ def startup_rows(reps: int) -> list[Row]:
     rows.append(Row("start-up", f"certgen analyze --no-compare {Path(DEMO).name}",
                     repeat(lambda: wall([CERTGEN, "analyze", "--no-compare", DEMO]), max(3, reps // 2)),
                     "import cvxpy, sympy, casadi", imports, "s", "20k points per grid check"))
+    return rows
+
+
+# ------------------------------------------------------------------------------- speed (issue #16)
+
+FAMILY = "specs/msd_family.yaml"
+
+
+def speed_rows(reps: int) -> list[Row]:
+    """The issue-16 rows, each median of ``reps`` whole-process runs (outside the start-up rows' budget, which
+    would cut a 25 s command to one run): the default and --no-compare analyze of the demo against the import
+    floor, validate of specs/ with two jobs against one, a 25-point sweep with two jobs against one (fresh
+    caches, so every point is computed), and the paper's simulate over 30 s."""
+    progress("speed rows")
+
+    def med(cmd: list[str], n: int = reps) -> Stat:
+        return Stat.of([wall(cmd) for _ in range(n)])
+
+    def sweep(jobs: int) -> float:
+        with tempfile.TemporaryDirectory(prefix="certgen-sweep-") as d:
+            return wall([CERTGEN, "sweep", FAMILY, "--param", "k=1.5:3:5", "--param", "c=1.5:2.5:5",
+                         "--jobs", str(jobs), "-o", d])
+
+    imports = med([PY, "-c", "import cvxpy, sympy, casadi, numpy, scipy.linalg"])
+    floor = "import cvxpy, sympy, casadi, numpy, scipy.linalg"
+    rows = [
+        Row("speed", f"certgen analyze {Path(DEMO).name} (default)", med([CERTGEN, "analyze", DEMO]), floor,
+            imports, "s", "with the comparisons, the fixed-rate rule search and the periodic baseline"),
+        Row("speed", f"certgen analyze --no-compare {Path(DEMO).name}",
+            med([CERTGEN, "analyze", "--no-compare", DEMO]), floor, imports, "s", "the certificate alone"),
+        Row("speed", "certgen validate specs/ --jobs 2", med([CERTGEN, "validate", "specs/", "--jobs", "2"]),
+            "the same with --jobs 1", med([CERTGEN, "validate", "specs/", "--jobs", "1"]), "s",
+            "target <= 0.6x; same output bytes (tests/test_validate.py)"),
+        Row("speed", "certgen sweep msd_family.yaml, 5 x 5 points, --jobs 2",
+            Stat.of([sweep(2) for _ in range(max(1, reps // 2))]), "the same with --jobs 1",
+            Stat.of([sweep(1) for _ in range(max(1, reps // 2))]), "s", "fresh caches; same table bytes"),
+        Row("speed", "certgen simulate zhang_tanwani_2019.yaml --objective max-decay --t-final 30 --x0 1,1",
+            med([CERTGEN, "simulate", DEMO, "--objective", "max-decay", "--t-final", "30", "--x0", "1,1"]),
+            floor, imports, "s", "analysis (no comparisons) and the 30 s simulation"),
+    ]
     return rows
 
 
@@ -520,6 +563,7 @@ def main() -> None:
         rows = startup_rows(3 if args.quick else 7)
         rows += lmi_rows(sizes, lyap, Path(tmp))
         rows += grid_rows(3 if args.quick else 5)
+        rows += speed_rows(1 if args.quick else 5)
         if job is not None:
             rows.insert(3 + len(sizes), finish_lmi_job(job, 50, 2))
     elapsed = time.perf_counter() - t0

@@ -238,3 +238,42 @@ def test_robust_certificate_verifies_and_a_sampled_loop_with_a_range_is_refused(
     # the same loop swept: each point is analysed at fixed values (g unused by the matrices: one bound)
     sweep = run_sweep(bad, [Axis("g", (0.5, 2.0))], None, points=500)
     assert [r.outcome for r in sweep.rows] == ["certified", "certified"]
+
+
+# --- the executor layer: Dask gives the table of the process pool, and survives a dying worker -------------------
+
+@pytest.mark.filterwarnings("ignore")  # distributed's own shutdown and port warnings are not certgen's
+def test_sweep_on_a_dask_local_cluster_gives_the_process_pools_table(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    axes = [Axis("k", (1.5, 2.25, 3.0)), Axis("c", (1.5, 2.5))]
+    pool = run_sweep(FAMILY, axes, tmp_path / "pool", points=500, jobs=2)
+    dask = run_sweep(FAMILY, axes, tmp_path / "dask", points=500, jobs=2, scheduler="local")
+    assert not any(r.cached for r in dask.rows)  # separate caches: a shared one would make this unfailable
+    assert write_csv(pool, tmp_path / "p.csv").read_bytes() == write_csv(dask, tmp_path / "d.csv").read_bytes()
+
+
+@pytest.mark.filterwarnings("ignore")
+def test_a_task_whose_dask_worker_dies_is_recorded_as_crashed_and_the_others_finish() -> None:
+    pytest.importorskip("distributed")
+    import dask
+
+    from certgen.pipeline.executor import CRASHED, map_ordered
+
+    def work(x: int) -> tuple[str, int]:
+        import os
+
+        if x < 0:
+            os._exit(1)  # the worker process dies, as on an out-of-memory kill
+        return ("ok", x * x)
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        out = list(map_ordered(work, [1, -1, 3], jobs=2, scheduler="local",
+                               crashed=lambda t, msg: (CRASHED, t)))
+    assert out == [("ok", 1), (CRASHED, -1), ("ok", 9)]
+
+
+def test_an_unknown_scheduler_is_bad_input(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    res = CliRunner().invoke(app, ["sweep", str(FAMILY), "--param", "k=1.5,3", "-o", str(tmp_path),
+                                   "--scheduler", "udp://nowhere"])
+    assert res.exit_code == 2 and "tcp://HOST:PORT" in res.output, res.output

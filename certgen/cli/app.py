@@ -205,6 +205,9 @@ def sweep(
                                           "at every point (slower).")] = False,
     jobs: Annotated[int | None, typer.Option("--jobs", min=1, help="Worker processes (default: the CPUs this "
                                              "process may use); the table is the same for any number.")] = None,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help="Run the points on Dask: 'local' (a "
+                                                  "LocalCluster of --jobs workers) or tcp://HOST:PORT; needs "
+                                                  "certgen[dask]. Same table as the process pool.")] = None,
 ) -> None:
     """Analyze SPEC at every point of a parameter grid: a table (CSV; Parquet with pyarrow) and a figure. Each
     point's certificate holds at its own values only. Exit: the worst point (2 over 3 over 1 over 0)."""
@@ -212,7 +215,7 @@ def sweep(
     from certgen.cli.validate import default_jobs
 
     raise typer.Exit(run_sweep_command(spec, param or [], out, points, compare,
-                                       jobs if jobs is not None else default_jobs()))
+                                       jobs if jobs is not None else default_jobs(), scheduler))
 
 
 @app.command()

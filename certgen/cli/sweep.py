@@ -10,10 +10,11 @@ from certgen.errors import ExitCode, SpecError
 
 
 def run_sweep_command(spec: Path, params: list[str], out: Path | None, points: int, compare: bool,
-                      jobs: int) -> ExitCode:
+                      jobs: int, scheduler: str | None = None) -> ExitCode:
     """Run the sweep, write ``<stem>_sweep.csv`` (and ``.parquet`` with pyarrow), ``<stem>_sweep.png`` and
     ``.svg`` and the point cache into ``out`` (default ``<stem>_sweep/``), print one summary, return the worst
     point's exit code (0 all certified, 1 some not certified, 2 bad input, 3 failure)."""
+    from certgen.pipeline.executor import SchedulerError
     from certgen.pipeline.sweep import parse_axis, run_sweep, write_csv, write_parquet
     from certgen.report import report_stem
     from certgen.report.sweep_figure import write_figure
@@ -24,9 +25,12 @@ def run_sweep_command(spec: Path, params: list[str], out: Path | None, points: i
 
         stem = report_stem(load_spec(spec).spec.name)
         folder = out if out is not None else Path(f"{stem}_sweep")
-        sweep = run_sweep(spec, axes or None, folder / "cache", points, compare, jobs)
+        sweep = run_sweep(spec, axes or None, folder / "cache", points, compare, jobs, scheduler=scheduler)
     except SpecError as exc:
         typer.echo(f"bad input: {exc.render()}", err=True)
+        return ExitCode.SPEC
+    except SchedulerError as exc:
+        typer.echo(f"bad input: {exc}", err=True)
         return ExitCode.SPEC
     folder.mkdir(parents=True, exist_ok=True)
     written = [write_csv(sweep, folder / f"{stem}_sweep.csv")]

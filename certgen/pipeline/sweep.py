@@ -19,13 +19,13 @@ import os
 import re
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from itertools import product
 from pathlib import Path
 from typing import Any
 
 from certgen.errors import ExitCode, SpecError
+from certgen.pipeline.executor import CRASHED, map_ordered
 
 #: at most this many points per sweep (a 31 x 31 map is 961)
 MAX_POINTS = 10_000
@@ -45,7 +45,7 @@ class Row:
     """One point of the sweep: the parameter values and what the analysis found there."""
 
     values: tuple[float, ...]
-    outcome: str  # certified | not-certified | bad-input | failure
+    outcome: str  # certified | not-certified | bad-input | failure | crashed
     tau_a_bound: float | None
     rate: float | None
     chi_bar: float | None
@@ -67,9 +67,10 @@ class Sweep:
 
     @property
     def code(self) -> ExitCode:
-        """0 every point certified, 1 some point not certified, 2 bad input at a point, 3 a failure (worst)."""
+        """0 every point certified, 1 some point not certified, 2 bad input at a point, 3 a failure or a crashed
+        worker (the worst)."""
         codes = {"certified": ExitCode.OK, "not-certified": ExitCode.NOT_CERTIFIED, "bad-input": ExitCode.SPEC,
-                 "failure": ExitCode.FAILURE}
+                 "failure": ExitCode.FAILURE, "crashed": ExitCode.FAILURE}
         return max((codes[r.outcome] for r in self.rows), key=lambda c: c.severity, default=ExitCode.OK)
 
 
@@ -137,16 +138,18 @@ def _row_of(values: tuple[float, ...], cert_json: str | None, outcome: str, deta
                max(gains) if gains else None, reasons[0] if reasons else detail, cached)
 
 
-def _analyze_point(args: tuple[str, tuple[str, ...], tuple[float, ...], int, bool]) -> tuple[str, str | None, str]:
-    """One point, in a worker process: (outcome, certificate JSON or None, message)."""
+def _analyze_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], int, bool]
+                   ) -> tuple[str, str | None, str]:
+    """One point, in a worker process: (outcome, certificate JSON or None, message). The spec comes as its
+    file name and bytes; the point's LoadedSpec has the file's name and sha256, as load_spec_at gives."""
     from certgen.errors import NumericalError
     from certgen.pipeline.api import run_analysis
     from certgen.pipeline.options import Options
-    from certgen.spec.load import load_spec_at
+    from certgen.spec.load import spec_bytes_at
 
-    file, names, values, points, compare = args
+    file, raw, names, values, points, compare = args
     try:
-        loaded = load_spec_at(file, dict(zip(names, values, strict=True)))
+        loaded = spec_bytes_at(raw, file, dict(zip(names, values, strict=True)))
         cert = run_analysis(loaded, Options(points=points, compare=compare)).certificate
     except SpecError as exc:
         return "bad-input", None, exc.render()
@@ -164,8 +167,8 @@ def _store(path: Path, text: str) -> None:
 
 
 def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path | None = None, points: int = 2000,
-              compare: bool = False, jobs: int = 1,
-              progress: Callable[[int, int], None] | None = None) -> Sweep:
+              compare: bool = False, jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+              scheduler: str | None = None) -> Sweep:
     """Analyse ``spec`` at every point of the grid ``axes`` (default: :func:`default_axes`).
 
     Parameters
@@ -182,6 +185,10 @@ def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path 
         Worker processes (1: in this process).
     progress : callable, optional
         Called with (points done, points in all) after each point.
+    scheduler : str, optional
+        ``"local"`` (a Dask LocalCluster of ``jobs`` workers) or ``"tcp://HOST:PORT"``
+        (certgen.pipeline.executor); a point whose worker keeps dying is recorded as ``crashed`` and the sweep
+        goes on (a re-run computes it again: it is not cached).
 
     Raises
     ------
@@ -219,27 +226,18 @@ def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path 
     done = len(results)
     if progress is not None:
         progress(done, len(grid))
-    tasks = [(str(spec), names, tuple(grid[i]), points, compare) for i in todo]
-    outcomes: Iterator[tuple[str, str | None, str]]
-    pool = None
-    if jobs > 1 and len(tasks) > 1:
-        import certgen.pipeline.api  # noqa: F401  (imported before the fork: the workers start with the stack)
-
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)))
-        outcomes = pool.map(_analyze_point, tasks)
-    else:
-        outcomes = map(_analyze_point, tasks)
-    try:
-        for i, (outcome, cert_json, message) in zip(todo, outcomes, strict=True):
-            if cert_json is not None and cache is not None:
-                _store(cache / f"{keys[i]}.json", cert_json)
-            results[i] = _row_of(tuple(grid[i]), cert_json, outcome, message, False)
-            done += 1
-            if progress is not None:
-                progress(done, len(grid))
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+    # the spec's bytes travel with each task, so that a worker on another machine needs no shared file system
+    raw = Path(spec).read_bytes()
+    tasks = [(str(spec), raw, names, tuple(grid[i]), points, compare) for i in todo]
+    outcomes: Iterator[tuple[str, str | None, str]] = map_ordered(
+        _analyze_point, tasks, jobs, scheduler, crashed=lambda _t, msg: (CRASHED, None, msg))
+    for i, (outcome, cert_json, message) in zip(todo, outcomes, strict=True):
+        if cert_json is not None and cache is not None:
+            _store(cache / f"{keys[i]}.json", cert_json)
+        results[i] = _row_of(tuple(grid[i]), cert_json, outcome, message, False)
+        done += 1
+        if progress is not None:
+            progress(done, len(grid))
     block = base.yaml.data.get("parameters") or {}
     units = tuple((n, str(block[n]["unit"])) for n in names if isinstance(block.get(n), dict) and block[n].get("unit"))
     box = tuple((n, float(block[n]["range"][0]), float(block[n]["range"][1])) for n in names

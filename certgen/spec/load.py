@@ -433,12 +433,24 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def load_spec_at(path: str | Path, values: Mapping[str, float]) -> LoadedSpec:
-    """:func:`load_spec` with the parameters set to ``values`` (a sweep point, or the values a certificate
-    records): same file, same sha256 (that of the file), the spec validated at those values."""
+def spec_bytes_at(raw: bytes, file: str, values: Mapping[str, float]) -> LoadedSpec:
+    """:func:`load_spec_at` from the spec file's bytes (a worker without the file): the same spec, sha256 and
+    errors."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError("", f"spec is not UTF-8 text (byte {exc.start})", file) from exc
+    if len(raw) > MAX_BYTES:
+        raise SpecError("", f"spec is {len(raw)} bytes; at most {MAX_BYTES} allowed", file)
+    yaml = load_yaml(text, file)
+    loaded = LoadedSpec(spec=validate_data(yaml.data, file, yaml), file=file,
+                        sha256=hashlib.sha256(raw).hexdigest(), yaml=yaml)
+    return _at(loaded, values)
+
+
+def _at(loaded: LoadedSpec, values: Mapping[str, float]) -> LoadedSpec:
     from certgen.spec.parameters import with_values
 
-    loaded = load_spec(path)
     if not values:
         return loaded
     try:
@@ -447,6 +459,13 @@ def load_spec_at(path: str | Path, values: Mapping[str, float]) -> LoadedSpec:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
     spec = validate_data(data, loaded.file, loaded.yaml)
     return LoadedSpec(spec=spec, file=loaded.file, sha256=loaded.sha256, yaml=loaded.yaml, fixed_point=True)
+
+
+def load_spec_at(path: str | Path, values: Mapping[str, float]) -> LoadedSpec:
+    """:func:`load_spec` with the parameters set to ``values`` (a sweep point, or the values a certificate
+    records): same file, same sha256 (that of the file), the spec validated at those values, every range
+    dropped (one point of the family)."""
+    return _at(load_spec(path), values)
 
 
 def load_data(data: Mapping[str, Any] | Spec, name: str = "<dict>") -> LoadedSpec:
