@@ -277,3 +277,46 @@ def test_an_unknown_scheduler_is_bad_input(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["sweep", str(FAMILY), "--param", "k=1.5,3", "-o", str(tmp_path),
                                    "--scheduler", "udp://nowhere"])
     assert res.exit_code == 2 and "tcp://HOST:PORT" in res.output, res.output
+
+
+def test_verify_refuses_a_certificate_whose_box_was_widened(tmp_path: Path) -> None:
+    """The box is the claim's scope: widening it by hand (c down to an anti-damped -5) must not verify."""
+    cert = _cert(FAMILY)
+    data = json.loads(cert.to_json())
+    data["parameter_box"] = {"k": [0.0, 100.0], "c": [-5.0, 2.5]}
+    path = tmp_path / "wide.json"
+    path.write_text(json.dumps(data))
+    res = CliRunner().invoke(app, ["verify", str(path), str(FAMILY)])
+    assert res.exit_code == 2 and "claims the parameter box" in res.output, res.output
+    # and a point's certificate (no box) is not the family's claim either, nor the family's a point's
+    point = _cert(FAMILY, k=2.0, c=2.0)
+    data = json.loads(point.to_json())
+    data["parameters"] = {"m": 1.0, "k": 2.0, "c": 2.0}
+    data.pop("parameter_box")
+    path.write_text(json.dumps(data))
+    assert CliRunner().invoke(app, ["verify", str(path), str(FAMILY)]).exit_code == 0
+
+
+@pytest.mark.parametrize(("entry", "words"), [("-sqrt(th + 1)", "non-integer power"),
+                                              ("-1/th", "unbounded over the parameter box")])
+def test_entries_that_cannot_be_enclosed_over_the_box_are_refused_with_their_path(tmp_path: Path, entry: str,
+                                                                                   words: str) -> None:
+    spec = _write(tmp_path, "enc", PARAMETRIC.format(name="enc", m=1.0, th=0.5, damping=entry))
+    with pytest.raises(SpecError) as exc:
+        load_spec(spec)
+    assert exc.value.path == "modes[0].A[1][1]" and words in str(exc.value), str(exc.value)
+    # the same family is still swept point by point
+    sweep = run_sweep(spec, [Axis("th", (0.5, 1.0))], None, points=500)
+    assert [r.outcome for r in sweep.rows] == ["certified", "certified"]
+
+
+def test_a_ranged_parameter_in_a_jump_map_is_refused_over_the_box_but_swept(tmp_path: Path) -> None:
+    text = PARAMETRIC.format(name="jmp", m=1.0, th=0.5, damping="-0.6/m") + (
+        "jumps:\n  - {J: [[1.0, 0.0], [0.0, \"th\"]]}\n")
+    spec = _write(tmp_path, "jmp", text)
+    with pytest.raises(SpecError) as exc:
+        load_spec(spec)
+    assert exc.value.path == "jumps[0].J" and "not supported over a range" in str(exc.value)
+    sweep = run_sweep(spec, [Axis("th", (0.5, 0.9))], None, points=500)
+    assert [r.outcome for r in sweep.rows] == ["certified", "certified"]
+    assert sweep.rows[0].tau_a_bound != sweep.rows[1].tau_a_bound  # the jump's th is used at each point

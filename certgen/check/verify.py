@@ -264,9 +264,15 @@ class _Checker:
                                      mc, mode, mc.a_p, mc.gamma_p)
                 self.add("V_o', V_c' inequalities with a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
                          "informational constants of a nonlinear mode; the bound uses a_p, gamma_p")
-                self.add("the true vector field lies in the enclosure", where, "passed", "float",
-                         "enclosure recomputed from the spec by interval arithmetic (round to nearest, widened by 4 "
-                         "ulps); not proved")
+                if mode.samples is not None:
+                    self.add("every member of the parameter box lies in the hull of the vertices", where, "passed",
+                             "float", "vertices recomputed from the spec: box vertices for entries multi-affine in "
+                             "the ranged parameters, interval end points (round to nearest) for the others "
+                             "(docs/derivations.md §11); not proved")
+                else:
+                    self.add("the true vector field lies in the enclosure", where, "passed", "float",
+                             "enclosure recomputed from the spec by interval arithmetic (round to nearest, widened "
+                             "by 4 ulps); not proved")
                 continue
             A, B, F, G = (X.frac(m) for m in (mode.A, mode.B, mode.F, mode.G))
             self.q_claims(mc, Pc, Po, A, F)
@@ -755,6 +761,12 @@ def load_inputs(cert_path: Path, spec_path: Path) -> tuple[Certificate, LoadedSp
                   else load_spec(spec_path))
     except SpecError as exc:
         raise VerifyInputError(f"spec error: {exc.render()}") from None
+    declared = None if loaded.family is None else {n: [lo, hi] for n, (lo, hi) in loaded.family.box.items()}
+    if cert.parameter_box != declared:
+        # the box is the claim's scope: a box widened by hand (or a point's certificate passed off as the
+        # family's) would otherwise verify at vertices that were never its own
+        raise VerifyInputError(f"certificate {cert_path} claims the parameter box {cert.parameter_box}, but the spec "
+                               f"{spec_path} declares {declared}: the certificate is not the spec's claim")
     if cert.spec.sha256 != loaded.sha256:
         raise VerifyInputError(f"certificate {cert_path} is for another spec: its spec sha256 is "
                                f"{cert.spec.sha256}, {spec_path} has {loaded.sha256} (spec {cert.spec.name!r} at "

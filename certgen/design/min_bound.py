@@ -183,11 +183,17 @@ def _min_chi_index(feasible: Feasible, a: float, grid: _ChiGrid, guess: int | No
     Without a guess this is the plain bisection (chi = 1 first, then the top, then halving). With a guess (the
     answer at a nearby rate) it probes the guess and gallops away from it by doubling steps until the answer
     is bracketed, then bisects the bracket: the same index under monotone feasibility, in about
-    2 log2|k - guess| + 2 solves instead of the bisection's steps + 2."""
-    def ok(k: int) -> bool:
-        return feasible(a, math.exp(grid.value(k)))
+    2 log2|k - guess| + 2 solves instead of the bisection's steps + 2. An infeasible guess is followed by the
+    top of the grid, as in the plain bisection, so that a rate with no feasible chi costs two solves, not a
+    gallop; no index is solved twice."""
+    seen: dict[int, bool] = {}
 
-    if guess is None:
+    def ok(k: int) -> bool:
+        if k not in seen:
+            seen[k] = feasible(a, math.exp(grid.value(k)))
+        return seen[k]
+
+    if guess is None or guess == 0:
         if ok(0):
             return 0
         if not ok(grid.top):
@@ -206,14 +212,14 @@ def _min_chi_index(feasible: Feasible, a: float, grid: _ChiGrid, guess: int | No
                 lo = k
                 break
     else:
-        lo, step = guess, 1
-        while True:
-            k = min(lo + step, grid.top)
+        if not ok(grid.top):
+            return None
+        lo, step, hi = guess, 1, grid.top
+        while lo + step < grid.top:
+            k = lo + step
             if ok(k):
                 hi = k
                 break
-            if k == grid.top:
-                return None
             lo, step = k, 2 * step
     while hi - lo > 1:
         # the bisection node between lo and hi: the grid index with the most trailing zeros in (lo, hi)

@@ -238,7 +238,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     known = [b.tau_a_bound for b in bounds if b.tau_a_bound is not None]
     t_max = max(known + [1.0]) * 2
     progress.stage("periodic lower bound")
-    lower = periodic_lower_bound(model, t_max, simulate=options.compare, key=loaded.sha256)
+    lower = periodic_lower_bound(model, t_max, simulate=options.compare, key=loaded.key)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], sb.a, sampled=False)
     if options.compare:

@@ -139,7 +139,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
             out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=None, status="error",
                                   detail=str(exc)))
     known = [b.tau_a_bound for b in out if b.tau_a_bound is not None]
-    lower = periodic_lower_bound(model, 2 * max(known + [1.0]), simulate=compare, key=loaded.sha256)
+    lower = periodic_lower_bound(model, 2 * max(known + [1.0]), simulate=compare, key=loaded.key)
     return out, lower
 
 

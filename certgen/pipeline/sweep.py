@@ -197,7 +197,9 @@ def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path 
     """
     from certgen.spec.load import load_spec
 
-    base = load_spec(spec)  # the spec itself must load (at its own values) before any point runs
+    # the spec itself must load (at its own values) before any point runs; its box is not needed here (and a
+    # family that cannot be certified as a box, with a ranged jump map, can still be swept)
+    base = load_spec(spec, with_family=False)
     declared = set(base.yaml.data.get("parameters") or {})
     axes = tuple(axes) if axes else default_axes(base.yaml.data)
     for ax in axes:

@@ -333,7 +333,9 @@ def _system(cert: Certificate, model: Model | None, spec: Spec | None) -> System
     else:
         for m in model.modes:
             mats = [matrix_view(s, M) for s, M in (("A_p", m.A), ("B_p", m.B), ("F_p", m.F), ("G_p", m.G))]
-            modes.append(ModeSystem(m.name, m.name in certified, _lines(mats)))
+            note = ("at the nominal parameter values; the certificate covers every value in the parameter box "
+                    f"({len(m.vertices('A'))} vertex matrices of A_p)" if m.samples is not None else "")
+            modes.append(ModeSystem(m.name, m.name in certified, _lines(mats), note=note))
     jumps = tuple(
         JumpView(f"{p}->{q}", _lines([matrix_view("J", j.J), matrix_view("E", j.E)]))
         for (p, q), j in sorted(model.jumps.items()) if not j.identity)

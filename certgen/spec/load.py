@@ -27,6 +27,14 @@ class LoadedSpec:
     #: one point of the family (load_spec_at): the parameters at fixed values, any range ignored
     fixed_point: bool = False
 
+    @property
+    def key(self) -> str:
+        """A memo key for what was analysed: the file's sha256, with the parameter values of a fixed point (the
+        points of a sweep share the file)."""
+        if not self.fixed_point or not self.spec.parameters:
+            return self.sha256
+        return self.sha256 + ";" + ",".join(f"{n}={p.value!r}" for n, p in sorted(self.spec.parameters.items()))
+
 
 def _loc_to_path(loc: tuple[Any, ...]) -> str:
     out = ""
@@ -124,7 +132,7 @@ def validate_data(data: Any, file: str, yaml: LoadedYaml | None = None) -> Spec:
     return spec
 
 
-def load_spec(path: str | Path) -> LoadedSpec:
+def load_spec(path: str | Path, with_family: bool = True) -> LoadedSpec:
     """Read and validate a spec file.
 
     Raises
@@ -150,7 +158,7 @@ def load_spec(path: str | Path) -> LoadedSpec:
     yaml = load_yaml(text, file)
     spec = validate_data(yaml.data, file, yaml)
     return LoadedSpec(spec=spec, file=file, sha256=hashlib.sha256(raw).hexdigest(), yaml=yaml,
-                      family=_family(yaml.data, file, yaml))
+                      family=_family(yaml.data, file, yaml) if with_family else None)
 
 
 def _family(data: Any, file: str, yaml: LoadedYaml | None) -> Family | None:
@@ -465,7 +473,7 @@ def load_spec_at(path: str | Path, values: Mapping[str, float]) -> LoadedSpec:
     """:func:`load_spec` with the parameters set to ``values`` (a sweep point, or the values a certificate
     records): same file, same sha256 (that of the file), the spec validated at those values, every range
     dropped (one point of the family)."""
-    return _at(load_spec(path), values)
+    return _at(load_spec(path, with_family=False), values)
 
 
 def load_data(data: Mapping[str, Any] | Spec, name: str = "<dict>") -> LoadedSpec:

@@ -237,7 +237,16 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
                 if e.is_polynomial(*es) and all(sp.degree(e, s) <= 1 for s in es):
                     affine |= es
                     continue
-                iv = enclose(e, {s: Interval(box[s.name][0], box[s.name][1]) for s in es})
+                if any(isinstance(q, sp.Pow) and not q.exp.is_integer for q in sp.preorder_traversal(e)):
+                    # the enclosure would clip a square root's argument at 0: the matrix may not even be real
+                    raise SpecError(f"{path}[{i}][{j}]", f"{e} has a non-integer power of a ranged parameter; over a "
+                                    "range only polynomials, quotients and the whitelisted functions other than "
+                                    "sqrt are enclosed: use a parameter for the root, or sweep the values")
+                try:
+                    iv = enclose(e, {s: Interval(box[s.name][0], box[s.name][1]) for s in es})
+                except (ValueError, ArithmeticError) as exc:
+                    raise SpecError(f"{path}[{i}][{j}]", f"{e} cannot be enclosed over the parameter box "
+                                    f"({_shown_box(box)}): {exc}") from None
                 if not iv.bounded:
                     raise SpecError(f"{path}[{i}][{j}]", f"{e} is unbounded over the parameter box "
                                     f"({_shown_box(box)}); narrow the range")
