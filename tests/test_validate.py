@@ -343,3 +343,20 @@ def test_jobs_give_the_same_lines_and_junit_in_the_same_order(tmp_path: Path) ->
         outs[jobs] = (res.output, re.sub(r'time="[0-9.]+"', 'time=""', junit.read_text()))
     assert outs["1"] == outs["2"]
     assert [line.split()[1] for line in outs["1"][0].splitlines()] == specs
+
+
+@pytest.mark.filterwarnings("ignore")  # distributed's own shutdown and port warnings are not certgen's
+def test_validate_on_a_dask_local_cluster_prints_what_the_process_pool_prints(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    specs = [str(SPECS / "cascade_jumps.yaml"), str(SPECS / "dwell_pair_2.yaml"), str(BAD / "empty_file.yaml")]
+    one = CliRunner().invoke(app, ["validate", *specs, "--points", "500", "--jobs", "1",
+                                   "--junit", str(tmp_path / "1.xml")])
+    dask = CliRunner().invoke(app, ["validate", *specs, "--points", "500", "--jobs", "2", "--scheduler", "local",
+                                    "--junit", str(tmp_path / "2.xml")])
+    assert one.exit_code == dask.exit_code == 2
+    assert one.stdout == dask.stdout
+
+    def cases(p: Path) -> list[tuple[str | None, list[str]]]:
+        return [(c.get("name"), [x.tag for x in c]) for c in ET.parse(p).getroot().iter("testcase")]
+
+    assert cases(tmp_path / "1.xml") == cases(tmp_path / "2.xml")

@@ -184,12 +184,15 @@ def validate(
                                           "(slower; the verdict and bound do not depend on them).")] = False,
     update_baseline: Annotated[bool, typer.Option("--update-baseline", help="After comparing, store each new "
                                                   "certificate in --baseline DIR (atomically).")] = False,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help="Run the analyses on Dask: 'local' (a "
+                                                  "LocalCluster of --jobs workers) or tcp://HOST:PORT; needs "
+                                                  "certgen[dask]. Same output.")] = None,
 ) -> None:
     """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
     from certgen.cli.validate import default_jobs, run_validate
 
     raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare,
-                                  jobs if jobs is not None else default_jobs(), update_baseline))
+                                  jobs if jobs is not None else default_jobs(), update_baseline, scheduler))
 
 
 @app.command()

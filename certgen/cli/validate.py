@@ -179,7 +179,7 @@ def _store(path: Path, text: str) -> None:
 
 def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
                  baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False,
-                 jobs: int = 1, update_baseline: bool = False) -> ExitCode:
+                 jobs: int = 1, update_baseline: bool = False, scheduler: str | None = None) -> ExitCode:
     """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0).
 
     Parameters
@@ -203,6 +203,9 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     update_baseline:
         After comparing, store each new certificate as ``baseline/<stem>.json`` (written atomically: a
         temporary file, then a rename), so that the next run compares against this one.
+    scheduler:
+        ``"local"`` or ``"tcp://HOST:PORT"``: run the analyses on Dask (certgen.pipeline.executor) instead of
+        the process pool; the output is the same. A spec whose worker keeps dying is a failure (code 3).
     """
     if fmt not in ("text", "github"):
         typer.echo(f"validate: --format takes text or github (got {fmt!r})", err=True)
@@ -224,7 +227,24 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     total = 0.0
     tasks = [(str(f), points, compare) for f in files]
     pool = None
-    if jobs > 1 and len(files) > 1:
+    outcomes: Iterator[tuple[RunResult, float]]
+    if scheduler is not None:
+        from certgen.pipeline.executor import SchedulerError, map_ordered
+
+        # longest first here too; the lines still come out in file order, once every analysis is back
+        order = sorted(range(len(tasks)), key=lambda i: -_cost_guess(tasks[i][0]))
+        got: dict[int, tuple[RunResult, float]] = {}
+        try:
+            results = map_ordered(_analyze_one, [tasks[i] for i in order], jobs, scheduler,
+                                  crashed=lambda t, msg: (RunResult(ExitCode.FAILURE, None,
+                                                                    f"failure: {t[0]}: crashed: {msg}"), 0.0))
+            for i, r in zip(order, results, strict=True):
+                got[i] = r
+        except SchedulerError as exc:
+            typer.echo(f"validate: {exc}", err=True)
+            return ExitCode.SPEC
+        outcomes = (got[i] for i in range(len(tasks)))
+    elif jobs > 1 and len(files) > 1:
         # the stack is imported once here, before the workers fork, so that each worker starts with it (about
         # 1.5 s of imports per worker otherwise); nothing has run yet, so no lock is held across the fork
         import casadi  # noqa: F401
@@ -239,8 +259,8 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         # longest first (a guess from the file: the slow analyses are the sampled and the nonlinear ones), so
         # that the slowest spec does not start last and run alone; results are read back in file order
         futures = {t[0]: pool.submit(_analyze_one, t) for t in sorted(tasks, key=lambda t: -_cost_guess(t[0]))}
-        outcomes: Iterator[tuple[RunResult, float]] = (futures[t[0]].result() for t in tasks)
-    else:
+        outcomes = (futures[t[0]].result() for t in tasks)
+    elif scheduler is None:
         outcomes = map(_analyze_one, tasks)
     for f, (res, elapsed) in zip(files, outcomes, strict=True):
         total += elapsed
