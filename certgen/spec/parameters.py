@@ -3,15 +3,16 @@
 A matrix entry may be an expression of the parameters and ``pi`` instead of a number (``"-k/m"``). It is parsed
 by the whitelist parser (certgen.spec.expr: no eval, only declared names and whitelisted functions) and
 evaluated at the parameters' values before the spec is validated, so every later stage sees plain numbers and
-the certificate is the certificate of those values. ``range`` declares the family that ``certgen sweep``
-maps; a certificate covers the values it was computed at only (``parameters`` in its JSON), never the range.
+the certificate is the certificate of those values (``parameters`` in its JSON). ``range`` declares a family:
+a cascade spec is then certified over the whole box (:func:`family`, ``parameter_box`` in the JSON,
+docs/derivations.md §11); ``certgen sweep`` certifies its points one by one, each at fixed values.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -123,14 +124,24 @@ def substitute(data: Mapping[str, Any], values: Mapping[str, float]) -> dict[str
             raise SpecError(path, f"{text!r} is not a finite real number at {_shown(values)} (it is {val})")
         return float(val)
 
+    def evaluate(path: str, rows: list[list[Any]]) -> list[list[Any]]:
+        return [[entry(v, f"{path}[{i}][{j}]") if isinstance(v, str) else v for j, v in enumerate(row)]
+                for i, row in enumerate(rows)]
+
+    return map_matrices(data, evaluate)
+
+
+def map_matrices(data: Mapping[str, Any], fn: Callable[[str, list[list[Any]]], list[list[Any]]]) -> dict[str, Any]:
+    """A copy of the spec data with every matrix (a list of lists) that has a string entry replaced by
+    ``fn(yaml_path, matrix)``; the top-level ``parameters`` block is left alone. The one walk both
+    :func:`substitute` and :func:`family` use."""
     def walk(node: Any, path: str) -> Any:
         if isinstance(node, dict):
             return {k: (v if k == "parameters" and path == "" else walk(v, f"{path}.{k}" if path else str(k)))
                     for k, v in node.items()}
         if isinstance(node, list):
             if node and all(isinstance(r, list) for r in node):  # a matrix: its string entries are expressions
-                return [[entry(v, f"{path}[{i}][{j}]") if isinstance(v, str) else v for j, v in enumerate(row)]
-                        for i, row in enumerate(node)]
+                return fn(path, node) if any(isinstance(v, str) for r in node for v in r) else node
             return [walk(v, f"{path}[{i}]") for i, v in enumerate(node)]
         return node
 
@@ -178,8 +189,10 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
     Raises
     ------
     SpecError
-        A range on a sampled-data spec, a ranged parameter in a jump map or a given matrix, an entry that is
-        unbounded over the box, or more vertices than MAX_VERTICES / MAX_COMBINATIONS.
+        A ranged parameter in a jump map or a given matrix, a non-integer power of a ranged parameter, an entry
+        that cannot be enclosed or is unbounded over the box, or more vertices than MAX_VERTICES /
+        MAX_COMBINATIONS. (A sampled-data spec with ranges gets None here and :func:`refuse_range` when it is
+        analysed.)
     """
     import itertools
 
@@ -204,22 +217,13 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
     points = [{n: float(lo + (hi - lo) * rng.random()) for n, (lo, hi) in box.items()} for _ in range(SAMPLES)]
     exprs: dict[str, list[list[Any]]] = {}
 
-    def matrices(node: Any, path: str) -> None:
-        if isinstance(node, dict):
-            for k, v in node.items():
-                if not (k == "parameters" and path == ""):
-                    matrices(v, f"{path}.{k}" if path else str(k))
-        elif isinstance(node, list):
-            if node and all(isinstance(r, list) for r in node):
-                if any(isinstance(v, str) for r in node for v in r):
-                    exprs[path] = [[parse_expression(v, f"{path}[{i}][{j}]", symbols).subs(fixed)
-                                    if isinstance(v, str) else sp.Float(v, 17) for j, v in enumerate(r)]
-                                   for i, r in enumerate(node)]
-            else:
-                for i, v in enumerate(node):
-                    matrices(v, f"{path}[{i}]")
+    def parse(path: str, rows: list[list[Any]]) -> list[list[Any]]:
+        exprs[path] = [[parse_expression(v, f"{path}[{i}][{j}]", symbols).subs(fixed)
+                        if isinstance(v, str) else sp.Float(v, 17) for j, v in enumerate(r)]
+                       for i, r in enumerate(rows)]
+        return rows
 
-    matrices(dict(data), "")
+    map_matrices(data, parse)
     for path, mat in exprs.items():
         dep = {s for r in mat for e in r for s in e.free_symbols if s in ranged}
         if not dep:
@@ -294,5 +298,5 @@ def _shown_box(box: Mapping[str, tuple[float, float]]) -> str:
     return ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in box.items())
 
 
-__all__ = ["MAX_PARAMETERS", "Family", "family", "parameter_ranges", "parameter_values", "refuse_range",
-           "substitute", "with_values"]
+__all__ = ["MAX_PARAMETERS", "Family", "family", "map_matrices", "parameter_ranges", "parameter_values",
+           "refuse_range", "substitute", "with_values"]

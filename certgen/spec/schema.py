@@ -150,8 +150,8 @@ class Region(_Base):
 
 
 class Parameter(_Base):
-    """A named parameter (certgen.spec.parameters): its value, and the range a sweep maps (never certified as a
-    whole: a certificate holds at the values it was computed at)."""
+    """A named parameter (certgen.spec.parameters): its value and, optionally, a range (a cascade spec is then
+    certified over the box of ranges; ``certgen sweep`` maps values one by one)."""
 
     value: Number
     range: Annotated[list[Number], Field(min_length=2, max_length=2)] | None = None
