@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from certgen.errors import SpecError
-from certgen.spec.parameters import Family, family, parameter_values, substitute
+from certgen.spec.parameters import Family, family, parameter_values, substitute, with_values
 from certgen.spec.schema import KINDS, CascadeSpec, SampledSpec, Spec
 from certgen.spec.yamlload import MAX_BYTES, LoadedYaml, join_path, load_yaml
 
@@ -151,6 +151,11 @@ def load_spec(path: str | Path, with_family: bool = True) -> LoadedSpec:
         raw = p.read_bytes()
     except OSError as exc:
         raise SpecError("", f"cannot read spec: {exc.strerror}", file) from exc
+    return _from_bytes(raw, file, with_family)
+
+
+def _from_bytes(raw: bytes, file: str, with_family: bool) -> LoadedSpec:
+    """A spec file's bytes, decoded, parsed and validated (the sha256 is that of the bytes)."""
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -444,21 +449,12 @@ def _plain(value: Any) -> Any:
 def spec_bytes_at(raw: bytes, file: str, values: Mapping[str, float]) -> LoadedSpec:
     """:func:`load_spec_at` from the spec file's bytes (a worker without the file): the same spec, sha256 and
     errors."""
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise SpecError("", f"spec is not UTF-8 text (byte {exc.start})", file) from exc
     if len(raw) > MAX_BYTES:
         raise SpecError("", f"spec is {len(raw)} bytes; at most {MAX_BYTES} allowed", file)
-    yaml = load_yaml(text, file)
-    loaded = LoadedSpec(spec=validate_data(yaml.data, file, yaml), file=file,
-                        sha256=hashlib.sha256(raw).hexdigest(), yaml=yaml)
-    return _at(loaded, values)
+    return _at(_from_bytes(raw, file, with_family=False), values)
 
 
 def _at(loaded: LoadedSpec, values: Mapping[str, float]) -> LoadedSpec:
-    from certgen.spec.parameters import with_values
-
     if not values:
         return loaded
     try:
