@@ -14,7 +14,6 @@ import re
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -22,6 +21,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from certgen.errors import ExitCode
+from certgen.pipeline.executor import SchedulerError, map_ordered
 from certgen.pipeline.run import RunResult, run_spec
 
 if TYPE_CHECKING:
@@ -226,12 +226,12 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     failures = errors = 0
     total = 0.0
     tasks = [(str(f), points, compare) for f in files]
-    pool = None
     outcomes: Iterator[tuple[RunResult, float]]
-    if scheduler is not None:
-        from certgen.pipeline.executor import SchedulerError, map_ordered
-
-        # longest first here too; the lines still come out in file order, once every analysis is back
+    if jobs <= 1 and scheduler is None:
+        outcomes = map(_analyze_one, tasks)  # in this process, each line as soon as its spec is done
+    else:
+        # longest first (a guess from the file: the slow analyses are the sampled and the nonlinear ones), so
+        # that the slowest spec does not start last and run alone; the lines still come out in file order
         order = sorted(range(len(tasks)), key=lambda i: -_cost_guess(tasks[i][0]))
         got: dict[int, tuple[RunResult, float]] = {}
         try:
@@ -244,24 +244,6 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
             typer.echo(f"validate: {exc}", err=True)
             return ExitCode.SPEC
         outcomes = (got[i] for i in range(len(tasks)))
-    elif jobs > 1 and len(files) > 1:
-        # the stack is imported once here, before the workers fork, so that each worker starts with it (about
-        # 1.5 s of imports per worker otherwise); nothing has run yet, so no lock is held across the fork
-        import casadi  # noqa: F401
-        import cvxpy  # noqa: F401
-        import scipy.linalg  # noqa: F401
-        import sympy  # noqa: F401
-
-        import certgen.pipeline.api  # noqa: F401
-
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(files)))
-    if pool is not None:
-        # longest first (a guess from the file: the slow analyses are the sampled and the nonlinear ones), so
-        # that the slowest spec does not start last and run alone; results are read back in file order
-        futures = {t[0]: pool.submit(_analyze_one, t) for t in sorted(tasks, key=lambda t: -_cost_guess(t[0]))}
-        outcomes = (futures[t[0]].result() for t in tasks)
-    elif scheduler is None:
-        outcomes = map(_analyze_one, tasks)
     for f, (res, elapsed) in zip(files, outcomes, strict=True):
         total += elapsed
         code, cert = res.code, res.cert
@@ -303,8 +285,6 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         else:
             # a passing case still says what it passed with (CI dashboards show system-out)
             ET.SubElement(case, "system-out").text = _xml(detail)
-    if pool is not None:
-        pool.shutdown()
     suite.set("failures", str(failures))
     suite.set("errors", str(errors))
     suite.set("time", f"{total:.3f}")

@@ -1,5 +1,5 @@
-"""One executor layer for work that is independent point by point (``certgen sweep``; ``validate`` keeps its own
-process pool): in this process, a local process pool, or a Dask distributed cluster.
+"""One executor layer for work that is independent point by point (``certgen sweep``, ``certgen validate``): in
+this process, a local process pool, or a Dask distributed cluster.
 
 * ``jobs = 1`` and no scheduler: in this process, in order.
 * ``jobs > 1``: a local process pool (fork, after importing the stack once, so that each worker starts with it).
@@ -59,7 +59,14 @@ def map_ordered(fn: Callable[[T], R], tasks: Sequence[T], jobs: int = 1, schedul
         return
     from concurrent.futures import ProcessPoolExecutor
 
-    import certgen.pipeline.api  # noqa: F401  (imported before the fork: the workers start with the stack)
+    # the stack is imported once here, before the workers fork, so that each worker starts with it (about 1.5 s
+    # of imports per worker otherwise); nothing has run yet in these modules, so no lock is held across the fork
+    import casadi  # noqa: F401
+    import cvxpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+    import sympy  # noqa: F401
+
+    import certgen.pipeline.api  # noqa: F401
 
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
         yield from pool.map(fn, tasks)
