@@ -20,6 +20,7 @@ import re
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import cache
 from itertools import product
 from pathlib import Path
 from typing import Any
@@ -116,15 +117,19 @@ def default_axes(spec_data: dict[str, Any]) -> tuple[Axis, ...]:
                  for n, (lo, hi) in ranges.items())
 
 
-def point_key(spec_sha: str, names: Sequence[str], values: Sequence[float], points: int, compare: bool) -> str:
-    """The content address of one point (see the module docstring)."""
+@cache
+def _versions() -> tuple[tuple[str, str], ...]:
     from importlib.metadata import version
 
     import certgen
 
+    return (("certgen", certgen.__version__), ("cvxpy", version("cvxpy")), ("clarabel", version("clarabel")))
+
+
+def point_key(spec_sha: str, names: Sequence[str], values: Sequence[float], points: int, compare: bool) -> str:
+    """The content address of one point (see the module docstring)."""
     doc = {"spec": spec_sha, "point": [[n, repr(float(v))] for n, v in zip(names, values, strict=True)],
-           "points": points, "compare": compare, "certgen": certgen.__version__,
-           "cvxpy": version("cvxpy"), "clarabel": version("clarabel")}
+           "points": points, "compare": compare, **dict(_versions())}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
