@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.model.core import Model, SampledFunctions
+from certgen.model.core import Model
 from certgen.numeric import Array
 
 GRID = 240
@@ -89,33 +89,21 @@ SIM_CYCLES_MAX = 400
 
 
 def _nonlinear_flows(model: Model) -> dict[str, Flow] | None:
-    """z(T) from z(0) of the unsampled, disturbance-free loop per mode, z = (x, e): exact for a linear mode,
-    CVODES for a mode given by expressions (certgen.model.flows)."""
-    from certgen.model.core import sampled_functions
-    from certgen.model.flows import LinearFlow, cascade_flow, linear_matrix, loop_flow
+    """z(T) from z(0) of the unsampled, disturbance-free loop per mode, z = (x, e): exact for a linear mode (a
+    sampled mode's loop with exact sampling is its cascade x' = A_c x + B e, e' = F e, e = z - x), CVODES for a
+    mode given by expressions (certgen.model.flows)."""
+    from certgen.model.flows import LinearFlow, cascade_flow, loop_flow
 
     n_c = model.n_c
     out: dict[str, Flow] = {}
-    if model.sampled:
-        for sm in model.sampled:
-            if sm.symbolic is None:
-                fns = sampled_functions(sm)
-
-                def field(z: Array, fns: SampledFunctions = fns, n: int = n_c) -> Array:
-                    x, e = z[:n], z[n:]
-                    u = fns.k(x + e)
-                    xdot = fns.f(x, u)
-                    return np.concatenate([xdot, fns.fo(x + e, u, fns.h(x)) - xdot])
-
-                out[sm.name] = LinearFlow(linear_matrix(field, 2 * n_c))
-                continue
-            out[sm.name] = loop_flow(sm.symbolic)
-        return out
-    for m in model.modes:
-        if m.exprs is None:
+    for i, m in enumerate(model.modes):
+        sym = model.sampled[i].symbolic if model.sampled else None
+        if sym is not None:
+            out[m.name] = loop_flow(sym)
+        elif m.exprs is not None:
+            out[m.name] = cascade_flow(m.exprs)
+        else:
             out[m.name] = LinearFlow(np.block([[m.A, m.B], [np.zeros((m.F.shape[0], n_c)), m.F]]))
-            continue
-        out[m.name] = cascade_flow(m.exprs)
     return out
 
 

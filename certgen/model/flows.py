@@ -183,10 +183,4 @@ def cascade_flow(ex: CascadeExprs) -> OdeFlow:
     return OdeFlow(build, len(ex.xs) + len(ex.es))
 
 
-def linear_matrix(field: Callable[[Array], Array], n: int) -> Array:
-    """The matrix of a linear map given as a callable, column by column (exact for a linear ``field``)."""
-    eye = np.eye(n)
-    return np.column_stack([np.asarray(field(eye[:, j]), dtype=float) for j in range(n)])
-
-
-__all__ = ["HeldFlow", "LinearFlow", "OdeFlow", "cascade_flow", "linear_matrix", "loop_flow"]
+__all__ = ["HeldFlow", "LinearFlow", "OdeFlow", "cascade_flow", "loop_flow"]
