@@ -128,25 +128,37 @@ class Communication(_Frozen):
 
 
 class FixedRateRule(_Frozen):
-    """A certified rule for a fixed-rate loop: periodic sampling or periodic event-triggered (PETC).
+    """A certified sampling rule with a guaranteed minimum inter-event time: periodic sampling or periodic
+    event-triggered (PETC) on a fixed-rate loop (docs/petc.md), or time-regularised event triggering
+    (docs/time_regularised.md).
 
-    Channels are examined only at the ticks k h of one clock, so triggered transmissions of each channel are
-    at least ``h`` apart in every mode: ``min_inter_event = h`` is proved by construction."""
+    Periodic and PETC rules examine the channels only at the ticks k h of one clock; a time-regularised rule
+    waits ``h`` after each transmission of a channel and then monitors it continuously. Either way triggered
+    transmissions of each channel are at least ``h`` apart in every mode: ``min_inter_event = h`` is proved by
+    construction."""
 
-    kind: Literal["periodic", "petc"]
-    h: float = Field(description="tick period (s)")
+    kind: Literal["periodic", "petc", "time_regularised"]
+    h: float = Field(description="tick period (periodic, petc) or waiting time after a transmission "
+                                 "(time_regularised) (s)")
     modes: list[RuleMode]
     tau_a_bound: float = Field(description="GES for every ADT signal with tau_a above it (any N0); 0 for one mode")
-    decay_rate: float = Field(description="a: V decays at least as exp(-a t) between switches, ticks included")
+    decay_rate: float = Field(description="a: V decays at least as exp(-a t) between switches, transmissions "
+                                          "included")
     jump_gain: float = Field(description="mu: V_q <= mu V_p at a switch, at every clock value")
-    tick_gain: float = Field(description="kappa: V after a tick <= kappa V before it (<= 1 up to rounding)")
+    tick_gain: float = Field(description="kappa: V after a transmission <= kappa V before it (<= 1 up to "
+                                         "rounding)")
     min_inter_event: float = Field(description="guaranteed minimum time between triggered transmissions (s)")
-    nodes: int = Field(description="clock segments of the piecewise-linear X_p(s)")
+    nodes: int = Field(description="clock segments of the piecewise-linear X_p(s) (per timer for "
+                                   "time_regularised)")
     status: Literal["passed", "proved"]
-    lyapunov: list[list[list[list[float]]]] = Field(description="X_p(s_i) on v = (x, e, d_y, d_z), per mode, at the "
-                                                    "nodes s_i = i h / nodes, i = 0..nodes (V_p = v' X_p(s) v)")
-    multipliers: list[list[list[float]]] = Field(description="S-procedure multipliers per mode, rows (hold, hold), "
-                                                 "(send, hold), (hold, send), (send, send), columns (output, input)")
+    lyapunov: list[list[list[list[float]]]] = Field(description="X_p on v = (x, e, d_y, d_z) per mode (V_p = v'X_p v): "
+                                                    "periodic and petc at the nodes s_i = i h / nodes, i = 0..nodes; "
+                                                    "time_regularised at the timer nodes (i h / nodes, j h / nodes) "
+                                                    "in row-major order, index i (nodes + 1) + j, i the output timer")
+    multipliers: list[list[list[float]]] = Field(description="S-procedure multipliers per mode: periodic and petc "
+                                                 "rows (hold, hold), (send, hold), (hold, send), (send, send), "
+                                                 "columns (output, input); time_regularised one row per slot of "
+                                                 "certgen.bounds.time_regularised.multiplier_slots, one column")
     selection: str = Field("", description="why this rule is the recommended one")
     communication: Communication | None = None
 
@@ -254,7 +266,7 @@ class SpecRef(_Frozen):
 #: the version of the certificate JSON contract; CHANGELOG.md says what each one changed. Baselines stored
 #: with an older version stay comparable: ``validate --baseline`` reads only verdict, tau_a_bound and regional,
 #: which every version has.
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 
 class Certificate(_Frozen):

@@ -28,9 +28,9 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg as sla
@@ -349,64 +349,63 @@ def verify(modes: Sequence[PetcMode], rule: PetcRule, X: Sequence[Sequence[Array
     return Verified(flow_rate, kappa, mu, a, bound)
 
 
-def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, rate_steps: int = 3,
-                 fractions: Sequence[float] = (0.4, 0.7), ln_mu_tol: float = 0.1,
-                 tau_a_max: float | None = None) -> PetcCertificate:
-    """Certify the rule on the switched loop, with the smallest ADT bound the search finds.
+@dataclass(frozen=True)
+class Search:
+    """Outcome of :func:`search`: the verified numbers and the solution they come from, or the reason."""
 
-    First the largest flow rate ``a_max`` feasible without the switch conditions (bisection), then for
-    ``a = f a_max``, ``f`` in ``fractions``, the smallest switch gain ``mu`` (bisection on ``ln mu``). The
-    candidate with the smallest verified bound is returned (for one mode: the largest verified rate).
+    ok: bool
+    verified: Verified | None
+    solution: Any
+    reason: str
+    solves: int
+    failed: int
+
+
+class RuleLmi(Protocol):
+    """A feasibility SDP of a clock-dependent certificate with the rate ``a`` and switch gain ``mu`` as parameters."""
+
+    solves: int
+    failed: int
+
+    def solve(self, a: float, mu: float) -> Any:
+        """The solution (matrices, multipliers) on status ``optimal``, else None."""
+
+
+def search(n_modes: int, make_lmi: Callable[[list[int], bool], RuleLmi], check: Callable[[Any], Verified],
+           first_reason: Callable[[int], str], *, rate_steps: int = 3, fractions: Sequence[float] = (0.4, 0.7),
+           ln_mu_tol: float = 0.1, tau_a_max: float | None = None) -> Search:
+    """The bound search shared by the fixed-rate certificates (docs/petc.md §3).
+
+    First the largest flow rate ``a_max`` feasible without the switch conditions, mode by mode (bisection), then
+    for ``a = f a_max``, ``f`` in ``fractions``, the smallest switch gain ``mu`` (bisection on ``ln mu``). The
+    candidate with the smallest verified bound is kept (for one mode: the largest verified rate).
 
     Parameters
     ----------
-    modes : sequence of PetcMode
-        Modes of equal dimensions.
-    rule : PetcRule
-        Tick period and thresholds.
-    nodes : int
-        Clock segments of ``X_p(s)``.
-    rate_steps : int
-        Bisection steps on the rate.
-    fractions : sequence of float
-        Rate fractions tried for the switch gain.
-    ln_mu_tol : float
-        Bisection tolerance on ``ln mu``.
-    tau_a_max : float, optional
-        Stop as soon as a verified bound at or below this value is found.
-
-    Returns
-    -------
-    PetcCertificate
+    n_modes : int
+        Number of modes.
+    make_lmi : callable
+        ``make_lmi(mode_indices, switches)`` compiles the SDP of those modes, with or without (S).
+    check : callable
+        Verifies a full solution (the per-mode solutions stacked) and returns its :class:`Verified` numbers.
+    first_reason : callable
+        The message when mode ``p`` is infeasible already at rate 0.
+    rate_steps, fractions, ln_mu_tol, tau_a_max :
+        As in :func:`certify_petc`.
     """
-    t0 = time.perf_counter()
-    if len({m.dim for m in modes}) != 1:
-        raise ValueError("PETC modes must share dimensions")
-    P = len(modes)
     solves = failed = 0
-
-    def done(ok: bool, v: Verified | None = None, sol: Any = None, reason: str = "") -> PetcCertificate:
-        kw: dict[str, Any] = {}
-        if v is not None and sol is not None:
-            kw = {"tau_a_bound": v.bound, "a": v.a, "kappa": v.kappa, "mu": v.mu if P > 1 else 1.0,
-                  "X": sol[0], "tau": sol[1]}
-        return PetcCertificate(ok, rule, nodes=nodes, solves=solves, failed=failed,
-                               seconds=time.perf_counter() - t0, reason=reason, **kw)
-
     # 1. the rate ceiling, mode by mode: without the switch conditions the modes decouple. Every mode's
     # feasibility at a = 0 comes first, so that a period too long for one mode costs one solve per mode.
-    lms: list[_Lmi] = []
+    lms: list[RuleLmi] = []
     firsts: list[Any] = []
-    for p, m in enumerate(modes):
-        one = PetcRule(rule.h, (rule.sigma_o[p],), (rule.sigma_c[p],))
-        lm = _Lmi([m], one, nodes, switches=False)
+    for p in range(n_modes):
+        lm = make_lmi([p], False)
         s0 = lm.solve(0.0, 1.0)
         lms.append(lm)
         firsts.append(s0)
         if s0 is None:
-            solves, failed = sum(x.solves for x in lms), sum(x.failed for x in lms)
-            return done(False, reason=f"mode {m.name}: no clock-dependent quadratic Lyapunov function at "
-                        f"h = {rule.h:.4g} s (sigma_o = {rule.sigma_o[p]:.3g}, sigma_c = {rule.sigma_c[p]:.3g})")
+            return Search(False, None, None, first_reason(p), sum(x.solves for x in lms),
+                          sum(x.failed for x in lms))
     a_max = math.inf
     per_mode: list[Any] = []
     for lm, s0 in zip(lms, firsts, strict=True):
@@ -427,15 +426,16 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
         a_max = min(a_max, lo)
         per_mode.append(best)
     sol1 = (tuple(b[0][0] for b in per_mode), tuple(b[1][0] for b in per_mode))
-    v1 = verify(modes, rule, *sol1)
-    if P == 1:
-        return done(math.isfinite(v1.bound), v1, sol1, "" if math.isfinite(v1.bound) else "verification failed")
+    v1 = check(sol1)
+    if n_modes == 1:
+        ok1 = math.isfinite(v1.bound)
+        return Search(ok1, v1, sol1, "" if ok1 else "verification failed", solves, failed)
     if not a_max > 0:
         # every fraction of a zero ceiling is rate 0, where no switch gain gives a bound: nothing to solve
-        return done(False, reason="no switch gain verified at any rate tried")
+        return Search(False, None, None, "no switch gain verified at any rate tried", solves, failed)
     # 2. the switch gain at fractions of the ceiling (bisection on ln mu). With a target bound, one solve at
     # the largest admissible mu decides a fraction, and a short bisection below it tightens the bound.
-    lmi = _Lmi(modes, rule, nodes)
+    lmi = make_lmi(list(range(n_modes)), True)
     cands: list[tuple[Verified, Any]] = []
     for f in fractions:
         a = f * a_max
@@ -465,13 +465,62 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
                 lo_m = mid
             else:
                 hi_m, s_hi = mid, s
-        vv = verify(modes, rule, *s_hi)
+        vv = check(s_hi)
         if math.isfinite(vv.bound):
             cands.append((vv, s_hi))
             if tau_a_max is not None and vv.bound <= tau_a_max:
                 break
     solves, failed = solves + lmi.solves, failed + lmi.failed
     if not cands:
-        return done(False, reason="no switch gain verified at any rate tried")
+        return Search(False, None, None, "no switch gain verified at any rate tried", solves, failed)
     vbest, sbest = min(cands, key=lambda c: c[0].bound)
-    return done(True, vbest, sbest)
+    return Search(True, vbest, sbest, "", solves, failed)
+
+
+def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, rate_steps: int = 3,
+                 fractions: Sequence[float] = (0.4, 0.7), ln_mu_tol: float = 0.1,
+                 tau_a_max: float | None = None) -> PetcCertificate:
+    """Certify the rule on the switched loop, with the smallest ADT bound the search finds (:func:`search`).
+
+    Parameters
+    ----------
+    modes : sequence of PetcMode
+        Modes of equal dimensions.
+    rule : PetcRule
+        Tick period and thresholds.
+    nodes : int
+        Clock segments of ``X_p(s)``.
+    rate_steps : int
+        Bisection steps on the rate.
+    fractions : sequence of float
+        Rate fractions tried for the switch gain.
+    ln_mu_tol : float
+        Bisection tolerance on ``ln mu``.
+    tau_a_max : float, optional
+        Stop as soon as a verified bound at or below this value is found.
+
+    Returns
+    -------
+    PetcCertificate
+    """
+    t0 = time.perf_counter()
+    if len({m.dim for m in modes}) != 1:
+        raise ValueError("PETC modes must share dimensions")
+
+    def make(idx: list[int], switches: bool) -> RuleLmi:
+        sub = PetcRule(rule.h, tuple(rule.sigma_o[p] for p in idx), tuple(rule.sigma_c[p] for p in idx))
+        return _Lmi([modes[p] for p in idx], sub, nodes, switches=switches)
+
+    def why(p: int) -> str:
+        return (f"mode {modes[p].name}: no clock-dependent quadratic Lyapunov function at h = {rule.h:.4g} s "
+                f"(sigma_o = {rule.sigma_o[p]:.3g}, sigma_c = {rule.sigma_c[p]:.3g})")
+
+    res = search(len(modes), make, lambda sol: verify(modes, rule, *sol), why, rate_steps=rate_steps,
+                 fractions=fractions, ln_mu_tol=ln_mu_tol, tau_a_max=tau_a_max)
+    kw: dict[str, Any] = {}
+    if res.verified is not None and res.solution is not None:
+        v = res.verified
+        kw = {"tau_a_bound": v.bound, "a": v.a, "kappa": v.kappa, "mu": v.mu if len(modes) > 1 else 1.0,
+              "X": res.solution[0], "tau": res.solution[1]}
+    return PetcCertificate(res.ok, rule, nodes=nodes, solves=res.solves, failed=res.failed,
+                           seconds=time.perf_counter() - t0, reason=res.reason, **kw)

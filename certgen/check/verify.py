@@ -662,6 +662,7 @@ class _Checker:
 
     def fixed_rate(self) -> None:
         """The fixed-rate rules: rate, tick gain, switch gain and bound recomputed from the stored X and tau."""
+        from certgen.bounds import time_regularised as tr
         from certgen.bounds.petc import PetcRule, petc_modes
         from certgen.bounds.petc import verify as petc_verify
 
@@ -670,16 +671,22 @@ class _Checker:
             return
         modes = petc_modes(self.model)
         for r in s.rules:
-            where = f"rule h = {r.h:g}"
+            where = f"rule h = {r.h:g}" if r.kind != "time_regularised" else f"rule T = {r.h:g}"
             if isinstance(modes, str) or [m.name for m in modes] != [m.name for m in r.modes]:
                 self.add("fixed-rate rule matches the spec's modes", where, "failed", "none",
                          modes if isinstance(modes, str) else "mode names differ")
                 continue
-            rule = PetcRule(r.h, tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes))
+            so, sc = tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes)
             try:
                 X = [[np.asarray(x, dtype=float) for x in row] for row in r.lyapunov]
-                tau = [np.asarray(t, dtype=float) for t in r.multipliers]
-                v = petc_verify(modes, rule, X, tau)
+                if r.kind == "time_regularised":
+                    if len({len(row) for row in X}) != 1 or math.isqrt(len(X[0])) ** 2 != len(X[0]):
+                        raise ValueError("the timer grid is not square and shared by the modes")
+                    tau = [np.asarray(t, dtype=float).reshape(-1) for t in r.multipliers]
+                    v = tr.verify(modes, tr.TrRule(r.h, so, sc), X, tau)
+                else:
+                    tau = [np.asarray(t, dtype=float) for t in r.multipliers]
+                    v = petc_verify(modes, PetcRule(r.h, so, sc), X, tau)
             except (ValueError, IndexError, np.linalg.LinAlgError) as exc:
                 self.add("fixed-rate rule: Lyapunov data", where, "failed", "float", str(exc))
                 continue

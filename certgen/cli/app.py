@@ -8,6 +8,7 @@ internal failure. Heavy modules (sympy, cvxpy, casadi) are imported inside the c
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,6 +20,7 @@ from certgen.errors import ExitCode
 
 if TYPE_CHECKING:
     from certgen.certificate import Certificate
+    from certgen.pipeline.options import RuleRequest
 
 # plain click help (no rich panels): flags show no "<bool>" value and the text wraps cleanly in 80-column CI logs
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
@@ -98,6 +100,28 @@ def _progress(name: str) -> Iterator[None]:
             yield
 
 
+def _rule_request(kind: str | None, period: float | None, sigma: float) -> RuleRequest | None:
+    """The ``--rule`` options checked (exit 2 with the option's name when they do not fit together)."""
+    from certgen.pipeline.options import RULE_KINDS, RuleRequest
+
+    if kind is None:
+        if period is not None or sigma != 0.0:
+            _err("bad option: --period and --sigma describe a rule given with --rule KIND")
+            raise typer.Exit(ExitCode.SPEC)
+        return None
+    k = kind.replace("-", "_")
+    if k not in RULE_KINDS:
+        _err(f"bad option: --rule takes periodic, petc or time-regularised; got {kind!r}")
+        raise typer.Exit(ExitCode.SPEC)
+    if period is None or not (math.isfinite(period) and period > 0):
+        _err(f"bad option: --rule {kind} needs --period, a positive number of seconds; got {period!r}")
+        raise typer.Exit(ExitCode.SPEC)
+    if not (math.isfinite(sigma) and sigma >= 0) or (k == "periodic" and sigma != 0):
+        _err(f"bad option: --sigma must be a number >= 0 (and 0 for a periodic rule); got {sigma!r}")
+        raise typer.Exit(ExitCode.SPEC)
+    return RuleRequest(k, period, sigma)  # type: ignore[arg-type]
+
+
 @app.command()
 def analyze(
     spec: Annotated[Path, typer.Argument(metavar="SPEC", help="The spec YAML file.")],
@@ -112,8 +136,16 @@ def analyze(
     compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the bounds under the "
                                           "other objectives and constructions and the periodic lower bound "
                                           "(they never change the certificate).")] = True,
+    rule: Annotated[str | None, typer.Option("--rule", metavar="KIND", help="Certify this sampling rule "
+                                             "instead of searching the recommended one: periodic, petc or "
+                                             "time-regularised (sampled loops; needs --period).")] = None,
+    period: Annotated[float | None, typer.Option("--period", metavar="SECONDS", help="The rule's tick period "
+                                                 "(periodic, petc) or waiting time (time-regularised).")] = None,
+    sigma: Annotated[float, typer.Option("--sigma", help="The rule's relative threshold on both channels "
+                                         "(petc, time-regularised; 0 sends whenever allowed).")] = 0.0,
 ) -> None:
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
+    request = _rule_request(rule, period, sigma)
     formats = [f.strip() for f in fmt.split(",") if f.strip()]
     bad = [f for f in formats if f not in ("json", "md", "tex", "code")]
     from certgen.design.objectives import NAMES
@@ -124,7 +156,7 @@ def analyze(
     from certgen.pipeline.run import run_spec
 
     with _progress(spec.name):
-        res = run_spec(spec, objective, points, tau_a, compare)
+        res = run_spec(spec, objective, points, tau_a, compare, request)
     if res.analysis is None:
         _err(res.message)
         raise typer.Exit(res.code)

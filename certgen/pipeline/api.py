@@ -107,6 +107,10 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
         if isinstance(loaded.spec, CascadeSpec):
             from certgen.pipeline.cascade import analyze_cascade
 
+            if options.rule is not None:
+                raise SpecError("--rule", "a sampling rule applies to sampled-output-feedback specs; this spec "
+                                "is a cascade")
+
             cert = analyze_cascade(loaded, model, options)
         else:
             from certgen.pipeline.sampled import analyze_sampled

@@ -3,6 +3,30 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
+
+#: the rules ``--rule`` can ask for (docs/petc.md, docs/time_regularised.md)
+RULE_KINDS = ("periodic", "petc", "time_regularised")
+
+
+@dataclass(frozen=True)
+class RuleRequest:
+    """A sampling rule to certify instead of searching the recommended one.
+
+    Attributes
+    ----------
+    kind:
+        ``periodic`` (both channels every ``period``), ``petc`` (thresholds checked every ``period``) or
+        ``time_regularised`` (wait ``period`` after each transmission of a channel, then monitor it continuously).
+    period:
+        Tick period or waiting time (s), positive.
+    sigma:
+        Relative threshold of both channels in every mode (0 for ``periodic``).
+    """
+
+    kind: Literal["periodic", "petc", "time_regularised"]
+    period: float
+    sigma: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -22,6 +46,9 @@ class Options:
     rules:
         Search the recommended fixed-rate rule of a sampled loop (``sampling.rules``; docs/petc.md); only
         together with ``compare`` (``--no-compare`` and ``validate`` skip the search, which costs seconds).
+    rule:
+        Certify this rule instead (``sampling.rules`` then holds it, or nothing and a note on why it failed);
+        with or without ``compare``.
     """
 
     objective: str | None = None
@@ -29,3 +56,4 @@ class Options:
     tau_a: float | None = None
     compare: bool = True
     rules: bool = True
+    rule: RuleRequest | None = None

@@ -14,18 +14,31 @@ import warnings
 import numpy as np
 
 from certgen.bounds.petc import PetcCertificate, PetcMode, PetcRule, certify_petc, petc_modes
+from certgen.bounds.time_regularised import TrCertificate, TrRule, certify_time_regularised
 from certgen.certificate import Communication, FixedRateRule, RuleMode
 from certgen.errors import NumericalError
 from certgen.model.core import Model
+from certgen.pipeline.options import RuleRequest
 
 #: a recommended rule may cost at most this factor on the event rule's certified bound
 RULE_FACTOR = 4.0
 #: periods tried, as fractions of the ceiling (min h* of the linear modes; 1 s when every mode is nonlinear)
 H_FRACTIONS = (0.75, 0.5, 0.35, 0.25, 0.15)
 NODES = 6
+#: grid segments per timer of a time-regularised certificate ((TR_NODES + 1)^2 matrices per mode)
+TR_NODES = 3
 
 
-def _rule(c: PetcCertificate, modes: list[PetcMode], selection: str) -> FixedRateRule:
+def _rule(c: PetcCertificate | TrCertificate, modes: list[PetcMode], selection: str) -> FixedRateRule:
+    if isinstance(c, TrCertificate):
+        return FixedRateRule(
+            kind="time_regularised", h=c.rule.wait,
+            modes=[RuleMode(name=m.name, sigma_o=c.rule.sigma_o[i], sigma_c=c.rule.sigma_c[i])
+                   for i, m in enumerate(modes)],
+            tau_a_bound=c.tau_a_bound, decay_rate=c.a, jump_gain=c.mu, tick_gain=c.kappa,
+            min_inter_event=c.rule.wait, nodes=c.nodes, status="passed",
+            lyapunov=[[X.tolist() for X in row] for row in c.X],
+            multipliers=[[[float(v)] for v in t] for t in c.tau], selection=selection)
     return FixedRateRule(
         kind="periodic" if c.rule.periodic else "petc", h=c.rule.h,
         modes=[RuleMode(name=m.name, sigma_o=c.rule.sigma_o[i], sigma_c=c.rule.sigma_c[i])
@@ -101,7 +114,8 @@ def communication(model: Model, r: FixedRateRule) -> Communication:
     from certgen.model.core import sampled_functions
     from certgen.simulate.fixed_rate import scenario
 
-    rule = PetcRule(r.h, tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes))
+    so, sg = tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes)
+    rule = TrRule(r.h, so, sg) if r.kind == "time_regularised" else PetcRule(r.h, so, sg)
     sc = scenario([sampled_functions(sm) for sm in model.sampled], model.n_c, rule, r.tau_a_bound)
     return Communication(output_mean=sc.output_mean, input_mean=sc.input_mean, output_min=sc.output_min,
                          input_min=sc.input_min, output_events=sc.output_events, input_events=sc.input_events,
@@ -127,3 +141,33 @@ def _search(modes: list[PetcMode], ceiling: float, target: float, why: str) -> t
             return [_rule(c, modes, sel)], sel
         tried.append(f"h = {h:.4g} s: " + (f"bound {c.tau_a_bound:.4g} > {target:.4g}" if c.ok else c.reason))
     return [], "no fixed-rate rule certified: " + "; ".join(tried)
+
+
+def requested_rule(model: Model, req: RuleRequest, tau_a: float | None) -> tuple[list[FixedRateRule], str]:
+    """Certify the rule the user asked for (``--rule``), with its communication over the standard scenario.
+
+    Returns a list of zero or one rule and a note; the note says why a rule that was not certified failed.
+    With a spec ``dwell.tau_a`` the search stops at the first verified bound at or below it.
+    """
+    modes = petc_modes(model)
+    label = (f"{req.kind} rule at {'T' if req.kind == 'time_regularised' else 'h'} = {req.period:.4g} s"
+             + (f", sigma = {req.sigma:.4g}" if req.kind != "periodic" else ""))
+    if isinstance(modes, str):
+        return [], f"the requested {label} cannot be certified: {modes}"
+    P = len(modes)
+    sig = (0.0 if req.kind == "periodic" else req.sigma,) * P
+    target = tau_a if tau_a is not None and P > 1 else None
+    c: PetcCertificate | TrCertificate
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if req.kind == "time_regularised":
+                c = certify_time_regularised(modes, TrRule(req.period, sig, sig), nodes=TR_NODES, tau_a_max=target)
+            else:
+                c = certify_petc(modes, PetcRule(req.period, sig, sig), nodes=NODES, tau_a_max=target)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError) as exc:
+        return [], f"the requested {label} was not certified: {exc}"
+    if not c.ok:
+        return [], f"the requested {label} was not certified: {c.reason}"
+    r = _rule(c, modes, f"requested on the command line (--rule): {label}")
+    return [r.model_copy(update={"communication": communication(model, r)})], r.selection

@@ -11,6 +11,7 @@ from pathlib import Path
 from certgen.certificate import Certificate
 from certgen.errors import ExitCode, SpecError, classify
 from certgen.pipeline.api import Analysis, run_analysis
+from certgen.pipeline.options import RuleRequest
 from certgen.report.view import SimulationView
 from certgen.simulate.engine import SimOptions, SimResult, simulate
 from certgen.simulate.output import ProgressBar, summary_text, write_outputs
@@ -44,16 +45,16 @@ class RunResult:
 
 
 def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
-             compare: bool = True) -> RunResult:
+             compare: bool = True, rule: RuleRequest | None = None) -> RunResult:
     """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
     ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
-    certificate's own bound or verdict)."""
+    certificate's own bound or verdict); ``rule`` is certified instead of the recommended rule's search."""
     from certgen.pipeline.options import Options
     from certgen.spec.load import load_spec
 
     try:
         analysis = run_analysis(load_spec(spec), Options(objective=objective, points=points, tau_a=tau_a,
-                                                         compare=compare))
+                                                         compare=compare, rule=rule))
     except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
         code, msg = classify(exc, str(spec))
         if isinstance(exc, SpecError):

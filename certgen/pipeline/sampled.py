@@ -288,11 +288,14 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare)
-    from certgen.pipeline.rules import recommended_rule
+    from certgen.pipeline.rules import recommended_rule, requested_rule
 
     rules: list[FixedRateRule] = []
     rules_note = "not searched in this run (--no-compare or validate; analyze searches it)"
-    if options.rules and options.compare:
+    if options.rule is not None:
+        progress.stage(f"certifying the requested {options.rule.kind} rule")
+        rules, rules_note = requested_rule(model, options.rule, tau_a)
+    elif options.rules and options.compare:
         progress.stage("fixed-rate rule search (docs/petc.md)")
         # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)
         linear_hstar = [h for h in periodic.h_star_modes.values() if h is not None]
@@ -327,9 +330,16 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
 
 
 def _rule_clause(r: FixedRateRule) -> str:
-    what = "sampling both channels every" if r.kind == "periodic" else "a tick rule checked every"
     bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "its single mode"
-    return (f"; recommended for implementation: {what} h = {r.h:.4g} s on a fixed-rate loop, certified for "
+    if r.kind == "time_regularised":
+        return (f"; {'requested' if r.selection.startswith('requested') else 'recommended'}: a time-regularised "
+                f"rule (each channel waits T = {r.h:.4g} s after its last transmission, then is monitored "
+                f"continuously), certified for {bound} (exponential stability), with a guaranteed minimum time of "
+                "T between triggered transmissions on both channels in every mode (transmissions forced by "
+                "switches apart)")
+    what = "sampling both channels every" if r.kind == "periodic" else "a tick rule checked every"
+    head = "requested" if r.selection.startswith("requested") else "recommended for implementation"
+    return (f"; {head}: {what} h = {r.h:.4g} s on a fixed-rate loop, certified for "
             f"{bound} (exponential stability), with a guaranteed minimum time of h between triggered transmissions "
             "on both channels in every mode (transmissions forced by switches apart)")
 

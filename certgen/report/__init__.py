@@ -42,12 +42,13 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
         written.append(path)
     if cert.sampling is not None and "code" in formats:
         from certgen.report.emit import c_snippet, python_snippet
-        from certgen.report.emit_petc import petc_c, petc_python
+        from certgen.report.emit_petc import petc_c, petc_python, tr_c, tr_python
 
         files = [("_trigger.py", python_snippet(cert)), ("_trigger.c", c_snippet(cert))]
         if cert.sampling.rules:
             rule = cert.sampling.rules[0]
-            files += [("_rule.py", petc_python(cert, rule)), ("_rule.c", petc_c(cert, rule))]
+            py, c = (tr_python, tr_c) if rule.kind == "time_regularised" else (petc_python, petc_c)
+            files += [("_rule.py", py(cert, rule)), ("_rule.c", c(cert, rule))]
         for suffix, text in files:
             path = out / f"{stem}{suffix}"
             path.write_text(text, encoding="utf-8")

@@ -1,4 +1,5 @@
-"""Emit a certified fixed-rate sampling rule (periodic or PETC) as small, dependency-free Python and C sources.
+"""Emit a certified sampling rule as small, dependency-free Python and C sources: a fixed-rate rule (periodic
+or PETC, below) or a time-regularised rule (:func:`tr_python`, :func:`tr_c`, at the end of the module).
 
 The rule is examined only at the ticks ``k h`` of one global clock. Per active mode, at a tick:
 
@@ -118,6 +119,8 @@ def petc_python(cert: Certificate, rule: FixedRateRule) -> str:
         If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
         is not one of ``cert.sampling.rules``.
     """
+    if rule.kind == "time_regularised":
+        raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
     s2 = _s2(rule)
     _check_rule_of(cert, rule)
     doc = "\n".join(_py_doc(line) for line in _header(cert, rule))
@@ -223,6 +226,8 @@ def petc_c(cert: Certificate, rule: FixedRateRule) -> str:
         If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
         is not one of ``cert.sampling.rules``.
     """
+    if rule.kind == "time_regularised":
+        raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
     s2 = _s2(rule)
     _check_rule_of(cert, rule)
     header = "\n".join((" * " + _c_comment(line)).rstrip() for line in _header(cert, rule))
@@ -313,6 +318,252 @@ static int certgen_switch(certgen_rule *r, int mode, const double *y, const doub
     r->mode = mode;
     for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
     for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
+    return 0;
+}}
+"""
+
+
+# --- the time-regularised rule (docs/time_regularised.md) -------------------------------------------------------
+
+
+def _tr_coverage(cert: Certificate, rule: FixedRateRule) -> str:
+    if cert.verdict != "certified":
+        return (f"NOT COVERED: the verdict is {cert.verdict!r}, so the certificate guarantees nothing for this "
+                "rule.")
+    return (f"The certificate covers exactly this rule with waiting time T = {rule.h!r} s: each channel has its "
+            "own timer, restarted at its transmissions and at switches; once the timer has reached T the strict "
+            "'>' test below is monitored CONTINUOUSLY and the channel sends at the first instant it holds. "
+            "Evaluating step() at a finite rate delays transmissions by up to that period: that implementation "
+            "is NOT covered by this certificate (for a fixed-rate loop certify a periodic or petc rule with "
+            "certgen analyze --rule). Other waiting times or thresholds are not covered either.")
+
+
+def _tr_header(cert: Certificate, rule: FixedRateRule) -> list[str]:
+    region = cert.region.statement if cert.region is not None else "Global certificate (no region declared)."
+    modes = [f"  {i} = {m.name!r}: sigma_o = {m.sigma_o!r}, sigma_c = {m.sigma_c!r}" for i, m in enumerate(rule.modes)]
+    return [
+        f"Time-regularised sampling rule for spec {cert.spec.name!r}.",
+        "",
+        f"certgen {cert.certgen_version}; spec sha256 {cert.spec.sha256}.",
+        f"Verdict: {cert.verdict}; rule status: {rule.status}; kind: {rule.kind}.",
+        f"Waiting time T = {rule.h!r} s. Certified for every average-dwell-time switching signal with",
+        f"tau_a > {rule.tau_a_bound!r} s (any N0).",
+        f"Guaranteed minimum inter-event time of the triggered transmissions: {rule.min_inter_event!r} s.",
+        *textwrap.wrap(region, 110),
+        *textwrap.wrap(_tr_coverage(cert, rule), 110),
+        "",
+        "In the active mode, at time t:",
+        "  sensor:     send y (y_d := y, t_o := t) iff t - t_o >= T and sum_j (y_j - y_d_j)^2 > sigma_o^2 sum_j y_j^2",
+        "  controller: send z (z_d := z, t_c := t) iff t - t_c >= T and sum_j (z_j - z_d_j)^2 > sigma_c^2 sum_j z_j^2",
+        "At a switch of mode: send both channels (y_d := y, z_d := z), restart both timers (t_o := t_c := t).",
+        "Modes (index = spec order):",
+        *modes,
+    ]
+
+
+def tr_python(cert: Certificate, rule: FixedRateRule) -> str:
+    """A dependency-free Python module implementing a time-regularised rule.
+
+    Parameters
+    ----------
+    cert : Certificate
+        The certificate the rule belongs to.
+    rule : FixedRateRule
+        A rule of kind ``time_regularised``.
+
+    Returns
+    -------
+    str
+        Module text defining ``T``, ``MODES``, ``NAMES`` and the class ``TimeRegularisedRule`` (``step``,
+        ``switch``); the threshold test is the one of the fixed-rate module, bit for bit.
+
+    Raises
+    ------
+    ValueError
+        As :func:`petc_python`, or if the rule is not time-regularised.
+    """
+    if rule.kind != "time_regularised":
+        raise ValueError(f"not a time-regularised rule: {rule.kind!r}")
+    s2 = _s2(rule)
+    _check_rule_of(cert, rule)
+    doc = "\n".join(_py_doc(line) for line in _tr_header(cert, rule))
+    modes = "\n".join(f"    {m.name!r}: ({o!r}, {c!r}),  # {i}"
+                      for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
+    names = "".join(f"{m.name!r}, " for m in rule.modes)
+    table = "".join(f"({o!r}, {c!r}), " for o, c in s2)
+    return f'''"""{doc}
+"""
+
+from collections.abc import Sequence
+
+#: waiting time (s) after each transmission of a channel
+T = {rule.h!r}
+
+#: mode name -> (sigma_o^2, sigma_c^2), written with repr (exact)
+MODES = {{
+{modes}
+}}
+
+#: mode names by index (spec order)
+NAMES = ({names})
+
+_S2 = ({table})
+
+
+def _mode(mode: int) -> int:
+    if not 0 <= mode < len(_S2):
+        raise ValueError(f"mode index must be in 0..{{len(_S2) - 1}}, got {{mode!r}}")
+    return mode
+
+
+def _exceeds(v: Sequence[float], v_d: Sequence[float], s2: float) -> bool:
+    """sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the C source does the same)."""
+    if len(v) != len(v_d):
+        raise ValueError(f"value and held value differ in length: {{len(v)}} != {{len(v_d)}}")
+    e2 = 0.0
+    v2 = 0.0
+    for i in range(len(v)):
+        a = float(v[i])
+        d = a - float(v_d[i])
+        e2 += d * d
+        v2 += a * a
+    return e2 > s2 * v2
+
+
+class TimeRegularisedRule:
+    """Active mode, held values and the time of each channel's last transmission. Construct it when both
+    channels are sent at time ``t``; call ``step`` continuously and ``switch`` at each switch of mode."""
+
+    def __init__(self, mode: int, t: float, y: Sequence[float], z: Sequence[float]) -> None:
+        self.mode = _mode(mode)
+        self.y_d = [float(c) for c in y]
+        self.z_d = [float(c) for c in z]
+        self.t_o = self.t_c = float(t)
+
+    def step(self, t: float, y: Sequence[float], z: Sequence[float]) -> tuple[bool, bool]:
+        """Evaluate both channels at time ``t``; returns (sent_o, sent_c) and updates the held values."""
+        s2_o, s2_c = _S2[self.mode]
+        sent_o = t - self.t_o >= T and _exceeds(y, self.y_d, s2_o)
+        sent_c = t - self.t_c >= T and _exceeds(z, self.z_d, s2_c)
+        if sent_o:
+            self.y_d = [float(c) for c in y]
+            self.t_o = float(t)
+        if sent_c:
+            self.z_d = [float(c) for c in z]
+            self.t_c = float(t)
+        return sent_o, sent_c
+
+    def switch(self, mode: int, t: float, y: Sequence[float], z: Sequence[float]) -> None:
+        """Switch of mode at time ``t``: both channels are sent and both timers restart."""
+        self.mode = _mode(mode)
+        self.y_d = [float(c) for c in y]
+        self.z_d = [float(c) for c in z]
+        self.t_o = self.t_c = float(t)
+'''
+
+
+def tr_c(cert: Certificate, rule: FixedRateRule) -> str:
+    """A C99 translation unit implementing a time-regularised rule (depends only on ``<stddef.h>``).
+
+    Returns
+    -------
+    str
+        C source with ``CERTGEN_T``, ``CERTGEN_S2``, the struct ``certgen_tr`` and ``certgen_tr_init``,
+        ``certgen_tr_step`` (bit 0 = y sent, bit 1 = z sent) and ``certgen_tr_switch``. Compile with
+        ``-ffp-contract=off``.
+
+    Raises
+    ------
+    ValueError
+        As :func:`tr_python`.
+    """
+    if rule.kind != "time_regularised":
+        raise ValueError(f"not a time-regularised rule: {rule.kind!r}")
+    s2 = _s2(rule)
+    _check_rule_of(cert, rule)
+    header = "\n".join((" * " + _c_comment(line)).rstrip() for line in _tr_header(cert, rule))
+    n = len(rule.modes)
+    table = ",\n".join(f"    {{{o!r}, {c!r}}}  /* {i} = {_c_comment(repr(m.name))} */"
+                       for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
+    return f"""/*
+{header}
+ *
+ * Bit-for-bit agreement with the Python module needs IEEE double arithmetic (FLT_EVAL_METHOD == 0) and no
+ * fused multiply-add: compile with -ffp-contract=off (GCC, Clang) or the equivalent.
+ */
+#include <stddef.h>
+
+/* waiting time (s) after each transmission of a channel */
+static const double CERTGEN_T = {rule.h!r};
+
+#define CERTGEN_NMODES {n}
+
+/* {{sigma_o^2, sigma_c^2}} per mode index (spec order), written with repr (exact) */
+static const double CERTGEN_S2[CERTGEN_NMODES][2] = {{
+{table}
+}};
+
+/* sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the Python module does the same) */
+static int certgen_exceeds(const double *v, const double *v_d, size_t n, double s2) {{
+    double e2 = 0.0, v2 = 0.0;
+    size_t i;
+    for (i = 0; i < n; ++i) {{
+        double d = v[i] - v_d[i];
+        e2 += d * d;
+        v2 += v[i] * v[i];
+    }}
+    return e2 > s2 * v2;
+}}
+
+/* active mode, held values (storage owned by the caller) and the last transmission time of each channel */
+typedef struct {{
+    int mode;
+    double *y_d;
+    double *z_d;
+    size_t ny, nz;
+    double t_o, t_c;
+}} certgen_tr;
+
+/* both channels are sent at time t: y_d, z_d already hold y(t), z(t); returns -1 for a bad mode, else 0 */
+static int certgen_tr_init(certgen_tr *r, int mode, double t, double *y_d, size_t ny, double *z_d, size_t nz) {{
+    if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
+    r->mode = mode;
+    r->y_d = y_d;
+    r->z_d = z_d;
+    r->ny = ny;
+    r->nz = nz;
+    r->t_o = t;
+    r->t_c = t;
+    return 0;
+}}
+
+/* evaluate at time t (continuously): bit 0 = y sent, bit 1 = z sent; held values and timers are updated */
+static int certgen_tr_step(certgen_tr *r, double t, const double *y, const double *z) {{
+    int out = 0;
+    size_t i;
+    if (t - r->t_o >= CERTGEN_T && certgen_exceeds(y, r->y_d, r->ny, CERTGEN_S2[r->mode][0])) {{
+        for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
+        r->t_o = t;
+        out |= 1;
+    }}
+    if (t - r->t_c >= CERTGEN_T && certgen_exceeds(z, r->z_d, r->nz, CERTGEN_S2[r->mode][1])) {{
+        for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
+        r->t_c = t;
+        out |= 2;
+    }}
+    return out;
+}}
+
+/* at a switch of mode at time t: both channels are sent and both timers restart.
+ * Returns -1 (and changes nothing) for a mode outside the table, else 0. */
+static int certgen_tr_switch(certgen_tr *r, int mode, double t, const double *y, const double *z) {{
+    size_t i;
+    if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
+    r->mode = mode;
+    for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
+    for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
+    r->t_o = t;
+    r->t_c = t;
     return 0;
 }}
 """

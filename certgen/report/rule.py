@@ -41,16 +41,22 @@ def periodic_text(pb: PeriodicBaseline) -> str:
 
 
 def fixed_rate_text(rules: list[FixedRateRule], note: str) -> str:
-    """The recommended fixed-rate rule in words (docs/petc.md §4), or why there is none."""
+    """The recommended (or requested) rule in words (docs/petc.md §4, docs/time_regularised.md), or why there is
+    none."""
     if not rules:
         return f"Recommended rule for a fixed-rate loop: none ({note})."
     r = rules[0]
+    bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "the single mode"
+    certified = (f"Certified for {bound} (global exponential stability, decay rate {r.decay_rate:.3g}/s of V, "
+                 f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
+                 f"{r.min_inter_event:.4g} s on both channels in every mode (forced ones at switches apart). ")
+    if r.kind == "time_regularised":
+        return (f"Time-regularised rule: each channel waits T = {r.h:.4g} s after its last transmission, then "
+                "sends y as soon as |y - y_d| > sigma_o |y| (u as soon as |z - z_d| > sigma_c |z|), monitored "
+                "continuously; a switch sends both channels and restarts both timers. "
+                + certified + f"Chosen as {r.selection}.")
     what = ("sample both channels every tick" if r.kind == "periodic" else
             "at each tick send y iff |y - y_d| > sigma_o |y| and u iff |z - z_d| > sigma_c |z|")
-    bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "the single mode"
-    return (f"Recommended rule for a fixed-rate loop: ticks every h = {r.h:.4g} s, {what}; a switch sends both "
-            f"channels and does not restart the clock. Certified for {bound} (global exponential stability, decay "
-            f"rate {r.decay_rate:.3g}/s of V, switch gain {r.jump_gain:.4g}); guaranteed minimum time between "
-            f"triggered transmissions {r.min_inter_event:.4g} s on both channels in every mode (forced ones at "
-            "switches apart). "
-            f"Chosen as {r.selection}.")
+    head = "Requested" if r.selection.startswith("requested") else "Recommended"
+    return (f"{head} rule for a fixed-rate loop: ticks every h = {r.h:.4g} s, {what}; a switch sends both "
+            "channels and does not restart the clock. " + certified + f"Chosen as {r.selection}.")

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from certgen.bounds.petc import PetcRule
+from certgen.bounds.time_regularised import TrRule
 from certgen.numeric import Array
 
 # --- simulation of the rule (independent of the LMIs: the raw maps of each mode) ---------------------
@@ -100,6 +101,96 @@ def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, swit
                    tuple(float(v) for v in np.concatenate([x, z])))
 
 
+def simulate_time_regularised(fns: Sequence[Any], rule: TrRule, x0: Array, z0: Array,
+                              switches: Sequence[tuple[float, int]], t_final: float, *, rtol: float = 1e-9,
+                              atol: float = 1e-12, stop_ratio: float = 1e-6, steps_per_wait: int = 16) -> PetcRun:
+    """Simulate the loop under a time-regularised rule (docs/time_regularised.md) with each mode's own maps.
+
+    Each channel has its own timer, restarted at its transmissions and at switches. Once a timer has reached
+    ``rule.wait`` its channel is monitored continuously: the flow is cut into steps of at most
+    ``wait / steps_per_wait`` (and at timer arrivals and switches), and a step that ends with the condition
+    ``|y - y_d|^2 > sigma_o^2 |y|^2`` (resp. on ``z``) violated is bisected to the first crossing (to ``1e-12``
+    relative of the step; one crossing per step is assumed, so two inside one step are missed). Evidence, not
+    part of the certificate.
+    """
+    n = x0.size
+    T = rule.wait
+    x, z = np.array(x0, dtype=float), np.array(z0, dtype=float)
+    nx0 = float(np.linalg.norm(x)) or 1.0
+    sw = sorted(switches)
+    p = sw[0][1]
+    fn = fns[p]
+    yd, zd = fn.h(x), z.copy()
+    out_ev: list[float] = []
+    in_ev: list[float] = []
+    forced = 0
+    t, t_o, t_c = 0.0, 0.0, 0.0   # time, and the times of each channel's last transmission
+    si = 1
+    step = T / steps_per_wait
+
+    def fires(xx: Array, zz: Array, ch: int) -> bool:
+        if ch == 0:
+            y = fn.h(xx)
+            return float(np.sum((y - yd) ** 2)) > rule.sigma_o[p] ** 2 * float(np.sum(y ** 2))
+        return float(np.sum((zz - zd) ** 2)) > rule.sigma_c[p] ** 2 * float(np.sum(zz ** 2))
+
+    while t < t_final - 1e-12:
+        t_sw = sw[si][0] if si < len(sw) else math.inf
+        tol = 1e-12 * max(1.0, t)
+        watching = [t - t_o >= T - tol, t - t_c >= T - tol]
+        bounds = [t + step, t_sw, t_final]
+        bounds += [tl + T for tl, w in ((t_o, watching[0]), (t_c, watching[1])) if not w]
+        t_next = min(bounds)
+        ud = fn.k(zd)
+        s0 = np.concatenate([x, z])
+        s1 = _segment(fn, s0, ud, yd, t_next - t, rtol, atol) if t_next > t else s0
+        hits = [ch for ch in (0, 1) if watching[ch] and fires(s1[:n], s1[n:], ch)]
+        if hits:
+            lo, hi = 0.0, t_next - t
+            s_hi = s1
+            while hi - lo > 1e-12 * max(1.0, hi):
+                mid = 0.5 * (lo + hi)
+                sm = _segment(fn, s0, ud, yd, mid, rtol, atol)
+                if any(fires(sm[:n], sm[n:], ch) for ch in hits):
+                    hi, s_hi = mid, sm
+                else:
+                    lo = mid
+            t = t + hi
+            x, z = s_hi[:n].copy(), s_hi[n:].copy()
+            for ch in hits:
+                if fires(x, z, ch):
+                    if ch == 0:
+                        yd, t_o = fn.h(x), t
+                        out_ev.append(t)
+                    else:
+                        zd, t_c = z.copy(), t
+                        in_ev.append(t)
+            continue
+        x, z = s1[:n].copy(), s1[n:].copy()
+        t = t_next
+        if t == t_sw and t_sw < t_final:
+            p = sw[si][1]
+            fn = fns[p]
+            si += 1
+            yd, zd = fn.h(x), z.copy()
+            t_o = t_c = t
+            forced += 1
+        else:
+            # a timer that has just reached the wait: the condition is already checked at that instant
+            for ch, tl in ((0, t_o), (1, t_c)):
+                if not watching[ch] and t - tl >= T - tol and fires(x, z, ch):
+                    if ch == 0:
+                        yd, t_o = fn.h(x), t
+                        out_ev.append(t)
+                    else:
+                        zd, t_c = z.copy(), t
+                        in_ev.append(t)
+        if float(np.linalg.norm(x)) <= stop_ratio * nx0:
+            break
+    return PetcRun(tuple(out_ev), tuple(in_ev), forced, float(np.linalg.norm(x)) / nx0, t,
+                   tuple(float(v) for v in np.concatenate([x, z])))
+
+
 #: the standard scenario's initial plant states: four points on the unit circle (observer at 0)
 SCENARIO_ANGLES: tuple[float, ...] = (0.25 * math.pi, 0.75 * math.pi, 1.25 * math.pi, 1.75 * math.pi)
 SCENARIO_HORIZON = 30.0
@@ -152,7 +243,7 @@ def switching_signals(n_modes: int, tau_a: float, horizon: float, seed: int = 0)
     return [per, rnd]
 
 
-def scenario(fns: Sequence[Any], n: int, rule: PetcRule, tau_a: float,
+def scenario(fns: Sequence[Any], n: int, rule: PetcRule | TrRule, tau_a: float,
              horizon: float = SCENARIO_HORIZON) -> Scenario:
     """Run the rule from the four initial states under each switching signal of :func:`switching_signals`.
 
@@ -174,7 +265,8 @@ def scenario(fns: Sequence[Any], n: int, rule: PetcRule, tau_a: float,
             x0[0] = math.cos(ang)
             if n > 1:
                 x0[1] = math.sin(ang)
-            r = simulate_rule(fns, rule, x0, np.zeros(n), sig, horizon)
+            r = (simulate_rule(fns, rule, x0, np.zeros(n), sig, horizon) if isinstance(rule, PetcRule) else
+                 simulate_time_regularised(fns, rule, x0, np.zeros(n), sig, horizon))
             runs += 1
             forced += r.forced
             n_o += len(r.output_events)
