@@ -269,6 +269,11 @@ def test_cli_rule_options(tmp_path: Path) -> None:
                        (["--rule", "petc", "--period", "-1"], "positive")):
         bad = runner.invoke(app, ["analyze", str(SPEC), "--no-compare", *args])
         assert bad.exit_code == 2 and what in bad.output, (args, bad.output)
+    # a rule that does not certify is a failed claim, as a proposed tau_a is: exit 1, with the mode and h*
+    slow = runner.invoke(app, ["analyze", str(SPEC), "--no-compare", "--rule", "periodic", "--period", "0.6"])
+    assert slow.exit_code == 1, slow.output
+    assert "mode unstable: no clock-dependent quadratic Lyapunov function at h = 0.6 s" in slow.output
+    assert "h* by monodromy: unstable 0.4714 s" in slow.output
     cascade = Path(__file__).parents[1] / "specs" / "dwell_pair_2.yaml"
     bad = runner.invoke(app, ["analyze", str(cascade), "--no-compare", "--rule", "periodic", "--period", "0.1"])
     assert bad.exit_code == 2 and "--rule" in bad.output and "cascade" in bad.output

@@ -295,6 +295,11 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if options.rule is not None:
         progress.stage(f"certifying the requested {options.rule.kind} rule")
         rules, rules_note = requested_rule(model, options.rule, tau_a)
+        if not rules:
+            # the user asked whether this rule is certified, as with --tau-a: a refusal is a failed claim (exit 1)
+            hs = ", ".join(f"{k} {v:.4g} s" for k, v in periodic.h_star_modes.items() if v is not None)
+            rules_note += f" (h* by monodromy: {hs})" if hs else ""
+            reasons.append(rules_note)
     elif options.rules and options.compare:
         progress.stage("fixed-rate rule search (docs/petc.md)")
         # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)

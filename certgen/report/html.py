@@ -63,7 +63,9 @@ def card_context(cert: Certificate) -> dict[str, Any]:
             numbers.append(("h* (periodic sampling of both channels)", _num(s.periodic.h_star, unit)))
         if s.rules:
             r = s.rules[0]
-            numbers.append((f"recommended {r.kind} rule: period h", _num(r.h, unit)))
+            head = "requested" if r.selection.startswith("requested") else "recommended"
+            what = "waiting time T" if r.kind == "time_regularised" else "period h"
+            numbers.append((f"{head} {r.kind.replace('_', '-')} rule: {what}", _num(r.h, unit)))
             numbers.append(("its ADT bound", _num(r.tau_a_bound, unit)))
             numbers.append(("its guaranteed minimum inter-event time", _num(r.min_inter_event, unit)))
     failed = [(c.name, c.mode or "all", _num(c.worst_margin)) for c in cert.checks if c.status == "failed"]

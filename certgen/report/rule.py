@@ -44,6 +44,8 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str) -> str:
     """The recommended (or requested) rule in words (docs/petc.md §4, docs/time_regularised.md), or why there is
     none."""
     if not rules:
+        if note.startswith("the requested"):
+            return f"Requested sampling rule: not certified ({note})."
         return f"Recommended rule for a fixed-rate loop: none ({note})."
     r = rules[0]
     bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "the single mode"

@@ -588,7 +588,10 @@ def _sampling(cert: Certificate) -> SamplingView | None:
         texts.append(("Periodic baseline", periodic_text(s.periodic)))
     from certgen.report.rule import fixed_rate_text
 
-    texts.append(("Recommended rule for a fixed-rate loop", fixed_rate_text(s.rules, s.rules_note)))
+    requested = (s.rules[0].selection.startswith("requested") if s.rules else
+                 s.rules_note.startswith("the requested"))
+    texts.append(("Requested sampling rule" if requested else "Recommended rule for a fixed-rate loop",
+                  fixed_rate_text(s.rules, s.rules_note)))
     source = Prose(f"D1 ($\\beta$), D2 ($\\mu$), D3 ($\\rho$), $\\gamma$ the ISS gains of L4-L5; {FILTER_SRC}")
     return SamplingView(tuple(rows), tuple(modes), tuple(texts), source)
 
