@@ -127,6 +127,20 @@ class Communication(_Frozen):
     converged: bool = Field(description="every run reached |x| <= 1e-2 |x0|")
 
 
+class RuleLowerBound(_Frozen):
+    """A switching signal that destabilises a periodic rule's own sampled loop (docs/petc.md §7): no certificate
+    of that rule can claim stability for a tau_a at which the signal is admissible."""
+
+    bound: float = Field(description="the largest tau_a at which the signal is admissible: for n0, or for every N0 "
+                                     "(n0 null: the average dwell), which bounds the rule's N0-uniform claim")
+    n0: float | None
+    modes: list[str]
+    dwells: list[float] = Field(description="one period: modes[k] is active for dwells[k] (s); the period is a "
+                                            "whole number of ticks")
+    phase: float = Field(description="clock phase of the first switch: time since the last tick (s)")
+    rho: float = Field(description="spectral radius of the loop's monodromy over one period (> 1)")
+
+
 class FixedRateRule(_Frozen):
     """A certified sampling rule with a guaranteed minimum inter-event time: periodic sampling or periodic
     event-triggered (PETC) on a fixed-rate loop (docs/petc.md), or time-regularised event triggering
@@ -160,6 +174,9 @@ class FixedRateRule(_Frozen):
                                                  "columns (output, input); time_regularised one row per slot of "
                                                  "certgen.bounds.time_regularised.multiplier_slots, one column")
     selection: str = Field("", description="why this rule is the recommended one")
+    lower: list[RuleLowerBound] = Field(default_factory=list, description="destabilising signals of this rule's "
+                                        "loop, the lower end of its bracket (periodic rules on linear modes)")
+    lower_note: str = Field("", description="how the lower bounds were searched, or why there are none")
     communication: Communication | None = None
 
 

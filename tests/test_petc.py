@@ -206,3 +206,73 @@ def test_periodic_rule_agrees_with_the_exact_periodic_certificate_in_kind() -> N
     for sm in model.sampled:
         lm = ps.loop_matrices(sm.A, sm.B, sm.C, sm.K, sm.L)
         assert ps.spectral_radius(lm.S @ sla.expm(lm.F * 0.5 * hs) @ lm.T) < 1
+
+
+def _raw_monodromy(model, h: float, w) -> float:  # type: ignore[no-untyped-def]
+    """One period of a bracket's witness signal on (x, z, y_d, z_d) with the spec's matrices (written here,
+    not through certgen's coordinates): x' = Ax - BK z_d, z' = Az - BK z_d + L(y_d - Cz); at a tick and at a
+    switch y_d := C x and z_d := z (C of the mode entered); the clock runs through the switches."""
+    sms = {sm.name: sm for sm in model.sampled}
+    n, ny = model.n_c, model.sampled[0].C.shape[0]
+    N = 3 * n + ny
+
+    def G(sm):  # type: ignore[no-untyped-def]
+        M = np.zeros((N, N))
+        BK = sm.B @ sm.K
+        M[:n, :n], M[:n, 2 * n + ny:] = sm.A, -BK
+        M[n:2 * n, n:2 * n] = sm.A - sm.L @ sm.C
+        M[n:2 * n, 2 * n:2 * n + ny], M[n:2 * n, 2 * n + ny:] = sm.L, -BK
+        return M
+
+    def sample(sm):  # type: ignore[no-untyped-def]
+        S = np.eye(N)
+        S[2 * n:2 * n + ny, :] = 0.0
+        S[2 * n:2 * n + ny, :n] = sm.C
+        S[2 * n + ny:, :] = 0.0
+        S[2 * n + ny:, n:2 * n] = np.eye(n)
+        return S
+
+    Phi = np.eye(N)
+    clock = w.phase
+    seq = [sms[w.modes[0]], sms[w.modes[1]]]
+    for k in range(2):
+        sm, left = seq[k], w.dwells[k]
+        while left > 1e-12:
+            step = min(h - clock, left)
+            Phi = sla.expm(G(sm) * step) @ Phi
+            clock, left = clock + step, left - step
+            if clock >= h - 1e-12:
+                Phi = sample(sm) @ Phi
+                clock = 0.0
+        Phi = sample(seq[(k + 1) % 2]) @ Phi
+    return float(np.max(np.abs(np.linalg.eigvals(Phi))))
+
+
+@pytest.mark.parametrize("name", ["zhang_tanwani_2019_linear.yaml", "sampled_double_integrator.yaml"])
+def test_rule_bracket_signals_destabilise_the_raw_loop_and_stay_below_the_bound(name: str) -> None:
+    """The lower end of the recommended rule's bracket (docs/petc.md §7): each witness destabilises the loop
+    written here from the spec's matrices (spectral radius > 1, equal to the stored one to 1e-8), is admissible
+    at its bound, and lies below the rule's certified bound (a witness above it would refute the certificate)."""
+    from certgen.bounds.dwell import signal_adt
+
+    model = _model(name)
+    hs = min(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0] for sm in model.sampled)
+    rules, note = recommended_rule(model, None, None, hs, 1.0)
+    assert rules, note
+    r = rules[0]
+    if name.startswith("zhang"):
+        assert {w.n0 for w in r.lower} == {1.0, None}, r.lower_note
+    for w in r.lower:
+        rho = _raw_monodromy(model, r.h, w)
+        assert rho > 1 + 1e-9 and rho == pytest.approx(w.rho, rel=1e-8)
+        adm = signal_adt(w.dwells, w.n0) if w.n0 is not None else 0.5 * sum(w.dwells)
+        assert adm == pytest.approx(w.bound, rel=1e-12)
+        assert w.bound < r.tau_a_bound
+    assert r.lower_note
+
+
+def test_rule_bracket_is_reported_absent_where_it_is_not_exact() -> None:
+    one, _ = recommended_rule(_model("tabuada_observer.yaml"), None, None, None)
+    assert one and not one[0].lower and "one mode" in one[0].lower_note
+    nonlinear, _ = recommended_rule(_model("zhang_tanwani_2019.yaml"), 2.6, None, None)
+    assert nonlinear and not nonlinear[0].lower and "nonlinear" in nonlinear[0].lower_note

@@ -183,3 +183,27 @@ def test_verify_imports_no_solver(certs: dict[str, Path]) -> None:
             "assert not bad, bad")
     res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
+
+
+def test_rule_bracket_witness_edits_fail(tmp_path: Path) -> None:
+    """A requested periodic rule carries the lower end of its bracket; verify recomputes each witness's spectral
+    radius and admissibility, so a witness moved off the tick grid or a bound raised above its signal fails."""
+    d = tmp_path / "rule"
+    res = CliRunner().invoke(app, ["analyze", str(SPECS / "zhang_tanwani_2019_linear.yaml"), "-o", str(d),
+                                   "--format", "json", "--no-compare", "--points", "100", "--rule", "periodic",
+                                   "--period", "0.18"])
+    assert res.exit_code == 0, res.output
+    (path,) = d.glob("*.json")
+    code, out, _ = _run(path, "zhang_tanwani_2019_linear")
+    assert code == 0, out
+    assert "is a destabilising signal" in out
+
+    def shift(data: dict[str, Any]) -> None:
+        data["sampling"]["rules"][0]["lower"][0]["dwells"][0] += 0.05
+
+    def raise_bound(data: dict[str, Any]) -> None:
+        data["sampling"]["rules"][0]["lower"][-1]["bound"] *= 1.2
+
+    for name, change in (("shift", shift), ("raise", raise_bound)):
+        code, out, _ = _run(_edit(path, tmp_path / f"{name}.json", change), "zhang_tanwani_2019_linear")
+        assert code == 1 and any("is a destabilising signal" in ln for ln in _failed(out)), (name, out)

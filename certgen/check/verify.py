@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from decimal import Decimal, localcontext
 from fractions import Fraction
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -700,6 +700,31 @@ class _Checker:
             self.add("fixed-rate rule: minimum inter-event time = h", where,
                      "proved" if r.min_inter_event <= r.h else "failed", "exact",
                      f"claimed {r.min_inter_event!r}, h = {r.h!r}")
+            self._rule_lower(modes, r, where)
+
+    def _rule_lower(self, modes: Any, r: Any, where: str) -> None:
+        """Each stored lower bound of the rule: the signal destabilises the loop (spectral radius recomputed by
+        scipy expm on the exact switch and tick times) and is admissible at the claimed tau_a."""
+        from certgen.bounds.dwell import signal_adt
+        from certgen.bounds.petc import _blocks
+        from certgen.bounds.rule_lower import RHO_MARGIN, monodromy_rho
+
+        names = [m.name for m in modes]
+        for w in r.lower:
+            try:
+                idx = (names.index(w.modes[0]), names.index(w.modes[1]))
+                F = [m.flow_vertices()[0] for m in modes]
+                rho = monodromy_rho(F, _blocks(modes[0])["R"], r.h, idx, (w.dwells[0], w.dwells[1]), w.phase)
+            except (ValueError, IndexError, np.linalg.LinAlgError) as exc:
+                self.add("fixed-rate rule: lower bound's signal", where, "failed", "float", str(exc))
+                continue
+            period = (w.dwells[0] + w.dwells[1]) / r.h
+            whole = abs(period - round(period)) <= 1e-9 * max(1.0, period)
+            adm = signal_adt(w.dwells, w.n0) if w.n0 is not None else 0.5 * (w.dwells[0] + w.dwells[1])
+            ok = rho > 1 + RHO_MARGIN and whole and adm >= w.bound * (1 - 1e-12)
+            self.add(f"fixed-rate rule: lower bound {w.bound:.6g} ({'every N0' if w.n0 is None else f'N0 = {w.n0:g}'})"
+                     " is a destabilising signal", where, "passed" if ok else "failed", "float",
+                     f"spectral radius {rho:.12g}, period {period:.12g} ticks, admissible up to {adm:.12g}")
 
     def common(self) -> None:
         cert = self.cert

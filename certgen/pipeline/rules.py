@@ -15,7 +15,7 @@ import numpy as np
 
 from certgen.bounds.petc import PetcCertificate, PetcMode, PetcRule, certify_petc, petc_modes
 from certgen.bounds.time_regularised import TrCertificate, TrRule, certify_time_regularised
-from certgen.certificate import Communication, FixedRateRule, RuleMode
+from certgen.certificate import Communication, FixedRateRule, RuleLowerBound, RuleMode
 from certgen.errors import NumericalError
 from certgen.model.core import Model
 from certgen.pipeline.options import RuleRequest
@@ -59,7 +59,7 @@ def _key(modes: list[PetcMode], *rest: object) -> tuple[object, ...]:
 
 
 def recommended_rule(model: Model, event_bound: float | None, tau_a: float | None,
-                     h_star: float | None) -> tuple[list[FixedRateRule], str]:
+                     h_star: float | None, n0: float = 1.0) -> tuple[list[FixedRateRule], str]:
     """The recommended fixed-rate rule (a list of zero or one) and a note on the search.
 
     Parameters
@@ -74,6 +74,8 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
         The ceiling of the periods tried: the smallest h*_p of the linear modes. None computes it here (by
         monodromy, as :func:`certgen.pipeline.sampled.periodic_baseline` does), or 1 s when every mode is
         nonlinear.
+    n0 : float
+        The spec's chatter bound, for the lower end of the rule's bracket (:func:`bracket`).
     """
     modes = petc_modes(model)
     if isinstance(modes, str):
@@ -98,13 +100,13 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
         why = f"{RULE_FACTOR:g} x the event rule's bound {event_bound:.4g}"
     else:
         target, why = math.inf, "no event-rule bound to compare with"
-    key = _key(modes, ceiling, target)
+    key = _key(modes, ceiling, target, n0)
     if key in _MEMO:
         # the same loop in the same process (validate, tests): the search is deterministic
         return _MEMO[key]
     rules, note = _search(modes, ceiling, target, why)
     if rules:
-        rules = [rules[0].model_copy(update={"communication": communication(model, rules[0])})]
+        rules = [bracket(modes, rules[0].model_copy(update={"communication": communication(model, rules[0])}), n0)]
     _MEMO[key] = out = (rules, note)
     return out
 
@@ -143,7 +145,8 @@ def _search(modes: list[PetcMode], ceiling: float, target: float, why: str) -> t
     return [], "no fixed-rate rule certified: " + "; ".join(tried)
 
 
-def requested_rule(model: Model, req: RuleRequest, tau_a: float | None) -> tuple[list[FixedRateRule], str]:
+def requested_rule(model: Model, req: RuleRequest, tau_a: float | None,
+                   n0: float = 1.0) -> tuple[list[FixedRateRule], str]:
     """Certify the rule the user asked for (``--rule``), with its communication over the standard scenario.
 
     Returns a list of zero or one rule and a note; the note says why a rule that was not certified failed.
@@ -170,4 +173,38 @@ def requested_rule(model: Model, req: RuleRequest, tau_a: float | None) -> tuple
     if not c.ok:
         return [], f"the requested {label} was not certified: {c.reason}"
     r = _rule(c, modes, f"requested on the command line (--rule): {label}")
-    return [r.model_copy(update={"communication": communication(model, r)})], r.selection
+    return [bracket(modes, r.model_copy(update={"communication": communication(model, r)}), n0)], r.selection
+
+
+#: the bracket's search: signal periods up to this multiple of the rule's bound (and at most RULE_LOWER_TICKS
+#: ticks), dwells and phase on a grid of h / RULE_LOWER_SUB
+RULE_LOWER_SPAN = 2.0
+RULE_LOWER_TICKS = 80
+RULE_LOWER_SUB = 4
+
+
+def bracket(modes: list[PetcMode], r: FixedRateRule, n0: float) -> FixedRateRule:
+    """The rule with the lower end of its bracket (docs/petc.md §7): destabilising two-mode signals of its own
+    loop, for the spec's ``n0`` and for every N0, found by exact monodromy (periodic rules on linear modes)."""
+    from certgen.bounds.rule_lower import rule_lower_bounds
+
+    if len(modes) < 2:
+        return r.model_copy(update={"lower_note": "one mode: no switching signal to search"})
+    if r.kind != "periodic":
+        return r.model_copy(update={"lower_note": f"not searched: a {r.kind} rule's loop is not linear "
+                                    "(its transmissions depend on the state)"})
+    if any(len(m.flow_vertices()) != 1 for m in modes):
+        return r.model_copy(update={"lower_note": "not searched: a mode is nonlinear (its loop has no exact "
+                                    "monodromy)"})
+    span = RULE_LOWER_SPAN * max(r.tau_a_bound, r.h)
+    if not math.isfinite(span):
+        return r.model_copy(update={"lower_note": "not searched: the rule has no finite bound"})
+    with np.errstate(all="ignore"):
+        ws, count, _ = rule_lower_bounds(modes, r.h, n0, span, sub=RULE_LOWER_SUB, max_periods=RULE_LOWER_TICKS)
+    L = min(span, RULE_LOWER_TICKS * r.h)
+    how = (f"two-mode periodic signals with period a whole number of ticks up to {L:.4g} s, dwells and the phase "
+           f"of the first switch on a grid of h/{RULE_LOWER_SUB}, {count} signals, spectral radius of the exact "
+           "monodromy > 1 + 1e-9")
+    lower = [RuleLowerBound(bound=w.bound, n0=w.n0, modes=[modes[i].name for i in w.modes], dwells=list(w.dwells),
+                            phase=w.phase, rho=w.rho) for w in ws]
+    return r.model_copy(update={"lower": lower, "lower_note": how if lower else f"none found ({how})"})

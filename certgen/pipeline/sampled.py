@@ -294,7 +294,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     rules_note = "not searched in this run (--no-compare or validate; analyze searches it)"
     if options.rule is not None:
         progress.stage(f"certifying the requested {options.rule.kind} rule")
-        rules, rules_note = requested_rule(model, options.rule, tau_a)
+        rules, rules_note = requested_rule(model, options.rule, tau_a, float(spec.dwell.N0))
         if not rules:
             # the user asked whether this rule is certified, as with --tau-a: a refusal is a failed claim (exit 1)
             hs = ", ".join(f"{k} {v:.4g} s" for k, v in periodic.h_star_modes.items() if v is not None)
@@ -305,7 +305,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)
         linear_hstar = [h for h in periodic.h_star_modes.values() if h is not None]
         rules, rules_note = recommended_rule(model, tau_bound if not reasons else None, tau_a,
-                                             min(linear_hstar) if linear_hstar else None)
+                                             min(linear_hstar) if linear_hstar else None, float(spec.dwell.N0))
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,

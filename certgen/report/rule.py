@@ -40,6 +40,19 @@ def periodic_text(pb: PeriodicBaseline) -> str:
     return f"{head} Certified periodic samplers: {rows} ({pb.note})."
 
 
+def _bracket_text(r: FixedRateRule) -> str:
+    """The lower end of the rule's bracket (docs/petc.md §7), or nothing when none was searched or found."""
+    if not r.lower:
+        return ""
+    w = max(r.lower, key=lambda x: x.bound)
+    parts = [f"{b.bound:.4g} for {'every N0' if b.n0 is None else f'N0 = {b.n0:g}'}" for b in r.lower]
+    ratio = f" ({r.tau_a_bound / w.bound:.2g}x)" if w.bound > 0 and r.tau_a_bound > 0 else ""
+    return (f"Bracket: switching {w.modes[0]} {w.dwells[0]:.4g} s / {w.modes[1]} {w.dwells[1]:.4g} s (first switch "
+            f"{w.phase:.4g} s after a tick) destabilises this rule's loop (spectral radius {w.rho:.6g}), so no "
+            f"certificate of this rule can go below tau_a {' or '.join(parts)}; certified {r.tau_a_bound:.4g}"
+            f"{ratio}. ")
+
+
 def fixed_rate_text(rules: list[FixedRateRule], note: str) -> str:
     """The recommended (or requested) rule in words (docs/petc.md §4, docs/time_regularised.md), or why there is
     none."""
@@ -52,6 +65,7 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str) -> str:
     certified = (f"Certified for {bound} (global exponential stability, decay rate {r.decay_rate:.3g}/s of V, "
                  f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
                  f"{r.min_inter_event:.4g} s on both channels in every mode (forced ones at switches apart). ")
+    certified += _bracket_text(r)
     if r.kind == "time_regularised":
         return (f"Time-regularised rule: each channel waits T = {r.h:.4g} s after its last transmission, then "
                 "sends y as soon as |y - y_d| > sigma_o |y| (u as soon as |z - z_d| > sigma_c |z|), monitored "
