@@ -53,9 +53,26 @@ def _bracket_text(r: FixedRateRule) -> str:
             f"{ratio}. ")
 
 
-def fixed_rate_text(rules: list[FixedRateRule], note: str) -> str:
-    """The recommended (or requested) rule in words (docs/petc.md §4, docs/time_regularised.md), or why there is
-    none."""
+def _communication_text(r: FixedRateRule, h_star: float | None) -> str:
+    """The rule's figures over the standard scenario (docs/petc.md §5), as fractions of h* when known."""
+    c = r.communication
+    if c is None:
+        return ""
+
+    def t(v: float | None) -> str:
+        if v is None:
+            return "none"
+        return f"{v:.4g} s" + (f" ({v / h_star:.2f} h*)" if h_star else "")
+
+    return (f"Standard scenario ({c.runs} runs, docs/petc.md §5): mean time between triggered transmissions "
+            f"{t(c.output_mean)} output, {t(c.input_mean)} input; minimum {t(c.output_min)} / {t(c.input_min)}; "
+            f"{c.forced} forced at switches; " + ("every run converged. " if c.converged else
+                                                  "NOT every run reached |x| <= 1e-2 |x0|. "))
+
+
+def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None = None) -> str:
+    """The recommended (or requested) rule in words (docs/petc.md §4, docs/time_regularised.md), with its
+    communication over the standard scenario (as fractions of ``h_star`` when given), or why there is none."""
     if not rules:
         if note.startswith("the requested"):
             return f"Requested sampling rule: not certified ({note})."
@@ -65,7 +82,7 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str) -> str:
     certified = (f"Certified for {bound} (global exponential stability, decay rate {r.decay_rate:.3g}/s of V, "
                  f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
                  f"{r.min_inter_event:.4g} s on both channels in every mode (forced ones at switches apart). ")
-    certified += _bracket_text(r)
+    certified += _bracket_text(r) + _communication_text(r, h_star)
     if r.kind == "time_regularised":
         return (f"Time-regularised rule: each channel waits T = {r.h:.4g} s after its last transmission, then "
                 "sends y as soon as |y - y_d| > sigma_o |y| (u as soon as |z - z_d| > sigma_c |z|), monitored "

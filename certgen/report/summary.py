@@ -121,7 +121,7 @@ def print_summary(cert: Certificate) -> None:
             con.print(periodic_text(s.periodic))
         from certgen.report.rule import fixed_rate_text
 
-        con.print(fixed_rate_text(s.rules, s.rules_note))
+        con.print(fixed_rate_text(s.rules, s.rules_note, s.periodic.h_star if s.periodic else None))
     failed = [c for c in cert.checks if c.status == "failed"]
     counts = {k: sum(c.status == k for c in cert.checks) for k in ("proved", "passed", "failed")}
     con.print(f"checks: {counts['proved']} proved, {counts['passed']} passed, {counts['failed']} failed")

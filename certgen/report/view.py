@@ -591,7 +591,8 @@ def _sampling(cert: Certificate) -> SamplingView | None:
     requested = (s.rules[0].selection.startswith("requested") if s.rules else
                  s.rules_note.startswith("the requested"))
     texts.append(("Requested sampling rule" if requested else "Recommended rule for a fixed-rate loop",
-                  fixed_rate_text(s.rules, s.rules_note)))
+                  fixed_rate_text(s.rules, s.rules_note,
+                                  s.periodic.h_star if s.periodic else None)))
     source = Prose(f"D1 ($\\beta$), D2 ($\\mu$), D3 ($\\rho$), $\\gamma$ the ISS gains of L4-L5; {FILTER_SRC}")
     return SamplingView(tuple(rows), tuple(modes), tuple(texts), source)
 
