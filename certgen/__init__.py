@@ -17,10 +17,19 @@ Heavy modules load on first use, so ``import certgen`` stays cheap.
 
 from __future__ import annotations
 
+import os as _os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+#: certgen's matrices have tens of rows, so threaded BLAS only adds synchronisation, and on a loaded 2-core
+#: machine its spinning threads doubled an analysis (cascade_two_mode: 17.7 s -> 8.7 s with one thread). One
+#: BLAS thread unless the variable is already set; it takes effect only when numpy is not imported yet (the
+#: command line, a fresh interpreter). The grid engine's threads are separate (CERTGEN_GRID_THREADS).
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+for _var in BLAS_THREAD_VARS:
+    _os.environ.setdefault(_var, "1")
 
 if TYPE_CHECKING:
     from collections.abc import Mapping

@@ -188,18 +188,48 @@ def _fixed_with_given(tmp: Path, robust, values: dict[str, float], i: int) -> Pa
     return p
 
 
+def _worst_point(robust) -> tuple[dict[str, float], float]:  # type: ignore[no-untyped-def]
+    """A local search over the box for the value where the robust V_p decrease least: the largest generalised
+    eigenvalue of (A_p(k, c)' P_c + P_c A_p(k, c), P_c) over the modes (the plant part of V_p; its observer part
+    does not depend on k, c), maximised by L-BFGS-B from the centre and the four corners."""
+    import numpy as np
+    import scipy.linalg as sla
+    from scipy.optimize import minimize
+
+    P = {m.name: np.array(m.P_c) for m in robust.modes}
+
+    def rate(th: np.ndarray) -> float:
+        k, c = float(th[0]), float(th[1])
+        worst = -math.inf
+        for name, factor in (("soft", 1.0), ("stiff", 4.0)):
+            A = np.array([[0.0, 1.0], [-factor * k, -c]])
+            worst = max(worst, float(np.max(sla.eigh(A.T @ P[name] + P[name] @ A, P[name], eigvals_only=True))))
+        return worst
+
+    best = (math.inf, np.zeros(2))
+    for x0 in ([2.25, 2.0], [1.5, 1.5], [1.5, 2.5], [3.0, 1.5], [3.0, 2.5]):
+        res = minimize(lambda th: -rate(th), np.array(x0), method="L-BFGS-B", bounds=[(1.5, 3.0), (1.5, 2.5)])
+        if res.fun < best[0]:
+            best = (float(res.fun), res.x)
+    return {"k": float(best[1][0]), "c": float(best[1][1])}, -best[0]
+
+
 def test_robust_certificate_holds_at_every_vertex_and_at_random_points_of_the_box(tmp_path: Path) -> None:
-    """Independent of the vertex argument: at each corner of the box and at 20 random points, the fixed-parameter
-    analysis with the robust certificate's V_p given (designing nothing) certifies, and the robust bound is no
-    smaller than the one certgen finds at the nominal values alone (a family claim costs at least as much)."""
+    """Independent of the vertex argument: at each corner of the box, at the worst point of a local search over the
+    parameters and at 50 random points, the fixed-parameter analysis with the robust certificate's V_p given
+    (designing nothing) certifies, and the robust bound is no smaller than the one certgen finds at the nominal
+    values alone (a family claim costs at least as much)."""
     import numpy as np
 
     robust = _cert(FAMILY)
     assert robust.verdict == "certified" and robust.parameter_box == {"k": [1.5, 3.0], "c": [1.5, 2.5]}
     assert robust.guarantee.startswith("for every parameter value in the box")
+    worst, lam = _worst_point(robust)
+    # the certificate's rate must hold at the worst point too: lambda_max <= -a (the decrease the bound uses)
+    assert lam <= -robust.a * (1 - 1e-9), (worst, lam, robust.a)
     rng = np.random.default_rng(3)
-    pts = [{"k": k, "c": c} for k in (1.5, 3.0) for c in (1.5, 2.5)]
-    pts += [{"k": float(rng.uniform(1.5, 3.0)), "c": float(rng.uniform(1.5, 2.5))} for _ in range(20)]
+    pts = [{"k": k, "c": c} for k in (1.5, 3.0) for c in (1.5, 2.5)] + [worst]
+    pts += [{"k": float(rng.uniform(1.5, 3.0)), "c": float(rng.uniform(1.5, 2.5))} for _ in range(50)]
     for i, pt in enumerate(pts):
         cert = _cert(_fixed_with_given(tmp_path, robust, pt, i))
         assert cert.verdict == "certified", (pt, cert.reasons)
