@@ -9,8 +9,9 @@ The rule (docs/time_regularised.md), per active mode:
 
 Triggered transmissions of a channel are therefore at least ``T`` apart in every mode, by construction: ``T``
 is the guaranteed minimum inter-event time of each channel (forced transmissions at switches counted apart).
-With ``sigma = 0`` a channel sends exactly when its timer reaches ``T``: periodic sampling of each channel on
-its own, unsynchronised clock.
+With ``sigma = 0`` a channel sends exactly when its timer reaches ``T``; both timers restart at every switch,
+so both channels then send every ``T`` after the last switch (periodic sampling with the clock restarted at
+switches). With ``sigma > 0`` the timers drift apart; no clock is shared.
 
 The certificate is a quadratic Lyapunov function ``V_p(v, s_o, s_c) = v' X_p(s_o, s_c) v`` on
 ``v = (x, e, d_y, d_z)`` that depends on both timers, bilinear on the cells of a uniform grid of

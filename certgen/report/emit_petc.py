@@ -332,7 +332,7 @@ def _tr_coverage(cert: Certificate, rule: FixedRateRule) -> str:
                 "rule.")
     return (f"The certificate covers exactly this rule with waiting time T = {rule.h!r} s: each channel has its "
             "own timer, restarted at its transmissions and at switches; once the timer has reached T the strict "
-            "'>' test below is monitored CONTINUOUSLY and the channel sends at the first instant it holds. "
+            "'>' test below is monitored CONTINUOUSLY and the channel sends as soon as it holds (at the crossing). "
             "Evaluating step() at a finite rate delays transmissions by up to that period: that implementation "
             "is NOT covered by this certificate (for a fixed-rate loop certify a periodic or petc rule with "
             "certgen analyze --rule). Other waiting times or thresholds are not covered either.")
