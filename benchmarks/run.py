@@ -160,8 +160,9 @@ FAMILY = "specs/msd_family.yaml"
 def speed_rows(reps: int) -> list[Row]:
     """The issue-16 rows, each median of ``reps`` whole-process runs (outside the start-up rows' budget, which
     would cut a 25 s command to one run): the default and --no-compare analyze of the demo against the import
-    floor, validate of specs/ with two jobs against one, a 25-point sweep with two jobs against one (fresh
-    caches, so every point is computed), and the paper's simulate over 30 s."""
+    floor, validate of specs/ with two jobs against one, the issue-18 961-point (31 x 31) sweep with two jobs
+    against one (fresh caches, so every point is computed; one run each, about 5 and 9 minutes), and the paper's
+    simulate over 30 s."""
     progress("speed rows")
 
     def med(cmd: list[str], n: int = reps) -> Stat:
@@ -169,7 +170,7 @@ def speed_rows(reps: int) -> list[Row]:
 
     def sweep(jobs: int) -> float:
         with tempfile.TemporaryDirectory(prefix="certgen-sweep-") as d:
-            return wall([CERTGEN, "sweep", FAMILY, "--param", "k=1.5:3:5", "--param", "c=1.5:2.5:5",
+            return wall([CERTGEN, "sweep", FAMILY, "--param", "k=1:4:31", "--param", "c=0:3:31",
                          "--jobs", str(jobs), "-o", d])
 
     imports = med([PY, "-c", "import cvxpy, sympy, casadi, numpy, scipy.linalg"])
@@ -182,9 +183,9 @@ def speed_rows(reps: int) -> list[Row]:
         Row("speed", "certgen validate specs/ --jobs 2", med([CERTGEN, "validate", "specs/", "--jobs", "2"]),
             "the same with --jobs 1", med([CERTGEN, "validate", "specs/", "--jobs", "1"]), "s",
             "target <= 0.6x; same output bytes (tests/test_validate.py)"),
-        Row("speed", "certgen sweep msd_family.yaml, 5 x 5 points, --jobs 2",
-            Stat.of([sweep(2) for _ in range(max(1, reps // 2))]), "the same with --jobs 1",
-            Stat.of([sweep(1) for _ in range(max(1, reps // 2))]), "s", "fresh caches; same table bytes"),
+        Row("speed", "certgen sweep msd_family.yaml, 31 x 31 = 961 points, --jobs 2", Stat.of([sweep(2)]),
+            "the same with --jobs 1", Stat.of([sweep(1)]), "s",
+            "target <= 0.6x; fresh caches; same table bytes (tests/test_parameters.py)"),
         Row("speed", "certgen simulate zhang_tanwani_2019.yaml --objective max-decay --t-final 30 --x0 1,1",
             med([CERTGEN, "simulate", DEMO, "--objective", "max-decay", "--t-final", "30", "--x0", "1,1"]),
             floor, imports, "s", "analysis (no comparisons) and the 30 s simulation"),

@@ -360,6 +360,15 @@ class Search:
     solves: int
     failed: int
 
+    def fields(self, n_modes: int) -> dict[str, Any]:
+        """The certificate fields of the outcome (verified numbers, matrices, multipliers, counts)."""
+        kw: dict[str, Any] = {"solves": self.solves, "failed": self.failed, "reason": self.reason}
+        if self.verified is not None and self.solution is not None:
+            v = self.verified
+            kw.update(tau_a_bound=v.bound, a=v.a, kappa=v.kappa, mu=v.mu if n_modes > 1 else 1.0,
+                      X=self.solution[0], tau=self.solution[1])
+        return kw
+
 
 class RuleLmi(Protocol):
     """A feasibility SDP of a clock-dependent certificate with the rate ``a`` and switch gain ``mu`` as parameters."""
@@ -517,10 +526,4 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
 
     res = search(len(modes), make, lambda sol: verify(modes, rule, *sol), why, rate_steps=rate_steps,
                  fractions=fractions, ln_mu_tol=ln_mu_tol, tau_a_max=tau_a_max)
-    kw: dict[str, Any] = {}
-    if res.verified is not None and res.solution is not None:
-        v = res.verified
-        kw = {"tau_a_bound": v.bound, "a": v.a, "kappa": v.kappa, "mu": v.mu if len(modes) > 1 else 1.0,
-              "X": res.solution[0], "tau": res.solution[1]}
-    return PetcCertificate(res.ok, rule, nodes=nodes, solves=res.solves, failed=res.failed,
-                           seconds=time.perf_counter() - t0, reason=res.reason, **kw)
+    return PetcCertificate(res.ok, rule, nodes=nodes, seconds=time.perf_counter() - t0, **res.fields(len(modes)))

@@ -278,10 +278,4 @@ def certify_time_regularised(modes: Sequence[PetcMode], rule: TrRule, *, nodes: 
 
     res = search(len(modes), make, lambda sol: verify(modes, rule, *sol), why, rate_steps=rate_steps,
                  fractions=fractions, ln_mu_tol=ln_mu_tol, tau_a_max=tau_a_max)
-    kw: dict[str, Any] = {}
-    if res.verified is not None and res.solution is not None:
-        v = res.verified
-        kw = {"tau_a_bound": v.bound, "a": v.a, "kappa": v.kappa, "mu": v.mu if len(modes) > 1 else 1.0,
-              "X": res.solution[0], "tau": res.solution[1]}
-    return TrCertificate(res.ok, rule, nodes=nodes, solves=res.solves, failed=res.failed,
-                         seconds=time.perf_counter() - t0, reason=res.reason, **kw)
+    return TrCertificate(res.ok, rule, nodes=nodes, seconds=time.perf_counter() - t0, **res.fields(len(modes)))

@@ -97,33 +97,10 @@ def _c_comment(text: str) -> str:
     return text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
 
 
-def petc_python(cert: Certificate, rule: FixedRateRule) -> str:
-    """A dependency-free Python module implementing the fixed-rate rule.
-
-    Parameters
-    ----------
-    cert : Certificate
-        The certificate the rule belongs to (spec, version, verdict and region go into the header).
-    rule : FixedRateRule
-        The certified rule: tick period, per-mode thresholds and bounds.
-
-    Returns
-    -------
-    str
-        Module text defining ``H``, ``MODES`` (name -> ``(s2_o, s2_c)``), ``NAMES``, ``sensor_send``,
-        ``controller_send`` and the class ``FixedRateRule`` (``tick`` and ``switch``).
-
-    Raises
-    ------
-    ValueError
-        If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
-        is not one of ``cert.sampling.rules``.
-    """
-    if rule.kind == "time_regularised":
-        raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
-    s2 = _s2(rule)
-    _check_rule_of(cert, rule)
-    doc = "\n".join(_py_doc(line) for line in _header(cert, rule))
+def _py_prelude(header: list[str], rule: FixedRateRule, s2: list[tuple[float, float]], const: str) -> str:
+    """The shared start of both Python modules: docstring, the period constant, the threshold tables, the mode
+    check and the threshold test (written once, so both rules test bit for bit alike)."""
+    doc = "\n".join(_py_doc(line) for line in header)
     modes = "\n".join(f"    {m.name!r}: ({o!r}, {c!r}),  # {i}"
                       for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
     names = "".join(f"{m.name!r}, " for m in rule.modes)
@@ -133,8 +110,7 @@ def petc_python(cert: Certificate, rule: FixedRateRule) -> str:
 
 from collections.abc import Sequence
 
-#: tick period (s) of the one global clock
-H = {rule.h!r}
+{const} = {rule.h!r}
 
 #: mode name -> (sigma_o^2, sigma_c^2), written with repr (exact)
 MODES = {{
@@ -165,7 +141,36 @@ def _exceeds(v: Sequence[float], v_d: Sequence[float], s2: float) -> bool:
         e2 += d * d
         v2 += a * a
     return e2 > s2 * v2
+'''
 
+
+def petc_python(cert: Certificate, rule: FixedRateRule) -> str:
+    """A dependency-free Python module implementing the fixed-rate rule.
+
+    Parameters
+    ----------
+    cert : Certificate
+        The certificate the rule belongs to (spec, version, verdict and region go into the header).
+    rule : FixedRateRule
+        The certified rule: tick period, per-mode thresholds and bounds.
+
+    Returns
+    -------
+    str
+        Module text defining ``H``, ``MODES`` (name -> ``(s2_o, s2_c)``), ``NAMES``, ``sensor_send``,
+        ``controller_send`` and the class ``FixedRateRule`` (``tick`` and ``switch``).
+
+    Raises
+    ------
+    ValueError
+        If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
+        is not one of ``cert.sampling.rules``.
+    """
+    if rule.kind == "time_regularised":
+        raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
+    s2 = _s2(rule)
+    _check_rule_of(cert, rule)
+    return _py_prelude(_header(cert, rule), rule, s2, "#: tick period (s) of the one global clock\nH") + '''
 
 def sensor_send(mode: int, y: Sequence[float], y_d: Sequence[float]) -> bool:
     """At a tick in mode index ``mode``: must the output y be sent?"""
@@ -203,6 +208,44 @@ class FixedRateRule:
 '''
 
 
+def _c_prelude(header_lines: list[str], rule: FixedRateRule, s2: list[tuple[float, float]], const: str) -> str:
+    """The shared start of both C units: header comment, the period constant, the threshold table and the
+    threshold test (written once, so both rules test bit for bit alike)."""
+    header = "\n".join((" * " + _c_comment(line)).rstrip() for line in header_lines)
+    n = len(rule.modes)
+    table = ",\n".join(f"    {{{o!r}, {c!r}}}  /* {i} = {_c_comment(repr(m.name))} */"
+                       for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
+    return f"""/*
+{header}
+ *
+ * Bit-for-bit agreement with the Python module needs IEEE double arithmetic (FLT_EVAL_METHOD == 0) and no
+ * fused multiply-add: compile with -ffp-contract=off (GCC, Clang) or the equivalent.
+ */
+#include <stddef.h>
+
+{const} = {rule.h!r};
+
+#define CERTGEN_NMODES {n}
+
+/* {{sigma_o^2, sigma_c^2}} per mode index (spec order), written with repr (exact) */
+static const double CERTGEN_S2[CERTGEN_NMODES][2] = {{
+{table}
+}};
+
+/* sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the Python module does the same) */
+static int certgen_exceeds(const double *v, const double *v_d, size_t n, double s2) {{
+    double e2 = 0.0, v2 = 0.0;
+    size_t i;
+    for (i = 0; i < n; ++i) {{
+        double d = v[i] - v_d[i];
+        e2 += d * d;
+        v2 += v[i] * v[i];
+    }}
+    return e2 > s2 * v2;
+}}
+"""
+
+
 def petc_c(cert: Certificate, rule: FixedRateRule) -> str:
     """A C99 translation unit implementing the fixed-rate rule (depends only on ``<stddef.h>``).
 
@@ -230,62 +273,30 @@ def petc_c(cert: Certificate, rule: FixedRateRule) -> str:
         raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
     s2 = _s2(rule)
     _check_rule_of(cert, rule)
-    header = "\n".join((" * " + _c_comment(line)).rstrip() for line in _header(cert, rule))
-    n = len(rule.modes)
-    table = ",\n".join(f"    {{{o!r}, {c!r}}}  /* {i} = {_c_comment(repr(m.name))} */"
-                       for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
-    return f"""/*
-{header}
- *
- * Bit-for-bit agreement with the Python module needs IEEE double arithmetic (FLT_EVAL_METHOD == 0) and no
- * fused multiply-add: compile with -ffp-contract=off (GCC, Clang) or the equivalent.
- */
-#include <stddef.h>
-
-/* tick period (s) of the one global clock */
-static const double CERTGEN_H = {rule.h!r};
-
-#define CERTGEN_NMODES {n}
-
-/* {{sigma_o^2, sigma_c^2}} per mode index (spec order), written with repr (exact) */
-static const double CERTGEN_S2[CERTGEN_NMODES][2] = {{
-{table}
-}};
-
-/* sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the Python module does the same) */
-static int certgen_exceeds(const double *v, const double *v_d, size_t n, double s2) {{
-    double e2 = 0.0, v2 = 0.0;
-    size_t i;
-    for (i = 0; i < n; ++i) {{
-        double d = v[i] - v_d[i];
-        e2 += d * d;
-        v2 += v[i] * v[i];
-    }}
-    return e2 > s2 * v2;
-}}
-
+    return _c_prelude(_header(cert, rule), rule, s2,
+                      "/* tick period (s) of the one global clock */\nstatic const double CERTGEN_H") + """
 /* at a tick: must the output y (ny entries) be sent? A mode outside the table sends (not certified). */
-static int certgen_sensor_send(int mode, const double *y, const double *y_d, size_t ny) {{
+static int certgen_sensor_send(int mode, const double *y, const double *y_d, size_t ny) {
     if (mode < 0 || mode >= CERTGEN_NMODES) return 1;
     return certgen_exceeds(y, y_d, ny, CERTGEN_S2[mode][0]);
-}}
+}
 
 /* at a tick: must z (nz entries) be sent (actuator applies u = k(z_d))? A mode outside the table sends. */
-static int certgen_controller_send(int mode, const double *z, const double *z_d, size_t nz) {{
+static int certgen_controller_send(int mode, const double *z, const double *z_d, size_t nz) {
     if (mode < 0 || mode >= CERTGEN_NMODES) return 1;
     return certgen_exceeds(z, z_d, nz, CERTGEN_S2[mode][1]);
-}}
+}
 
 /* active mode and held values; y_d (ny entries) and z_d (nz entries) point to storage owned by the caller */
-typedef struct {{
+typedef struct {
     int mode;
     double *y_d;
     double *z_d;
     size_t ny, nz;
-}} certgen_rule;
+} certgen_rule;
 
 /* bind the held-value storage (already holding the initial y_d, z_d); returns -1 for a bad mode, else 0 */
-static int certgen_init(certgen_rule *r, int mode, double *y_d, size_t ny, double *z_d, size_t nz) {{
+static int certgen_init(certgen_rule *r, int mode, double *y_d, size_t ny, double *z_d, size_t nz) {
     if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
     r->mode = mode;
     r->y_d = y_d;
@@ -293,33 +304,33 @@ static int certgen_init(certgen_rule *r, int mode, double *y_d, size_t ny, doubl
     r->ny = ny;
     r->nz = nz;
     return 0;
-}}
+}
 
 /* call every CERTGEN_H seconds: bit 0 = y sent, bit 1 = z sent; the held values are updated */
-static int certgen_tick(certgen_rule *r, const double *y, const double *z) {{
+static int certgen_tick(certgen_rule *r, const double *y, const double *z) {
     int out = 0;
     size_t i;
-    if (certgen_sensor_send(r->mode, y, r->y_d, r->ny)) {{
+    if (certgen_sensor_send(r->mode, y, r->y_d, r->ny)) {
         for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
         out |= 1;
-    }}
-    if (certgen_controller_send(r->mode, z, r->z_d, r->nz)) {{
+    }
+    if (certgen_controller_send(r->mode, z, r->z_d, r->nz)) {
         for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
         out |= 2;
-    }}
+    }
     return out;
-}}
+}
 
 /* at a switch of mode (any time): both channels are sent; the tick clock is NOT restarted.
  * Returns -1 (and changes nothing) for a mode outside the table, else 0. */
-static int certgen_switch(certgen_rule *r, int mode, const double *y, const double *z) {{
+static int certgen_switch(certgen_rule *r, int mode, const double *y, const double *z) {
     size_t i;
     if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
     r->mode = mode;
     for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
     for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
     return 0;
-}}
+}
 """
 
 
@@ -386,49 +397,8 @@ def tr_python(cert: Certificate, rule: FixedRateRule) -> str:
         raise ValueError(f"not a time-regularised rule: {rule.kind!r}")
     s2 = _s2(rule)
     _check_rule_of(cert, rule)
-    doc = "\n".join(_py_doc(line) for line in _tr_header(cert, rule))
-    modes = "\n".join(f"    {m.name!r}: ({o!r}, {c!r}),  # {i}"
-                      for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
-    names = "".join(f"{m.name!r}, " for m in rule.modes)
-    table = "".join(f"({o!r}, {c!r}), " for o, c in s2)
-    return f'''"""{doc}
-"""
-
-from collections.abc import Sequence
-
-#: waiting time (s) after each transmission of a channel
-T = {rule.h!r}
-
-#: mode name -> (sigma_o^2, sigma_c^2), written with repr (exact)
-MODES = {{
-{modes}
-}}
-
-#: mode names by index (spec order)
-NAMES = ({names})
-
-_S2 = ({table})
-
-
-def _mode(mode: int) -> int:
-    if not 0 <= mode < len(_S2):
-        raise ValueError(f"mode index must be in 0..{{len(_S2) - 1}}, got {{mode!r}}")
-    return mode
-
-
-def _exceeds(v: Sequence[float], v_d: Sequence[float], s2: float) -> bool:
-    """sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the C source does the same)."""
-    if len(v) != len(v_d):
-        raise ValueError(f"value and held value differ in length: {{len(v)}} != {{len(v_d)}}")
-    e2 = 0.0
-    v2 = 0.0
-    for i in range(len(v)):
-        a = float(v[i])
-        d = a - float(v_d[i])
-        e2 += d * d
-        v2 += a * a
-    return e2 > s2 * v2
-
+    return _py_prelude(_tr_header(cert, rule), rule, s2,
+                       "#: waiting time (s) after each transmission of a channel\nT") + '''
 
 class TimeRegularisedRule:
     """Active mode, held values and the time of each channel's last transmission. Construct it when both
@@ -481,51 +451,19 @@ def tr_c(cert: Certificate, rule: FixedRateRule) -> str:
         raise ValueError(f"not a time-regularised rule: {rule.kind!r}")
     s2 = _s2(rule)
     _check_rule_of(cert, rule)
-    header = "\n".join((" * " + _c_comment(line)).rstrip() for line in _tr_header(cert, rule))
-    n = len(rule.modes)
-    table = ",\n".join(f"    {{{o!r}, {c!r}}}  /* {i} = {_c_comment(repr(m.name))} */"
-                       for i, (m, (o, c)) in enumerate(zip(rule.modes, s2, strict=True)))
-    return f"""/*
-{header}
- *
- * Bit-for-bit agreement with the Python module needs IEEE double arithmetic (FLT_EVAL_METHOD == 0) and no
- * fused multiply-add: compile with -ffp-contract=off (GCC, Clang) or the equivalent.
- */
-#include <stddef.h>
-
-/* waiting time (s) after each transmission of a channel */
-static const double CERTGEN_T = {rule.h!r};
-
-#define CERTGEN_NMODES {n}
-
-/* {{sigma_o^2, sigma_c^2}} per mode index (spec order), written with repr (exact) */
-static const double CERTGEN_S2[CERTGEN_NMODES][2] = {{
-{table}
-}};
-
-/* sum (v - v_d)^2 > s2 sum v^2, accumulated left to right (the Python module does the same) */
-static int certgen_exceeds(const double *v, const double *v_d, size_t n, double s2) {{
-    double e2 = 0.0, v2 = 0.0;
-    size_t i;
-    for (i = 0; i < n; ++i) {{
-        double d = v[i] - v_d[i];
-        e2 += d * d;
-        v2 += v[i] * v[i];
-    }}
-    return e2 > s2 * v2;
-}}
-
+    const = "/* waiting time (s) after each transmission of a channel */\nstatic const double CERTGEN_T"
+    return _c_prelude(_tr_header(cert, rule), rule, s2, const) + """
 /* active mode, held values (storage owned by the caller) and the last transmission time of each channel */
-typedef struct {{
+typedef struct {
     int mode;
     double *y_d;
     double *z_d;
     size_t ny, nz;
     double t_o, t_c;
-}} certgen_tr;
+} certgen_tr;
 
 /* both channels are sent at time t: y_d, z_d already hold y(t), z(t); returns -1 for a bad mode, else 0 */
-static int certgen_tr_init(certgen_tr *r, int mode, double t, double *y_d, size_t ny, double *z_d, size_t nz) {{
+static int certgen_tr_init(certgen_tr *r, int mode, double t, double *y_d, size_t ny, double *z_d, size_t nz) {
     if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
     r->mode = mode;
     r->y_d = y_d;
@@ -535,28 +473,28 @@ static int certgen_tr_init(certgen_tr *r, int mode, double t, double *y_d, size_
     r->t_o = t;
     r->t_c = t;
     return 0;
-}}
+}
 
 /* evaluate at time t (continuously): bit 0 = y sent, bit 1 = z sent; held values and timers are updated */
-static int certgen_tr_step(certgen_tr *r, double t, const double *y, const double *z) {{
+static int certgen_tr_step(certgen_tr *r, double t, const double *y, const double *z) {
     int out = 0;
     size_t i;
-    if (t - r->t_o >= CERTGEN_T && certgen_exceeds(y, r->y_d, r->ny, CERTGEN_S2[r->mode][0])) {{
+    if (t - r->t_o >= CERTGEN_T && certgen_exceeds(y, r->y_d, r->ny, CERTGEN_S2[r->mode][0])) {
         for (i = 0; i < r->ny; ++i) r->y_d[i] = y[i];
         r->t_o = t;
         out |= 1;
-    }}
-    if (t - r->t_c >= CERTGEN_T && certgen_exceeds(z, r->z_d, r->nz, CERTGEN_S2[r->mode][1])) {{
+    }
+    if (t - r->t_c >= CERTGEN_T && certgen_exceeds(z, r->z_d, r->nz, CERTGEN_S2[r->mode][1])) {
         for (i = 0; i < r->nz; ++i) r->z_d[i] = z[i];
         r->t_c = t;
         out |= 2;
-    }}
+    }
     return out;
-}}
+}
 
 /* at a switch of mode at time t: both channels are sent and both timers restart.
  * Returns -1 (and changes nothing) for a mode outside the table, else 0. */
-static int certgen_tr_switch(certgen_tr *r, int mode, double t, const double *y, const double *z) {{
+static int certgen_tr_switch(certgen_tr *r, int mode, double t, const double *y, const double *z) {
     size_t i;
     if (mode < 0 || mode >= CERTGEN_NMODES) return -1;
     r->mode = mode;
@@ -565,5 +503,5 @@ static int certgen_tr_switch(certgen_tr *r, int mode, double t, const double *y,
     r->t_o = t;
     r->t_c = t;
     return 0;
-}}
+}
 """
