@@ -398,3 +398,24 @@ def test_emitted_python_and_c_agree_with_the_rule(analysed: Certificate, tmp_pat
                          timeout=30).stdout.split("\n")
     got = [(k, int(m), int(d)) for k, m, d in (ln.split() for ln in out if ln)]
     assert got == ref
+
+
+def test_parallel_rule_search_gives_the_same_certificate_bytes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The default analysis searches the recommended rule in a spawned process beside the comparisons; the
+    certificate's JSON is byte for byte that of the in-process search (CERTGEN_PARALLEL=0), and the search did run
+    in the child (the parent's memo of rule searches did not grow)."""
+    import os
+
+    from certgen.pipeline import rules as rules_mod
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one core: the search stays in this process")
+    monkeypatch.setattr(rules_mod, "_MEMO", {})
+    monkeypatch.setenv("CERTGEN_PARALLEL", "1")
+    par = analyze(SPEC, Options(points=500, parallel=True))
+    assert not rules_mod._MEMO, "the parallel path must not search in this process"
+    monkeypatch.setenv("CERTGEN_PARALLEL", "0")
+    ser = analyze(SPEC, Options(points=500, parallel=True))
+    assert rules_mod._MEMO
+    assert par.sampling is not None and par.sampling.rules
+    assert par.model_dump_json() == ser.model_dump_json()

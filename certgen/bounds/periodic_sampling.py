@@ -228,6 +228,23 @@ def hstar(A: npt.ArrayLike, B: npt.ArrayLike, C: npt.ArrayLike, K: npt.ArrayLike
     return h_star, details
 
 
+def hstar_per_mode(model: Any) -> dict[str, float | None]:
+    """h*_p of every linear sampled mode of ``model`` by :func:`hstar` (None for a nonlinear mode or an
+    unbounded scan): the numbers of ``sampling.periodic.h_star_modes`` and the ceiling of the rule search."""
+    import warnings
+
+    out: dict[str, float | None] = {}
+    for sm in model.sampled:
+        h: float | None = None
+        if not sm.nonlinear:
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                h = float(hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0])
+            h = h if math.isfinite(h) else None
+        out[sm.name] = h
+    return out
+
+
 def _first_crossing(F: FloatArray, Sel: FloatArray, Lift: FloatArray, *, dh: float, h_max: float,
                     tol: float) -> tuple[float, dict[str, Any]]:
     """Scan ``rho(Sel expm(F h) Lift)`` on ``h = dh, 2 dh, ...`` for the first ``rho >= 1``, then bisect.

@@ -156,7 +156,7 @@ def analyze(
     from certgen.pipeline.run import run_spec
 
     with _progress(spec.name):
-        res = run_spec(spec, objective, points, tau_a, compare, request)
+        res = run_spec(spec, objective, points, tau_a, compare, request, parallel=True)
     if res.analysis is None:
         _err(res.message)
         raise typer.Exit(res.code)

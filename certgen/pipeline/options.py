@@ -49,6 +49,10 @@ class Options:
     rule:
         Certify this rule instead (``sampling.rules`` then holds it, or nothing and a note on why it failed);
         with or without ``compare``.
+    parallel:
+        Search the recommended rule in a spawned process beside the comparisons (same bytes). The command line
+        sets it; library calls stay in-process by default, because a spawned process re-imports the caller's
+        ``__main__`` script.
     """
 
     objective: str | None = None
@@ -57,3 +61,4 @@ class Options:
     compare: bool = True
     rules: bool = True
     rule: RuleRequest | None = None
+    parallel: bool = False

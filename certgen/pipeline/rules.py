@@ -208,3 +208,84 @@ def bracket(modes: list[PetcMode], r: FixedRateRule, n0: float) -> FixedRateRule
     lower = [RuleLowerBound(bound=w.bound, n0=w.n0, modes=[modes[i].name for i in w.modes], dwells=list(w.dwells),
                             phase=w.phase, rho=w.rho) for w in ws]
     return r.model_copy(update={"lower": lower, "lower_note": how if lower else f"none found ({how})"})
+
+
+#: ``CERTGEN_PARALLEL=0`` keeps the rule search in this process (the test suite sets it: its workers already use
+#: every core); otherwise, when asked (``Options.parallel``, the command line), it runs in a spawned process beside
+#: the comparisons when there are two cores or more
+PARALLEL_ENV = "CERTGEN_PARALLEL"
+
+
+def _parallel(asked: bool) -> bool:
+    import os
+
+    if not asked or os.environ.get(PARALLEL_ENV, "") == "0":
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return cores >= 2
+
+
+def _search_task(args: tuple[object, float | None, float | None, float]) -> tuple[list[FixedRateRule], str]:
+    """The recommended rule of a spec, from the spec alone (in a spawned process: the Model is rebuilt here)."""
+    from certgen.model.core import build_model
+
+    spec, event_bound, tau_a, n0 = args
+    model = build_model(spec)  # type: ignore[arg-type]
+    return _recommended(model, event_bound, tau_a, n0)
+
+
+def _recommended(model: Model, event_bound: float | None, tau_a: float | None,
+                 n0: float) -> tuple[list[FixedRateRule], str]:
+    from certgen.bounds.periodic_sampling import hstar_per_mode
+
+    # the ceiling is the baseline's h* of the linear modes (sampling.periodic.h_star_modes)
+    hs = [h for h in hstar_per_mode(model).values() if h is not None]
+    return recommended_rule(model, event_bound, tau_a, min(hs) if hs else None, n0)
+
+
+class PendingRule:
+    """The recommended rule, being searched (:func:`start_recommended_rule`); :meth:`result` waits for it."""
+
+    def __init__(self, model: Model, args: tuple[object, float | None, float | None, float], parallel: bool) -> None:
+        self._model, self._args = model, args
+        self._pool: object | None = None
+        self._future: object | None = None
+        if _parallel(parallel):
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            try:
+                pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+                self._future = pool.submit(_search_task, args)
+                self._pool = pool
+            except (OSError, RuntimeError):
+                self._future = None
+
+    def result(self) -> tuple[list[FixedRateRule], str]:
+        """The rules and the note, the same as the in-process search gives (the search is deterministic)."""
+        from concurrent.futures import Future, ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
+
+        _, event_bound, tau_a, n0 = self._args
+        if isinstance(self._future, Future):
+            try:
+                out: tuple[list[FixedRateRule], str] = self._future.result()
+                return out
+            except (BrokenProcessPool, OSError, EOFError):
+                pass  # the child died (memory, a signal): search here instead
+            finally:
+                if isinstance(self._pool, ProcessPoolExecutor):
+                    self._pool.shutdown(wait=True)
+        return _recommended(self._model, event_bound, tau_a, n0)
+
+
+def start_recommended_rule(spec: object, model: Model, event_bound: float | None, tau_a: float | None,
+                           n0: float, parallel: bool = False) -> PendingRule:
+    """Start the search of :func:`recommended_rule` for ``spec`` (its Model is ``model``): with ``parallel`` in a
+    spawned process when :envvar:`CERTGEN_PARALLEL` allows and the machine has two cores or more, else at
+    :meth:`PendingRule.result`.
+
+    The spawned process rebuilds the Model from the spec (a fork could inherit a lock held by a solver or BLAS
+    thread); both paths run the same deterministic search, so the certificate's bytes do not depend on it.
+    """
+    return PendingRule(model, (spec, event_bound, tau_a, n0), parallel)

@@ -45,16 +45,17 @@ class RunResult:
 
 
 def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
-             compare: bool = True, rule: RuleRequest | None = None) -> RunResult:
+             compare: bool = True, rule: RuleRequest | None = None, parallel: bool = False) -> RunResult:
     """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
     ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
-    certificate's own bound or verdict); ``rule`` is certified instead of the recommended rule's search."""
+    certificate's own bound or verdict); ``rule`` is certified instead of the recommended rule's search;
+    ``parallel`` searches the recommended rule beside the comparisons (``Options.parallel``)."""
     from certgen.pipeline.options import Options
     from certgen.spec.load import load_spec
 
     try:
         analysis = run_analysis(load_spec(spec), Options(objective=objective, points=points, tau_a=tau_a,
-                                                         compare=compare, rule=rule))
+                                                         compare=compare, rule=rule, parallel=parallel))
     except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
         code, msg = classify(exc, str(spec))
         if isinstance(exc, SpecError):

@@ -273,6 +273,15 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if region_reason:
         reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
+    from certgen.pipeline.rules import requested_rule, start_recommended_rule
+
+    pending = None
+    if options.rule is None and options.rules and options.compare:
+        # the rule search needs only the certificate's own bound, so it starts now, beside the comparisons (in a
+        # spawned process on a machine with two cores or more; docs/petc.md §4)
+        refused = bool(reasons) or tau_bound is None or (tau_a is not None and not tau_a > tau_bound)
+        pending = start_recommended_rule(loaded.spec, model, None if refused else tau_bound, tau_a,
+                                         float(spec.dwell.N0), options.parallel)
     if options.compare:
         progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
@@ -288,8 +297,6 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare)
-    from certgen.pipeline.rules import recommended_rule, requested_rule
-
     rules: list[FixedRateRule] = []
     rules_note = "not searched in this run (--no-compare or validate; analyze searches it)"
     if options.rule is not None:
@@ -300,12 +307,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             hs = ", ".join(f"{k} {v:.4g} s" for k, v in periodic.h_star_modes.items() if v is not None)
             rules_note += f" (h* by monodromy: {hs})" if hs else ""
             reasons.append(rules_note)
-    elif options.rules and options.compare:
+    elif pending is not None:
         progress.stage("fixed-rate rule search (docs/petc.md)")
-        # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)
-        linear_hstar = [h for h in periodic.h_star_modes.values() if h is not None]
-        rules, rules_note = recommended_rule(model, tau_bound if not reasons else None, tau_a,
-                                             min(linear_hstar) if linear_hstar else None, float(spec.dwell.N0))
+        rules, rules_note = pending.result()
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,
@@ -367,15 +371,7 @@ def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
 
     from certgen.bounds import periodic_sampling as ps
 
-    per_mode: dict[str, float | None] = {}
-    for sm in model.sampled:
-        h: float | None = None
-        if not sm.nonlinear:
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                h = float(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0])
-            h = h if math.isfinite(h) else None
-        per_mode[sm.name] = h
+    per_mode = ps.hstar_per_mode(model)
     method = "monodromy of (x, z, y_d, z_d) per mode, scan every 1e-3 s then bisection (stable at scan points)"
     known = [h for h in per_mode.values() if h is not None]
     if len(known) < len(per_mode):
