@@ -81,6 +81,20 @@ class SamplingMode(_Frozen):
     eta0_c: float
 
 
+class RuleLowerBound(_Frozen):
+    """A switching signal that destabilises a periodic rule's own sampled loop (docs/petc.md §7): no certificate
+    of that rule can claim stability for a tau_a at which the signal is admissible."""
+
+    bound: float = Field(description="the largest tau_a at which the signal is admissible: for n0, or for every N0 "
+                                     "(n0 null: the average dwell), which bounds the rule's N0-uniform claim")
+    n0: float | None
+    modes: list[str]
+    dwells: list[float] = Field(description="one period: modes[k] is active for dwells[k] (s); the period is a "
+                                            "whole number of ticks")
+    phase: float = Field(description="clock phase of the first switch: time since the last tick (s)")
+    rho: float = Field(description="spectral radius of the loop's monodromy over one period (> 1)")
+
+
 class PeriodicPeriod(_Frozen):
     """A certified periodic sampler: both channels sampled every ``h`` (clock restarted at each switch)."""
 
@@ -88,6 +102,9 @@ class PeriodicPeriod(_Frozen):
     tau_a_bound: float = Field(description="GUES for every ADT signal with tau_a above it (any N0); 0 for one mode")
     decay_rate: float = Field(description="a: V decays as exp(-a t) between switches")
     jump_gain: float = Field(description="mu: V_q <= mu V_p at a switch (sound sup over the sampling clock)")
+    lower: list[RuleLowerBound] = Field(default_factory=list, description="destabilising signals of this "
+                                        "sampler's loop (clock restarted at each switch, so phase 0), the lower "
+                                        "end of its bracket (docs/periodic_sampling.md §P5)")
 
 
 class PeriodicBaseline(_Frozen):
@@ -125,20 +142,6 @@ class Communication(_Frozen):
     forced: int = Field(description="transmissions forced by switches (both channels), counted apart")
     runs: int
     converged: bool = Field(description="every run reached |x| <= 1e-2 |x0|")
-
-
-class RuleLowerBound(_Frozen):
-    """A switching signal that destabilises a periodic rule's own sampled loop (docs/petc.md §7): no certificate
-    of that rule can claim stability for a tau_a at which the signal is admissible."""
-
-    bound: float = Field(description="the largest tau_a at which the signal is admissible: for n0, or for every N0 "
-                                     "(n0 null: the average dwell), which bounds the rule's N0-uniform claim")
-    n0: float | None
-    modes: list[str]
-    dwells: list[float] = Field(description="one period: modes[k] is active for dwells[k] (s); the period is a "
-                                            "whole number of ticks")
-    phase: float = Field(description="clock phase of the first switch: time since the last tick (s)")
-    rho: float = Field(description="spectral radius of the loop's monodromy over one period (> 1)")
 
 
 class FixedRateRule(_Frozen):

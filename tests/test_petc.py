@@ -208,10 +208,11 @@ def test_periodic_rule_agrees_with_the_exact_periodic_certificate_in_kind() -> N
         assert ps.spectral_radius(lm.S @ sla.expm(lm.F * 0.5 * hs) @ lm.T) < 1
 
 
-def _raw_monodromy(model, h: float, w) -> float:  # type: ignore[no-untyped-def]
+def _raw_monodromy(model, h: float, w, restart: bool = False) -> float:  # type: ignore[no-untyped-def]
     """One period of a bracket's witness signal on (x, z, y_d, z_d) with the spec's matrices (written here,
     not through certgen's coordinates): x' = Ax - BK z_d, z' = Az - BK z_d + L(y_d - Cz); at a tick and at a
-    switch y_d := C x and z_d := z (C of the mode entered); the clock runs through the switches."""
+    switch y_d := C x and z_d := z (C of the mode entered); the clock runs through the switches, or restarts at
+    them with ``restart``."""
     sms = {sm.name: sm for sm in model.sampled}
     n, ny = model.n_c, model.sampled[0].C.shape[0]
     N = 3 * n + ny
@@ -245,6 +246,8 @@ def _raw_monodromy(model, h: float, w) -> float:  # type: ignore[no-untyped-def]
                 Phi = sample(sm) @ Phi
                 clock = 0.0
         Phi = sample(seq[(k + 1) % 2]) @ Phi
+        if restart:
+            clock = 0.0
     return float(np.max(np.abs(np.linalg.eigvals(Phi))))
 
 
@@ -276,3 +279,21 @@ def test_rule_bracket_is_reported_absent_where_it_is_not_exact() -> None:
     assert one and not one[0].lower and "one mode" in one[0].lower_note
     nonlinear, _ = recommended_rule(_model("zhang_tanwani_2019.yaml"), 2.6, None, None)
     assert nonlinear and not nonlinear[0].lower and "nonlinear" in nonlinear[0].lower_note
+
+
+def test_periodic_samplers_brackets_destabilise_the_raw_loop_with_the_clock_restarted() -> None:
+    """The certified periodic samplers of sampling.periodic (clock restarted at each switch) carry destabilising
+    signals of that loop: recomputed here on (x, z, y_d, z_d) with the clock restarted at the switches, spectral
+    radius > 1 and equal to the stored one, and every witness below the sampler's certified bound."""
+    from certgen.pipeline.sampled import periodic_baseline
+
+    model = _model("zhang_tanwani_2019_linear.yaml")
+    pb = periodic_baseline(model, certify=True, n0=1.0)
+    assert pb.certified
+    for per in pb.certified:
+        assert {w.n0 for w in per.lower} == {1.0, None}, per.h
+        for w in per.lower:
+            assert w.phase == 0.0
+            rho = _raw_monodromy(model, per.h, w, restart=True)
+            assert rho > 1 + 1e-9 and rho == pytest.approx(w.rho, rel=1e-8)
+            assert w.bound < per.tau_a_bound

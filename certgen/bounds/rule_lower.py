@@ -135,9 +135,10 @@ def rule_lower_bounds(modes: Sequence[PetcMode], h: float, n0: float, L_max: flo
 
 
 def monodromy_rho(F: Sequence[Array], R: Array, h: float, modes: tuple[int, int], dwells: tuple[float, float],
-                  phase: float) -> float:
+                  phase: float, restart: bool = False) -> float:
     """Spectral radius of one period of the witness signal, by scipy ``expm`` on the exact event times (an
-    independent path from the grid tables of :func:`rule_lower_bounds`)."""
+    independent path from the grid tables of :func:`rule_lower_bounds`); ``restart``: the clock restarts at each
+    switch (:func:`restart_lower_bounds`)."""
     n = R.shape[0]
     M = np.eye(n)
     t_clock = phase  # time since the last tick
@@ -153,4 +154,46 @@ def monodromy_rho(F: Sequence[Array], R: Array, h: float, modes: tuple[int, int]
                 M = R @ M
                 t_clock = 0.0
         M = R @ M
+        if restart:
+            t_clock = 0.0
     return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def restart_lower_bounds(modes: Sequence[PetcMode], h: float, n0: float, L_max: float, *, sub: int = 4,
+                         max_steps: int = 160) -> tuple[list[RuleWitness], int, float]:
+    """The same search for the periodic sampler whose clock restarts at each switch (docs/periodic_sampling.md):
+    at a switch both channels are sampled and the next samples follow at ``h, 2h, ...`` after it, so any two
+    dwells make a periodic loop; they run over a grid of ``h / sub`` up to ``min(L_max, max_steps h / sub)``
+    each. Witnesses have ``phase = 0`` (the clock starts at the switch). Returns as :func:`rule_lower_bounds`."""
+    t0 = time.perf_counter()
+    if any(len(m.flow_vertices()) != 1 for m in modes):
+        raise ValueError("the exact lower bound needs linear modes")
+    R = _blocks(modes[0])["R"]
+    dt = h / sub
+    N = max(1, min(max_steps, math.ceil(L_max / dt)))
+    E = [[sla.expm(m.flow_vertices()[0] * dt * j) for j in range(sub + 1)] for m in modes]
+    flows: list[list[Array]] = []
+    for p in range(len(modes)):
+        acc, ph, seq = np.eye(R.shape[0]), 0, [np.eye(R.shape[0])]
+        for _ in range(N):
+            step, ph = _advance(E[p], R, ph, 1, sub)
+            acc = step @ acc
+            seq.append(acc)
+        flows.append(seq)
+    best: dict[float | None, RuleWitness] = {}
+    count = 0
+    for p in range(len(modes)):
+        for q in range(p + 1, len(modes)):
+            for n1 in range(1, N + 1):
+                mons = np.array([R @ flows[q][n2] @ R @ flows[p][n1] for n2 in range(1, N + 1)])
+                rhos = np.max(np.abs(np.linalg.eigvals(mons)), axis=1)
+                count += N
+                for n2, rho in zip(range(1, N + 1), rhos, strict=True):
+                    if not rho > 1 + RHO_MARGIN:
+                        continue
+                    d = (n1 * dt, n2 * dt)
+                    for key, val in ((n0, signal_adt(d, n0)), (None, 0.5 * (d[0] + d[1]))):
+                        if key not in best or val > best[key].bound:
+                            best[key] = RuleWitness(val, key, (p, q), d, 0.0, float(rho))
+    out = [best[k] for k in (n0, None) if k in best]
+    return out, count, time.perf_counter() - t0

@@ -41,6 +41,7 @@ from certgen.certificate import (
     FixedRateRule,
     PeriodicBaseline,
     PeriodicPeriod,
+    RuleLowerBound,
     Sampling,
     SamplingMode,
     SpecRef,
@@ -296,7 +297,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
-    periodic = periodic_baseline(model, certify=options.compare)
+    periodic = periodic_baseline(model, certify=options.compare, n0=float(spec.dwell.N0))
     rules: list[FixedRateRule] = []
     rules_note = "not searched in this run (--no-compare or validate; analyze searches it)"
     if options.rule is not None:
@@ -360,13 +361,29 @@ PERIODIC_FRACTIONS = (0.9, 0.75, 0.5, 0.25)
 _HSTAR_MEMO: dict[tuple[int, str], float | None] = {}
 
 
-def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
+def _restart_lower(model: Model, h: float, bound: float, n0: float) -> list[RuleLowerBound]:
+    """The lower end of a certified periodic sampler's bracket (docs/periodic_sampling.md §P5): destabilising
+    two-mode signals of its loop, dwells up to twice its bound on a grid of h/4 (at most 40 ticks each)."""
+    from certgen.bounds.petc import petc_modes
+    from certgen.bounds.rule_lower import restart_lower_bounds
+
+    modes = petc_modes(model)
+    if isinstance(modes, str) or len(modes) < 2 or not math.isfinite(bound):
+        return []
+    with np.errstate(all="ignore"):
+        ws, _, _ = restart_lower_bounds(modes, h, n0, 2.0 * max(bound, h))
+    return [RuleLowerBound(bound=w.bound, n0=w.n0, modes=[modes[i].name for i in w.modes], dwells=list(w.dwells),
+                           phase=0.0, rho=w.rho) for w in ws]
+
+
+def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> PeriodicBaseline:
     """h*_p per mode by monodromy and, with ``certify``, the periodic samplers certified at fractions of h*
     (linear modes only; about a second per fraction, so ``--no-compare`` and ``validate`` skip them), or, for
     nonlinear modes, a simulated estimate of h*_p (docs/periodic_sampling.md §P4).
 
     The certified periods come from :func:`certgen.bounds.periodic_sampling.certify_periodic`: a clock-dependent
-    quadratic V per mode, verified from its matrices in floating point (docs/periodic_sampling.md).
+    quadratic V per mode, verified from its matrices in floating point (docs/periodic_sampling.md); each carries
+    the lower end of its bracket for the chatter bound ``n0`` and for every N0 (§P5).
     """
 
     from certgen.bounds import periodic_sampling as ps
@@ -411,7 +428,8 @@ def periodic_baseline(model: Model, certify: bool = True) -> PeriodicBaseline:
             continue  # a comparison never fails the analysis
         if cert.ok and all(math.isfinite(v) for v in (cert.h, cert.tau_a_bound, cert.a, cert.mu)):
             certified.append(PeriodicPeriod(h=cert.h, tau_a_bound=cert.tau_a_bound, decay_rate=cert.a,
-                                            jump_gain=cert.mu))
+                                            jump_gain=cert.mu, lower=_restart_lower(model, cert.h,
+                                                                                    cert.tau_a_bound, n0)))
     note = (f"periodic sampling of both channels every h (clock restarted at each switch), certified at "
             f"{', '.join(f'{f:g}' for f in PERIODIC_FRACTIONS)} x h*; numerically verified from the Lyapunov "
             "matrices (floating point, relative margins 1e-9), not proved in rational arithmetic")
