@@ -176,11 +176,26 @@ class FixedRateRule(_Frozen):
                                                  "rows (hold, hold), (send, hold), (hold, send), (send, send), "
                                                  "columns (output, input); time_regularised one row per slot of "
                                                  "certgen.bounds.time_regularised.multiplier_slots, one column")
-    selection: str = Field("", description="why this rule is the recommended one")
+    selection: str = Field("", description="why this rule is the recommended one, or that it was requested")
     lower: list[RuleLowerBound] = Field(default_factory=list, description="destabilising signals of this rule's "
                                         "loop, the lower end of its bracket (periodic rules on linear modes)")
     lower_note: str = Field("", description="how the lower bounds were searched, or why there are none")
     communication: Communication | None = None
+
+    @property
+    def requested(self) -> bool:
+        """Certified on request (``certgen analyze --rule``) rather than found by the recommended rule's search."""
+        return self.selection.startswith(REQUESTED)
+
+
+#: how a rule certified on request (``certgen analyze --rule``) starts its ``selection``; ``rules_note`` starts
+#: with ``"the " + REQUESTED`` when the requested rule was not certified
+REQUESTED = "requested"
+
+
+def rule_requested(rules: list[FixedRateRule], note: str) -> bool:
+    """Whether ``sampling.rules`` / ``rules_note`` answer a requested rule (certified or not)."""
+    return rules[0].requested if rules else note.startswith(f"the {REQUESTED}")
 
 
 class DwellWitness(_Frozen):

@@ -30,7 +30,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 import scipy.linalg as sla
@@ -125,29 +125,32 @@ class PetcRule:
         return all(s == 0.0 for s in self.sigma_o + self.sigma_c)
 
 
+RuleT = TypeVar("RuleT")
+
+
 @dataclass(frozen=True)
-class PetcCertificate:
-    """Result of :func:`certify_petc`; every number is verified from ``X`` and ``tau`` alone.
+class RuleCertificate(Generic[RuleT]):
+    """Result of a rule's certification (:func:`certify_petc`, ``certify_time_regularised``); every number is
+    verified from ``X`` and ``tau`` alone.
 
     Attributes
     ----------
     ok : bool
         The verification passed (rate ``a > 0``; ``tau_a_bound`` finite).
-    rule : PetcRule
+    rule :
         The rule certified.
     tau_a_bound : float
         GUES for every switching signal with ADT ``tau_a > tau_a_bound`` (any ``N0``); 0 for one mode.
     a : float
-        Verified decay rate of ``V`` per second between switches (flow rate less ``ln(kappa)/h``).
+        Verified decay rate of ``V`` between switches, transmissions included.
     kappa : float
-        Verified ``V(after tick) / V(before tick)`` bound (<= 1 up to rounding).
+        Verified ``V(after) / V(before)`` bound at a transmission (<= 1 up to rounding).
     mu : float
         Verified ``V_q / V_p`` bound at a switch, at every clock value.
     X : tuple of tuple of ndarray
-        Node matrices ``X_p(s_i)``, ``i = 0..M``, per mode.
+        Node matrices per mode (their layout: the subclass).
     tau : tuple of ndarray
-        S-procedure multipliers per mode, shape (4, 2): rows (hold,hold), (send,hold), (hold,send),
-        (send,send) of (output, input); columns (output, input).
+        S-procedure multipliers per mode (their layout: the subclass).
     nodes : int
         Number of clock segments ``M``.
     solves, failed : int
@@ -159,7 +162,7 @@ class PetcCertificate:
     """
 
     ok: bool
-    rule: PetcRule
+    rule: RuleT
     tau_a_bound: float = math.inf
     a: float = 0.0
     kappa: float = math.inf
@@ -171,6 +174,13 @@ class PetcCertificate:
     failed: int = 0
     seconds: float = 0.0
     reason: str = ""
+
+
+@dataclass(frozen=True)
+class PetcCertificate(RuleCertificate[PetcRule]):
+    """:class:`RuleCertificate` of a fixed-rate rule: ``X[p][i] = X_p(s_i)``, ``i = 0..M``, on the tick clock;
+    ``tau[p]`` of shape (4, 2): rows (hold,hold), (send,hold), (hold,send), (send,send) of (output, input),
+    columns (output, input)."""
 
 
 # the four tick outcomes: (output sent, input sent)

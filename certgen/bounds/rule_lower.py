@@ -63,6 +63,47 @@ def _advance(E: Sequence[Array], R: Array, phase: int, n: int, sub: int) -> tupl
     return M, ph
 
 
+def _flow_tables(modes: Sequence[PetcMode], h: float, sub: int, steps: int,
+                 phases: int) -> tuple[Array, list[list[list[tuple[Array, int]]]]]:
+    """``R`` and ``table[p][phase][n]``: the flow of ``n`` grid steps of ``h / sub`` in mode ``p`` from clock
+    phase ``phase`` (in steps, ``phase < phases``), the ticks' resets included, and the phase reached."""
+    if any(len(m.flow_vertices()) != 1 for m in modes):
+        raise ValueError("the exact lower bound needs linear modes")
+    R = _blocks(modes[0])["R"]
+    dt = h / sub
+    table: list[list[list[tuple[Array, int]]]] = []
+    for m in modes:
+        E = [sla.expm(m.flow_vertices()[0] * dt * j) for j in range(sub + 1)]
+        rows = []
+        for ph in range(phases):
+            acc, cur, seq = np.eye(R.shape[0]), ph, [(np.eye(R.shape[0]), ph)]
+            for _ in range(steps):
+                step, cur = _advance(E, R, cur, 1, sub)
+                acc = step @ acc
+                seq.append((acc, cur))
+            rows.append(seq)
+        table.append(rows)
+    return R, table
+
+
+class _Best:
+    """The largest admissible bound among the destabilising signals offered: for ``n0`` and for every N0."""
+
+    def __init__(self, n0: float) -> None:
+        self.n0 = n0
+        self.best: dict[float | None, RuleWitness] = {}
+
+    def offer(self, rho: float, d: tuple[float, float], pq: tuple[int, int], phase: float) -> None:
+        if not rho > 1 + RHO_MARGIN:
+            return
+        for key, val in ((self.n0, signal_adt(d, self.n0)), (None, 0.5 * (d[0] + d[1]))):
+            if key not in self.best or val > self.best[key].bound:
+                self.best[key] = RuleWitness(val, key, pq, d, phase, float(rho))
+
+    def witnesses(self) -> list[RuleWitness]:
+        return [self.best[k] for k in (self.n0, None) if k in self.best]
+
+
 def rule_lower_bounds(modes: Sequence[PetcMode], h: float, n0: float, L_max: float, *, sub: int = 4,
                       max_periods: int = 80) -> tuple[list[RuleWitness], int, float]:
     """The best destabilising two-mode signals found for the periodic rule at period ``h``.
@@ -87,26 +128,10 @@ def rule_lower_bounds(modes: Sequence[PetcMode], h: float, n0: float, L_max: flo
         the number of signals tried; the wall time.
     """
     t0 = time.perf_counter()
-    if any(len(m.flow_vertices()) != 1 for m in modes):
-        raise ValueError("the exact lower bound needs linear modes")
-    R = _blocks(modes[0])["R"]
     dt = h / sub
-    E = [[sla.expm(m.flow_vertices()[0] * dt * j) for j in range(sub + 1)] for m in modes]
     K_max = max(1, min(max_periods, math.ceil(L_max / h)))
-    N = K_max * sub
-    # table[p][phase][n]: the flow of n steps in mode p from clock phase `phase`, and the phase reached
-    table: list[list[list[tuple[Array, int]]]] = []
-    for p in range(len(modes)):
-        rows = []
-        for ph in range(sub):
-            acc, cur, seq = np.eye(R.shape[0]), ph, [(np.eye(R.shape[0]), ph)]
-            for _ in range(N):
-                step, cur2 = _advance(E[p], R, cur, 1, sub)
-                acc, cur = step @ acc, cur2
-                seq.append((acc, cur))
-            rows.append(seq)
-        table.append(rows)
-    best: dict[float | None, RuleWitness] = {}
+    R, table = _flow_tables(modes, h, sub, K_max * sub, sub)
+    best = _Best(n0)
     count = 0
     for p in range(len(modes)):
         for q in range(p + 1, len(modes)):
@@ -124,14 +149,8 @@ def rule_lower_bounds(modes: Sequence[PetcMode], h: float, n0: float, L_max: flo
                 rhos = np.max(np.abs(np.linalg.eigvals(np.array(mons))), axis=1)
                 count += len(mons)
                 for (n1, ph), rho in zip(meta, rhos, strict=True):
-                    if not rho > 1 + RHO_MARGIN:
-                        continue
-                    d = (n1 * dt, (L - n1) * dt)
-                    for key, val in ((n0, signal_adt(d, n0)), (None, 0.5 * (d[0] + d[1]))):
-                        if key not in best or val > best[key].bound:
-                            best[key] = RuleWitness(val, key, (p, q), d, ph * dt, float(rho))
-    out = [best[k] for k in (n0, None) if k in best]
-    return out, count, time.perf_counter() - t0
+                    best.offer(float(rho), (n1 * dt, (L - n1) * dt), (p, q), ph * dt)
+    return best.witnesses(), count, time.perf_counter() - t0
 
 
 def monodromy_rho(F: Sequence[Array], R: Array, h: float, modes: tuple[int, int], dwells: tuple[float, float],
@@ -166,34 +185,18 @@ def restart_lower_bounds(modes: Sequence[PetcMode], h: float, n0: float, L_max: 
     dwells make a periodic loop; they run over a grid of ``h / sub`` up to ``min(L_max, max_steps h / sub)``
     each. Witnesses have ``phase = 0`` (the clock starts at the switch). Returns as :func:`rule_lower_bounds`."""
     t0 = time.perf_counter()
-    if any(len(m.flow_vertices()) != 1 for m in modes):
-        raise ValueError("the exact lower bound needs linear modes")
-    R = _blocks(modes[0])["R"]
     dt = h / sub
     N = max(1, min(max_steps, math.ceil(L_max / dt)))
-    E = [[sla.expm(m.flow_vertices()[0] * dt * j) for j in range(sub + 1)] for m in modes]
-    flows: list[list[Array]] = []
-    for p in range(len(modes)):
-        acc, ph, seq = np.eye(R.shape[0]), 0, [np.eye(R.shape[0])]
-        for _ in range(N):
-            step, ph = _advance(E[p], R, ph, 1, sub)
-            acc = step @ acc
-            seq.append(acc)
-        flows.append(seq)
-    best: dict[float | None, RuleWitness] = {}
+    R, table = _flow_tables(modes, h, sub, N, 1)  # the clock restarts at the switch: phase 0 only
+    best = _Best(n0)
     count = 0
     for p in range(len(modes)):
         for q in range(p + 1, len(modes)):
             for n1 in range(1, N + 1):
-                mons = np.array([R @ flows[q][n2] @ R @ flows[p][n1] for n2 in range(1, N + 1)])
+                M1 = table[p][0][n1][0]
+                mons = np.array([R @ table[q][0][n2][0] @ R @ M1 for n2 in range(1, N + 1)])
                 rhos = np.max(np.abs(np.linalg.eigvals(mons)), axis=1)
                 count += N
                 for n2, rho in zip(range(1, N + 1), rhos, strict=True):
-                    if not rho > 1 + RHO_MARGIN:
-                        continue
-                    d = (n1 * dt, n2 * dt)
-                    for key, val in ((n0, signal_adt(d, n0)), (None, 0.5 * (d[0] + d[1]))):
-                        if key not in best or val > best[key].bound:
-                            best[key] = RuleWitness(val, key, (p, q), d, 0.0, float(rho))
-    out = [best[k] for k in (n0, None) if k in best]
-    return out, count, time.perf_counter() - t0
+                    best.offer(float(rho), (n1 * dt, n2 * dt), (p, q), 0.0)
+    return best.witnesses(), count, time.perf_counter() - t0

@@ -32,7 +32,17 @@ from typing import Any
 
 import numpy as np
 
-from certgen.bounds.petc import PetcMode, RuleLmi, Verified, _blocks, _gen_lmax, _sym, search, trigger_forms
+from certgen.bounds.petc import (
+    PetcMode,
+    RuleCertificate,
+    RuleLmi,
+    Verified,
+    _blocks,
+    _gen_lmax,
+    _sym,
+    search,
+    trigger_forms,
+)
 from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
 from certgen.numeric import Array
 
@@ -47,47 +57,11 @@ class TrRule:
 
 
 @dataclass(frozen=True)
-class TrCertificate:
-    """Result of :func:`certify_time_regularised`; every number is verified from ``X`` and ``tau`` alone.
-
-    Attributes
-    ----------
-    ok : bool
-        The verification passed (rate ``a > 0``; ``tau_a_bound`` finite).
-    rule : TrRule
-    tau_a_bound : float
-        GUES for every switching signal with ADT ``tau_a > tau_a_bound`` (any ``N0``); 0 for one mode.
-    a : float
-        Verified decay rate of ``V`` between switches, transmissions included.
-    kappa : float
-        Verified bound on ``V(after) / V(before)`` at a triggered transmission (<= 1 up to rounding).
-    mu : float
-        Verified ``V_q(R v, 0, 0) / V_p(v, s_o, s_c)`` bound at a switch, at every timer value.
-    X : tuple of tuple of ndarray
-        Per mode, the node matrices ``X_p(i T / M, j T / M)`` in row-major order (index ``i (M + 1) + j``;
-        ``i`` the output timer, ``j`` the input timer).
-    tau : tuple of ndarray
-        Per mode, the ``6 M + 4`` S-procedure multipliers in the order of :func:`multiplier_slots`.
-    nodes : int
-        Grid segments ``M`` per timer.
-    solves, failed : int
-    seconds : float
-    reason : str
-    """
-
-    ok: bool
-    rule: TrRule
-    tau_a_bound: float = math.inf
-    a: float = 0.0
-    kappa: float = math.inf
-    mu: float = math.inf
-    X: tuple[tuple[Array, ...], ...] = ()
-    tau: tuple[Array, ...] = ()
-    nodes: int = 0
-    solves: int = 0
-    failed: int = 0
-    seconds: float = 0.0
-    reason: str = ""
+class TrCertificate(RuleCertificate[TrRule]):
+    """:class:`certgen.bounds.petc.RuleCertificate` of a time-regularised rule: ``X[p]`` holds the node matrices
+    ``X_p(i T / M, j T / M)`` in row-major order (index ``i (M + 1) + j``; ``i`` the output timer, ``j`` the input
+    timer); ``tau[p]`` the ``6 M + 4`` multipliers in the order of :func:`multiplier_slots`; ``nodes`` is ``M``
+    per timer."""
 
 
 def multiplier_slots(M: int) -> list[tuple[str, int, int]]:

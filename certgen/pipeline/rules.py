@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 
 import numpy as np
 
 from certgen.bounds.petc import PetcCertificate, PetcMode, PetcRule, certify_petc, petc_modes
+from certgen.bounds.rule_lower import RuleWitness, rule_lower_bounds
 from certgen.bounds.time_regularised import TrCertificate, TrRule, certify_time_regularised
-from certgen.certificate import Communication, FixedRateRule, RuleLowerBound, RuleMode
+from certgen.certificate import REQUESTED, Communication, FixedRateRule, RuleLowerBound, RuleMode
 from certgen.errors import NumericalError
 from certgen.model.core import Model
 from certgen.pipeline.options import RuleRequest
@@ -156,7 +158,7 @@ def requested_rule(model: Model, req: RuleRequest, tau_a: float | None,
     label = (f"{req.kind} rule at {'T' if req.kind == 'time_regularised' else 'h'} = {req.period:.4g} s"
              + (f", sigma = {req.sigma:.4g}" if req.kind != "periodic" else ""))
     if isinstance(modes, str):
-        return [], f"the requested {label} cannot be certified: {modes}"
+        return [], f"the {REQUESTED} {label} cannot be certified: {modes}"
     P = len(modes)
     sig = (0.0 if req.kind == "periodic" else req.sigma,) * P
     target = tau_a if tau_a is not None and P > 1 else None
@@ -169,10 +171,10 @@ def requested_rule(model: Model, req: RuleRequest, tau_a: float | None,
             else:
                 c = certify_petc(modes, PetcRule(req.period, sig, sig), nodes=NODES, tau_a_max=target)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError) as exc:
-        return [], f"the requested {label} was not certified: {exc}"
+        return [], f"the {REQUESTED} {label} was not certified: {exc}"
     if not c.ok:
-        return [], f"the requested {label} was not certified: {c.reason}"
-    r = _rule(c, modes, f"requested on the command line (--rule): {label}")
+        return [], f"the {REQUESTED} {label} was not certified: {c.reason}"
+    r = _rule(c, modes, f"{REQUESTED} on the command line (--rule): {label}")
     return [bracket(modes, r.model_copy(update={"communication": communication(model, r)}), n0)], r.selection
 
 
@@ -183,11 +185,15 @@ RULE_LOWER_TICKS = 80
 RULE_LOWER_SUB = 4
 
 
+def lower_bounds(ws: Sequence[RuleWitness], modes: Sequence[PetcMode]) -> list[RuleLowerBound]:
+    """The certificate's form of the witnesses of :mod:`certgen.bounds.rule_lower` (mode names for indices)."""
+    return [RuleLowerBound(bound=w.bound, n0=w.n0, modes=[modes[i].name for i in w.modes], dwells=list(w.dwells),
+                           phase=w.phase, rho=w.rho) for w in ws]
+
+
 def bracket(modes: list[PetcMode], r: FixedRateRule, n0: float) -> FixedRateRule:
     """The rule with the lower end of its bracket (docs/petc.md §7): destabilising two-mode signals of its own
     loop, for the spec's ``n0`` and for every N0, found by exact monodromy (periodic rules on linear modes)."""
-    from certgen.bounds.rule_lower import rule_lower_bounds
-
     if len(modes) < 2:
         return r.model_copy(update={"lower_note": "one mode: no switching signal to search"})
     if r.kind != "periodic":
@@ -205,8 +211,7 @@ def bracket(modes: list[PetcMode], r: FixedRateRule, n0: float) -> FixedRateRule
     how = (f"two-mode periodic signals with period a whole number of ticks up to {L:.4g} s, dwells and the phase "
            f"of the first switch on a grid of h/{RULE_LOWER_SUB}, {count} signals, spectral radius of the exact "
            "monodromy > 1 + 1e-9")
-    lower = [RuleLowerBound(bound=w.bound, n0=w.n0, modes=[modes[i].name for i in w.modes], dwells=list(w.dwells),
-                            phase=w.phase, rho=w.rho) for w in ws]
+    lower = lower_bounds(ws, modes)
     return r.model_copy(update={"lower": lower, "lower_note": how if lower else f"none found ({how})"})
 
 
@@ -225,58 +230,56 @@ def _parallel(asked: bool) -> bool:
     return cores >= 2
 
 
+def _ceiling(h_star_modes: dict[str, float | None]) -> float | None:
+    """The search's ceiling: the smallest h*_p of the linear modes (``sampling.periodic.h_star_modes``)."""
+    hs = [h for h in h_star_modes.values() if h is not None]
+    return min(hs) if hs else None
+
+
 def _search_task(args: tuple[object, float | None, float | None, float]) -> tuple[list[FixedRateRule], str]:
-    """The recommended rule of a spec, from the spec alone (in a spawned process: the Model is rebuilt here)."""
+    """The recommended rule of a spec, from the spec alone (in a spawned process: the Model is rebuilt here, and
+    its h* computed again, as the parent's periodic baseline does)."""
+    from certgen.bounds.periodic_sampling import hstar_per_mode
     from certgen.model.core import build_model
 
     spec, event_bound, tau_a, n0 = args
     model = build_model(spec)  # type: ignore[arg-type]
-    return _recommended(model, event_bound, tau_a, n0)
-
-
-def _recommended(model: Model, event_bound: float | None, tau_a: float | None,
-                 n0: float) -> tuple[list[FixedRateRule], str]:
-    from certgen.bounds.periodic_sampling import hstar_per_mode
-
-    # the ceiling is the baseline's h* of the linear modes (sampling.periodic.h_star_modes)
-    hs = [h for h in hstar_per_mode(model).values() if h is not None]
-    return recommended_rule(model, event_bound, tau_a, min(hs) if hs else None, n0)
+    return recommended_rule(model, event_bound, tau_a, _ceiling(hstar_per_mode(model)), n0)
 
 
 class PendingRule:
     """The recommended rule, being searched (:func:`start_recommended_rule`); :meth:`result` waits for it."""
 
     def __init__(self, model: Model, args: tuple[object, float | None, float | None, float], parallel: bool) -> None:
+        from concurrent.futures import Future, ProcessPoolExecutor
+
         self._model, self._args = model, args
-        self._pool: object | None = None
-        self._future: object | None = None
+        self._pool: ProcessPoolExecutor | None = None
+        self._future: Future[tuple[list[FixedRateRule], str]] | None = None
         if _parallel(parallel):
             import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
 
             try:
-                pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
-                self._future = pool.submit(_search_task, args)
-                self._pool = pool
+                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+                self._future = self._pool.submit(_search_task, args)
             except (OSError, RuntimeError):
                 self._future = None
 
-    def result(self) -> tuple[list[FixedRateRule], str]:
-        """The rules and the note, the same as the in-process search gives (the search is deterministic)."""
-        from concurrent.futures import Future, ProcessPoolExecutor
+    def result(self, h_star_modes: dict[str, float | None]) -> tuple[list[FixedRateRule], str]:
+        """The rules and the note, the same as the in-process search gives (the search is deterministic).
+        ``h_star_modes`` is the baseline's h* per mode, the ceiling of an in-process search."""
         from concurrent.futures.process import BrokenProcessPool
 
         _, event_bound, tau_a, n0 = self._args
-        if isinstance(self._future, Future):
+        if self._future is not None:
             try:
-                out: tuple[list[FixedRateRule], str] = self._future.result()
-                return out
+                return self._future.result()
             except (BrokenProcessPool, OSError, EOFError):
                 pass  # the child died (memory, a signal): search here instead
             finally:
-                if isinstance(self._pool, ProcessPoolExecutor):
+                if self._pool is not None:
                     self._pool.shutdown(wait=True)
-        return _recommended(self._model, event_bound, tau_a, n0)
+        return recommended_rule(self._model, event_bound, tau_a, _ceiling(h_star_modes), n0)
 
 
 def start_recommended_rule(spec: object, model: Model, event_bound: float | None, tau_a: float | None,

@@ -33,6 +33,7 @@ import numpy as np
 import certgen
 from certgen.bounds.cascade import ModeGains, identity_switch_gains, worst_pair
 from certgen.bounds.filters import ETA0, FilterGains, filter_coefficients
+from certgen.bounds.petc import PetcMode, petc_modes
 from certgen.bounds.theorem2 import Theorem2, theorem2, theorem2_bound
 from certgen.certificate import (
     BoundEntry,
@@ -310,7 +311,8 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             reasons.append(rules_note)
     elif pending is not None:
         progress.stage("fixed-rate rule search (docs/petc.md)")
-        rules, rules_note = pending.result()
+        # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)
+        rules, rules_note = pending.result(periodic.h_star_modes)
     sampling = Sampling(
         lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
         modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,
@@ -342,13 +344,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
 def _rule_clause(r: FixedRateRule) -> str:
     bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "its single mode"
     if r.kind == "time_regularised":
-        return (f"; {'requested' if r.selection.startswith('requested') else 'recommended'}: a time-regularised "
+        return (f"; {'requested' if r.requested else 'recommended'}: a time-regularised "
                 f"rule (each channel waits T = {r.h:.4g} s after its last transmission, then is monitored "
                 f"continuously), certified for {bound} (exponential stability), with a guaranteed minimum time of "
                 "T between triggered transmissions on both channels in every mode (transmissions forced by "
                 "switches apart)")
     what = "sampling both channels every" if r.kind == "periodic" else "a tick rule checked every"
-    head = "requested" if r.selection.startswith("requested") else "recommended for implementation"
+    head = "requested" if r.requested else "recommended for implementation"
     return (f"; {head}: {what} h = {r.h:.4g} s on a fixed-rate loop, certified for "
             f"{bound} (exponential stability), with a guaranteed minimum time of h between triggered transmissions "
             "on both channels in every mode (transmissions forced by switches apart)")
@@ -361,19 +363,17 @@ PERIODIC_FRACTIONS = (0.9, 0.75, 0.5, 0.25)
 _HSTAR_MEMO: dict[tuple[int, str], float | None] = {}
 
 
-def _restart_lower(model: Model, h: float, bound: float, n0: float) -> list[RuleLowerBound]:
+def _restart_lower(modes: list[PetcMode] | str, h: float, bound: float, n0: float) -> list[RuleLowerBound]:
     """The lower end of a certified periodic sampler's bracket (docs/periodic_sampling.md §P5): destabilising
     two-mode signals of its loop, dwells up to twice its bound on a grid of h/4 (at most 40 ticks each)."""
-    from certgen.bounds.petc import petc_modes
     from certgen.bounds.rule_lower import restart_lower_bounds
+    from certgen.pipeline.rules import lower_bounds
 
-    modes = petc_modes(model)
     if isinstance(modes, str) or len(modes) < 2 or not math.isfinite(bound):
         return []
     with np.errstate(all="ignore"):
         ws, _, _ = restart_lower_bounds(modes, h, n0, 2.0 * max(bound, h))
-    return [RuleLowerBound(bound=w.bound, n0=w.n0, modes=[modes[i].name for i in w.modes], dwells=list(w.dwells),
-                           phase=0.0, rho=w.rho) for w in ws]
+    return lower_bounds(ws, modes)
 
 
 def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> PeriodicBaseline:
@@ -419,6 +419,7 @@ def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> Pe
         return PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method, certified=[],
                                 note="periodic samplers not certified in this run (--no-compare or validate; "
                                      "analyze certifies them)")
+    rule_modes = petc_modes(model)
     for frac in PERIODIC_FRACTIONS:
         try:
             with np.errstate(all="ignore"), warnings.catch_warnings():
@@ -428,7 +429,7 @@ def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> Pe
             continue  # a comparison never fails the analysis
         if cert.ok and all(math.isfinite(v) for v in (cert.h, cert.tau_a_bound, cert.a, cert.mu)):
             certified.append(PeriodicPeriod(h=cert.h, tau_a_bound=cert.tau_a_bound, decay_rate=cert.a,
-                                            jump_gain=cert.mu, lower=_restart_lower(model, cert.h,
+                                            jump_gain=cert.mu, lower=_restart_lower(rule_modes, cert.h,
                                                                                     cert.tau_a_bound, n0)))
     note = (f"periodic sampling of both channels every h (clock restarted at each switch), certified at "
             f"{', '.join(f'{f:g}' for f in PERIODIC_FRACTIONS)} x h*; numerically verified from the Lyapunov "

@@ -54,6 +54,13 @@ def _coverage(cert: Certificate, rule: FixedRateRule) -> str:
     if cert.verdict != "certified":
         return (f"NOT COVERED: the verdict is {cert.verdict!r}, so the certificate guarantees nothing for this "
                 "rule.")
+    if rule.kind == "time_regularised":
+        return (f"The certificate covers exactly this rule with waiting time T = {rule.h!r} s: each channel has "
+                "its own timer, restarted at its transmissions and at switches; once the timer has reached T the "
+                "strict '>' test below is monitored CONTINUOUSLY and the channel sends as soon as it holds (at the "
+                "crossing). Evaluating step() at a finite rate delays transmissions by up to that period: that "
+                "implementation is NOT covered by this certificate (for a fixed-rate loop certify a periodic or "
+                "petc rule with certgen analyze --rule). Other waiting times or thresholds are not covered either.")
     return (f"The certificate covers exactly this rule on a fixed-rate loop at period h = {rule.h!r} s: both "
             "channels are examined only at the ticks k h of ONE global clock, with the strict '>' tests below, "
             "and a switch of mode forces both transmissions (y_d := y, z_d := z) without restarting the clock. "
@@ -61,26 +68,39 @@ def _coverage(cert: Certificate, rule: FixedRateRule) -> str:
             "'>=' instead of '>', different thresholds) is not covered.")
 
 
+#: per kind: the title, the period's name, and the rule in words (the rest of the header is shared)
+_RULE_TEXT = {
+    "fixed-rate": ("Fixed-rate sampling rule ({kind})", "Tick period h", [
+        "At every tick k h, in the active mode:",
+        "  sensor:     send y (y_d := y)               iff sum_j (y_j - y_d_j)^2 > sigma_o^2 sum_j y_j^2",
+        "  controller: send z (z_d := z, u = k(z_d))   iff sum_j (z_j - z_d_j)^2 > sigma_c^2 sum_j z_j^2",
+        "At a switch of mode (any time, not only at a tick): send both channels (y_d := y, z_d := z) and change",
+        "the mode; the tick clock is NOT restarted. sigma = 0 sends at every tick where the value changed."]),
+    "time_regularised": ("Time-regularised sampling rule", "Waiting time T", [
+        "In the active mode, at time t:",
+        "  sensor:     send y (y_d := y, t_o := t) iff t - t_o >= T and sum_j (y_j - y_d_j)^2 > sigma_o^2 sum_j y_j^2",
+        "  controller: send z (z_d := z, t_c := t) iff t - t_c >= T and sum_j (z_j - z_d_j)^2 > sigma_c^2 sum_j z_j^2",
+        "At a switch of mode: send both channels (y_d := y, z_d := z), restart both timers (t_o := t_c := t)."]),
+}
+
+
 def _header(cert: Certificate, rule: FixedRateRule) -> list[str]:
-    """The header text shared by both sources, one entry per line (not yet escaped)."""
+    """The header text shared by both sources of a rule, one entry per line (not yet escaped)."""
+    title, period, words = _RULE_TEXT["time_regularised" if rule.kind == "time_regularised" else "fixed-rate"]
     region = cert.region.statement if cert.region is not None else "Global certificate (no region declared)."
     modes = [f"  {i} = {m.name!r}: sigma_o = {m.sigma_o!r}, sigma_c = {m.sigma_c!r}" for i, m in enumerate(rule.modes)]
     return [
-        f"Fixed-rate sampling rule ({rule.kind}) for spec {cert.spec.name!r}.",
+        f"{title.format(kind=rule.kind)} for spec {cert.spec.name!r}.",
         "",
         f"certgen {cert.certgen_version}; spec sha256 {cert.spec.sha256}.",
         f"Verdict: {cert.verdict}; rule status: {rule.status}; kind: {rule.kind}.",
-        f"Tick period h = {rule.h!r} s. Certified for every average-dwell-time switching signal with",
+        f"{period} = {rule.h!r} s. Certified for every average-dwell-time switching signal with",
         f"tau_a > {rule.tau_a_bound!r} s (any N0).",
         f"Guaranteed minimum inter-event time of the triggered transmissions: {rule.min_inter_event!r} s.",
         *textwrap.wrap(region, 110),
         *textwrap.wrap(_coverage(cert, rule), 110),
         "",
-        "At every tick k h, in the active mode:",
-        "  sensor:     send y (y_d := y)               iff sum_j (y_j - y_d_j)^2 > sigma_o^2 sum_j y_j^2",
-        "  controller: send z (z_d := z, u = k(z_d))   iff sum_j (z_j - z_d_j)^2 > sigma_c^2 sum_j z_j^2",
-        "At a switch of mode (any time, not only at a tick): send both channels (y_d := y, z_d := z) and change",
-        "the mode; the tick clock is NOT restarted. sigma = 0 sends at every tick where the value changed.",
+        *words,
         "Modes (index = spec order):",
         *modes,
     ]
@@ -337,41 +357,6 @@ static int certgen_switch(certgen_rule *r, int mode, const double *y, const doub
 # --- the time-regularised rule (docs/time_regularised.md) -------------------------------------------------------
 
 
-def _tr_coverage(cert: Certificate, rule: FixedRateRule) -> str:
-    if cert.verdict != "certified":
-        return (f"NOT COVERED: the verdict is {cert.verdict!r}, so the certificate guarantees nothing for this "
-                "rule.")
-    return (f"The certificate covers exactly this rule with waiting time T = {rule.h!r} s: each channel has its "
-            "own timer, restarted at its transmissions and at switches; once the timer has reached T the strict "
-            "'>' test below is monitored CONTINUOUSLY and the channel sends as soon as it holds (at the crossing). "
-            "Evaluating step() at a finite rate delays transmissions by up to that period: that implementation "
-            "is NOT covered by this certificate (for a fixed-rate loop certify a periodic or petc rule with "
-            "certgen analyze --rule). Other waiting times or thresholds are not covered either.")
-
-
-def _tr_header(cert: Certificate, rule: FixedRateRule) -> list[str]:
-    region = cert.region.statement if cert.region is not None else "Global certificate (no region declared)."
-    modes = [f"  {i} = {m.name!r}: sigma_o = {m.sigma_o!r}, sigma_c = {m.sigma_c!r}" for i, m in enumerate(rule.modes)]
-    return [
-        f"Time-regularised sampling rule for spec {cert.spec.name!r}.",
-        "",
-        f"certgen {cert.certgen_version}; spec sha256 {cert.spec.sha256}.",
-        f"Verdict: {cert.verdict}; rule status: {rule.status}; kind: {rule.kind}.",
-        f"Waiting time T = {rule.h!r} s. Certified for every average-dwell-time switching signal with",
-        f"tau_a > {rule.tau_a_bound!r} s (any N0).",
-        f"Guaranteed minimum inter-event time of the triggered transmissions: {rule.min_inter_event!r} s.",
-        *textwrap.wrap(region, 110),
-        *textwrap.wrap(_tr_coverage(cert, rule), 110),
-        "",
-        "In the active mode, at time t:",
-        "  sensor:     send y (y_d := y, t_o := t) iff t - t_o >= T and sum_j (y_j - y_d_j)^2 > sigma_o^2 sum_j y_j^2",
-        "  controller: send z (z_d := z, t_c := t) iff t - t_c >= T and sum_j (z_j - z_d_j)^2 > sigma_c^2 sum_j z_j^2",
-        "At a switch of mode: send both channels (y_d := y, z_d := z), restart both timers (t_o := t_c := t).",
-        "Modes (index = spec order):",
-        *modes,
-    ]
-
-
 def tr_python(cert: Certificate, rule: FixedRateRule) -> str:
     """A dependency-free Python module implementing a time-regularised rule.
 
@@ -397,7 +382,7 @@ def tr_python(cert: Certificate, rule: FixedRateRule) -> str:
         raise ValueError(f"not a time-regularised rule: {rule.kind!r}")
     s2 = _s2(rule)
     _check_rule_of(cert, rule)
-    return _py_prelude(_tr_header(cert, rule), rule, s2,
+    return _py_prelude(_header(cert, rule), rule, s2,
                        "#: waiting time (s) after each transmission of a channel\nT") + '''
 
 class TimeRegularisedRule:
@@ -452,7 +437,7 @@ def tr_c(cert: Certificate, rule: FixedRateRule) -> str:
     s2 = _s2(rule)
     _check_rule_of(cert, rule)
     const = "/* waiting time (s) after each transmission of a channel */\nstatic const double CERTGEN_T"
-    return _c_prelude(_tr_header(cert, rule), rule, s2, const) + """
+    return _c_prelude(_header(cert, rule), rule, s2, const) + """
 /* active mode, held values (storage owned by the caller) and the last transmission time of each channel */
 typedef struct {
     int mode;

@@ -63,7 +63,7 @@ def card_context(cert: Certificate) -> dict[str, Any]:
             numbers.append(("h* (periodic sampling of both channels)", _num(s.periodic.h_star, unit)))
         if s.rules:
             r = s.rules[0]
-            head = "requested" if r.selection.startswith("requested") else "recommended"
+            head = "requested" if r.requested else "recommended"
             what = "waiting time T" if r.kind == "time_regularised" else "period h"
             numbers.append((f"{head} {r.kind.replace('_', '-')} rule: {what}", _num(r.h, unit)))
             numbers.append(("its ADT bound", _num(r.tau_a_bound, unit)))

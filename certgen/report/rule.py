@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from certgen.bounds.filters import FilterGains
-from certgen.certificate import FixedRateRule, PeriodicBaseline
+from certgen.certificate import FixedRateRule, PeriodicBaseline, rule_requested
 
 
 def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = False) -> str:
@@ -74,7 +74,7 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
     """The recommended (or requested) rule in words (docs/petc.md §4, docs/time_regularised.md), with its
     communication over the standard scenario (as fractions of ``h_star`` when given), or why there is none."""
     if not rules:
-        if note.startswith("the requested"):
+        if rule_requested(rules, note):
             return f"Requested sampling rule: not certified ({note})."
         return f"Recommended rule for a fixed-rate loop: none ({note})."
     r = rules[0]
@@ -90,6 +90,6 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
                 + certified + f"Chosen as {r.selection}.")
     what = ("sample both channels every tick" if r.kind == "periodic" else
             "at each tick send y iff |y - y_d| > sigma_o |y| and u iff |z - z_d| > sigma_c |z|")
-    head = "Requested" if r.selection.startswith("requested") else "Recommended"
+    head = "Requested" if r.requested else "Recommended"
     return (f"{head} rule for a fixed-rate loop: ticks every h = {r.h:.4g} s, {what}; a switch sends both "
             "channels and does not restart the clock. " + certified + f"Chosen as {r.selection}.")

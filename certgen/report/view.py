@@ -586,10 +586,10 @@ def _sampling(cert: Certificate) -> SamplingView | None:
         from certgen.report.rule import periodic_text
 
         texts.append(("Periodic baseline", periodic_text(s.periodic)))
+    from certgen.certificate import rule_requested
     from certgen.report.rule import fixed_rate_text
 
-    requested = (s.rules[0].selection.startswith("requested") if s.rules else
-                 s.rules_note.startswith("the requested"))
+    requested = rule_requested(s.rules, s.rules_note)
     texts.append(("Requested sampling rule" if requested else "Recommended rule for a fixed-rate loop",
                   fixed_rate_text(s.rules, s.rules_note,
                                   s.periodic.h_star if s.periodic else None)))

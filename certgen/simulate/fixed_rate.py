@@ -48,6 +48,11 @@ def _segment(fn: Any, s: Array, ud: Array, yd: Array, dt: float, rtol: float, at
     return np.asarray(sol.y[:, -1], dtype=float)
 
 
+def _exceeds(v: Array, v_d: Array, sigma: float) -> bool:
+    """The trigger test of every rule: ``|v - v_d|^2 > sigma^2 |v|^2`` (strict, as the emitted rules)."""
+    return float(np.sum((v - v_d) ** 2)) > sigma ** 2 * float(np.sum(v ** 2))
+
+
 def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, switches: Sequence[tuple[float, int]],
                   t_final: float, *, rtol: float = 1e-9, atol: float = 1e-12, stop_ratio: float = 1e-6) -> PetcRun:
     """Simulate the loop under the rule with each mode's own maps (``SampledFunctions``: f, h, fo, k).
@@ -89,10 +94,10 @@ def simulate_rule(fns: Sequence[Any], rule: PetcRule, x0: Array, z0: Array, swit
         elif t_tick <= t_final and t == t_tick:
             k += 1
             y = fn.h(x)
-            if float(np.sum((y - yd) ** 2)) > rule.sigma_o[p] ** 2 * float(np.sum(y ** 2)):
+            if _exceeds(y, yd, rule.sigma_o[p]):
                 yd = y
                 out_ev.append(t)
-            if float(np.sum((z - zd) ** 2)) > rule.sigma_c[p] ** 2 * float(np.sum(z ** 2)):
+            if _exceeds(z, zd, rule.sigma_c[p]):
                 zd = z.copy()
                 in_ev.append(t)
         if float(np.linalg.norm(x)) <= stop_ratio * nx0:
@@ -129,10 +134,7 @@ def simulate_time_regularised(fns: Sequence[Any], rule: TrRule, x0: Array, z0: A
     step = T / steps_per_wait
 
     def fires(xx: Array, zz: Array, ch: int) -> bool:
-        if ch == 0:
-            y = fn.h(xx)
-            return float(np.sum((y - yd) ** 2)) > rule.sigma_o[p] ** 2 * float(np.sum(y ** 2))
-        return float(np.sum((zz - zd) ** 2)) > rule.sigma_c[p] ** 2 * float(np.sum(zz ** 2))
+        return _exceeds(fn.h(xx), yd, rule.sigma_o[p]) if ch == 0 else _exceeds(zz, zd, rule.sigma_c[p])
 
     while t < t_final - 1e-12:
         t_sw = sw[si][0] if si < len(sw) else math.inf
