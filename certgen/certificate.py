@@ -237,6 +237,20 @@ class DwellBrackets(_Frozen):
     note: str
 
 
+class ThresholdDesign(_Frozen):
+    """How the event rule's thresholds were chosen (``design.threshold_floor``; docs/derivations.md §8)."""
+
+    floor: Literal["max", "d1-d3", "none"]
+    theta: float = Field(description="the smallest relative threshold of the rule over modes and channels: near "
+                         "the filters' steady state an output event fires when |y - y_d|^2 >= theta_o |y|^2, an "
+                         "input event when |z - z_d|^2 >= theta_c |z|^2")
+    target: float | None = Field(None, description="max: the largest bound the design was allowed (s)")
+    target_from: str = Field("", description="max: dwell.tau_a (just below it) or bound_factor (x smallest_bound)")
+    factor: float | None = Field(None, description="max with bound_factor: the factor")
+    smallest_bound: float | None = Field(None, description="the smallest bound of the same LMI with the floor "
+                                         "(threshold_floor d1-d3, or none when that was asked): what max gives up")
+
+
 class Sampling(_Frozen):
     model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
 
@@ -254,6 +268,11 @@ class Sampling(_Frozen):
     rules: list[FixedRateRule] = Field(default_factory=list, description="certified fixed-rate rules (periodic "
                                        "and PETC), the recommended one first")
     rules_note: str = Field("", description="how the recommended fixed-rate rule was chosen, or why there is none")
+    thresholds: ThresholdDesign | None = Field(None, description="how the event thresholds were designed (the "
+                                               "flow-set LMI designs; null for D1-D3)")
+    communication: Communication | None = Field(None, description="what the event rule sent in the standard "
+                                                "scenario (with the comparisons; forced = switches)")
+    communication_note: str = Field("", description="why communication is missing when the scenario failed")
 
 
 class BoundEntry(_Frozen):
@@ -301,7 +320,7 @@ class SpecRef(_Frozen):
 #: the version of the certificate JSON contract; CHANGELOG.md says what each one changed. Baselines stored
 #: with an older version stay comparable: ``validate --baseline`` reads only verdict, tau_a_bound and regional,
 #: which every version has.
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 
 
 class Certificate(_Frozen):

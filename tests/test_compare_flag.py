@@ -34,5 +34,9 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     fr, br = full["sampling"].pop("rules"), bare["sampling"].pop("rules")
     assert fr and not br
     assert "not searched" in bare["sampling"].pop("rules_note") and full["sampling"].pop("rules_note")
+    # so is the event rule's standard scenario
+    fc, bc = full["sampling"].pop("communication"), bare["sampling"].pop("communication")
+    assert fc is not None and fc["output_mean"] > 0 and bc is None
+    assert full["sampling"].pop("communication_note") == bare["sampling"].pop("communication_note") == ""
     for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
         assert full[key] == bare[key], key

@@ -59,20 +59,22 @@ def _theta(sm: dict[str, Any]) -> tuple[float, float]:
     return sm["mu_o"] ** 2 * sm["rho_o"] / sm["beta_o"], sm["mu_c"] ** 2 * sm["rho_c"] / (4 * sm["beta_c"])
 
 
-def _vertex_maps(path: Path, i: int) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], float]:
-    """[(A_cl, B_x, F, G)] with x' = A_cl x + B_x (e + d_z), e' = F e + G d_y, and the gain h with |y| <= h |x|."""
+def _vertex_maps(path: Path, i: int) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+                                               np.ndarray]:
+    """[(A_cl, B_x, F, G)] with x' = A_cl x + B_x (e + d_z), e' = F e + G d_y, and Y with |y|^2 <= x'Y x: C'C
+    exactly for a linear mode, h^2 I for a nonlinear one (|h(x)| <= h |x|, the enclosure's gain)."""
     m = _load(path)["modes"][i]
     if "A" in m["plant"]:
         A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
         L, K = np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float)
-        return [(A - B @ K, -B @ K, A - L @ C, L)], float(np.linalg.norm(C, 2))
+        return [(A - B @ K, -B @ K, A - L @ C, L)], C.T @ C
     c = build_model(load_spec(path).spec).sampled[i]
     verts = [(A, B, F, G) for A in c.cascade.vertices("A") for B in c.cascade.vertices("B")
              for F in c.cascade.vertices("F") for G in c.cascade.vertices("G")]
-    return verts, c.h_gain
+    return verts, c.h_gain**2 * np.eye(verts[0][0].shape[0])
 
 
-def _flow_forms(verts: list[tuple[np.ndarray, ...]], h: float, M: np.ndarray,
+def _flow_forms(verts: list[tuple[np.ndarray, ...]], Y: np.ndarray, M: np.ndarray,
                 sm: dict[str, Any]) -> tuple[list[np.ndarray], np.ndarray]:
     """N_0 per vertex and S in v = (x, e, d_y, d_z), eta at its flow-set minimum |d|^2 / mu^2 (docs §5, §8):
     -d/dt S = N_0 and the flow-set claim is N_0 - r S >= 0."""
@@ -87,7 +89,7 @@ def _flow_forms(verts: list[tuple[np.ndarray, ...]], h: float, M: np.ndarray,
     for Acl, Bx, F, G in verts:
         XEdot = np.vstack([Acl @ X + Bx @ (E + Dz), F @ E + G @ Dy])
         vdot = XE.T @ M @ XEdot + XEdot.T @ M @ XE
-        eo_dot = -sm["beta_o"] * eo + sm["rho_o"] * h**2 * (X.T @ X) + sm["gamma_o"] * (Dy.T @ Dy)
+        eo_dot = -sm["beta_o"] * eo + sm["rho_o"] * (X.T @ Y @ X) + sm["gamma_o"] * (Dy.T @ Dy)
         ec_dot = -sm["beta_c"] * ec + sm["rho_c"] * (Z.T @ Z) / 4 + sm["gamma_c"] * (Dz.T @ Dz)
         N0 = -(vdot + eo_dot + ec_dot)
         out.append(0.5 * (N0 + N0.T))
@@ -135,8 +137,8 @@ def test_verified_rate_satisfies_the_flow_set_inequality(certs, spec):
     raised_fails = False
     for i, (mc, sm) in enumerate(zip(d["modes"], s["modes"], strict=True)):
         assert sm["beta_o"] >= r and sm["beta_c"] >= r  # the eta = |d|^2 / mu^2 reduction needs beta >= r
-        verts, h = _vertex_maps(path, i)
-        N0s, S = _flow_forms(verts, h, _blockdiag(mc), sm)
+        verts, Y = _vertex_maps(path, i)
+        N0s, S = _flow_forms(verts, Y, _blockdiag(mc), sm)
         assert np.linalg.eigvalsh(S)[0] > 0
         for N0 in N0s:
             N = N0 - r * S
@@ -185,8 +187,8 @@ def test_direct_bound_is_verified_independently(certs, spec):
     for i, (M, g) in enumerate(zip(des.M, des.gains, strict=True)):
         assert np.any(M[:2, 2:])  # a genuinely full form, not blkdiag(P_c, W)
         assert _theta(g)[0] >= floors[i][0] and _theta(g)[1] >= floors[i][1]
-        verts, h = _vertex_maps(path, i)
-        N0s, S = _flow_forms(verts, h, M, g)
+        verts, Y = _vertex_maps(path, i)
+        N0s, S = _flow_forms(verts, Y, M, g)
         rates.append(min(float(sla.eigh(N0, S, eigvals_only=True)[0]) for N0 in N0s))
     r = min(des.rates)
     assert r <= min(rates) and r == pytest.approx(min(rates) * (1 - 1e-6), rel=1e-7)

@@ -11,7 +11,8 @@ thresholds fixed at mu_o = mu_c = 1 (the scale of eta is free, so this loses not
 is affine in (M, beta_o, beta_c, rho_o, rho_c, gamma_o, gamma_c) for fixed r, with V_p = (x, e)' M (x, e)
 and M = blkdiag(P_c, W) (the paper's cascade form) or, for the direct comparison, one full M; and affine
 in the vertex matrices of a nonlinear mode's enclosure (|h(x)|^2 <= h_gain^2 |x|^2 bounds the rho_o
-term). So for fixed (r, chi) the design is an LMI feasibility problem; chi is bisected and r searched
+term there; a linear mode's |y|^2 = x'C'Cx is used exactly). So for fixed (r, chi) the design is an LMI
+feasibility problem; chi is bisected and r searched
 outside (the cvxpy problem is built once and re-solved with parameters; an inaccurate or failed step
 counts as infeasible).
 
@@ -21,6 +22,11 @@ theta_c = mu_c^2 rho_c / (4 beta_c)). Without a floor the LMI drives theta towar
 samples >10^4 times per second). At mu = 1 the floor theta >= theta* is linear: rho_o >= theta_o* beta_o,
 rho_c >= 4 theta_c* beta_c. The rescale below keeps N but not theta (docs/derivations.md §8), so its
 target is chosen so that the floor also holds for the final numbers.
+
+Largest thresholds within a bound (``search_sampled_max_threshold``, the default ``threshold_floor: max``):
+the same problem with the floors max(theta, theta*) and chi = exp(r T) for a target bound T; feasibility is
+monotone in theta, so theta is bisected at each r and r searched outside (docs/derivations.md §8,
+"Communication against the bound").
 
 The final solution is verified: the certified rate is the smallest generalised eigenvalue of (N_0, S)
 over the vertices, backed off by 1e-6, and chi the exact generalised eigenvalue (by the caller).
@@ -102,6 +108,15 @@ def _vertex_maps(sm: SampledMode) -> list[tuple[Array, Array, Array, Array]]:
     return out
 
 
+def _output_form(sm: SampledMode, X: Array) -> Array:
+    """|y|^2 as a form in v: exactly X'C'CX for a linear mode; h_gain^2 X'X for a nonlinear one, whose output
+    is bounded by |h(x)| <= h_gain |x| only."""
+    if sm.nonlinear:
+        return float(sm.h_gain**2) * (X.T @ X)
+    CX = sm.C @ X
+    return np.asarray(CX.T @ CX, dtype=float)
+
+
 def rescale_target(r_lmi: float, r_max: float) -> float:
     """The beta the solver's filters are rescaled to: the modes' own time scale, and at least 2 r."""
     return max(r_max, 2 * r_lmi)
@@ -117,14 +132,15 @@ class _Feasibility:
         self.r = cp.Parameter(nonneg=True)
         self.chi = cp.Parameter(nonneg=True)
         self.keep = cp.Parameter(nonneg=True)  # 1 - r_lmi / t: the share of theta the rescale to t keeps
-        r_lmi = (1 + DELTA) * self.r
         n, ny = model.n_c, model.n_d
         dim = 3 * n + ny
         X, E, Dy, Dz = _selectors(n, ny)
         XE = np.vstack([X, E])
         cons: list[Any] = []
         self.Pc, self.W, self.M, self.g = [], [], [], []
-        for i, sm in enumerate(model.sampled):
+        self.theta: list[tuple[tuple[Any, Any], tuple[Any, Any]]] = []
+        self.floors = floors
+        for sm in model.sampled:
             if full:
                 M = cp.Variable((2 * n, 2 * n), symmetric=True)
                 self.Pc.append(M[:n, :n])
@@ -142,18 +158,23 @@ class _Feasibility:
                      g["beta_c"] >= self.r, g["rho_o"] >= RHO_MIN, g["rho_c"] >= RHO_MIN]
             if floors is not None:
                 # theta >= theta* both as solved (mu = 1: rho >= theta* beta, what holds when no rescale is
-                # needed) and after the rescale to t (rho (1 - r/t) >= theta* (beta - r), see rescale_gains)
-                for ch, th, q in (("o", floors[i][0], 1.0), ("c", floors[i][1], 4.0)):
+                # needed) and after the rescale to t (rho (1 - r/t) >= theta* (beta - r), see rescale_gains);
+                # theta* and theta* r_lmi are parameters, so that the max-threshold search re-solves one problem
+                pair = []
+                for ch, q in (("o", 1.0), ("c", 4.0)):
                     rho, beta = g[f"rho_{ch}"], g[f"beta_{ch}"]
+                    th, th_r = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
+                    pair.append((th, th_r))
                     cons += [rho >= q * (1 + FLOOR_SLACK) * th * beta,
-                             self.keep * rho >= q * (1 + FLOOR_SLACK) * th * (beta - r_lmi)]
-            h2 = sm.h_gain**2
+                             self.keep * rho >= q * (1 + FLOOR_SLACK) * (th * beta - th_r)]
+                self.theta.append((pair[0], pair[1]))
+            Y2 = _output_form(sm, X)
             Z = X + E
             for Xdot, Edot, _, _ in _vertex_maps(sm):
                 XEdot = np.vstack([Xdot, Edot])
                 vp = XE.T @ M @ XE
                 vdot = XE.T @ M @ XEdot + XEdot.T @ M @ XE
-                eo = -g["beta_o"] * (Dy.T @ Dy) + g["rho_o"] * h2 * (X.T @ X) + g["gamma_o"] * (Dy.T @ Dy)
+                eo = -g["beta_o"] * (Dy.T @ Dy) + g["rho_o"] * Y2 + g["gamma_o"] * (Dy.T @ Dy)
                 ec = -g["beta_c"] * (Dz.T @ Dz) + (g["rho_c"] / 4) * (Z.T @ Z) + g["gamma_c"] * (Dz.T @ Dz)
                 # (1 + DELTA) r: strict slack, so that the verified rate of the rounded solution stays >= r
                 N = -(1 + DELTA) * self.r * (vp + Dy.T @ Dy + Dz.T @ Dz) - (vdot + eo + ec)
@@ -171,6 +192,11 @@ class _Feasibility:
         self.chi.value = chi
         r_lmi = (1 + DELTA) * r
         self.keep.value = 1 - r_lmi / rescale_target(r_lmi, self.r_max)
+        if self.floors is not None:
+            for (o, c), (th_o, th_c) in zip(self.theta, self.floors, strict=True):
+                for (th, th_r), v in ((o, th_o), (c, th_c)):
+                    th.value = v
+                    th_r.value = v * r_lmi
         return solve_optimal(self.prob)
 
 
@@ -254,17 +280,125 @@ def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: b
     NumericalError
         When a mode is not Hurwitz, no (r, chi) pair is feasible, or the final numbers fail verification.
     """
-    from certgen.design.lyapunov import round_symmetric
-
     if floors is not None and len(floors) != len(model.sampled):
         raise ValueError("one (theta_o, theta_c) floor per mode")
+    r_max = _r_max(model)
+    fz = _Feasibility(model, r_max, floors, full)
+    best_r, chi = minimise_bound(fz.feasible, 0.01 * r_max, 0.95 * r_max, chi_hi, "min-bound (sampled)",
+                                 GOLDEN_STEPS, BISECT_STEPS)
+    return _extract(model, fz, best_r, chi, floors, full)
+
+
+THETA_STEPS = 10  # bisection steps on ln(theta) over [ln(min theta*), 0]: about 1.5 % resolution in theta
+THETA_MAX = 1.0  # |d|^2 >= |y|^2: a threshold as large as the signal itself is the end of the search
+
+
+def _uniform(base: Floors, theta: float) -> Floors:
+    return tuple((max(theta, o), max(theta, c)) for o, c in base)
+
+
+def search_sampled_max_threshold(model: Model, base: Floors, target: float, full: bool = False) -> SampledDesign:
+    """The largest uniform relative threshold whose certified bound is at most ``target`` (docs/derivations.md
+    §8, "Communication against the bound").
+
+    Per mode and channel the floor is max(theta, theta*) with theta* from ``base``, so the rule is never finer
+    than the base's. For each rate r the bound ln(chi) / r <= target is chi = exp(r target); at fixed (r, chi)
+    feasibility is monotone in theta (a larger floor only removes solutions), so theta*(r) is found by bisection
+    on ln(theta), and r by golden section on theta*(r). An inaccurate or failed solve counts as infeasible.
+
+    Parameters
+    ----------
+    model:
+        The sampled-data model.
+    base:
+        Per mode (theta_o*, theta_c*), the smallest floors (the D1-D3 design's thresholds).
+    target:
+        The largest certified ADT bound accepted; the verified bound is at most this (the verified rate is at
+        least r and the exact chi at most the LMI's).
+    full:
+        One full quadratic form on (x, e) per mode instead of blkdiag(P_c, W).
+
+    Raises
+    ------
+    NumericalError
+        When no rate admits even the base floors within the target, or the final numbers fail verification.
+    """
+    if len(base) != len(model.sampled):
+        raise ValueError("one (theta_o, theta_c) floor per mode")
+    if not (target > 0 and math.isfinite(target)):
+        raise ValueError(f"the target bound must be positive and finite, not {target!r}")
+    r_max = _r_max(model)
+    fz = _Feasibility(model, r_max, base, full)
+    lo0 = math.log(min(min(pair) for pair in base))
+    hi0 = math.log(THETA_MAX)
+    found: dict[float, float] = {}
+
+    def feasible(r: float, theta: float) -> bool:
+        fz.floors = _uniform(base, theta)
+        return fz.feasible(r, math.exp(r * target))
+
+    def best_theta(r: float) -> float:
+        if r not in found:
+            if not feasible(r, math.exp(lo0)):
+                found[r] = -math.inf
+            else:
+                lo, hi = lo0, hi0
+                for _ in range(THETA_STEPS):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if feasible(r, math.exp(mid)) else (lo, mid)
+                found[r] = lo
+        return found[r]
+
+    g = (math.sqrt(5) - 1) / 2
+    a, b = 0.01 * r_max, 0.95 * r_max
+    x1, x2 = b - g * (b - a), a + g * (b - a)
+    for _ in range(GOLDEN_STEPS):
+        if best_theta(x1) >= best_theta(x2):
+            b, x2 = x2, x1
+            x1 = b - g * (b - a)
+        else:
+            a, x1 = x1, x2
+            x2 = a + g * (b - a)
+    r = max(found, key=lambda k: (found[k], -k))
+    if not math.isfinite(found[r]):
+        raise NumericalError(f"max-threshold (sampled): no rate certifies a bound <= {target:.6g} even at the base "
+                             "thresholds")
+    # the problem must hold the chosen solution: re-solve there, a little inside the boundary when needed
+    for back in (0.0, 1e-3, 1e-2, 5e-2):
+        theta = math.exp(found[r]) * (1 - back)
+        if feasible(r, theta):
+            floors = _uniform(base, theta)
+            return _extract(model, fz, r, math.exp(r * target), floors, full)
+    raise NumericalError("max-threshold (sampled): the final re-solve at the best (rate, theta) is not optimal")
+
+
+MAX_MEMO: dict[tuple[str, Floors, float, bool], SampledDesign] = {}
+
+
+def design_sampled_max_threshold(model: Model, base: Floors, target: float, full: bool = False) -> SampledDesign:
+    """Memoised :func:`search_sampled_max_threshold` (as :func:`design_sampled_min_bound`)."""
+    key = (_model_key(model), base, target, full)
+    if key not in MAX_MEMO:
+        MAX_MEMO[key] = search_sampled_max_threshold(model, base, target, full)
+    return MAX_MEMO[key]
+
+
+def _r_max(model: Model) -> float:
+    """Twice the slowest decay rate of the modes' A - BK and A - LC (the search's upper end of r)."""
     r_max = min(2 * min(-float(np.max(np.linalg.eigvals(A).real)), -float(np.max(np.linalg.eigvals(F).real)))
                 for sm in model.sampled for A in sm.cascade.vertices("A") for F in sm.cascade.vertices("F"))
     if not r_max > 0:
         raise NumericalError("min-bound (sampled): a mode is not Hurwitz")
-    fz = _Feasibility(model, r_max, floors, full)
-    best_r, chi = minimise_bound(fz.feasible, 0.01 * r_max, 0.95 * r_max, chi_hi, "min-bound (sampled)",
-                                 GOLDEN_STEPS, BISECT_STEPS)
+    return r_max
+
+
+def _extract(model: Model, fz: _Feasibility, best_r: float, chi: float, floors: Floors | None,
+             full: bool) -> SampledDesign:
+    """The verified design from the solution ``fz`` holds (solved last at ``best_r``, ``chi``): rounded M,
+    filters rescaled to the modes' time scale with the floor kept, certified rates."""
+    from certgen.design.lyapunov import round_symmetric
+
+    r_max = fz.r_max
     n = model.n_c
     Pcs, Ws, Ms, gains, rates = [], [], [], [], []
     for i, sm in enumerate(model.sampled):
@@ -333,7 +467,7 @@ def flow_forms(sm: SampledMode, M: Array, g: Mapping[str, float]) -> tuple[list[
     for Xdot, Edot, _, _ in _vertex_maps(sm):
         XEdot = np.vstack([Xdot, Edot])
         vdot = XE.T @ M @ XEdot + XEdot.T @ M @ XE
-        eo = (-g["beta_o"] / mo2 + g["gamma_o"]) * (Dy.T @ Dy) + g["rho_o"] * sm.h_gain**2 * (X.T @ X)
+        eo = (-g["beta_o"] / mo2 + g["gamma_o"]) * (Dy.T @ Dy) + g["rho_o"] * _output_form(sm, X)
         ec = (-g["beta_c"] / mc2 + g["gamma_c"]) * (Dz.T @ Dz) + (g["rho_c"] / 4) * (Z.T @ Z)
         N0 = -(vdot + eo + ec)
         N0s.append(0.5 * (N0 + N0.T))

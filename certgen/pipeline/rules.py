@@ -1,8 +1,9 @@
 """Fixed-rate rules in the certificate: the recommended periodic sampler of both channels (docs/petc.md §4).
 
 The policy, stated once (README, "Which rule to implement"): among the periods tried, largest first, the
-recommended rule is the first one certified with an ADT bound at most ``RULE_FACTOR`` times the event rule's
-certified bound (or at most the spec's ``dwell.tau_a`` when one is given). Its mean and minimum inter-event
+recommended rule is the first one certified with an ADT bound at most ``design.bound_factor`` (default
+``BOUND_FACTOR``) times the smallest event-rule bound, the same factor the event rule's own design may give up
+(or at most the spec's ``dwell.tau_a`` when one is given). Its mean and minimum inter-event
 times are both ``h`` on each channel, and ``h`` is guaranteed by construction in every mode.
 """
 
@@ -21,9 +22,11 @@ from certgen.certificate import REQUESTED, Communication, FixedRateRule, RuleLow
 from certgen.errors import NumericalError
 from certgen.model.core import Model
 from certgen.pipeline.options import RuleRequest
+from certgen.simulate.fixed_rate import Scenario
+from certgen.spec.schema import BOUND_FACTOR
 
 #: a recommended rule may cost at most this factor on the event rule's certified bound
-RULE_FACTOR = 4.0
+RULE_FACTOR = BOUND_FACTOR  # one policy for both kinds of rule (certgen.spec.schema.BOUND_FACTOR)
 #: periods tried, as fractions of the ceiling (min h* of the linear modes; 1 s when every mode is nonlinear)
 H_FRACTIONS = (0.75, 0.5, 0.35, 0.25, 0.15)
 NODES = 6
@@ -61,7 +64,8 @@ def _key(modes: list[PetcMode], *rest: object) -> tuple[object, ...]:
 
 
 def recommended_rule(model: Model, event_bound: float | None, tau_a: float | None,
-                     h_star: float | None, n0: float = 1.0) -> tuple[list[FixedRateRule], str]:
+                     h_star: float | None, n0: float = 1.0, factor: float = RULE_FACTOR
+                     ) -> tuple[list[FixedRateRule], str]:
     """The recommended fixed-rate rule (a list of zero or one) and a note on the search.
 
     Parameters
@@ -69,7 +73,7 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     model : Model
         The sampled-data model.
     event_bound : float or None
-        The event rule's certified ADT bound (None when it has none).
+        The smallest certified ADT bound of the event rule (the reference of ``factor``; None when it has none).
     tau_a : float or None
         The spec's proposed ``dwell.tau_a``, which then is the target.
     h_star : float or None
@@ -78,6 +82,8 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
         nonlinear.
     n0 : float
         The spec's chatter bound, for the lower end of the rule's bracket (:func:`bracket`).
+    factor : float
+        The rule's bound may be this many times ``event_bound`` (``design.bound_factor``).
     """
     modes = petc_modes(model)
     if isinstance(modes, str):
@@ -98,8 +104,8 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     elif tau_a is not None:
         target, why = tau_a, f"tau_a = {tau_a:.4g} proposed by the spec"
     elif event_bound is not None and math.isfinite(event_bound):
-        target = RULE_FACTOR * event_bound
-        why = f"{RULE_FACTOR:g} x the event rule's bound {event_bound:.4g}"
+        target = factor * event_bound
+        why = f"{factor:g} x the event rule's smallest bound {event_bound:.4g}"
     else:
         target, why = math.inf, "no event-rule bound to compare with"
     key = _key(modes, ceiling, target, n0)
@@ -120,7 +126,12 @@ def communication(model: Model, r: FixedRateRule) -> Communication:
 
     so, sg = tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes)
     rule = TrRule(r.h, so, sg) if r.kind == "time_regularised" else PetcRule(r.h, so, sg)
-    sc = scenario([sampled_functions(sm) for sm in model.sampled], model.n_c, rule, r.tau_a_bound)
+    return communication_of(scenario([sampled_functions(sm) for sm in model.sampled], model.n_c, rule,
+                                     r.tau_a_bound))
+
+
+def communication_of(sc: Scenario) -> Communication:
+    """The certificate's record of a standard-scenario run (docs/petc.md §5)."""
     return Communication(output_mean=sc.output_mean, input_mean=sc.input_mean, output_min=sc.output_min,
                          input_min=sc.input_min, output_events=sc.output_events, input_events=sc.input_events,
                          forced=sc.forced, runs=sc.runs, converged=sc.converged)
@@ -236,21 +247,22 @@ def _ceiling(h_star_modes: dict[str, float | None]) -> float | None:
     return min(hs) if hs else None
 
 
-def _search_task(args: tuple[object, float | None, float | None, float]) -> tuple[list[FixedRateRule], str]:
+def _search_task(args: tuple[object, float | None, float | None, float, float]) -> tuple[list[FixedRateRule], str]:
     """The recommended rule of a spec, from the spec alone (in a spawned process: the Model is rebuilt here, and
     its h* computed again, as the parent's periodic baseline does)."""
     from certgen.bounds.periodic_sampling import hstar_per_mode
     from certgen.model.core import build_model
 
-    spec, event_bound, tau_a, n0 = args
+    spec, event_bound, tau_a, n0, factor = args
     model = build_model(spec)  # type: ignore[arg-type]
-    return recommended_rule(model, event_bound, tau_a, _ceiling(hstar_per_mode(model)), n0)
+    return recommended_rule(model, event_bound, tau_a, _ceiling(hstar_per_mode(model)), n0, factor)
 
 
 class PendingRule:
     """The recommended rule, being searched (:func:`start_recommended_rule`); :meth:`result` waits for it."""
 
-    def __init__(self, model: Model, args: tuple[object, float | None, float | None, float], parallel: bool) -> None:
+    def __init__(self, model: Model, args: tuple[object, float | None, float | None, float, float],
+                 parallel: bool) -> None:
         from concurrent.futures import Future, ProcessPoolExecutor
 
         self._model, self._args = model, args
@@ -270,7 +282,7 @@ class PendingRule:
         ``h_star_modes`` is the baseline's h* per mode, the ceiling of an in-process search."""
         from concurrent.futures.process import BrokenProcessPool
 
-        _, event_bound, tau_a, n0 = self._args
+        _, event_bound, tau_a, n0, factor = self._args
         if self._future is not None:
             try:
                 return self._future.result()
@@ -279,11 +291,11 @@ class PendingRule:
             finally:
                 if self._pool is not None:
                     self._pool.shutdown(wait=True)
-        return recommended_rule(self._model, event_bound, tau_a, _ceiling(h_star_modes), n0)
+        return recommended_rule(self._model, event_bound, tau_a, _ceiling(h_star_modes), n0, factor)
 
 
 def start_recommended_rule(spec: object, model: Model, event_bound: float | None, tau_a: float | None,
-                           n0: float, parallel: bool = False) -> PendingRule:
+                           n0: float, parallel: bool = False, factor: float = RULE_FACTOR) -> PendingRule:
     """Start the search of :func:`recommended_rule` for ``spec`` (its Model is ``model``): with ``parallel`` in a
     spawned process when :envvar:`CERTGEN_PARALLEL` allows and the machine has two cores or more, else at
     :meth:`PendingRule.result`.
@@ -291,4 +303,4 @@ def start_recommended_rule(spec: object, model: Model, event_bound: float | None
     The spawned process rebuilds the Model from the spec (a fork could inherit a lock held by a solver or BLAS
     thread); both paths run the same deterministic search, so the certificate's bytes do not depend on it.
     """
-    return PendingRule(model, (spec, event_bound, tau_a, n0), parallel)
+    return PendingRule(model, (spec, event_bound, tau_a, n0, factor), parallel)

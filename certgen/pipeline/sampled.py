@@ -46,8 +46,10 @@ from certgen.certificate import (
     Sampling,
     SamplingMode,
     SpecRef,
+    ThresholdDesign,
 )
 from certgen.check.sampled import sampled_checks
+from certgen.design.min_bound_sampled import SampledDesign
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
 from certgen.model.core import Model
@@ -55,8 +57,10 @@ from certgen.numeric import round_up
 from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.options import Options
+from certgen.pipeline.rules import communication_of
 from certgen.report.rule import INTER_EVENT, event_rule_text
 from certgen.spec.load import LoadedSpec
+from certgen.spec.schema import BOUND_FACTOR
 
 # --- checks ---------------------------------------------------------------------------------------
 
@@ -68,6 +72,20 @@ D13 = "Theorem 2, quadratic V_p = 4 nu_bar V_o + V_c with D1-D3 filters (derived
 LMI_FLOOR = ("Theorem 2, flow-set decrease as one LMI per mode (filters from the LMI, not from D1-D3), relative "
              "thresholds floored at the D1-D3 rule's")
 LMI_FREE = "Theorem 2, flow-set decrease as one LMI per mode, no threshold floor"
+LMI_MAX = ("Theorem 2, flow-set decrease as one LMI per mode, relative thresholds raised to the largest uniform value "
+           "whose bound stays within the target (design.threshold_floor: max)")
+#: the target is this much below a proposed tau_a, so that tau_a > bound holds with room for rounding
+TARGET_MARGIN = 1e-3
+
+
+def comm_target(smallest: float, tau_a: float | None, factor: float, d13_bound: float | None) -> float | None:
+    """The bound the largest-threshold design may reach: just below ``tau_a`` when the spec proposes one, else
+    ``factor`` x the smallest bound with the D1-D3 floor; never above the D1-D3 design's own bound (whose rule
+    would then be at least as good a choice). None when that leaves nothing to trade."""
+    t = tau_a * (1 - TARGET_MARGIN) if tau_a is not None else factor * smallest
+    if d13_bound is not None:
+        t = min(t, d13_bound * (1 - TARGET_MARGIN))
+    return t if t > smallest * (1 + TARGET_MARGIN) else None
 DIRECT = ("direct: one full quadratic form on (x, e) per mode in S, same flow-set LMI and threshold floor "
           "(comparison, not the paper's cascade construction)")
 
@@ -82,7 +100,8 @@ def _thresholds_text(t2: Theorem2) -> str:
 
 def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, t2: Theorem2, lmi_used: bool,
                   d13: Theorem2, floors: tuple[tuple[float, float], ...], checks: list[Check], proofs: list[Check],
-                  compare: bool = True, floored: bool = True) -> tuple[list[BoundEntry], float | None]:
+                  compare: bool = True, floored: bool = True, max_used: bool = False
+                  ) -> tuple[list[BoundEntry], float | None]:
     """Theorem 2's bound under every objective and construction, and the periodic lower bound of the
     unsampled loop. ``t2`` is the certificate's design, ``d13`` the D1-D3 design of the per-block objective
     (the same as ``t2`` unless the LMI design was chosen) and ``floors`` the relative thresholds of ``d13``."""
@@ -94,8 +113,8 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
     status = "failed" if any(c.status == "failed" for c in checks) else (
         "proved" if proofs and all(c.status == "proved" for c in proofs)
         and not any(sm.nonlinear for sm in model.sampled) else "passed")
-    out: list[BoundEntry] = [BoundEntry(objective=objective,
-                                    construction=(LMI_FLOOR if floored else LMI_FREE) if lmi_used else D13,
+    own = (LMI_MAX if max_used else LMI_FLOOR if floored else LMI_FREE) if lmi_used else D13
+    out: list[BoundEntry] = [BoundEntry(objective=objective, construction=own,
                                     tau_a_bound=t2.tau_bound, status=status,
                                     detail="the certificate's objective" + (f"; {_thresholds_text(t2)}"
                                                                             if lmi_used else ""))]
@@ -118,8 +137,9 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
                                   detail=str(exc)))
     if compare and not any(m.given is not None for m in model.modes):
         runs: list[tuple[str, str, tuple[tuple[float, float], ...] | None]] = []
-        if not lmi_used or not floored:
-            runs.append(("min-bound", LMI_FLOOR, floors))
+        if not lmi_used or not floored or max_used:
+            # beside the largest-threshold design: the smallest bound it gave up (the price of its communication)
+            runs.append(("min-bound" + (", smallest bound" if max_used else ""), LMI_FLOOR, floors))
         if not lmi_used or floored:
             runs.append(("min-bound, no threshold floor", LMI_FREE, None))
         for name, construction, fl in runs:
@@ -149,13 +169,27 @@ def _min_bound_design(model: Model, lam: float, floors: tuple[tuple[float, float
                       ) -> tuple[list[ModeGains], Theorem2]:
     """Gains, filters, rate and chi from certgen.design.min_bound_sampled, verified, in Theorem 2's terms; ``floors``
     are the per-mode (theta_o*, theta_c*) the final relative thresholds must reach (None: no floor)."""
-    from certgen.bounds.cascade import mode_gains
-    from certgen.design.lyapunov import verify
-    from certgen.design.min_bound import certified_rate
     from certgen.design.min_bound_sampled import design_sampled_min_bound
 
     progress.stage("bound search (flow-set LMI)")
-    d = design_sampled_min_bound(model, floors)
+    return _in_theorem2_terms(model, lam, design_sampled_min_bound(model, floors))
+
+
+def _max_threshold_design(model: Model, lam: float, base: tuple[tuple[float, float], ...], target: float
+                          ) -> tuple[list[ModeGains], Theorem2]:
+    """As :func:`_min_bound_design`, for the largest uniform relative threshold (at least ``base``) whose bound is at
+    most ``target`` (certgen.design.min_bound_sampled.search_sampled_max_threshold)."""
+    from certgen.design.min_bound_sampled import design_sampled_max_threshold
+
+    progress.stage("threshold search (flow-set LMI, bound within the target)")
+    return _in_theorem2_terms(model, lam, design_sampled_max_threshold(model, base, target))
+
+
+def _in_theorem2_terms(model: Model, lam: float, d: SampledDesign) -> tuple[list[ModeGains], Theorem2]:
+    from certgen.bounds.cascade import mode_gains
+    from certgen.design.lyapunov import verify
+    from certgen.design.min_bound import certified_rate
+
     gains: list[ModeGains] = []
     filters: list[FilterGains] = []
     for sm, Pc, W, gk, r in zip(model.sampled, d.P_c, d.W, d.gains, d.rates, strict=True):
@@ -225,8 +259,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
 
     d13_gains, d13 = gains, theorem2(model, gains, lam)
     floors = floors_of(d13.filters)
-    floored = getattr(spec.design, "threshold_floor", "d1-d3") == "d1-d3"
+    floor_mode = getattr(spec.design, "threshold_floor", "max")
+    floored = floor_mode != "none"
+    factor = float(getattr(spec.design, "bound_factor", BOUND_FACTOR))
     lmi_design: tuple[list[ModeGains], Theorem2] | None = None
+    max_design: tuple[list[ModeGains], Theorem2] | None = None
+    target: float | None = None
+    max_notes: list[str] = []
     if want_min_bound and not any(m.given is not None for m in model.modes):
         try:
             cand = _min_bound_design(model, lam, floors if floored else None)
@@ -237,26 +276,61 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                             f"{d13.tau_bound!r}, so max-decay is used")
         except NumericalError as exc:
             theorem += f"; min-bound failed ({exc}), max-decay used"
+        if floor_mode == "max" and lmi_design is not None and lmi_design[1].tau_bound is not None:
+            target = comm_target(lmi_design[1].tau_bound, tau_a, factor, d13.tau_bound)
+            if target is not None:
+                try:
+                    max_design = _max_threshold_design(model, lam, floors, target)
+                except NumericalError as exc:
+                    max_notes.append(f"; the threshold search failed ({exc}), so the smallest-bound design is used")
     new_checks: list[Check] = []
     proofs: list[Check] = []
-    if lmi_design is not None:
+    if max_design is not None:
+        new_checks, proofs, new_reasons = _verify_design(model, max_design[0], max_design[1], lam, options.points,
+                                                         lmi=True)
+        bad = new_reasons + failed_check_reasons(new_checks)
+        if bad or max_design[1].tau_bound is None or target is None or max_design[1].tau_bound > target:
+            why = bad[0] if bad else "its bound is above the target"
+            max_notes.append(f"; the largest-threshold design failed a check ({why}), so the smallest-bound design "
+                             "is used")
+            max_design = None
+    smallest = lmi_design[1].tau_bound if lmi_design is not None else None
+    if max_design is not None:
+        lmi_design = max_design
+    elif lmi_design is not None:
         gains, t2 = lmi_design
         new_checks, proofs, new_reasons = _verify_design(model, gains, t2, lam, options.points, lmi=True)
         bad = new_reasons + failed_check_reasons(new_checks)
         if bad:
             theorem += f"; the min-bound design failed a check ({bad[0]}), max-decay used"
             lmi_design = None
+    thresholds = None
     if lmi_design is not None:
         objective = "min-bound"
-        theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
-                   "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it) and the "
-                   "relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / (4 beta_c) floored per mode at "
-                   "those of the D1-D3 design, so the rule is never finer than D1-D3's in that sense"
-                   if floored else
-                   "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
-                   "certified directly as one LMI per mode and NO threshold floor (design.threshold_floor: none): "
-                   "the smallest bound, with event thresholds far finer than D1-D3's, so this rule samples far "
-                   "more often")
+        gains, t2 = lmi_design
+        theta = min(v for pair in floors_of(t2.filters) for v in pair)
+        if max_design is not None:
+            assert target is not None and smallest is not None
+            why = (f"below the proposed tau_a = {tau_a:.6g}" if tau_a is not None else
+                   f"within {factor:g} x the smallest bound with the D1-D3 floor ({smallest:.6g})")
+            theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
+                       "certified directly as one LMI per mode and the relative event thresholds mu_o^2 rho_o / "
+                       f"beta_o, mu_c^2 rho_c / (4 beta_c) raised to the largest uniform value, theta = {theta:.3g}, "
+                       f"whose bound stays {why}: the rule that sends least for that bound")
+        else:
+            theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
+                       "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it) and the "
+                       "relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / (4 beta_c) floored per mode "
+                       "at those of the D1-D3 design, so the rule is never finer than D1-D3's in that sense"
+                       if floored else
+                       "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
+                       "certified directly as one LMI per mode and NO threshold floor (design.threshold_floor: "
+                       "none): the smallest bound, with event thresholds far finer than D1-D3's, so this rule "
+                       "samples far more often") + "".join(max_notes)
+        thresholds = ThresholdDesign(floor=floor_mode, theta=theta, target=target if max_design else None,
+                                     target_from=("dwell.tau_a" if tau_a is not None else "bound_factor")
+                                     if max_design else "", factor=factor if max_design and tau_a is None else None,
+                                     smallest_bound=smallest)
     else:
         gains, t2 = d13_gains, d13
         new_checks, proofs, new_reasons = _verify_design(model, gains, t2, lam, options.points, lmi=False)
@@ -282,12 +356,14 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         # the rule search needs only the certificate's own bound, so it starts now, beside the comparisons (in a
         # spawned process on a machine with two cores or more; docs/petc.md §4)
         refused = bool(reasons) or tau_bound is None or (tau_a is not None and not tau_a > tau_bound)
-        pending = start_recommended_rule(loaded.spec, model, None if refused else tau_bound, tau_a,
-                                         float(spec.dwell.N0), options.parallel)
+        # the reference is the smallest event-rule bound, as for the event rule's own threshold design
+        reference = smallest if max_design is not None else tau_bound
+        pending = start_recommended_rule(loaded.spec, model, None if refused else reference, tau_a,
+                                         float(spec.dwell.N0), options.parallel, factor)
     if options.compare:
         progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
-                                  proofs, options.compare, floored)
+                                  proofs, options.compare, floored, max_design is not None)
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")
@@ -320,11 +396,11 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                             eta0_o=eta0, eta0_c=eta0) for f in filters],
         event_rule=event_rule_text(filters, eta0, region_cert is not None), inter_event_lower_bound=INTER_EVENT,
         corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0, periodic=periodic,
-        rules=rules, rules_note=rules_note)
+        rules=rules, rules_note=rules_note, thresholds=thresholds)
     sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
                          [g.P_c for g in gains], c0, sampled=True)
     a_mode = min(gains, key=lambda g: g.a_p)
-    return Certificate(
+    cert = Certificate(
         verdict="not-certified" if reasons else "certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
         chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
         a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
@@ -337,6 +413,23 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                    + (_rule_clause(rules[0]) if rules else "")),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, W=sym.W, **base)
+    if options.compare and cert.verdict == "certified":
+        progress.stage("the event rule over the standard scenario")
+        cert = cert.model_copy(update={"sampling": sampling.model_copy(update=_event_communication(loaded, cert,
+                                                                                                   model))})
+    return cert
+
+
+def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model) -> dict[str, object]:
+    """``communication`` (or ``communication_note``) of the certificate's event rule over the standard scenario."""
+    from certgen.simulate.engine import SimulationError, event_scenario
+
+    try:
+        with np.errstate(all="ignore"):
+            sc = event_scenario(loaded, cert, model)
+    except SimulationError as exc:
+        return {"communication_note": f"the standard scenario did not complete: {exc}"}
+    return {"communication": communication_of(sc)}
 
 
 

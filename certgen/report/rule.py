@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from certgen.bounds.filters import FilterGains
-from certgen.certificate import FixedRateRule, PeriodicBaseline, rule_requested
+from certgen.certificate import Communication, FixedRateRule, PeriodicBaseline, Sampling, rule_requested
 
 
 def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = False) -> str:
@@ -55,7 +55,11 @@ def _bracket_text(r: FixedRateRule) -> str:
 
 def _communication_text(r: FixedRateRule, h_star: float | None) -> str:
     """The rule's figures over the standard scenario (docs/petc.md §5), as fractions of h* when known."""
-    c = r.communication
+    return scenario_text(r.communication, h_star)
+
+
+def scenario_text(c: Communication | None, h_star: float | None) -> str:
+    """Standard-scenario figures of any rule (docs/petc.md §5), as fractions of h* when known."""
     if c is None:
         return ""
 
@@ -93,3 +97,29 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
     head = "Requested" if r.requested else "Recommended"
     return (f"{head} rule for a fixed-rate loop: ticks every h = {r.h:.4g} s, {what}; a switch sends both "
             "channels and does not restart the clock. " + certified + f"Chosen as {r.selection}.")
+
+
+def event_design_text(s: Sampling) -> str:
+    """How the event rule's thresholds were designed, its price in bound, and its standard-scenario figures."""
+    h_star = s.periodic.h_star if s.periodic is not None else None
+    if s.periodic is not None and h_star is None:
+        known = [v for v in {**s.periodic.h_star_modes, **s.periodic.h_star_estimates}.values() if v is not None]
+        h_star = min(known) if known else None
+    th = s.thresholds
+    out = ""
+    if th is not None:
+        out = (f"Event thresholds: smallest relative threshold theta = {th.theta:.3g} (|y - y_d|^2 >= theta |y|^2 "
+               "near the filters' steady state)")
+        if th.target is not None:
+            why = (f"within {th.factor:g} x the smallest bound" if th.target_from == "bound_factor" else
+                   "below the proposed tau_a")
+            out += f", the largest uniform value whose bound stays {why} (target {th.target:.4g} s)"
+        if th.smallest_bound is not None:
+            out += f"; the smallest bound of the same LMI with the D1-D3 floor is {th.smallest_bound:.4g} s"
+        out += ". "
+    sc = scenario_text(s.communication, h_star)
+    if sc:
+        out += "Event rule, " + sc[0].lower() + sc[1:]
+    elif s.communication_note:
+        out += f"Event rule: {s.communication_note}. "
+    return out.strip()

@@ -115,6 +115,11 @@ def print_summary(cert: Certificate) -> None:
                [(k, k.replace("gamma", "gammaf")) for k in filt],
                [(sm.name, {k: getattr(sm, k) for k in filt}) for sm in s.modes])
         con.print(s.event_rule)
+        from certgen.report.rule import event_design_text
+
+        design = event_design_text(s)
+        if design:
+            con.print(design)
         if s.periodic is not None:
             from certgen.report.rule import periodic_text
 

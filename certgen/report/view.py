@@ -554,7 +554,7 @@ def _sampling(cert: Certificate) -> SamplingView | None:
     s = cert.sampling
     if s is None:
         return None
-    data = s.model_dump(by_alias=True, exclude={"modes"})
+    data = s.model_dump(by_alias=True, exclude={"modes", "thresholds", "communication", "communication_note"})
     rows, texts = [], []
     for key, value in data.items():
         if isinstance(value, str):
@@ -582,6 +582,11 @@ def _sampling(cert: Certificate) -> SamplingView | None:
         )
         others = tuple((k, v) for k, v in d.items() if k not in used and (v is None or isinstance(v, int | float)))
         modes.append(SamplingModeView(m.name, filters, events, others))
+    from certgen.report.rule import event_design_text
+
+    design = event_design_text(s)
+    if design:
+        texts.append(("Event thresholds and communication", design))
     if s.periodic is not None:
         from certgen.report.rule import periodic_text
 

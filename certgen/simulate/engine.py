@@ -42,6 +42,7 @@ from certgen.errors import NumericalError, SpecError
 from certgen.model.core import CascadeMode, Model, SampledFunctions, build_model, sampled_functions
 from certgen.numeric import Array
 from certgen.simulate.exact import LinearFlow
+from certgen.simulate.fixed_rate import SCENARIO_HORIZON, Scenario
 from certgen.simulate.switching import (
     SwitchingSignal,
     SwitchLog,
@@ -934,3 +935,35 @@ def max_stable_period(loaded: LoadedSpec, cert: Certificate, options: SimOptions
         else:
             hi = mid
     return lo, best
+
+
+def event_scenario(loaded: LoadedSpec, cert: Certificate, model: Model | None = None) -> Scenario:
+    """The certificate's event rule (Theorem 2's dynamic filters) over the standard scenario (docs/petc.md §5),
+    as :func:`certgen.simulate.fixed_rate.pooled_scenario` pools it: switching at 1.01 x the bound (periodic and
+    random), eta(0) = the certificate's eta0, 30 s. Forced transmissions are the switches (both channels).
+
+    Raises
+    ------
+    SimulationError
+        As :func:`simulate` (integrator failure, Zeno-like bursts).
+    """
+    from certgen.simulate.fixed_rate import PetcRun, pooled_scenario
+
+    model = model if model is not None else build_model(loaded.spec, loaded.family)
+    bound = cert.tau_a_bound
+    if cert.sampling is None or bound is None:
+        raise SimulationError("the certificate has no event rule with a bound to simulate")
+    tau_a = bound if bound > 0 else math.inf
+
+    def run(x0: Array, sig: list[tuple[float, int]]) -> PetcRun:
+        log = SwitchLog(tuple(t for t, _ in sig[1:]), tuple(str(p) for _, p in sig[1:]), str(sig[0][1]), "<scenario>")
+        opt = SimOptions(tau_a=1.01 * tau_a if math.isfinite(tau_a) else None, t_final=SCENARIO_HORIZON,
+                         switching="list", switch_log=log, x0=tuple(float(v) for v in x0),
+                         z0=(0.0,) * len(x0))
+        res = _simulate(loaded, cert, opt, None, model, *_resolve(cert, model, opt)[:2], SCENARIO_HORIZON)
+        out = tuple(e.t for e in res.events if e.kind == "sample_o")
+        inp = tuple(e.t for e in res.events if e.kind == "sample_c")
+        forced = sum(e.kind == "switch" for e in res.events)
+        return PetcRun(out, inp, forced, _ratio(res), SCENARIO_HORIZON)
+
+    return pooled_scenario(run, len(model.modes), model.n_c, tau_a)

@@ -7,7 +7,7 @@ integrated between ticks with the held values constant.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -247,7 +247,20 @@ def switching_signals(n_modes: int, tau_a: float, horizon: float, seed: int = 0)
 
 def scenario(fns: Sequence[Any], n: int, rule: PetcRule | TrRule, tau_a: float,
              horizon: float = SCENARIO_HORIZON) -> Scenario:
-    """Run the rule from the four initial states under each switching signal of :func:`switching_signals`.
+    """Run the rule from the four initial states under each switching signal of :func:`switching_signals`
+    (pooled as :func:`pooled_scenario` says)."""
+
+    def run(x0: Array, sig: list[tuple[float, int]]) -> PetcRun:
+        return (simulate_rule(fns, rule, x0, np.zeros(n), sig, horizon) if isinstance(rule, PetcRule) else
+                simulate_time_regularised(fns, rule, x0, np.zeros(n), sig, horizon))
+
+    return pooled_scenario(run, len(fns), n, tau_a, horizon)
+
+
+def pooled_scenario(run: Callable[[Array, list[tuple[float, int]]], PetcRun], n_modes: int, n: int, tau_a: float,
+                    horizon: float = SCENARIO_HORIZON) -> Scenario:
+    """The standard scenario (docs/petc.md §5) of any simulator ``run(x0, signal)``: x0 at the four
+    SCENARIO_ANGLES on the unit circle (z0 = 0), under each switching signal of :func:`switching_signals`.
 
     Per signal, the mean inter-event time of a channel is the average over the four runs of
     ``(t_last - t_first) / (N - 1)`` over its triggered events after the first second; the worse signal counts.
@@ -259,7 +272,7 @@ def scenario(fns: Sequence[Any], n: int, rule: PetcRule | TrRule, tau_a: float,
     mins_i: list[float] = []
     n_o = n_i = forced = runs = 0
     converged = True
-    for sig in switching_signals(len(fns), tau_a, horizon):
+    for sig in switching_signals(n_modes, tau_a, horizon):
         go: list[float] = []
         gi: list[float] = []
         for ang in SCENARIO_ANGLES:
@@ -267,8 +280,7 @@ def scenario(fns: Sequence[Any], n: int, rule: PetcRule | TrRule, tau_a: float,
             x0[0] = math.cos(ang)
             if n > 1:
                 x0[1] = math.sin(ang)
-            r = (simulate_rule(fns, rule, x0, np.zeros(n), sig, horizon) if isinstance(rule, PetcRule) else
-                 simulate_time_regularised(fns, rule, x0, np.zeros(n), sig, horizon))
+            r = run(x0, sig)
             runs += 1
             forced += r.forced
             n_o += len(r.output_events)

@@ -10,6 +10,11 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+#: design.bound_factor's default: a sampled loop's default design may give up this many times the smallest bound
+#: (with the D1-D3 threshold floor) for the largest event thresholds; on the Section 5 loops that buys 10-50x
+#: fewer events (README, "Which design is the default")
+BOUND_FACTOR = 3.0
+
 Number = Annotated[float, Field(allow_inf_nan=False)]
 Matrix = Annotated[list[Annotated[list[Number], Field(min_length=1, max_length=200)]],
                    Field(min_length=1, max_length=200)]
@@ -48,9 +53,15 @@ class SampledDesign(_Base):
         0.5, alias="lambda", description="lambda of D2-D3 and Theorem 2, in (0, 1)"
     )
     objective: Objective = "min-bound"
-    threshold_floor: Literal["d1-d3", "none"] = Field(
-        "d1-d3", description="min-bound only: floor the relative event thresholds at those of the D1-D3 design "
-        "(default), or none (the smallest bound, with far finer thresholds: many more events)")
+    threshold_floor: Literal["max", "d1-d3", "none"] = Field(
+        "max", description="min-bound only: raise the relative event thresholds to the largest uniform value whose "
+        "bound stays within bound_factor x the smallest bound with the d1-d3 floor, or below dwell.tau_a when "
+        "given (max, the default: the rule that sends least for a bound you accept); floor them at those of the "
+        "D1-D3 design (d1-d3: the smallest bound with that floor, about 10^2-10^3 times more events); or none (the "
+        "smallest bound, with far finer thresholds: many more events still)")
+    bound_factor: Annotated[float, Field(ge=1, le=1e3, allow_inf_nan=False)] = Field(
+        BOUND_FACTOR, description="threshold_floor: max without dwell.tau_a: how many times the smallest bound the "
+        "design may give up for communication")
 
 
 class Given(_Base):

@@ -1,0 +1,158 @@
+"""The default sampled design, ``design.threshold_floor: max`` (docs/derivations.md §8, "Communication against the
+bound"): the largest uniform relative threshold whose certified bound stays within ``bound_factor`` x the smallest
+bound (the same LMI with the D1-D3 floor), or below a proposed ``dwell.tau_a``.
+
+Everything is read from the certificates' JSON and recomputed here: theta from the filter gains (written out), the
+target from the smallest bound listed beside the default, the bound against both. The event rule's communication
+is compared over the standard scenario (docs/petc.md §5) with the floored design's: the point of the default.
+Tolerances: the target is compared with a relative 1e-12 (it is a product of two stored floats); the bisection
+on theta has a resolution of about 1.5 %, so optimality is tested with a 30 % larger theta.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from ruamel.yaml import YAML
+
+from certgen.design.min_bound_sampled import search_sampled_min_bound
+from certgen.errors import NumericalError
+from certgen.model.core import build_model
+from certgen.pipeline import Options
+from certgen.pipeline.api import run_analysis
+from certgen.simulate.engine import event_scenario
+from certgen.spec.load import load_data
+from certgen.spec.schema import BOUND_FACTOR
+from tests.helpers import SPECS
+
+LINEAR = SPECS / "zhang_tanwani_2019_linear.yaml"
+OPTS = Options(points=2000, rules=False)  # the fixed-rate rules are tested in test_petc.py
+
+
+def _doc(path: Path, **design: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = YAML(typ="safe").load(path.read_text(encoding="utf-8"))
+    doc.setdefault("design", {}).update(design)
+    return doc
+
+
+def _json(doc: dict[str, Any], options: Options = OPTS) -> dict[str, Any]:
+    return json.loads(run_analysis(load_data(doc), options).certificate.to_json())
+
+
+def _theta(sm: dict[str, Any]) -> tuple[float, float]:
+    # the definition (docs/derivations.md §8), not certgen's threshold_ratios
+    return sm["mu_o"] ** 2 * sm["rho_o"] / sm["beta_o"], sm["mu_c"] ** 2 * sm["rho_c"] / (4 * sm["beta_c"])
+
+
+@pytest.fixture(scope="module")
+def pair() -> tuple[dict[str, Any], dict[str, Any]]:
+    """(default certificate, the same spec with threshold_floor: d1-d3), both with the comparisons."""
+    return _json(_doc(LINEAR)), _json(_doc(LINEAR, threshold_floor="d1-d3"))
+
+
+def test_default_trades_at_most_the_stated_factor_of_the_smallest_bound(pair):
+    d, floored = pair
+    assert d["verdict"] == "certified", d["reasons"]
+    th = d["sampling"]["thresholds"]
+    assert th["floor"] == "max" and th["target_from"] == "bound_factor" and th["factor"] == BOUND_FACTOR
+    smallest = th["smallest_bound"]
+    # the smallest bound is the floored design's, and it is listed beside the default
+    assert smallest == floored["tau_a_bound"]
+    listed = [b["tau_a_bound"] for b in d["bounds"] if b["objective"] == "min-bound, smallest bound"]
+    assert listed == [smallest]
+    assert th["target"] == pytest.approx(BOUND_FACTOR * smallest, rel=1e-12)
+    assert smallest < d["tau_a_bound"] <= th["target"]
+    # the bound is used: the search stops within a few per cent of the target, not at the smallest bound
+    assert d["tau_a_bound"] >= 0.8 * th["target"]
+
+
+def test_default_thresholds_are_uniform_and_far_above_the_floored_design(pair):
+    d, floored = pair
+    thetas = [v for sm in d["sampling"]["modes"] for v in _theta(sm)]
+    base = [v for sm in floored["sampling"]["modes"] for v in _theta(sm)]
+    assert min(thetas) == pytest.approx(d["sampling"]["thresholds"]["theta"], rel=1e-12)
+    # one uniform floor max(theta, theta*): every channel of every mode sits at it (the LMI leaves no slack there)
+    assert max(thetas) <= 1.01 * min(thetas)
+    # never finer than the floored design on any channel, and the finest channel is 100x coarser
+    assert all(t >= b for t, b in zip(thetas, base, strict=True))
+    assert min(thetas) >= 100 * min(base)
+
+
+def test_a_thirty_percent_larger_threshold_misses_the_target(pair):
+    """Optimality of the bisection, checked through the other search: the smallest bound with every floor at
+    1.3 theta is above the target (or no rate is feasible at all)."""
+    d, _ = pair
+    th = d["sampling"]["thresholds"]
+    model = build_model(load_data(_doc(LINEAR)).spec)
+    bigger = 1.3 * th["theta"]
+    try:
+        design = search_sampled_min_bound(model, tuple((bigger, bigger) for _ in model.sampled))
+    except NumericalError:
+        return
+    from certgen.numeric import exact_chi
+
+    chi = max(exact_chi(Mq, Mp) for Mp in design.M for Mq in design.M if Mp is not Mq)
+    assert math.log(chi) / min(design.rates) > th["target"]
+
+
+def test_the_event_rule_sends_far_less_than_the_floored_design(pair):
+    """The standard scenario: both channels at least 5x less often (measured: about 36x output, 10x input on this
+    spec; the paper's nonlinear example, 38x and 11x), and every run converges."""
+    d, floored = pair
+    c, f = d["sampling"]["communication"], floored["sampling"]["communication"]
+    assert c["converged"] and f["converged"] and c["runs"] == f["runs"] == 8
+    assert c["output_mean"] >= 5 * f["output_mean"] and c["input_mean"] >= 5 * f["input_mean"]
+    assert c["output_events"] < f["output_events"] / 5
+
+
+def test_the_scenario_figures_are_recomputed_from_a_fresh_run(pair):
+    d, _ = pair
+    loaded = load_data(_doc(LINEAR))
+    analysis = run_analysis(loaded, Options(points=500, compare=False))
+    sc = event_scenario(loaded, analysis.certificate, analysis.model)
+    c = d["sampling"]["communication"]
+    assert sc.output_events == c["output_events"] and sc.input_events == c["input_events"]
+    assert sc.output_mean == pytest.approx(c["output_mean"], rel=1e-12)
+
+
+def test_a_proposed_tau_a_is_the_target():
+    d = _json(_doc(LINEAR) | {"dwell": {"N0": 1, "tau_a": 5.0}}, Options(points=1000, compare=False))
+    assert d["verdict"] == "certified", d["reasons"]
+    th = d["sampling"]["thresholds"]
+    assert th["target_from"] == "dwell.tau_a" and th["factor"] is None
+    assert th["smallest_bound"] < d["tau_a_bound"] <= th["target"] < 5.0
+
+
+def test_a_proposed_tau_a_below_the_smallest_bound_is_refused_with_the_smallest_bound():
+    d = _json(_doc(LINEAR) | {"dwell": {"N0": 1, "tau_a": 2.0}}, Options(points=1000, compare=False))
+    assert d["verdict"] == "not-certified"
+    assert d["sampling"]["thresholds"]["target"] is None
+    assert d["tau_a_bound"] == d["sampling"]["thresholds"]["smallest_bound"]
+    assert any("not above the certified bound" in r for r in d["reasons"])
+
+
+def test_the_factor_is_a_knob():
+    d = _json(_doc(LINEAR, bound_factor=1.5), Options(points=1000, compare=False))
+    th = d["sampling"]["thresholds"]
+    assert th["factor"] == 1.5 and d["tau_a_bound"] <= 1.5 * th["smallest_bound"] * (1 + 1e-12)
+    one = _json(_doc(LINEAR, bound_factor=1.0), Options(points=1000, compare=False))
+    # nothing to trade: the floored design is the certificate
+    assert one["sampling"]["thresholds"]["target"] is None
+    assert one["tau_a_bound"] == one["sampling"]["thresholds"]["smallest_bound"]
+
+
+def test_a_bad_factor_is_a_spec_error_with_its_path(tmp_path):
+    from typer.testing import CliRunner
+
+    from certgen.cli.app import app
+
+    doc = _doc(LINEAR, bound_factor=0.5)
+    p = tmp_path / "bad.yaml"
+    YAML().dump(doc, p)
+    res = CliRunner().invoke(app, ["analyze", str(p), "--no-compare", "-o", str(tmp_path)])
+    assert res.exit_code == 2
+    assert "design.bound_factor" in res.output and "Traceback" not in res.output
