@@ -401,8 +401,14 @@ def _extract(model: Model, fz: _Feasibility, best_r: float, chi: float, floors: 
     r_max = fz.r_max
     n = model.n_c
     Pcs, Ws, Ms, gains, rates = [], [], [], [], []
+    raw = [np.asarray(fz.M[i].value, dtype=float) for i in range(len(model.sampled))]
+    # S = V_p + eta_o + eta_c may be scaled by any common 1/s (M, rho, gamma / s, mu * sqrt(s)): rates, chi and
+    # the thresholds theta = mu^2 rho / beta are unchanged. The solver's M sits anywhere in [I, KAPPA I]
+    # (~1e7 for the largest-threshold designs); scaled to min lambda_min(M_p) = 1, V_p's ISS gain gamma_p is
+    # stated per unit of |(x, e)|^2 instead of in the solver's arbitrary units
+    scale = max(min(float(np.linalg.eigvalsh(0.5 * (Mr + Mr.T))[0]) for Mr in raw), 1.0)
     for i, sm in enumerate(model.sampled):
-        M = round_symmetric(np.asarray(fz.M[i].value, dtype=float))
+        M = round_symmetric(raw[i] / scale)
         if not full:
             M[:n, n:] = 0.0
             M[n:, :n] = 0.0
@@ -421,6 +427,10 @@ def _extract(model: Model, fz: _Feasibility, best_r: float, chi: float, floors: 
         # the solver's large beta becomes a smaller threshold at the modes' own time scale, which keeps the
         # filters non-stiff; the verification below recomputes the rate from the final numbers anyway
         rescale_gains(g, r_lmi, target, None if floors is None else floors[i])
+        for k in ("rho_o", "rho_c", "gamma_o", "gamma_c"):
+            g[k] /= scale
+        for k in ("mu_o", "mu_c"):
+            g[k] *= math.sqrt(scale)
         g = {k: float(f"{v:.15e}") for k, v in g.items()}
         if floors is not None:
             thetas = threshold_ratios(g)
