@@ -128,6 +128,10 @@ def plot(spec: str, points: list[Point], out: Path) -> Path:
     ax.axhline(1.0, color="black", linewidth=0.8, label="h* (periodic sampling limit)")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    from matplotlib.ticker import LogFormatter
+
+    ax.xaxis.set_major_formatter(LogFormatter(labelOnlyBase=False))
+    ax.xaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
     ax.set_xlabel("certified ADT bound tau_a [s]")
     ax.set_ylabel("mean inter-event time / h*")
     ax.set_title(f"{spec}: event rule, standard scenario")
@@ -165,10 +169,8 @@ def main() -> None:
         lines += [f"## {spec}", "", f"h* = {_f(hs)} s (the smallest over the modes; exact for linear modes, "
                   "the simulated estimate for a mode given by expressions).", "",
                   f"![event front of {spec}](figures/{fig.name})", ""] + table(pts) + [""]
-        for p in pts:
-            if p.note:
-                lines.append(f"- F = {p.factor:g}: {p.note}")
-        lines.append("")
+        notes = [f"- F = {p.factor:g}: {p.note}" for p in pts if p.note]
+        lines += notes + ([""] if notes else [])
     text = "\n".join(lines).rstrip() + "\n"
     (args.out / "event_front.md").write_text(text, encoding="utf-8")
     print(text)

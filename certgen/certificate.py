@@ -245,10 +245,14 @@ class ThresholdDesign(_Frozen):
                          "the filters' steady state an output event fires when |y - y_d|^2 >= theta_o |y|^2, an "
                          "input event when |z - z_d|^2 >= theta_c |z|^2")
     target: float | None = Field(None, description="max: the largest bound the design was allowed (s)")
-    target_from: str = Field("", description="max: dwell.tau_a (just below it) or bound_factor (x smallest_bound)")
+    target_from: str = Field("", description="max: dwell.tau_a (just below it), bound_factor (x smallest_bound) "
+                             "or rate (one mode) (fastest_rate / factor)")
     factor: float | None = Field(None, description="max with bound_factor: the factor")
-    smallest_bound: float | None = Field(None, description="the smallest bound of the same LMI with the floor "
-                                         "(threshold_floor d1-d3, or none when that was asked): what max gives up")
+    smallest_bound: float | None = Field(None, description="the bound of the min-bound search of the same LMI with "
+                                         "the D1-D3 floor (none when threshold_floor: none), what max gives up")
+    rate_target: float | None = Field(None, description="max on a one-mode loop (no switch, bound 0): the decay "
+                                      "rate lambda c0 the design keeps (1/s)")
+    fastest_rate: float | None = Field(None, description="max on a one-mode loop: the rate of the floored design")
 
 
 class Sampling(_Frozen):

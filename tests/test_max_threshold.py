@@ -62,7 +62,7 @@ def test_default_trades_at_most_the_stated_factor_of_the_smallest_bound(pair):
     smallest = th["smallest_bound"]
     # the smallest bound is the floored design's, and it is listed beside the default
     assert smallest == floored["tau_a_bound"]
-    listed = [b["tau_a_bound"] for b in d["bounds"] if b["objective"] == "min-bound, smallest bound"]
+    listed = [b["tau_a_bound"] for b in d["bounds"] if b["objective"] == "min-bound, D1-D3 floor"]
     assert listed == [smallest]
     assert th["target"] == pytest.approx(BOUND_FACTOR * smallest, rel=1e-12)
     assert smallest < d["tau_a_bound"] <= th["target"]
@@ -156,3 +156,22 @@ def test_a_bad_factor_is_a_spec_error_with_its_path(tmp_path):
     res = CliRunner().invoke(app, ["analyze", str(p), "--no-compare", "-o", str(tmp_path)])
     assert res.exit_code == 2
     assert "design.bound_factor" in res.output and "Traceback" not in res.output
+
+
+def test_one_mode_trades_the_decay_rate_and_stops_being_zeno():
+    """tabuada_observer: no switch, bound 0; the design keeps 1/F of the floored design's rate and raises theta.
+    The D1-D3 rule of this loop made more than 1e4 events in a unit window of the standard scenario."""
+    d = _json(_doc(SPECS / "tabuada_observer.yaml"))
+    floored = _json(_doc(SPECS / "tabuada_observer.yaml", threshold_floor="d1-d3"), Options(points=1000,
+                                                                                            compare=False))
+    th = d["sampling"]["thresholds"]
+    assert d["verdict"] == "certified" and d["tau_a_bound"] == 0
+    assert th["target_from"] == "rate (one mode)" and th["rate_target"] == pytest.approx(th["fastest_rate"] / 3)
+    rate = d["sampling"]["lambda"] * d["sampling"]["c0"]
+    assert rate >= th["rate_target"] * (1 - 1e-9)
+    assert min(v for sm in d["sampling"]["modes"] for v in _theta(sm)) >= 100 * min(
+        v for sm in floored["sampling"]["modes"] for v in _theta(sm))
+    c = d["sampling"]["communication"]
+    h_star = d["sampling"]["periodic"]["h_star"]
+    assert c is not None and c["converged"], d["sampling"]["communication_note"]
+    assert min(c["output_mean"], c["input_mean"]) >= 0.2 * h_star

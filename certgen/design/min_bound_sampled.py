@@ -297,7 +297,8 @@ def _uniform(base: Floors, theta: float) -> Floors:
     return tuple((max(theta, o), max(theta, c)) for o, c in base)
 
 
-def search_sampled_max_threshold(model: Model, base: Floors, target: float, full: bool = False) -> SampledDesign:
+def search_sampled_max_threshold(model: Model, base: Floors, target: float, full: bool = False,
+                                 rate: float | None = None) -> SampledDesign:
     """The largest uniform relative threshold whose certified bound is at most ``target`` (docs/derivations.md
     §8, "Communication against the bound").
 
@@ -317,6 +318,8 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
         least r and the exact chi at most the LMI's).
     full:
         One full quadratic form on (x, e) per mode instead of blkdiag(P_c, W).
+    rate:
+        One mode only (no switch, so no bound to trade): the rate r itself, fixed; ``target`` is then unused.
 
     Raises
     ------
@@ -325,7 +328,11 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
     """
     if len(base) != len(model.sampled):
         raise ValueError("one (theta_o, theta_c) floor per mode")
-    if not (target > 0 and math.isfinite(target)):
+    if rate is not None:
+        if len(model.sampled) != 1 or not rate > 0:
+            raise ValueError("a fixed rate is for one-mode loops, and must be positive")
+        target = 0.0
+    elif not (target > 0 and math.isfinite(target)):
         raise ValueError(f"the target bound must be positive and finite, not {target!r}")
     r_max = _r_max(model)
     fz = _Feasibility(model, r_max, base, full)
@@ -349,20 +356,23 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
                 found[r] = lo
         return found[r]
 
-    g = (math.sqrt(5) - 1) / 2
-    a, b = 0.01 * r_max, 0.95 * r_max
-    x1, x2 = b - g * (b - a), a + g * (b - a)
-    for _ in range(GOLDEN_STEPS):
-        if best_theta(x1) >= best_theta(x2):
-            b, x2 = x2, x1
-            x1 = b - g * (b - a)
-        else:
-            a, x1 = x1, x2
-            x2 = a + g * (b - a)
+    if rate is not None:
+        best_theta(rate)
+    else:
+        g = (math.sqrt(5) - 1) / 2
+        a, b = 0.01 * r_max, 0.95 * r_max
+        x1, x2 = b - g * (b - a), a + g * (b - a)
+        for _ in range(GOLDEN_STEPS):
+            if best_theta(x1) >= best_theta(x2):
+                b, x2 = x2, x1
+                x1 = b - g * (b - a)
+            else:
+                a, x1 = x1, x2
+                x2 = a + g * (b - a)
     r = max(found, key=lambda k: (found[k], -k))
     if not math.isfinite(found[r]):
-        raise NumericalError(f"max-threshold (sampled): no rate certifies a bound <= {target:.6g} even at the base "
-                             "thresholds")
+        raise NumericalError("max-threshold (sampled): " + (f"the rate {rate:.6g} is not certified" if rate else
+                             f"no rate certifies a bound <= {target:.6g}") + " even at the base thresholds")
     # the problem must hold the chosen solution: re-solve there, a little inside the boundary when needed
     for back in (0.0, 1e-3, 1e-2, 5e-2):
         theta = math.exp(found[r]) * (1 - back)
@@ -372,14 +382,15 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
     raise NumericalError("max-threshold (sampled): the final re-solve at the best (rate, theta) is not optimal")
 
 
-MAX_MEMO: dict[tuple[str, Floors, float, bool], SampledDesign] = {}
+MAX_MEMO: dict[tuple[str, Floors, float, bool, float | None], SampledDesign] = {}
 
 
-def design_sampled_max_threshold(model: Model, base: Floors, target: float, full: bool = False) -> SampledDesign:
+def design_sampled_max_threshold(model: Model, base: Floors, target: float, full: bool = False,
+                                 rate: float | None = None) -> SampledDesign:
     """Memoised :func:`search_sampled_max_threshold` (as :func:`design_sampled_min_bound`)."""
-    key = (_model_key(model), base, target, full)
+    key = (_model_key(model), base, target, full, rate)
     if key not in MAX_MEMO:
-        MAX_MEMO[key] = search_sampled_max_threshold(model, base, target, full)
+        MAX_MEMO[key] = search_sampled_max_threshold(model, base, target, full, rate)
     return MAX_MEMO[key]
 
 

@@ -138,8 +138,8 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
     if compare and not any(m.given is not None for m in model.modes):
         runs: list[tuple[str, str, tuple[tuple[float, float], ...] | None]] = []
         if not lmi_used or not floored or max_used:
-            # beside the largest-threshold design: the smallest bound it gave up (the price of its communication)
-            runs.append(("min-bound" + (", smallest bound" if max_used else ""), LMI_FLOOR, floors))
+            # beside the largest-threshold design: the bound it gave up (the price of its communication)
+            runs.append(("min-bound" + (", D1-D3 floor" if max_used else ""), LMI_FLOOR, floors))
         if not lmi_used or floored:
             runs.append(("min-bound, no threshold floor", LMI_FREE, None))
         for name, construction, fl in runs:
@@ -175,14 +175,15 @@ def _min_bound_design(model: Model, lam: float, floors: tuple[tuple[float, float
     return _in_theorem2_terms(model, lam, design_sampled_min_bound(model, floors))
 
 
-def _max_threshold_design(model: Model, lam: float, base: tuple[tuple[float, float], ...], target: float
-                          ) -> tuple[list[ModeGains], Theorem2]:
+def _max_threshold_design(model: Model, lam: float, base: tuple[tuple[float, float], ...], target: float,
+                          rate: float | None = None) -> tuple[list[ModeGains], Theorem2]:
     """As :func:`_min_bound_design`, for the largest uniform relative threshold (at least ``base``) whose bound is at
-    most ``target`` (certgen.design.min_bound_sampled.search_sampled_max_threshold)."""
+    most ``target``, or (one mode) at the decay rate ``rate``
+    (certgen.design.min_bound_sampled.search_sampled_max_threshold)."""
     from certgen.design.min_bound_sampled import design_sampled_max_threshold
 
     progress.stage("threshold search (flow-set LMI, bound within the target)")
-    return _in_theorem2_terms(model, lam, design_sampled_max_threshold(model, base, target))
+    return _in_theorem2_terms(model, lam, design_sampled_max_threshold(model, base, target, rate=rate))
 
 
 def _in_theorem2_terms(model: Model, lam: float, d: SampledDesign) -> tuple[list[ModeGains], Theorem2]:
@@ -265,11 +266,14 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     lmi_design: tuple[list[ModeGains], Theorem2] | None = None
     max_design: tuple[list[ModeGains], Theorem2] | None = None
     target: float | None = None
+    rate_target: float | None = None
+    one_mode = len(model.sampled) == 1
     max_notes: list[str] = []
     if want_min_bound and not any(m.given is not None for m in model.modes):
         try:
             cand = _min_bound_design(model, lam, floors if floored else None)
-            if d13.tau_bound is None or (cand[1].tau_bound is not None and cand[1].tau_bound < d13.tau_bound):
+            if (one_mode and floor_mode == "max") or d13.tau_bound is None or (
+                    cand[1].tau_bound is not None and cand[1].tau_bound < d13.tau_bound):
                 lmi_design = cand
             else:
                 theorem += (f"; the min-bound design's bound {cand[1].tau_bound!r} is not below D1-D3's "
@@ -277,10 +281,14 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         except NumericalError as exc:
             theorem += f"; min-bound failed ({exc}), max-decay used"
         if floor_mode == "max" and lmi_design is not None and lmi_design[1].tau_bound is not None:
-            target = comm_target(lmi_design[1].tau_bound, tau_a, factor, d13.tau_bound)
-            if target is not None:
+            if one_mode:
+                # no switch, so no bound to trade: the decay rate is what the thresholds cost
+                rate_target = lmi_design[1].rate / factor if factor > 1 else None
+            else:
+                target = comm_target(lmi_design[1].tau_bound, tau_a, factor, d13.tau_bound)
+            if target is not None or rate_target is not None:
                 try:
-                    max_design = _max_threshold_design(model, lam, floors, target)
+                    max_design = _max_threshold_design(model, lam, floors, target or 0.0, rate_target)
                 except NumericalError as exc:
                     max_notes.append(f"; the threshold search failed ({exc}), so the smallest-bound design is used")
     new_checks: list[Check] = []
@@ -289,12 +297,15 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         new_checks, proofs, new_reasons = _verify_design(model, max_design[0], max_design[1], lam, options.points,
                                                          lmi=True)
         bad = new_reasons + failed_check_reasons(new_checks)
-        if bad or max_design[1].tau_bound is None or target is None or max_design[1].tau_bound > target:
-            why = bad[0] if bad else "its bound is above the target"
+        off_target = (max_design[1].rate < rate_target if rate_target is not None else
+                      max_design[1].tau_bound is None or target is None or max_design[1].tau_bound > target)
+        if bad or off_target:
+            why = bad[0] if bad else "its bound or rate misses the target"
             max_notes.append(f"; the largest-threshold design failed a check ({why}), so the smallest-bound design "
                              "is used")
             max_design = None
     smallest = lmi_design[1].tau_bound if lmi_design is not None else None
+    fastest = lmi_design[1].rate if lmi_design is not None else None
     if max_design is not None:
         lmi_design = max_design
     elif lmi_design is not None:
@@ -310,13 +321,15 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         gains, t2 = lmi_design
         theta = min(v for pair in floors_of(t2.filters) for v in pair)
         if max_design is not None:
-            assert target is not None and smallest is not None
-            why = (f"below the proposed tau_a = {tau_a:.6g}" if tau_a is not None else
-                   f"within {factor:g} x the smallest bound with the D1-D3 floor ({smallest:.6g})")
+            assert smallest is not None and fastest is not None
+            what = "bound" if rate_target is None else "certified decay rate"
+            why = (f"at least 1/{factor:g} of the fastest with the D1-D3 floor ({fastest:.6g})"
+                   if rate_target is not None else f"below the proposed tau_a = {tau_a:.6g}" if tau_a is not None
+                   else f"within {factor:g} x the smallest bound with the D1-D3 floor ({smallest:.6g})")
             theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
                        "certified directly as one LMI per mode and the relative event thresholds mu_o^2 rho_o / "
                        f"beta_o, mu_c^2 rho_c / (4 beta_c) raised to the largest uniform value, theta = {theta:.3g}, "
-                       f"whose bound stays {why}: the rule that sends least for that bound")
+                       f"whose {what} stays {why}: the rule that sends least for that {what}")
         else:
             theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
                        "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it) and the "
@@ -327,10 +340,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                        "certified directly as one LMI per mode and NO threshold floor (design.threshold_floor: "
                        "none): the smallest bound, with event thresholds far finer than D1-D3's, so this rule "
                        "samples far more often") + "".join(max_notes)
-        thresholds = ThresholdDesign(floor=floor_mode, theta=theta, target=target if max_design else None,
-                                     target_from=("dwell.tau_a" if tau_a is not None else "bound_factor")
-                                     if max_design else "", factor=factor if max_design and tau_a is None else None,
-                                     smallest_bound=smallest)
+        used = max_design is not None
+        thresholds = ThresholdDesign(
+            floor=floor_mode, theta=theta, target=target if used else None,
+            target_from=("" if not used else "rate (one mode)" if rate_target is not None else
+                         "dwell.tau_a" if tau_a is not None else "bound_factor"),
+            factor=factor if used and tau_a is None else None, smallest_bound=smallest,
+            rate_target=rate_target if used else None, fastest_rate=fastest if used and one_mode else None)
     else:
         gains, t2 = d13_gains, d13
         new_checks, proofs, new_reasons = _verify_design(model, gains, t2, lam, options.points, lmi=False)

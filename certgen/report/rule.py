@@ -114,8 +114,11 @@ def event_design_text(s: Sampling) -> str:
             why = (f"within {th.factor:g} x the smallest bound" if th.target_from == "bound_factor" else
                    "below the proposed tau_a")
             out += f", the largest uniform value whose bound stays {why} (target {th.target:.4g} s)"
-        if th.smallest_bound is not None:
-            out += f"; the smallest bound of the same LMI with the D1-D3 floor is {th.smallest_bound:.4g} s"
+        if th.rate_target is not None and th.fastest_rate is not None:
+            out += (f", the largest uniform value that keeps the decay rate {th.rate_target:.4g}/s (one mode: no "
+                    f"bound to trade; 1/{th.factor:g} of the floored design's {th.fastest_rate:.4g}/s)")
+        elif th.smallest_bound is not None:
+            out += f"; the bound of the same LMI with the D1-D3 floor is {th.smallest_bound:.4g} s"
         out += ". "
     sc = scenario_text(s.communication, h_star)
     if sc:
