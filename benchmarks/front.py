@@ -495,7 +495,8 @@ def summary(results: dict[str, list[Point]], refs: dict[str, Reference]) -> list
         if rec and spec == "zhang_tanwani_2019":
             out += ["", f"The rule recommended in docs/petc.md §4 for {spec} (periodic, 0.35 h* = {rec[0].h:.3f} s, "
                     f"bound 8.83 s there) certifies here with bound {rec[0].bound:.2f} s: the recommendation's search "
-                    "is given a target (4 × the event rule's bound) and stops at the first verified bound under it, "
+                    "is given a target (4 × the event rule's bound at the time; now 3 × the smallest event-rule "
+                    "bound) and stops at the first verified bound under it, "
                     "while this benchmark runs the full ln μ bisection."]
     return out
 

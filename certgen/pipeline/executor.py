@@ -112,3 +112,4 @@ def _dask(fn: Callable[[T], R], tasks: Sequence[T], jobs: int, scheduler: str,
 
 
 __all__ = ["CRASHED", "SchedulerError", "map_ordered"]
+

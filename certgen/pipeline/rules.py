@@ -226,21 +226,6 @@ def bracket(modes: list[PetcMode], r: FixedRateRule, n0: float) -> FixedRateRule
     return r.model_copy(update={"lower": lower, "lower_note": how if lower else f"none found ({how})"})
 
 
-#: ``CERTGEN_PARALLEL=0`` keeps the rule search in this process (the test suite sets it: its workers already use
-#: every core); otherwise, when asked (``Options.parallel``, the command line), it runs in a spawned process beside
-#: the comparisons when there are two cores or more
-PARALLEL_ENV = "CERTGEN_PARALLEL"
-
-
-def _parallel(asked: bool) -> bool:
-    import os
-
-    if not asked or os.environ.get(PARALLEL_ENV, "") == "0":
-        return False
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return cores >= 2
-
-
 def _ceiling(h_star_modes: dict[str, float | None]) -> float | None:
     """The search's ceiling: the smallest h*_p of the linear modes (``sampling.periodic.h_star_modes``)."""
     hs = [h for h in h_star_modes.values() if h is not None]
@@ -263,35 +248,22 @@ class PendingRule:
 
     def __init__(self, model: Model, args: tuple[object, float | None, float | None, float, float],
                  parallel: bool) -> None:
-        from concurrent.futures import Future, ProcessPoolExecutor
+        from certgen.pipeline.background import Background
 
         self._model, self._args = model, args
-        self._pool: ProcessPoolExecutor | None = None
-        self._future: Future[tuple[list[FixedRateRule], str]] | None = None
-        if _parallel(parallel):
-            import multiprocessing
-
-            try:
-                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
-                self._future = self._pool.submit(_search_task, args)
-            except (OSError, RuntimeError):
-                self._future = None
+        self._task = Background(_search_task, args, parallel)
 
     def result(self, h_star_modes: dict[str, float | None]) -> tuple[list[FixedRateRule], str]:
         """The rules and the note, the same as the in-process search gives (the search is deterministic).
         ``h_star_modes`` is the baseline's h* per mode, the ceiling of an in-process search."""
-        from concurrent.futures.process import BrokenProcessPool
-
         _, event_bound, tau_a, n0, factor = self._args
-        if self._future is not None:
-            try:
-                return self._future.result()
-            except (BrokenProcessPool, OSError, EOFError):
-                pass  # the child died (memory, a signal): search here instead
-            finally:
-                if self._pool is not None:
-                    self._pool.shutdown(wait=True)
-        return recommended_rule(self._model, event_bound, tau_a, _ceiling(h_star_modes), n0, factor)
+        out: tuple[list[FixedRateRule], str] = self._task.result(
+            lambda: recommended_rule(self._model, event_bound, tau_a, _ceiling(h_star_modes), n0, factor))
+        return out
+
+    def cancel(self) -> None:
+        """The answer is no longer wanted (the search's reference changed)."""
+        self._task.cancel()
 
 
 def start_recommended_rule(spec: object, model: Model, event_bound: float | None, tau_a: float | None,

@@ -52,7 +52,7 @@ from certgen.check.sampled import sampled_checks
 from certgen.design.min_bound_sampled import SampledDesign
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
-from certgen.model.core import Model
+from certgen.model.core import Model, build_model
 from certgen.numeric import round_up
 from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags
@@ -267,6 +267,10 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     max_design: tuple[list[ModeGains], Theorem2] | None = None
     target: float | None = None
     rate_target: float | None = None
+    from certgen.pipeline.rules import PendingRule, start_recommended_rule
+
+    pending: PendingRule | None = None
+    pending_ref: float | None = None
     one_mode = len(model.sampled) == 1
     max_notes: list[str] = []
     if want_min_bound and not any(m.given is not None for m in model.modes):
@@ -280,6 +284,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                             f"{d13.tau_bound!r}, so max-decay is used")
         except NumericalError as exc:
             theorem += f"; min-bound failed ({exc}), max-decay used"
+        if (options.rule is None and options.rules and options.compare and lmi_design is not None
+                and lmi_design[1].tau_bound is not None and floor_mode == "max"):
+            # the fixed-rate rule's target needs only the smallest bound: its search starts now, beside the
+            # threshold search and the comparisons (in a spawned process on two cores or more; docs/petc.md §4)
+            pending_ref = lmi_design[1].tau_bound
+            pending = start_recommended_rule(loaded.spec, model, pending_ref, tau_a, float(spec.dwell.N0),
+                                             options.parallel, factor)
         if floor_mode == "max" and lmi_design is not None and lmi_design[1].tau_bound is not None:
             if one_mode:
                 # no switch, so no bound to trade: the decay rate is what the thresholds cost
@@ -365,21 +376,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if region_reason:
         reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
-    from certgen.pipeline.rules import requested_rule, start_recommended_rule
+    from certgen.pipeline.background import Background
+    from certgen.pipeline.rules import requested_rule
 
-    pending = None
-    if options.rule is None and options.rules and options.compare:
-        # the rule search needs only the certificate's own bound, so it starts now, beside the comparisons (in a
-        # spawned process on a machine with two cores or more; docs/petc.md §4)
-        refused = bool(reasons) or tau_bound is None or (tau_a is not None and not tau_a > tau_bound)
-        # the reference is the smallest event-rule bound, as for the event rule's own threshold design
-        reference = smallest if max_design is not None else tau_bound
-        pending = start_recommended_rule(loaded.spec, model, None if refused else reference, tau_a,
-                                         float(spec.dwell.N0), options.parallel, factor)
-    if options.compare:
-        progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
-    bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
-                                  proofs, options.compare, floored, max_design is not None)
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")
@@ -387,8 +386,43 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {tau_bound:.6g} "
                        f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {chi:.6g}, c0 = {c0:.6g}, "
                        f"lambda = {lam:g})")
+    if options.rule is None and options.rules and options.compare:
+        refused = bool(reasons) or tau_bound is None
+        # the reference is the smallest event-rule bound, as for the event rule's own threshold design
+        reference = None if refused else smallest if max_design is not None else tau_bound
+        if pending is None or pending_ref != reference:
+            if pending is not None:
+                pending.cancel()
+            pending = start_recommended_rule(loaded.spec, model, reference, tau_a, float(spec.dwell.N0),
+                                             options.parallel, factor)
+    elif pending is not None:
+        pending.cancel()
+        pending = None
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
+    sampling = Sampling(
+        lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
+        modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,
+                            beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gammaf_c, mu_c=f.mu_c, c0_p=f.rate / lam,
+                            eta0_o=eta0, eta0_c=eta0) for f in filters],
+        event_rule=event_rule_text(filters, eta0, region_cert is not None), inter_event_lower_bound=INTER_EVENT,
+        corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0, thresholds=thresholds)
+    sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
+                         [g.P_c for g in gains], c0, sampled=True)
+    a_mode = min(gains, key=lambda g: g.a_p)
+    # everything the event rule's simulation reads; the comparisons and the fixed-rate rule are added below
+    draft = Certificate(
+        verdict="not-certified" if reasons else "certified", reasons=list(reasons),
+        modes=[mode_cert(g) for g in gains], chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp,
+        chi_pair=list(pair) if pair else None, a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound,
+        checks=checks, sampling=sampling, V=sym.V, objective=objective, regional=region_cert is not None,
+        region=region_cert, W=sym.W, **base)
+    scenario = (Background(_scenario_task, (loaded, draft), options.parallel)
+                if options.compare and not reasons else None)
+    if options.compare:
+        progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
+    bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
+                                  proofs, options.compare, floored, max_design is not None)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare, n0=float(spec.dwell.N0))
     rules: list[FixedRateRule] = []
@@ -405,21 +439,16 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         progress.stage("fixed-rate rule search (docs/petc.md)")
         # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)
         rules, rules_note = pending.result(periodic.h_star_modes)
-    sampling = Sampling(
-        lambda_=lam, c0=c0, zeta_star=zeta_star if math.isfinite(zeta_star) else None, chi=chi, chi_chisamp=chi_samp,
-        modes=[SamplingMode(name=f.name, beta_o=f.beta_o, rho_o=f.rho_o, gamma_o=f.gammaf_o, mu_o=f.mu_o,
-                            beta_c=f.beta_c, rho_c=f.rho_c, gamma_c=f.gammaf_c, mu_c=f.mu_c, c0_p=f.rate / lam,
-                            eta0_o=eta0, eta0_c=eta0) for f in filters],
-        event_rule=event_rule_text(filters, eta0, region_cert is not None), inter_event_lower_bound=INTER_EVENT,
-        corollary1_tau_a_bound=round_up(math.log(chi) / a_min) if chi > 1 else 0.0, periodic=periodic,
-        rules=rules, rules_note=rules_note, thresholds=thresholds)
-    sym = build_symbolic([g.name for g in gains], [g.weight for g in gains], [g.P_o for g in gains],
-                         [g.P_c for g in gains], c0, sampled=True)
-    a_mode = min(gains, key=lambda g: g.a_p)
-    cert = Certificate(
-        verdict="not-certified" if reasons else "certified", reasons=reasons, modes=[mode_cert(g) for g in gains],
-        chi_bar=chi, chi_exact=chi_exact, chi_defchibar=chi_samp, chi_pair=list(pair) if pair else None,
-        a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound, checks=checks, sampling=sampling, V=sym.V,
+    communication: dict[str, object] = {}
+    if scenario is not None:
+        progress.stage("the event rule over the standard scenario")
+        communication = scenario.result(lambda: _event_communication(loaded, draft, model))
+        if reasons:
+            communication = {}
+    return draft.model_copy(update=dict(
+        verdict="not-certified" if reasons else "certified", reasons=reasons,
+        sampling=sampling.model_copy(update={"periodic": periodic, "rules": rules, "rules_note": rules_note,
+                                             **communication}),
         flags=[] if reasons else claim_flags(model, tau_bound, rate, unit),
         guarantee=("nothing is certified (see the reasons)" if reasons or tau_bound is None else
                    f"with the event rule monitored continuously, every switching signal with average dwell time "
@@ -427,13 +456,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                    "(Theorem 2: stability, not ISS; no minimum inter-event time is guaranteed)"
                    + (", on the declared region only" if region_cert is not None else "")
                    + (_rule_clause(rules[0]) if rules else "")),
-        objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
-        region=region_cert, W=sym.W, **base)
-    if options.compare and cert.verdict == "certified":
-        progress.stage("the event rule over the standard scenario")
-        cert = cert.model_copy(update={"sampling": sampling.model_copy(update=_event_communication(loaded, cert,
-                                                                                                   model))})
-    return cert
+        bounds=bounds, tau_a_periodic_lower=lower))
+
+
+def _scenario_task(arg: tuple[LoadedSpec, Certificate]) -> dict[str, object]:
+    """:func:`_event_communication` from the spec and the draft certificate alone (in a spawned process)."""
+    loaded, draft = arg
+    return _event_communication(loaded, draft, build_model(loaded.spec, loaded.family))
 
 
 def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model) -> dict[str, object]:
