@@ -178,7 +178,7 @@ def test_direct_bound_is_verified_independently(certs, spec):
     flow-set inequality, its chi is exact, and the reported entry is ln(chi) / r, labelled as not the paper's."""
     d, d13 = certs[spec]
     path = SPECS / f"{spec}.yaml"
-    entry = [b for b in d["bounds"] if b["construction"].startswith("direct")]
+    entry = [b for b in d["bounds"] if b["construction"].startswith("direct") and b["objective"] == "min-bound"]
     assert entry and "not the paper's" in entry[0]["construction"]
     floors = tuple(_theta(sm) for sm in d13["sampling"]["modes"])
     val, des = direct_bound(build_model(load_spec(path).spec), floors)  # cached: the certificate's search

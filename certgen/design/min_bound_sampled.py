@@ -475,6 +475,18 @@ def direct_bound(model: Model, floors: Floors | None = None) -> tuple[float, Sam
     return (round_up(math.log(chi) / rate) if chi > 1 else 0.0), d
 
 
+def direct_max_threshold(model: Model, base: Floors, target: float, rate: float | None = None
+                         ) -> tuple[float, float, SampledDesign]:
+    """The largest-threshold design with one full quadratic form on (x, e) per mode (comparison, not the paper's
+    construction), at the same target: (bound with the exact chi, smallest theta, design)."""
+    from certgen.numeric import exact_chi, round_up
+
+    d = design_sampled_max_threshold(model, base, target, full=True, rate=rate)
+    chi = max([1.0] + [exact_chi(Mq, Mp) for i, Mp in enumerate(d.M) for j, Mq in enumerate(d.M) if i != j])
+    bound = round_up(math.log(chi) / min(d.rates)) if chi > 1 else 0.0
+    return bound, min(min(threshold_ratios(g)) for g in d.gains), d
+
+
 def flow_forms(sm: SampledMode, M: Array, g: Mapping[str, float]) -> tuple[list[Array], Array]:
     """The forms N_0 (per vertex, N = N_0 - r S) and S of the module docstring (eta at |d|^2 / mu^2), with
     V_p = (x, e)' M (x, e)."""

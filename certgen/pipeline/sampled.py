@@ -86,6 +86,8 @@ def comm_target(smallest: float, tau_a: float | None, factor: float, d13_bound: 
     if d13_bound is not None:
         t = min(t, d13_bound * (1 - TARGET_MARGIN))
     return t if t > smallest * (1 + TARGET_MARGIN) else None
+DIRECT_MAX = ("direct: one full quadratic form on (x, e) per mode in S, largest uniform thresholds at the same "
+              "target (comparison, not the paper's cascade construction)")
 DIRECT = ("direct: one full quadratic form on (x, e) per mode in S, same flow-set LMI and threshold floor "
           "(comparison, not the paper's cascade construction)")
 
@@ -100,7 +102,8 @@ def _thresholds_text(t2: Theorem2) -> str:
 
 def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, t2: Theorem2, lmi_used: bool,
                   d13: Theorem2, floors: tuple[tuple[float, float], ...], checks: list[Check], proofs: list[Check],
-                  compare: bool = True, floored: bool = True, max_used: bool = False
+                  compare: bool = True, floored: bool = True, max_used: bool = False,
+                  target: float | None = None, rate_target: float | None = None
                   ) -> tuple[list[BoundEntry], float | None]:
     """Theorem 2's bound under every objective and construction, and the periodic lower bound of the
     unsampled loop. ``t2`` is the certificate's design, ``d13`` the D1-D3 design of the per-block objective
@@ -153,6 +156,21 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
             except NumericalError as exc:
                 out.append(BoundEntry(objective=name, construction=construction, tau_a_bound=None, status="error",
                                       detail=str(exc)))
+        if max_used and (target is not None or rate_target is not None):
+            from certgen.design.min_bound_sampled import direct_max_threshold, floors_of
+
+            theta_own = min(v for pair in floors_of(t2.filters) for v in pair)
+            try:
+                val, theta, _ = direct_max_threshold(model, floors, target or 0.0, rate_target)
+                out.append(BoundEntry(objective="min-bound, largest thresholds", construction=DIRECT_MAX,
+                                      tau_a_bound=val, status="passed",
+                                      detail=f"theta = {theta:.3g} at the certificate's target, against its "
+                                      f"{theta_own:.3g} ({theta / theta_own:.2f}x): what the cascade form of V_p "
+                                      "costs; rate by generalised eigenvalues, chi exact; not part of the "
+                                      "certificate"))
+            except NumericalError as exc:
+                out.append(BoundEntry(objective="min-bound, largest thresholds", construction=DIRECT_MAX,
+                                      tau_a_bound=None, status="error", detail=str(exc)))
         try:
             val, _ = direct_bound(model, floors)
             out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=val, status="passed",
@@ -422,7 +440,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if options.compare:
         progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
-                                  proofs, options.compare, floored, max_design is not None)
+                                  proofs, options.compare, floored, max_design is not None, target, rate_target)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare, n0=float(spec.dwell.N0))
     rules: list[FixedRateRule] = []
