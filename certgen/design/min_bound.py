@@ -262,6 +262,20 @@ def _predict(found: dict[float, int], a: float, top: int) -> int | None:
     return int(min(max(round(est), 0), top)) if math.isfinite(est) else found[near[0]]
 
 
+def golden_section(cost: Callable[[float], float], lo: float, hi: float, steps: int) -> None:
+    """``steps`` golden-section steps on [lo, hi] towards a minimum of ``cost`` (ties keep the left point); the
+    caller reads the best point from its own record of the evaluations (``cost`` is usually memoised)."""
+    g = (math.sqrt(5) - 1) / 2
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    for _ in range(steps):
+        if cost(x1) <= cost(x2):
+            hi, x2 = x2, x1
+            x1 = hi - g * (hi - lo)
+        else:
+            lo, x1 = x1, x2
+            x2 = lo + g * (hi - lo)
+
+
 def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what: str,
                    golden_steps: int = GOLDEN_STEPS, bisect_steps: int = BISECT_STEPS) -> tuple[float, float]:
     """Golden-section search of ln(chi*(a)) / a over a in [lo, hi], chi*(a) by bisection on ln(chi) (each
@@ -284,15 +298,7 @@ def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what
             cache[a] = math.inf if k is None else math.log(math.exp(grid.value(k))) / a
         return cache[a]
 
-    g = (math.sqrt(5) - 1) / 2
-    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-    for _ in range(golden_steps):
-        if cost(x1) <= cost(x2):
-            hi, x2 = x2, x1
-            x1 = hi - g * (hi - lo)
-        else:
-            lo, x1 = x1, x2
-            x2 = lo + g * (hi - lo)
+    golden_section(cost, lo, hi, golden_steps)
     best = min(cache, key=lambda k: (cache[k], -k))
     if not math.isfinite(cache[best]):
         raise NumericalError(f"{what}: no feasible (rate, chi) pair found")

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.design.min_bound import minimise_bound, solve_optimal
+from certgen.design.min_bound import golden_section, minimise_bound, solve_optimal
 from certgen.errors import NumericalError
 from certgen.model.core import Model, SampledMode
 from certgen.numeric import Array
@@ -359,16 +359,7 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
     if rate is not None:
         best_theta(rate)
     else:
-        g = (math.sqrt(5) - 1) / 2
-        a, b = 0.01 * r_max, 0.95 * r_max
-        x1, x2 = b - g * (b - a), a + g * (b - a)
-        for _ in range(GOLDEN_STEPS):
-            if best_theta(x1) >= best_theta(x2):
-                b, x2 = x2, x1
-                x1 = b - g * (b - a)
-            else:
-                a, x1 = x1, x2
-                x2 = a + g * (b - a)
+        golden_section(lambda r: -best_theta(r), 0.01 * r_max, 0.95 * r_max, GOLDEN_STEPS)
     r = max(found, key=lambda k: (found[k], -k))
     if not math.isfinite(found[r]):
         raise NumericalError("max-threshold (sampled): " + (f"the rate {rate:.6g} is not certified" if rate else
