@@ -277,6 +277,10 @@ class Sampling(_Frozen):
     communication: Communication | None = Field(None, description="what the event rule sent in the standard "
                                                 "scenario (with the comparisons; forced = switches)")
     communication_note: str = Field("", description="why communication is missing when the scenario failed")
+    event_lower: float | None = Field(None, description="the largest dwell found at which cyclic switching with "
+                                      "equal dwells makes the event rule's own sampled loop grow (simulated, "
+                                      "evidence; linear modes, with the comparisons): the lower end of its bracket")
+    event_lower_note: str = Field("", description="how event_lower was searched, or why not")
 
 
 class BoundEntry(_Frozen):

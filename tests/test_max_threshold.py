@@ -187,3 +187,65 @@ def test_the_full_quadratic_form_is_listed_as_the_price_of_the_cascade_form(pair
     assert entry[0]["tau_a_bound"] <= d["sampling"]["thresholds"]["target"]
     theta = float(entry[0]["detail"].split("theta = ")[1].split(" ")[0])
     assert theta >= 0.95 * d["sampling"]["thresholds"]["theta"]
+
+
+def _independent_growth(spec: Path, cert: dict[str, Any], tau: float, ang: float, cycles: int = 8,
+                        dt: float = 1e-3) -> float:
+    """|(x, z)| at the end over its value at the middle of 2 x cycles cycles of switching with every dwell tau,
+    written here from the spec's matrices and the certificate's filter gains: classical RK4 on (x, z, eta_o,
+    eta_c) with y_d, z_d held, events tested at every step (1 ms against a mean inter-event time of 0.1 s)."""
+    import numpy as np
+
+    doc = YAML(typ="safe").load(spec.read_text(encoding="utf-8"))
+    mats = []
+    for m, f in zip(doc["modes"], cert["sampling"]["modes"], strict=True):
+        A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
+        mats.append((A, B, C, np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float),
+                     f))
+    n = mats[0][0].shape[0]
+    x = np.array([math.cos(ang), math.sin(ang)])
+    z = np.zeros(n)
+    eta = np.array([1.0, 1.0])
+    yd, zd = mats[0][2] @ x, z.copy()
+    steps = int(round(tau / dt))
+    norms = []
+    for k in range(2 * cycles * len(mats)):
+        A, B, C, L, K, f = mats[k % len(mats)]
+        yd, zd = C @ x, z.copy()  # a switch resamples both channels
+
+        def rhs(s: np.ndarray) -> np.ndarray:
+            xx, zz, eo, ec = s[:n], s[n:2 * n], s[2 * n], s[2 * n + 1]
+            u = -K @ zd
+            y = C @ xx
+            return np.concatenate([A @ xx + B @ u, A @ zz + B @ u + L @ (yd - C @ zz),
+                                   [-f["beta_o"] * eo + f["rho_o"] * y @ y + f["gamma_o"] * (y - yd) @ (y - yd),
+                                    -f["beta_c"] * ec + f["rho_c"] * zz @ zz / 4 + f["gamma_c"] * (zz - zd) @ (zz - zd)]])
+
+        s = np.concatenate([x, z, eta])
+        for _ in range(steps):
+            k1 = rhs(s)
+            k2 = rhs(s + dt / 2 * k1)
+            k3 = rhs(s + dt / 2 * k2)
+            k4 = rhs(s + dt * k3)
+            s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            xx, zz = s[:n], s[n:2 * n]
+            if np.linalg.norm(C @ xx - yd) >= f["mu_o"] * math.sqrt(max(s[2 * n], 0.0)):
+                yd = C @ xx
+            if np.linalg.norm(zz - zd) >= f["mu_c"] * math.sqrt(max(s[2 * n + 1], 0.0)):
+                zd = zz.copy()
+        x, z, eta = s[:n], s[n:2 * n], s[2 * n:]
+        norms.append(float(np.linalg.norm(np.concatenate([x, z]))))
+    return norms[-1] / norms[len(norms) // 2 - 1]
+
+
+def test_the_event_rules_own_destabilising_dwell_is_below_its_bound_and_recomputed(pair):
+    """sampling.event_lower: a dwell at which the default rule's own loop grows (simulated). It must lie below the
+    certified bound (above it, it would refute the certificate), and an independent simulator (RK4, events tested
+    every 1 ms, 8 cycles where certgen runs 16) must see growth there and decay at the bound."""
+    d, _ = pair
+    s = d["sampling"]
+    tau = s["event_lower"]
+    assert tau is not None and "evidence" in s["event_lower_note"]
+    assert tau < d["tau_a_bound"]
+    assert max(_independent_growth(LINEAR, d, tau, a) for a in (0.3, 1.9)) > 1.0
+    assert _independent_growth(LINEAR, d, 1.01 * d["tau_a_bound"], 0.3, cycles=1) < 1.0

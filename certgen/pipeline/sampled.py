@@ -74,6 +74,8 @@ LMI_FLOOR = ("Theorem 2, flow-set decrease as one LMI per mode (filters from the
 LMI_FREE = "Theorem 2, flow-set decrease as one LMI per mode, no threshold floor"
 LMI_MAX = ("Theorem 2, flow-set decrease as one LMI per mode, relative thresholds raised to the largest uniform value "
            "whose bound stays within the target (design.threshold_floor: max)")
+#: the event rule's own-loop lower bound is scanned from this fraction of the smallest bound upwards
+LOWER_START = 0.4
 #: the target is this much below a proposed tau_a, so that tau_a > bound holds with room for rounding
 TARGET_MARGIN = 1e-3
 
@@ -435,7 +437,11 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         chi_pair=list(pair) if pair else None, a=a_mode.a_p, a_mode=a_mode.name, tau_a_bound=tau_bound,
         checks=checks, sampling=sampling, V=sym.V, objective=objective, regional=region_cert is not None,
         region=region_cert, W=sym.W, **base)
-    scenario = (Background(_scenario_task, (loaded, draft), options.parallel)
+    # the scan for the event rule's own destabilising dwells starts below the smallest bound (docs §8)
+    # (the default design only: a D1-D3-floored rule makes 10^2-10^3 times more events to simulate)
+    lower_start = (LOWER_START * smallest if max_design is not None and smallest is not None and smallest > 0
+                   else None)
+    scenario = (Background(_scenario_task, (loaded, draft, lower_start), options.parallel)
                 if options.compare and not reasons else None)
     if options.compare:
         progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
@@ -460,7 +466,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     communication: dict[str, object] = {}
     if scenario is not None:
         progress.stage("the event rule over the standard scenario")
-        communication = scenario.result(lambda: _event_communication(loaded, draft, model))
+        communication = scenario.result(lambda: _event_communication(loaded, draft, model, lower_start))
         if reasons:
             communication = {}
     return draft.model_copy(update=dict(
@@ -477,22 +483,29 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         bounds=bounds, tau_a_periodic_lower=lower))
 
 
-def _scenario_task(arg: tuple[LoadedSpec, Certificate]) -> dict[str, object]:
+def _scenario_task(arg: tuple[LoadedSpec, Certificate, float | None]) -> dict[str, object]:
     """:func:`_event_communication` from the spec and the draft certificate alone (in a spawned process)."""
-    loaded, draft = arg
-    return _event_communication(loaded, draft, build_model(loaded.spec, loaded.family))
+    loaded, draft, start = arg
+    return _event_communication(loaded, draft, build_model(loaded.spec, loaded.family), start)
 
 
-def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model) -> dict[str, object]:
-    """``communication`` (or ``communication_note``) of the certificate's event rule over the standard scenario."""
-    from certgen.simulate.engine import SimulationError, event_scenario
+def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model,
+                         lower_start: float | None = None) -> dict[str, object]:
+    """``communication`` (or ``communication_note``) of the certificate's event rule over the standard scenario,
+    and, from ``lower_start`` up to the bound, the lower end of its bracket on its own loop (``event_lower``)."""
+    from certgen.simulate.engine import SimulationError, event_lower_bound, event_scenario
 
+    out: dict[str, object] = {}
     try:
         with np.errstate(all="ignore"):
-            sc = event_scenario(loaded, cert, model)
+            out["communication"] = communication_of(event_scenario(loaded, cert, model))
     except SimulationError as exc:
-        return {"communication_note": f"the standard scenario did not complete: {exc}"}
-    return {"communication": communication_of(sc)}
+        out["communication_note"] = f"the standard scenario did not complete: {exc}"
+    bound = cert.tau_a_bound
+    if lower_start is not None and bound is not None and bound > lower_start:
+        with np.errstate(all="ignore"):
+            out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, model, lower_start, bound)
+    return out
 
 
 

@@ -120,6 +120,10 @@ def event_design_text(s: Sampling) -> str:
         elif th.smallest_bound is not None:
             out += f"; the bound of the same LMI with the D1-D3 floor is {th.smallest_bound:.4g} s"
         out += ". "
+    if s.event_lower is not None:
+        out += (f"On its own sampled loop, cyclic switching with every dwell {s.event_lower:.4g} s makes the event "
+                "rule's loop grow (simulated evidence, not a certificate): no bound below that is true for this "
+                "rule. ")
     sc = scenario_text(s.communication, h_star)
     if sc:
         out += "Event rule, " + sc[0].lower() + sc[1:]

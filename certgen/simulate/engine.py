@@ -967,3 +967,62 @@ def event_scenario(loaded: LoadedSpec, cert: Certificate, model: Model | None = 
         return PetcRun(out, inp, forced, _ratio(res), SCENARIO_HORIZON)
 
     return pooled_scenario(run, len(model.modes), model.n_c, tau_a)
+
+
+#: the event rule's own loop under cyclic switching (:func:`event_lower_bound`): starts on the unit circle, cycles
+#: per run, the geometric step of the dwell grid and how many stable grid points end the scan
+EVENT_LOWER_STARTS: tuple[float, ...] = (0.3, 1.9)
+EVENT_LOWER_CYCLES = 16
+EVENT_LOWER_STEP = 1.05
+EVENT_LOWER_STABLE_RUN = 6
+
+
+def _cycle_growth(loaded: LoadedSpec, cert: Certificate, model: Model, tau: float, ang: float) -> float:
+    """|(x, z)| at the end of the run over |(x, z)| at its middle: cyclic switching through the modes with every
+    dwell tau, 2 EVENT_LOWER_CYCLES cycles from x0 = (cos ang, sin ang, 0, ...), z0 = 0."""
+    m = len(model.modes)
+    k = 2 * EVENT_LOWER_CYCLES * m
+    log = SwitchLog(tuple(tau * i for i in range(1, k)), tuple(str(i % m) for i in range(1, k)), "0", "<cycle>")
+    x0 = [0.0] * model.n_c
+    x0[0] = math.cos(ang)
+    if model.n_c > 1:
+        x0[1] = math.sin(ang)
+    horizon = tau * k
+    opt = SimOptions(tau_a=tau, t_final=horizon, switching="list", switch_log=log, x0=tuple(x0),
+                     z0=(0.0,) * model.n_c)
+    res = _simulate(loaded, cert, opt, None, model, tau, 1.0, horizon)
+    t = res.col("t")
+    idx = [i for i, c in enumerate(res.columns) if c[0] in "xz" and c[1:].isdigit()]
+    norm = np.linalg.norm(res.data[:, idx], axis=1)
+    mid = int(np.searchsorted(t, 0.5 * horizon, side="right")) - 1
+    return float(norm[-1] / norm[mid]) if norm[mid] > 0 else 0.0
+
+
+def event_lower_bound(loaded: LoadedSpec, cert: Certificate, model: Model, start: float,
+                      stop: float) -> tuple[float | None, str]:
+    """The largest dwell on a geometric grid (step EVENT_LOWER_STEP from ``start``) at which cyclic switching makes
+    the certificate's event rule grow on its own sampled loop, from one of EVENT_LOWER_STARTS, over the second half
+    of the run: a switching signal with every dwell at least that value (so admissible for ADT with any N0) for
+    which the loop is not stable, as far as simulation shows. Evidence, not a certificate (the event-triggered loop
+    has no monodromy matrix); linear modes only, where the loop is positively homogeneous, so growth over a cycle
+    does not depend on the size of the state. The scan stops after EVENT_LOWER_STABLE_RUN stable grid points in a
+    row, or at ``stop``. Returns (dwell or None, how it was found).
+    """
+    if len(model.modes) < 2 or any(sm.nonlinear for sm in model.sampled):
+        return None, "not searched: needs two modes or more, all linear (the loop is then homogeneous)"
+    found, stable, tau, tried = None, 0, start, 0
+    while tau <= stop and stable < EVENT_LOWER_STABLE_RUN:
+        tried += 1
+        try:
+            grows = any(_cycle_growth(loaded, cert, model, tau, a) > 1.0 for a in EVENT_LOWER_STARTS)
+        except SimulationError:
+            grows = False  # an aborted run (event burst) is no evidence of instability
+        if grows:
+            found, stable = tau, 0
+        else:
+            stable += 1
+        tau *= EVENT_LOWER_STEP
+    how = (f"simulated on the event rule's own sampled loop: cyclic switching with equal dwells on a grid of ratio "
+           f"{EVENT_LOWER_STEP:g} from {start:.4g} s ({tried} dwells, {len(EVENT_LOWER_STARTS)} starts, "
+           f"{2 * EVENT_LOWER_CYCLES} cycles each, growth over the second half); evidence, not a certificate")
+    return found, how
