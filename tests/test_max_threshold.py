@@ -189,6 +189,20 @@ def test_the_full_quadratic_form_is_listed_as_the_price_of_the_cascade_form(pair
     assert theta >= 0.95 * d["sampling"]["thresholds"]["theta"]
 
 
+def _rhs(s: Any, mode: tuple[Any, ...], yd: Any, zd: Any) -> Any:
+    """(x, z, eta_o, eta_c)' of one mode with y_d, z_d held (the loop of the module docstring, written out)."""
+    import numpy as np
+
+    A, B, C, L, K, f = mode
+    n = A.shape[0]
+    xx, zz, eo, ec = s[:n], s[n:2 * n], s[2 * n], s[2 * n + 1]
+    u = -K @ zd
+    y = C @ xx
+    return np.concatenate([A @ xx + B @ u, A @ zz + B @ u + L @ (yd - C @ zz),
+                           [-f["beta_o"] * eo + f["rho_o"] * y @ y + f["gamma_o"] * (y - yd) @ (y - yd),
+                            -f["beta_c"] * ec + f["rho_c"] * zz @ zz / 4 + f["gamma_c"] * (zz - zd) @ (zz - zd)]])
+
+
 def _independent_growth(spec: Path, cert: dict[str, Any], tau: float, ang: float, cycles: int = 8,
                         dt: float = 1e-3) -> float:
     """|(x, z)| at the end over its value at the middle of 2 x cycles cycles of switching with every dwell tau,
@@ -210,23 +224,16 @@ def _independent_growth(spec: Path, cert: dict[str, Any], tau: float, ang: float
     steps = int(round(tau / dt))
     norms = []
     for k in range(2 * cycles * len(mats)):
-        A, B, C, L, K, f = mats[k % len(mats)]
+        C, f = mats[k % len(mats)][2], mats[k % len(mats)][5]
         yd, zd = C @ x, z.copy()  # a switch resamples both channels
-
-        def rhs(s: np.ndarray) -> np.ndarray:
-            xx, zz, eo, ec = s[:n], s[n:2 * n], s[2 * n], s[2 * n + 1]
-            u = -K @ zd
-            y = C @ xx
-            return np.concatenate([A @ xx + B @ u, A @ zz + B @ u + L @ (yd - C @ zz),
-                                   [-f["beta_o"] * eo + f["rho_o"] * y @ y + f["gamma_o"] * (y - yd) @ (y - yd),
-                                    -f["beta_c"] * ec + f["rho_c"] * zz @ zz / 4 + f["gamma_c"] * (zz - zd) @ (zz - zd)]])
 
         s = np.concatenate([x, z, eta])
         for _ in range(steps):
-            k1 = rhs(s)
-            k2 = rhs(s + dt / 2 * k1)
-            k3 = rhs(s + dt / 2 * k2)
-            k4 = rhs(s + dt * k3)
+            mode = mats[k % len(mats)]
+            k1 = _rhs(s, mode, yd, zd)
+            k2 = _rhs(s + dt / 2 * k1, mode, yd, zd)
+            k3 = _rhs(s + dt / 2 * k2, mode, yd, zd)
+            k4 = _rhs(s + dt * k3, mode, yd, zd)
             s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             xx, zz = s[:n], s[n:2 * n]
             if np.linalg.norm(C @ xx - yd) >= f["mu_o"] * math.sqrt(max(s[2 * n], 0.0)):
