@@ -95,8 +95,8 @@ def _f(v: float | None, fmt: str = ".4g") -> str:
 def table(points: list[Point]) -> list[str]:
     from certgen.spec.schema import BOUND_FACTOR
 
-    rows = ["| F | tau_a bound [s] | theta | mean output / input [s] | mean / h* | minimum output / input [s] | "
-            "seconds |", "|---|---|---|---|---|---|---|"]
+    rows = ["| F | tau_a bound [s] | theta | mean output / input [s] | mean / h* | minimum output / input [s] |",
+            "|---|---|---|---|---|---|"]
     for p in points:
         hs = p.h_star
         frac = ("–" if hs is None or p.output_mean is None or p.input_mean is None else
@@ -104,7 +104,7 @@ def table(points: list[Point]) -> list[str]:
         label = ("1 (d1-d3 floor)" if p.factor == 1.0 else f"{p.factor:g}") + (
             " **default**" if p.factor == BOUND_FACTOR else "")
         rows.append(f"| {label} | {_f(p.bound)} | {_f(p.theta, '.3g')} | {_f(p.output_mean)} / {_f(p.input_mean)} | "
-                    f"{frac} | {_f(p.output_min, '.3g')} / {_f(p.input_min, '.3g')} | {p.seconds:.1f} |")
+                    f"{frac} | {_f(p.output_min, '.3g')} / {_f(p.input_min, '.3g')} |")
     return rows
 
 
