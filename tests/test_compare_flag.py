@@ -38,5 +38,8 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     fc, bc = full["sampling"].pop("communication"), bare["sampling"].pop("communication")
     assert fc is not None and fc["output_mean"] > 0 and bc is None
     assert full["sampling"].pop("communication_note") == bare["sampling"].pop("communication_note") == ""
+    # and the event rule's own-loop lower bound
+    assert bare["sampling"].pop("event_lower") is None and bare["sampling"].pop("event_lower_note") == ""
+    assert full["sampling"].pop("event_lower") is not None and full["sampling"].pop("event_lower_note")
     for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
         assert full[key] == bare[key], key

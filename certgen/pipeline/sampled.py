@@ -75,7 +75,7 @@ LMI_FREE = "Theorem 2, flow-set decrease as one LMI per mode, no threshold floor
 LMI_MAX = ("Theorem 2, flow-set decrease as one LMI per mode, relative thresholds raised to the largest uniform value "
            "whose bound stays within the target (design.threshold_floor: max)")
 #: the event rule's own-loop lower bound is scanned from this fraction of the smallest bound upwards
-LOWER_START = 0.4
+LOWER_START = 0.5
 #: the target is this much below a proposed tau_a, so that tau_a > bound holds with room for rounding
 TARGET_MARGIN = 1e-3
 

@@ -554,7 +554,8 @@ def _sampling(cert: Certificate) -> SamplingView | None:
     s = cert.sampling
     if s is None:
         return None
-    data = s.model_dump(by_alias=True, exclude={"modes", "thresholds", "communication", "communication_note"})
+    data = s.model_dump(by_alias=True, exclude={"modes", "thresholds", "communication", "communication_note",
+                                                "event_lower", "event_lower_note"})
     rows, texts = [], []
     for key, value in data.items():
         if isinstance(value, str):

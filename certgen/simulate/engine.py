@@ -972,9 +972,9 @@ def event_scenario(loaded: LoadedSpec, cert: Certificate, model: Model | None = 
 #: the event rule's own loop under cyclic switching (:func:`event_lower_bound`): starts on the unit circle, cycles
 #: per run, the geometric step of the dwell grid and how many stable grid points end the scan
 EVENT_LOWER_STARTS: tuple[float, ...] = (0.3, 1.9)
-EVENT_LOWER_CYCLES = 16
+EVENT_LOWER_CYCLES = 8
 EVENT_LOWER_STEP = 1.05
-EVENT_LOWER_STABLE_RUN = 6
+EVENT_LOWER_STABLE_RUN = 4
 
 
 def _cycle_growth(loaded: LoadedSpec, cert: Certificate, model: Model, tau: float, ang: float) -> float:
