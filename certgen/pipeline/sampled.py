@@ -78,6 +78,13 @@ LMI_MAX = ("Theorem 2, flow-set decrease as one LMI per mode, relative threshold
 LOWER_START = 0.5
 #: the target is this much below a proposed tau_a, so that tau_a > bound holds with room for rounding
 TARGET_MARGIN = 1e-3
+DIRECT_MAX = ("direct: one full quadratic form on (x, e) per mode in S, largest uniform thresholds at the same "
+              "target (comparison, not the paper's cascade construction)")
+DIRECT = ("direct: one full quadratic form on (x, e) per mode in S, same flow-set LMI and threshold floor "
+          "(comparison, not the paper's cascade construction)")
+#: how every theorem line of a flow-set LMI design begins
+LMI_THEOREM = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease certified "
+               "directly as one LMI per mode")
 
 
 def comm_target(smallest: float, tau_a: float | None, factor: float, d13_bound: float | None) -> float | None:
@@ -88,10 +95,6 @@ def comm_target(smallest: float, tau_a: float | None, factor: float, d13_bound: 
     if d13_bound is not None:
         t = min(t, d13_bound * (1 - TARGET_MARGIN))
     return t if t > smallest * (1 + TARGET_MARGIN) else None
-DIRECT_MAX = ("direct: one full quadratic form on (x, e) per mode in S, largest uniform thresholds at the same "
-              "target (comparison, not the paper's cascade construction)")
-DIRECT = ("direct: one full quadratic form on (x, e) per mode in S, same flow-set LMI and threshold floor "
-          "(comparison, not the paper's cascade construction)")
 
 
 def _thresholds_text(t2: Theorem2) -> str:
@@ -304,14 +307,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                             f"{d13.tau_bound!r}, so max-decay is used")
         except NumericalError as exc:
             theorem += f"; min-bound failed ({exc}), max-decay used"
-        if (options.rule is None and options.rules and options.compare and lmi_design is not None
-                and lmi_design[1].tau_bound is not None and floor_mode == "max"):
-            # the fixed-rate rule's target needs only the smallest bound: its search starts now, beside the
-            # threshold search and the comparisons (in a spawned process on two cores or more; docs/petc.md §4)
-            pending_ref = lmi_design[1].tau_bound
-            pending = start_recommended_rule(loaded.spec, model, pending_ref, tau_a, float(spec.dwell.N0),
-                                             options.parallel, factor)
         if floor_mode == "max" and lmi_design is not None and lmi_design[1].tau_bound is not None:
+            if options.rule is None and options.rules and options.compare:
+                # the fixed-rate rule's target needs only the smallest bound: its search starts now, beside the
+                # threshold search and the comparisons (in a spawned process on two cores or more; docs/petc.md §4)
+                pending_ref = lmi_design[1].tau_bound
+                pending = start_recommended_rule(loaded.spec, model, pending_ref, tau_a, float(spec.dwell.N0),
+                                                 options.parallel, factor)
             if one_mode:
                 # no switch, so no bound to trade: the decay rate is what the thresholds cost
                 rate_target = lmi_design[1].rate / factor if factor > 1 else None
@@ -357,20 +359,16 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             why = (f"at least 1/{factor:g} of the fastest with the D1-D3 floor ({fastest:.6g})"
                    if rate_target is not None else f"below the proposed tau_a = {tau_a:.6g}" if tau_a is not None
                    else f"within {factor:g} x the smallest bound with the D1-D3 floor ({smallest:.6g})")
-            theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
-                       "certified directly as one LMI per mode and the relative event thresholds mu_o^2 rho_o / "
-                       f"beta_o, mu_c^2 rho_c / (4 beta_c) raised to the largest uniform value, theta = {theta:.3g}, "
-                       f"whose {what} stays {why}: the rule that sends least for that {what}")
+            theorem = (f"{LMI_THEOREM} and the relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / "
+                       f"(4 beta_c) raised to the largest uniform value, theta = {theta:.3g}, whose {what} stays "
+                       f"{why}: the rule that sends least for that {what}")
         else:
-            theorem = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
-                       "certified directly as one LMI per mode (D1-D3 are a sufficient condition for it) and the "
-                       "relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / (4 beta_c) floored per mode "
-                       "at those of the D1-D3 design, so the rule is never finer than D1-D3's in that sense"
-                       if floored else
-                       "Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with the flow-set decrease "
-                       "certified directly as one LMI per mode and NO threshold floor (design.threshold_floor: "
-                       "none): the smallest bound, with event thresholds far finer than D1-D3's, so this rule "
-                       "samples far more often") + "".join(max_notes)
+            theorem = LMI_THEOREM + (
+                " (D1-D3 are a sufficient condition for it) and the relative event thresholds mu_o^2 rho_o / beta_o, "
+                "mu_c^2 rho_c / (4 beta_c) floored per mode at those of the D1-D3 design, so the rule is never finer "
+                "than D1-D3's in that sense" if floored else
+                " and NO threshold floor (design.threshold_floor: none): the smallest bound, with event thresholds "
+                "far finer than D1-D3's, so this rule samples far more often") + "".join(max_notes)
         used = max_design is not None
         thresholds = ThresholdDesign(
             floor=floor_mode, theta=theta, target=target if used else None,
@@ -415,9 +413,6 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                 pending.cancel()
             pending = start_recommended_rule(loaded.spec, model, reference, tau_a, float(spec.dwell.N0),
                                              options.parallel, factor)
-    elif pending is not None:
-        pending.cancel()
-        pending = None
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     sampling = Sampling(

@@ -44,6 +44,15 @@ def _s2(rule: FixedRateRule) -> list[tuple[float, float]]:
     return out
 
 
+def _fixed_rate_s2(cert: Certificate, rule: FixedRateRule) -> list[tuple[float, float]]:
+    """The squared thresholds of a periodic or PETC rule of ``cert``, after the checks both emitters need."""
+    if rule.kind == "time_regularised":
+        raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
+    s2 = _s2(rule)
+    _check_rule_of(cert, rule)
+    return s2
+
+
 def _check_rule_of(cert: Certificate, rule: FixedRateRule) -> None:
     sampling = cert.sampling
     if sampling is not None and rule not in sampling.rules:
@@ -186,10 +195,7 @@ def petc_python(cert: Certificate, rule: FixedRateRule) -> str:
         If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
         is not one of ``cert.sampling.rules``.
     """
-    if rule.kind == "time_regularised":
-        raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
-    s2 = _s2(rule)
-    _check_rule_of(cert, rule)
+    s2 = _fixed_rate_s2(cert, rule)
     return _py_prelude(_header(cert, rule), rule, s2, "#: tick period (s) of the one global clock\nH") + '''
 
 def sensor_send(mode: int, y: Sequence[float], y_d: Sequence[float]) -> bool:
@@ -289,10 +295,7 @@ def petc_c(cert: Certificate, rule: FixedRateRule) -> str:
         If the rule has a non-positive period, a negative or non-finite threshold, duplicate mode names, or
         is not one of ``cert.sampling.rules``.
     """
-    if rule.kind == "time_regularised":
-        raise ValueError("a time-regularised rule is emitted by tr_python / tr_c")
-    s2 = _s2(rule)
-    _check_rule_of(cert, rule)
+    s2 = _fixed_rate_s2(cert, rule)
     return _c_prelude(_header(cert, rule), rule, s2,
                       "/* tick period (s) of the one global clock */\nstatic const double CERTGEN_H") + """
 /* at a tick: must the output y (ny entries) be sent? A mode outside the table sends (not certified). */
