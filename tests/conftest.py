@@ -6,9 +6,18 @@ from pathlib import Path
 
 import pytest
 
-# re-exported only for tests/test_simulate.py, which still imports SPECS from here; drop once it imports
-# from tests.helpers
-from tests.helpers import SPECS  # noqa: F401
+#: test modules that analyze the shipped specs with the same points run in one pytest-xdist worker, so that the
+#: library's in-process design memos (certgen.design, certgen.pipeline.rules) serve the second module's
+#: analyses; every other module is its own group, which is --dist loadfile's unit of scheduling
+SHARED_GROUPS = {name: "shipped-analyses"
+                 for name in ("test_report.py", "test_tightness.py", "test_tightness_sampled.py")}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Group each test by module (``make test`` runs ``--dist loadgroup``), or by SHARED_GROUPS."""
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group(SHARED_GROUPS.get(name, name)))
 
 
 @pytest.fixture()

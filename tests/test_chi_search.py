@@ -63,3 +63,38 @@ def test_a_near_guess_costs_fewer_solves_than_the_bisection() -> None:
         assert _min_chi_index(feasible, 1.0, grid, k + off) == k
         # a guess within d cells: a probe, a gallop of about log2 d doublings and a bisection of the bracket
         assert calls[0] <= 2 * math.ceil(math.log2(abs(off) + 1)) + 2, (off, calls[0])
+
+
+def _plain_theta_bisection(feasible, lo0: float, hi0: float, steps: int) -> float:  # type: ignore[no-untyped-def]
+    """The largest-threshold search's bisection on ln(theta) as it was before the warm start (written out here):
+    -inf when the base floors (lo0) are infeasible; the upper end hi0 is never a candidate."""
+    if not feasible(math.exp(lo0)):
+        return -math.inf
+    lo, hi = lo0, hi0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if feasible(math.exp(mid)) else (lo, mid)
+    return lo
+
+
+def test_theta_search_on_the_reversed_grid_returns_the_plain_bisections_float() -> None:
+    """certgen.design.min_bound_sampled searches the largest feasible theta as the smallest feasible index of a
+    grid whose index 0 is the (never solved) upper end: the same float for every threshold and guess."""
+    from certgen.design.min_bound import BisectionGrid, first_feasible_index
+
+    rng = np.random.default_rng(11)
+    for lo0, steps in ((math.log(3e-8), 10), (math.log(0.2), 10), (math.log(1e-3), 6)):
+        hi0 = 0.0
+        grid = BisectionGrid(hi0, lo0, steps)
+        ts = [lo0 - 1.0, lo0, hi0, hi0 + 1.0] + list(rng.uniform(lo0, hi0, 30))
+        ts += [grid.value(int(k)) for k in rng.integers(0, grid.top + 1, 10)]
+        for t in ts:
+            def feasible(theta: float, t: float = t) -> bool:  # a larger threshold is harder
+                return math.log(theta) <= t
+
+            ref = _plain_theta_bisection(feasible, lo0, hi0, steps)
+            for guess in [None, 0, 1, grid.top, *rng.integers(0, grid.top + 1, 6)]:
+                j = first_feasible_index(lambda k, g=grid, f=feasible: f(math.exp(g.value(k))), grid.top,
+                                         None if guess is None else int(guess), lowest=1)
+                got = -math.inf if j is None else grid.value(j)
+                assert got == ref, (lo0, steps, t, guess, got, ref)

@@ -275,10 +275,16 @@ def test_robust_certificate_verifies_and_a_sampled_loop_with_a_range_is_refused(
 @pytest.mark.filterwarnings("ignore")  # distributed's own shutdown and port warnings are not certgen's
 def test_sweep_on_a_dask_local_cluster_gives_the_process_pools_table(tmp_path: Path) -> None:
     pytest.importorskip("distributed")
-    # the 7 x 7 grid of the two-parameter family, both executors with 2 workers, separate caches
+    # the 7 x 7 grid of the two-parameter family, both executors with 2 workers, separate caches. The
+    # family's max-decay design (one SDP per block) instead of its min-bound search (~60 SDPs per point): what
+    # is compared here is the executors, and 98 min-bound searches cost this suite over a minute and a half
+    spec = tmp_path / "msd_family.yaml"
+    spec.write_text(FAMILY.read_text(encoding="utf-8").replace("dwell: {N0: 1}",
+                                                               "dwell: {N0: 1}\ndesign: {objective: max-decay}"),
+                    encoding="utf-8")
     axes = [Axis("k", tuple(1.5 + 0.25 * i for i in range(7))), Axis("c", tuple(1.5 + 0.5 * i / 3 for i in range(7)))]
-    pool = run_sweep(FAMILY, axes, tmp_path / "pool", points=200, jobs=2)
-    dask = run_sweep(FAMILY, axes, tmp_path / "dask", points=200, jobs=2, scheduler="local")
+    pool = run_sweep(spec, axes, tmp_path / "pool", points=200, jobs=2)
+    dask = run_sweep(spec, axes, tmp_path / "dask", points=200, jobs=2, scheduler="local")
     assert len(dask.rows) == 49
     assert not any(r.cached for r in dask.rows)  # separate caches: a shared one would make this unfailable
     assert write_csv(pool, tmp_path / "p.csv").read_bytes() == write_csv(dask, tmp_path / "d.csv").read_bytes()

@@ -28,7 +28,7 @@ from certgen.simulate.switching import (
     timer_before_switches,
 )
 from certgen.spec.load import load_spec
-from tests.conftest import SPECS
+from tests.helpers import SPECS
 
 EVENT_RTOL = 1e-7
 W_RTOL = 1e-6

@@ -37,7 +37,10 @@ def _spec_error(path: Path) -> SpecError:
 
 def test_junit_names_every_spec_with_its_outcome(tmp_path: Path) -> None:
     out = tmp_path / "out.xml"
-    res = CliRunner().invoke(app, ["validate", str(SPECS), str(BAD), "--junit", str(out), "--points", "1000"])
+    # one job: the recomputation below then reuses this process's design memos (the pool's own bytes are
+    # compared with one job's in test_jobs_give_the_same_lines_and_junit_in_the_same_order)
+    res = CliRunner().invoke(app, ["validate", str(SPECS), str(BAD), "--junit", str(out), "--points", "1000",
+                                   "--jobs", "1"])
     assert res.exit_code == 2, res.output  # spec errors are the worst outcome
     suite = ET.parse(out).getroot()
     cases = {c.get("name"): c for c in suite.iter("testcase")}

@@ -123,51 +123,74 @@ class _Feasibility:
             cons.append(0.5 * (big + big.T) >> 0)
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
-    def feasible(self, a: float, chi: float) -> bool:
+    def feasible(self, a: float, chi: float, values: bool = False) -> bool:
+        """Status ``optimal`` at (a, chi); the variables are loaded only with ``values`` (:meth:`hold`)."""
         self.a.value = a
         self.chi.value = chi
-        return solve_optimal(self.prob)
+        return solve_optimal(self.prob, values)
+
+    def hold(self, a: float, chi: float) -> None:
+        """Solve at a pair the search found feasible, with the solution loaded into the variables (Clarabel is
+        deterministic in its data, so this is the solution of that search step)."""
+        if not self.feasible(a, chi, values=True):
+            raise NumericalError(f"min-bound: the re-solve at a = {a:.6g}, chi = {chi:.6g} is not optimal")
 
 
 #: Clarabel's own default tolerances (1e-8), which the periodic and fixed-rate certificates were tuned with
 CLARABEL_DEFAULTS: dict[str, float] = {}
 
 
-def solve_status(prob: Any, opts: dict[str, float] | None = None) -> str:
+def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool = True) -> str:
     """Solve with Clarabel (at ``opts``, default SOLVER_OPTS; ``{}`` is Clarabel's own defaults) and classify:
     ``"optimal"``, ``"infeasible"`` (a certificate of infeasibility), or ``"failed"`` (a solver error, or any
     inaccurate or other status). Only ``"optimal"`` may be used; callers that count numerical trouble count
-    ``"failed"``."""
+    ``"failed"``.
+
+    With ``values=False`` only the status is read: the same problem data reach Clarabel through cvxpy's own
+    ``get_problem_data`` and ``SolvingChain.solve_via_data`` (the two halves of ``Problem.solve``, with its
+    default warm start and solver cache), and cvxpy's status map classifies the result, but the solution is not
+    unpacked into the variables, which on the small feasibility SDPs of the bound searches costs as much as
+    Clarabel's own solve. The variables then hold whatever an earlier full solve left in them."""
     import cvxpy as cp
 
+    o = dict(SOLVER_OPTS if opts is None else opts)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "Solution may be inaccurate" comes with a status rejected below
-            prob.solve(solver=cp.CLARABEL, **(SOLVER_OPTS if opts is None else opts))
+            if values:
+                prob.solve(solver=cp.CLARABEL, **o)
+                status = prob.status
+            else:
+                from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
+
+                data, chain, _ = prob.get_problem_data(cp.CLARABEL, solver_opts=o)
+                raw = chain.solve_via_data(prob, data, True, False, o)
+                status = CLARABEL.STATUS_MAP.get(str(raw.status), cp.SOLVER_ERROR)
     except cp.error.SolverError:
         return "failed"
-    if prob.status == cp.OPTIMAL:
+    if status == cp.OPTIMAL:
         return "optimal"
-    return "infeasible" if prob.status == cp.INFEASIBLE else "failed"
+    return "infeasible" if status == cp.INFEASIBLE else "failed"
 
 
-def solve_optimal(prob: Any) -> bool:
+def solve_optimal(prob: Any, values: bool = True) -> bool:
     """Solve a parametrised feasibility problem at SOLVER_OPTS; only status ``optimal`` counts as feasible (an
-    inaccurate or failed step is infeasible, so cvxpy's warning about it adds nothing)."""
-    return solve_status(prob) == "optimal"
+    inaccurate or failed step is infeasible, so cvxpy's warning about it adds nothing). ``values=False``: the
+    status only (:func:`solve_status`), for the steps of a search whose solution nobody reads."""
+    return solve_status(prob, values=values) == "optimal"
 
 
 Feasible = Callable[[float, float], bool]
 
 
-class _ChiGrid:
-    """The grid of ln(chi) values a bisection of ``steps`` steps on [0, ln(hi)] can return, with each value
-    computed exactly as that bisection computes it (0.5 (lo + hi) along the unique path to it), so that a
-    search over grid indices returns the very float the plain bisection would."""
+class BisectionGrid:
+    """The values a bisection of ``steps`` steps between ``v0`` (index 0) and ``v_top`` (index 2**steps) can
+    return, each computed exactly as that bisection computes it (0.5 (lo + hi) along the unique path to it), so
+    that a search over grid indices returns the very float the plain bisection would."""
 
-    def __init__(self, hi: float, steps: int) -> None:
+    def __init__(self, v0: float, v_top: float, steps: int) -> None:
         self.top = 1 << steps
-        self._val: dict[int, float] = {0: 0.0, self.top: math.log(hi)}
+        self._val: dict[int, float] = {0: v0, self.top: v_top}
 
     def value(self, k: int) -> float:
         if k not in self._val:
@@ -176,16 +199,16 @@ class _ChiGrid:
         return self._val[k]
 
 
+class _ChiGrid(BisectionGrid):
+    """The ln(chi) grid of a bisection on [0, ln(hi)]."""
+
+    def __init__(self, hi: float, steps: int) -> None:
+        super().__init__(0.0, math.log(hi), steps)
+
+
 def _min_chi_index(feasible: Feasible, a: float, grid: _ChiGrid, guess: int | None) -> int | None:
     """Smallest grid index k whose chi = exp(grid.value(k)) is feasible at rate a (feasibility is monotone
-    in chi), or None when the top of the grid is infeasible.
-
-    Without a guess this is the plain bisection (chi = 1 first, then the top, then halving). With a guess (the
-    answer at a nearby rate) it probes the guess and gallops away from it by doubling steps until the answer
-    is bracketed, then bisects the bracket: the same index under monotone feasibility, in about
-    2 log2|k - guess| + 2 solves instead of the bisection's steps + 2. An infeasible guess is followed by the
-    top of the grid, as in the plain bisection, so that a rate with no feasible chi costs two solves, not a
-    gallop; no index is solved twice."""
+    in chi), or None when the top of the grid is infeasible (:func:`first_feasible_index`)."""
     seen: dict[int, bool] = {}
 
     def ok(k: int) -> bool:
@@ -193,29 +216,42 @@ def _min_chi_index(feasible: Feasible, a: float, grid: _ChiGrid, guess: int | No
             seen[k] = feasible(a, math.exp(grid.value(k)))
         return seen[k]
 
-    if guess is None or guess == 0:
-        if ok(0):
+    return first_feasible_index(ok, grid.top, guess)
+
+
+def first_feasible_index(ok: Callable[[int], bool], top: int, guess: int | None, lowest: int = 0) -> int | None:
+    """Smallest index k in [lowest, top] with ``ok(k)``, for ``ok`` monotone in k (False, then True); None when
+    ``ok(top)`` is False. Indices below ``lowest`` count as infeasible and are never solved.
+
+    Without a guess this is the plain bisection: k = 0 first (when ``lowest`` is 0), then the top, then
+    halving. With a guess (the answer at a nearby rate) it probes the guess and gallops away from it by doubling
+    steps until the answer is bracketed, then bisects the bracket: the same index under monotone feasibility, in
+    about 2 log2|k - guess| + 2 solves instead of the bisection's steps + 2. An infeasible guess is followed by
+    the top of the grid, as in the plain bisection, so that a rate with nothing feasible costs two solves, not
+    a gallop; ``ok`` is memoised by the caller, so no index is solved twice."""
+    if guess is None or guess <= lowest:
+        if lowest == 0 and ok(0):
             return 0
-        if not ok(grid.top):
+        if not ok(top):
             return None
-        lo, hi = 0, grid.top
+        lo, hi = max(lowest - 1, 0), top
     elif ok(guess):
-        hi, step, lo = guess, 1, -1
+        hi, step, lo = guess, 1, lowest - 1
         while True:
-            k = max(hi - step, 0)
+            k = max(hi - step, lowest)
             if ok(k):
                 hi = k
-                if k == 0:
-                    return 0
+                if k == lowest:
+                    return lowest
                 step *= 2
             else:
                 lo = k
                 break
     else:
-        if not ok(grid.top):
+        if not ok(top):
             return None
-        lo, step, hi = guess, 1, grid.top
-        while lo + step < grid.top:
+        lo, step, hi = guess, 1, top
+        while lo + step < top:
             k = lo + step
             if ok(k):
                 hi = k
@@ -243,10 +279,10 @@ def _node_between(lo: int, hi: int) -> int:
     return lo + 1
 
 
-def _predict(found: dict[float, int], a: float, top: int) -> int | None:
+def predict_index(found: dict[float, int], a: float, top: int) -> int | None:
     """The grid index at rate a interpolated through the (up to) three nearest rates already searched:
     chi*(a) is smooth in a, so a quadratic through close neighbours lands within a few cells, where the
-    gallop of :func:`_min_chi_index` is short. Only a guess: the search's answer does not depend on it. None
+    gallop of :func:`first_feasible_index` is short. Only a guess: the search's answer does not depend on it. None
     (the plain bisection) before two rates are known: one neighbour alone is usually farther off than the
     bisection is long."""
     if len(found) < 2:
@@ -281,7 +317,7 @@ def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what
     """Golden-section search of ln(chi*(a)) / a over a in [lo, hi], chi*(a) by bisection on ln(chi) (each
     rate after the first starts from the answer at the nearest rate already searched: the same grid, the same
     answer, fewer solves); then a re-solve slightly inside the boundary (where solves turn inaccurate). Returns
-    the (a, chi) re-solved last, so the caller's problem holds that solution.
+    the (a, chi) re-solved last; a caller whose ``feasible`` reads the status only re-solves there for the values.
 
     Raises NumericalError when no pair is feasible or the final re-solve fails."""
     cache: dict[float, float] = {}
@@ -290,7 +326,7 @@ def minimise_bound(feasible: Feasible, lo: float, hi: float, chi_hi: float, what
 
     def cost(a: float) -> float:
         if a not in cache:
-            guess = _predict(found, a, grid.top)
+            guess = predict_index(found, a, grid.top)
             k = _min_chi_index(feasible, a, grid, guess)
             if k is not None:
                 found[a] = k
@@ -358,7 +394,8 @@ def search_min_bound(model: Model, chi_hi: float = 1e8, full: bool = False,
     if not a_max > 0:
         raise NumericalError("min-bound: a mode is not Hurwitz")
     fz = _Feasibility(model, full, gamma_cap)
-    best_a, _ = minimise_bound(fz.feasible, 0.02 * a_max, 0.98 * a_max, chi_hi, "min-bound")
+    best_a, best_chi = minimise_bound(fz.feasible, 0.02 * a_max, 0.98 * a_max, chi_hi, "min-bound")
+    fz.hold(best_a, best_chi)
     rate = best_a if gamma_cap is not None else None
     Pcs, Ws, aps, gps, fulls = [], [], [], [], []
     for i, mode in enumerate(model.modes):
@@ -397,10 +434,11 @@ def vertex_triples(mode: CascadeMode) -> list[tuple[Array, Array, Array]]:
 
 
 def certified_rate(mode: CascadeMode, Pc: Array, W: Array, M_full: Array | None = None,
-                   rate: float | None = None) -> tuple[float, float]:
+                   rate: float | None = None, backoff: float = 1e-6) -> tuple[float, float]:
     """The exact decay rate of V = z'Mz along z' = [[A, B], [0, F]] z (d = 0), minimised over the
-    vertices and backed off by a relative 1e-6 (or ``rate`` when that is smaller), and the smallest gamma
-    with V' <= -a V + gamma |d|^2 at that rate over all vertices (Schur complement).
+    vertices and backed off by a relative ``backoff`` (or ``rate`` when that is smaller), and the smallest gamma
+    with V' <= -a V + gamma |d|^2 at that rate over all vertices (Schur complement). The gain grows without
+    bound as the back-off goes to 0 (docs/derivations.md §8, "The ISS gain cap").
 
     Raises NumericalError when M is not positive definite or the rate is not positive."""
     nc, no = mode.A.shape[0], mode.F.shape[0]
@@ -412,7 +450,7 @@ def certified_rate(mode: CascadeMode, Pc: Array, W: Array, M_full: Array | None 
         Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
         S = -(Acal.T @ M + M @ Acal)
         Ss.append(0.5 * (S + S.T))
-    a = min(float(sla.eigh(S, M, eigvals_only=True).min()) for S in Ss) * (1 - 1e-6)
+    a = min(float(sla.eigh(S, M, eigvals_only=True).min()) for S in Ss) * (1 - backoff)
     if rate is not None:
         a = min(a, rate)
     if not a > 0:

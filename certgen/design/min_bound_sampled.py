@@ -44,7 +44,14 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.design.min_bound import golden_section, minimise_bound, solve_optimal
+from certgen.design.min_bound import (
+    BisectionGrid,
+    first_feasible_index,
+    golden_section,
+    minimise_bound,
+    predict_index,
+    solve_optimal,
+)
 from certgen.errors import NumericalError
 from certgen.model.core import Model, SampledMode
 from certgen.numeric import Array
@@ -187,7 +194,9 @@ class _Feasibility:
                     cons.append(0.5 * (D + D.T) >> 0)
         self.prob = cp.Problem(cp.Minimize(0), cons)
 
-    def feasible(self, r: float, chi: float) -> bool:
+    def feasible(self, r: float, chi: float, values: bool = False) -> bool:
+        """Status ``optimal`` at (r, chi) and the current floors; the variables are loaded only with ``values``
+        (:meth:`hold`)."""
         self.r.value = r
         self.chi.value = chi
         r_lmi = (1 + DELTA) * r
@@ -197,7 +206,13 @@ class _Feasibility:
                 for (th, th_r), v in ((o, th_o), (c, th_c)):
                     th.value = v
                     th_r.value = v * r_lmi
-        return solve_optimal(self.prob)
+        return solve_optimal(self.prob, values)
+
+    def hold(self, r: float, chi: float) -> None:
+        """Solve where the search found a feasible step, with the solution loaded into the variables (Clarabel is
+        deterministic in its data, so this is that step's solution)."""
+        if not self.feasible(r, chi, values=True):
+            raise NumericalError(f"min-bound (sampled): the re-solve at r = {r:.6g}, chi = {chi:.6g} is not optimal")
 
 
 def rescale_gains(g: dict[str, float], r_lmi: float, target: float, floor: tuple[float, float] | None) -> None:
@@ -286,8 +301,15 @@ def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: b
     fz = _Feasibility(model, r_max, floors, full)
     best_r, chi = minimise_bound(fz.feasible, 0.01 * r_max, 0.95 * r_max, chi_hi, "min-bound (sampled)",
                                  GOLDEN_STEPS, BISECT_STEPS)
+    fz.hold(best_r, chi)
     return _extract(model, fz, best_r, chi, floors, full)
 
+
+#: V_p's ISS pair (a_p, gamma_p) along the unsampled cascade is reported 1 % below V_p's exact rate: at the exact
+#: rate backed off by 1e-6 the gain was ~1e7 per unit of lambda_min(M_p) on every shipped loop, 1e4 x the
+#: max-decay design's; 1 % below it the gain is within 10 x that design's (docs/derivations.md §4). Theorem 2's
+#: bound does not use the pair, so the choice moves no certified bound
+ISS_BACKOFF = 1e-2
 
 THETA_STEPS = 10  # bisection steps on ln(theta) over [ln(min theta*), 0]: about 1.5 % resolution in theta
 THETA_MAX = 1.0  # |d|^2 >= |y|^2: a threshold as large as the signal itself is the end of the search
@@ -336,9 +358,13 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
         raise ValueError(f"the target bound must be positive and finite, not {target!r}")
     r_max = _r_max(model)
     fz = _Feasibility(model, r_max, base, full)
-    lo0 = math.log(min(min(pair) for pair in base))
-    hi0 = math.log(THETA_MAX)
+    # ln(theta) on the grid of a THETA_STEPS-step bisection, largest theta at index 0 (never solved: the
+    # bisection's upper end is not a candidate) and the base floors at the top, so that feasibility rises with
+    # the index and each rate after the first two gallops from the answer interpolated at its neighbours
+    # (certgen.design.min_bound.first_feasible_index): the bisection's answer, in fewer solves
+    grid = BisectionGrid(math.log(THETA_MAX), math.log(min(min(pair) for pair in base)), THETA_STEPS)
     found: dict[float, float] = {}
+    index: dict[float, int] = {}
 
     def feasible(r: float, theta: float) -> bool:
         fz.floors = _uniform(base, theta)
@@ -346,14 +372,18 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
 
     def best_theta(r: float) -> float:
         if r not in found:
-            if not feasible(r, math.exp(lo0)):
+            seen: dict[int, bool] = {}
+
+            def ok(j: int) -> bool:
+                if j not in seen:
+                    seen[j] = feasible(r, math.exp(grid.value(j)))
+                return seen[j]
+
+            j = first_feasible_index(ok, grid.top, predict_index(index, r, grid.top), lowest=1)
+            if j is None:
                 found[r] = -math.inf
             else:
-                lo, hi = lo0, hi0
-                for _ in range(THETA_STEPS):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (mid, hi) if feasible(r, math.exp(mid)) else (lo, mid)
-                found[r] = lo
+                index[r], found[r] = j, grid.value(j)
         return found[r]
 
     if rate is not None:
@@ -369,6 +399,7 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
         theta = math.exp(found[r]) * (1 - back)
         if feasible(r, theta):
             floors = _uniform(base, theta)
+            fz.hold(r, math.exp(r * target))
             return _extract(model, fz, r, math.exp(r * target), floors, full)
     raise NumericalError("max-threshold (sampled): the final re-solve at the best (rate, theta) is not optimal")
 

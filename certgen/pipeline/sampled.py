@@ -484,10 +484,38 @@ def _scenario_task(arg: tuple[LoadedSpec, Certificate, float | None]) -> dict[st
     return _event_communication(loaded, draft, build_model(loaded.spec, loaded.family), start)
 
 
+def _modes_key(model: Model) -> tuple[object, ...]:
+    """The numbers of a sampled model's modes: matrices of linear modes, parsed expressions of nonlinear ones."""
+    return tuple((sm.name, repr(sm.symbolic)) if sm.nonlinear else
+                 (sm.name, *((M.shape, np.ascontiguousarray(M, dtype=float).tobytes())
+                             for M in (sm.A, sm.B, sm.C, sm.K, sm.L)))
+                 for sm in model.sampled)
+
+
+_COMM_MEMO: dict[tuple[object, ...], dict[str, object]] = {}
+
+
 def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model,
                          lower_start: float | None = None) -> dict[str, object]:
     """``communication`` (or ``communication_note``) of the certificate's event rule over the standard scenario,
-    and, from ``lower_start`` up to the bound, the lower end of its bracket on its own loop (``event_lower``)."""
+    and, from ``lower_start`` up to the bound, the lower end of its bracket on its own loop (``event_lower``).
+
+    Deterministic (fixed initial states and seeds), so memoised on the spec, the draft certificate and
+    ``lower_start``: a repeated analysis in one process (validate, the test suite) simulates once. The draft's
+    ``checks`` are left out of the key (their counts follow ``--points``; the simulation reads the verdict,
+    which is in the key, not the checks)."""
+    import hashlib
+
+    key = (hashlib.sha256(loaded.spec.model_dump_json().encode()).hexdigest(),
+           hashlib.sha256(cert.model_dump_json(exclude={"checks"}).encode()).hexdigest(), _modes_key(model),
+           lower_start)
+    if key not in _COMM_MEMO:
+        _COMM_MEMO[key] = _simulate_communication(cert, model, loaded, lower_start)
+    return dict(_COMM_MEMO[key])
+
+
+def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
+                            lower_start: float | None) -> dict[str, object]:
     from certgen.simulate.engine import SimulationError, event_lower_bound, event_scenario
 
     out: dict[str, object] = {}
@@ -525,6 +553,7 @@ PERIODIC_FRACTIONS = (0.9, 0.75, 0.5, 0.25)
 
 
 _HSTAR_MEMO: dict[tuple[int, str], float | None] = {}
+_PERIODIC_MEMO: dict[tuple[object, ...], PeriodicBaseline] = {}
 
 
 def _restart_lower(modes: list[PetcMode] | str, h: float, bound: float, n0: float) -> list[RuleLowerBound]:
@@ -583,6 +612,10 @@ def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> Pe
         return PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method, certified=[],
                                 note="periodic samplers not certified in this run (--no-compare or validate; "
                                      "analyze certifies them)")
+    memo = (_modes_key(model), n0)
+    if memo in _PERIODIC_MEMO:
+        # deterministic in the modes' matrices: a repeated analysis in one process certifies them once
+        return _PERIODIC_MEMO[memo]
     rule_modes = petc_modes(model)
     for frac in PERIODIC_FRACTIONS:
         try:
@@ -598,4 +631,6 @@ def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> Pe
     note = (f"periodic sampling of both channels every h (clock restarted at each switch), certified at "
             f"{', '.join(f'{f:g}' for f in PERIODIC_FRACTIONS)} x h*; numerically verified from the Lyapunov "
             "matrices (floating point, relative margins 1e-9), not proved in rational arithmetic")
-    return PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method, certified=certified, note=note)
+    _PERIODIC_MEMO[memo] = out = PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method,
+                                                 certified=certified, note=note)
+    return out
