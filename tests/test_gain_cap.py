@@ -80,3 +80,50 @@ def test_the_price_is_listed_and_small_on_cascade_two_mode() -> None:
     assert any(b.tau_a_bound == gc.uncapped_tau_a_bound and "uncapped" in b.construction for b in cert.bounds)
     # and the cap costs under 1 % of the bound here (README: 2.1473 -> 2.1491)
     assert cert.tau_a_bound <= 1.01 * gc.uncapped_tau_a_bound
+
+
+# --- sampled loops: V_p's ISS pair along the unsampled cascade (informational; Theorem 2 does not use it) -------
+
+SAMPLED_LINEAR = [SPECS / "sampled_double_integrator.yaml", SPECS / "zhang_tanwani_2019_linear.yaml"]
+
+
+def _sampled_cascade(m: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(Acal, Ecal) of the unsampled cascade of a linear sampled mode, from its YAML: x' = (A - BK) x - BK e,
+    e' = (A - LC) e + L d (the observer error e = z - x; d the output's sampling error)."""
+    A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
+    L, K = np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float)
+    n = A.shape[0]
+    Acal = np.block([[A - B @ K, -B @ K], [np.zeros((n, n)), A - L @ C]])
+    return Acal, np.vstack([np.zeros((n, L.shape[1])), L])
+
+
+def _sampled_normalised(cert: object, raw: dict) -> list[float]:
+    out = []
+    for i, mode in enumerate(cert.modes):  # type: ignore[attr-defined]
+        M = vp_matrix(cert, i)
+        Acal, Ecal = _sampled_cascade(raw["modes"][i])
+        big = np.block([[Acal.T @ M + M @ Acal + mode.a_p * M, M @ Ecal],
+                        [Ecal.T @ M, -mode.gamma_p * np.eye(Ecal.shape[1])]])
+        # the claimed pair holds (relative 1e-9, floating point)
+        scale = max(float(np.linalg.norm(M, 2)), mode.gamma_p)
+        assert float(np.linalg.eigvalsh(0.5 * (big + big.T)).max()) / scale <= 1e-9, mode.name
+        # and it is 1 % below V_p's exact rate (min-bound) or the max-decay design's own rate
+        out.append(mode.gamma_p / float(np.linalg.eigvalsh(M).min()))
+    return out
+
+
+@pytest.mark.parametrize("path", SAMPLED_LINEAR, ids=lambda p: p.stem)
+def test_sampled_default_gain_is_within_the_cap_of_max_decay(path: Path) -> None:
+    """Before (a_p at the exact rate backed off by 1e-6): 9467 x max-decay's on sampled_double_integrator."""
+    raw = YAML(typ="safe").load(path.read_text())
+    cert = analyze(path, Options(points=500, compare=False))
+    ref = analyze(path, Options(points=500, compare=False, objective="max-decay"))
+    assert cert.verdict == "certified" and cert.objective == "min-bound", cert.theorem
+    for i, (g, r) in enumerate(zip(_sampled_normalised(cert, raw), _sampled_normalised(ref, raw), strict=True)):
+        assert g <= CAP * r, f"{path.stem} {cert.modes[i].name}: normalised gain {g:.3g} > {CAP:g} x {r:.3g}"
+        # the pair is V_p's exact rate backed off by 1 %: a_p / exact rate = 0.99 to float rounding
+        M = vp_matrix(cert, i)
+        Acal, _ = _sampled_cascade(raw["modes"][i])
+        S = -(Acal.T @ M + M @ Acal)
+        exact = float(np.min(np.linalg.eigvals(np.linalg.solve(M, 0.5 * (S + S.T))).real))
+        assert cert.modes[i].a_p == pytest.approx(0.99 * exact, rel=1e-6)

@@ -49,7 +49,7 @@ from certgen.certificate import (
     ThresholdDesign,
 )
 from certgen.check.sampled import sampled_checks
-from certgen.design.min_bound_sampled import SampledDesign
+from certgen.design.min_bound_sampled import ISS_BACKOFF, SampledDesign
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
 from certgen.model.core import Model, build_model
@@ -223,7 +223,8 @@ def _in_theorem2_terms(model: Model, lam: float, d: SampledDesign) -> tuple[list
         if lo.min_eig_P <= 0 or lc.min_eig_P <= 0 or lo.min_eig_Q <= 0 or lc.min_eig_Q <= 0:
             raise NumericalError(f"mode '{sm.name}': the LMI design's P fails verification")
         g = mode_gains(c, lo, lc, 1.0, sm.B_z, sm.B_z_set)
-        a_p, gamma_p = certified_rate(c, lc.P, lo.P)  # V_p's own ISS rate along the unsampled cascade
+        # V_p's own ISS pair along the unsampled cascade, ISS_BACKOFF below its exact rate (informational)
+        a_p, gamma_p = certified_rate(c, lc.P, lo.P, backoff=ISS_BACKOFF)
         gains.append(replace(g, a_p=a_p, gamma_p=gamma_p))
         f = filter_coefficients(sm, g, gk["beta_o"], gk["rho_o"], gk["gamma_o"], gk["mu_o"], gk["beta_c"],
                                 gk["rho_c"], gk["gamma_c"], gk["mu_c"], "min-bound LMI")
