@@ -16,7 +16,9 @@ from certgen.pipeline import Options, analyze
 from tests.helpers import ROOT, SPECS
 
 SPECS_UNDER_TEST = [SPECS / "cascade_jumps.yaml", SPECS / "sampled_double_integrator.yaml"]
-OPTS = Options(points=1000)
+# the fixed-rate rule search (about 30 s per process on the double integrator) is left out: its bytes across
+# processes are compared in tests/test_time_regularised.py (test_parallel_rule_search_gives_the_same_certificate_bytes)
+OPTS = Options(points=1000, rules=False)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +41,7 @@ def test_other_process_and_hash_seed_give_the_same_bytes(first_runs: dict[Path, 
     code = (
         "import json, sys\n"
         "from certgen.pipeline import Options, analyze\n"
-        "print(json.dumps([analyze(p, Options(points=1000)).to_json() for p in sys.argv[1:]]))\n"
+        "print(json.dumps([analyze(p, Options(points=1000, rules=False)).to_json() for p in sys.argv[1:]]))\n"
     )
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
     env.pop("CERTGEN_DEBUG", None)

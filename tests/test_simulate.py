@@ -417,7 +417,8 @@ def _cross_check(loaded, cert, opts: SimOptions) -> tuple[SimResult, SimResult]:
 
 def test_exact_integrator_matches_rk45_on_the_paper_example(paper):
     """The nonlinear paper example over 1.5 s with a switch into its nonlinear mode at 0.75 s: the linear
-    mode1 flows by the exact maps, mode2 (sat, abs) by Dormand-Prince."""
+    mode1 flows by the exact maps, mode2 (sat, abs) by Dormand-Prince with its stages compiled in casadi; the
+    reference (rk45) steps the Python right-hand side."""
     loaded, cert = paper
     log = SwitchLog((0.75,), ("mode2",), None, "<test>")
     fast, _ = _cross_check(loaded, cert, SimOptions(tau_a=1.01 * cert.tau_a_bound, t_final=1.5, switching="list",
@@ -454,3 +455,38 @@ def test_unknown_integrator_is_a_spec_error(di):
     loaded, cert = di
     with pytest.raises(SpecError, match="exact or rk45"):
         simulate(loaded, cert, SimOptions(t_final=1.0, integrator="euler"))
+
+
+def test_compiled_dormand_prince_stages_equal_the_python_stages_to_rounding():
+    """One Dormand-Prince step of the paper's nonlinear mode (sat, abs) as the compiled casadi Function and as
+    flow()'s own numpy stages over _sampled_rhs, at random states, held values and steps: equal to 1e-12 relative
+    (the two differ only in the order of floating-point operations)."""
+    from scipy.integrate import RK45
+
+    from certgen.certificate import SamplingMode
+    from certgen.simulate.engine import _sampled_rhs, compiled_stages
+
+    model = build_model(load_spec(SPECS / "zhang_tanwani_2019.yaml").spec)
+    sm = next(m for m in model.sampled if m.symbolic is not None)
+    n, fn = model.n_c, sampled_functions(sm)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        g = SamplingMode(name=sm.name, beta_o=rng.uniform(0.5, 3), rho_o=rng.uniform(0.1, 2),
+                         gamma_o=rng.uniform(0, 1), mu_o=0.5, beta_c=rng.uniform(0.5, 3), rho_c=rng.uniform(0.1, 2),
+                         gamma_c=rng.uniform(0, 1), mu_c=0.5, c0_p=0.1, eta0_o=1.0, eta0_c=1.0)
+        y0 = rng.normal(size=2 * n + 2) * 3
+        yd, zd = rng.normal(size=sm.C.shape[0]), rng.normal(size=n)
+        u = fn.k(zd)
+        rhs = _sampled_rhs(fn, g, n, u, yd, zd)
+        h = float(rng.uniform(1e-4, 0.2))
+        k = np.empty((7, y0.size))
+        k[0] = rhs(0.0, y0)
+        for i in range(1, 6):
+            k[i] = rhs(0.0, y0 + h * (k[:i].T @ RK45.A[i, :i]))
+        y1 = y0 + h * (k[:6].T @ RK45.B)
+        k[6] = rhs(0.0, y1)
+        params = np.concatenate([u, yd, zd, [g.beta_o, g.rho_o, g.gamma_o, g.beta_c, g.rho_c, g.gamma_c]])
+        K, y1c = compiled_stages(sm.symbolic, n)(params)(y0, k[0], h)
+        scale = 1.0 + np.abs(k).max()
+        assert np.abs(K - k[1:]).max() <= 1e-12 * scale
+        assert np.abs(y1c - y1).max() <= 1e-12 * (1.0 + np.abs(y1).max())

@@ -34,6 +34,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -52,6 +53,9 @@ from certgen.simulate.switching import (
     signal_from_log,
 )
 from certgen.spec.load import LoadedSpec
+
+if TYPE_CHECKING:
+    from certgen.model.nonlinear import SymbolicMode
 
 #: default tau_a: this factor above the certified bound
 DEFAULT_TAU_FACTOR = 1.01
@@ -359,9 +363,65 @@ def _scaled_atol(s: Array, atol: float, n_filters: int) -> Array:
     return out
 
 
+#: (y, f(y), h) -> (the six later stages k_1..k_6 of one Dormand-Prince step as rows, y_new); k_6 = f(y_new)
+Stages = Callable[[Array, Array, float], tuple[Array, Array]]
+
+
+_STAGES_MEMO: dict[tuple[str, int], Any] = {}
+
+
+def compiled_stages(sym: SymbolicMode, n: int) -> Callable[[Array], Stages]:
+    """The stages of one Dormand-Prince 5(4) step of a nonlinear sampled mode's flow, (x, z, eta_o, eta_c) with
+    u_d, y_d, z_d held (the map of :func:`_sampled_rhs`), as one casadi Function built from the parsed expressions:
+    one call per step instead of six right-hand sides of three casadi calls each. Returns ``bind(p)`` with
+    p = (u_d, y_d, z_d, beta_o, rho_o, gamma_o, beta_c, rho_c, gamma_c). The same tableau and formulas as
+    :func:`flow`'s own stages, evaluated in casadi's order of operations (equal up to rounding)."""
+    key = (repr(sym), n)
+    if key not in _STAGES_MEMO:
+        import casadi as ca
+        from scipy.integrate import RK45
+
+        from certgen.model.nonlinear import casadi_vector
+
+        nu, ny, dim = sym.nu, sym.ny, 2 * n + 2
+        y, f0, h = ca.SX.sym("y", dim), ca.SX.sym("f0", dim), ca.SX.sym("h")
+        p = ca.SX.sym("p", nu + ny + n + 6)
+        u, yd, zd = p[:nu], p[nu:nu + ny], p[nu + ny:nu + ny + n]
+        bo, ro, go, bc, rc, gc = (p[nu + ny + n + i] for i in range(6))
+
+        def rhs(st: Any) -> Any:
+            x, z = st[:n], st[n:2 * n]
+            yv = casadi_vector(sym.h, {s_: x[i] for i, s_ in enumerate(sym.xs)})
+            env_f = {**{s_: x[i] for i, s_ in enumerate(sym.xs)}, **{s_: u[i] for i, s_ in enumerate(sym.us)}}
+            env_o = {**{s_: z[i] for i, s_ in enumerate(sym.zs)}, **{s_: u[i] for i, s_ in enumerate(sym.us)},
+                     **{s_: yd[i] for i, s_ in enumerate(sym.ys)}}
+            dy, dz = yv - yd, z - zd
+            return ca.vertcat(casadi_vector(sym.f, env_f), casadi_vector(sym.fo, env_o),
+                              -bo * st[2 * n] + ro * ca.dot(yv, yv) + go * ca.dot(dy, dy),
+                              -bc * st[2 * n + 1] + rc * ca.dot(z, z) / 4 + gc * ca.dot(dz, dz))
+
+        A, B = RK45.A, RK45.B
+        ks = [f0]
+        for i in range(1, 6):
+            ks.append(rhs(y + h * sum(float(A[i, j]) * ks[j] for j in range(i) if A[i, j] != 0)))
+        y_new = y + h * sum(float(B[j]) * ks[j] for j in range(6) if B[j] != 0)
+        ks.append(rhs(y_new))
+        _STAGES_MEMO[key] = ca.Function("dp_stages", [y, f0, h, p], [ca.horzcat(*ks[1:]).T, y_new])
+    fn = _STAGES_MEMO[key]
+
+    def bind(params: Array) -> Stages:
+        def stages(y0: Array, f: Array, step: float) -> tuple[Array, Array]:
+            K, y1 = fn(y0, f, step, params)
+            return np.asarray(K, dtype=float), np.asarray(y1, dtype=float).ravel()
+
+        return stages
+
+    return bind
+
+
 def flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, opt: SimOptions,
           events: list[Callable[[float, Array], float]], max_step: float, first_step: float | None,
-          n_filters: int = 0) -> _Flow:
+          n_filters: int = 0, stages: Stages | None = None) -> _Flow:
     """Integrate from t0 until t1 or the first upward zero crossing of an event function.
 
     Dormand-Prince 5(4) with scipy's tableau and step-size control (``scipy.integrate.RK45``) and, like
@@ -369,6 +429,8 @@ def flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, 
     and Brent's method (to 4 eps) on the step's quartic dense output. Written out because flows between
     two sampling events are often a single step: solver set-up and the initial-step heuristic of
     ``solve_ivp`` would dominate, so the step size carries over from one flow interval to the next.
+    ``stages`` (:func:`compiled_stages`, autonomous right-hand sides) computes a step's six later stages in one
+    call; ``rhs`` still gives the first.
     """
     from scipy.integrate import RK45
     from scipy.optimize import brentq
@@ -399,12 +461,16 @@ def flow(rhs: Callable[[float, Array], Array], t0: float, t1: float, s0: Array, 
             if h < 10 * eps * max(1.0, abs(t)):
                 raise SimulationError(f"integration failed at t = {t:.9g}: step size below machine precision")
             k[0] = f
-            for i in range(1, 6):
-                k[i] = rhs(t + tab_c[i] * h, y + h * (k[:i].T @ tab_a[i, :i]))
-            y_new = y + h * (k[:6].T @ tab_b)
             t_new = t + h if t + h < t1 else t1
-            f_new = rhs(t_new, y_new)
-            k[6] = f_new
+            if stages is not None:
+                k[1:], y_new = stages(y, f, h)
+                f_new = k[6].copy()
+            else:
+                for i in range(1, 6):
+                    k[i] = rhs(t + tab_c[i] * h, y + h * (k[:i].T @ tab_a[i, :i]))
+                y_new = y + h * (k[:6].T @ tab_b)
+                f_new = rhs(t_new, y_new)
+                k[6] = f_new
             err = _rms(h * (k.T @ tab_e) / (atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol))
             if not np.isfinite(err):
                 raise SimulationError(f"the state is not finite after t = {t:.9g} (blow-up)")
@@ -510,11 +576,14 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
     max_step = t_final / 2000
     h_guess: float | None = None
     exact: list[LinearFlow | None] = [None] * len(names)
+    compiled: list[Callable[[Array], Stages] | None] = [None] * len(names)
     if opt.integrator == "exact":
         for i, sm in enumerate(model.sampled):
             if sm.linear is not None:
                 lin = sm.linear
                 exact[i] = LinearFlow(lin.A, lin.B, lin.C, lin.L, lin.K, modes[i], max_step)
+            elif sm.symbolic is not None:
+                compiled[i] = compiled_stages(sm.symbolic, n)
 
     def conditions(s: Array) -> tuple[float, float, float, float]:
         fn, g = fns[p], modes[p]
@@ -536,7 +605,10 @@ def _run_sampled(model: Model, cert: Certificate, opt: SimOptions, sig: Switchin
             else:
                 rhs = _sampled_rhs(fn, g, n, u, yd, zd_now)
                 evs = _sampled_events(fn, g, n, yd, zd_now) if period is None else []
-                fl = flow(rhs, t, t_end, state, opt, evs, max_step, h_guess, n_filters=2)
+                cs = compiled[p]
+                st = None if cs is None else cs(np.concatenate([u, yd, zd_now, [g.beta_o, g.rho_o, g.gamma_o,
+                                                                                g.beta_c, g.rho_c, g.gamma_c]]))
+                fl = flow(rhs, t, t_end, state, opt, evs, max_step, h_guess, n_filters=2, stages=st)
             ts, ys, h_guess = fl.t, fl.y, fl.step or h_guess
             segs.append(_Seg(ts, ys, j, p, np.minimum(sig.n0, tau + (ts - t) / sig.tau_a), xd.copy(), zd.copy()))
             tau = min(sig.n0, tau + (ts[-1] - t) / sig.tau_a)
