@@ -84,7 +84,10 @@ def test_the_price_is_listed_and_small_on_cascade_two_mode() -> None:
 
 # --- sampled loops: V_p's ISS pair along the unsampled cascade (informational; Theorem 2 does not use it) -------
 
-SAMPLED_LINEAR = [SPECS / "sampled_double_integrator.yaml", SPECS / "zhang_tanwani_2019_linear.yaml"]
+# the shipped linear sampled specs and sampled versions of the user loops (tests/assets/loops)
+SAMPLED_LINEAR = [SPECS / "sampled_double_integrator.yaml", SPECS / "zhang_tanwani_2019_linear.yaml",
+                  LOOPS / "dc_motor_sampled.yaml", LOOPS / "pendulum_sampled.yaml",
+                  LOOPS / "mass_spring_damper_sampled.yaml"]
 
 
 def _sampled_cascade(m: dict) -> tuple[np.ndarray, np.ndarray]:
