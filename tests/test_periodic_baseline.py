@@ -7,10 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from ruamel.yaml import YAML
 
 from certgen.model.core import build_model
 from certgen.pipeline import Options, run_analysis
-from certgen.spec.load import load_spec
+from certgen.spec.load import load_data, load_spec
 from tests.helpers import SPECS
 
 
@@ -123,3 +124,27 @@ def test_tabuada_observer_loop_a_periodic_sampler_near_h_star_is_certified() -> 
     sm = analysis.model.sampled[0]
     F, R = _loop(sm.A, sm.B, sm.C, sm.K, sm.L)
     assert _rho(R @ sla.expm(F * best)) < 1 < _rho(R @ sla.expm(F * 1.01 * pb.h_star))
+
+
+def test_the_periodic_memo_tells_a_regional_spec_from_a_global_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same linear modes with and without a declared region: the global spec's certified samplers carry the
+    lower end of their brackets, the regional one's none (the fixed-rate analysis is global only), whichever is
+    analysed first in the process (the baseline is memoised on the modes)."""
+    from certgen.pipeline import sampled as S
+
+    monkeypatch.setattr(S, "PERIODIC_FRACTIONS", (0.9,))  # one sampler (with a bracket): the point is the key
+    text = (SPECS / "sampled_double_integrator.yaml").read_text(encoding="utf-8")
+    region = ("region:\n  box: {x1: [-1, 1], x2: [-1, 1], e1: [-0.5, 0.5], e2: [-0.5, 0.5], dy1: [-0.2, 0.2], "
+              "dz1: [-0.2, 0.2], dz2: [-0.2, 0.2]}\nmodes:")
+    assert text.count("\nmodes:") == 1
+    models = {}
+    for name, doc in (("global", text), ("regional", text.replace("\nmodes:", "\n" + region))):
+        loaded = load_data(YAML(typ="safe").load(doc), name=name)
+        models[name] = build_model(loaded.spec, loaded.family)
+    assert models["regional"].region is not None and models["global"].region is None
+    for order in (("global", "regional"), ("regional", "global")):
+        monkeypatch.setattr(S, "_PERIODIC_MEMO", {})
+        got = {name: S.periodic_baseline(models[name], True, 1.0) for name in order}
+        assert got["global"].certified and got["regional"].certified, order
+        assert any(p.lower for p in got["global"].certified), order
+        assert not any(p.lower for p in got["regional"].certified), order

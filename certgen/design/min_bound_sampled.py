@@ -306,9 +306,10 @@ def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: b
 
 
 #: V_p's ISS pair (a_p, gamma_p) along the unsampled cascade is reported 1 % below V_p's exact rate: at the exact
-#: rate backed off by 1e-6 the gain was ~1e7 per unit of lambda_min(M_p) on every shipped loop, 1e4 x the
-#: max-decay design's; 1 % below it the gain is within 10 x that design's (docs/derivations.md §4). Theorem 2's
-#: bound does not use the pair, so the choice moves no certified bound
+#: rate backed off by 1e-6 the gain was ~1e7 per unit of lambda_min(M_p) on every shipped sampled loop, up to
+#: 9467 x the max-decay design's; 1 % below it, at most 0.98 x on the shipped specs and 43 x on the test loops
+#: (docs/derivations.md §4). Theorem 2's bound does not use the pair, so no Theorem-2 bound moves; Corollary 1's
+#: comparison bound ln(chi_bar) / min_p a_p grows by 1 / 0.99
 ISS_BACKOFF = 1e-2
 
 THETA_STEPS = 10  # bisection steps on ln(theta) over [ln(min theta*), 0]: about 1.5 % resolution in theta
@@ -397,10 +398,9 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
     # the problem must hold the chosen solution: re-solve there, a little inside the boundary when needed
     for back in (0.0, 1e-3, 1e-2, 5e-2):
         theta = math.exp(found[r]) * (1 - back)
-        if feasible(r, theta):
-            floors = _uniform(base, theta)
-            fz.hold(r, math.exp(r * target))
-            return _extract(model, fz, r, math.exp(r * target), floors, full)
+        fz.floors = _uniform(base, theta)
+        if fz.feasible(r, math.exp(r * target), values=True):
+            return _extract(model, fz, r, math.exp(r * target), fz.floors, full)
     raise NumericalError("max-threshold (sampled): the final re-solve at the best (rate, theta) is not optimal")
 
 

@@ -613,9 +613,10 @@ def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> Pe
         return PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method, certified=[],
                                 note="periodic samplers not certified in this run (--no-compare or validate; "
                                      "analyze certifies them)")
-    memo = (_modes_key(model), n0)
+    # deterministic in the modes' matrices, N0 and whether a region is declared (a regional spec's samplers
+    # carry no bracket: petc_modes refuses it): a repeated analysis in one process certifies them once
+    memo = (_modes_key(model), n0, model.region is not None)
     if memo in _PERIODIC_MEMO:
-        # deterministic in the modes' matrices: a repeated analysis in one process certifies them once
         return _PERIODIC_MEMO[memo]
     rule_modes = petc_modes(model)
     for frac in PERIODIC_FRACTIONS:
