@@ -37,9 +37,13 @@ def _worst_decrease_eig(raw: dict, i: int, M: np.ndarray, a: float, gamma: float
     A, B, F, G = (np.array(m[k], dtype=float) for k in "ABFG")
     nc, no = A.shape[0], F.shape[0]
     Acal = np.block([[A, B], [np.zeros((no, nc)), F]])
-    Ecal = np.vstack([np.zeros((nc, G.shape[1])), G])
+    return _decrease_eig(Acal, np.vstack([np.zeros((nc, G.shape[1])), G]), M, a, gamma)
+
+
+def _decrease_eig(Acal: np.ndarray, Ecal: np.ndarray, M: np.ndarray, a: float, gamma: float) -> float:
+    """Largest eigenvalue of the decrease form of z' = Acal z + Ecal d at (a, gamma), relative to |M|."""
     top = Acal.T @ M + M @ Acal + a * M
-    big = np.block([[top, M @ Ecal], [Ecal.T @ M, -gamma * np.eye(G.shape[1])]])
+    big = np.block([[top, M @ Ecal], [Ecal.T @ M, -gamma * np.eye(Ecal.shape[1])]])
     scale = max(float(np.linalg.norm(M, 2)), gamma)
     return float(np.linalg.eigvalsh(0.5 * (big + big.T)).max()) / scale
 
@@ -105,12 +109,8 @@ def _sampled_normalised(cert: object, raw: dict) -> list[float]:
     for i, mode in enumerate(cert.modes):  # type: ignore[attr-defined]
         M = vp_matrix(cert, i)
         Acal, Ecal = _sampled_cascade(raw["modes"][i])
-        big = np.block([[Acal.T @ M + M @ Acal + mode.a_p * M, M @ Ecal],
-                        [Ecal.T @ M, -mode.gamma_p * np.eye(Ecal.shape[1])]])
         # the claimed pair holds (relative 1e-9, floating point)
-        scale = max(float(np.linalg.norm(M, 2)), mode.gamma_p)
-        assert float(np.linalg.eigvalsh(0.5 * (big + big.T)).max()) / scale <= 1e-9, mode.name
-        # and it is 1 % below V_p's exact rate (min-bound) or the max-decay design's own rate
+        assert _decrease_eig(Acal, Ecal, M, mode.a_p, mode.gamma_p) <= 1e-9, mode.name
         out.append(mode.gamma_p / float(np.linalg.eigvalsh(M).min()))
     return out
 

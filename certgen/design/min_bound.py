@@ -209,26 +209,27 @@ class _ChiGrid(BisectionGrid):
 def _min_chi_index(feasible: Feasible, a: float, grid: _ChiGrid, guess: int | None) -> int | None:
     """Smallest grid index k whose chi = exp(grid.value(k)) is feasible at rate a (feasibility is monotone
     in chi), or None when the top of the grid is infeasible (:func:`first_feasible_index`)."""
-    seen: dict[int, bool] = {}
-
-    def ok(k: int) -> bool:
-        if k not in seen:
-            seen[k] = feasible(a, math.exp(grid.value(k)))
-        return seen[k]
-
-    return first_feasible_index(ok, grid.top, guess)
+    return first_feasible_index(lambda k: feasible(a, math.exp(grid.value(k))), grid.top, guess)
 
 
-def first_feasible_index(ok: Callable[[int], bool], top: int, guess: int | None, lowest: int = 0) -> int | None:
-    """Smallest index k in [lowest, top] with ``ok(k)``, for ``ok`` monotone in k (False, then True); None when
-    ``ok(top)`` is False. Indices below ``lowest`` count as infeasible and are never solved.
+def first_feasible_index(oracle: Callable[[int], bool], top: int, guess: int | None,
+                         lowest: int = 0) -> int | None:
+    """Smallest index k in [lowest, top] with ``oracle(k)``, for an oracle monotone in k (False, then True); None
+    when ``oracle(top)`` is False. Indices below ``lowest`` count as infeasible and are never solved.
 
     Without a guess this is the plain bisection: k = 0 first (when ``lowest`` is 0), then the top, then
     halving. With a guess (the answer at a nearby rate) it probes the guess and gallops away from it by doubling
     steps until the answer is bracketed, then bisects the bracket: the same index under monotone feasibility, in
     about 2 log2|k - guess| + 2 solves instead of the bisection's steps + 2. An infeasible guess is followed by
     the top of the grid, as in the plain bisection, so that a rate with nothing feasible costs two solves, not
-    a gallop; ``ok`` is memoised by the caller, so no index is solved twice."""
+    a gallop; no index is solved twice."""
+    seen: dict[int, bool] = {}
+
+    def ok(k: int) -> bool:
+        if k not in seen:
+            seen[k] = oracle(k)
+        return seen[k]
+
     if guess is None or guess <= lowest:
         if lowest == 0 and ok(0):
             return 0

@@ -373,14 +373,8 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
 
     def best_theta(r: float) -> float:
         if r not in found:
-            seen: dict[int, bool] = {}
-
-            def ok(j: int) -> bool:
-                if j not in seen:
-                    seen[j] = feasible(r, math.exp(grid.value(j)))
-                return seen[j]
-
-            j = first_feasible_index(ok, grid.top, predict_index(index, r, grid.top), lowest=1)
+            j = first_feasible_index(lambda k: feasible(r, math.exp(grid.value(k))), grid.top,
+                                     predict_index(index, r, grid.top), lowest=1)
             if j is None:
                 found[r] = -math.inf
             else:

@@ -100,6 +100,19 @@ class OdeFlow:
         return np.asarray(out["xf"], dtype=float).ravel()
 
 
+def held_map(sym: SymbolicMode, x: Any, z: Any, ud: Any, yd: Any) -> Any:
+    """casadi (x', z') = (f(x, u_d), f_o(z, u_d, y_d)) of a mode given by expressions, u_d and y_d held."""
+    import casadi as ca
+
+    n, nu, ny = sym.n, sym.nu, sym.ny
+    env_f = {**dict(zip(sym.xs, [x[i] for i in range(n)], strict=True)),
+             **dict(zip(sym.us, [ud[i] for i in range(nu)], strict=True))}
+    env_o = {**dict(zip(sym.zs, [z[i] for i in range(n)], strict=True)),
+             **dict(zip(sym.us, [ud[i] for i in range(nu)], strict=True)),
+             **dict(zip(sym.ys, [yd[i] for i in range(ny)], strict=True))}
+    return ca.vertcat(casadi_vector(sym.f, env_f), casadi_vector(sym.fo, env_o))
+
+
 class HeldFlow:
     """One sampled mode between samples with the held values constant: s = (x, z), parameters (u_d, y_d),
     x' = f(x, u_d), z' = f_o(z, u_d, y_d). Exact for a linear mode, CVODES otherwise."""
@@ -121,15 +134,7 @@ class HeldFlow:
             sym = symbolic
 
             def build(s: Any, p: Any) -> Any:
-                import casadi as ca
-
-                x, z, ud, yd = s[:n], s[n:], p[:nu], p[nu:]
-                env_f = {**dict(zip(sym.xs, [x[i] for i in range(n)], strict=True)),
-                         **dict(zip(sym.us, [ud[i] for i in range(nu)], strict=True))}
-                env_o = {**dict(zip(sym.zs, [z[i] for i in range(n)], strict=True)),
-                         **dict(zip(sym.us, [ud[i] for i in range(nu)], strict=True)),
-                         **dict(zip(sym.ys, [yd[i] for i in range(ny)], strict=True))}
-                return ca.vertcat(casadi_vector(sym.f, env_f), casadi_vector(sym.fo, env_o))
+                return held_map(sym, s[:n], s[n:], p[:nu], p[nu:])
 
             self._ode = OdeFlow(build, 2 * n, nu + ny)
         else:
@@ -183,4 +188,4 @@ def cascade_flow(ex: CascadeExprs) -> OdeFlow:
     return OdeFlow(build, len(ex.xs) + len(ex.es))
 
 
-__all__ = ["HeldFlow", "LinearFlow", "OdeFlow", "cascade_flow", "loop_flow"]
+__all__ = ["HeldFlow", "LinearFlow", "OdeFlow", "cascade_flow", "held_map", "loop_flow"]

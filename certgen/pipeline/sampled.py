@@ -507,9 +507,9 @@ def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model,
     which is in the key, not the checks)."""
     import hashlib
 
+    # the model is built from the spec alone (a sampled spec has no parameter box), so the spec stands for it
     key = (hashlib.sha256(loaded.spec.model_dump_json().encode()).hexdigest(),
-           hashlib.sha256(cert.model_dump_json(exclude={"checks"}).encode()).hexdigest(), _modes_key(model),
-           lower_start)
+           hashlib.sha256(cert.model_dump_json(exclude={"checks"}).encode()).hexdigest(), lower_start)
     if key not in _COMM_MEMO:
         _COMM_MEMO[key] = _simulate_communication(cert, model, loaded, lower_start)
     return dict(_COMM_MEMO[key])

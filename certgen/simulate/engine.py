@@ -381,6 +381,7 @@ def compiled_stages(sym: SymbolicMode, n: int) -> Callable[[Array], Stages]:
         import casadi as ca
         from scipy.integrate import RK45
 
+        from certgen.model.flows import held_map
         from certgen.model.nonlinear import casadi_vector
 
         nu, ny, dim = sym.nu, sym.ny, 2 * n + 2
@@ -392,11 +393,8 @@ def compiled_stages(sym: SymbolicMode, n: int) -> Callable[[Array], Stages]:
         def rhs(st: Any) -> Any:
             x, z = st[:n], st[n:2 * n]
             yv = casadi_vector(sym.h, {s_: x[i] for i, s_ in enumerate(sym.xs)})
-            env_f = {**{s_: x[i] for i, s_ in enumerate(sym.xs)}, **{s_: u[i] for i, s_ in enumerate(sym.us)}}
-            env_o = {**{s_: z[i] for i, s_ in enumerate(sym.zs)}, **{s_: u[i] for i, s_ in enumerate(sym.us)},
-                     **{s_: yd[i] for i, s_ in enumerate(sym.ys)}}
             dy, dz = yv - yd, z - zd
-            return ca.vertcat(casadi_vector(sym.f, env_f), casadi_vector(sym.fo, env_o),
+            return ca.vertcat(held_map(sym, x, z, u, yd),
                               -bo * st[2 * n] + ro * ca.dot(yv, yv) + go * ca.dot(dy, dy),
                               -bc * st[2 * n + 1] + rc * ca.dot(z, z) / 4 + gc * ca.dot(dz, dz))
 
