@@ -98,3 +98,18 @@ def test_theta_search_on_the_reversed_grid_returns_the_plain_bisections_float() 
                                          None if guess is None else int(guess), lowest=1)
                 got = -math.inf if j is None else grid.value(j)
                 assert got == ref, (lo0, steps, t, guess, got, ref)
+
+
+def test_a_search_step_stopped_by_the_iteration_cap_counts_as_infeasible() -> None:
+    """SEARCH_MAX_ITER only ever turns a step into 'failed' (infeasible for the search), never into 'optimal':
+    a strictly feasible LMI solves within the cap, and the same problem with a cap of 2 iterations is refused."""
+    import cvxpy as cp
+
+    from certgen.design.min_bound import SEARCH_MAX_ITER, SEARCH_OPTS, solve_optimal, solve_status
+
+    assert SEARCH_OPTS["max_iter"] == SEARCH_MAX_ITER < 200  # below Clarabel's own default, or it caps nothing
+    A = np.array([[0.0, 1.0], [-2.0, -3.0]])
+    P = cp.Variable((2, 2), symmetric=True)
+    prob = cp.Problem(cp.Minimize(0), [P >> np.eye(2), A.T @ P + P @ A << -np.eye(2)])
+    assert solve_optimal(prob, values=False)
+    assert solve_status(prob, {**SEARCH_OPTS, "max_iter": 2}, values=False) == "failed"

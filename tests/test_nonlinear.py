@@ -491,3 +491,26 @@ def test_friction_design_with_loose_thresholds_is_refused_with_a_flow_witness(wr
     assert margin[0] < -1e-6 * size[0]
     assert margin[0] / float(w[0] @ w[0]) == pytest.approx(chk.worst_margin, rel=1e-6)
     assert any("soft" in r and "flow set" in r for r in cert.reasons)
+
+
+@pytest.mark.parametrize("text", ["-2*e1 + e2", "2*e1 + 2*e2", "sqrt(2)*e1 - e2/3", "(e1 + e2)*3 - e1",
+                                  "e1*e2 + e1", "sat(e1) - e2", "(e1 + 1)**2 - 1 - 2*e1"])
+def test_the_simplify_shortcut_keeps_the_jacobian_enclosure(text: str) -> None:
+    """certgen.model.nonlinear._simplified skips sympy.simplify for affine forms only; there the Jacobian box of
+    the raw form is the simplified form's (both the constant coefficients), and every other form is simplified."""
+    import sympy as sp
+
+    from certgen.model.nonlinear import _simplified
+
+    S = make_symbols(["e1", "e2"])
+    ex = parse_expression(text, "f", S)
+    syms = [S["e1"], S["e2"]]
+    got = _simplified(ex)
+    affine = ex.is_polynomial(*syms) and sp.Poly(ex, *syms).total_degree() <= 1
+    assert (got is ex) == affine, text
+    box = {s: Interval(-2.0, 3.0) for s in syms}
+    raw, simp = jacobian_box([ex], syms, box), jacobian_box([sp.simplify(ex)], syms, box)
+    if affine:
+        assert [(iv.lo, iv.hi) for iv in raw[0]] == [(iv.lo, iv.hi) for iv in simp[0]], text
+        # and it is the constant coefficient (up to the outward rounding of an irrational one)
+        assert all(iv.hi - iv.lo <= 1e-15 * max(1.0, abs(iv.lo)) for iv in raw[0]), text

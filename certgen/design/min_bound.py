@@ -42,6 +42,15 @@ BISECT_STEPS = 16
 GAIN_CAP = 1e3
 GAIN_CAP_MARGIN = 0.9
 GOLDEN_STEPS = 10
+#: Clarabel's iteration limit on a search step (its own default is 200). A step that has not converged by then
+#: counts as infeasible, as every non-optimal step does, so the cap can only make a search more conservative.
+#: Measured on every shipped spec, with and without the comparisons: the steps that end optimal take 26
+#: iterations on average and at most 68, while the steps that end infeasible, inaccurate or at the limit take
+#: up to 200; at 100 every search returns the same grid point as without the cap (JSON byte-identical) and the
+#: paper's example spends 36 % less time in Clarabel (docs/derivations.md §8, "Solver settings")
+SEARCH_MAX_ITER = 100
+#: the Clarabel settings of a search step: SOLVER_OPTS' tolerances with the iteration cap above
+SEARCH_OPTS: dict[str, float] = {**SOLVER_OPTS, "max_iter": SEARCH_MAX_ITER}
 
 
 @dataclass(frozen=True)
@@ -141,7 +150,7 @@ CLARABEL_DEFAULTS: dict[str, float] = {}
 
 
 def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool = True) -> str:
-    """Solve with Clarabel (at ``opts``, default SOLVER_OPTS; ``{}`` is Clarabel's own defaults) and classify:
+    """Solve with Clarabel (at ``opts``, default SEARCH_OPTS; ``{}`` is Clarabel's own defaults) and classify:
     ``"optimal"``, ``"infeasible"`` (a certificate of infeasibility), or ``"failed"`` (a solver error, or any
     inaccurate or other status). Only ``"optimal"`` may be used; callers that count numerical trouble count
     ``"failed"``.
@@ -153,7 +162,7 @@ def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool =
     Clarabel's own solve. The variables then hold whatever an earlier full solve left in them."""
     import cvxpy as cp
 
-    o = dict(SOLVER_OPTS if opts is None else opts)
+    o = dict(SEARCH_OPTS if opts is None else opts)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "Solution may be inaccurate" comes with a status rejected below
@@ -174,7 +183,7 @@ def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool =
 
 
 def solve_optimal(prob: Any, values: bool = True) -> bool:
-    """Solve a parametrised feasibility problem at SOLVER_OPTS; only status ``optimal`` counts as feasible (an
+    """Solve a parametrised feasibility problem at SEARCH_OPTS; only status ``optimal`` counts as feasible (an
     inaccurate or failed step is infeasible, so cvxpy's warning about it adds nothing). ``values=False``: the
     status only (:func:`solve_status`), for the steps of a search whose solution nobody reads."""
     return solve_status(prob, values=values) == "optimal"

@@ -109,12 +109,12 @@ def symbolic_mode(m: Any, index: int) -> SymbolicMode:
     ws = sp.symbols(f"w1:{n + 1}", real=True)
     dys = sp.symbols(f"dy1:{ny + 1}", real=True)
     # u_d = k(x + w); y_d = h(x) + d_y; z = x + e
-    ud = [ki.subs({Z[i]: X[i] + ws[i] for i in range(n)}, simultaneous=True) for ki in k]
+    ud = [ki.xreplace({Z[i]: X[i] + ws[i] for i in range(n)}) for ki in k]
     sub_u = {U[i]: ud[i] for i in range(nu)}
-    F = [fi.subs(sub_u, simultaneous=True) for fi in f]
+    F = [fi.xreplace(sub_u) for fi in f]
     yd = [h[i] + dys[i] for i in range(ny)]
     sub_o = {**{Z[i]: X[i] + es[i] for i in range(n)}, **sub_u, **{Y[i]: yd[i] for i in range(ny)}}
-    phi = [fo[i].subs(sub_o, simultaneous=True) - F[i] for i in range(n)]
+    phi = [fo[i].xreplace(sub_o) - F[i] for i in range(n)]
     return SymbolicMode(m.name, n, nu, ny, tuple(X), tuple(es), tuple(ws), tuple(dys), tuple(f), tuple(h),
                         tuple(fo), tuple(k), tuple(U), tuple(Z), tuple(Y), tuple(phi), tuple(F))
 
@@ -268,10 +268,31 @@ def _l4_hint(sm: SymbolicMode, dep: list[list[Interval]]) -> str:
     return "try: " + "; ".join(tips) if tips else "try: make the observer copy the plant's nonlinear terms"
 
 
+def _vanishes_or_value(at0: Any) -> Any:
+    """0 when an expression evaluated at the origin is zero, else its simplified value. Substituting numbers
+    almost always evaluates to 0 outright, and sympy's ``simplify`` is skipped then: its first call imports
+    sympy.physics.units, about 0.6 s of an analysis (measured on the paper's example)."""
+    import sympy as sp
+
+    return at0 if at0 == 0 else sp.simplify(at0)
+
+
+def _simplified(ex: Any) -> Any:
+    """``sympy.simplify(ex)``, except for an affine form in its symbols (the common observer error dynamics
+    e' = (A - LC) e): its Jacobian is the constant coefficient vector whichever form simplify would choose, so
+    the Jacobian enclosure is the same without the call (and without the import :func:`_vanishes_or_value`
+    avoids)."""
+    import sympy as sp
+
+    syms = sorted(ex.free_symbols, key=str)
+    if not syms or (ex.is_polynomial(*syms) and sp.Poly(ex, *syms).total_degree() <= 1):
+        return ex
+    return sp.simplify(ex)
+
+
 def enclose_mode(sm: SymbolicMode, region: Any = None) -> Enclosure:
     """The polytopic enclosures of the module docstring, over the whole space or over a declared region;
     ``reasons`` says why the cascade form fails."""
-    import sympy as sp
 
     box = sampled_box(sm, region)
 
@@ -281,21 +302,21 @@ def enclose_mode(sm: SymbolicMode, region: Any = None) -> Enclosure:
     # leave every Jacobian box unchanged and so go unnoticed by the LMIs
     for label, exprs in (("x' = f(x, k(x)) at x = 0", sm.F), ("e' at the origin", sm.phi), ("h(0)", sm.h)):
         for j, ex in enumerate(exprs):
-            at0 = sp.simplify(ex.subs(origin, simultaneous=True))
+            at0 = _vanishes_or_value(ex.xreplace(origin))
             if at0 != 0:
                 raise SpecError(f"mode {sm.name}", f"the origin is not an equilibrium: {label}, component "
                                 f"{j + 1}, equals {at0} (the paper assumes f_c,p(0, 0) = 0, f_o,p(0, 0) = 0 and "
                                 "h_p(0) = 0)")
     zero_w = {w: 0 for w in sm.ws}
     zero_d = {d: 0 for d in sm.dys}
-    phi0 = [sp.simplify(p.subs({**zero_d}, simultaneous=True)) for p in sm.phi]
+    phi0 = [_simplified(p.xreplace({**zero_d})) for p in sm.phi]
     # (L4) needs e' at d_y = 0 to be free of x and of w (i.e. of d_z): check by the Jacobian enclosure
     dep = jacobian_box(phi0, list(sm.xs) + list(sm.ws), box)
     if any(not iv.is_zero for row in dep for iv in row):
         reasons.append(f"mode '{sm.name}': the estimation error dynamics e' = {phi0} depend on x or on the input "
                        "sampling error at d_y = 0, so they are not a cascade stage driven by d_y (L4); "
                        + _l4_hint(sm, dep))
-    F0 = [f.subs(zero_w, simultaneous=True) for f in sm.F]
+    F0 = [f.xreplace(zero_w) for f in sm.F]
     boxes = {
         "A_c": jacobian_box(F0, list(sm.xs), box),
         "B": jacobian_box(list(sm.F), list(sm.ws), box),
@@ -450,7 +471,6 @@ def cascade_box(cx: CascadeExprs | None, region: Any, names: dict[str, Any] | No
 def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int, region: Any = None) -> CascadeExprs:
     """Parse a cascade mode's f_c, f_o and check them: Lipschitz (globally, or on the declared region),
     zero at the origin."""
-    import sympy as sp
 
     from certgen.spec.expr import make_symbols, parse_expression
 
@@ -467,7 +487,7 @@ def cascade_exprs(m: Any, index: int, nc: int, no: int, nd: int, region: Any = N
         require_lipschitz(list(exprs), list(variables), f"{p}.{label}", box)
         zero = {v: 0 for v in variables}
         for j, ex in enumerate(exprs):
-            at0 = sp.simplify(ex.subs(zero, simultaneous=True))
+            at0 = _vanishes_or_value(ex.xreplace(zero))
             if at0 != 0:
                 raise SpecError(f"{p}.{label}[{j}]", f"must vanish at the origin (the paper's f(0, 0) = 0); "
                                 f"it equals {at0} there")
@@ -480,8 +500,8 @@ def enclose_cascade(cx: CascadeExprs, name: str, region: Any = None) -> dict[str
     box = cascade_box(cx, region)
     zero_e = {e: 0 for e in cx.es}
     zero_d = {d: 0 for d in cx.ds}
-    fc0 = [f.subs(zero_e, simultaneous=True) for f in cx.f_c]
-    fo0 = [f.subs(zero_d, simultaneous=True) for f in cx.f_o]
+    fc0 = [f.xreplace(zero_e) for f in cx.f_c]
+    fo0 = [f.xreplace(zero_d) for f in cx.f_o]
     boxes = {
         "A": jacobian_box(fc0, list(cx.xs), box),
         "B": jacobian_box(list(cx.f_c), list(cx.es), box),
