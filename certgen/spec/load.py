@@ -465,6 +465,12 @@ def _at(loaded: LoadedSpec, values: Mapping[str, float]) -> LoadedSpec:
     return LoadedSpec(spec=spec, file=loaded.file, sha256=loaded.sha256, yaml=loaded.yaml, fixed_point=True)
 
 
+def spec_at(loaded: LoadedSpec, values: Mapping[str, float]) -> LoadedSpec:
+    """One point of a loaded family: the spec validated with the parameters set to ``values`` (every range
+    dropped), same file and sha256 (:func:`load_spec_at` without reading the file again)."""
+    return _at(loaded, values)
+
+
 def load_spec_at(path: str | Path, values: Mapping[str, float]) -> LoadedSpec:
     """:func:`load_spec` with the parameters set to ``values`` (a sweep point, or the values a certificate
     records): same file, same sha256 (that of the file), the spec validated at those values, every range
