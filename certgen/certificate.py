@@ -319,6 +319,25 @@ class RegionCert(_Frozen):
                                             "{U <= c*} invariant for this design")
 
 
+class ConstantParameterClaim(_Frozen):
+    """A family's ADT certificate for CONSTANT parameters with a parameter-dependent quadratic V
+    (docs/derivations.md §11, "Parameter-dependent V for constant parameters"; certgen.bounds.family_pdl)."""
+
+    states: str = Field(description="the coordinates of V: '(x, e)' (the unforced cascade) or 'x' (when e never "
+                        "acts on x)")
+    parameters: list[str] = Field(description="theta, in this order")
+    box: dict[str, list[float]] = Field(description="the box, parameter -> [lo, hi]")
+    tau_a_bound: float = Field(description="ln(chi) / a (0 when chi <= 1): for every constant theta in the box, "
+                               "every switching signal with average dwell time above it (every N0) is GUES")
+    a: float = Field(description="verified rate: V_p' <= -a V_p in every mode, at every theta in the box")
+    chi: float = Field(description="verified jump gain: V_q(J x; theta) <= chi V_p(x; theta)")
+    P0: list[Rows] = Field(description="per mode: P_p0 of V_p(v; theta) = v'(P_p0 + sum_i theta_i P_pi) v")
+    P: dict[str, list[Rows]] = Field(description="per parameter theta_i: P_pi per mode")
+    curvature_charge: float = Field(description="the multi-convexity relaxation's charge per unit of V (at most "
+                                    "this much of the rate is spent on it)")
+    status: Literal["passed"] = Field("passed", description="floating-point verification at the box's vertices")
+
+
 class SpecRef(_Frozen):
     name: str
     path: str
@@ -377,6 +396,9 @@ class Certificate(_Frozen):
     parameter_box: dict[str, list[float]] | None = Field(
         None, description="ROBUST: the certificate holds for every parameter value in this box, constant or varying "
         "in time (one V_p per mode at every vertex of an enclosing polytope, docs/derivations.md §11)")
+    constant_parameters: ConstantParameterClaim | None = Field(
+        None, description="families: the ADT bound for constant parameters with a V_p that depends on them (often "
+        "far below tau_a_bound, which also covers parameters varying in time); None when not certified")
     flags: list[str] = Field(default_factory=list, description="claims that hold but are practically empty, each "
                              "with its number and the stated relative threshold (certgen.pipeline.flags)")
     checks: list[Check]

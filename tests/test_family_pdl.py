@@ -15,9 +15,9 @@ import scipy.linalg as sla
 import scipy.optimize as so
 
 from certgen.bounds import dwell
-from certgen.bounds.family_pdl import AffineFamily, PdlBound, pdl_bound, verify_pdl
+from certgen.bounds.family_pdl import AffineFamily, PdlBound, affine_family, pdl_bound, verify_pdl
 from certgen.pipeline import Options
-from certgen.pipeline.api import affine_family, run_analysis
+from certgen.pipeline.api import run_analysis
 from certgen.spec.load import load_spec
 from tests.helpers import SPECS
 
@@ -63,7 +63,7 @@ def test_the_affine_form_is_the_specs_matrices(msd: tuple[AffineFamily, PdlBound
 def test_the_certificate_holds_at_the_vertices_and_at_random_and_worst_points(msd: tuple[AffineFamily,
                                                                                              PdlBound]) -> None:
     fam, res = msd
-    assert res.curvature_slack < 1e-6
+    assert 0 <= res.curvature_slack < res.a  # the charge costs less than the whole rate
     rng = np.random.default_rng(11)
     points = fam.corners() + [tuple(lo + (hi - lo) * rng.random() for lo, hi in fam.box) for _ in range(50)]
 
@@ -112,7 +112,8 @@ def test_a_family_unstable_inside_its_box_is_not_certified() -> None:
 
 
 def test_the_analysis_lists_the_bound_below_the_common_v_certificate(tmp_path: Path) -> None:
-    cert = run_analysis(load_spec(FAMILY), Options(points=500, compare=True)).certificate
+    an = run_analysis(load_spec(FAMILY), Options(points=500, compare=True))
+    cert = an.certificate
     entries = [b for b in cert.bounds if "parameter-dependent" in b.construction]
     assert len(entries) == 1 and entries[0].status == "passed" and entries[0].tau_a_bound is not None
     fam = affine_family(load_spec(FAMILY))
@@ -123,3 +124,42 @@ def test_the_analysis_lists_the_bound_below_the_common_v_certificate(tmp_path: P
     # certificate's search a different one, so only the order is asserted
     assert cert.tau_a_bound is not None and res.tau_a_bound < cert.tau_a_bound
     assert "CONSTANT parameters only" in entries[0].construction
+    claim = cert.constant_parameters
+    assert claim is not None and claim.tau_a_bound == res.tau_a_bound and claim.states == "x"
+    assert f"tau_a > {res.tau_a_bound:.4g}" in cert.guarantee and "constant parameters" in cert.guarantee
+
+    from certgen.check.verify import verify_certificate
+
+    def claims(c: object) -> list[object]:
+        return [x for x in verify_certificate(c, an.loaded, an.model).claims  # type: ignore[arg-type]
+                if x.where == "constant parameters"]
+
+    good = claims(cert)
+    assert len(good) == 2 and all(x.status in ("proved", "passed") for x in good)
+    # a claimed gain below what the matrices give, or a bound below theirs, is refused
+    for upd in ({"chi": claim.chi * 0.99}, {"tau_a_bound": claim.tau_a_bound * 0.99},
+                {"P0": [[[2 * v for v in r] for r in P] for P in claim.P0]}):
+        bad = cert.model_copy(update={"constant_parameters": claim.model_copy(update=upd)})
+        assert any(x.status == "failed" for x in claims(bad)), upd
+
+
+def test_where_no_common_v_exists_the_constant_parameter_claim_remains(tmp_path: Path) -> None:
+    """actuator_family at +-30 % actuator gain: no V_p common to the box (a gain varying in time can resonate the
+    stiff loop), so the certificate is not certified (exit 1), but the claim for constant parameters holds, and
+    it re-checks at random points of the box from the spec's formulas written out here."""
+    text = (SPECS / "actuator_family.yaml").read_text().replace("range: [0.85, 1.15]", "range: [0.7, 1.3]")
+    spec = tmp_path / "wide.yaml"
+    spec.write_text(text)
+    cert = run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate
+    assert cert.verdict == "not-certified"
+    claim = cert.constant_parameters
+    assert claim is not None and claim.parameters == ["b", "c"] and claim.box == {"b": [0.7, 1.3], "c": [0.0, 0.4]}
+    rng = np.random.default_rng(5)
+    P0 = [np.asarray(P) for P in claim.P0]
+    for _ in range(30):
+        b, c = 0.7 + 0.6 * rng.random(), 0.4 * rng.random()
+        As = [np.array([[0.0, 1.0], [-9 * b, -c - 0.6 * b]]), np.array([[0.0, 1.0], [-b, -c - 0.6 * b]])]
+        Ps = [P0[p] + b * np.asarray(claim.P["b"][p]) + c * np.asarray(claim.P["c"][p]) for p in range(2)]
+        a = min(float(sla.eigh(-(A.T @ P + P @ A), P, eigvals_only=True)[0]) for A, P in zip(As, Ps, strict=True))
+        chi = max(float(sla.eigh(Ps[q], Ps[p], eigvals_only=True)[-1]) for p, q in ((0, 1), (1, 0)))
+        assert a >= claim.a * (1 - TOL) and chi <= claim.chi * (1 + TOL), (b, c, a, chi)

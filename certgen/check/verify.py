@@ -751,6 +751,48 @@ class _Checker:
             self.add("regional certificate has a region block", "global", "failed", "none", "region is null")
 
 
+    def constant_parameters(self) -> None:
+        """The family's claim for constant parameters: its matrices re-verified at the spec's box
+        (certgen.bounds.family_pdl.verify_pdl, floating point) give at least the stored rate, at most the stored
+        gain, and a bound no larger than the stored one; the box is the spec's."""
+        from certgen.bounds.family_pdl import affine_family, verify_pdl
+
+        cp = self.cert.constant_parameters
+        if cp is None:
+            return
+        where = "constant parameters"
+        fam = self.loaded.family
+        if fam is None:
+            self.add("constant-parameter claim: the spec declares a family", where, "failed", "none",
+                     "the spec has no parameter ranges")
+            return
+        box_ok = cp.box == {k: list(v) for k, v in fam.box.items()} and sorted(cp.parameters) == sorted(fam.box)
+        self.add("constant-parameter claim: its box is the spec's", where, "proved" if box_ok else "failed", "exact",
+                 f"certificate {cp.box}, spec {dict(fam.box)}")
+        aff = affine_family(self.loaded)
+        if isinstance(aff, str) or list(aff.names) != cp.parameters or aff.states != cp.states:
+            self.add("constant-parameter claim: the spec's family is affine on the stored coordinates", where,
+                     "failed", "none", aff if isinstance(aff, str) else f"parameters {aff.names}, states {aff.states}")
+            return
+        try:
+            P0 = [np.asarray(P, dtype=float) for P in cp.P0]
+            Pi = [[np.asarray(cp.P[k][p], dtype=float) for k in cp.parameters] for p in range(len(P0))]
+            res = verify_pdl(aff, P0, Pi)
+        except (KeyError, IndexError, ValueError, np.linalg.LinAlgError) as exc:
+            self.add("constant-parameter claim: matrices", where, "failed", "float", f"malformed: {exc}")
+            return
+        if res is None:
+            self.add("constant-parameter claim: V_p(theta) > 0 and a positive rate at every vertex", where, "failed",
+                     "float", "a P_p(theta) is not positive definite at a vertex, or no rate is left")
+            return
+        ok = res.a >= cp.a * (1 - 1e-12) and res.chi <= cp.chi * (1 + 1e-12) and res.tau_a_bound <= cp.tau_a_bound * (
+            1 + 1e-12)
+        self.add("constant-parameter claim: rate, jump gain and bound recomputed at the box's vertices", where,
+                 "passed" if ok else "failed", "float",
+                 f"a {res.a:.12g} (claimed {cp.a:.12g}), chi {res.chi:.12g} (claimed {cp.chi:.12g}), bound "
+                 f"{res.tau_a_bound:.12g} (claimed {cp.tau_a_bound:.12g})")
+
+
 def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> Verification:
     """Every claim of ``cert`` re-checked against the spec's numbers (module docstring)."""
     chk = _Checker(cert, loaded, model)
@@ -759,6 +801,7 @@ def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> V
         chk.cascade()
         chk.n0_claim()
         chk.gain_cap()
+        chk.constant_parameters()
     else:
         chk.sampled()
         chk.fixed_rate()

@@ -21,7 +21,6 @@ from certgen.pipeline.options import Options
 from certgen.spec.load import LoadedSpec, load_spec
 
 if TYPE_CHECKING:
-    from certgen.bounds.family_pdl import AffineFamily
     from certgen.simulate.engine import SimResult
 
 
@@ -121,9 +120,7 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
             cert = cert.model_copy(update={"parameters": {n: float(p.value)
                                                           for n, p in loaded.spec.parameters.items()}})
         if loaded.family is not None:
-            cert = _robust(cert, loaded, model)
-            if options.compare:
-                cert = _with_pdl(cert, loaded)
+            cert = _with_pdl(_robust(cert, loaded, model), loaded, options.compare)
         return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
@@ -164,88 +161,41 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
     return cert.model_copy(update=upd)
 
 
-def affine_family(loaded: LoadedSpec) -> AffineFamily | str:
-    """The unforced stacked cascade (x, e) of a family as A_p(theta) = A_p0 + sum_i theta_i A_pi with its jump
-    maps (certgen.bounds.family_pdl), or why it is not of that form; on x alone when e never acts on x (B = 0
-    and block-diagonal jumps). The matrices come from the spec validated
-    at the box's lower corner and one step along each axis; affinity is then checked at every vertex (a
-    multi-affine map equal to an affine one at the vertices is that affine map, so this is exact up to rounding).
-    """
-    import itertools
-
-    import numpy as np
-
-    from certgen.bounds import dwell
-    from certgen.bounds.family_pdl import AffineFamily
-    from certgen.spec.load import spec_at
-
-    fam = loaded.family
-    assert fam is not None
-    if any("interval" in how for how in fam.methods.values()):
-        return "an entry is not multi-affine in the parameters (enclosed by intervals)"
-    names = tuple(sorted(fam.box))
-    box = tuple(fam.box[n] for n in names)
-    nominal = {n: float(p.value) for n, p in (loaded.spec.parameters or {}).items()}
-
-    def stack(theta: tuple[float, ...]) -> tuple[list[Any], dict[tuple[int, int], Any]] | None:
-        at = build_model(spec_at(loaded, {**nominal, **dict(zip(names, theta, strict=True))}).spec)
-        st = dwell.cascade_stack(at)
-        if st is None:
-            return None
-        n = at.modes[0].A.shape[0]
-        if all(not np.any(m.B) for m in at.modes) and all(not np.any(J[n:, :n]) and not np.any(J[:n, n:])
-                                                          for J in st[1].values()):
-            # e never acts on x (plain modes: certgen's added stage, whose rate follows the matrices' norms and
-            # so is not affine in the parameters): the family on x alone
-            return [A[:n, :n] for A in st[0]], {k: J[:n, :n] for k, J in st[1].items()}
-        return st[0], st[1]
-
-    lo = tuple(b[0] for b in box)
-    base = stack(lo)
-    if base is None:
-        return "one mode or a nonlinear mode (no switched linear family)"
-    As_lo, Js = base
-    Ai: list[list[Any]] = [[] for _ in As_lo]
-    for i, (a, b) in enumerate(box):
-        step = stack(tuple(b if j == i else v for j, v in enumerate(lo)))
-        assert step is not None
-        for p, (A1, A0) in enumerate(zip(step[0], As_lo, strict=True)):
-            Ai[p].append((A1 - A0) / (b - a))
-    A0s = tuple(A - sum((t * D for t, D in zip(lo, Ai[p], strict=True)), np.zeros_like(A))
-                for p, A in enumerate(As_lo))
-    out = AffineFamily(names, box, A0s, tuple(tuple(r) for r in Ai), dwell._as_systems(As_lo, Js)[1])
-    for corner in itertools.product(*box):
-        got = stack(corner)
-        assert got is not None
-        for p, A in enumerate(got[0]):
-            if not np.allclose(A, out.A(p, corner), rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(A).max()))):
-                return "a matrix is not affine in the parameters (a product of ranged parameters)"
-    return out
-
-
-def _with_pdl(cert: Certificate, loaded: LoadedSpec) -> Certificate:
-    """The comparison bound with a parameter-dependent V_p(theta) (constant parameters), in ``bounds``."""
-    from certgen.bounds.family_pdl import pdl_bound
-    from certgen.certificate import BoundEntry
+def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certificate:
+    """The family's claim for constant parameters (``constant_parameters``, a sentence in ``guarantee``) and, with
+    the comparisons, its entry in ``bounds``."""
+    from certgen.bounds.family_pdl import affine_family, pdl_bound
+    from certgen.certificate import BoundEntry, ConstantParameterClaim
 
     what = ("robust over the box with a parameter-dependent V_p(theta) = v'(P_p0 + sum_i theta_i P_pi)v on the "
             "unforced (x, e), or on x when e does not act on x, for CONSTANT parameters only (multi-convexity; "
             "docs/derivations.md §11)")
     fam = affine_family(loaded)
-    if isinstance(fam, str):
-        entry = BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
-                           detail=f"not computed: {fam}")
-    else:
-        res = pdl_bound(fam)
+    res = None if isinstance(fam, str) else pdl_bound(fam)
+    upd: dict[str, Any] = {}
+    if compare:
         entry = (BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
+                            detail=f"not computed: {fam}") if isinstance(fam, str) else
+                 BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
                             detail="no (a, chi) pair verified") if res is None else
-                 BoundEntry(objective="min-bound", construction=what, tau_a_bound=res.tau_a_bound,
-                            status="passed",
+                 BoundEntry(objective="min-bound", construction=what, tau_a_bound=res.tau_a_bound, status="passed",
                             detail=(f"a = {res.a:.6g}, chi = {res.chi:.6g}, verified in floating point at the "
-                                    f"{2 ** len(fam.names)} vertices with curvature slack {res.curvature_slack:.2g}; "
-                                    "the certificate's common V_p also covers parameters varying in time; "
-                                    f"{res.solves} SDP solves")))
-    return cert.model_copy(update={"bounds": [*cert.bounds, entry]})
+                                    f"{2 ** len(res.Pi[0])} vertices; the certificate's common V_p also covers "
+                                    f"parameters varying in time; {res.solves} SDP solves")))
+        upd["bounds"] = [*cert.bounds, entry]
+    if res is not None and not isinstance(fam, str):
+        upd["constant_parameters"] = ConstantParameterClaim(
+            states=fam.states, parameters=list(fam.names),
+            box={k: list(v) for k, v in zip(fam.names, fam.box, strict=True)}, tau_a_bound=res.tau_a_bound,
+            a=res.a, chi=res.chi, P0=[P.tolist() for P in res.P0],
+            P={k: [row[i].tolist() for row in res.Pi] for i, k in enumerate(fam.names)},
+            curvature_charge=res.curvature_slack)
+        box = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in zip(fam.names, fam.box, strict=True))
+        upd["guarantee"] = ((cert.guarantee + "; and " if cert.guarantee else "")
+                            + f"for constant parameters ({box}), with a V_p that depends on them, every switching "
+                            f"signal with average dwell time tau_a > {res.tau_a_bound:.4g} (for every N0) makes the "
+                            f"unforced system on {fam.states} GUES (docs/derivations.md §11)")
+    return cert.model_copy(update=upd)
 
 
 def analyze(path: str | Path, options: Options | None = None) -> Certificate:

@@ -108,6 +108,11 @@ def print_summary(cert: Certificate) -> None:
     if cert.mode_dependent_adt:
         con.print("mode-dependent ADT (unforced cascade, N_p(s, t) <= N0 + T_p(s, t) / tau_p, switches out of p): "
                   + ", ".join(f"tau_{k} > {_f(v)}" for k, v in cert.mode_dependent_adt.items()))
+    if cert.constant_parameters is not None:
+        cp = cert.constant_parameters
+        con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
+                  f"{cp.states}): tau_a > {_f(cp.tau_a_bound)} (a = {_f(cp.a)}, chi = {_f(cp.chi)}; "
+                  "docs/derivations.md §11)")
     if cert.sampling is not None:
         s = cert.sampling
         filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]
