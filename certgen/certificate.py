@@ -255,6 +255,19 @@ class ThresholdDesign(_Frozen):
     fastest_rate: float | None = Field(None, description="max on a one-mode loop: the rate of the floored design")
 
 
+class EventRuleMdt(_Frozen):
+    """A minimum dwell time of the certificate's event rule, unchanged, with a clock-dependent V
+    (docs/derivations.md §8, "Minimum dwell time of the event rule"; certgen.bounds.sampled_mdt)."""
+
+    T: float = Field(description="every switching signal whose dwells are all >= T makes the loop GES (with N0 = "
+                     "1, every ADT signal with tau_a >= T is one)")
+    rate: float = Field(description="verified decay rate of S = v'X_p(tau)v + eta_o + eta_c")
+    X: list[list[Rows]] = Field(description="per mode, the node matrices on v = (x, e) at tau = k T / K, k = 0..K "
+                                "(piecewise linear in the time tau since the last switch, X_p(T) beyond)")
+    status: Literal["passed"] = Field("passed", description="floating-point verification at the nodes, the "
+                                      "segments' ends and the vertex maps")
+
+
 class Sampling(_Frozen):
     model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
 
@@ -281,6 +294,8 @@ class Sampling(_Frozen):
                                       "equal dwells makes the event rule's own sampled loop grow (simulated, "
                                       "evidence; linear modes, with the comparisons): the lower end of its bracket")
     event_lower_note: str = Field("", description="how event_lower was searched, or why not")
+    mdt: EventRuleMdt | None = Field(None, description="with the comparisons, global certificates with two modes "
+                                     "or more: the event rule's certified minimum dwell time (a claim of its own)")
 
 
 class BoundEntry(_Frozen):

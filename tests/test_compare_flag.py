@@ -41,5 +41,7 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     # and the event rule's own-loop lower bound
     assert bare["sampling"].pop("event_lower") is None and bare["sampling"].pop("event_lower_note") == ""
     assert full["sampling"].pop("event_lower") is not None and full["sampling"].pop("event_lower_note")
+    # and the event rule's minimum dwell time (a certificate of its own, with the comparisons)
+    assert bare["sampling"].pop("mdt") is None and full["sampling"].pop("mdt")["T"] > 0
     for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
         assert full[key] == bare[key], key

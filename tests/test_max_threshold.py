@@ -25,7 +25,7 @@ from certgen.model.core import build_model
 from certgen.pipeline import Options
 from certgen.pipeline.api import run_analysis
 from certgen.simulate.engine import event_scenario
-from certgen.spec.load import load_data
+from certgen.spec.load import load_data, load_spec
 from certgen.spec.schema import BOUND_FACTOR
 from tests.helpers import SPECS
 
@@ -256,3 +256,111 @@ def test_the_event_rules_own_destabilising_dwell_is_below_its_bound_and_recomput
     assert tau < d["tau_a_bound"]
     assert max(_independent_growth(LINEAR, d, tau, a) for a in (0.3, 1.9)) > 1.0
     assert _independent_growth(LINEAR, d, 1.01 * d["tau_a_bound"], 0.3, cycles=1) < 1.0
+
+
+def _s_at_switches(spec: Path, cert: dict[str, Any], dwell: float, ang: float, switches: int,
+                   dt: float = 1e-3) -> list[float]:
+    """S = (x, e)'X_p(tau)(x, e) + eta_o + eta_c (e = z - x, tau the time since the last switch) just after each
+    switch and at the end, for switching through the modes with every dwell ``dwell``: the same written-out RK4
+    loop as :func:`_independent_growth`, with the certificate's node matrices interpolated here."""
+    import numpy as np
+
+    doc = YAML(typ="safe").load(spec.read_text(encoding="utf-8"))
+    mdt = cert["sampling"]["mdt"]
+    nodes = [[np.array(M) for M in Xp] for Xp in mdt["X"]]
+    K, T = len(nodes[0]) - 1, mdt["T"]
+    mats = []
+    for m, f in zip(doc["modes"], cert["sampling"]["modes"], strict=True):
+        A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
+        mats.append((A, B, C, np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float),
+                     f))
+    n = mats[0][0].shape[0]
+
+    def S(p: int, tau: float, s: Any) -> float:
+        u = min(tau / T, 1.0) * K
+        k = min(int(u), K - 1)
+        X = nodes[p][k] + (u - k) * (nodes[p][k + 1] - nodes[p][k])
+        v = np.concatenate([s[:n], s[n:2 * n] - s[:n]])
+        return float(v @ X @ v + s[2 * n] + s[2 * n + 1])
+
+    s = np.concatenate([[math.cos(ang), math.sin(ang)], np.zeros(n), [1.0, 1.0]])
+    steps = int(round(dwell / dt))
+    out = []
+    for k in range(switches):
+        p = k % len(mats)
+        mode = mats[p]
+        C, f = mode[2], mode[5]
+        yd, zd = C @ s[:n], s[n:2 * n].copy()  # a switch resamples both channels
+        out.append(S(p, 0.0, s))
+        for _ in range(steps):
+            k1 = _rhs(s, mode, yd, zd)
+            k2 = _rhs(s + dt / 2 * k1, mode, yd, zd)
+            k3 = _rhs(s + dt / 2 * k2, mode, yd, zd)
+            k4 = _rhs(s + dt * k3, mode, yd, zd)
+            s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if np.linalg.norm(C @ s[:n] - yd) >= f["mu_o"] * math.sqrt(max(s[2 * n], 0.0)):
+                yd = C @ s[:n]
+            if np.linalg.norm(s[n:2 * n] - zd) >= f["mu_c"] * math.sqrt(max(s[2 * n + 1], 0.0)):
+                zd = s[n:2 * n].copy()
+        out.append(S(p, dwell, s))
+    return out
+
+
+def test_the_event_rules_minimum_dwell_time_holds_along_an_independent_simulation(pair):
+    """sampling.mdt (certgen.bounds.sampled_mdt): below both rules' N0-uniform ADT bounds, above the default
+    rule's own destabilising dwell (sampling.event_lower: a certified MDT above it would be refuted), and along
+    the written-out RK4 loop with every dwell 1.02 T the clock-dependent S never grows from one switch to the next
+    (events tested every 1 ms, so a step may overshoot the flow set: 1e-6 relative allowed)."""
+    d, floored = pair
+    for cert in (d, floored):
+        mdt = cert["sampling"]["mdt"]
+        assert mdt is not None and 0 < mdt["T"] < cert["tau_a_bound"] and mdt["rate"] > 0
+    assert d["sampling"]["event_lower"] < d["sampling"]["mdt"]["T"]
+    # the bracket of the min-bound objective's rule against the unsampled loop's destabilising dwell (evidence):
+    # within the issue's 1.5 (docs/derivations.md §5)
+    assert floored["sampling"]["mdt"]["T"] <= 1.5 * floored["tau_a_periodic_lower"]
+    for cert in (d, floored):
+        T = cert["sampling"]["mdt"]["T"]
+        for ang in (0.3, 1.9):
+            seq = _s_at_switches(LINEAR, cert, 1.02 * T, ang, 6)
+            assert all(b <= a * (1 + 1e-6) for a, b in zip(seq, seq[1:], strict=False)), seq
+            assert seq[-1] < seq[0]
+
+
+def test_a_short_run_is_no_evidence_of_a_destabilising_dwell() -> None:
+    """event_lower runs at least EVENT_LOWER_TIMESCALES of the loop's slowest time constants: on the double
+    integrator (dwells of 4e-4 s against time constants of 1.3 s) 16 cycles grew |(x, z)| by 0.3 % at every dwell
+    up to the bound, which was reported as evidence; over 3.2 s the same switching halves it, and the scan now
+    says it did not search those dwells instead of reporting one."""
+    from certgen.simulate import engine
+
+    an = run_analysis(load_spec(SPECS / "sampled_double_integrator.yaml"), Options(points=500, compare=False))
+    cert, bound = an.certificate, an.certificate.tau_a_bound
+    assert bound is not None
+    short = max(engine._cycle_growth(an.loaded, cert, an.model, 4e-4, a, 8) for a in engine.EVENT_LOWER_STARTS)
+    long = max(engine._cycle_growth(an.loaded, cert, an.model, 4e-4, a, 2000) for a in engine.EVENT_LOWER_STARTS)
+    assert short > 1.0 > long
+    found, how = engine.event_lower_bound(an.loaded, cert, an.model, 0.5 * bound, bound)
+    assert found is None and "not searched" in how
+
+
+def test_the_minimum_dwell_times_verification_refuses_broken_matrices(pair):
+    """verify_sampled_mdt recomputes the stored claim (as certgen verify does) and refuses node matrices that break
+    the switch condition X_p(T) >= X_q(0), or a dwell shorter than the one the matrices were found for."""
+    import numpy as np
+
+    from certgen.bounds.sampled_mdt import RuleFilters, verify_sampled_mdt
+
+    d, _ = pair
+    model = build_model(load_spec(LINEAR).spec)
+    filt = [RuleFilters(*(m[k] for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c")))
+            for m in d["sampling"]["modes"]]
+    mdt = d["sampling"]["mdt"]
+    X = [[np.array(M) for M in Xp] for Xp in mdt["X"]]
+    ok = verify_sampled_mdt(model, filt, mdt["T"], X)
+    assert ok is not None and ok.rate == pytest.approx(mdt["rate"], rel=1e-12)
+    broken = [list(Xp) for Xp in X]
+    broken[1][0] = 2 * X[0][-1]  # X_1(0) above X_0(T): a switch 0 -> 1 would raise S
+    assert verify_sampled_mdt(model, filt, mdt["T"], broken) is None
+    # on a shorter dwell the same nodes change faster: the growth they allowed is then too fast somewhere
+    assert verify_sampled_mdt(model, filt, 0.2 * mdt["T"], X) is None

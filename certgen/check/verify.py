@@ -751,6 +751,34 @@ class _Checker:
             self.add("regional certificate has a region block", "global", "failed", "none", "region is null")
 
 
+    def event_rule_mdt(self) -> None:
+        """The event rule's minimum dwell time: its node matrices re-verified with the certificate's filters
+        (certgen.bounds.sampled_mdt.verify_sampled_mdt, floating point) give a positive rate at least the stored
+        one."""
+        from certgen.bounds.sampled_mdt import RuleFilters, verify_sampled_mdt
+
+        smp = self.cert.sampling
+        if smp is None or smp.mdt is None:
+            return
+        where = "event rule, minimum dwell time"
+        try:
+            by = {m.name: m for m in smp.modes}
+            filt = [RuleFilters(by[sm.name].beta_o, by[sm.name].rho_o, by[sm.name].gamma_o, by[sm.name].mu_o,
+                                by[sm.name].beta_c, by[sm.name].rho_c, by[sm.name].gamma_c, by[sm.name].mu_c)
+                    for sm in self.model.sampled]
+            X = [[np.asarray(M, dtype=float) for M in Xp] for Xp in smp.mdt.X]
+            if len(X) != len(filt) or len({len(Xp) for Xp in X}) != 1:
+                raise ValueError("one list of node matrices per mode, all of the same length")
+            res = verify_sampled_mdt(self.model, filt, smp.mdt.T, X)
+        except (KeyError, ValueError, np.linalg.LinAlgError) as exc:
+            self.add("minimum dwell time: matrices", where, "failed", "float", f"malformed: {exc}")
+            return
+        ok = res is not None and res.rate >= smp.mdt.rate * (1 - 1e-12)
+        self.add(f"minimum dwell time T = {smp.mdt.T:.6g}: X_p(tau) > 0, X_p(T) >= X_q(0) and S' <= -rate S at every "
+                 "node, segment end and vertex map", where, "passed" if ok else "failed", "float",
+                 "a condition fails or no rate is left" if res is None else
+                 f"rate {res.rate:.12g} (claimed {smp.mdt.rate:.12g})")
+
     def constant_parameters(self) -> None:
         """The family's claim for constant parameters: its matrices re-verified at the spec's box
         (certgen.bounds.family_pdl.verify_pdl, floating point) give at least the stored rate, at most the stored
@@ -805,6 +833,7 @@ def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> V
     else:
         chk.sampled()
         chk.fixed_rate()
+        chk.event_rule_mdt()
     return Verification(tuple(chk.out))
 
 

@@ -475,6 +475,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                    f"tau_a > {tau_bound:.4g} (for every N0) makes the closed loop globally asymptotically stable "
                    "(Theorem 2: stability, not ISS; no minimum inter-event time is guaranteed)"
                    + (", on the declared region only" if region_cert is not None else "")
+                   + _mdt_clause(communication.get("mdt"), float(spec.dwell.N0))
                    + (_rule_clause(rules[0]) if rules else "")),
         bounds=bounds, tau_a_periodic_lower=lower))
 
@@ -517,6 +518,8 @@ def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model,
 
 def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
                             lower_start: float | None) -> dict[str, object]:
+    """The event rule's standard scenario, its own-loop lower bound (both simulated) and its minimum dwell time
+    (certgen.bounds.sampled_mdt, a certificate), all of which read only the draft certificate's rule."""
     from certgen.simulate.engine import SimulationError, event_lower_bound, event_scenario
 
     out: dict[str, object] = {}
@@ -529,9 +532,30 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
     if lower_start is not None and bound is not None and bound > lower_start:
         with np.errstate(all="ignore"):
             out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, model, lower_start, bound)
+    smp = cert.sampling
+    if bound is not None and bound > 0 and smp is not None and not cert.regional and len(model.sampled) > 1:
+        from certgen.bounds.sampled_mdt import RuleFilters, sampled_mdt
+        from certgen.certificate import EventRuleMdt
+
+        filt = [RuleFilters(m.beta_o, m.rho_o, m.gamma_o, m.mu_o, m.beta_c, m.rho_c, m.gamma_c, m.mu_c)
+                for m in smp.modes]
+        res = sampled_mdt(model, filt, bound, smp.lambda_ * smp.c0)
+        if res is not None:
+            out["mdt"] = EventRuleMdt(T=res.T, rate=res.rate, X=[[M.tolist() for M in Xp] for Xp in res.X])
     return out
 
 
+
+
+def _mdt_clause(mdt: object, n0: float) -> str:
+    """The guarantee's clause for the event rule's minimum dwell time (``sampling.mdt``), when there is one."""
+    from certgen.certificate import EventRuleMdt
+
+    if not isinstance(mdt, EventRuleMdt):
+        return ""
+    who = ("every switching signal of the spec's class (N0 = 1) with tau_a" if n0 == 1 else
+           "every switching signal whose dwells are all")
+    return f"; {who} >= {mdt.T:.4g} already does (the same rule, minimum dwell time: no jump gain)"
 
 
 def _rule_clause(r: FixedRateRule) -> str:

@@ -113,6 +113,10 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
                   f"{cp.states}): tau_a > {_f(cp.tau_a_bound)} (a = {_f(cp.a)}, chi = {_f(cp.chi)}; "
                   "docs/derivations.md §11)")
+    if cert.sampling is not None and cert.sampling.mdt is not None:
+        con.print(f"event rule, minimum dwell time: every switching signal whose dwells are all >= "
+                  f"{_f(cert.sampling.mdt.T)} keeps the loop GES (clock-dependent V, decay rate "
+                  f"{_f(cert.sampling.mdt.rate)}; with N0 = 1 an ADT claim; docs/derivations.md §8)")
     if cert.sampling is not None:
         s = cert.sampling
         filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]

@@ -1045,13 +1045,21 @@ EVENT_LOWER_STARTS: tuple[float, ...] = (0.3, 1.9)
 EVENT_LOWER_CYCLES = 8
 EVENT_LOWER_STEP = 1.05
 EVENT_LOWER_STABLE_RUN = 4
+#: a run must last this many of the loop's slowest time constants (1 / the slowest decay rate of the modes'
+#: continuous closed loops): over a window much shorter than that, |(x, z)| of a stable loop can still grow (the
+#: norm is not a Lyapunov function), and 16 cycles of the double integrator's 4e-4 s dwells (6 ms) showed such
+#: "growth" at every dwell up to its bound, where 3 s of the same switching decay by half
+EVENT_LOWER_TIMESCALES = 10.0
+#: dwells that would need more switches than this to cover EVENT_LOWER_TIMESCALES are not searched
+EVENT_LOWER_MAX_SWITCHES = 2000
 
 
-def _cycle_growth(loaded: LoadedSpec, cert: Certificate, model: Model, tau: float, ang: float) -> float:
+def _cycle_growth(loaded: LoadedSpec, cert: Certificate, model: Model, tau: float, ang: float,
+                  cycles: int = EVENT_LOWER_CYCLES) -> float:
     """|(x, z)| at the end of the run over |(x, z)| at its middle: cyclic switching through the modes with every
-    dwell tau, 2 EVENT_LOWER_CYCLES cycles from x0 = (cos ang, sin ang, 0, ...), z0 = 0."""
+    dwell tau, 2 ``cycles`` cycles from x0 = (cos ang, sin ang, 0, ...), z0 = 0."""
     m = len(model.modes)
-    k = 2 * EVENT_LOWER_CYCLES * m
+    k = 2 * cycles * m
     log = SwitchLog(tuple(tau * i for i in range(1, k)), tuple(str(i % m) for i in range(1, k)), "0", "<cycle>")
     x0 = [0.0] * model.n_c
     x0[0] = math.cos(ang)
@@ -1080,11 +1088,21 @@ def event_lower_bound(loaded: LoadedSpec, cert: Certificate, model: Model, start
     """
     if len(model.modes) < 2 or any(sm.nonlinear for sm in model.sampled):
         return None, "not searched: needs two modes or more, all linear (the loop is then homogeneous)"
-    found, stable, tau, tried = None, 0, start, 0
+    m = len(model.modes)
+    slow = min(-float(np.max(np.linalg.eigvals(np.block([[sm.A, -sm.B @ sm.K],
+                                                            [sm.L @ sm.C, sm.A - sm.L @ sm.C - sm.B @ sm.K]])).real))
+               for sm in model.sampled)
+    horizon = EVENT_LOWER_TIMESCALES / slow if slow > 0 else math.inf
+    found, stable, tau, tried, skipped = None, 0, start, 0, 0
     while tau <= stop and stable < EVENT_LOWER_STABLE_RUN:
+        cycles = max(EVENT_LOWER_CYCLES, math.ceil(horizon / (2 * m * tau))) if math.isfinite(horizon) else 0
+        if not cycles or 2 * cycles * m > EVENT_LOWER_MAX_SWITCHES:
+            skipped += 1
+            tau *= EVENT_LOWER_STEP
+            continue
         tried += 1
         try:
-            grows = any(_cycle_growth(loaded, cert, model, tau, a) > 1.0 for a in EVENT_LOWER_STARTS)
+            grows = any(_cycle_growth(loaded, cert, model, tau, a, cycles) > 1.0 for a in EVENT_LOWER_STARTS)
         except SimulationError:
             grows = False  # an aborted run (event burst) is no evidence of instability
         if grows:
@@ -1093,6 +1111,10 @@ def event_lower_bound(loaded: LoadedSpec, cert: Certificate, model: Model, start
             stable += 1
         tau *= EVENT_LOWER_STEP
     how = (f"simulated on the event rule's own sampled loop: cyclic switching with equal dwells on a grid of ratio "
-           f"{EVENT_LOWER_STEP:g} from {start:.4g} s ({tried} dwells, {len(EVENT_LOWER_STARTS)} starts, "
-           f"{2 * EVENT_LOWER_CYCLES} cycles each, growth over the second half); evidence, not a certificate")
+           f"{EVENT_LOWER_STEP:g} from {start:.4g} s ({tried} dwells, {len(EVENT_LOWER_STARTS)} starts, at least "
+           f"{2 * EVENT_LOWER_CYCLES} cycles and {EVENT_LOWER_TIMESCALES:g} of the loop's slowest time constants "
+           f"({horizon:.3g} s) each, growth over the second half); evidence, not a certificate")
+    if skipped:
+        how += (f"; {skipped} dwells not searched: covering {horizon:.3g} s would take more than "
+                f"{EVENT_LOWER_MAX_SWITCHES} switches")
     return found, how
