@@ -203,6 +203,26 @@ def _rhs(s: Any, mode: tuple[Any, ...], yd: Any, zd: Any) -> Any:
                             -f["beta_c"] * ec + f["rho_c"] * zz @ zz / 4 + f["gamma_c"] * (zz - zd) @ (zz - zd)]])
 
 
+def _rk4_dwell(s: Any, mode: tuple[Any, ...], yd: Any, zd: Any, steps: int, dt: float) -> Any:
+    """``steps`` classical RK4 steps of one mode on (x, z, eta_o, eta_c), the held values updated when the event
+    rule fires (tested after every step)."""
+    import numpy as np
+
+    C, f = mode[2], mode[5]
+    n = mode[0].shape[0]
+    for _ in range(steps):
+        k1 = _rhs(s, mode, yd, zd)
+        k2 = _rhs(s + dt / 2 * k1, mode, yd, zd)
+        k3 = _rhs(s + dt / 2 * k2, mode, yd, zd)
+        k4 = _rhs(s + dt * k3, mode, yd, zd)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if np.linalg.norm(C @ s[:n] - yd) >= f["mu_o"] * math.sqrt(max(s[2 * n], 0.0)):
+            yd = C @ s[:n]
+        if np.linalg.norm(s[n:2 * n] - zd) >= f["mu_c"] * math.sqrt(max(s[2 * n + 1], 0.0)):
+            zd = s[n:2 * n].copy()
+    return s
+
+
 def _independent_growth(spec: Path, cert: dict[str, Any], tau: float, ang: float, cycles: int = 8,
                         dt: float = 1e-3) -> float:
     """|(x, z)| at the end over its value at the middle of 2 x cycles cycles of switching with every dwell tau,
@@ -227,19 +247,7 @@ def _independent_growth(spec: Path, cert: dict[str, Any], tau: float, ang: float
         C, f = mats[k % len(mats)][2], mats[k % len(mats)][5]
         yd, zd = C @ x, z.copy()  # a switch resamples both channels
 
-        s = np.concatenate([x, z, eta])
-        for _ in range(steps):
-            mode = mats[k % len(mats)]
-            k1 = _rhs(s, mode, yd, zd)
-            k2 = _rhs(s + dt / 2 * k1, mode, yd, zd)
-            k3 = _rhs(s + dt / 2 * k2, mode, yd, zd)
-            k4 = _rhs(s + dt * k3, mode, yd, zd)
-            s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            xx, zz = s[:n], s[n:2 * n]
-            if np.linalg.norm(C @ xx - yd) >= f["mu_o"] * math.sqrt(max(s[2 * n], 0.0)):
-                yd = C @ xx
-            if np.linalg.norm(zz - zd) >= f["mu_c"] * math.sqrt(max(s[2 * n + 1], 0.0)):
-                zd = zz.copy()
+        s = _rk4_dwell(np.concatenate([x, z, eta]), mats[k % len(mats)], yd, zd, steps, dt)
         x, z, eta = s[:n], s[n:2 * n], s[2 * n:]
         norms.append(float(np.linalg.norm(np.concatenate([x, z]))))
     return norms[-1] / norms[len(norms) // 2 - 1]
@@ -292,16 +300,7 @@ def _s_at_switches(spec: Path, cert: dict[str, Any], dwell: float, ang: float, s
         C, f = mode[2], mode[5]
         yd, zd = C @ s[:n], s[n:2 * n].copy()  # a switch resamples both channels
         out.append(S(p, 0.0, s))
-        for _ in range(steps):
-            k1 = _rhs(s, mode, yd, zd)
-            k2 = _rhs(s + dt / 2 * k1, mode, yd, zd)
-            k3 = _rhs(s + dt / 2 * k2, mode, yd, zd)
-            k4 = _rhs(s + dt * k3, mode, yd, zd)
-            s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if np.linalg.norm(C @ s[:n] - yd) >= f["mu_o"] * math.sqrt(max(s[2 * n], 0.0)):
-                yd = C @ s[:n]
-            if np.linalg.norm(s[n:2 * n] - zd) >= f["mu_c"] * math.sqrt(max(s[2 * n + 1], 0.0)):
-                zd = s[n:2 * n].copy()
+        s = _rk4_dwell(s, mode, yd, zd, steps, dt)
         out.append(S(p, dwell, s))
     return out
 
@@ -349,12 +348,12 @@ def test_the_minimum_dwell_times_verification_refuses_broken_matrices(pair):
     the switch condition X_p(T) >= X_q(0), or a dwell shorter than the one the matrices were found for."""
     import numpy as np
 
-    from certgen.bounds.sampled_mdt import RuleFilters, verify_sampled_mdt
+    from certgen.bounds.sampled_mdt import verify_sampled_mdt
+    from certgen.certificate import SamplingMode
 
     d, _ = pair
     model = build_model(load_spec(LINEAR).spec)
-    filt = [RuleFilters(*(m[k] for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c")))
-            for m in d["sampling"]["modes"]]
+    filt = [SamplingMode(**m) for m in d["sampling"]["modes"]]
     mdt = d["sampling"]["mdt"]
     X = [[np.array(M) for M in Xp] for Xp in mdt["X"]]
     ok = verify_sampled_mdt(model, filt, mdt["T"], X)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from certgen.certificate import SamplingMode
 from certgen.model.core import Model
 from certgen.numeric import Array
 
@@ -38,20 +39,6 @@ STEPS = 8  # bisection steps on ln T over [LOW * hi, hi]: about 1 % resolution
 LOW = 0.2
 RATE = 1e-3  # the decay rate imposed, relative to the certificate's flow rate
 SWITCH_MARGIN = 1e-6  # X_p(T) - X_q(0) >= SWITCH_MARGIN * I in the LMI, so that its rounding cannot break it
-
-
-@dataclass(frozen=True)
-class RuleFilters:
-    """One mode's event-rule filters (the certificate's ``sampling.modes``)."""
-
-    beta_o: float
-    rho_o: float
-    gamma_o: float
-    mu_o: float
-    beta_c: float
-    rho_c: float
-    gamma_c: float
-    mu_c: float
 
 
 @dataclass(frozen=True)
@@ -76,7 +63,7 @@ class SampledMdt:
     solves: int
 
 
-def _pieces(model: Model, filters: Sequence[RuleFilters]) -> list[tuple[Array, Array, Array, list[Array]]]:
+def _pieces(model: Model, filters: Sequence[SamplingMode]) -> list[tuple[Array, Array, Array, list[Array]]]:
     """Per mode: XE (v -> (x, e)), the eta form (eta at its flow-set minimum), eta' as a form, and the
     (x, e)' maps at every vertex, all on v = (x, e, d_y, d_z)."""
     from certgen.design.min_bound_sampled import _output_form, _selectors, _vertex_maps
@@ -95,11 +82,12 @@ def _pieces(model: Model, filters: Sequence[RuleFilters]) -> list[tuple[Array, A
     return out
 
 
-def sampled_mdt(model: Model, filters: Sequence[RuleFilters], hi: float, flow_rate: float,
+def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_rate: float,
                 nodes: int = NODES, steps: int = STEPS) -> SampledMdt | None:
     """The smallest T found in [LOW hi, hi] (``hi``: the certificate's ADT bound; doubled twice if infeasible),
-    verified by :func:`verify_sampled_mdt`; None when nothing verifies. Global certificates of loops whose
-    filters have beta >= ``RATE * flow_rate`` only (the flow-set minimum of eta needs it)."""
+    verified by :func:`verify_sampled_mdt`; None when nothing verifies. ``filters``: the certificate's
+    ``sampling.modes``, in the model's mode order. Global certificates of loops whose filters have
+    beta >= ``RATE * flow_rate`` only (the flow-set minimum of eta needs it)."""
     import cvxpy
 
     from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
@@ -160,7 +148,7 @@ def sampled_mdt(model: Model, filters: Sequence[RuleFilters], hi: float, flow_ra
     return verify_sampled_mdt(model, filters, best, mats, solves[0])
 
 
-def verify_sampled_mdt(model: Model, filters: Sequence[RuleFilters], T: float,
+def verify_sampled_mdt(model: Model, filters: Sequence[SamplingMode], T: float,
                        X: Sequence[Sequence[Array]], solves: int = 0) -> SampledMdt | None:
     """The node matrices re-checked in floating point: X_p(tau_k) > 0, X_p(T) - X_q(0) >= 0, and the decay rate
     of S at every segment end and vertex, lambda_min(-(S-derivative form), S form) (generalised eigenvalues; it is

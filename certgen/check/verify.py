@@ -755,7 +755,7 @@ class _Checker:
         """The event rule's minimum dwell time: its node matrices re-verified with the certificate's filters
         (certgen.bounds.sampled_mdt.verify_sampled_mdt, floating point) give a positive rate at least the stored
         one."""
-        from certgen.bounds.sampled_mdt import RuleFilters, verify_sampled_mdt
+        from certgen.bounds.sampled_mdt import verify_sampled_mdt
 
         smp = self.cert.sampling
         if smp is None or smp.mdt is None:
@@ -763,9 +763,7 @@ class _Checker:
         where = "event rule, minimum dwell time"
         try:
             by = {m.name: m for m in smp.modes}
-            filt = [RuleFilters(by[sm.name].beta_o, by[sm.name].rho_o, by[sm.name].gamma_o, by[sm.name].mu_o,
-                                by[sm.name].beta_c, by[sm.name].rho_c, by[sm.name].gamma_c, by[sm.name].mu_c)
-                    for sm in self.model.sampled]
+            filt = [by[sm.name] for sm in self.model.sampled]
             X = [[np.asarray(M, dtype=float) for M in Xp] for Xp in smp.mdt.X]
             if len(X) != len(filt) or len({len(Xp) for Xp in X}) != 1:
                 raise ValueError("one list of node matrices per mode, all of the same length")

@@ -534,12 +534,11 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
             out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, model, lower_start, bound)
     smp = cert.sampling
     if bound is not None and bound > 0 and smp is not None and not cert.regional and len(model.sampled) > 1:
-        from certgen.bounds.sampled_mdt import RuleFilters, sampled_mdt
+        from certgen.bounds.sampled_mdt import sampled_mdt
         from certgen.certificate import EventRuleMdt
 
-        filt = [RuleFilters(m.beta_o, m.rho_o, m.gamma_o, m.mu_o, m.beta_c, m.rho_c, m.gamma_c, m.mu_c)
-                for m in smp.modes]
-        res = sampled_mdt(model, filt, bound, smp.lambda_ * smp.c0)
+        by = {m.name: m for m in smp.modes}
+        res = sampled_mdt(model, [by[sm.name] for sm in model.sampled], bound, smp.lambda_ * smp.c0)
         if res is not None:
             out["mdt"] = EventRuleMdt(T=res.T, rate=res.rate, X=[[M.tolist() for M in Xp] for Xp in res.X])
     return out
