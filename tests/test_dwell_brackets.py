@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from certgen.numeric import fmt_up
 from certgen.pipeline import Options, run_analysis
 from certgen.spec.load import load_spec
 from tests.helpers import SPECS
@@ -157,7 +158,7 @@ def test_adt_for_every_n0_is_bracketed_and_recomputed(spec: str) -> None:
         assert _rho_of_signal(analysis.model, names, [2 * T * frac, 2 * T * (1 - frac)]) < 1 + 1e-9
     # the claim is in the guarantee when it beats Corollary 1, and a hand-edited P fails certgen verify
     if cert.tau_a_bound is not None and d.adt < cert.tau_a_bound:
-        assert f"tau_a > {d.adt:.4g} (for every N0)" in cert.guarantee
+        assert f"tau_a > {fmt_up(d.adt)} (for every N0)" in cert.guarantee
     data = json.loads(cert.to_json())
     worst = max(range(len(d.adt_blocks)), key=lambda k: d.adt_blocks[k].bound)
     P0 = np.asarray(data["dwell"]["adt_blocks"][worst]["P"][0])
@@ -181,7 +182,7 @@ def test_n0_one_gets_its_mdt_as_adt_certificate(spec: str) -> None:
     cert, d = analysis.certificate, analysis.certificate.dwell
     assert cert.N0 == 1 and d is not None and d.mdt is not None
     assert cert.tau_a_bound_n0 == d.mdt and cert.tau_a_bound is not None and d.mdt < cert.tau_a_bound
-    assert f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {d.mdt:.4g}" in (
+    assert f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {fmt_up(d.mdt)}" in (
         cert.guarantee)
     for blk in d.mdt_blocks:
         As, Js = _block(analysis.model, blk.states)

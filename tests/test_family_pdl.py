@@ -16,6 +16,7 @@ import scipy.optimize as so
 
 from certgen.bounds import dwell
 from certgen.bounds.family_pdl import AffineFamily, PdlBound, affine_family, pdl_bound, verify_pdl
+from certgen.numeric import fmt_up
 from certgen.pipeline import Options
 from certgen.pipeline.api import run_analysis
 from certgen.spec.load import load_spec
@@ -126,7 +127,7 @@ def test_the_analysis_lists_the_bound_below_the_common_v_certificate(tmp_path: P
     assert "CONSTANT parameters only" in entries[0].construction
     claim = cert.constant_parameters
     assert claim is not None and claim.tau_a_bound == res.tau_a_bound and claim.states == "x"
-    assert f"tau_a > {res.tau_a_bound:.4g}" in cert.guarantee and "constant parameters" in cert.guarantee
+    assert f"tau_a > {fmt_up(res.tau_a_bound)}" in cert.guarantee and "constant parameters" in cert.guarantee
 
     from certgen.check.verify import verify_certificate
 

@@ -14,6 +14,7 @@ from ruamel.yaml import YAML
 from typer.testing import CliRunner
 
 from certgen.cli.app import app
+from certgen.numeric import fmt_up
 from certgen.pipeline import Options, analyze
 from tests.helpers import ASSETS, SPECS
 
@@ -47,7 +48,8 @@ def test_units_are_printed_beside_the_bound_and_in_the_guarantee(tmp_path: Path)
     assert cert.time_unit == "s" and "(time in s;" in cert.guarantee
     res = CliRunner().invoke(app, ["analyze", str(spec), "--no-compare", "--points", "500"])
     assert res.exit_code == 0, res.output
-    assert f"tau_a > {cert.tau_a_bound:.6g} s" in res.output
+    assert cert.tau_a_bound is not None
+    assert f"tau_a > {fmt_up(cert.tau_a_bound, 6)} s" in res.output  # a certified bound is printed rounded up
     bad = tmp_path / "bad_units.yaml"
     bad.write_text(text.replace("units: {time: s}", "units: {time: 'seconds!'}"))
     res = CliRunner().invoke(app, ["analyze", str(bad), "--no-compare"])

@@ -4,12 +4,14 @@ simulator) switched every 2T with a bounded disturbance, from several initial st
 
 from __future__ import annotations
 
+import math
 import re
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from certgen.numeric import fmt_up
 from certgen.pipeline import Options, run_analysis
 from certgen.spec.load import load_spec
 from tests.helpers import SPECS
@@ -54,4 +56,19 @@ def test_a_sampled_certificate_says_stability_not_iss() -> None:
     analysis = run_analysis(load_spec(SPECS / "zhang_tanwani_2019_linear.yaml"), Options(points=500, compare=False))
     text = analysis.certificate.guarantee
     assert "globally asymptotically stable" in text and "not ISS" in text and "monitored continuously" in text
-    assert f"{analysis.certificate.tau_a_bound:.4g}" in text
+    # printed rounded up, so that the printed bound is never below the proved one
+    assert analysis.certificate.tau_a_bound is not None
+    printed = fmt_up(analysis.certificate.tau_a_bound)
+    assert f"tau_a > {printed}" in text and float(printed) >= analysis.certificate.tau_a_bound
+
+
+@pytest.mark.parametrize("x", [7.78518, 0.538615, 2.14929, 9.99961, 1.0, 1.23456e-05, 123456.7, 0.1681])
+def test_printed_bounds_round_towards_the_safe_side(x: float) -> None:
+    """fmt_up never prints a number below x and fmt_down never above it, each within one unit of the fourth
+    significant digit (so 7.78518 prints as 7.786, which %.4g would print as 7.785, below the proved bound)."""
+    from certgen.numeric import fmt_down
+
+    up, down = float(fmt_up(x)), float(fmt_down(x))
+    assert down <= x <= up
+    unit = 10.0 ** (math.floor(math.log10(x)) - 3)
+    assert up - x <= unit * (1 + 1e-9) and x - down <= unit * (1 + 1e-9)

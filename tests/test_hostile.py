@@ -318,7 +318,9 @@ def scratch(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("hypothesis-specs")
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every run, so that a failure reproduces and the suite's time does not swing
+# with the draw (17 s to 79 s with random examples, the largest variance of make test)
+@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(doc=st.one_of(_DOCS.map(_dump), _SPECLIKE.map(_dump), _RAW))
 def test_random_documents_exit_0_1_or_2(doc: str, scratch: Path) -> None:
     path = scratch / "random.yaml"
@@ -364,7 +366,7 @@ def _mutate(seed: list[tuple[int, object]]) -> object:
     return doc
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.lists(st.tuples(st.integers(0, 10**6), st.one_of(
     st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.integers(-5, 5),
     st.sampled_from(["<drop>", "<add>", None, "x", [], {}, [[1.0]], float("nan")]))), min_size=1, max_size=3))

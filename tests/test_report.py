@@ -85,6 +85,16 @@ def rounded(v: float) -> float:
     return float(f"{v:.{DIGITS}g}")
 
 
+def same_up(got: float | None, want: float | None) -> bool:
+    """A certified upper bound is displayed rounded up (certgen.numeric.fmt_up): ``got`` is ``want`` rounded up to
+    the displayed digits, so never below it."""
+    from certgen.numeric import fmt_up
+
+    if want is None or got is None:
+        return got is want
+    return got >= want * (1 - 1e-12) and got == pytest.approx(float(fmt_up(want, DIGITS)), rel=1e-12)
+
+
 def same(got: float | None, want: float | None) -> bool:
     """``got`` (parsed from a rounded display) equals ``want`` rounded to the displayed digits; the
     relative 1e-12 only absorbs the mantissa * 10**exponent reconstruction of LaTeX numbers."""
@@ -240,7 +250,7 @@ def test_markdown_numbers_equal_the_json(spec: Path) -> None:
     if cert.tau_a_bound is None:
         assert "Certified ADT bound: none" in head
     else:
-        assert m and same(tex_number(f"${m.group(1)}$"), cert.tau_a_bound)
+        assert m and same_up(tex_number(f"${m.group(1)}$"), cert.tau_a_bound)
     assert_full_table_matches(md_full(md), cert)
 
     per_mode = md_tables(md_section(md, "### Per-mode constants"))
@@ -283,7 +293,7 @@ def test_latex_numbers_equal_the_json(spec: Path) -> None:
     assert rf"\textbf{{Verdict: {verdict}.}}" in first
     if cert.tau_a_bound is not None:
         m = re.search(r"Certified ADT bound: \$\\tau_a > ([^$]+)\$", first)
-        assert m and same(tex_number(f"${m.group(1)}$"), cert.tau_a_bound)
+        assert m and same_up(tex_number(f"${m.group(1)}$"), cert.tau_a_bound)
     assert_full_table_matches(tex_full(tex), cert)
 
     rows = tex_rows(tex, r"\subsection*{Per-mode constants}")

@@ -15,9 +15,12 @@ matrix of Theorem 2 with eta at its flow-set minimum eta = |d|^2 / mu^2, valid s
 * X_p(tau_k) > 0 at the nodes (affine, so on the segments).
 
 Then S decreases at rate r along flows and does not increase at switches for every switching signal whose dwells
-are all at least T, which makes the closed loop globally exponentially stable (every N0: with N0 = 1, an ADT
-signal with tau_a >= T is such a signal). Feasibility is monotone in T (extend X_p(T) as a constant), so T is
-found by bisection. No chi and no average: this is Geromel & Colaneri's argument on the sampled loop.
+are all at least T, which makes the closed loop globally exponentially stable. That is a claim about the dwell
+class: with N0 = 1 it is exactly the ADT class tau_a >= T; with N0 >= 2 an ADT signal may have shorter dwells and
+is not covered. No chi and no average: this is Geromel & Colaneri's argument on the sampled loop. T is found by
+bisection; with a free piecewise-linear X_p feasibility would be monotone in T (extend X_p(T) as a constant), but
+with K uniform segments on [0, T] that is not proved, so the bisection's T may not be the smallest feasible one.
+The reported T is solved and verified at its own value, which is all the claim needs.
 """
 
 from __future__ import annotations

@@ -166,6 +166,7 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
     the comparisons, its entry in ``bounds``."""
     from certgen.bounds.family_pdl import affine_family, pdl_bound
     from certgen.certificate import BoundEntry, ConstantParameterClaim
+    from certgen.numeric import fmt_up
 
     what = ("robust over the box with a parameter-dependent V_p(theta) = v'(P_p0 + sum_i theta_i P_pi)v on the "
             "unforced (x, e), or on x when e does not act on x, for CONSTANT parameters only (multi-convexity; "
@@ -193,8 +194,8 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
         box = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in zip(fam.names, fam.box, strict=True))
         upd["guarantee"] = ((cert.guarantee + "; and " if cert.guarantee else "")
                             + f"for constant parameters ({box}), with a V_p that depends on them, every switching "
-                            f"signal with average dwell time tau_a > {res.tau_a_bound:.4g} (for every N0) makes the "
-                            f"unforced system on {fam.states} GUES (docs/derivations.md §11)")
+                            f"signal with average dwell time tau_a > {fmt_up(res.tau_a_bound)} (for every N0) makes "
+                            f"the unforced system on {fam.states} GUES (docs/derivations.md §11)")
     return cert.model_copy(update=upd)
 
 

@@ -26,6 +26,7 @@ from certgen.design.min_bound import GAIN_CAP, GAIN_CAP_MARGIN, normalised_gain
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError, SpecError
 from certgen.model.core import Model
+from certgen.numeric import fmt_up
 from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.modes import (
@@ -411,14 +412,14 @@ def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, region
     clause, T1 = "", None
     if n0 == 1 and brackets.mdt is not None and brackets.mdt < sb.tau_a_bound:
         T1 = brackets.mdt
-        clause += (f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {T1:.4g}, i.e. "
-                   f"every dwell >= {T1:.4g}, makes the unforced cascade globally uniformly exponentially stable, "
-                   "hence ISS from d (linear modes; minimum dwell time, Geromel & Colaneri); and ")
+        clause += (f"with N0 = 1 (the spec's), every switching signal with average dwell time tau_a > {fmt_up(T1)}, "
+                   f"i.e. every dwell >= {fmt_up(T1)}, makes the unforced cascade globally uniformly exponentially "
+                   "stable, hence ISS from d (linear modes; minimum dwell time, Geromel & Colaneri); and ")
     if brackets.adt is not None and brackets.adt < sb.tau_a_bound:
-        clause += (f"every switching signal with average dwell time tau_a > {brackets.adt:.4g} (for every N0) makes "
-                   "the unforced cascade globally uniformly exponentially stable, hence ISS from d (linear modes; "
-                   "homogeneous polynomial Lyapunov functions, Hespanha & Morse; the ISS Lyapunov functions V_p "
-                   "below need the larger bound); and ")
+        clause += (f"every switching signal with average dwell time tau_a > {fmt_up(brackets.adt)} (for every N0) "
+                   "makes the unforced cascade globally uniformly exponentially stable, hence ISS from d (linear "
+                   "modes; homogeneous polynomial Lyapunov functions, Hespanha & Morse; the ISS Lyapunov functions "
+                   "V_p below need the larger bound); and ")
     return T1, clause
 
 
@@ -433,7 +434,7 @@ def _guarantee(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, n0: fl
     if failed or sb.tau_a_bound is None or sb.a is None:
         return "nothing is certified (see the reasons)"
     T = sb.tau_a_bound
-    head = (f"every switching signal with average dwell time tau_a > {T:.4g} (for every N0) keeps the switched "
+    head = (f"every switching signal with average dwell time tau_a > {fmt_up(T)} (for every N0) keeps the switched "
             "cascade ISS from d")
     if regional:
         return head + ", on the declared region only (see the region statement)"

@@ -53,7 +53,7 @@ from certgen.design.min_bound_sampled import ISS_BACKOFF, SampledDesign
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
 from certgen.model.core import Model, build_model
-from certgen.numeric import round_up
+from certgen.numeric import fmt_up, round_up
 from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.options import Options
@@ -472,7 +472,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         flags=[] if reasons else claim_flags(model, tau_bound, rate, unit),
         guarantee=("nothing is certified (see the reasons)" if reasons or tau_bound is None else
                    f"with the event rule monitored continuously, every switching signal with average dwell time "
-                   f"tau_a > {tau_bound:.4g} (for every N0) makes the closed loop globally asymptotically stable "
+                   f"tau_a > {fmt_up(tau_bound)} (for every N0) makes the closed loop globally asymptotically stable "
                    "(Theorem 2: stability, not ISS; no minimum inter-event time is guaranteed)"
                    + (", on the declared region only" if region_cert is not None else "")
                    + _mdt_clause(communication.get("mdt"), float(spec.dwell.N0))
@@ -554,11 +554,11 @@ def _mdt_clause(mdt: object, n0: float) -> str:
         return ""
     who = ("every switching signal of the spec's class (N0 = 1) with tau_a" if n0 == 1 else
            "every switching signal whose dwells are all")
-    return f"; {who} >= {mdt.T:.4g} already does (the same rule, minimum dwell time: no jump gain)"
+    return f"; {who} >= {fmt_up(mdt.T)} already does (the same rule, minimum dwell time: no jump gain)"
 
 
 def _rule_clause(r: FixedRateRule) -> str:
-    bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "its single mode"
+    bound = f"tau_a > {fmt_up(r.tau_a_bound)}" if r.tau_a_bound > 0 else "its single mode"
     if r.kind == "time_regularised":
         return (f"; {'requested' if r.requested else 'recommended'}: a time-regularised "
                 f"rule (each channel waits T = {r.h:.4g} s after its last transmission, then is monitored "

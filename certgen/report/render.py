@@ -125,6 +125,13 @@ def _mnum(value: float | None, digits: int = DISPLAY_DIGITS) -> Raw:
     return Raw(r"\text{n/a}" if value is None else tex_number(float(value), digits))
 
 
+def _mnum_up(value: float | None, digits: int = DISPLAY_DIGITS) -> Raw:
+    """A certified upper bound inside math, rounded up to ``digits`` (never printed below the proved value)."""
+    from certgen.numeric import fmt_up
+
+    return Raw(r"\text{n/a}" if value is None else tex_number(float(fmt_up(float(value), digits)), digits))
+
+
 @cache
 def _environment(fmt: str) -> Any:
     import jinja2
@@ -141,6 +148,7 @@ def _environment(fmt: str) -> Any:
     env.filters["full"] = _full
     env.filters["markup"] = Raw
     env.filters["mnum"] = _mnum
+    env.filters["mnum_up"] = _mnum_up
     if fmt == "md":
         env.filters["code"] = lambda s: Raw(md_code(s))
         env.filters["block"] = lambda s: Raw(md_block(s))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from certgen.bounds.filters import FilterGains
 from certgen.certificate import Communication, FixedRateRule, PeriodicBaseline, Sampling, rule_requested
+from certgen.numeric import fmt_down, fmt_up
 
 
 def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = False) -> str:
@@ -35,7 +36,7 @@ def periodic_text(pb: PeriodicBaseline) -> str:
     head = f"Periodic sampling of both channels: h* = {pb.h_star:.4g} s (per mode: {modes}; {pb.method})."
     if not pb.certified:
         return f"{head} No periodic sampler certified: {pb.note}."
-    rows = "; ".join(f"every {c.h:.4g} s ({c.h / pb.h_star:.2g} h*): tau_a > {c.tau_a_bound:.4g}"
+    rows = "; ".join(f"every {c.h:.4g} s ({c.h / pb.h_star:.2g} h*): tau_a > {fmt_up(c.tau_a_bound)}"
                      for c in pb.certified)
     return f"{head} Certified periodic samplers: {rows} ({pb.note})."
 
@@ -82,10 +83,10 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
             return f"Requested sampling rule: not certified ({note})."
         return f"Recommended rule for a fixed-rate loop: none ({note})."
     r = rules[0]
-    bound = f"tau_a > {r.tau_a_bound:.4g}" if r.tau_a_bound > 0 else "the single mode"
+    bound = f"tau_a > {fmt_up(r.tau_a_bound)}" if r.tau_a_bound > 0 else "the single mode"
     certified = (f"Certified for {bound} (global exponential stability, decay rate {r.decay_rate:.3g}/s of V, "
                  f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
-                 f"{r.min_inter_event:.4g} s on both channels in every mode (forced ones at switches apart). ")
+                 f"{fmt_down(r.min_inter_event)} s on both channels in every mode (forced ones at switches apart). ")
     certified += _bracket_text(r) + _communication_text(r, h_star)
     if r.kind == "time_regularised":
         return (f"Time-regularised rule: each channel waits T = {r.h:.4g} s after its last transmission, then "

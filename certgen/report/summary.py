@@ -7,6 +7,7 @@ import sys
 from typing import Any
 
 from certgen.certificate import Certificate
+from certgen.numeric import fmt_up
 
 
 def _f(v: float | None) -> str:
@@ -67,12 +68,12 @@ def print_summary(cert: Certificate) -> None:
     scope = " [bold yellow](REGIONAL: on the declared region only)[/bold yellow]" if cert.regional else ""
     con.print(f"[bold]{cert.spec.name}[/bold] ({cert.kind}): [bold {colour}]{cert.verdict}[/bold {colour}]{scope}")
     unit = f" {cert.time_unit}" if cert.time_unit else ""
-    bound = "none" if cert.tau_a_bound is None else f"tau_a > {cert.tau_a_bound:.6g}{unit}"
+    bound = "none" if cert.tau_a_bound is None else f"tau_a > {fmt_up(cert.tau_a_bound, 6)}{unit}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
     con.print(f"certified ADT bound: {bound}{prop}   ({cert.theorem})")
     if cert.tau_a_bound_n0 is not None:
-        con.print(f"certified for the spec's N0 = 1: tau_a > {cert.tau_a_bound_n0:.6g} (minimum dwell time, Geromel & "
-                  "Colaneri: with N0 = 1 every dwell is >= tau_a)")
+        con.print(f"certified for the spec's N0 = 1: tau_a > {fmt_up(cert.tau_a_bound_n0, 6)} (minimum dwell time, "
+                  "Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a)")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
     if cert.parameter_box:
@@ -111,11 +112,11 @@ def print_summary(cert: Certificate) -> None:
     if cert.constant_parameters is not None:
         cp = cert.constant_parameters
         con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
-                  f"{cp.states}): tau_a > {_f(cp.tau_a_bound)} (a = {_f(cp.a)}, chi = {_f(cp.chi)}; "
+                  f"{cp.states}): tau_a > {fmt_up(cp.tau_a_bound, 6)} (a = {_f(cp.a)}, chi = {_f(cp.chi)}; "
                   "docs/derivations.md §11)")
     if cert.sampling is not None and cert.sampling.mdt is not None:
         con.print(f"event rule, minimum dwell time: every switching signal whose dwells are all >= "
-                  f"{_f(cert.sampling.mdt.T)} keeps the loop GES (clock-dependent V, decay rate "
+                  f"{fmt_up(cert.sampling.mdt.T, 6)} keeps the loop GES (clock-dependent V, decay rate "
                   f"{_f(cert.sampling.mdt.rate)}; with N0 = 1 an ADT claim; docs/derivations.md §8)")
     if cert.sampling is not None:
         s = cert.sampling
