@@ -112,15 +112,16 @@ def test_a_family_unstable_inside_its_box_is_not_certified() -> None:
     assert verify_pdl(fam, [P0, P0], [[P1], [P1]]) is None
 
 
-def test_the_analysis_lists_the_bound_below_the_common_v_certificate(tmp_path: Path) -> None:
+def test_the_analysis_lists_the_bound_below_the_common_v_certificate(msd: tuple[AffineFamily, PdlBound]) -> None:
+    """With the comparisons (and only then: validate and sweep analyse without them, and the search costs about 50
+    SDP solves) the certificate carries the claim, its bounds entry and its guarantee clause."""
     an = run_analysis(load_spec(FAMILY), Options(points=500, compare=True))
     cert = an.certificate
+    assert run_analysis(load_spec(FAMILY), Options(points=500, compare=False)).certificate.constant_parameters is None
     entries = [b for b in cert.bounds if "parameter-dependent" in b.construction]
     assert len(entries) == 1 and entries[0].status == "passed" and entries[0].tau_a_bound is not None
-    fam = affine_family(load_spec(FAMILY))
-    assert isinstance(fam, AffineFamily)
-    res = pdl_bound(fam)
-    assert res is not None and entries[0].tau_a_bound == res.tau_a_bound
+    _, res = msd
+    assert entries[0].tau_a_bound == res.tau_a_bound
     # the common V_p is one admissible P(theta) (P_pi = 0); the block construction and the added stage make the
     # certificate's search a different one, so only the order is asserted
     assert cert.tau_a_bound is not None and res.tau_a_bound < cert.tau_a_bound
@@ -151,16 +152,20 @@ def test_where_no_common_v_exists_the_constant_parameter_claim_remains(tmp_path:
     text = (SPECS / "actuator_family.yaml").read_text().replace("range: [0.85, 1.15]", "range: [0.7, 1.3]")
     spec = tmp_path / "wide.yaml"
     spec.write_text(text)
-    cert = run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate
+    loaded = load_spec(spec)
+    cert = run_analysis(loaded, Options(points=500, compare=False)).certificate
     assert cert.verdict == "not-certified"
-    claim = cert.constant_parameters
-    assert claim is not None and claim.parameters == ["b", "c"] and claim.box == {"b": [0.7, 1.3], "c": [0.0, 0.4]}
+    # the claim itself (computed with the comparisons in an analysis), from the same functions
+    fam = affine_family(loaded)
+    assert isinstance(fam, AffineFamily) and fam.names == ("b", "c") and fam.box == ((0.7, 1.3), (0.0, 0.4))
+    claim = pdl_bound(fam)
+    assert claim is not None
     rng = np.random.default_rng(5)
-    P0 = [np.asarray(P) for P in claim.P0]
+    P0 = claim.P0
     for _ in range(30):
         b, c = 0.7 + 0.6 * rng.random(), 0.4 * rng.random()
         As = [np.array([[0.0, 1.0], [-9 * b, -c - 0.6 * b]]), np.array([[0.0, 1.0], [-b, -c - 0.6 * b]])]
-        Ps = [P0[p] + b * np.asarray(claim.P["b"][p]) + c * np.asarray(claim.P["c"][p]) for p in range(2)]
+        Ps = [P0[p] + b * claim.Pi[p][0] + c * claim.Pi[p][1] for p in range(2)]
         a = min(float(sla.eigh(-(A.T @ P + P @ A), P, eigvals_only=True)[0]) for A, P in zip(As, Ps, strict=True))
         chi = max(float(sla.eigh(Ps[q], Ps[p], eigvals_only=True)[-1]) for p, q in ((0, 1), (1, 0)))
         assert a >= claim.a * (1 - TOL) and chi <= claim.chi * (1 + TOL), (b, c, a, chi)

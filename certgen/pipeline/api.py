@@ -162,8 +162,8 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
 
 
 def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certificate:
-    """The family's claim for constant parameters (``constant_parameters``, a sentence in ``guarantee``) and, with
-    the comparisons, its entry in ``bounds``."""
+    """With the comparisons: the family's claim for constant parameters (``constant_parameters``, a clause in
+    ``guarantee``) and its entry in ``bounds``; without them, ``cert`` unchanged."""
     from certgen.bounds.family_pdl import affine_family, pdl_bound
     from certgen.certificate import BoundEntry, ConstantParameterClaim
     from certgen.numeric import fmt_up
@@ -171,19 +171,21 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
     what = ("robust over the box with a parameter-dependent V_p(theta) = v'(P_p0 + sum_i theta_i P_pi)v on the "
             "unforced (x, e), or on x when e does not act on x, for CONSTANT parameters only (multi-convexity; "
             "docs/derivations.md §11)")
+    if not compare:
+        # like the dwell-time brackets, a claim beside the certificate's, with the comparisons (its search costs
+        # about 50 SDP solves, and validate and sweep analyse without them)
+        return cert
     fam = affine_family(loaded)
     res = None if isinstance(fam, str) else pdl_bound(fam)
-    upd: dict[str, Any] = {}
-    if compare:
-        entry = (BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
-                            detail=f"not computed: {fam}") if isinstance(fam, str) else
-                 BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
-                            detail="no (a, chi) pair verified") if res is None else
-                 BoundEntry(objective="min-bound", construction=what, tau_a_bound=res.tau_a_bound, status="passed",
-                            detail=(f"a = {res.a:.6g}, chi = {res.chi:.6g}, verified in floating point at the "
-                                    f"{2 ** len(res.Pi[0])} vertices; the certificate's common V_p also covers "
-                                    f"parameters varying in time; {res.solves} SDP solves")))
-        upd["bounds"] = [*cert.bounds, entry]
+    entry = (BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
+                        detail=f"not computed: {fam}") if isinstance(fam, str) else
+             BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
+                        detail="no (a, chi) pair verified") if res is None else
+             BoundEntry(objective="min-bound", construction=what, tau_a_bound=res.tau_a_bound, status="passed",
+                        detail=(f"a = {res.a:.6g}, chi = {res.chi:.6g}, verified in floating point at the "
+                                f"{2 ** len(res.Pi[0])} vertices; the certificate's common V_p also covers "
+                                f"parameters varying in time; {res.solves} SDP solves")))
+    upd: dict[str, Any] = {"bounds": [*cert.bounds, entry]}
     if res is not None and not isinstance(fam, str):
         upd["constant_parameters"] = ConstantParameterClaim(
             states=fam.states, parameters=list(fam.names),
