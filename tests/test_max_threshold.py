@@ -203,6 +203,16 @@ def _rhs(s: Any, mode: tuple[Any, ...], yd: Any, zd: Any) -> Any:
                             -f["beta_c"] * ec + f["rho_c"] * zz @ zz / 4 + f["gamma_c"] * (zz - zd) @ (zz - zd)]])
 
 
+def _loop_modes(spec: Path, cert: dict[str, Any]) -> list[tuple[Any, ...]]:
+    """(A, B, C, L, K, filters) per mode, from the spec's YAML and the certificate's filter gains."""
+    import numpy as np
+
+    doc = YAML(typ="safe").load(spec.read_text(encoding="utf-8"))
+    return [(*(np.array(m["plant"][k], dtype=float) for k in "ABC"), np.array(m["observer"]["L"], dtype=float),
+             np.array(m["controller"]["K"], dtype=float), f)
+            for m, f in zip(doc["modes"], cert["sampling"]["modes"], strict=True)]
+
+
 def _rk4_dwell(s: Any, mode: tuple[Any, ...], yd: Any, zd: Any, steps: int, dt: float) -> Any:
     """``steps`` classical RK4 steps of one mode on (x, z, eta_o, eta_c), the held values updated when the event
     rule fires (tested after every step)."""
@@ -230,12 +240,7 @@ def _independent_growth(spec: Path, cert: dict[str, Any], tau: float, ang: float
     eta_c) with y_d, z_d held, events tested at every step (1 ms against a mean inter-event time of 0.1 s)."""
     import numpy as np
 
-    doc = YAML(typ="safe").load(spec.read_text(encoding="utf-8"))
-    mats = []
-    for m, f in zip(doc["modes"], cert["sampling"]["modes"], strict=True):
-        A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
-        mats.append((A, B, C, np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float),
-                     f))
+    mats = _loop_modes(spec, cert)
     n = mats[0][0].shape[0]
     x = np.array([math.cos(ang), math.sin(ang)])
     z = np.zeros(n)
@@ -244,8 +249,7 @@ def _independent_growth(spec: Path, cert: dict[str, Any], tau: float, ang: float
     steps = int(round(tau / dt))
     norms = []
     for k in range(2 * cycles * len(mats)):
-        C, f = mats[k % len(mats)][2], mats[k % len(mats)][5]
-        yd, zd = C @ x, z.copy()  # a switch resamples both channels
+        yd, zd = mats[k % len(mats)][2] @ x, z.copy()  # a switch resamples both channels
 
         s = _rk4_dwell(np.concatenate([x, z, eta]), mats[k % len(mats)], yd, zd, steps, dt)
         x, z, eta = s[:n], s[n:2 * n], s[2 * n:]
@@ -273,15 +277,10 @@ def _s_at_switches(spec: Path, cert: dict[str, Any], dwell: float, ang: float, s
     loop as :func:`_independent_growth`, with the certificate's node matrices interpolated here."""
     import numpy as np
 
-    doc = YAML(typ="safe").load(spec.read_text(encoding="utf-8"))
     mdt = cert["sampling"]["mdt"]
     nodes = [[np.array(M) for M in Xp] for Xp in mdt["X"]]
     K, T = len(nodes[0]) - 1, mdt["T"]
-    mats = []
-    for m, f in zip(doc["modes"], cert["sampling"]["modes"], strict=True):
-        A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
-        mats.append((A, B, C, np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float),
-                     f))
+    mats = _loop_modes(spec, cert)
     n = mats[0][0].shape[0]
 
     def S(p: int, tau: float, s: Any) -> float:
@@ -297,8 +296,7 @@ def _s_at_switches(spec: Path, cert: dict[str, Any], dwell: float, ang: float, s
     for k in range(switches):
         p = k % len(mats)
         mode = mats[p]
-        C, f = mode[2], mode[5]
-        yd, zd = C @ s[:n], s[n:2 * n].copy()  # a switch resamples both channels
+        yd, zd = mode[2] @ s[:n], s[n:2 * n].copy()  # a switch resamples both channels
         out.append(S(p, 0.0, s))
         s = _rk4_dwell(s, mode, yd, zd, steps, dt)
         out.append(S(p, dwell, s))

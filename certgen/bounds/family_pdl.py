@@ -21,7 +21,7 @@ average dwell time > ln(chi)/a is GUES (Hespanha & Morse), for each constant the
 V then also changes through theta' (the common-P certificate of certgen.design covers that case).
 
 The verification (:func:`verify_pdl`) recomputes the rate and gain from the matrices P0, Pi alone, in floating
-point: it takes for M_pi the negative part of C_pi (the smallest admissible one), not the solver's.
+point: it takes for M_pi the negative part of C_pi (a minimal admissible one; there is no least one), not the solver's.
 """
 
 from __future__ import annotations

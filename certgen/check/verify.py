@@ -750,7 +750,6 @@ class _Checker:
         if cert.regional and cert.region is None:
             self.add("regional certificate has a region block", "global", "failed", "none", "region is null")
 
-
     def event_rule_mdt(self) -> None:
         """The event rule's minimum dwell time: its node matrices re-verified with the certificate's filters
         (certgen.bounds.sampled_mdt.verify_sampled_mdt, floating point) give a positive rate at least the stored

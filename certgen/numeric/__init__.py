@@ -13,7 +13,6 @@ Tolerances (one place, docs/derivations.md §7):
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,23 +35,26 @@ def round_up(x: float, ulps: int = 4) -> float:
 def fmt_up(x: float, digits: int = 4) -> str:
     """``x`` to ``digits`` significant digits, rounded up: how a certified upper bound (tau_a > ...) is printed in
     a claim, so that the printed number is never below the proved one (``%.4g`` rounds 7.78518 to 7.785)."""
-    return _fmt_directed(x, digits, math.ceil)
+    return _fmt_directed(x, digits, up=True)
 
 
 def fmt_down(x: float, digits: int = 4) -> str:
     """``x`` to ``digits`` significant digits, rounded down: how a certified lower bound is printed."""
-    return _fmt_directed(x, digits, math.floor)
+    return _fmt_directed(x, digits, up=False)
 
 
-def _fmt_directed(x: float, digits: int, rnd: Any) -> str:
+def _fmt_directed(x: float, digits: int, up: bool) -> str:
+    def safe(text: str) -> bool:
+        return float(text) >= x if up else float(text) <= x
+
     text = f"{x:.{digits}g}"
-    if not math.isfinite(x) or x == 0 or (float(text) >= x if rnd is math.ceil else float(text) <= x):
+    if not math.isfinite(x) or x == 0 or safe(text):
         return text
+    rnd = math.ceil if up else math.floor
     e = math.floor(math.log10(abs(x))) - digits + 1
     for k in range(2):  # a carry (9.9996 -> 10.00) can move the exponent once
-        v = rnd(x / 10.0 ** (e + k)) * 10.0 ** (e + k)
-        text = f"{v:.{digits}g}"
-        if (float(text) >= x) if rnd is math.ceil else (float(text) <= x):
+        text = f"{rnd(x / 10.0 ** (e + k)) * 10.0 ** (e + k):.{digits}g}"
+        if safe(text):
             return text
     return f"{x:.17g}"
 

@@ -164,6 +164,10 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
 def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certificate:
     """With the comparisons: the family's claim for constant parameters (``constant_parameters``, a clause in
     ``guarantee``) and its entry in ``bounds``; without them, ``cert`` unchanged."""
+    if not compare:
+        # like the dwell-time brackets, a claim beside the certificate's, with the comparisons (its search costs
+        # about 50 SDP solves, and validate and sweep analyse without them)
+        return cert
     from certgen.bounds.family_pdl import affine_family, pdl_bound
     from certgen.certificate import BoundEntry, ConstantParameterClaim
     from certgen.numeric import fmt_up
@@ -171,10 +175,6 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
     what = ("robust over the box with a parameter-dependent V_p(theta) = v'(P_p0 + sum_i theta_i P_pi)v on the "
             "unforced (x, e), or on x when e does not act on x, for CONSTANT parameters only (multi-convexity; "
             "docs/derivations.md §11)")
-    if not compare:
-        # like the dwell-time brackets, a claim beside the certificate's, with the comparisons (its search costs
-        # about 50 SDP solves, and validate and sweep analyse without them)
-        return cert
     fam = affine_family(loaded)
     res = None if isinstance(fam, str) else pdl_bound(fam)
     entry = (BoundEntry(objective="min-bound", construction=what, tau_a_bound=None, status="error",
