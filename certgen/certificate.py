@@ -144,6 +144,29 @@ class Communication(_Frozen):
     converged: bool = Field(description="every run reached |x| <= 1e-2 |x0|")
 
 
+class FrontPoint(_Frozen):
+    """One point of the event rule's front: the spec certified with ``design.bound_factor = factor`` (1: the D1-D3
+    floor, the smallest bound) and no proposed tau_a, and its event rule over the standard scenario."""
+
+    factor: float
+    verdict: str
+    tau_a_bound: float | None = Field(description="that certificate's ADT bound (0 for one mode)")
+    rate: float | None = Field(description="its certified flow-set decay rate lambda c0 (what one mode trades)")
+    theta: float | None = Field(description="its smallest relative event threshold (sampling.thresholds.theta)")
+    communication: Communication | None = None
+    note: str = Field("", description="why a figure is missing (not certified, the scenario failed)")
+
+
+class EventFront(_Frozen):
+    """``analyze --front``: the certified bound (for one mode, the decay rate) against what the event rule sends,
+    one independent certificate per bound factor (certgen.pipeline.front; docs/event_front.md)."""
+
+    points: list[FrontPoint]
+    h_star: float | None = Field(description="the smallest h*_p known (the periodic baseline), for the fractions")
+    h_star_from: str = Field(description="how h* was obtained, per mode")
+    note: str = ""
+
+
 class FixedRateRule(_Frozen):
     """A certified sampling rule with a guaranteed minimum inter-event time: periodic sampling or periodic
     event-triggered (PETC) on a fixed-rate loop (docs/petc.md), or time-regularised event triggering
@@ -294,6 +317,8 @@ class Sampling(_Frozen):
                                       "equal dwells makes the event rule's own sampled loop grow (simulated, "
                                       "evidence; linear modes, with the comparisons): the lower end of its bracket")
     event_lower_note: str = Field("", description="how event_lower was searched, or why not")
+    front: EventFront | None = Field(None, description="analyze --front only: the certified bound against "
+                                     "communication over the bound factor")
     mdt: EventRuleMdt | None = Field(None, description="with the comparisons, global certificates with two modes "
                                      "or more: the event rule's certified minimum dwell time (a claim of its own)")
 
@@ -414,6 +439,8 @@ class Certificate(_Frozen):
     constant_parameters: ConstantParameterClaim | None = Field(
         None, description="families: the ADT bound for constant parameters with a V_p that depends on them (often "
         "far below tau_a_bound, which also covers parameters varying in time); None when not certified")
+    skipped: list[str] = Field(default_factory=list, description="what this run did not compute, with the option "
+                               "that computes it (never the verdict or the certificate's own bound)")
     flags: list[str] = Field(default_factory=list, description="claims that hold but are practically empty, each "
                              "with its number and the stated relative threshold (certgen.pipeline.flags)")
     checks: list[Check]

@@ -10,6 +10,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from certgen.cli.app import app
+from certgen.pipeline.options import FRONT_ONLY
 from tests.helpers import SPECS
 
 
@@ -43,5 +44,15 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     assert full["sampling"].pop("event_lower") is not None and full["sampling"].pop("event_lower_note")
     # and the event rule's minimum dwell time (a certificate of its own, with the comparisons)
     assert bare["sampling"].pop("mdt") is None and full["sampling"].pop("mdt")["T"] > 0
+    # each run names what it left out, and the option that computes it
+    assert len(bare["skipped"]) == 2 and "without --no-compare" in bare["skipped"][0]
+    assert len(full["skipped"]) == 2 and "--full" in full["skipped"][0]
+    assert bare["skipped"][1] == full["skipped"][1] == FRONT_ONLY
     for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
         assert full[key] == bare[key], key
+
+
+def test_full_cannot_go_with_no_compare() -> None:
+    res = CliRunner().invoke(app, ["analyze", str(SPECS / "zhang_tanwani_2019_linear.yaml"), "--full",
+                                   "--no-compare"])
+    assert res.exit_code == 2 and "--full" in res.output

@@ -177,18 +177,6 @@ def test_one_mode_trades_the_decay_rate_and_stops_being_zeno():
     assert min(c["output_mean"], c["input_mean"]) >= 0.2 * h_star
 
 
-def test_the_full_quadratic_form_is_listed_as_the_price_of_the_cascade_form(pair):
-    """The direct construction at the same target: a comparison, never the certificate. The full form contains
-    the block-diagonal one, so its largest theta is at least the certificate's (up to the search's resolution)."""
-    d, _ = pair
-    entry = [b for b in d["bounds"] if b["objective"] == "min-bound, largest thresholds"]
-    assert len(entry) == 1 and entry[0]["construction"].startswith("direct")
-    assert "not the paper's" in entry[0]["construction"]
-    assert entry[0]["tau_a_bound"] <= d["sampling"]["thresholds"]["target"]
-    theta = float(entry[0]["detail"].split("theta = ")[1].split(" ")[0])
-    assert theta >= 0.95 * d["sampling"]["thresholds"]["theta"]
-
-
 def _rhs(s: Any, mode: tuple[Any, ...], yd: Any, zd: Any) -> Any:
     """(x, z, eta_o, eta_c)' of one mode with y_d, z_d held (the loop of the module docstring, written out)."""
     import numpy as np

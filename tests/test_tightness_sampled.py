@@ -27,6 +27,7 @@ from ruamel.yaml import YAML
 from certgen.design.min_bound_sampled import direct_bound, rescale_gains, threshold_ratios
 from certgen.model.core import build_model
 from certgen.pipeline import Options, analyze
+from certgen.pipeline.options import FRONT_ONLY
 from certgen.spec.load import load_spec
 from tests.helpers import SPECS
 
@@ -123,8 +124,6 @@ def test_the_threshold_floor_holds_on_the_final_numbers(certs, spec):
     for sm in d["sampling"]["modes"]:
         th, th_star = _theta(sm), floors[sm["name"]]
         assert th[0] >= th_star[0] and th[1] >= th_star[1], (sm["name"], th, th_star)
-    nofloor = [b for b in d["bounds"] if b["objective"] == "min-bound, no threshold floor"]
-    assert nofloor and "min mu" in nofloor[0]["detail"]
 
 
 @pytest.mark.parametrize("spec", [p.stem for p in SAMPLED])
@@ -174,15 +173,12 @@ def test_periodic_lower_bound_never_exceeds_the_certified_bound(certs, spec):
 
 @pytest.mark.parametrize("spec", [p.stem for p in LINEAR])
 def test_direct_bound_is_verified_independently(certs, spec):
-    """The direct comparison (one full quadratic form on (x, e) per mode): its rate satisfies the same
-    flow-set inequality, its chi is exact, and the reported entry is ln(chi) / r, labelled as not the paper's."""
-    d, d13 = certs[spec]
+    """The direct comparison (one full quadratic form on (x, e) per mode, listed with ``full``): its rate satisfies
+    the same flow-set inequality, its chi is exact, and its bound is ln(chi) / r."""
+    _, d13 = certs[spec]
     path = SPECS / f"{spec}.yaml"
-    entry = [b for b in d["bounds"] if b["construction"].startswith("direct") and b["objective"] == "min-bound"]
-    assert entry and "not the paper's" in entry[0]["construction"]
     floors = tuple(_theta(sm) for sm in d13["sampling"]["modes"])
-    val, des = direct_bound(build_model(load_spec(path).spec), floors)  # cached: the certificate's search
-    assert entry[0]["tau_a_bound"] == val
+    val, des = direct_bound(build_model(load_spec(path).spec), floors)
     rates = []
     for i, (M, g) in enumerate(zip(des.M, des.gains, strict=True)):
         assert np.any(M[:2, 2:])  # a genuinely full form, not blkdiag(P_c, W)
@@ -264,3 +260,33 @@ def test_threshold_floor_none_gives_the_smallest_bound_and_keeps_the_floored_one
     th_free = min(min(threshold_ratios(m.model_dump())) for m in free.sampling.modes)
     th_floor = min(min(threshold_ratios(m.model_dump())) for m in floored.sampling.modes)
     assert th_free < th_floor
+
+
+def test_full_adds_only_the_designs_that_price_the_default(certs):
+    """``full``: the design with no threshold floor and the two direct constructions (one full quadratic form on
+    (x, e)) are listed, and nothing else moves; without it they are left out and ``skipped`` says so. The full
+    form contains the block-diagonal one, so at the certificate's target its largest theta is at least the
+    certificate's (up to the search's resolution, 1.5 % in theta)."""
+    d = certs["zhang_tanwani_2019_linear"][0]
+    f = json.loads(analyze(SPECS / "zhang_tanwani_2019_linear.yaml",
+                           Options(points=2000, rules=False, full=True)).to_json())
+    assert "--full" in d["skipped"][0] and f["skipped"] == [FRONT_ONLY] == d["skipped"][1:]
+    extra = [b for b in f["bounds"] if b not in d["bounds"]]
+    assert [b for b in f["bounds"] if b in d["bounds"]] == d["bounds"]
+    assert sorted(b["objective"] for b in extra) == ["min-bound", "min-bound, largest thresholds",
+                                                     "min-bound, no threshold floor"]
+    assert all(b["status"] == "passed" and b["tau_a_bound"] is not None for b in extra)
+    nofloor = next(b for b in extra if b["objective"] == "min-bound, no threshold floor")
+    assert "min mu" in nofloor["detail"]
+    wide = next(b for b in extra if b["objective"] == "min-bound, largest thresholds")
+    assert wide["construction"].startswith("direct") and "not the paper's" in wide["construction"]
+    assert wide["tau_a_bound"] <= d["sampling"]["thresholds"]["target"]
+    theta = float(wide["detail"].split("theta = ")[1].split(" ")[0])
+    assert theta >= 0.95 * d["sampling"]["thresholds"]["theta"]
+    direct = next(b for b in extra if b["objective"] == "min-bound")
+    assert direct["construction"].startswith("direct") and "not the paper's" in direct["construction"]
+    floors = tuple(_theta(sm) for sm in certs["zhang_tanwani_2019_linear"][1]["sampling"]["modes"])
+    path = SPECS / "zhang_tanwani_2019_linear.yaml"
+    assert direct["tau_a_bound"] == direct_bound(build_model(load_spec(path).spec), floors)[0]  # the memo's
+    for key in set(d) - {"bounds", "skipped"}:
+        assert f[key] == d[key], key

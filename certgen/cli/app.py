@@ -136,6 +136,14 @@ def analyze(
     compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the bounds under the "
                                           "other objectives and constructions and the periodic lower bound "
                                           "(they never change the certificate).")] = True,
+    full: Annotated[bool, typer.Option("--full", help="Also compute the comparisons that only price a sampled "
+                                       "design: the direct full quadratic forms on (x, e) and the design with no "
+                                       "threshold floor (a bound search each; the summary says what was left "
+                                       "out).")] = False,
+    front: Annotated[bool, typer.Option("--front", help="Also compute the event rule's front (sampled specs): "
+                                        "one certificate per bound factor (1 to 6) against what its rule sends "
+                                        "in the standard scenario; a table in the reports and, with -o, a figure.")
+                     ] = False,
     rule: Annotated[str | None, typer.Option("--rule", metavar="KIND", help="Certify this sampling rule "
                                              "instead of searching the recommended one: periodic, petc or "
                                              "time-regularised (sampled loops; needs --period).")] = None,
@@ -146,6 +154,9 @@ def analyze(
 ) -> None:
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
     request = _rule_request(rule, period, sigma)
+    if full and not compare:
+        _err("bad option: --full adds comparisons, so it cannot go with --no-compare")
+        raise typer.Exit(ExitCode.SPEC)
     formats = [f.strip() for f in fmt.split(",") if f.strip()]
     bad = [f for f in formats if f not in ("json", "md", "tex", "code")]
     from certgen.design.objectives import NAMES
@@ -156,7 +167,7 @@ def analyze(
     from certgen.pipeline.run import run_spec
 
     with _progress(spec.name):
-        res = run_spec(spec, objective, points, tau_a, compare, request, parallel=True)
+        res = run_spec(spec, objective, points, tau_a, compare, request, parallel=True, full=full, front=front)
     if res.analysis is None:
         _err(res.message)
         raise typer.Exit(res.code)

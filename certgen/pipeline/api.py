@@ -121,6 +121,9 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
                                                           for n, p in loaded.spec.parameters.items()}})
         if loaded.family is not None:
             cert = _with_pdl(_robust(cert, loaded, model), loaded, options.compare)
+        from certgen.pipeline.options import skipped
+
+        cert = cert.model_copy(update={"skipped": skipped(options, not isinstance(loaded.spec, CascadeSpec))})
         return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None

@@ -9,6 +9,30 @@ from typing import Literal
 RULE_KINDS = ("periodic", "petc", "time_regularised")
 
 
+#: what ``analyze`` computes only with ``--full`` (sampled loops; the cascade's direct search is a few SDPs and stays)
+FULL_ONLY = ("the direct comparisons (one full quadratic form on (x, e): at the certificate's threshold floors and at "
+             "its target) and the min-bound design with no threshold floor")
+#: what only ``--front`` computes (sampled loops; one certificate per bound factor, certgen.pipeline.front)
+FRONT_ONLY = "the event rule's front: one certificate per bound factor against its communication (--front computes it)"
+#: what ``--no-compare`` (and validate, sweep) leave out, for a cascade and for a sampled loop
+COMPARE_ONLY = ("the side-by-side bounds, the simulated periodic lower bound, the dwell-time brackets and a "
+                "family's constant-parameter claim")
+COMPARE_ONLY_SAMPLED = ("the side-by-side bounds, the simulated periodic lower bound, the event rule's standard "
+                        "scenario, own-loop lower bound and minimum dwell time, the certified periodic samplers and "
+                        "the fixed-rate rule search")
+
+
+def skipped(options: Options, sampled: bool) -> list[str]:
+    """The certificate's ``skipped``: what this run did not compute and the option that computes it (they never
+    change the verdict or the certificate's own bound)."""
+    out = []
+    if not options.compare:
+        out.append(f"{COMPARE_ONLY_SAMPLED if sampled else COMPARE_ONLY} (analyze without --no-compare computes them)")
+    elif sampled and not options.full:
+        out.append(f"{FULL_ONLY} (--full computes them)")
+    return out + ([FRONT_ONLY] if sampled else [])
+
+
 @dataclass(frozen=True)
 class RuleRequest:
     """A sampling rule to certify instead of searching the recommended one.
@@ -43,6 +67,9 @@ class Options:
         Overrides ``dwell.tau_a`` of the spec.
     compare:
         Also compute the bound under the other objectives and constructions (``bounds`` in the JSON).
+    full:
+        With ``compare``, also the sampled loop's comparisons that only price its design (:data:`FULL_ONLY`):
+        each is a bound search of its own, about a quarter of the default's work on the paper's example.
     rules:
         Search the recommended fixed-rate rule of a sampled loop (``sampling.rules``; docs/petc.md); only
         together with ``compare`` (``--no-compare`` and ``validate`` skip the search, which costs seconds).
@@ -59,6 +86,7 @@ class Options:
     points: int = 20_000
     tau_a: float | None = None
     compare: bool = True
+    full: bool = False
     rules: bool = True
     rule: RuleRequest | None = None
     parallel: bool = False

@@ -45,17 +45,27 @@ class RunResult:
 
 
 def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
-             compare: bool = True, rule: RuleRequest | None = None, parallel: bool = False) -> RunResult:
+             compare: bool = True, rule: RuleRequest | None = None, parallel: bool = False,
+             full: bool = False, front: bool = False) -> RunResult:
     """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
     ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
     certificate's own bound or verdict); ``rule`` is certified instead of the recommended rule's search;
-    ``parallel`` searches the recommended rule beside the comparisons (``Options.parallel``)."""
+    ``parallel`` searches the recommended rule beside the comparisons (``Options.parallel``); ``full`` adds the
+    comparisons that only price a sampled design (``Options.full``); ``front`` adds the event rule's front
+    (:func:`certgen.pipeline.front.with_front`; a sampled spec only, else exit 2)."""
     from certgen.pipeline.options import Options
     from certgen.spec.load import load_spec
 
     try:
         analysis = run_analysis(load_spec(spec), Options(objective=objective, points=points, tau_a=tau_a,
-                                                         compare=compare, rule=rule, parallel=parallel))
+                                                         compare=compare, full=full, rule=rule,
+                                                         parallel=parallel))
+        if front:
+            if analysis.certificate.sampling is None:
+                raise SpecError("--front", "the front is the event rule's: it needs a sampled-output-feedback spec")
+            from certgen.pipeline.front import with_front
+
+            analysis = with_front(analysis, parallel=parallel)
     except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
         code, msg = classify(exc, str(spec))
         if isinstance(exc, SpecError):

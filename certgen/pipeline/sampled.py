@@ -108,11 +108,13 @@ def _thresholds_text(t2: Theorem2) -> str:
 def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, t2: Theorem2, lmi_used: bool,
                   d13: Theorem2, floors: tuple[tuple[float, float], ...], checks: list[Check], proofs: list[Check],
                   compare: bool = True, floored: bool = True, max_used: bool = False,
-                  target: float | None = None, rate_target: float | None = None
+                  target: float | None = None, rate_target: float | None = None, full: bool = False
                   ) -> tuple[list[BoundEntry], float | None]:
     """Theorem 2's bound under every objective and construction, and the periodic lower bound of the
     unsampled loop. ``t2`` is the certificate's design, ``d13`` the D1-D3 design of the per-block objective
-    (the same as ``t2`` unless the LMI design was chosen) and ``floors`` the relative thresholds of ``d13``."""
+    (the same as ``t2`` unless the LMI design was chosen) and ``floors`` the relative thresholds of ``d13``.
+    Without ``full`` the searches that only price the design are left out (:data:`FULL_ONLY`): the direct
+    constructions and the design with no threshold floor, each a bound search of its own."""
     from certgen.bounds.periodic import periodic_lower_bound
     from certgen.design.min_bound_sampled import direct_bound
     from certgen.errors import NumericalError
@@ -148,7 +150,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
         if not lmi_used or not floored or max_used:
             # beside the largest-threshold design: the bound it gave up (the price of its communication)
             runs.append(("min-bound" + (", D1-D3 floor" if max_used else ""), LMI_FLOOR, floors))
-        if not lmi_used or floored:
+        if full and (not lmi_used or floored):
             runs.append(("min-bound, no threshold floor", LMI_FREE, None))
         for name, construction, fl in runs:
             try:
@@ -161,7 +163,7 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
             except NumericalError as exc:
                 out.append(BoundEntry(objective=name, construction=construction, tau_a_bound=None, status="error",
                                       detail=str(exc)))
-        if max_used and (target is not None or rate_target is not None):
+        if full and max_used and (target is not None or rate_target is not None):
             from certgen.design.min_bound_sampled import direct_max_threshold, floors_of
 
             theta_own = min(v for pair in floors_of(t2.filters) for v in pair)
@@ -177,9 +179,11 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
                 out.append(BoundEntry(objective="min-bound, largest thresholds", construction=DIRECT_MAX,
                                       tau_a_bound=None, status="error", detail=str(exc)))
         try:
-            val, _ = direct_bound(model, floors)
-            out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=val, status="passed",
-                                  detail="rate by generalised eigenvalues, chi exact; not part of the certificate"))
+            if full:
+                val, _ = direct_bound(model, floors)
+                out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=val, status="passed",
+                                      detail="rate by generalised eigenvalues, chi exact; not part of the "
+                                      "certificate"))
         except NumericalError as exc:
             out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=None, status="error",
                                   detail=str(exc)))
@@ -442,7 +446,8 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if options.compare:
         progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
-                                  proofs, options.compare, floored, max_design is not None, target, rate_target)
+                                  proofs, options.compare, floored, max_design is not None, target, rate_target,
+                                  options.full)
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare, n0=float(spec.dwell.N0))
     rules: list[FixedRateRule] = []

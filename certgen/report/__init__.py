@@ -21,13 +21,21 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
     """Write ``<stem>.json``, ``<stem>.md``, ``<stem>.tex`` into ``out`` (the formats listed) and, with ``code``
     listed and a sampled-data certificate, the event-trigger snippets ``<stem>_trigger.py`` and
     ``<stem>_trigger.c`` and, when a fixed-rate rule is certified, its sources ``<stem>_rule.py`` and
-    ``<stem>_rule.c`` (docs/petc.md); ``<stem>`` is :func:`report_stem` of the spec's name.
+    ``<stem>_rule.c`` (docs/petc.md); with the event rule's front (``analyze --front``) and a report format, its
+    figure ``<stem>_front.svg`` and ``<stem>_front.pdf``; ``<stem>`` is :func:`report_stem` of the spec's name.
 
     ``model`` and ``spec`` are the analysis' own (the system section of the reports shows them); without them
     the spec file named in the certificate is read back, and its hash must match."""
     out.mkdir(parents=True, exist_ok=True)
     stem = report_stem(cert.spec.name)
     written = []
+    figure = None
+    front = cert.sampling.front if cert.sampling is not None else None
+    if front is not None and front.points and {"md", "tex"} & set(formats):
+        from certgen.report.front_figure import write_front_figure
+
+        figure = f"{stem}_front"
+        written += write_front_figure(cert, out / figure)
     for fmt in formats:
         if fmt == "code":
             continue
@@ -37,7 +45,7 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
         else:
             from certgen.report.render import render
 
-            text = render(cert, fmt, simulation, model, spec)
+            text = render(cert, fmt, simulation, model, spec, figure)
         path.write_text(text, encoding="utf-8")
         written.append(path)
     if cert.sampling is not None and "code" in formats:

@@ -159,7 +159,7 @@ def _environment(fmt: str) -> Any:
 
 
 def render(cert: Certificate, fmt: str, simulation: SimulationView | None = None, model: Model | None = None,
-           spec: Spec | None = None) -> str:
+           spec: Spec | None = None, front_figure: str | None = None) -> str:
     """The report of ``cert`` in ``fmt``.
 
     Parameters
@@ -169,6 +169,8 @@ def render(cert: Certificate, fmt: str, simulation: SimulationView | None = None
     fmt:
         ``md`` (GitHub Markdown, math in ``$...$`` and ``math`` blocks, no HTML) or ``tex``
         (a standalone pdflatex document).
+    front_figure:
+        The front's figure beside the report, without its extension (``.svg`` for ``md``, ``.pdf`` for ``tex``).
 
     Returns
     -------
@@ -177,6 +179,6 @@ def render(cert: Certificate, fmt: str, simulation: SimulationView | None = None
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown report format {fmt!r}; expected one of {FORMATS}")
-    view = build_view(cert, simulation, model, spec)
+    view = build_view(cert, simulation, model, spec, front_figure)
     template = _environment(fmt).get_template(f"report.{fmt}.j2")
     return str(template.render(v=view))

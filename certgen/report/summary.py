@@ -6,7 +6,7 @@ import os
 import sys
 from typing import Any
 
-from certgen.certificate import Certificate
+from certgen.certificate import Certificate, Sampling
 from certgen.numeric import fmt_up
 
 
@@ -49,6 +49,29 @@ def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[s
             con.print(f"  {n}:")
             for k, h in keys:
                 con.print(f"    {h} = {cells[n][k]}")
+
+
+def _front_line(s: Sampling) -> str:
+    """One line for ``--front``: per bound factor the bound (one mode: the rate) and the mean inter-event times
+    as fractions of h*."""
+    f = s.front
+    assert f is not None
+    if not f.points:
+        return f"front: {f.note}"
+    one = len(s.modes) == 1
+    hs = f.h_star
+
+    def frac(v: float | None) -> str:
+        return "-" if v is None or not hs else f"{v / hs:.2g}"
+
+    parts = []
+    for p in f.points:
+        c = p.communication
+        x = (f"rate {_f(p.rate)}" if one else "no bound" if p.tau_a_bound is None else f"{fmt_up(p.tau_a_bound, 3)} s")
+        parts.append(f"F {p.factor:g}: {x}, " + (f"{frac(c.output_mean)} / {frac(c.input_mean)}" if c else p.verdict))
+    what = "certified decay rate" if one else "certified bound"
+    return (f"front ({what}; mean output / input inter-event time as a fraction of h* = {_f(hs)} s, standard "
+            "scenario): " + "; ".join(parts))
 
 
 def print_summary(cert: Certificate) -> None:
@@ -137,9 +160,13 @@ def print_summary(cert: Certificate) -> None:
         from certgen.report.rule import fixed_rate_text
 
         con.print(fixed_rate_text(s.rules, s.rules_note, s.periodic.h_star if s.periodic else None))
+        if s.front is not None:
+            con.print(_front_line(s))
     failed = [c for c in cert.checks if c.status == "failed"]
     counts = {k: sum(c.status == k for c in cert.checks) for k in ("proved", "passed", "failed")}
     con.print(f"checks: {counts['proved']} proved, {counts['passed']} passed, {counts['failed']} failed")
     for c in failed:
         con.print(f"  [red]failed[/red] [{c.method}] {c.mode}: {c.name}: margin {_f(c.worst_margin)}"
                   + (f" witness {c.witness}" if c.witness else ""))
+    for what in cert.skipped:
+        con.print(f"[dim]not computed in this run: {what}[/dim]")

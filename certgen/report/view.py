@@ -24,8 +24,9 @@ from typing import Any
 from pydantic import BaseModel
 
 from certgen.bounds.cascade import PROP2_LATEX
-from certgen.certificate import Certificate, Check, DwellBrackets
+from certgen.certificate import Certificate, Check, DwellBrackets, Sampling
 from certgen.model.core import Model
+from certgen.numeric import fmt_up
 from certgen.spec.schema import Spec
 
 #: significant digits of the rounded display (the full-precision table and the JSON keep repr)
@@ -202,6 +203,18 @@ class SamplingView:
     modes: tuple[SamplingModeView, ...]
     texts: tuple[tuple[str, str], ...]
     filter_source: Prose
+    front: FrontView | None = None
+
+
+@dataclass(frozen=True)
+class FrontView:
+    """``analyze --front``: the table (one row per bound factor), what h* is, and the figure (a path relative to the
+    report without its extension: ``.svg`` beside the Markdown, ``.pdf`` beside the LaTeX), when one was written."""
+
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    lines: tuple[str, ...]
+    figure: str | None
 
 
 @dataclass(frozen=True)
@@ -219,6 +232,7 @@ class ReportView:
     theorem: str
     guarantee: str
     flags: tuple[str, ...]
+    skipped: tuple[str, ...]  # what the run did not compute, and the option that does
     parameters: str  # "m = 1, k = 2" at the values the certificate holds for, or ""
     condition: Math
     system: SystemView
@@ -550,12 +564,12 @@ def _coef(v: Any) -> str:
     return tex_number(float(v), DISPLAY_DIGITS) if isinstance(v, int | float) else r"\,?\,"
 
 
-def _sampling(cert: Certificate) -> SamplingView | None:
+def _sampling(cert: Certificate, front_figure: str | None = None) -> SamplingView | None:
     s = cert.sampling
     if s is None:
         return None
     data = s.model_dump(by_alias=True, exclude={"modes", "thresholds", "communication", "communication_note",
-                                                "event_lower", "event_lower_note"})
+                                                "event_lower", "event_lower_note", "front"})
     rows, texts = [], []
     for key, value in data.items():
         if isinstance(value, str):
@@ -600,7 +614,40 @@ def _sampling(cert: Certificate) -> SamplingView | None:
                   fixed_rate_text(s.rules, s.rules_note,
                                   s.periodic.h_star if s.periodic else None)))
     source = Prose(f"D1 ($\\beta$), D2 ($\\mu$), D3 ($\\rho$), $\\gamma$ the ISS gains of L4-L5; {FILTER_SRC}")
-    return SamplingView(tuple(rows), tuple(modes), tuple(texts), source)
+    return SamplingView(tuple(rows), tuple(modes), tuple(texts), source, _front(s, front_figure))
+
+
+def _front(s: Sampling, figure: str | None) -> FrontView | None:
+    """The front's table: per bound factor the certificate's bound (or, for one mode, its rate), theta and what its
+    event rule sent, in seconds and as fractions of h*."""
+    f = s.front
+    if f is None:
+        return None
+    one_mode = len(s.modes) == 1
+    hs = f.h_star
+
+    def t(v: float | None, digits: int = 4) -> str:
+        return "-" if v is None else f"{v:.{digits}g}"
+
+    def frac(v: float | None) -> str:
+        return "-" if v is None or not hs else f"{v / hs:.3g}"
+
+    rows = []
+    for p in f.points:
+        c = p.communication
+        label = f"{p.factor:g}" + (" (D1-D3 floor)" if p.factor == 1 else "")
+        rows.append((label, t(p.rate) if one_mode else fmt_up(p.tau_a_bound) if p.tau_a_bound is not None else "-",
+                     t(p.theta, 3), f"{t(c.output_mean if c else None)} / {t(c.input_mean if c else None)}",
+                     f"{frac(c.output_mean if c else None)} / {frac(c.input_mean if c else None)}",
+                     f"{t(c.output_min if c else None, 3)} / {t(c.input_min if c else None, 3)}",
+                     p.verdict if not p.note else f"{p.verdict}: {p.note}"))
+    header = ("F", "certified decay rate [1/s]" if one_mode else "certified tau_a bound [s]", "theta",
+              "mean inter-event output / input [s]", "as a fraction of h*", "minimum output / input [s]", "verdict")
+    lines = (f"h* = {t(hs)} s ({f.h_star_from})." if hs else f"h* not known ({f.h_star_from}).",
+             f.note + (". Each row is the spec certified on its own at that factor (the row at this certificate's "
+                       "factor is this certificate's design); the minima are simulated, not guaranteed." if f.points
+                       else "."))
+    return FrontView(header, tuple(rows), lines, figure if f.points else None)
 
 
 # --- checks and the full-precision dump -----------------------------------------------------------
@@ -704,7 +751,7 @@ def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
 
 
 def build_view(cert: Certificate, simulation: SimulationView | None = None, model: Model | None = None,
-               spec: Spec | None = None) -> ReportView:
+               spec: Spec | None = None, front_figure: str | None = None) -> ReportView:
     """The view model of ``cert``.
 
     Parameters
@@ -713,6 +760,8 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
         A certificate from :func:`certgen.pipeline.analyze`.
     simulation:
         The embedded simulation, if any.
+    front_figure:
+        The front's figure beside the report, without its extension (``write_reports`` draws it), if any.
     model, spec:
         The analysis' own Model and spec, for the system matrices; without them the spec file
         ``cert.spec.path`` is read back (and must still have the certificate's sha256).
@@ -751,7 +800,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
     return ReportView(
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
         reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
-        guarantee=cert.guarantee, flags=tuple(cert.flags),
+        guarantee=cert.guarantee, flags=tuple(cert.flags), skipped=tuple(cert.skipped),
         parameters=("ROBUST over the box " + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]"
                                                        for k, (lo, hi) in cert.parameter_box.items())
                     + "; nominal " if cert.parameter_box else "")
@@ -764,7 +813,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
         region_statement=cert.region.statement if cert.region is not None else None,
         region_facts=_region_facts(cert),
         chi_pair="->".join(pair) if pair else None,
-        a_mode=cert.a_mode, lyapunov=lyap, W=Math(cert.W) if cert.W else None, sampling=_sampling(cert),
+        a_mode=cert.a_mode, lyapunov=lyap, W=Math(cert.W) if cert.W else None, sampling=_sampling(cert, front_figure),
         checks=checks, check_counts=counts, full=full_rows(cert), solver=tuple(sorted(cert.solver.items())),
         spec_path=cert.spec.path, spec_sha256=cert.spec.sha256, certgen_version=cert.certgen_version,
         safety=SAFETY, simulation=simulation, grid_rate=_grid_rate(cert))
