@@ -98,6 +98,9 @@ def test_reports_show_the_table_and_the_figure(fronted, tmp_path: Path):
         # the bound is shown rounded up, never below the certificate's
         assert row[1] == fmt_up(p.tau_a_bound)
         assert row[4] == f"{c.output_mean / front.h_star:.3g} / {c.input_mean / front.h_star:.3g}"
+    # without the comparisons there is no certified periodic sampler or fixed-rate rule to put beside it, and the
+    # report says so rather than leaving the reader to wonder
+    assert "No sampler with a guaranteed minimum inter-event time is in this certificate" in md
     svg = (tmp_path / "zhang_tanwani_2019_linear_front.svg").read_text(encoding="utf-8")
     assert "periodic sampling limit" in svg
     tex = (tmp_path / "zhang_tanwani_2019_linear.tex").read_text(encoding="utf-8")

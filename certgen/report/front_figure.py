@@ -47,6 +47,20 @@ def write_front_figure(cert: Certificate, stem: Path) -> list[Path]:
                     fontsize=7)
         if p.factor == own:
             ax.axvline(x, color="grey", linestyle=":", label=f"this certificate (F = {own:g})")
+    # beside it, what has a guaranteed minimum inter-event time (with the comparisons): the certified periodic
+    # samplers (mean = minimum = h) and the recommended fixed-rate rule (its scenario mean; minimum h)
+    per = [((pp.decay_rate if one_mode else pp.tau_a_bound), pp.h / hs) for pp in (s.periodic.certified if s.periodic
+                                                                                  else [])]
+    per = [(x, y) for x, y in per if x > 0]
+    if per:
+        ax.plot([x for x, _ in per], [y for _, y in per], "^--", color="tab:green", ms=5,
+                label="periodic sampling, certified (guaranteed minimum = h)")
+    for r in s.rules[:1]:
+        x = r.decay_rate if one_mode else r.tau_a_bound
+        c = r.communication
+        if x > 0 and c is not None and c.output_mean is not None:
+            ax.plot([x], [c.output_mean / hs], "D", color="tab:red", ms=6,
+                    label=f"recommended {r.kind.replace('_', '-')} rule, output (guaranteed minimum h = {r.h:.3g} s)")
     ax.axhline(1.0, color="black", linewidth=0.8, label=f"h* = {hs:.4g} s (periodic sampling limit)")
     ax.set_xscale("log")
     ax.set_yscale("log")

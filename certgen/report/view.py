@@ -643,7 +643,17 @@ def _front(s: Sampling, figure: str | None) -> FrontView | None:
                      p.verdict if not p.note else f"{p.verdict}: {p.note}"))
     header = ("F", "certified decay rate [1/s]" if one_mode else "certified tau_a bound [s]", "theta",
               "mean inter-event output / input [s]", "as a fraction of h*", "minimum output / input [s]", "verdict")
+    guaranteed = [f"periodic sampling of both channels at h = {t(pp.h)} s ({frac(pp.h)} h*): "
+                  + (f"decay rate {t(pp.decay_rate)}" if one_mode else f"tau_a > {fmt_up(pp.tau_a_bound)} s")
+                  for pp in (s.periodic.certified if s.periodic else [])]
+    guaranteed += [f"the recommended {r.kind.replace('_', '-')} rule, h = {t(r.h)} s: "
+                   + (f"decay rate {t(r.decay_rate)}" if one_mode else f"tau_a > {fmt_up(r.tau_a_bound)} s")
+                   + (f", mean output / input {frac(r.communication.output_mean)} / "
+                      f"{frac(r.communication.input_mean)} h*" if r.communication else "") for r in s.rules[:1]]
     lines = (f"h* = {t(hs)} s ({f.h_star_from})." if hs else f"h* not known ({f.h_star_from}).",
+             ("With a guaranteed minimum inter-event time (h), beside it: " + "; ".join(guaranteed) + "."
+              if guaranteed else "No sampler with a guaranteed minimum inter-event time is in this certificate "
+              "(the certified periodic samplers and the fixed-rate rule come with the comparisons)."),
              f.note + (". Each row is the spec certified on its own at that factor (the row at this certificate's "
                        "factor is this certificate's design); the minima are simulated, not guaranteed." if f.points
                        else "."))
