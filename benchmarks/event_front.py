@@ -34,6 +34,7 @@ def _f(v: float | None, fmt: str = ".4g") -> str:
 
 
 def table(front: Any) -> list[str]:
+    from certgen.numeric import fmt_up
     from certgen.spec.schema import BOUND_FACTOR
 
     rows = ["| F | tau_a bound [s] | theta | mean output / input [s] | mean / h* | minimum output / input [s] |",
@@ -45,7 +46,8 @@ def table(front: Any) -> list[str]:
                 f"{c.output_mean / hs:.3f} / {c.input_mean / hs:.3f}")
         label = ("1 (d1-d3 floor)" if p.factor == 1.0 else f"{p.factor:g}") + (
             " **default**" if p.factor == BOUND_FACTOR else "")
-        rows.append(f"| {label} | {_f(p.tau_a_bound)} | {_f(p.theta, '.3g')} | "
+        bound = "–" if p.tau_a_bound is None else fmt_up(p.tau_a_bound)  # a certified bound is shown rounded up
+        rows.append(f"| {label} | {bound} | {_f(p.theta, '.3g')} | "
                     f"{_f(c.output_mean if c else None)} / {_f(c.input_mean if c else None)} | {frac} | "
                     f"{_f(c.output_min if c else None, '.3g')} / {_f(c.input_min if c else None, '.3g')} |")
     return rows
@@ -64,6 +66,9 @@ def run_spec(spec: str, factors: tuple[float, ...], out: Path) -> tuple[Any, Pat
                    factors, parallel=True)
     print(f"{spec}: {time.perf_counter() - t0:.0f} s", flush=True)
     figs = write_front_figure(a.certificate, out / "figures" / f"event_front_{spec}")
+    for f in figs:
+        if f.suffix != ".svg":  # the docs embed the SVG
+            f.unlink()
     return a.certificate.sampling.front, next((p for p in figs if p.suffix == ".svg"), None)
 
 

@@ -153,6 +153,7 @@ class FrontPoint(_Frozen):
     tau_a_bound: float | None = Field(description="that certificate's ADT bound (0 for one mode)")
     rate: float | None = Field(description="its certified flow-set decay rate lambda c0 (what one mode trades)")
     theta: float | None = Field(description="its smallest relative event threshold (sampling.thresholds.theta)")
+    regional: bool = Field(False, description="that certificate holds on the spec's declared region only")
     communication: Communication | None = None
     note: str = Field("", description="why a figure is missing (not certified, the scenario failed)")
 

@@ -45,9 +45,9 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     # and the event rule's minimum dwell time (a certificate of its own, with the comparisons)
     assert bare["sampling"].pop("mdt") is None and full["sampling"].pop("mdt")["T"] > 0
     # each run names what it left out, and the option that computes it
-    assert len(bare["skipped"]) == 2 and "without --no-compare" in bare["skipped"][0]
-    assert len(full["skipped"]) == 2 and "--full" in full["skipped"][0]
-    assert bare["skipped"][1] == full["skipped"][1] == FRONT_ONLY
+    assert len(bare["skipped"]) == 3 and "without --no-compare" in bare["skipped"][0]
+    assert bare["skipped"][1:] == full["skipped"] and "--full" in full["skipped"][0]
+    assert full["skipped"][1] == FRONT_ONLY
     for key in ("verdict", "tau_a_bound", "chi_bar", "modes", "sampling", "objective", "checks"):
         assert full[key] == bare[key], key
 

@@ -51,6 +51,20 @@ def test_each_point_is_within_its_factor_and_the_default_point_is_the_certificat
     assert front.h_star == s.periodic.h_star  # type: ignore[union-attr]
 
 
+def test_the_reused_point_is_what_the_front_would_compute_at_that_factor(fronted):
+    """The point at the certificate's own factor is the certificate; computed afresh through the front's own path
+    (the validated spec dumped, the factor written into design, no comparisons) it must be the same design."""
+    from certgen.pipeline.front import _point
+
+    a, fa = fronted
+    doc = a.loaded.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
+    fresh = _point((doc, a.certificate.spec.name, 3.0))
+    three = fa.certificate.sampling.front.points[1]  # type: ignore[union-attr]
+    assert fresh.verdict == "certified", fresh.note
+    assert (fresh.tau_a_bound, fresh.theta, fresh.rate) == (three.tau_a_bound, three.theta, three.rate)
+    assert fresh.communication == three.communication
+
+
 def test_a_larger_factor_sends_less_on_both_channels(fronted):
     _, fa = fronted
     two, three = fa.certificate.sampling.front.points  # type: ignore[union-attr]
@@ -109,14 +123,38 @@ def test_reports_show_the_table_and_the_figure(fronted, tmp_path: Path):
 
 def test_event_front_refuses_bad_factors_and_says_why_a_design_has_no_front(fronted):
     a, _ = fronted
-    with pytest.raises(ValueError, match=">= 1"):
-        event_front(a, (0.5,))
+    for bad in (0.5, 2e3, float("nan")):
+        with pytest.raises(ValueError, match=r"in \[1, 1000\]"):
+            event_front(a, (bad,))
     d13 = run_analysis(load_spec(LINEAR), Options(points=500, compare=False, objective="max-decay"))
     front = event_front(d13, (2.0,))
     assert front.points == [] and "min-bound" in front.note
 
 
-def test_cli_front_needs_a_sampled_spec(tmp_path: Path):
-    res = CliRunner().invoke(app, ["analyze", str(SPECS / "cascade_two_mode.yaml"), "--no-compare", "--front",
-                                   "--points", "500"])
+def test_cli_front_needs_a_sampled_spec_and_says_so_before_analysing(tmp_path: Path):
+    res = CliRunner().invoke(app, ["analyze", str(SPECS / "cascade_two_mode.yaml"), "--front"])
     assert res.exit_code == 2 and "--front" in res.output
+
+
+def test_a_sampled_spec_without_a_design_keeps_its_verdict_and_reasons_with_front():
+    """A sampled loop whose controller is not stabilising has no sampling section to trade: exit 1 with the
+    reasons, not a usage error."""
+    from certgen.pipeline.run import run_spec
+
+    res = run_spec(Path(__file__).parent / "assets" / "sampled" / "nonhurwitz_controller.yaml", None, 500, None,
+                   compare=False, front=True)
+    assert res.code == 1 and res.cert is not None and res.cert.reasons and res.cert.sampling is None
+
+
+def test_reports_of_a_front_without_figure_name_no_figure(fronted, tmp_path: Path):
+    """No h* (or no point with communication): no figure is drawn, and neither report points to one."""
+    _, fa = fronted
+    cert = fa.certificate
+    s = cert.sampling
+    assert s is not None and s.front is not None
+    bare = cert.model_copy(update={"sampling": s.model_copy(update={"front": s.front.model_copy(
+        update={"h_star": None})})})
+    files = write_reports(bare, tmp_path, ["md", "tex"], None, fa.model, fa.loaded.spec)
+    assert not any("_front" in p.name for p in files)
+    assert "_front" not in (tmp_path / "zhang_tanwani_2019_linear.md").read_text(encoding="utf-8")
+    assert "includegraphics" not in (tmp_path / "zhang_tanwani_2019_linear.tex").read_text(encoding="utf-8")

@@ -35,12 +35,14 @@ FRONT_POINTS = 2000
 
 def _point(task: tuple[Any, str, float]) -> FrontPoint:
     """The certificate at one bound factor and its event rule's communication (module docstring)."""
+    from certgen.errors import CertgenError
     from certgen.simulate.engine import event_scenario
     from certgen.spec.load import load_data
 
     doc, name, factor = task
     d = copy.deepcopy(doc)
     design = d.setdefault("design", {})
+    design["objective"] = "min-bound"  # the design the factor trades (the certificate's own, or --objective's)
     if factor == 1.0:
         design["threshold_floor"] = "d1-d3"
     else:
@@ -48,9 +50,13 @@ def _point(task: tuple[Any, str, float]) -> FrontPoint:
         design["bound_factor"] = factor
     if isinstance(d.get("dwell"), dict):
         d["dwell"].pop("tau_a", None)
-    loaded = load_data(d, name=f"{name} (bound_factor {factor:g})")
-    a = run_analysis(loaded, Options(compare=False, points=FRONT_POINTS))
-    return point_of(a.certificate, factor, lambda: event_scenario(loaded, a.certificate, a.model))
+    try:
+        loaded = load_data(d, name=f"{name} (bound_factor {factor:g})")
+        a = run_analysis(loaded, Options(compare=False, points=FRONT_POINTS))
+        return point_of(a.certificate, factor, lambda: event_scenario(loaded, a.certificate, a.model))
+    except CertgenError as exc:
+        # one point that cannot be analysed is a row that says so, not a lost analysis
+        return FrontPoint(factor=factor, verdict="error", tau_a_bound=None, rate=None, theta=None, note=str(exc))
 
 
 def point_of(cert: Certificate, factor: float, scenario: Callable[[], Scenario]) -> FrontPoint:
@@ -66,7 +72,7 @@ def point_of(cert: Certificate, factor: float, scenario: Callable[[], Scenario])
     theta = s.thresholds.theta if s.thresholds is not None else None
     rate = s.lambda_ * s.c0
     if cert.verdict != "certified":
-        return FrontPoint(factor=factor, verdict=cert.verdict, tau_a_bound=cert.tau_a_bound, rate=rate, theta=theta,
+        return FrontPoint(factor=factor, verdict=cert.verdict, tau_a_bound=None, rate=None, theta=theta,
                           note="; ".join(cert.reasons))
     comm, note = s.communication, ""
     if comm is None:
@@ -76,14 +82,20 @@ def point_of(cert: Certificate, factor: float, scenario: Callable[[], Scenario])
         except SimulationError as exc:
             note = f"the standard scenario did not complete: {exc}"
     return FrontPoint(factor=factor, verdict=cert.verdict, tau_a_bound=cert.tau_a_bound, rate=rate, theta=theta,
-                      communication=comm, note=note)
+                      regional=cert.regional, communication=comm, note=note)
 
 
-def _h_star(cert: Certificate) -> tuple[float | None, str]:
-    """min_p h*_p from the certificate's periodic baseline (exact by monodromy, else the simulated estimate)."""
+def _h_star(analysis: Analysis) -> tuple[float | None, str]:
+    """min_p h*_p from the certificate's periodic baseline (exact by monodromy, else the simulated estimate, which a
+    run without the comparisons has not made: it is made here, as the comparisons make it)."""
+    cert = analysis.certificate
     pb = cert.sampling.periodic if cert.sampling is not None else None
     if pb is None:
         return None, "no periodic baseline in this certificate"
+    if any(v is None and pb.h_star_estimates.get(k) is None for k, v in pb.h_star_modes.items()):
+        from certgen.pipeline.sampled import periodic_baseline
+
+        pb = pb.model_copy(update={"h_star_estimates": periodic_baseline(analysis.model).h_star_estimates})
     vals: list[float] = []
     how: list[str] = []
     for mode, exact in pb.h_star_modes.items():
@@ -116,21 +128,31 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
     -------
     EventFront
         The points in the order of ``factors``, h* and how it was obtained; no points, and a note, when the
-        spec's design does not trade its bound for thresholds (``design.objective`` other than min-bound).
+        certificate has no min-bound threshold design to trade (another objective, or the min-bound design
+        failed, was not below D1-D3's, or the modes' gains are given).
+
+    Raises
+    ------
+    ValueError
+        Not a sampled certificate, or a factor outside [1, 1000].
     """
     cert = analysis.certificate
-    h_star, how = _h_star(cert)
+    h_star, how = _h_star(analysis)
     s = cert.sampling
     if s is None:
         raise ValueError("the front is the event rule's: a sampled-output-feedback spec")
-    if any(not (math.isfinite(f) and f >= 1) for f in factors):
-        raise ValueError(f"bound factors must be finite and >= 1, got {list(factors)!r}")
+    if any(not (math.isfinite(f) and 1 <= f <= 1e3) for f in factors):
+        raise ValueError(f"bound factors must be in [1, 1000] (design.bound_factor), got {list(factors)!r}")
     if s.thresholds is None:
         return EventFront(points=[], h_star=h_star, h_star_from=how,
                           note=f"not computed: the front trades the min-bound design's bound for its event thresholds, "
-                               f"and this certificate's design is {cert.objective!r} ({cert.verdict})")
-    own = (s.thresholds.factor if s.thresholds.target_from in ("bound_factor", "rate (one mode)") else None)
-    doc = analysis.loaded.yaml.data
+                               f"and this certificate has no such design (objective {cert.objective!r}, "
+                               f"{cert.verdict})")
+    # the certificate is its own factor's point when it is that design and nothing else failed
+    own = (s.thresholds.factor if s.thresholds.target_from in ("bound_factor", "rate (one mode)")
+           and cert.verdict == "certified" else None)
+    # the validated spec, not the file's text: a fixed point of a family carries its values only there
+    doc = analysis.loaded.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
     name = cert.spec.name
     tasks = [(doc, name, float(f)) for f in factors if f != own]
     from certgen.pipeline.background import parallel_allowed
@@ -151,9 +173,12 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
         from certgen.simulate.engine import event_scenario
 
         by[own] = point_of(cert, own, lambda: event_scenario(analysis.loaded, cert, analysis.model))
+    reused = (f"; the row F = {own:g} is this certificate, with its own checks" if own is not None
+              and any(f == own for f in factors) else "")
     return EventFront(points=[by[float(f)] for f in factors], h_star=h_star, h_star_from=how,
-                      note="One certificate per bound factor F (design.bound_factor), every check run at "
-                           f"{FRONT_POINTS} points; communication over the standard scenario (docs/petc.md §5)")
+                      note="One certificate per bound factor F (design.bound_factor, objective min-bound, no "
+                           f"proposed tau_a), each with every check at {FRONT_POINTS} points per grid{reused}; "
+                           "communication over the standard scenario (docs/petc.md §5)")
 
 
 def with_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, parallel: bool = False) -> Analysis:

@@ -27,9 +27,10 @@ def skipped(options: Options, sampled: bool) -> list[str]:
     change the verdict or the certificate's own bound)."""
     out = []
     if not options.compare:
-        out.append(f"{COMPARE_ONLY_SAMPLED if sampled else COMPARE_ONLY} (analyze without --no-compare computes them)")
-    elif sampled and not options.full:
-        out.append(f"{FULL_ONLY} (--full computes them)")
+        out.append(f"{COMPARE_ONLY_SAMPLED if sampled else COMPARE_ONLY} (analyze without --no-compare, or "
+                   "Options(compare=True), computes them)")
+    if sampled and not options.full:
+        out.append(f"{FULL_ONLY} (analyze --full, or Options(full=True), computes them)")
     return out + ([FRONT_ONLY] if sampled else [])
 
 

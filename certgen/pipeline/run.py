@@ -57,12 +57,16 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
     from certgen.spec.load import load_spec
 
     try:
-        analysis = run_analysis(load_spec(spec), Options(objective=objective, points=points, tau_a=tau_a,
+        loaded = load_spec(spec)
+        if front:
+            from certgen.spec.schema import SampledSpec
+
+            if not isinstance(loaded.spec, SampledSpec):
+                raise SpecError("--front", "the front is the event rule's: it needs a sampled-output-feedback spec")
+        analysis = run_analysis(loaded, Options(objective=objective, points=points, tau_a=tau_a,
                                                          compare=compare, full=full, rule=rule,
                                                          parallel=parallel))
-        if front:
-            if analysis.certificate.sampling is None:
-                raise SpecError("--front", "the front is the event rule's: it needs a sampled-output-feedback spec")
+        if front and analysis.certificate.sampling is not None:  # no sampling section: no design to trade
             from certgen.pipeline.front import with_front
 
             analysis = with_front(analysis, parallel=parallel)

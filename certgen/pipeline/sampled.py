@@ -187,7 +187,9 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
         except NumericalError as exc:
             out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=None, status="error",
                                   detail=str(exc)))
-    known = [b.tau_a_bound for b in out if b.tau_a_bound is not None]
+    # the scan's horizon leaves out what only --full computes, so that --full adds entries and moves nothing else
+    priced = {LMI_FREE, DIRECT, DIRECT_MAX} - {own}
+    known = [b.tau_a_bound for b in out if b.tau_a_bound is not None and b.construction not in priced]
     lower = periodic_lower_bound(model, 2 * max(known + [1.0]), simulate=compare, key=loaded.key)
     return out, lower
 

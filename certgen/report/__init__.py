@@ -34,8 +34,9 @@ def write_reports(cert: Certificate, out: Path, formats: list[str], simulation: 
     if front is not None and front.points and {"md", "tex"} & set(formats):
         from certgen.report.front_figure import write_front_figure
 
-        figure = f"{stem}_front"
-        written += write_front_figure(cert, out / figure)
+        drawn = write_front_figure(cert, out / f"{stem}_front")
+        written += drawn
+        figure = f"{stem}_front" if drawn else None  # nothing to draw (no h*, no point with communication)
     for fmt in formats:
         if fmt == "code":
             continue

@@ -63,7 +63,7 @@ _TEX_MAP = {
     "\\": r"\textbackslash{}", "{": r"\{", "}": r"\}", "$": r"\$", "&": r"\&", "#": r"\#",
     "%": r"\%", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "<": r"\textless{}",
     ">": r"\textgreater{}\allowbreak{}", "|": r"\textbar{}", "_": r"\_\allowbreak{}",
-    '"': r"\textquotedbl{}",
+    '"': r"\textquotedbl{}", "--": "-{}-",
 }
 _TEX_SPECIAL = re.compile("|".join(re.escape(k) for k in _TEX_MAP))
 

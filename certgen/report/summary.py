@@ -67,11 +67,14 @@ def _front_line(s: Sampling) -> str:
     parts = []
     for p in f.points:
         c = p.communication
-        x = (f"rate {_f(p.rate)}" if one else "no bound" if p.tau_a_bound is None else f"{fmt_up(p.tau_a_bound, 3)} s")
-        parts.append(f"F {p.factor:g}: {x}, " + (f"{frac(c.output_mean)} / {frac(c.input_mean)}" if c else p.verdict))
+        x = (("no rate" if p.rate is None else f"rate {_f(p.rate)}") if one else
+             "no bound" if p.tau_a_bound is None else f"{fmt_up(p.tau_a_bound, 3)} s")
+        why = p.verdict if p.verdict != "certified" else "scenario failed"
+        parts.append(f"F {p.factor:g}: {x}, " + (f"{frac(c.output_mean)} / {frac(c.input_mean)}" if c else why))
     what = "certified decay rate" if one else "certified bound"
-    return (f"front ({what}; mean output / input inter-event time as a fraction of h* = {_f(hs)} s, standard "
-            "scenario): " + "; ".join(parts))
+    of = f"h* = {_f(hs)} s" if hs else "h* (not known here)"
+    return (f"front ({what}; mean output / input inter-event time as a fraction of {of}, standard scenario): "
+            + "; ".join(parts))
 
 
 def print_summary(cert: Certificate) -> None:

@@ -640,24 +640,25 @@ def _front(s: Sampling, figure: str | None) -> FrontView | None:
                      t(p.theta, 3), f"{t(c.output_mean if c else None)} / {t(c.input_mean if c else None)}",
                      f"{frac(c.output_mean if c else None)} / {frac(c.input_mean if c else None)}",
                      f"{t(c.output_min if c else None, 3)} / {t(c.input_min if c else None, 3)}",
-                     p.verdict if not p.note else f"{p.verdict}: {p.note}"))
+                     p.verdict + (" (declared region only)" if p.regional else "")
+                     + (f": {p.note}" if p.note else "")))
     header = ("F", "certified decay rate [1/s]" if one_mode else "certified tau_a bound [s]", "theta",
               "mean inter-event output / input [s]", "as a fraction of h*", "minimum output / input [s]", "verdict")
     guaranteed = [f"periodic sampling of both channels at h = {t(pp.h)} s ({frac(pp.h)} h*): "
                   + (f"decay rate {t(pp.decay_rate)}" if one_mode else f"tau_a > {fmt_up(pp.tau_a_bound)} s")
                   for pp in (s.periodic.certified if s.periodic else [])]
-    guaranteed += [f"the recommended {r.kind.replace('_', '-')} rule, h = {t(r.h)} s: "
+    guaranteed += [f"the {'requested' if r.requested else 'recommended'} {r.kind.replace('_', '-')} rule, "
+                   f"h = {t(r.h)} s: "
                    + (f"decay rate {t(r.decay_rate)}" if one_mode else f"tau_a > {fmt_up(r.tau_a_bound)} s")
                    + (f", mean output / input {frac(r.communication.output_mean)} / "
                       f"{frac(r.communication.input_mean)} h*" if r.communication else "") for r in s.rules[:1]]
     lines = (f"h* = {t(hs)} s ({f.h_star_from})." if hs else f"h* not known ({f.h_star_from}).",
              ("With a guaranteed minimum inter-event time (h), beside it: " + "; ".join(guaranteed) + "."
               if guaranteed else "No sampler with a guaranteed minimum inter-event time is in this certificate "
-              "(the certified periodic samplers and the fixed-rate rule come with the comparisons)."),
-             f.note + (". Each row is the spec certified on its own at that factor (the row at this certificate's "
-                       "factor is this certificate's design); the minima are simulated, not guaranteed." if f.points
-                       else "."))
-    return FrontView(header, tuple(rows), lines, figure if f.points else None)
+              "(periodic samplers are certified for linear modes, and they and the fixed-rate rule search come "
+              "with the comparisons)."),
+             f.note + (". The event rule's minima are simulated, not guaranteed." if f.points else "."))
+    return FrontView(header, tuple(rows) if f.points else (), lines, figure if f.points else None)
 
 
 # --- checks and the full-precision dump -----------------------------------------------------------
