@@ -54,7 +54,8 @@ def __dir__() -> list[str]:
 
 
 def analyze(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str | None = None,
-            points: int = 20_000, tau_a: float | None = None, compare: bool = True) -> Result:
+            points: int = 20_000, tau_a: float | None = None, compare: bool = True, full: bool = False,
+            front: bool = False) -> Result:
     """Certify a spec given as a path, a dict (the YAML document; numpy arrays allowed), a ``Spec``, or
     python-control models without inputs (the modes of a plain switched linear system).
 
@@ -71,6 +72,11 @@ def analyze(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str
         Overrides ``dwell.tau_a`` (is this ADT certified?).
     compare:
         Also compute the side-by-side bounds, brackets and the periodic baseline (never change the verdict).
+    full:
+        Also the sampled loop's comparisons that only price its design (``analyze --full``).
+    front:
+        Also the event rule's front of a sampled loop, one certificate per bound factor (``analyze --front``,
+        :func:`certgen.pipeline.front.with_front`); in this process.
 
     Returns
     -------
@@ -88,13 +94,27 @@ def analyze(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str
     """
     from certgen.pipeline.api import Result
 
-    return Result.of(analysis(spec, objective=objective, points=points, tau_a=tau_a, compare=compare))
+    return Result.of(analysis(spec, objective=objective, points=points, tau_a=tau_a, compare=compare, full=full,
+                              front=front))
 
 
 def analysis(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str | None = None, points: int = 20_000,
-             tau_a: float | None = None, compare: bool = True) -> Analysis:
-    """Like :func:`analyze`, but returns the :class:`certgen.pipeline.Analysis` (spec, Model, certificate)."""
+             tau_a: float | None = None, compare: bool = True, full: bool = False, front: bool = False) -> Analysis:
+    """Like :func:`analyze`, but returns the :class:`certgen.pipeline.Analysis` (spec, Model, certificate).
+
+    Raises ValueError when ``front`` is asked of a cascade, or ``full`` without ``compare``."""
     from certgen.pipeline.api import analyze_source
     from certgen.pipeline.options import Options
 
-    return analyze_source(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare))
+    if full and not compare:
+        raise ValueError("full adds comparisons: it needs compare=True")
+    out = analyze_source(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare,
+                                       full=full))
+    if front:
+        if out.loaded.spec.kind != "sampled-output-feedback":
+            raise ValueError("the front is the event rule's: it needs a sampled-output-feedback spec")
+        if out.certificate.sampling is not None:
+            from certgen.pipeline.front import with_front
+
+            out = with_front(out)
+    return out

@@ -158,3 +158,12 @@ def test_reports_of_a_front_without_figure_name_no_figure(fronted, tmp_path: Pat
     assert not any("_front" in p.name for p in files)
     assert "_front" not in (tmp_path / "zhang_tanwani_2019_linear.md").read_text(encoding="utf-8")
     assert "includegraphics" not in (tmp_path / "zhang_tanwani_2019_linear.tex").read_text(encoding="utf-8")
+
+
+def test_the_top_level_api_takes_full_and_front_and_refuses_what_does_not_fit():
+    import certgen
+
+    with pytest.raises(ValueError, match="compare"):
+        certgen.analyze(SPECS / "cascade_two_mode.yaml", compare=False, full=True)
+    with pytest.raises(ValueError, match="sampled-output-feedback"):
+        certgen.analyze(SPECS / "cascade_two_mode.yaml", compare=False, points=500, front=True)
