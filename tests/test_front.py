@@ -133,7 +133,16 @@ def test_event_front_refuses_bad_factors_and_says_why_a_design_has_no_front(fron
 
 def test_cli_front_needs_a_sampled_spec_and_says_so_before_analysing(tmp_path: Path):
     res = CliRunner().invoke(app, ["analyze", str(SPECS / "cascade_two_mode.yaml"), "--front"])
-    assert res.exit_code == 2 and "--front" in res.output
+    assert res.exit_code == 2 and "bad option: --front" in res.output and "cascade_two_mode.yaml" in res.output
+
+
+def test_cli_option_errors_name_the_option_at_fault_before_any_analysis():
+    spec = str(SPECS / "cascade_two_mode.yaml")
+    for args, want, not_want in ((["--objective", "maxdecay"], "--objective takes", "--format"),
+                                 (["--format", "pdf"], "--format takes", "--objective"),
+                                 (["--simulate"], "--simulate needs -o", "certified")):
+        res = CliRunner().invoke(app, ["analyze", spec, *args])
+        assert res.exit_code == 2 and want in res.output and not_want not in res.output, (args, res.output)
 
 
 def test_a_sampled_spec_without_a_design_keeps_its_verdict_and_reasons_with_front():

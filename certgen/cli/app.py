@@ -134,8 +134,10 @@ def analyze(
     simulate: Annotated[bool, typer.Option("--simulate", help="Also simulate the certified loop and embed "
                                            "the plots and statistics in the reports (needs -o).")] = False,
     compare: Annotated[bool, typer.Option("--compare/--no-compare", help="Also compute the bounds under the "
-                                          "other objectives and constructions and the periodic lower bound "
-                                          "(they never change the certificate).")] = True,
+                                          "other objectives and constructions, the brackets and lower bounds, the "
+                                          "event rule's scenario and minimum dwell time, the certified periodic "
+                                          "samplers and the recommended fixed-rate rule with its sources (they never "
+                                          "change the verdict or the certificate's own bound).")] = True,
     full: Annotated[bool, typer.Option("--full", help="Also compute the comparisons that only price a sampled "
                                        "design: the direct full quadratic forms on (x, e) and the design with no "
                                        "threshold floor (a bound search each; the summary says what was left "
@@ -161,8 +163,14 @@ def analyze(
     bad = [f for f in formats if f not in ("json", "md", "tex", "code")]
     from certgen.design.objectives import NAMES
 
-    if bad or (objective is not None and objective not in NAMES):
-        _err(f"bad option: --format takes json, md, tex, code (got {bad}); --objective takes {', '.join(NAMES)}")
+    if bad:
+        _err(f"bad option: --format takes json, md, tex, code (comma-separated); got {', '.join(bad)}")
+        raise typer.Exit(ExitCode.SPEC)
+    if objective is not None and objective not in NAMES:
+        _err(f"bad option: --objective takes {', '.join(NAMES)}; got {objective!r}")
+        raise typer.Exit(ExitCode.SPEC)
+    if simulate and out is None:
+        _err("bad option: --simulate needs -o DIR (the plots are files next to the reports)")
         raise typer.Exit(ExitCode.SPEC)
     from certgen.pipeline.run import run_spec
 
@@ -193,9 +201,6 @@ def analyze(
         except OSError as exc:
             _err(f"cannot write reports to {out}: {exc}")
             raise typer.Exit(ExitCode.FAILURE) from None
-    elif simulate:
-        _err("--simulate needs -o DIR (the plots are files next to the reports)")
-        raise typer.Exit(ExitCode.SPEC)
     raise typer.Exit(res.code)
 
 

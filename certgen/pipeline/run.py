@@ -62,7 +62,8 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
             from certgen.spec.schema import SampledSpec
 
             if not isinstance(loaded.spec, SampledSpec):
-                raise SpecError("--front", "the front is the event rule's: it needs a sampled-output-feedback spec")
+                return RunResult(ExitCode.SPEC, None, f"bad option: --front is the event rule's front: it needs a "
+                                 f"sampled-output-feedback spec, and {spec} is a {loaded.spec.kind}", str(spec))
         analysis = run_analysis(loaded, Options(objective=objective, points=points, tau_a=tau_a,
                                                          compare=compare, full=full, rule=rule,
                                                          parallel=parallel))

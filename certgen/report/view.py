@@ -635,7 +635,7 @@ def _front(s: Sampling, figure: str | None) -> FrontView | None:
     rows = []
     for p in f.points:
         c = p.communication
-        label = f"{p.factor:g}" + (" (D1-D3 floor)" if p.factor == 1 else "")
+        label = f"{p.factor:g}" + (" (threshold_floor d1-d3)" if p.factor == 1 else "")
         rows.append((label, t(p.rate) if one_mode else fmt_up(p.tau_a_bound) if p.tau_a_bound is not None else "-",
                      t(p.theta, 3), f"{t(c.output_mean if c else None)} / {t(c.input_mean if c else None)}",
                      f"{frac(c.output_mean if c else None)} / {frac(c.input_mean if c else None)}",
