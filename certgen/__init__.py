@@ -111,10 +111,7 @@ def analysis(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: st
     out = analyze_source(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare,
                                        full=full))
     if front:
-        if out.loaded.spec.kind != "sampled-output-feedback":
-            raise ValueError("the front is the event rule's: it needs a sampled-output-feedback spec")
-        if out.certificate.sampling is not None:
-            from certgen.pipeline.front import with_front
+        from certgen.pipeline.front import with_front
 
-            out = with_front(out)
+        out = with_front(out)
     return out

@@ -21,8 +21,14 @@ def parallel_allowed(asked: bool) -> bool:
 
     if not asked or os.environ.get(PARALLEL_ENV, "") == "0":
         return False
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return cores >= 2
+    return cores() >= 2
+
+
+def cores() -> int:
+    """The CPUs this process may use."""
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 class Background:

@@ -137,12 +137,12 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
         Not a sampled certificate, or a factor outside [1, 1000].
     """
     cert = analysis.certificate
-    h_star, how = _h_star(analysis)
     s = cert.sampling
     if s is None:
         raise ValueError("the front is the event rule's: a sampled-output-feedback spec")
     if any(not (math.isfinite(f) and 1 <= f <= 1e3) for f in factors):
         raise ValueError(f"bound factors must be in [1, 1000] (design.bound_factor), got {list(factors)!r}")
+    h_star, how = _h_star(analysis)
     if s.thresholds is None:
         return EventFront(points=[], h_star=h_star, h_star_from=how,
                           note=f"not computed: the front trades the min-bound design's bound for its event thresholds, "
@@ -150,31 +150,30 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
                                f"{cert.verdict})")
     # the certificate is its own factor's point when it is that design and nothing else failed
     own = (s.thresholds.factor if s.thresholds.target_from in ("bound_factor", "rate (one mode)")
-           and cert.verdict == "certified" else None)
+           and cert.verdict == "certified" and s.thresholds.factor in factors else None)
     # the validated spec, not the file's text: a fixed point of a family carries its values only there
     doc = analysis.loaded.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
     name = cert.spec.name
     tasks = [(doc, name, float(f)) for f in factors if f != own]
-    from certgen.pipeline.background import parallel_allowed
+    from certgen.pipeline.background import cores, parallel_allowed
 
     if parallel_allowed(parallel) and len(tasks) > 1:
         import multiprocessing
-        import os
         from concurrent.futures import ProcessPoolExecutor
 
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-        with ProcessPoolExecutor(max_workers=min(cores, len(tasks)),
+        # spawn, as certgen.pipeline.background: this process has run the solvers, whose locks a fork would copy
+        with ProcessPoolExecutor(max_workers=min(cores(), len(tasks)),
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
             done = list(pool.map(_point, tasks))
     else:
         done = [_point(t) for t in tasks]
     by = {p.factor: p for p in done}
-    if own is not None and any(f == own for f in factors):
+    reused = ""
+    if own is not None:
         from certgen.simulate.engine import event_scenario
 
         by[own] = point_of(cert, own, lambda: event_scenario(analysis.loaded, cert, analysis.model))
-    reused = (f"; the row F = {own:g} is this certificate, with its own checks" if own is not None
-              and any(f == own for f in factors) else "")
+        reused = f"; the row F = {own:g} is this certificate, with its own checks"
     return EventFront(points=[by[float(f)] for f in factors], h_star=h_star, h_star_from=how,
                       note="One certificate per bound factor F (design.bound_factor, objective min-bound, no "
                            f"proposed tau_a), each with every check at {FRONT_POINTS} points per grid{reused}; "
@@ -182,9 +181,16 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
 
 
 def with_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, parallel: bool = False) -> Analysis:
-    """``analysis`` with ``sampling.front`` filled in (:func:`event_front`) and the front dropped from ``skipped``."""
+    """``analysis`` with ``sampling.front`` filled in (:func:`event_front`) and the front dropped from ``skipped``;
+    unchanged when a sampled spec has no sampling section (its design failed: nothing to trade, and the reasons say
+    why). Raises ValueError for a cascade."""
+    from certgen.spec.schema import SampledSpec
+
     cert = analysis.certificate
-    assert cert.sampling is not None
+    if not isinstance(analysis.loaded.spec, SampledSpec):
+        raise ValueError("the front is the event rule's: it needs a sampled-output-feedback spec")
+    if cert.sampling is None:
+        return analysis
     front = event_front(analysis, factors, parallel)
     new = cert.model_copy(update={"sampling": cert.sampling.model_copy(update={"front": front}),
                                   "skipped": [x for x in cert.skipped if x != FRONT_ONLY]})

@@ -64,10 +64,9 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
             if not isinstance(loaded.spec, SampledSpec):
                 return RunResult(ExitCode.SPEC, None, f"bad option: --front is the event rule's front: it needs a "
                                  f"sampled-output-feedback spec, and {spec} is a {loaded.spec.kind}", str(spec))
-        analysis = run_analysis(loaded, Options(objective=objective, points=points, tau_a=tau_a,
-                                                         compare=compare, full=full, rule=rule,
-                                                         parallel=parallel))
-        if front and analysis.certificate.sampling is not None:  # no sampling section: no design to trade
+        analysis = run_analysis(loaded, Options(objective=objective, points=points, tau_a=tau_a, compare=compare,
+                                                full=full, rule=rule, parallel=parallel))
+        if front:
             from certgen.pipeline.front import with_front
 
             analysis = with_front(analysis, parallel=parallel)

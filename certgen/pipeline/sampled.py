@@ -178,15 +178,15 @@ def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, 
             except NumericalError as exc:
                 out.append(BoundEntry(objective="min-bound, largest thresholds", construction=DIRECT_MAX,
                                       tau_a_bound=None, status="error", detail=str(exc)))
-        try:
-            if full:
+        if full:
+            try:
                 val, _ = direct_bound(model, floors)
                 out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=val, status="passed",
                                       detail="rate by generalised eigenvalues, chi exact; not part of the "
                                       "certificate"))
-        except NumericalError as exc:
-            out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=None, status="error",
-                                  detail=str(exc)))
+            except NumericalError as exc:
+                out.append(BoundEntry(objective="min-bound", construction=DIRECT, tau_a_bound=None, status="error",
+                                      detail=str(exc)))
     # the scan's horizon leaves out what only --full computes, so that --full adds entries and moves nothing else
     priced = {LMI_FREE, DIRECT, DIRECT_MAX} - {own}
     known = [b.tau_a_bound for b in out if b.tau_a_bound is not None and b.construction not in priced]
