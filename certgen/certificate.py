@@ -120,6 +120,23 @@ class PeriodicBaseline(_Frozen):
     certified: list[PeriodicPeriod] = Field(description="certified periods, largest first")
     note: str
 
+    def known(self) -> tuple[float | None, str]:
+        """The smallest h*_p known, exact by monodromy or else the simulated estimate, and how each was obtained
+        (the reference of every "fraction of h*" certgen prints)."""
+        vals: list[float] = []
+        how: list[str] = []
+        for mode, exact in self.h_star_modes.items():
+            est = self.h_star_estimates.get(mode)
+            if exact is not None:
+                vals.append(exact)
+                how.append(f"{mode} {exact:.4g} s (monodromy)")
+            elif est is not None:
+                vals.append(est)
+                how.append(f"{mode} {est:.4g} s (simulated estimate)")
+            else:
+                how.append(f"{mode} not computed")
+        return (min(vals) if vals else None), "; ".join(how)
+
 
 class RuleMode(_Frozen):
     """The thresholds of one mode of a fixed-rate rule (docs/petc.md)."""
@@ -205,11 +222,42 @@ class FixedRateRule(_Frozen):
                                         "loop, the lower end of its bracket (periodic rules on linear modes)")
     lower_note: str = Field("", description="how the lower bounds were searched, or why there are none")
     communication: Communication | None = None
+    region: RegionCert | None = Field(None, description="a spec with a declared region: the rule's regional claim "
+                                      "(its level is for v'X_p(s)v at every clock phase; docs/petc.md §8); null: "
+                                      "global")
 
     @property
     def requested(self) -> bool:
         """Certified on request (``certgen analyze --rule``) rather than found by the recommended rule's search."""
         return self.selection.startswith(REQUESTED)
+
+
+class ChannelMinimum(_Frozen):
+    """Guaranteed minimum times between triggered transmissions in one mode (transmissions forced by switches are
+    counted apart; null: no positive minimum is guaranteed)."""
+
+    mode: str
+    output: float | None = Field(description="sensor channel (s)")
+    input: float | None = Field(description="controller channel (s)")
+
+
+class DefaultRule(_Frozen):
+    """The rule certgen tells the engineer to implement (README, "Which rule is the default"): the fixed-rate
+    or time-regularised rule of ``sampling.rules[0]`` when one is certified, since it has a guaranteed minimum
+    inter-event time; otherwise the event rule of Theorem 2, which has none. A view of fields stated elsewhere
+    in the certificate, gathered so that the question "what do I build?" has one answer."""
+
+    source: Literal["sampling.rules[0]", "sampling.event_rule"]
+    kind: Literal["periodic", "petc", "time_regularised", "event"]
+    period: float | None = Field(description="tick period or waiting time (s); null for the event rule")
+    tau_a_bound: float | None = Field(description="the ADT bound of this rule's certificate (0: one mode)")
+    regional: bool
+    guaranteed_minimum: list[ChannelMinimum]
+    output_mean: float | None = Field(description="standard scenario: mean output inter-event time (s)")
+    input_mean: float | None = Field(description="standard scenario: mean input inter-event time (s)")
+    h_star: float | None = Field(description="the smallest h*_p known (exact or simulated), for the fractions")
+    h_star_from: str = Field(description="how each h*_p was obtained")
+    why: str = Field(description="why this rule is the default")
 
 
 #: how a rule certified on request (``certgen analyze --rule``) starts its ``selection``; ``rules_note`` starts
@@ -322,6 +370,8 @@ class Sampling(_Frozen):
                                      "communication over the bound factor")
     mdt: EventRuleMdt | None = Field(None, description="with the comparisons, global certificates with two modes "
                                      "or more: the event rule's certified minimum dwell time (a claim of its own)")
+    default_rule: DefaultRule | None = Field(None, description="the rule to implement (null when nothing is "
+                                             "certified)")
 
 
 class BoundEntry(_Frozen):

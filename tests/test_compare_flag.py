@@ -42,6 +42,12 @@ def test_no_compare_leaves_the_certificate_unchanged(tmp_path: Path) -> None:
     # and the event rule's own-loop lower bound
     assert bare["sampling"].pop("event_lower") is None and bare["sampling"].pop("event_lower_note") == ""
     assert full["sampling"].pop("event_lower") is not None and full["sampling"].pop("event_lower_note")
+    # so the default rule is the fixed-rate one with the comparisons, the event rule (no guaranteed minimum) without
+    fd, bd = full["sampling"].pop("default_rule"), bare["sampling"].pop("default_rule")
+    assert fd["source"] == "sampling.rules[0]" and fd["period"] == fr[0]["h"]
+    assert all(m["output"] == m["input"] == fr[0]["h"] for m in fd["guaranteed_minimum"])
+    assert bd["source"] == "sampling.event_rule" and bd["tau_a_bound"] == bare["tau_a_bound"]
+    assert all(m["output"] is None and m["input"] is None for m in bd["guaranteed_minimum"])
     # and the event rule's minimum dwell time (a certificate of its own, with the comparisons)
     assert bare["sampling"].pop("mdt") is None and full["sampling"].pop("mdt")["T"] > 0
     # each run names what it left out, and the option that computes it

@@ -182,6 +182,34 @@ def test_recommended_rule_is_between_a_tenth_of_hstar_and_hstar(name: str) -> No
         assert 0.1 <= r.min_inter_event / sim_min <= 1 + 1e-9
 
 
+@pytest.mark.parametrize("name, event_bound", [("zhang_tanwani_2019.yaml", 2.6), ("sampled_regional.yaml", 5.2e-5)])
+def test_nonlinear_specs_rule_lies_between_a_tenth_of_hstar_and_every_hstar_p(name: str, event_bound: float) -> None:
+    """Issue #14 on the shipped specs with a nonlinear mode: h <= h*_p for every mode (exact for the linear
+    modes, the simulated estimate for the nonlinear ones) and h >= 0.1 min_p h*_p; guaranteed / simulated
+    minimum in [0.1, 1] on both channels. (The same arguments as the policy test below, so that the paper
+    example's search is served by the in-process memo.)"""
+    from certgen.bounds.periodic_sampling import hstar_per_mode
+    from certgen.model.core import sampled_functions
+    from certgen.simulate.fixed_rate import hstar_estimate
+
+    model = _model(name)
+    rules, note = recommended_rule(model, event_bound, None, None)
+    assert rules, note
+    r = rules[0]
+    exact = hstar_per_mode(model)
+    hs = {sm.name: exact[sm.name] if exact[sm.name] is not None else hstar_estimate(sampled_functions(sm), model.n_c)
+          for sm in model.sampled}
+    assert all(v is not None for v in hs.values()), hs
+    known = [v for v in hs.values() if v is not None]
+    assert 0.1 * min(known) <= r.h <= min(known), (r.h, hs)
+    assert r.min_inter_event == r.h
+    com = r.communication
+    assert com is not None and com.converged
+    for sim_min in (com.output_min, com.input_min):
+        assert sim_min is not None
+        assert 0.1 <= r.min_inter_event / sim_min <= 1 + 1e-9
+
+
 def test_policy_respects_the_target_factor() -> None:
     model = _model("zhang_tanwani_2019.yaml")
     event_bound = 2.6

@@ -94,10 +94,14 @@ def linear_petc_mode(name: str, A: Array, B: Array, C: Array, K: Array, L: Array
     return PetcMode(name, (A - BK,), (-BK,), (A - L @ C,), (L,), C)
 
 
-def petc_modes(model: Model) -> list[PetcMode] | str:
-    """The modes in the coordinates of the fixed-rate analysis, or why there are none."""
-    if model.region is not None:
-        return "a region is declared: the fixed-rate certificate is global only"
+def petc_modes(model: Model, regional: bool = False) -> list[PetcMode] | str:
+    """The modes in the coordinates of the fixed-rate analysis, or why there are none.
+
+    With a declared region the enclosures hold on the region only, so the certificate needs the containment
+    of a sublevel set (:func:`certgen.bounds.regional.rule_region`); ``regional`` says the caller adds it.
+    """
+    if model.region is not None and not regional:
+        return "a region is declared: this certificate is global only"
     out: list[PetcMode] = []
     for sm in model.sampled:
         if sm.linear is not None:

@@ -211,5 +211,58 @@ def sampled_region(model: Model, gains: Sequence[ModeGains], filters: Sequence[F
     return cert, checks, None
 
 
+def rule_names(n: int, ny: int) -> list[str]:
+    """The region's names of the fixed-rate analysis' coordinates v = (x, e, d_y, d_z) (docs/petc.md eq. (P1))."""
+    return ([f"x{i + 1}" for i in range(n)] + [f"e{i + 1}" for i in range(n)]
+            + [f"dy{i + 1}" for i in range(ny)] + [f"dz{i + 1}" for i in range(n)])
+
+
+def rule_level(region: Region, X: Sequence[Sequence[Array]], names: Sequence[str]) -> float:
+    """c* of a fixed-rate rule: the largest c with {v : v'X_p(s)v <= c} inside the box for every mode and every
+    clock value s. X_p(s) is piecewise linear in s and the containment test X - (c / r_i^2) e_i e_i' >= 0 is
+    affine in X, so the nodes suffice. Not backed off."""
+    return min(level_in_box(np.asarray(Xj, dtype=float), names, region) for row in X for Xj in row)
+
+
+def rule_region(region: Region, mode_names: Sequence[str], X: Sequence[Sequence[Array]], names: Sequence[str],
+                mu: float, kappa: float, N0: float, tau_bound: float, wait: float) -> tuple[RegionCert | None, str]:
+    """The regional claim of a periodic or PETC rule certified on the region's enclosures, or why there is none.
+
+    The derivation is docs/petc.md §8: with ``V~ = kappa^(s/h) V`` (s the clock's phase) the flow decays at the
+    rate ``a``, a tick does not raise ``V~`` and a switch multiplies it by at most ``mu``; with
+    ``U = exp(a zeta tau) V~`` the argument of docs/derivations.md §9 keeps ``{U <= c*}`` invariant, and
+    ``{V~ <= c*}`` lies in ``{V <= c*}``, inside the box. The containment is proved at every node of every mode
+    by exact LDL^T (:func:`containment_checks`); a proof that does not go through means no claim.
+
+    Parameters
+    ----------
+    X : per mode, the node matrices of ``V_p(v, s) = v'X_p(s)v`` on ``v`` with coordinate ``names``.
+    mu, kappa : the verified switch and tick gains.
+    tau_bound : the rule's ADT bound (for the statement).
+    wait : the tick period h (for the statement).
+    """
+    raw = rule_level(region, X, names)
+    if not math.isfinite(raw):
+        return None, "the region bounds no coordinate of (x, e, d_y, d_z)"
+    level = raw * (1 - LEVEL_BACKOFF)
+    limiting = ""
+    for name, row in zip(mode_names, X, strict=True):
+        for j, Xj in enumerate(row):
+            for chk in containment_checks(name, np.asarray(Xj, dtype=float), names, region, level):
+                if chk.status != "proved":
+                    return None, f"mode {name}, clock node {j}: {chk.name} was not proved ({chk.detail})"
+        if not limiting and any(level_in_box(np.asarray(Xj, dtype=float), names, region) == raw for Xj in row):
+            limiting = name
+    init = level / (max(mu, 1.0) ** N0 * max(kappa, 1.0))
+    statement = (f"REGIONAL certificate: for every initial state with both channels sent at t = 0 and "
+                 f"v0' X_sigma(0)(s) v0 < {init:.6g} at every clock phase s (v0 = (x0, z0 - x0, 0, 0)), and every "
+                 f"switching signal with ADT tau_a > {tau_bound:.6g} and chatter bound N0 = {N0:g}, the fixed-rate "
+                 f"loop (ticks every {wait:.6g} s) stays in {{v' X_sigma(s) v <= {level:.6g}}}, whose states and "
+                 f"sampling errors lie inside the region {region.describe()}. Nothing is claimed outside the "
+                 "region.")
+    return RegionCert(box={k: [lo, hi] for k, (lo, hi) in region.box.items()}, disturbance=0.0, level=level,
+                      initial_level=init, limiting_mode=limiting or str(mode_names[0]), statement=statement), ""
+
+
 __all__ = ["level_in_box", "RegionalClaim", "cascade_claim", "sampled_claim", "containment_checks",
-           "sampled_region", "LEVEL_BACKOFF"]
+           "sampled_region", "LEVEL_BACKOFF", "rule_names", "rule_level", "rule_region"]

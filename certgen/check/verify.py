@@ -669,7 +669,7 @@ class _Checker:
         s = self.cert.sampling
         if s is None or not s.rules:
             return
-        modes = petc_modes(self.model)
+        modes = petc_modes(self.model, regional=True)
         for r in s.rules:
             where = f"rule h = {r.h:g}" if r.kind != "time_regularised" else f"rule T = {r.h:g}"
             if isinstance(modes, str) or [m.name for m in modes] != [m.name for m in r.modes]:
@@ -693,14 +693,39 @@ class _Checker:
             ok_rate = v.a > 0 and r.decay_rate <= v.a
             self.add("fixed-rate rule: decay rate of V (flow at the vertices, ticks)", where,
                      "passed" if ok_rate else "failed", "float", f"claimed {r.decay_rate:.12g}, recomputed {v.a:.12g}")
-            self.add("fixed-rate rule: switch gain", where, "passed" if v.mu <= r.jump_gain or len(modes) == 1
-                     else "failed", "float", f"claimed {r.jump_gain:.12g}, recomputed {v.mu:.12g}")
+            if len(modes) > 1:
+                self.add("fixed-rate rule: switch gain", where, "passed" if v.mu <= r.jump_gain else "failed",
+                         "float", f"claimed {r.jump_gain:.12g}, recomputed {v.mu:.12g}")
             self.add("fixed-rate rule: ADT bound", where, "passed" if v.bound <= r.tau_a_bound else "failed",
                      "float", f"claimed {r.tau_a_bound:.12g}, recomputed {v.bound:.12g}")
             self.add("fixed-rate rule: minimum inter-event time = h", where,
                      "proved" if r.min_inter_event <= r.h else "failed", "exact",
                      f"claimed {r.min_inter_event!r}, h = {r.h!r}")
+            self._rule_region(modes, r, X, v.mu, v.kappa, where)
             self._rule_lower(modes, r, where)
+
+    def _rule_region(self, modes: Any, r: Any, X: Any, mu: float, kappa: float, where: str) -> None:
+        """A declared region needs the rule's regional claim (the enclosures hold there only): its level is
+        recomputed from the node matrices, and its initial level from the recomputed gains."""
+        from certgen.bounds.regional import rule_level, rule_names
+
+        region = self.model.region
+        if region is None:
+            if r.region is not None:
+                self.add("fixed-rate rule: regional claim", where, "failed", "none",
+                         "a regional claim on a spec that declares no region")
+            return
+        if r.region is None:
+            self.add("fixed-rate rule: regional claim", where, "failed", "none",
+                     "the spec declares a region but the rule claims global stability")
+            return
+        level = rule_level(region, X, rule_names(modes[0].n, modes[0].ny))
+        init = r.region.level / (max(mu if len(modes) > 1 else 1.0, 1.0) ** self.cert.N0 * max(kappa, 1.0))
+        ok = r.region.level <= level and r.region.initial_level <= init * (1 + 1e-12)
+        self.add("fixed-rate rule: regional level inside the box at every clock node", where,
+                 "passed" if ok else "failed", "float",
+                 f"claimed level {r.region.level!r} (largest {level!r}), initial level {r.region.initial_level!r} "
+                 f"(largest {init!r})")
 
     def _rule_lower(self, modes: Any, r: Any, where: str) -> None:
         """Each stored lower bound of the rule: the signal destabilises the loop (spectral radius recomputed by

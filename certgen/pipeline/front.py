@@ -96,19 +96,7 @@ def _h_star(analysis: Analysis) -> tuple[float | None, str]:
         from certgen.pipeline.sampled import periodic_baseline
 
         pb = pb.model_copy(update={"h_star_estimates": periodic_baseline(analysis.model).h_star_estimates})
-    vals: list[float] = []
-    how: list[str] = []
-    for mode, exact in pb.h_star_modes.items():
-        est = pb.h_star_estimates.get(mode)
-        if exact is not None:
-            vals.append(exact)
-            how.append(f"{mode} {exact:.4g} s (monodromy)")
-        elif est is not None:
-            vals.append(est)
-            how.append(f"{mode} {est:.4g} s (simulated estimate)")
-        else:
-            how.append(f"{mode} not computed")
-    return (min(vals) if vals else None), "; ".join(how)
+    return pb.known()
 
 
 def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, parallel: bool = False) -> EventFront:

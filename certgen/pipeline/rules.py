@@ -18,7 +18,16 @@ import numpy as np
 from certgen.bounds.petc import PetcCertificate, PetcMode, PetcRule, certify_petc, petc_modes
 from certgen.bounds.rule_lower import RuleWitness, rule_lower_bounds
 from certgen.bounds.time_regularised import TrCertificate, TrRule, certify_time_regularised
-from certgen.certificate import REQUESTED, Communication, FixedRateRule, RuleLowerBound, RuleMode
+from certgen.certificate import (
+    REQUESTED,
+    ChannelMinimum,
+    Communication,
+    DefaultRule,
+    FixedRateRule,
+    RuleLowerBound,
+    RuleMode,
+    Sampling,
+)
 from certgen.errors import NumericalError
 from certgen.model.core import Model
 from certgen.pipeline.options import RuleRequest
@@ -85,7 +94,7 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     factor : float
         The rule's bound may be this many times ``event_bound`` (``design.bound_factor``).
     """
-    modes = petc_modes(model)
+    modes = petc_modes(model, regional=True)
     if isinstance(modes, str):
         return [], f"no fixed-rate rule: {modes}"
     lin = [m for m, sm in zip(modes, model.sampled, strict=True) if sm.linear is not None]
@@ -108,15 +117,74 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
         why = f"{factor:g} x the event rule's smallest bound {event_bound:.4g}"
     else:
         target, why = math.inf, "no event-rule bound to compare with"
-    key = _key(modes, ceiling, target, n0)
+    key = _key(modes, ceiling, target, n0, None if model.region is None else model.region.describe())
     if key in _MEMO:
         # the same loop in the same process (validate, tests): the search is deterministic
         return _MEMO[key]
     rules, note = _search(modes, ceiling, target, why)
     if rules:
-        rules = [bracket(modes, rules[0].model_copy(update={"communication": communication(model, rules[0])}), n0)]
+        regional = with_region(model, modes, rules[0], n0)
+        if isinstance(regional, str):
+            rules, note = [], (f"no fixed-rate rule: the rule at h = {rules[0].h:.4g} s has no regional claim: "
+                               f"{regional}")
+        else:
+            rules = [bracket(modes, regional.model_copy(update={"communication": communication(model, regional)}),
+                             n0)]
     _MEMO[key] = out = (rules, note)
     return out
+
+
+def default_rule(s: Sampling, event_bound: float | None, event_regional: bool) -> DefaultRule:
+    """The rule to implement (README, "Which rule is the default"), stated once for both kinds of rule.
+
+    Among the certified rules whose bound is within ``design.bound_factor`` of the smallest event-rule bound
+    (or below the spec's ``dwell.tau_a``), an implementable one comes first: the rule of ``sampling.rules[0]``
+    (recommended or requested), whose triggered transmissions are at least its period apart on both channels in
+    every mode by construction. Without one the default is the event rule of Theorem 2, and its guaranteed
+    minimum is null (docs/inter_event_time.md).
+
+    Parameters
+    ----------
+    s : Sampling
+        The certificate's sampling block, with ``rules``, ``communication`` and ``periodic`` filled in.
+    event_bound, event_regional : the certificate's ``tau_a_bound`` and ``regional`` (the event rule's claim).
+    """
+    h_star, how = s.periodic.known() if s.periodic is not None else (None, "no periodic baseline")
+    if s.rules:
+        r = s.rules[0]
+        c = r.communication
+        why = ("requested on the command line (--rule)" if r.requested else
+               "the recommended fixed-rate rule (a guaranteed minimum inter-event time, and a bound within "
+               f"the policy's target): {r.selection}")
+        return DefaultRule(source="sampling.rules[0]", kind=r.kind, period=r.h, tau_a_bound=r.tau_a_bound,
+                           regional=r.region is not None,
+                           guaranteed_minimum=[ChannelMinimum(mode=m.name, output=r.min_inter_event,
+                                                              input=r.min_inter_event) for m in r.modes],
+                           output_mean=c.output_mean if c else None, input_mean=c.input_mean if c else None,
+                           h_star=h_star, h_star_from=how, why=why)
+    c = s.communication
+    return DefaultRule(source="sampling.event_rule", kind="event", period=None, tau_a_bound=event_bound,
+                       regional=event_regional,
+                       guaranteed_minimum=[ChannelMinimum(mode=m.name, output=None, input=None) for m in s.modes],
+                       output_mean=c.output_mean if c else None, input_mean=c.input_mean if c else None,
+                       h_star=h_star, h_star_from=how,
+                       why=f"no fixed-rate rule in this certificate ({s.rules_note}); the event rule, monitored "
+                           "continuously, has no guaranteed minimum inter-event time (docs/inter_event_time.md)")
+
+
+def with_region(model: Model, modes: list[PetcMode], r: FixedRateRule, n0: float) -> FixedRateRule | str:
+    """The rule with its regional claim when the spec declares a region (docs/petc.md §8), unchanged without
+    one, or why the claim fails (then there is no certificate: the enclosures hold on the region only)."""
+    if model.region is None:
+        return r
+    if r.kind == "time_regularised":
+        return "a region is declared: the time-regularised certificate is global only"
+    from certgen.bounds.regional import rule_names, rule_region
+
+    X = [[np.asarray(x, dtype=float) for x in row] for row in r.lyapunov]
+    claim, why = rule_region(model.region, [m.name for m in modes], X, rule_names(modes[0].n, modes[0].ny),
+                             r.jump_gain if len(modes) > 1 else 1.0, r.tick_gain, n0, r.tau_a_bound, r.h)
+    return why if claim is None else r.model_copy(update={"region": claim})
 
 
 def communication(model: Model, r: FixedRateRule) -> Communication:
@@ -165,7 +233,7 @@ def requested_rule(model: Model, req: RuleRequest, tau_a: float | None,
     Returns a list of zero or one rule and a note; the note says why a rule that was not certified failed.
     With a spec ``dwell.tau_a`` the search stops at the first verified bound at or below it.
     """
-    modes = petc_modes(model)
+    modes = petc_modes(model, regional=req.kind != "time_regularised")
     label = (f"{req.kind} rule at {'T' if req.kind == 'time_regularised' else 'h'} = {req.period:.4g} s"
              + (f", sigma = {req.sigma:.4g}" if req.kind != "periodic" else ""))
     if isinstance(modes, str):
@@ -185,7 +253,11 @@ def requested_rule(model: Model, req: RuleRequest, tau_a: float | None,
         return [], f"the {REQUESTED} {label} was not certified: {exc}"
     if not c.ok:
         return [], f"the {REQUESTED} {label} was not certified: {c.reason}"
-    r = _rule(c, modes, f"{REQUESTED} on the command line (--rule): {label}")
+    r0 = _rule(c, modes, f"{REQUESTED} on the command line (--rule): {label}")
+    r1 = with_region(model, modes, r0, n0)
+    if isinstance(r1, str):
+        return [], f"the {REQUESTED} {label} was not certified: {r1}"
+    r = r1
     return [bracket(modes, r.model_copy(update={"communication": communication(model, r)}), n0)], r.selection
 
 

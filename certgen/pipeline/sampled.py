@@ -402,7 +402,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         reasons.append(region_reason)
     reasons += failed_check_reasons(checks)
     from certgen.pipeline.background import Background
-    from certgen.pipeline.rules import requested_rule
+    from certgen.pipeline.rules import default_rule, requested_rule
 
     if tau_bound is None:
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
@@ -472,10 +472,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         communication = scenario.result(lambda: _event_communication(loaded, draft, model, lower_start))
         if reasons:
             communication = {}
+    sampling = sampling.model_copy(update={"periodic": periodic, "rules": rules, "rules_note": rules_note,
+                                           **communication})
+    if not reasons and tau_bound is not None:
+        sampling = sampling.model_copy(update={"default_rule": default_rule(sampling, tau_bound,
+                                                                            region_cert is not None)})
     return draft.model_copy(update=dict(
-        verdict="not-certified" if reasons else "certified", reasons=reasons,
-        sampling=sampling.model_copy(update={"periodic": periodic, "rules": rules, "rules_note": rules_note,
-                                             **communication}),
+        verdict="not-certified" if reasons else "certified", reasons=reasons, sampling=sampling,
         flags=[] if reasons else claim_flags(model, tau_bound, rate, unit),
         guarantee=("nothing is certified (see the reasons)" if reasons or tau_bound is None else
                    f"with the event rule monitored continuously, every switching signal with average dwell time "

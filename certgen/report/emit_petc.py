@@ -96,7 +96,8 @@ _RULE_TEXT = {
 def _header(cert: Certificate, rule: FixedRateRule) -> list[str]:
     """The header text shared by both sources of a rule, one entry per line (not yet escaped)."""
     title, period, words = _RULE_TEXT["time_regularised" if rule.kind == "time_regularised" else "fixed-rate"]
-    region = cert.region.statement if cert.region is not None else "Global certificate (no region declared)."
+    # the rule's own claim: on a regional spec its level is for the rule's V, not the event rule's
+    region = rule.region.statement if rule.region is not None else "Global certificate (no region declared)."
     modes = [f"  {i} = {m.name!r}: sigma_o = {m.sigma_o!r}, sigma_c = {m.sigma_c!r}" for i, m in enumerate(rule.modes)]
     return [
         f"{title.format(kind=rule.kind)} for spec {cert.spec.name!r}.",

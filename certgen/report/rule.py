@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from certgen.bounds.filters import FilterGains
-from certgen.certificate import Communication, FixedRateRule, PeriodicBaseline, Sampling, rule_requested
+from certgen.certificate import Communication, DefaultRule, FixedRateRule, PeriodicBaseline, Sampling, rule_requested
 from certgen.numeric import fmt_down, fmt_up
 
 
@@ -84,7 +84,10 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
         return f"Recommended rule for a fixed-rate loop: none ({note})."
     r = rules[0]
     bound = f"tau_a > {fmt_up(r.tau_a_bound)}" if r.tau_a_bound > 0 else "the single mode"
-    certified = (f"Certified for {bound} (global exponential stability, decay rate {r.decay_rate:.3g}/s of V, "
+    scope = (f"REGIONAL: exponential stability for initial states with v0' X(s) v0 < {r.region.initial_level:.4g}, "
+             "which stay inside the declared region; sampling.rules[0].region"
+             if r.region is not None else "global exponential stability")
+    certified = (f"Certified for {bound} ({scope}, decay rate {r.decay_rate:.3g}/s of V, "
                  f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
                  f"{fmt_down(r.min_inter_event)} s on both channels in every mode (forced ones at switches apart). ")
     certified += _bracket_text(r) + _communication_text(r, h_star)
@@ -102,10 +105,7 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
 
 def event_design_text(s: Sampling) -> str:
     """How the event rule's thresholds were designed, its price in bound, and its standard-scenario figures."""
-    h_star = s.periodic.h_star if s.periodic is not None else None
-    if s.periodic is not None and h_star is None:
-        known = [v for v in {**s.periodic.h_star_modes, **s.periodic.h_star_estimates}.values() if v is not None]
-        h_star = min(known) if known else None
+    h_star = s.periodic.known()[0] if s.periodic is not None else None
     th = s.thresholds
     out = ""
     if th is not None:
@@ -131,3 +131,40 @@ def event_design_text(s: Sampling) -> str:
     elif s.communication_note:
         out += f"Event rule: {s.communication_note}. "
     return out.strip()
+
+
+_KIND = {"periodic": "periodic sampling of both channels every tick of a fixed-rate loop",
+         "petc": "a tick rule on a fixed-rate loop (each channel examined every tick)",
+         "time_regularised": "time-regularised event triggering (each channel waits after its last transmission)",
+         "event": "the event rule of Theorem 2, monitored continuously"}
+
+
+def default_rule_text(d: DefaultRule) -> str:
+    """The rule to implement in one sentence: kind, period, bound, guaranteed minima per mode and channel, and
+    the standard scenario's means as fractions of h* (README, "Which rule is the default")."""
+    period = "" if d.period is None else f", {'T' if d.kind == 'time_regularised' else 'h'} = {d.period:.4g} s"
+    bound = ("no bound" if d.tau_a_bound is None else "one mode, no switching" if d.tau_a_bound == 0 else
+             f"tau_a > {fmt_up(d.tau_a_bound)}") + (", REGIONAL" if d.regional else "")
+    mins = {(m.output, m.input) for m in d.guaranteed_minimum}
+    if all(o is None and i is None for o, i in mins):
+        guaranteed = "no guaranteed minimum inter-event time"
+    elif len(mins) == 1:
+        o, i = next(iter(mins))
+        guaranteed = (f"guaranteed minimum time between triggered transmissions {_t(o)} output / {_t(i)} input "
+                      "in every mode")
+    else:
+        guaranteed = "guaranteed minimum time between triggered transmissions " + "; ".join(
+            f"{m.mode} {_t(m.output)} / {_t(m.input)}" for m in d.guaranteed_minimum)
+
+    def frac(v: float | None) -> str:
+        return "-" if v is None or not d.h_star else f"{v / d.h_star:.2f}"
+
+    means = ("" if d.output_mean is None and d.input_mean is None else
+             f"; standard scenario mean {_t(d.output_mean)} / {_t(d.input_mean)}"
+             + (f" = {frac(d.output_mean)} / {frac(d.input_mean)} h* (h* = {d.h_star:.4g} s: {d.h_star_from})"
+                if d.h_star else ""))
+    return f"{_KIND[d.kind]}{period}; {bound}; {guaranteed}{means} ({d.source}; forced transmissions at switches apart)"
+
+
+def _t(v: float | None) -> str:
+    return "none" if v is None else f"{fmt_down(v)} s"

@@ -102,6 +102,10 @@ def print_summary(cert: Certificate) -> None:
                   "Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a)")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
+    if cert.sampling is not None and cert.sampling.default_rule is not None:
+        from certgen.report.rule import default_rule_text
+
+        con.print(f"[bold]rule to implement (default):[/bold] {default_rule_text(cert.sampling.default_rule)}")
     if cert.parameter_box:
         con.print("[bold yellow]ROBUST[/bold yellow] over the parameter box "
                   + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in cert.parameter_box.items())

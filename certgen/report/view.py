@@ -217,6 +217,13 @@ class FrontView:
     figure: str | None
 
 
+def _default_rule(cert: Certificate) -> str:
+    from certgen.report.rule import default_rule_text
+
+    d = cert.sampling.default_rule if cert.sampling is not None else None
+    return default_rule_text(d) if d is not None else ""
+
+
 @dataclass(frozen=True)
 class ReportView:
     """Everything one report shows, in the order the templates show it."""
@@ -231,6 +238,7 @@ class ReportView:
     tau_a_certified: bool | None
     theorem: str
     guarantee: str
+    default_rule: str  # the rule to implement in one sentence, or "" (no sampled certificate)
     flags: tuple[str, ...]
     skipped: tuple[str, ...]  # what the run did not compute, and the option that does
     parameters: str  # "m = 1, k = 2" at the values the certificate holds for, or ""
@@ -812,6 +820,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
         reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
         guarantee=cert.guarantee, flags=tuple(cert.flags), skipped=tuple(cert.skipped),
+        default_rule=_default_rule(cert),
         parameters=("ROBUST over the box " + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]"
                                                        for k, (lo, hi) in cert.parameter_box.items())
                     + "; nominal " if cert.parameter_box else "")
