@@ -349,3 +349,26 @@ def test_the_minimum_dwell_times_verification_refuses_broken_matrices(pair):
     assert verify_sampled_mdt(model, filt, mdt["T"], broken) is None
     # on a shorter dwell the same nodes change faster: the growth they allowed is then too fast somewhere
     assert verify_sampled_mdt(model, filt, 0.2 * mdt["T"], X) is None
+
+
+def test_the_max_design_states_its_own_bound_not_the_target(monkeypatch: pytest.MonkeyPatch) -> None:
+    """docs/derivations.md §8, "The rule's own bound, not the target": at the chosen (r, theta) the switch gain is
+    bisected below exp(r T). Against the same pipeline without that step (CHI_STEPS = 0 keeps chi = exp(r T)), on
+    a loop whose threshold stops growing before the target binds (the DC motor of tests/assets/loops; its two modes
+    share the plant): the same thresholds (1e-6 relative), a bound never larger, and here more than 10x smaller
+    (measured 41x), each certified by the pipeline's own checks."""
+    import certgen.design.min_bound_sampled as mbs
+    from tests.helpers import ROOT
+
+    doc = YAML(typ="safe").load((ROOT / "tests" / "assets" / "loops" / "dc_motor_sampled.yaml").read_text())
+    opts = Options(points=2000, compare=False)
+    out = {}
+    for steps in (0, mbs.CHI_STEPS):
+        monkeypatch.setattr(mbs, "CHI_STEPS", steps)
+        monkeypatch.setattr(mbs, "MAX_MEMO", {})
+        out[steps] = _json(doc, opts)
+    old, new = out[0], out[mbs.CHI_STEPS]
+    assert old["verdict"] == new["verdict"] == "certified", (old["reasons"], new["reasons"])
+    t_old, t_new = old["sampling"]["thresholds"], new["sampling"]["thresholds"]
+    assert t_new["theta"] == pytest.approx(t_old["theta"], rel=1e-6) and t_new["target"] == t_old["target"]
+    assert new["tau_a_bound"] <= old["tau_a_bound"] and new["tau_a_bound"] < old["tau_a_bound"] / 10

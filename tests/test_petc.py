@@ -180,6 +180,8 @@ def test_recommended_rule_is_between_a_tenth_of_hstar_and_hstar(name: str) -> No
     for sim_min in (com.output_min, com.input_min):
         assert sim_min is not None
         assert 0.1 <= r.min_inter_event / sim_min <= 1 + 1e-9
+        if name == "tabuada_observer.yaml":
+            assert r.min_inter_event / sim_min >= 0.5  # issue #14, the Tabuada observer spec
 
 
 @pytest.mark.parametrize("name, event_bound", [("zhang_tanwani_2019.yaml", 2.6), ("sampled_regional.yaml", 5.2e-5)])

@@ -393,9 +393,33 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
     for back in (0.0, 1e-3, 1e-2, 5e-2):
         theta = math.exp(found[r]) * (1 - back)
         fz.floors = _uniform(base, theta)
-        if fz.feasible(r, math.exp(r * target), values=True):
-            return _extract(model, fz, r, math.exp(r * target), fz.floors, full)
+        chi = math.exp(r * target) if rate is not None else _smallest_chi(fz, r, r * target)
+        if fz.feasible(r, chi, values=True):
+            return _extract(model, fz, r, chi, fz.floors, full)
     raise NumericalError("max-threshold (sampled): the final re-solve at the best (rate, theta) is not optimal")
+
+
+#: bisection steps on ln(chi) at the max-threshold design's (r, theta): the bound is then within 1/2^8 of the
+#: target above the smallest at that rate and threshold
+CHI_STEPS = 8
+
+
+def _smallest_chi(fz: _Feasibility, r: float, ln_hi: float) -> float:
+    """The smallest chi in (1, exp(ln_hi)] feasible at rate r and the current floors, to CHI_STEPS bisection steps.
+
+    The threshold search fixes chi = exp(r T) at the target T, so where theta stops growing before the target
+    binds, the design at the chosen (r, theta) is feasible with a smaller chi, and the certificate states the
+    rule's own bound, not the target (docs/derivations.md §8). Feasibility is monotone in chi (a larger chi only
+    relaxes the switch condition); an inaccurate or failed step counts as infeasible, which keeps the answer at
+    a feasible chi."""
+    lo, hi = 0.0, ln_hi
+    for _ in range(CHI_STEPS):
+        mid = 0.5 * (lo + hi)
+        if fz.feasible(r, math.exp(mid)):
+            hi = mid
+        else:
+            lo = mid
+    return math.exp(hi)
 
 
 MAX_MEMO: dict[tuple[str, Floors, float, bool, float | None], SampledDesign] = {}

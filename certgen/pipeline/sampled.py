@@ -542,6 +542,9 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
     if lower_start is not None and bound is not None and bound > lower_start:
         with np.errstate(all="ignore"):
             out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, model, lower_start, bound)
+    elif lower_start is not None and bound is not None:
+        out["event_lower_note"] = (f"not searched: the bound {bound:.4g} s is below the scan's start "
+                                   f"{lower_start:.4g} s ({LOWER_START:g} x the smallest bound of the D1-D3 floor)")
     smp = cert.sampling
     if bound is not None and bound > 0 and smp is not None and not cert.regional and len(model.sampled) > 1:
         from certgen.bounds.sampled_mdt import sampled_mdt
