@@ -242,7 +242,7 @@ class ChannelMinimum(_Frozen):
 
 
 class DefaultRule(_Frozen):
-    """The rule certgen tells the engineer to implement (README, "Which rule is the default"): the fixed-rate
+    """The rule certgen tells the engineer to implement (README, "Which rule to implement"): the fixed-rate
     or time-regularised rule of ``sampling.rules[0]`` when one is certified, since it has a guaranteed minimum
     inter-event time; otherwise the event rule of Theorem 2, which has none. A view of fields stated elsewhere
     in the certificate, gathered so that the question "what do I build?" has one answer."""

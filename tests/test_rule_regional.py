@@ -6,7 +6,7 @@ code that shares nothing with certgen's but the rule's stored matrices.
 * invariance: the true cubic loop of specs/sampled_regional.yaml, written out here, sampled every h on one
   clock that runs through switches, with random dwells, from initial states on the boundary of the certified
   initial set, stays in {V <= c*} (1e-6 relative, rtol 1e-10) and in the box;
-* certgen verify fails a claim whose level is 1 % too large, and a time-regularised rule is refused.
+* certgen verify proves the stored level exactly and fails one 1 % too large; a time-regularised rule is refused.
 """
 
 from __future__ import annotations
@@ -126,15 +126,23 @@ def test_verify_fails_a_regional_level_one_percent_too_large() -> None:
     cert = analyze(SPEC, Options(points=500, compare=False, rule=RuleRequest(kind="periodic", period=0.3,
                                                                                sigma=0.0)))
     assert cert.sampling is not None and cert.sampling.rules, cert.sampling and cert.sampling.rules_note
-    name = "fixed-rate rule: regional level inside the box at every clock node"
+    name = "fixed-rate rule: {v'X_p(s)v <= level} inside the box at every clock node"
 
     def status(c: object) -> set[str]:
         return {k.status for k in verify_certificate(c, loaded, model).claims  # type: ignore[arg-type]
                 if k.name == name}
 
-    assert status(cert) == {"passed"}
+    assert status(cert) == {"proved"}  # exact LDL^T at every node
     r = cert.sampling.rules[0]
     assert r.region is not None
     bad = r.model_copy(update={"region": r.region.model_copy(update={"level": r.region.level * 1.01})})
     tampered = cert.model_copy(update={"sampling": cert.sampling.model_copy(update={"rules": [bad]})})
     assert status(tampered) == {"failed"}
+    # the default rule must be the rule it names: a period that is not the certified one fails
+    d = cert.sampling.default_rule
+    assert d is not None and d.source == "sampling.rules[0]" and d.period == r.h and d.regional
+    wrong = cert.model_copy(update={"sampling": cert.sampling.model_copy(
+        update={"default_rule": d.model_copy(update={"period": r.h * 1.01})})})
+    named = "default rule is the rule it names, with its period, bound and guaranteed minima"
+    assert {k.status for k in verify_certificate(cert, loaded, model).claims if k.name == named} == {"proved"}
+    assert {k.status for k in verify_certificate(wrong, loaded, model).claims if k.name == named} == {"failed"}

@@ -705,9 +705,10 @@ class _Checker:
             self._rule_lower(modes, r, where)
 
     def _rule_region(self, modes: Any, r: Any, X: Any, mu: float, kappa: float, where: str) -> None:
-        """A declared region needs the rule's regional claim (the enclosures hold there only): its level is
-        recomputed from the node matrices, and its initial level from the recomputed gains."""
-        from certgen.bounds.regional import rule_level, rule_names
+        """A declared region needs the rule's regional claim (the enclosures hold there only): the stored box must
+        be the spec's, the containment of {v'X_p(s_i)v <= level} in the box is re-proved at every node by exact
+        LDL^T, and the initial level is recomputed from the recomputed gains."""
+        from certgen.bounds.regional import containment_checks, rule_names
 
         region = self.model.region
         if region is None:
@@ -719,13 +720,22 @@ class _Checker:
             self.add("fixed-rate rule: regional claim", where, "failed", "none",
                      "the spec declares a region but the rule claims global stability")
             return
-        level = rule_level(region, X, rule_names(modes[0].n, modes[0].ny))
+        box = {k: [lo, hi] for k, (lo, hi) in region.box.items()}
+        self.add("fixed-rate rule: regional box is the spec's", where, "proved" if r.region.box == box else "failed",
+                 "exact", f"stored {r.region.box}, spec {box}")
+        names = rule_names(modes[0].n, modes[0].ny)
+        bad = [f"{m.name} node {j}: {c.name}" for m, row in zip(modes, X, strict=True) for j, Xj in enumerate(row)
+               for c in containment_checks(m.name, Xj, names, region, r.region.level) if c.status != "proved"]
+        nodes = sum(len(row) for row in X)
+        self.add("fixed-rate rule: {v'X_p(s)v <= level} inside the box at every clock node", where,
+                 "failed" if bad else "proved", "exact",
+                 (f"not proved: {bad[0]}" if bad else f"level {r.region.level!r}; {nodes} node matrices, exact "
+                  "LDL^T of X - (level / r_i^2) e_i e_i' per bounded coordinate"))
         init = r.region.level / (max(mu if len(modes) > 1 else 1.0, 1.0) ** self.cert.N0 * max(kappa, 1.0))
-        ok = r.region.level <= level and r.region.initial_level <= init * (1 + 1e-12)
-        self.add("fixed-rate rule: regional level inside the box at every clock node", where,
+        ok = r.region.initial_level <= init * (1 + 1e-12)
+        self.add("fixed-rate rule: regional initial level <= level / (mu^N0 max(kappa, 1))", where,
                  "passed" if ok else "failed", "float",
-                 f"claimed level {r.region.level!r} (largest {level!r}), initial level {r.region.initial_level!r} "
-                 f"(largest {init!r})")
+                 f"claimed {r.region.initial_level!r}, largest {init!r} (recomputed mu, kappa)")
 
     def _rule_lower(self, modes: Any, r: Any, where: str) -> None:
         """Each stored lower bound of the rule: the signal destabilises the loop (spectral radius recomputed by
@@ -843,6 +853,33 @@ class _Checker:
                  f"{res.tau_a_bound:.12g} (claimed {cp.tau_a_bound:.12g})")
 
 
+    def default_rule(self) -> None:
+        """``sampling.default_rule`` states what the engineer builds: it must be the rule it points to, with that
+        rule's period, bound, scope and guaranteed minima (the rule itself is re-checked by :meth:`fixed_rate`)."""
+        s = self.cert.sampling
+        d = s.default_rule if s is not None else None
+        if s is None or d is None:
+            return
+        if d.source == "sampling.rules[0]":
+            r = s.rules[0] if s.rules else None
+            ok = (r is not None and d.kind == r.kind and d.period == r.h and d.tau_a_bound == r.tau_a_bound
+                  and d.regional == (r.region is not None) and [m.mode for m in d.guaranteed_minimum]
+                  == [m.name for m in r.modes] and all(m.output is not None and m.input is not None
+                                                       and m.output <= r.h and m.input <= r.h
+                                                       for m in d.guaranteed_minimum))
+            detail = ("no fixed-rate rule in sampling.rules" if r is None else
+                      f"kind {d.kind} / {r.kind}, period {d.period!r} / {r.h!r}, bound {d.tau_a_bound!r} / "
+                      f"{r.tau_a_bound!r}, regional {d.regional} / {r.region is not None}, minima <= h")
+        else:
+            ok = (not s.rules and d.kind == "event" and d.period is None and d.tau_a_bound == self.cert.tau_a_bound
+                  and d.regional == self.cert.regional
+                  and all(m.output is None and m.input is None for m in d.guaranteed_minimum))
+            detail = (f"event rule: bound {d.tau_a_bound!r} / {self.cert.tau_a_bound!r}, no guaranteed minimum, "
+                      f"{len(s.rules)} fixed-rate rules (a certified one would be the default)")
+        self.add("default rule is the rule it names, with its period, bound and guaranteed minima", "default rule",
+                 "proved" if ok else "failed", "exact", detail)
+
+
 def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> Verification:
     """Every claim of ``cert`` re-checked against the spec's numbers (module docstring)."""
     chk = _Checker(cert, loaded, model)
@@ -856,6 +893,7 @@ def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> V
         chk.sampled()
         chk.fixed_rate()
         chk.event_rule_mdt()
+        chk.default_rule()
     return Verification(tuple(chk.out))
 
 

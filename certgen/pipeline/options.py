@@ -19,7 +19,8 @@ COMPARE_ONLY = ("the side-by-side bounds, the simulated periodic lower bound, th
                 "family's constant-parameter claim")
 COMPARE_ONLY_SAMPLED = ("the side-by-side bounds, the simulated periodic lower bound, the event rule's standard "
                         "scenario, own-loop lower bound and minimum dwell time, the certified periodic samplers and "
-                        "the fixed-rate rule search")
+                        "the fixed-rate rule search (without it the rule to implement is the event rule, which has "
+                        "no guaranteed minimum inter-event time, unless --rule names one)")
 
 
 def skipped(options: Options, sampled: bool) -> list[str]:

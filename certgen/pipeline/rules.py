@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -121,21 +121,15 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     if key in _MEMO:
         # the same loop in the same process (validate, tests): the search is deterministic
         return _MEMO[key]
-    rules, note = _search(modes, ceiling, target, why)
+    rules, note = _search(modes, ceiling, target, why, lambda r: with_region(model, modes, r, n0))
     if rules:
-        regional = with_region(model, modes, rules[0], n0)
-        if isinstance(regional, str):
-            rules, note = [], (f"no fixed-rate rule: the rule at h = {rules[0].h:.4g} s has no regional claim: "
-                               f"{regional}")
-        else:
-            rules = [bracket(modes, regional.model_copy(update={"communication": communication(model, regional)}),
-                             n0)]
+        rules = [bracket(modes, rules[0].model_copy(update={"communication": communication(model, rules[0])}), n0)]
     _MEMO[key] = out = (rules, note)
     return out
 
 
 def default_rule(s: Sampling, event_bound: float | None, event_regional: bool) -> DefaultRule:
-    """The rule to implement (README, "Which rule is the default"), stated once for both kinds of rule.
+    """The rule to implement (README, "Which rule to implement"), stated once for both kinds of rule.
 
     Among the certified rules whose bound is within ``design.bound_factor`` of the smallest event-rule bound
     (or below the spec's ``dwell.tau_a``), an implementable one comes first: the rule of ``sampling.rules[0]``
@@ -205,7 +199,10 @@ def communication_of(sc: Scenario) -> Communication:
                          forced=sc.forced, runs=sc.runs, converged=sc.converged)
 
 
-def _search(modes: list[PetcMode], ceiling: float, target: float, why: str) -> tuple[list[FixedRateRule], str]:
+def _search(modes: list[PetcMode], ceiling: float, target: float, why: str,
+            accept: Callable[[FixedRateRule], FixedRateRule | str] | None = None) -> tuple[list[FixedRateRule], str]:
+    """The first (largest) period tried that certifies within ``target``; ``accept`` may complete the rule (its
+    regional claim) or refuse it with a reason, and the search then goes on with the next period."""
     tried: list[str] = []
     for f in H_FRACTIONS:
         h = f * ceiling
@@ -221,7 +218,12 @@ def _search(modes: list[PetcMode], ceiling: float, target: float, why: str) -> t
             sel = (f"the largest period tried ({', '.join(f'{g:g}' for g in H_FRACTIONS)} x {ceiling:.4g} s) that "
                    + (f"certifies with tau_a bound <= {target:.4g} ({why})" if math.isfinite(target) else
                       f"certifies ({why})"))
-            return [_rule(c, modes, sel)], sel
+            r = _rule(c, modes, sel)
+            done = accept(r) if accept is not None else r
+            if isinstance(done, str):
+                tried.append(f"h = {h:.4g} s: {done}")
+                continue
+            return [done], sel
         tried.append(f"h = {h:.4g} s: " + (f"bound {c.tau_a_bound:.4g} > {target:.4g}" if c.ok else c.reason))
     return [], "no fixed-rate rule certified: " + "; ".join(tried)
 

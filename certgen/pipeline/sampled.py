@@ -365,7 +365,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             what = "bound" if rate_target is None else "certified decay rate"
             why = (f"at least 1/{factor:g} of the fastest with the D1-D3 floor ({fastest:.6g})"
                    if rate_target is not None else f"below the proposed tau_a = {tau_a:.6g}" if tau_a is not None
-                   else f"within {factor:g} x the smallest bound with the D1-D3 floor ({smallest:.6g})")
+                   else f"within {factor:g} x the min-bound search's bound with the D1-D3 floor ({smallest:.6g})")
             theorem = (f"{LMI_THEOREM} and the relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / "
                        f"(4 beta_c) raised to the largest uniform value, theta = {theta:.3g}, whose {what} stays "
                        f"{why}: the rule that sends least for that {what}")
@@ -474,7 +474,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             communication = {}
     sampling = sampling.model_copy(update={"periodic": periodic, "rules": rules, "rules_note": rules_note,
                                            **communication})
-    if not reasons and tau_bound is not None:
+    if rules or (not reasons and tau_bound is not None):
+        # a certified fixed-rate rule is a certificate of its own: it is the rule to implement even when the event
+        # rule's claim fails (a proposed tau_a below the event rule's bound but above the rule's)
         sampling = sampling.model_copy(update={"default_rule": default_rule(sampling, tau_bound,
                                                                             region_cert is not None)})
     return draft.model_copy(update=dict(
@@ -574,14 +576,17 @@ def _rule_clause(r: FixedRateRule) -> str:
     bound = f"tau_a > {fmt_up(r.tau_a_bound)}" if r.tau_a_bound > 0 else "its single mode"
     if r.kind == "time_regularised":
         return (f"; {'requested' if r.requested else 'recommended'}: a time-regularised "
-                f"rule (each channel waits T = {r.h:.4g} s after its last transmission, then is monitored "
+                f"rule (each channel waits T = {r.h!r} s after its last transmission, then is monitored "
                 f"continuously), certified for {bound} (exponential stability), with a guaranteed minimum time of "
                 "T between triggered transmissions on both channels in every mode (transmissions forced by "
                 "switches apart)")
     what = "sampling both channels every" if r.kind == "periodic" else "a tick rule checked every"
     head = "requested" if r.requested else "recommended for implementation"
-    return (f"; {head}: {what} h = {r.h:.4g} s on a fixed-rate loop, certified for "
-            f"{bound} (exponential stability), with a guaranteed minimum time of h between triggered transmissions "
+    scope = ("exponential stability, REGIONAL: from its own initial set, sampling.rules[0].region"
+             if r.region is not None else "exponential stability")
+    # the period in full: the certificate covers this h, not a rounded one
+    return (f"; {head}: {what} h = {r.h!r} s on a fixed-rate loop, certified for "
+            f"{bound} ({scope}), with a guaranteed minimum time of h between triggered transmissions "
             "on both channels in every mode (transmissions forced by switches apart)")
 
 

@@ -105,7 +105,8 @@ def _header(cert: Certificate, rule: FixedRateRule) -> list[str]:
         f"certgen {cert.certgen_version}; spec sha256 {cert.spec.sha256}.",
         f"Verdict: {cert.verdict}; rule status: {rule.status}; kind: {rule.kind}.",
         f"{period} = {rule.h!r} s. Certified for every average-dwell-time switching signal with",
-        f"tau_a > {rule.tau_a_bound!r} s (any N0).",
+        f"tau_a > {rule.tau_a_bound!r} s (any N0" + (f"; the regional initial set below is for N0 = {cert.N0:g})."
+                                                    if rule.region is not None else ")."),
         f"Guaranteed minimum inter-event time of the triggered transmissions: {rule.min_inter_event!r} s.",
         *textwrap.wrap(region, 110),
         *textwrap.wrap(_coverage(cert, rule), 110),

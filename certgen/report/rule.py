@@ -99,12 +99,13 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
     what = ("sample both channels every tick" if r.kind == "periodic" else
             "at each tick send y iff |y - y_d| > sigma_o |y| and u iff |z - z_d| > sigma_c |z|")
     head = "Requested" if r.requested else "Recommended"
-    return (f"{head} rule for a fixed-rate loop: ticks every h = {r.h:.4g} s, {what}; a switch sends both "
+    return (f"{head} rule for a fixed-rate loop: ticks every h = {r.h!r} s, {what}; a switch sends both "
             "channels and does not restart the clock. " + certified + f"Chosen as {r.selection}.")
 
 
-def event_design_text(s: Sampling) -> str:
-    """How the event rule's thresholds were designed, its price in bound, and its standard-scenario figures."""
+def event_design_text(s: Sampling, tau_bound: float | None = None) -> str:
+    """How the event rule's thresholds were designed, its price in bound (``tau_bound``: the certificate's), and its
+    standard-scenario figures."""
     h_star = s.periodic.known()[0] if s.periodic is not None else None
     th = s.thresholds
     out = ""
@@ -112,14 +113,17 @@ def event_design_text(s: Sampling) -> str:
         out = (f"Event thresholds: smallest relative threshold theta = {th.theta:.3g} (|y - y_d|^2 >= theta |y|^2 "
                "near the filters' steady state)")
         if th.target is not None:
-            why = (f"within {th.factor:g} x the smallest bound" if th.target_from == "bound_factor" else
+            why = (f"within {th.factor:g} x the min-bound search's bound" if th.target_from == "bound_factor" else
                    "below the proposed tau_a")
             out += f", the largest uniform value whose bound stays {why} (target {th.target:.4g} s)"
         if th.rate_target is not None and th.fastest_rate is not None:
             out += (f", the largest uniform value that keeps the decay rate {th.rate_target:.4g}/s (one mode: no "
                     f"bound to trade; 1/{th.factor:g} of the floored design's {th.fastest_rate:.4g}/s)")
         elif th.smallest_bound is not None:
-            out += f"; the bound of the same LMI with the D1-D3 floor is {th.smallest_bound:.4g} s"
+            out += f"; that search, the same LMI with the D1-D3 floor, gave {th.smallest_bound:.4g} s"
+            if th.target_from == "bound_factor" and tau_bound is not None and tau_bound < th.smallest_bound:
+                # both at chi ~ 1: the search's bisection on chi does not resolve what the final re-solve finds
+                out += " (the default's own bound is below it: both are near chi = 1)"
         out += ". "
     if s.event_lower is not None:
         out += (f"On its own sampled loop, cyclic switching with every dwell {s.event_lower:.4g} s makes the event "
@@ -141,8 +145,9 @@ _KIND = {"periodic": "periodic sampling of both channels every tick of a fixed-r
 
 def default_rule_text(d: DefaultRule) -> str:
     """The rule to implement in one sentence: kind, period, bound, guaranteed minima per mode and channel, and
-    the standard scenario's means as fractions of h* (README, "Which rule is the default")."""
-    period = "" if d.period is None else f", {'T' if d.kind == 'time_regularised' else 'h'} = {d.period:.4g} s"
+    the standard scenario's means as fractions of h* (README, "Which rule to implement")."""
+    # the period in full: the certificate covers exactly this value (a rounded one is another rule)
+    period = "" if d.period is None else f", {'T' if d.kind == 'time_regularised' else 'h'} = {d.period!r} s"
     bound = ("no bound" if d.tau_a_bound is None else "one mode, no switching" if d.tau_a_bound == 0 else
              f"tau_a > {fmt_up(d.tau_a_bound)}") + (", REGIONAL" if d.regional else "")
     mins = {(m.output, m.input) for m in d.guaranteed_minimum}

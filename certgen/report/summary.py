@@ -96,7 +96,9 @@ def print_summary(cert: Certificate) -> None:
     unit = f" {cert.time_unit}" if cert.time_unit else ""
     bound = "none" if cert.tau_a_bound is None else f"tau_a > {fmt_up(cert.tau_a_bound, 6)}{unit}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
-    con.print(f"certified ADT bound: {bound}{prop}   ({cert.theorem})")
+    # a sampled certificate carries two rules: say which one the headline bound belongs to
+    whose = " of the event rule" if cert.sampling is not None else ""
+    con.print(f"certified ADT bound{whose}: {bound}{prop}   ({cert.theorem})")
     if cert.tau_a_bound_n0 is not None:
         con.print(f"certified for the spec's N0 = 1: tau_a > {fmt_up(cert.tau_a_bound_n0, 6)} (minimum dwell time, "
                   "Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a)")
@@ -157,7 +159,7 @@ def print_summary(cert: Certificate) -> None:
         con.print(s.event_rule)
         from certgen.report.rule import event_design_text
 
-        design = event_design_text(s)
+        design = event_design_text(s, cert.tau_a_bound)
         if design:
             con.print(design)
         if s.periodic is not None:

@@ -577,7 +577,7 @@ def _sampling(cert: Certificate, front_figure: str | None = None) -> SamplingVie
     if s is None:
         return None
     data = s.model_dump(by_alias=True, exclude={"modes", "thresholds", "communication", "communication_note",
-                                                "event_lower", "event_lower_note", "front"})
+                                                "event_lower", "event_lower_note", "front", "default_rule"})
     rows, texts = [], []
     for key, value in data.items():
         if isinstance(value, str):
@@ -607,7 +607,7 @@ def _sampling(cert: Certificate, front_figure: str | None = None) -> SamplingVie
         modes.append(SamplingModeView(m.name, filters, events, others))
     from certgen.report.rule import event_design_text
 
-    design = event_design_text(s)
+    design = event_design_text(s, cert.tau_a_bound)
     if design:
         texts.append(("Event thresholds and communication", design))
     if s.periodic is not None:
