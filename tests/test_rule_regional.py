@@ -146,3 +146,11 @@ def test_verify_fails_a_regional_level_one_percent_too_large() -> None:
     named = "default rule is the rule it names, with its period, bound and guaranteed minima"
     assert {k.status for k in verify_certificate(cert, loaded, model).claims if k.name == named} == {"proved"}
     assert {k.status for k in verify_certificate(wrong, loaded, model).claims if k.name == named} == {"failed"}
+
+
+def test_a_rounding_level_bound_is_said_to_be_one(rule: FixedRateRule) -> None:
+    from certgen.report.rule import fixed_rate_text
+
+    assert 1.0 < rule.jump_gain < 1.0 + 1e-6  # the two modes share their linearisation
+    assert "rounding-level" in fixed_rate_text([rule], rule.selection)
+    assert "rounding-level" not in fixed_rate_text([rule.model_copy(update={"jump_gain": 3.5})], rule.selection)

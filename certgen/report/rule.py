@@ -23,6 +23,9 @@ def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = F
     return "\n".join(lines)
 
 
+#: a switch gain within this of 1 makes the ADT bound the size of the verification's rounding allowance
+ROUNDING_LEVEL = 1e-6
+
 INTER_EVENT = ("No guaranteed positive lower bound on inter-event times is derived for this filter in the "
                "quadratic case (the paper defers to Tanwani & Teel 2015, Thm. 2, under extra assumptions); "
                "certgen simulate reports the observed minimum.")
@@ -90,6 +93,9 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
     certified = (f"Certified for {bound} ({scope}, decay rate {r.decay_rate:.3g}/s of V, "
                  f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
                  f"{fmt_down(r.min_inter_event)} s on both channels in every mode (forced ones at switches apart). ")
+    if len(r.modes) > 1 and 1.0 < r.jump_gain < 1.0 + ROUNDING_LEVEL:
+        certified += (f"The bound is rounding-level (switch gain 1 + {r.jump_gain - 1:.2g}, at the scale of the "
+                      "verification's rounding allowance): read it as 'switch at any rate'. ")
     certified += _bracket_text(r) + _communication_text(r, h_star)
     if r.kind == "time_regularised":
         return (f"Time-regularised rule: each channel waits T = {r.h:.4g} s after its last transmission, then "
