@@ -317,8 +317,9 @@ class ThresholdDesign(_Frozen):
                          "the filters' steady state an output event fires when |y - y_d|^2 >= theta_o |y|^2, an "
                          "input event when |z - z_d|^2 >= theta_c |z|^2")
     target: float | None = Field(None, description="max: the largest bound the design was allowed (s)")
-    target_from: str = Field("", description="max: dwell.tau_a (just below it), bound_factor (x smallest_bound) "
-                             "or rate (one mode) (fastest_rate / factor)")
+    target_from: str = Field("", description="max: dwell.tau_a (just below it), bound_factor (x smallest_bound), "
+                             "slowest_time_constant (when factor x smallest_bound is below it) or rate (one mode) "
+                             "(fastest_rate / factor)")
     factor: float | None = Field(None, description="max with bound_factor: the factor")
     smallest_bound: float | None = Field(None, description="the bound of the min-bound search of the same LMI with "
                                          "the D1-D3 floor (none when threshold_floor: none), what max gives up")

@@ -325,7 +325,8 @@ def test_a_short_run_is_no_evidence_of_a_destabilising_dwell() -> None:
     short = max(engine._cycle_growth(an.loaded, cert, an.model, 4e-4, a, 8) for a in engine.EVENT_LOWER_STARTS)
     long = max(engine._cycle_growth(an.loaded, cert, an.model, 4e-4, a, 2000) for a in engine.EVENT_LOWER_STARTS)
     assert short > 1.0 > long
-    found, how = engine.event_lower_bound(an.loaded, cert, an.model, 0.5 * bound, bound)
+    # the scan over the dwells of that case (a bound of 4e-4 s, as the double integrator's default had then)
+    found, how = engine.event_lower_bound(an.loaded, cert, an.model, 2e-4, 4e-4)
     assert found is None and "not searched" in how
 
 
@@ -355,7 +356,7 @@ def test_the_max_design_states_its_own_bound_not_the_target(monkeypatch: pytest.
     """docs/derivations.md §8, "The rule's own bound, not the target": at the chosen (r, theta) the switch gain is
     bisected below exp(r T). Against the same pipeline without that step (CHI_STEPS = 0 keeps chi = exp(r T)), on
     a loop whose threshold stops growing before the target binds (the DC motor of tests/assets/loops; its two modes
-    share the plant): the same thresholds (1e-6 relative), a bound never larger, and here more than 10x smaller
+    share the plant): the same thresholds (1e-5 relative), a bound never larger, and here more than 10x smaller
     (measured 41x), each certified by the pipeline's own checks."""
     import certgen.design.min_bound_sampled as mbs
     from tests.helpers import ROOT
@@ -370,5 +371,6 @@ def test_the_max_design_states_its_own_bound_not_the_target(monkeypatch: pytest.
     old, new = out[0], out[mbs.CHI_STEPS]
     assert old["verdict"] == new["verdict"] == "certified", (old["reasons"], new["reasons"])
     t_old, t_new = old["sampling"]["thresholds"], new["sampling"]["thresholds"]
-    assert t_new["theta"] == pytest.approx(t_old["theta"], rel=1e-6) and t_new["target"] == t_old["target"]
+    # theta moves only through the final re-solve (docs/derivations.md §8: 6 to 7 digits)
+    assert t_new["theta"] == pytest.approx(t_old["theta"], rel=1e-5) and t_new["target"] == t_old["target"]
     assert new["tau_a_bound"] <= old["tau_a_bound"] and new["tau_a_bound"] < old["tau_a_bound"] / 10

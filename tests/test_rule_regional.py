@@ -151,6 +151,7 @@ def test_verify_fails_a_regional_level_one_percent_too_large() -> None:
 def test_a_rounding_level_bound_is_said_to_be_one(rule: FixedRateRule) -> None:
     from certgen.report.rule import fixed_rate_text
 
-    assert 1.0 < rule.jump_gain < 1.0 + 1e-6  # the two modes share their linearisation
-    assert "rounding-level" in fixed_rate_text([rule], rule.selection)
+    # a switch gain of 1 + 1e-9 (what the target 3 x the min-bound search's 5.2e-5 s gave on this spec)
+    tiny = rule.model_copy(update={"jump_gain": 1.0 + 1e-9, "tau_a_bound": 3.1e-9})
+    assert "rounding-level" in fixed_rate_text([tiny], rule.selection)
     assert "rounding-level" not in fixed_rate_text([rule.model_copy(update={"jump_gain": 3.5})], rule.selection)

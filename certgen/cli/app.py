@@ -114,7 +114,8 @@ def _rule_request(kind: str | None, period: float | None, sigma: float) -> RuleR
         _err(f"bad option: --rule takes periodic, petc or time-regularised; got {kind!r}")
         raise typer.Exit(ExitCode.SPEC)
     if period is None or not (math.isfinite(period) and period > 0):
-        _err(f"bad option: --rule {kind} needs --period, a positive number of seconds; got {period!r}")
+        _err(f"bad option: --rule {kind} needs --period, a positive number of seconds; "
+             + ("--period is missing" if period is None else f"got {period!r}"))
         raise typer.Exit(ExitCode.SPEC)
     if not (math.isfinite(sigma) and sigma >= 0) or (k == "periodic" and sigma != 0):
         _err(f"bad option: --sigma must be a number >= 0 (and 0 for a periodic rule); got {sigma!r}")

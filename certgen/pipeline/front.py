@@ -137,7 +137,8 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
                                f"and this certificate has no such design (objective {cert.objective!r}, "
                                f"{cert.verdict})")
     # the certificate is its own factor's point when it is that design and nothing else failed
-    own = (s.thresholds.factor if s.thresholds.target_from in ("bound_factor", "rate (one mode)")
+    own = (s.thresholds.factor if s.thresholds.target_from in ("bound_factor", "slowest_time_constant",
+                                                               "rate (one mode)")
            and cert.verdict == "certified" and s.thresholds.factor in factors else None)
     # the validated spec, not the file's text: a fixed point of a family carries its values only there
     doc = analysis.loaded.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)

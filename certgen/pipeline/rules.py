@@ -113,8 +113,13 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     elif tau_a is not None:
         target, why = tau_a, f"tau_a = {tau_a:.4g} proposed by the spec"
     elif event_bound is not None and math.isfinite(event_bound):
-        target = factor * event_bound
-        why = f"{factor:g} x the event rule's smallest bound {event_bound:.4g}"
+        from certgen.pipeline.flags import slowest_time_constant, trade_target
+
+        tau_slow = slowest_time_constant(model)
+        target = trade_target(event_bound, factor, tau_slow)
+        why = (f"{factor:g} x the event rule's smallest bound {event_bound:.4g}" if target == factor * event_bound
+               else f"the slowest time constant of the modes, {target:.4g}, above {factor:g} x the event rule's "
+                    f"smallest bound {event_bound:.4g}")
     else:
         target, why = math.inf, "no event-rule bound to compare with"
     key = _key(modes, ceiling, target, n0, None if model.region is None else model.region.describe())

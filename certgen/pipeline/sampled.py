@@ -55,7 +55,7 @@ from certgen.errors import NumericalError
 from certgen.model.core import Model, build_model
 from certgen.numeric import fmt_up, round_up
 from certgen.pipeline import progress
-from certgen.pipeline.flags import claim_flags
+from certgen.pipeline.flags import claim_flags, slowest_time_constant, trade_target
 from certgen.pipeline.options import Options
 from certgen.pipeline.rules import communication_of
 from certgen.report.rule import INTER_EVENT, event_rule_text
@@ -87,11 +87,13 @@ LMI_THEOREM = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with t
                "directly as one LMI per mode")
 
 
-def comm_target(smallest: float, tau_a: float | None, factor: float, d13_bound: float | None) -> float | None:
+def comm_target(smallest: float, tau_a: float | None, factor: float, d13_bound: float | None,
+                tau_slow: float | None = None) -> float | None:
     """The bound the largest-threshold design may reach: just below ``tau_a`` when the spec proposes one, else
-    ``factor`` x the smallest bound with the D1-D3 floor; never above the D1-D3 design's own bound (whose rule
-    would then be at least as good a choice). None when that leaves nothing to trade."""
-    t = tau_a * (1 - TARGET_MARGIN) if tau_a is not None else factor * smallest
+    :func:`certgen.pipeline.flags.trade_target` (``factor`` x the smallest bound with the D1-D3 floor, at least
+    the slowest time constant ``tau_slow``); never above the D1-D3 design's own bound (whose rule would then be
+    at least as good a choice). None when that leaves nothing to trade."""
+    t = tau_a * (1 - TARGET_MARGIN) if tau_a is not None else trade_target(smallest, factor, tau_slow)
     if d13_bound is not None:
         t = min(t, d13_bound * (1 - TARGET_MARGIN))
     return t if t > smallest * (1 + TARGET_MARGIN) else None
@@ -293,6 +295,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     floor_mode = getattr(spec.design, "threshold_floor", "max")
     floored = floor_mode != "none"
     factor = float(getattr(spec.design, "bound_factor", BOUND_FACTOR))
+    tau_slow = slowest_time_constant(model)
     lmi_design: tuple[list[ModeGains], Theorem2] | None = None
     max_design: tuple[list[ModeGains], Theorem2] | None = None
     target: float | None = None
@@ -325,7 +328,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                 # no switch, so no bound to trade: the decay rate is what the thresholds cost
                 rate_target = lmi_design[1].rate / factor if factor > 1 else None
             else:
-                target = comm_target(lmi_design[1].tau_bound, tau_a, factor, d13.tau_bound)
+                target = comm_target(lmi_design[1].tau_bound, tau_a, factor, d13.tau_bound, tau_slow)
             if target is not None or rate_target is not None:
                 try:
                     max_design = _max_threshold_design(model, lam, floors, target or 0.0, rate_target)
@@ -346,6 +349,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             max_design = None
     smallest = lmi_design[1].tau_bound if lmi_design is not None else None
     fastest = lmi_design[1].rate if lmi_design is not None else None
+    # the target was the slowest time constant, not factor x smallest (certgen.pipeline.flags.trade_target)
+    slow_target = (tau_a is None and tau_slow is not None and smallest is not None and rate_target is None
+                   and factor * smallest < tau_slow)
     if max_design is not None:
         lmi_design = max_design
     elif lmi_design is not None:
@@ -365,7 +371,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             what = "bound" if rate_target is None else "certified decay rate"
             why = (f"at least 1/{factor:g} of the fastest with the D1-D3 floor ({fastest:.6g})"
                    if rate_target is not None else f"below the proposed tau_a = {tau_a:.6g}" if tau_a is not None
-                   else f"within {factor:g} x the min-bound search's bound with the D1-D3 floor ({smallest:.6g})")
+                   else f"within {factor:g} x the min-bound search's bound with the D1-D3 floor ({smallest:.6g})"
+                   if not slow_target else f"within the slowest time constant of the modes ({tau_slow:.4g}; "
+                   f"{factor:g} x the min-bound search's bound with the D1-D3 floor, {smallest:.6g}, is below it)")
             theorem = (f"{LMI_THEOREM} and the relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / "
                        f"(4 beta_c) raised to the largest uniform value, theta = {theta:.3g}, whose {what} stays "
                        f"{why}: the rule that sends least for that {what}")
@@ -380,7 +388,8 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         thresholds = ThresholdDesign(
             floor=floor_mode, theta=theta, target=target if used else None,
             target_from=("" if not used else "rate (one mode)" if rate_target is not None else
-                         "dwell.tau_a" if tau_a is not None else "bound_factor"),
+                         "dwell.tau_a" if tau_a is not None else "slowest_time_constant" if slow_target
+                         else "bound_factor"),
             factor=factor if used and tau_a is None else None, smallest_bound=smallest,
             rate_target=rate_target if used else None, fastest_rate=fastest if used and one_mode else None)
     else:

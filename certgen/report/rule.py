@@ -120,7 +120,8 @@ def event_design_text(s: Sampling, tau_bound: float | None = None) -> str:
                "near the filters' steady state)")
         if th.target is not None:
             why = (f"within {th.factor:g} x the min-bound search's bound" if th.target_from == "bound_factor" else
-                   "below the proposed tau_a")
+                   "within the slowest time constant of the modes" if th.target_from == "slowest_time_constant"
+                   else "below the proposed tau_a")
             out += f", the largest uniform value whose bound stays {why} (target {th.target:.4g} s)"
         if th.rate_target is not None and th.fastest_rate is not None:
             out += (f", the largest uniform value that keeps the decay rate {th.rate_target:.4g}/s (one mode: no "
@@ -174,6 +175,9 @@ def default_rule_text(d: DefaultRule) -> str:
              f"; standard scenario mean {_t(d.output_mean)} / {_t(d.input_mean)}"
              + (f" = {frac(d.output_mean)} / {frac(d.input_mean)} h* (h* = {d.h_star:.4g} s: {d.h_star_from})"
                 if d.h_star else ""))
+    if len(d.guaranteed_minimum) == 1:
+        # one mode: no switch, so no forced transmissions to set apart
+        return f"{_KIND[d.kind]}{period}; {bound}; {guaranteed.replace(' in every mode', '')}{means} ({d.source})"
     return f"{_KIND[d.kind]}{period}; {bound}; {guaranteed}{means} ({d.source}; forced transmissions at switches apart)"
 
 
