@@ -107,6 +107,11 @@ class PeriodicPeriod(_Frozen):
                                         "end of its bracket (docs/periodic_sampling.md §P5)")
 
 
+#: h*_p by monodromy scans periods up to this (certgen.bounds.periodic_sampling.hstar's h_max): a mode stable
+#: there is reported at this value, a lower bound of its h*_p
+HSTAR_SCAN_LIMIT = 20.0
+
+
 class PeriodicBaseline(_Frozen):
     """What plain periodic sampling of the same loop achieves (docs/periodic_sampling.md)."""
 
@@ -129,7 +134,8 @@ class PeriodicBaseline(_Frozen):
             est = self.h_star_estimates.get(mode)
             if exact is not None:
                 vals.append(exact)
-                how.append(f"{mode} {exact:.4g} s (monodromy)")
+                how.append(f"{mode} {exact:.4g} s (monodromy)" if exact < HSTAR_SCAN_LIMIT else
+                           f"{mode} >= {exact:.4g} s (monodromy: stable up to the scan's limit)")
             elif est is not None:
                 vals.append(est)
                 how.append(f"{mode} {est:.4g} s (simulated estimate)")

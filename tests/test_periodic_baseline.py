@@ -148,3 +148,19 @@ def test_the_periodic_memo_tells_a_regional_spec_from_a_global_one(monkeypatch: 
         assert got["global"].certified and got["regional"].certified, order
         assert any(p.lower for p in got["global"].certified), order
         assert not any(p.lower for p in got["regional"].certified), order
+
+
+def test_a_mode_stable_up_to_the_scan_limit_is_reported_as_a_lower_bound() -> None:
+    """hstar returns its scan limit when no period up to it destabilises the mode: that is h*_p >= limit, and the
+    texts say so (a newcomer's soft tuning printed 'soft 20 s (monodromy)' for a mode stable beyond 25 s)."""
+    from certgen.bounds.periodic_sampling import hstar
+    from certgen.certificate import HSTAR_SCAN_LIMIT, PeriodicBaseline
+    from certgen.report.rule import periodic_text
+
+    # a stable plant with zero feedback: sampling never destabilises it
+    h, details = hstar([[-1.0]], [[1.0]], [[1.0]], [[0.0]], [[0.5]])
+    assert h == HSTAR_SCAN_LIMIT and details["crossing_found"] is False
+    pb = PeriodicBaseline(h_star=0.4, h_star_modes={"soft": h, "stiff": 0.4}, method="m", certified=[], note="")
+    value, how = pb.known()
+    assert value == 0.4 and f"soft >= {HSTAR_SCAN_LIMIT:.4g} s" in how and "stiff 0.4 s (monodromy)" in how
+    assert f"soft >= {HSTAR_SCAN_LIMIT:.4g} s" in periodic_text(pb)

@@ -40,6 +40,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg as sla
 
+from certgen.certificate import HSTAR_SCAN_LIMIT
 from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
 
 FloatArray = npt.NDArray[np.float64]
@@ -181,7 +182,7 @@ def spectral_radius(M: FloatArray) -> float:
 
 
 def hstar(A: npt.ArrayLike, B: npt.ArrayLike, C: npt.ArrayLike, K: npt.ArrayLike,
-          L: npt.ArrayLike, *, dh: float = 1e-3, h_max: float = 20.0,
+          L: npt.ArrayLike, *, dh: float = 1e-3, h_max: float = HSTAR_SCAN_LIMIT,
           tol: float = 1e-10) -> tuple[float, dict[str, Any]]:
     """Maximal allowable sampling period of one mode, by monodromy.
 

@@ -3,7 +3,15 @@
 from __future__ import annotations
 
 from certgen.bounds.filters import FilterGains
-from certgen.certificate import Communication, DefaultRule, FixedRateRule, PeriodicBaseline, Sampling, rule_requested
+from certgen.certificate import (
+    HSTAR_SCAN_LIMIT,
+    Communication,
+    DefaultRule,
+    FixedRateRule,
+    PeriodicBaseline,
+    Sampling,
+    rule_requested,
+)
 from certgen.numeric import fmt_down, fmt_up
 
 
@@ -33,7 +41,11 @@ INTER_EVENT = ("No guaranteed positive lower bound on inter-event times is deriv
 
 def periodic_text(pb: PeriodicBaseline) -> str:
     """The periodic baseline in words: h* per mode and the certified periodic samplers with their bounds."""
-    modes = ", ".join(f"{k} {'not computed' if v is None else f'{v:.4g} s'}" for k, v in pb.h_star_modes.items())
+    def one(v: float | None) -> str:
+        # a mode stable up to the scan's limit is reported at the limit: a lower bound of its h*_p
+        return "not computed" if v is None else f"{v:.4g} s" if v < HSTAR_SCAN_LIMIT else f">= {v:.4g} s"
+
+    modes = ", ".join(f"{k} {one(v)}" for k, v in pb.h_star_modes.items())
     if pb.h_star is None:
         return f"Periodic sampling of both channels: h*_p = {modes}; {pb.note}."
     head = f"Periodic sampling of both channels: h* = {pb.h_star:.4g} s (per mode: {modes}; {pb.method})."
