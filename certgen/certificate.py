@@ -377,8 +377,8 @@ class Sampling(_Frozen):
                                      "communication over the bound factor")
     mdt: EventRuleMdt | None = Field(None, description="with the comparisons, global certificates with two modes "
                                      "or more: the event rule's certified minimum dwell time (a claim of its own)")
-    default_rule: DefaultRule | None = Field(None, description="the rule to implement (null when nothing is "
-                                             "certified)")
+    default_rule: DefaultRule | None = Field(None, description="the rule to implement (null when neither the "
+                                             "event rule nor a fixed-rate rule is certified)")
 
 
 class BoundEntry(_Frozen):

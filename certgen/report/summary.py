@@ -94,6 +94,11 @@ def print_summary(cert: Certificate) -> None:
     colour = "green" if cert.verdict == "certified" else "red"
     scope = " [bold yellow](REGIONAL: on the declared region only)[/bold yellow]" if cert.regional else ""
     con.print(f"[bold]{cert.spec.name}[/bold] ({cert.kind}): [bold {colour}]{cert.verdict}[/bold {colour}]{scope}")
+    if cert.sampling is not None and cert.sampling.default_rule is not None:
+        from certgen.report.rule import default_rule_text
+
+        # first the answer to "what do I build?": the rule to implement and its own bound
+        con.print(f"[bold]rule to implement (default):[/bold] {default_rule_text(cert.sampling.default_rule)}")
     unit = f" {cert.time_unit}" if cert.time_unit else ""
     bound = "none" if cert.tau_a_bound is None else f"tau_a > {fmt_up(cert.tau_a_bound, 6)}{unit}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
@@ -109,10 +114,6 @@ def print_summary(cert: Certificate) -> None:
                   "Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a)")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
-    if cert.sampling is not None and cert.sampling.default_rule is not None:
-        from certgen.report.rule import default_rule_text
-
-        con.print(f"[bold]rule to implement (default):[/bold] {default_rule_text(cert.sampling.default_rule)}")
     if cert.parameter_box:
         con.print("[bold yellow]ROBUST[/bold yellow] over the parameter box "
                   + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in cert.parameter_box.items())
