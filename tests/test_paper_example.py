@@ -117,7 +117,7 @@ def test_corrected_spec_certifies_both_modes_and_prints_the_rule_and_bound(corre
     assert [m["name"] for m in cert["sampling"]["modes"]] == ["mode1", "mode2"]
     assert not [c for c in cert["checks"] if c["status"] == "failed"]
     assert "Theorem 2" in cert["theorem"]
-    printed_bound = re.search(rf"tau_a > ({NUM})", output)
+    printed_bound = re.search(rf"certified ADT bound[^:]*: tau_a > ({NUM})", output)  # the headline, not the rule line
     assert printed_bound, output
     assert float(printed_bound.group(1)) == pytest.approx(cert["tau_a_bound"], rel=1e-5)
     assert "Event rule" in output
