@@ -107,6 +107,16 @@ class PeriodicPeriod(_Frozen):
                                         "end of its bracket (docs/periodic_sampling.md §P5)")
 
 
+#: a switch gain within this of 1 makes the ADT bound the size of the verification's rounding allowance
+ROUNDING_LEVEL = 1e-6
+
+
+def rounding_level(gain: float | None) -> bool:
+    """Whether an ADT bound ln(gain) / rate is rounding-level: the switch gain is above 1 by less than
+    ROUNDING_LEVEL, so the modes nearly share one Lyapunov function ("switch at any rate")."""
+    return gain is not None and 1.0 < gain < 1.0 + ROUNDING_LEVEL
+
+
 #: h*_p by monodromy scans periods up to this (certgen.bounds.periodic_sampling.hstar's h_max): a mode stable
 #: there is reported at this value, a lower bound of its h*_p
 HSTAR_SCAN_LIMIT = 20.0

@@ -217,11 +217,22 @@ def rule_names(n: int, ny: int) -> list[str]:
             + [f"dy{i + 1}" for i in range(ny)] + [f"dz{i + 1}" for i in range(n)])
 
 
+def _node_levels(region: Region, X: Sequence[Sequence[Array]], names: Sequence[str]) -> list[float]:
+    """Per mode, the largest c with {v'X_p(s_i)v <= c} inside the box over that mode's nodes."""
+    return [min(level_in_box(np.asarray(Xj, dtype=float), names, region) for Xj in row) for row in X]
+
+
 def rule_level(region: Region, X: Sequence[Sequence[Array]], names: Sequence[str]) -> float:
     """c* of a fixed-rate rule: the largest c with {v : v'X_p(s)v <= c} inside the box for every mode and every
     clock value s. X_p(s) is piecewise linear in s and the containment test X - (c / r_i^2) e_i e_i' >= 0 is
     affine in X, so the nodes suffice. Not backed off."""
-    return min(level_in_box(np.asarray(Xj, dtype=float), names, region) for row in X for Xj in row)
+    return min(_node_levels(region, X, names))
+
+
+def rule_initial_level(level: float, mu: float, kappa: float, N0: float, n_modes: int) -> float:
+    """The initial level of a fixed-rate rule's regional claim, level / (max(mu, 1)^N0 max(kappa, 1)) (docs/petc.md
+    §8); one mode has no switch, so no mu."""
+    return float(level / (max(mu if n_modes > 1 else 1.0, 1.0) ** N0 * max(kappa, 1.0)))
 
 
 def rule_region(region: Region, mode_names: Sequence[str], X: Sequence[Sequence[Array]], names: Sequence[str],
@@ -241,19 +252,18 @@ def rule_region(region: Region, mode_names: Sequence[str], X: Sequence[Sequence[
     tau_bound : the rule's ADT bound (for the statement).
     wait : the tick period h (for the statement).
     """
-    raw = rule_level(region, X, names)
+    per_mode = _node_levels(region, X, names)
+    raw = min(per_mode)
     if not math.isfinite(raw):
         return None, "the region bounds no coordinate of (x, e, d_y, d_z)"
     level = raw * (1 - LEVEL_BACKOFF)
-    limiting = ""
     for name, row in zip(mode_names, X, strict=True):
         for j, Xj in enumerate(row):
             for chk in containment_checks(name, np.asarray(Xj, dtype=float), names, region, level):
                 if chk.status != "proved":
                     return None, f"mode {name}, clock node {j}: {chk.name} was not proved ({chk.detail})"
-        if not limiting and any(level_in_box(np.asarray(Xj, dtype=float), names, region) == raw for Xj in row):
-            limiting = name
-    init = level / (max(mu, 1.0) ** N0 * max(kappa, 1.0))
+    limiting = mode_names[per_mode.index(raw)]
+    init = rule_initial_level(level, mu, kappa, N0, len(mode_names))
     statement = (f"REGIONAL certificate: for every initial state with both channels sent at t = 0 and "
                  f"v0' X_sigma(0)(s) v0 < {init:.6g} at every clock phase s (v0 = (x0, z0 - x0, 0, 0)), and every "
                  f"switching signal with ADT tau_a > {tau_bound:.6g} and chatter bound N0 = {N0:g}, the fixed-rate "
@@ -261,8 +271,8 @@ def rule_region(region: Region, mode_names: Sequence[str], X: Sequence[Sequence[
                  f"sampling errors lie inside the region {region.describe()}. Nothing is claimed outside the "
                  "region.")
     return RegionCert(box={k: [lo, hi] for k, (lo, hi) in region.box.items()}, disturbance=0.0, level=level,
-                      initial_level=init, limiting_mode=limiting or str(mode_names[0]), statement=statement), ""
+                      initial_level=init, limiting_mode=limiting, statement=statement), ""
 
 
 __all__ = ["level_in_box", "RegionalClaim", "cascade_claim", "sampled_claim", "containment_checks",
-           "sampled_region", "LEVEL_BACKOFF", "rule_names", "rule_level", "rule_region"]
+           "sampled_region", "LEVEL_BACKOFF", "rule_names", "rule_level", "rule_initial_level", "rule_region"]

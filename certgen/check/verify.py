@@ -708,7 +708,7 @@ class _Checker:
         """A declared region needs the rule's regional claim (the enclosures hold there only): the stored box must
         be the spec's, the containment of {v'X_p(s_i)v <= level} in the box is re-proved at every node by exact
         LDL^T, and the initial level is recomputed from the recomputed gains."""
-        from certgen.bounds.regional import containment_checks, rule_names
+        from certgen.bounds.regional import containment_checks, rule_initial_level, rule_names
 
         region = self.model.region
         if region is None:
@@ -731,7 +731,7 @@ class _Checker:
                  "failed" if bad else "proved", "exact",
                  (f"not proved: {bad[0]}" if bad else f"level {r.region.level!r}; {nodes} node matrices, exact "
                   "LDL^T of X - (level / r_i^2) e_i e_i' per bounded coordinate"))
-        init = r.region.level / (max(mu if len(modes) > 1 else 1.0, 1.0) ** self.cert.N0 * max(kappa, 1.0))
+        init = rule_initial_level(r.region.level, mu, kappa, self.cert.N0, len(modes))
         ok = r.region.initial_level <= init * (1 + 1e-12)
         self.add("fixed-rate rule: regional initial level <= level / (mu^N0 max(kappa, 1))", where,
                  "passed" if ok else "failed", "float",

@@ -411,7 +411,8 @@ def _smallest_chi(fz: _Feasibility, r: float, ln_hi: float) -> float:
     binds, the design at the chosen (r, theta) is feasible with a smaller chi, and the certificate states the
     rule's own bound, not the target (docs/derivations.md §8). Feasibility is monotone in chi (a larger chi only
     relaxes the switch condition); an inaccurate or failed step counts as infeasible, which keeps the answer at
-    a feasible chi."""
+    a feasible chi. (A plain bisection rather than certgen.design.min_bound.first_feasible_index: that one solves the
+    top of the grid first, and here the top, exp(r T), is the search's own feasible answer.)"""
     lo, hi = 0.0, ln_hi
     for _ in range(CHI_STEPS):
         mid = 0.5 * (lo + hi)

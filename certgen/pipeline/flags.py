@@ -38,12 +38,14 @@ def slowest_time_constant(model: Model) -> float | None:
     return worst if worst > 0 else None
 
 
-def trade_target(reference: float, factor: float, tau_slow: float | None) -> float:
+def trade_target(reference: float, factor: float, tau_slow: float | None) -> tuple[float, bool]:
     """The bound a design may reach when it trades bound for communication (README, "Which rule to implement";
-    docs/derivations.md §12): ``factor`` x the reference bound, but never less than the slowest time constant of
-    the modes. A bound below one settling time of the slowest mode restricts no switching an engineer would use,
-    so a reference at rounding level (chi ~ 1, "switch at any rate") must not force a finer rule."""
-    return max(factor * reference, tau_slow if tau_slow is not None and math.isfinite(tau_slow) else 0.0)
+    docs/derivations.md §8, "The target"), and whether the floor set it: ``factor`` x the reference bound, but never
+    less than the slowest time constant of the modes. A bound below one settling time of the slowest mode restricts
+    no switching an engineer would use, so a reference at rounding level (chi ~ 1, "switch at any rate") must not
+    force a finer rule."""
+    floor = tau_slow if tau_slow is not None and math.isfinite(tau_slow) else 0.0
+    return max(factor * reference, floor), factor * reference < floor
 
 
 def claim_flags(model: Model, tau_a_bound: float | None, rate: float | None, unit: str | None) -> list[str]:

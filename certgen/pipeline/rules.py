@@ -115,11 +115,10 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     elif event_bound is not None and math.isfinite(event_bound):
         from certgen.pipeline.flags import slowest_time_constant, trade_target
 
-        tau_slow = slowest_time_constant(model)
-        target = trade_target(event_bound, factor, tau_slow)
-        why = (f"{factor:g} x the event rule's smallest bound {event_bound:.4g}" if target == factor * event_bound
-               else f"the slowest time constant of the modes, {target:.4g}, above {factor:g} x the event rule's "
-                    f"smallest bound {event_bound:.4g}")
+        target, floored = trade_target(event_bound, factor, slowest_time_constant(model))
+        why = (f"the slowest time constant of the modes, {target:.4g}, above {factor:g} x the event rule's "
+               f"smallest bound {event_bound:.4g}" if floored else
+               f"{factor:g} x the event rule's smallest bound {event_bound:.4g}")
     else:
         target, why = math.inf, "no event-rule bound to compare with"
     key = _key(modes, ceiling, target, n0, None if model.region is None else model.region.describe())
@@ -182,7 +181,7 @@ def with_region(model: Model, modes: list[PetcMode], r: FixedRateRule, n0: float
 
     X = [[np.asarray(x, dtype=float) for x in row] for row in r.lyapunov]
     claim, why = rule_region(model.region, [m.name for m in modes], X, rule_names(modes[0].n, modes[0].ny),
-                             r.jump_gain if len(modes) > 1 else 1.0, r.tick_gain, n0, r.tau_a_bound, r.h)
+                             r.jump_gain, r.tick_gain, n0, r.tau_a_bound, r.h)
     return why if claim is None else r.model_copy(update={"region": claim})
 
 
@@ -260,11 +259,9 @@ def requested_rule(model: Model, req: RuleRequest, tau_a: float | None,
         return [], f"the {REQUESTED} {label} was not certified: {exc}"
     if not c.ok:
         return [], f"the {REQUESTED} {label} was not certified: {c.reason}"
-    r0 = _rule(c, modes, f"{REQUESTED} on the command line (--rule): {label}")
-    r1 = with_region(model, modes, r0, n0)
-    if isinstance(r1, str):
-        return [], f"the {REQUESTED} {label} was not certified: {r1}"
-    r = r1
+    r = with_region(model, modes, _rule(c, modes, f"{REQUESTED} on the command line (--rule): {label}"), n0)
+    if isinstance(r, str):
+        return [], f"the {REQUESTED} {label} was not certified: {r}"
     return [bracket(modes, r.model_copy(update={"communication": communication(model, r)}), n0)], r.selection
 
 

@@ -88,15 +88,16 @@ LMI_THEOREM = ("Theorem 2 (quadratic V_p, linear filters, psi(s) = c0 s), with t
 
 
 def comm_target(smallest: float, tau_a: float | None, factor: float, d13_bound: float | None,
-                tau_slow: float | None = None) -> float | None:
+                tau_slow: float | None = None) -> tuple[float | None, bool]:
     """The bound the largest-threshold design may reach: just below ``tau_a`` when the spec proposes one, else
     :func:`certgen.pipeline.flags.trade_target` (``factor`` x the smallest bound with the D1-D3 floor, at least
     the slowest time constant ``tau_slow``); never above the D1-D3 design's own bound (whose rule would then be
-    at least as good a choice). None when that leaves nothing to trade."""
-    t = tau_a * (1 - TARGET_MARGIN) if tau_a is not None else trade_target(smallest, factor, tau_slow)
+    at least as good a choice). None when that leaves nothing to trade. The flag says the floor set it."""
+    t, floored = (tau_a * (1 - TARGET_MARGIN), False) if tau_a is not None else trade_target(smallest, factor,
+                                                                                               tau_slow)
     if d13_bound is not None:
         t = min(t, d13_bound * (1 - TARGET_MARGIN))
-    return t if t > smallest * (1 + TARGET_MARGIN) else None
+    return (t if t > smallest * (1 + TARGET_MARGIN) else None), floored
 
 
 def _thresholds_text(t2: Theorem2) -> str:
@@ -299,6 +300,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     lmi_design: tuple[list[ModeGains], Theorem2] | None = None
     max_design: tuple[list[ModeGains], Theorem2] | None = None
     target: float | None = None
+    slow_target = False  # the target is the slowest time constant, not factor x smallest (flags.trade_target)
     rate_target: float | None = None
     from certgen.pipeline.rules import PendingRule, start_recommended_rule
 
@@ -328,7 +330,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                 # no switch, so no bound to trade: the decay rate is what the thresholds cost
                 rate_target = lmi_design[1].rate / factor if factor > 1 else None
             else:
-                target = comm_target(lmi_design[1].tau_bound, tau_a, factor, d13.tau_bound, tau_slow)
+                target, slow_target = comm_target(lmi_design[1].tau_bound, tau_a, factor, d13.tau_bound, tau_slow)
             if target is not None or rate_target is not None:
                 try:
                     max_design = _max_threshold_design(model, lam, floors, target or 0.0, rate_target)
@@ -349,9 +351,6 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             max_design = None
     smallest = lmi_design[1].tau_bound if lmi_design is not None else None
     fastest = lmi_design[1].rate if lmi_design is not None else None
-    # the target was the slowest time constant, not factor x smallest (certgen.pipeline.flags.trade_target)
-    slow_target = (tau_a is None and tau_slow is not None and smallest is not None and rate_target is None
-                   and factor * smallest < tau_slow)
     if max_design is not None:
         lmi_design = max_design
     elif lmi_design is not None:

@@ -10,6 +10,7 @@ from certgen.certificate import (
     FixedRateRule,
     PeriodicBaseline,
     Sampling,
+    rounding_level,
     rule_requested,
 )
 from certgen.numeric import fmt_down, fmt_up
@@ -30,9 +31,6 @@ def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = F
                  "resample both channels (y_d = h_q(x), z_d = z), keep eta_o, eta_c.")
     return "\n".join(lines)
 
-
-#: a switch gain within this of 1 makes the ADT bound the size of the verification's rounding allowance
-ROUNDING_LEVEL = 1e-6
 
 INTER_EVENT = ("No guaranteed positive lower bound on inter-event times is derived for this filter in the "
                "quadratic case (the paper defers to Tanwani & Teel 2015, Thm. 2, under extra assumptions); "
@@ -105,12 +103,12 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
     certified = (f"Certified for {bound} ({scope}, decay rate {r.decay_rate:.3g}/s of V, "
                  f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
                  f"{fmt_down(r.min_inter_event)} s on both channels in every mode (forced ones at switches apart). ")
-    if len(r.modes) > 1 and 1.0 < r.jump_gain < 1.0 + ROUNDING_LEVEL:
+    if len(r.modes) > 1 and rounding_level(r.jump_gain):
         certified += (f"The bound is rounding-level (switch gain 1 + {r.jump_gain - 1:.2g}, at the scale of the "
                       "verification's rounding allowance): read it as 'switch at any rate'. ")
     certified += _bracket_text(r) + _communication_text(r, h_star)
     if r.kind == "time_regularised":
-        return (f"Time-regularised rule: each channel waits T = {r.h:.4g} s after its last transmission, then "
+        return (f"Time-regularised rule: each channel waits T = {r.h!r} s after its last transmission, then "
                 "sends y as soon as |y - y_d| > sigma_o |y| (u as soon as |z - z_d| > sigma_c |z|), monitored "
                 "continuously; a switch sends both channels and restarts both timers. "
                 + certified + f"Chosen as {r.selection}.")
@@ -169,13 +167,14 @@ def default_rule_text(d: DefaultRule) -> str:
     period = "" if d.period is None else f", {'T' if d.kind == 'time_regularised' else 'h'} = {d.period!r} s"
     bound = ("no bound" if d.tau_a_bound is None else "one mode, no switching" if d.tau_a_bound == 0 else
              f"tau_a > {fmt_up(d.tau_a_bound)}") + (", REGIONAL" if d.regional else "")
+    one_mode = len(d.guaranteed_minimum) == 1
     mins = {(m.output, m.input) for m in d.guaranteed_minimum}
     if all(o is None and i is None for o, i in mins):
         guaranteed = "no guaranteed minimum inter-event time"
     elif len(mins) == 1:
         o, i = next(iter(mins))
-        guaranteed = (f"guaranteed minimum time between triggered transmissions {_t(o)} output / {_t(i)} input "
-                      "in every mode")
+        guaranteed = (f"guaranteed minimum time between triggered transmissions {_t(o)} output / {_t(i)} input"
+                      + ("" if one_mode else " in every mode"))
     else:
         guaranteed = "guaranteed minimum time between triggered transmissions " + "; ".join(
             f"{m.mode} {_t(m.output)} / {_t(m.input)}" for m in d.guaranteed_minimum)
@@ -187,10 +186,9 @@ def default_rule_text(d: DefaultRule) -> str:
              f"; standard scenario mean {_t(d.output_mean)} / {_t(d.input_mean)}"
              + (f" = {frac(d.output_mean)} / {frac(d.input_mean)} h* (h* = {d.h_star:.4g} s: {d.h_star_from})"
                 if d.h_star else ""))
-    if len(d.guaranteed_minimum) == 1:
-        # one mode: no switch, so no forced transmissions to set apart
-        return f"{_KIND[d.kind]}{period}; {bound}; {guaranteed.replace(' in every mode', '')}{means} ({d.source})"
-    return f"{_KIND[d.kind]}{period}; {bound}; {guaranteed}{means} ({d.source}; forced transmissions at switches apart)"
+    # one mode: no switch, so no forced transmissions to set apart
+    forced = "" if one_mode else "; forced transmissions at switches apart"
+    return f"{_KIND[d.kind]}{period}; {bound}; {guaranteed}{means} ({d.source}{forced})"
 
 
 def _t(v: float | None) -> str:

@@ -6,9 +6,8 @@ import os
 import sys
 from typing import Any
 
-from certgen.certificate import Certificate, Sampling
+from certgen.certificate import Certificate, Sampling, rounding_level
 from certgen.numeric import fmt_up
-from certgen.report.rule import ROUNDING_LEVEL
 
 
 def _f(v: float | None) -> str:
@@ -105,7 +104,7 @@ def print_summary(cert: Certificate) -> None:
     # a sampled certificate carries two rules: say which one the headline bound belongs to
     whose = " of the event rule" if cert.sampling is not None else ""
     con.print(f"certified ADT bound{whose}: {bound}{prop}   ({cert.theorem})")
-    if cert.chi_bar is not None and cert.tau_a_bound and 1.0 < cert.chi_bar < 1.0 + ROUNDING_LEVEL:
+    if cert.chi_bar is not None and cert.tau_a_bound and rounding_level(cert.chi_bar):
         con.print(f"  (rounding-level: chi_bar - 1 = {cert.chi_bar - 1:.2g}, so the modes nearly share one Lyapunov "
                   "function and the bound is at the scale of floating-point rounding: read it as 'switch at any "
                   "rate')")

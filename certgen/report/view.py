@@ -656,7 +656,7 @@ def _front(s: Sampling, figure: str | None) -> FrontView | None:
                   + (f"decay rate {t(pp.decay_rate)}" if one_mode else f"tau_a > {fmt_up(pp.tau_a_bound)} s")
                   for pp in (s.periodic.certified if s.periodic else [])]
     guaranteed += [f"the {'requested' if r.requested else 'recommended'} {r.kind.replace('_', '-')} rule, "
-                   f"h = {t(r.h)} s: "
+                   f"h = {r.h!r} s: "
                    + (f"decay rate {t(r.decay_rate)}" if one_mode else f"tau_a > {fmt_up(r.tau_a_bound)} s")
                    + (f", mean output / input {frac(r.communication.output_mean)} / "
                       f"{frac(r.communication.input_mean)} h*" if r.communication else "") for r in s.rules[:1]]
