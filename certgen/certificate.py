@@ -308,7 +308,8 @@ class DwellBlock(_Frozen):
 
 
 class DwellBrackets(_Frozen):
-    """How far the certified dwell-time bounds are from the truth (docs/dwell_time.md); linear cascades only."""
+    """How far the certified dwell-time bounds are from the truth (docs/dwell_time.md): linear cascades, and
+    inclusions (nonlinear modes, parameter boxes) when one quadratic Lyapunov function serves every mode."""
 
     mdt: float | None = Field(description="certified minimum dwell time (Geromel & Colaneri with exact matrix "
                                           "exponentials, jump maps included); null when none was certified")
@@ -322,6 +323,10 @@ class DwellBrackets(_Frozen):
                                                 "quadratic forms on lifts, per block); null when none")
     adt_method: str = ""
     adt_blocks: list[DwellBlock] = Field(default_factory=list, description="the ADT certificate per diagonal block")
+    common: bool = Field(False, description="one quadratic Lyapunov function z'Pz for every mode (and every vertex "
+                         "of an inclusion) per diagonal block, not growing at any switch: every switching signal is "
+                         "GUES, so mdt = adt = 0 for every N0 and there is no destabilising signal to search "
+                         "(docs/dwell_time.md §D8); each block's P_i are then one matrix, with its rate and jump gain")
     note: str
 
 
@@ -352,7 +357,8 @@ class EventRuleMdt(_Frozen):
                      "1, every ADT signal with tau_a >= T is one)")
     rate: float = Field(description="verified decay rate of S = v'X_p(tau)v + eta_o + eta_c")
     X: list[list[Rows]] = Field(description="per mode, the node matrices on v = (x, e) at tau = k T / K, k = 0..K "
-                                "(piecewise linear in the time tau since the last switch, X_p(T) beyond)")
+                                "(piecewise linear in the time tau since the last switch, X_p(T) beyond); T = 0: "
+                                "one matrix, the same for every mode (no clock: every switching signal)")
     status: Literal["passed"] = Field("passed", description="floating-point verification at the nodes, the "
                                       "segments' ends and the vertex maps")
 

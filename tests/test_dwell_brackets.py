@@ -48,9 +48,13 @@ def test_the_bracket_holds_in_both_directions(spec: str) -> None:
     assert d.mdt / d.mdt_lower.bound <= 1.05
 
 
-def test_nonlinear_cascades_get_no_bracket() -> None:
+def test_nonlinear_cascades_get_only_the_common_lyapunov_bracket() -> None:
+    # e^{AT} is not affine in A, so Geromel & Colaneri and the monodromy witnesses do not apply to an enclosure;
+    # one common quadratic V at every vertex does (docs/dwell_time.md §D8; tests/test_common_lyapunov.py checks it
+    # along the true vector field)
     analysis = run_analysis(load_spec(SPECS / "cascade_nonlinear.yaml"), Options(points=500, compare=True))
-    assert analysis.certificate.dwell is None
+    d = analysis.certificate.dwell
+    assert d is not None and d.common and d.mdt == 0.0 and d.mdt_lower is None and d.adt_lower is None
 
 
 def _sym_basis(n: int, d: int) -> np.ndarray:

@@ -592,6 +592,137 @@ def adt_certificate(As: Sequence[ArrayLike], Js: JumpSpec = None, *, degree: int
     return AdtCertificate(T, a, mu, P, degree, counter.n, "verified", time.perf_counter() - t0)
 
 
+#: the LMI's margin on a jump that is not the identity: J'PJ <= (1 - COMMON_JUMP_MARGIN) P, so that the verified
+#: gain stays below 1 through the solver's tolerance (an identity jump keeps V = z'Pz exactly, with no margin)
+COMMON_JUMP_MARGIN = 1e-6
+COMMON_STEPS = 10  # bisection steps on the common rate over (0, the slowest vertex's rate]
+
+
+@dataclass(frozen=True)
+class CommonCertificate:
+    """One quadratic Lyapunov function for every mode (and every vertex of an inclusion) of the unforced system
+    (§D8): ``V(z) = z'Pz`` decreases at rate ``a`` along every mode and does not grow at any switch, so every
+    switching signal is GUES: the MDT and the ADT bound are 0, for every N0, and no destabilising signal exists.
+
+    Attributes
+    ----------
+    a:
+        The verified rate, ``min lambda_min(-(A'P + PA), P)`` over every mode and vertex.
+    mu:
+        The verified largest ``lambda_max(J'PJ, P)`` over the jumps that are not exactly the identity (an identity
+        jump gives exactly 1); 1 when every jump is the identity. Always ``<= 1``.
+    P:
+        The common matrix.
+    n_solves:
+        SDP solves.
+    """
+
+    a: float
+    mu: float
+    P: Mat
+    n_solves: int
+
+
+def common_verify(vertices: Sequence[Sequence[Mat]], jumps: Mapping[tuple[int, int], Mat],
+                  P: Mat) -> tuple[float, float]:
+    """The rate and jump gain of ``V = z'Pz`` (floating point, as :func:`adt_verify`): ``vertices[i]`` are mode
+    i's matrices (one for a linear mode); a jump that is exactly the identity is skipped (it keeps V exactly)."""
+    Ps = _sym(np.asarray(P, dtype=float))
+    a = min(float(sla.eigh(_sym(-(A.T @ Ps + Ps @ A)), Ps, eigvals_only=True).min())
+            for vs in vertices for A in vs)
+    n = Ps.shape[0]
+    gains = [float(sla.eigh(_sym(J.T @ Ps @ J), Ps, eigvals_only=True).max())
+             for J in jumps.values() if not np.array_equal(J, np.eye(n))]
+    return a, max(gains, default=1.0)
+
+
+def common_certificate(vertices: Sequence[Sequence[ArrayLike]],
+                       jumps: Mapping[tuple[int, int], ArrayLike] | None = None) -> CommonCertificate | None:
+    """A common quadratic Lyapunov function of the modes (§D8), or None when the LMI finds none.
+
+    The LMI: ``I <= P <= 1e8 I``, ``A'P + PA + a P <= 0`` at every mode's every vertex and
+    ``J'PJ <= (1 - COMMON_JUMP_MARGIN) P`` at every jump that is not the identity, for fixed ``a``; ``a`` is
+    bisected over (0, the slowest vertex's rate] (only status ``optimal`` counts). The result is verified by
+    :func:`common_verify` (rate > 0, gain <= 1) before it is returned.
+    """
+    mats = [[np.asarray(A, dtype=float) for A in vs] for vs in vertices]
+    n = mats[0][0].shape[0]
+    jm = {k: np.asarray(J, dtype=float) for k, J in (jumps or {}).items()}
+    a_max = 2 * min(-float(np.max(np.linalg.eigvals(A).real)) for vs in mats for A in vs)
+    if not a_max > 0:
+        return None
+    cp = _cvxpy()
+    a_par = cp.Parameter(nonneg=True)
+    P = cp.Variable((n, n), symmetric=True)
+    eye = np.eye(n)
+    cons: list[Any] = [P >> eye, P << 1e8 * eye]
+    for vs in mats:
+        for A in vs:
+            dec = A.T @ P + P @ A + a_par * P
+            cons.append(0.5 * (dec + dec.T) << 0)
+    for J in jm.values():
+        if not np.array_equal(J, eye):
+            big = (1 - COMMON_JUMP_MARGIN) * P - J.T @ P @ J
+            cons.append(0.5 * (big + big.T) >> 0)
+    prob = cp.Problem(cp.Minimize(0), cons)
+    counter = _Counter()
+    # feasibility is monotone in a (a smaller rate is easier): one solve at the bisection's smallest rate
+    # decides whether there is anything to bisect, so a system without a common V costs one SDP
+    a_par.value = a_max * 2.0 ** -COMMON_STEPS
+    if not _solve(prob, counter):
+        return None
+    lo, hi, best = a_par.value, a_max, _sym(np.asarray(P.value, dtype=float))
+    for _ in range(COMMON_STEPS):
+        mid = 0.5 * (lo + hi)
+        a_par.value = mid
+        if _solve(prob, counter):
+            lo, best = mid, _sym(np.asarray(P.value, dtype=float))
+        else:
+            hi = mid
+    if best is None or _lmin(best) <= 0:
+        return None
+    a, mu = common_verify(mats, jm, best)
+    if not (a > 0 and mu <= 1.0):
+        return None
+    return CommonCertificate(a, mu, best, counter.n)
+
+
+VertexBlock = tuple[list[list[Mat]], dict[tuple[int, int], Mat], tuple[int, int]]
+
+
+def vertex_blocks(model: Any) -> list[VertexBlock] | None:
+    """The diagonal blocks of the unforced cascade with every mode's vertex matrices (one per linear mode; the
+    products of the A, B, F vertex sets of an inclusion: a nonlinear mode's enclosure, a parameter box), split as
+    :func:`cascade_blocks` splits; None for one mode or a declared region (an enclosure over a region bounds the
+    dynamics there only)."""
+    if len(model.modes) < 2 or model.region is not None:
+        return None
+    nc, no = model.n_c, model.n_o
+    names = [m.name for m in model.modes]
+    stacked = [[np.block([[A, B], [np.zeros((no, nc)), F]]) for A in m.vertices("A") for B in m.vertices("B")
+                for F in m.vertices("F")] for m in model.modes]
+    Js = {(names.index(p), names.index(q)): np.asarray(j.J, dtype=float) for (p, q), j in model.jumps.items()}
+    n = nc + no
+    if nc == n or any(np.any(J[nc:, :nc]) for J in Js.values()):
+        return [(stacked, Js, (0, n))]
+    xs = [[np.asarray(A, dtype=float) for A in m.vertices("A")] for m in model.modes]
+    es = [[np.asarray(F, dtype=float) for F in m.vertices("F")] for m in model.modes]
+    return [(xs, {k: J[:nc, :nc] for k, J in Js.items()}, (0, nc)),
+            (es, {k: J[nc:, nc:] for k, J in Js.items()}, (nc, n))]
+
+
+def common_blocks(blocks: Sequence[VertexBlock]) -> list[CommonCertificate] | None:
+    """:func:`common_certificate` per diagonal block, or None unless every block has one (§D6, §D8: the
+    triangular cascade is GUES under arbitrary switching when both diagonal blocks are)."""
+    out = []
+    for verts, Js, _ in blocks:
+        c = common_certificate(verts, Js)
+        if c is None:
+            return None
+        out.append(c)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------------------
 # periodic signals: admissibility (§D4) and instability (§D5)
 # ---------------------------------------------------------------------------------------------------------

@@ -102,6 +102,9 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
     if any(f.beta_o < r or f.beta_c < r or f.mu_o <= 0 or f.mu_c <= 0 for f in filters):
         return None
     dim2 = 2 * model.n_c
+    common = _common(model, filters, r)
+    if common is not None:
+        return common
     inv_dt = cp.Parameter(nonneg=True)
     Xs = [[cp.Variable((dim2, dim2), symmetric=True) for _ in range(nodes + 1)] for _ in model.sampled]
     cons: list[Any] = []
@@ -151,13 +154,42 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
     return verify_sampled_mdt(model, filters, best, mats, solves[0])
 
 
+def _common(model: Model, filters: Sequence[SamplingMode], r: float) -> SampledMdt | None:
+    """One X for every mode (no clock): S = v'Xv + eta_o + eta_c decreases at rate r along every mode, and a switch
+    leaves it unchanged (x, e and eta are kept, d_y = d_z = 0 after it), so every switching signal keeps the loop
+    GES and the minimum dwell time is 0 (docs/derivations.md §8). None when the LMI has no solution or it does not
+    verify; one SDP."""
+    import cvxpy
+
+    from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
+
+    cp: Any = cvxpy
+    dim2 = 2 * model.n_c
+    X = cp.Variable((dim2, dim2), symmetric=True)
+    cons: list[Any] = [X >> 1e-6 * np.eye(dim2), X << 1e9 * np.eye(dim2)]
+    for XE, eta, etadot, maps in _pieces(model, filters):
+        for XEdot in maps:
+            vdot = XE.T @ X @ XEdot + XEdot.T @ X @ XE
+            N = -(r * (XE.T @ X @ XE + eta) + vdot + etadot)
+            cons.append(0.5 * (N + N.T) >> 0)
+    prob = cp.Problem(cp.Minimize(0), cons)
+    if solve_status(prob, CLARABEL_DEFAULTS) != "optimal" or X.value is None:
+        return None
+    M = 0.5 * (np.asarray(X.value, dtype=float) + np.asarray(X.value, dtype=float).T)
+    return verify_sampled_mdt(model, filters, 0.0, [(M,)] * len(model.sampled), 1)
+
+
 def verify_sampled_mdt(model: Model, filters: Sequence[SamplingMode], T: float,
                        X: Sequence[Sequence[Array]], solves: int = 0) -> SampledMdt | None:
     """The node matrices re-checked in floating point: X_p(tau_k) > 0, X_p(T) - X_q(0) >= 0, and the decay rate
     of S at every segment end and vertex, lambda_min(-(S-derivative form), S form) (generalised eigenvalues; it is
     the largest r with N >= 0). None when a condition fails or the rate is not positive."""
     nodes = len(X[0]) - 1
-    if nodes < 1 or not T > 0:
+    if nodes == 0:
+        # one X for every mode, no clock (_common): the claim is T = 0, and a switch keeps S exactly
+        if T != 0.0 or any(len(Xp) != 1 or not np.array_equal(Xp[0], X[0][0]) for Xp in X):
+            return None
+    elif nodes < 1 or not T > 0:
         return None
     for Xp in X:
         for M in Xp:
@@ -168,7 +200,7 @@ def verify_sampled_mdt(model: Model, filters: Sequence[SamplingMode], T: float,
             if p != q and float(np.linalg.eigvalsh(0.5 * ((Xp[nodes] - Xq[0]) + (Xp[nodes] - Xq[0]).T))[0]) < 0:
                 return None
     rate = math.inf
-    dt = T / nodes
+    dt = T / nodes if nodes else math.inf
     for (XE, eta, etadot, maps), Xp in zip(_pieces(model, filters), X, strict=True):
         pts = [(Xp[k + i], (Xp[k + 1] - Xp[k]) / dt) for k in range(nodes) for i in (0, 1)] + [(Xp[nodes], None)]
         for M, D in pts:

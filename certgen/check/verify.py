@@ -35,7 +35,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from certgen.certificate import Certificate, ModeCert, SamplingMode
+from certgen.certificate import Certificate, DwellBrackets, ModeCert, SamplingMode
 from certgen.check.cascade import decrease_matrix
 from certgen.check.proofs import exact_decrease_matrix, exact_flow_matrix
 from certgen.errors import ExitCode, SpecError
@@ -611,6 +611,9 @@ class _Checker:
         if cert.tau_a_bound_n0 is not None and (cert.N0 != 1 or d.mdt is None or cert.tau_a_bound_n0 != d.mdt):
             self.add("N0 = 1 bound is the certified MDT", where, "failed", "none",
                      f"N0 = {cert.N0!r}, tau_a_bound_n0 = {cert.tau_a_bound_n0!r}, mdt = {d.mdt!r}")
+        if d.common:
+            self._common(d)
+            return
         for claim, value, stored in (("MDT", d.mdt, d.mdt_blocks), ("ADT", d.adt, d.adt_blocks)):
             if value is None:
                 continue
@@ -641,6 +644,39 @@ class _Checker:
                     ok, detail = False, str(exc)
                 self.add(f"{claim} certificate at the stored P ({label}, lift degree {sb.degree})", where,
                          "passed" if ok else "failed", "float", detail)
+
+    def _common(self, d: DwellBrackets) -> None:
+        """A common quadratic Lyapunov function (docs/dwell_time.md §D8): per diagonal block, the stored P_i are one
+        matrix, positive definite, decreasing along every mode and vertex of the spec's model (its own enclosures),
+        and not growing at a jump other than the identity; the claims are then 0 for every N0."""
+        from certgen.bounds import dwell
+
+        where = "dwell"
+        vblocks = dwell.vertex_blocks(self.model)
+        if vblocks is None or [list(b[2]) for b in vblocks] != [sb.states for sb in d.mdt_blocks]:
+            self.add("common Lyapunov function: blocks", where, "failed", "none",
+                     "the stored blocks are not the spec's diagonal blocks (or the spec declares a region)")
+            return
+        if d.mdt != 0.0 or d.adt != 0.0 or d.adt_blocks != d.mdt_blocks:
+            self.add("common Lyapunov function: the claims are 0", where, "failed", "none",
+                     f"mdt {d.mdt!r}, adt {d.adt!r}, the ADT blocks {'equal' if d.adt_blocks == d.mdt_blocks else 'differ from'} "
+                     "the MDT blocks")
+            return
+        for (verts, Js, (lo, hi)), sb in zip(vblocks, d.mdt_blocks, strict=True):
+            label = f"states {lo}-{hi - 1}"
+            try:
+                Ps = [np.asarray(p, dtype=float) for p in sb.P]
+                if len(Ps) != len(verts) or any(not np.array_equal(p, Ps[0]) for p in Ps) or sb.degree != 1:
+                    raise ValueError("the stored P_i are not one matrix per mode on the unlifted coordinates")
+                if float(np.linalg.eigvalsh(0.5 * (Ps[0] + Ps[0].T)).min()) <= 0:
+                    raise ValueError("P is not positive definite")
+                a, mu = dwell.common_verify(verts, Js, Ps[0])
+                ok = a > 0 and mu <= 1.0
+                detail = f"rate {a:.6g} (must be > 0), jump gain {mu:.6g} (must be <= 1; identity jumps exactly 1)"
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                ok, detail = False, str(exc)
+            self.add(f"common quadratic Lyapunov function ({label}): every switching signal", where,
+                     "passed" if ok else "failed", "float", detail)
 
     def gain_cap(self) -> None:
         """The ISS gain cap: gamma_p / lambda_min(M_p) recomputed from the stored matrices, within the cap of the
@@ -806,8 +842,10 @@ class _Checker:
             self.add("minimum dwell time: matrices", where, "failed", "float", f"malformed: {exc}")
             return
         ok = res is not None and res.rate >= smp.mdt.rate * (1 - 1e-12)
-        self.add(f"minimum dwell time T = {smp.mdt.T:.6g}: X_p(tau) > 0, X_p(T) >= X_q(0) and S' <= -rate S at every "
-                 "node, segment end and vertex map", where, "passed" if ok else "failed", "float",
+        what = ("one X for every mode (every switching signal): X > 0 and S' <= -rate S at every vertex map"
+                if smp.mdt.T == 0 else f"minimum dwell time T = {smp.mdt.T:.6g}: X_p(tau) > 0, X_p(T) >= X_q(0) and "
+                "S' <= -rate S at every node, segment end and vertex map")
+        self.add(what, where, "passed" if ok else "failed", "float",
                  "a condition fails or no rate is left" if res is None else
                  f"rate {res.rate:.12g} (claimed {smp.mdt.rate:.12g})")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 from dataclasses import replace
 
 import numpy as np
@@ -245,7 +246,8 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if options.compare:
         progress.stage("dwell-time brackets (MDT, ADT, destabilising signals)")
     brackets = dwell_brackets(model, float(spec.dwell.N0)) if options.compare else None
-    n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons))
+    n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
+                                    not any(m.nonlinear or m.exprs is not None for m in model.modes))
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,
@@ -347,6 +349,10 @@ def compute_dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
     """
     from certgen.bounds import dwell
 
+    vblocks = dwell.vertex_blocks(model)
+    common = dwell.common_blocks(vblocks) if vblocks is not None else None
+    if vblocks is not None and common is not None:
+        return _common_brackets(vblocks, common)
     stack, blocks = dwell.cascade_stack(model), dwell.cascade_blocks(model)
     if stack is None or blocks is None:
         return None
@@ -400,15 +406,42 @@ def compute_dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
         adt_blocks=adt_blocks)
 
 
+def _common_brackets(blocks: Sequence[Any], common: Sequence[Any]) -> DwellBrackets:
+    """The bracket of a cascade with one quadratic Lyapunov function per diagonal block (docs/dwell_time.md §D8):
+    MDT = ADT = 0 for every N0, closed from below by 0, so no destabilising signal is searched."""
+    rows = [DwellBlock(states=list(b[2]), degree=1, bound=0.0, P=[c.P.tolist()] * len(b[0]), rate=c.a,
+                       jump_gain=c.mu) for b, c in zip(blocks, common, strict=True)]
+    split = "per diagonal block (x, e)" if len(blocks) > 1 else "on the stacked (x, e)"
+    inclusion = any(len(vs) > 1 for b in blocks for vs in b[0])
+    note = (f"one quadratic Lyapunov function z'Pz for every mode {split}"
+            + (" and every vertex of the modes' inclusions" if inclusion else "")
+            + ", decreasing along every mode and not growing at any switch (jumps other than the identity checked "
+            "with a margin): every switching signal is GUES, so the minimum dwell time and the ADT bound are 0 for "
+            "every N0 and no destabilising signal exists; P verified by eigenvalues in floating point, not proved")
+    method = f"common quadratic Lyapunov function ({split})"
+    return DwellBrackets(mdt=0.0, mdt_method=method, mdt_lower=None, adt_lower=None, note=note, mdt_blocks=rows,
+                         adt=0.0, adt_method=method, adt_blocks=rows, common=True)
+
+
 def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, regional: bool,
-              failed: bool) -> tuple[float | None, str]:
+              failed: bool, linear: bool = True) -> tuple[float | None, str]:
     """The dwell-time claims that beat Corollary 1, stated first in the guarantee (issue #19; docs/dwell_time.md).
 
     With N0 = 1 an ADT signal has every dwell >= tau_a, so a certified minimum dwell time below the N0-uniform
     bound is the spec's ADT certificate (returned as the first value). A lifted ADT bound below Corollary 1's
-    covers every N0 for the unforced cascade and is stated as such."""
+    covers every N0 for the unforced cascade and is stated as such. A common quadratic Lyapunov function
+    (``brackets.common``) is stated as what it is: every switching signal (``linear``: the modes are matrices, so
+    GUES gives ISS from d; an inclusion's claim stops at the unforced cascade)."""
     if brackets is None or regional or failed or sb.tau_a_bound is None:
         return None, ""
+    if brackets.common and sb.tau_a_bound > 0:
+        # an inclusion's claim stops at the unforced cascade, so it does not replace the spec's ISS bound
+        return (0.0 if n0 == 1 and linear else None), (
+            "every switching signal, whatever its dwell times and for every N0, makes the unforced cascade globally "
+            "uniformly exponentially stable" + (", hence ISS from d (linear modes" if linear else " (the modes' "
+                                                "inclusions, d = 0") + "; one quadratic Lyapunov function for every "
+            "mode, docs/dwell_time.md §D8; the ISS Lyapunov functions V_p below need the bound of the next "
+            "clause); and ")
     clause, T1 = "", None
     if n0 == 1 and brackets.mdt is not None and brackets.mdt < sb.tau_a_bound:
         T1 = brackets.mdt

@@ -575,6 +575,9 @@ def _mdt_clause(mdt: object, n0: float) -> str:
 
     if not isinstance(mdt, EventRuleMdt):
         return ""
+    if mdt.T == 0:
+        return ("; so does every switching signal, whatever its dwell times (the same rule: one quadratic form S for "
+                "every mode, which a switch keeps)")
     who = ("every switching signal of the spec's class (N0 = 1) with tau_a" if n0 == 1 else
            "every switching signal whose dwells are all")
     return f"; {who} >= {fmt_up(mdt.T)} already does (the same rule, minimum dwell time: no jump gain)"

@@ -42,8 +42,8 @@ def card_context(cert: Certificate) -> dict[str, Any]:
     if cert.tau_a is not None:
         numbers.append(("proposed tau_a", _num(cert.tau_a, unit)))
     if cert.tau_a_bound_n0 is not None:
-        numbers.append(("certified for the spec's N0 = 1 (minimum dwell time): tau_a >",
-                        _num(cert.tau_a_bound_n0, unit)))
+        how = ("every switching signal" if cert.dwell is not None and cert.dwell.common else "minimum dwell time")
+        numbers.append((f"certified for the spec's N0 = 1 ({how}): tau_a >", _num(cert.tau_a_bound_n0, unit)))
     if cert.tau_a_periodic_lower is not None:
         numbers.append(("lower bound: a periodic signal with this dwell is unstable",
                         _num(cert.tau_a_periodic_lower, unit)))

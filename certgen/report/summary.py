@@ -109,8 +109,9 @@ def print_summary(cert: Certificate) -> None:
                   "function and the bound is at the scale of floating-point rounding: read it as 'switch at any "
                   "rate')")
     if cert.tau_a_bound_n0 is not None:
-        con.print(f"certified for the spec's N0 = 1: tau_a > {fmt_up(cert.tau_a_bound_n0, 6)} (minimum dwell time, "
-                  "Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a)")
+        how = ("every switching signal: one quadratic Lyapunov function for every mode" if cert.dwell is not None
+               and cert.dwell.common else "minimum dwell time, Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a")
+        con.print(f"certified for the spec's N0 = 1: tau_a > {fmt_up(cert.tau_a_bound_n0, 6)} ({how})")
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
     if cert.parameter_box:
@@ -136,7 +137,10 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"chi_bar = {_f(cert.chi_bar)} (exact {_f(cert.chi_exact)}, eq. defchibar "
                   f"{_f(cert.chi_defchibar)}; set by switch {pair});  a = {_f(cert.a)} (set by mode "
                   f"'{cert.a_mode}')")
-    if cert.dwell is not None:
+    if cert.dwell is not None and cert.dwell.common:
+        con.print("dwell time: every switching signal (MDT = ADT = 0 for every N0; one quadratic Lyapunov function "
+                  "for every mode of the unforced cascade, so no destabilising signal exists)")
+    elif cert.dwell is not None:
         d = cert.dwell
         low = [f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g})" for w in (d.mdt_lower, d.adt_lower)
                if w is not None]
@@ -151,7 +155,11 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
                   f"{cp.states}): tau_a > {fmt_up(cp.tau_a_bound, 6)} (a = {_f(cp.a)}, chi = {_f(cp.chi)}; "
                   "docs/derivations.md §11)")
-    if cert.sampling is not None and cert.sampling.mdt is not None:
+    if cert.sampling is not None and cert.sampling.mdt is not None and cert.sampling.mdt.T == 0:
+        con.print(f"event rule, every switching signal: one quadratic form S = v'Xv + eta_o + eta_c for every mode "
+                  f"decreases at rate {_f(cert.sampling.mdt.rate)} and a switch keeps it, so the loop is GES whatever "
+                  "the dwell times (minimum dwell time 0; docs/derivations.md §8)")
+    elif cert.sampling is not None and cert.sampling.mdt is not None:
         con.print(f"event rule, minimum dwell time: every switching signal whose dwells are all >= "
                   f"{fmt_up(cert.sampling.mdt.T, 6)} keeps the loop GES (clock-dependent V, decay rate "
                   f"{_f(cert.sampling.mdt.rate)}; with N0 = 1 an ADT claim; docs/derivations.md §8)")

@@ -754,6 +754,10 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
 
 def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
     """The dwell-time bracket beside the ADT bounds: the certified MDT and the destabilising signals found."""
+    if d.common:
+        return (BoundRow("mdt, adt (every N0)", f"every switching signal: {d.mdt_method}, so the bracket is "
+                         "closed at 0 (no destabilising signal exists)", 0.0, "passed",
+                         "rate and jump gain verified by eigenvalues (floating point)"),)
     rows = [BoundRow("mdt", f"minimum dwell time, Geromel & Colaneri with exact matrix exponentials "
                      f"({d.mdt_method}; every dwell >= T; with N0 = 1 the same claim as ADT)", d.mdt,
                      "passed" if d.mdt is not None else "error", "P verified by eigenvalues (floating point)"),

@@ -1,0 +1,149 @@
+"""One quadratic Lyapunov function for every mode (issue #19, docs/dwell_time.md §D8): the bracket closed at 0.
+
+Each test asserts a property that could fail: the returned P decreases along every mode (eigenvalues recomputed
+here), a pair that switching destabilises gets no common P (a destabilising signal is exhibited independently by
+a matrix-exponential product), the nonlinear cascade's P decreases along the true vector field at sampled states,
+the sampled loop's common S does not increase along a simulated run with fast switching, and verify rejects a
+tampered certificate. Tolerances: eigenvalues in floating point (strict signs); S along the simulation to a
+relative 1e-6 (the simulator's event location and integration tolerances, as in test_simulate.py).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from certgen.bounds import dwell
+from certgen.check.verify import run_verify
+from certgen.pipeline import Options, run_analysis
+from certgen.simulate.engine import SimOptions, simulate
+from certgen.spec.load import load_spec
+from tests.helpers import SPECS
+
+#: Briat's pair 1 (docs/dwell_time.md): two Hurwitz modes that fast switching destabilises
+PAIR1 = [np.array([[0.0, 1.0], [-10.0, -1.0]]), np.array([[0.0, 1.0], [-0.1, -0.5]])]
+
+
+def test_a_common_P_decreases_along_every_mode_and_jump() -> None:
+    A1 = np.array([[-1.0, 0.5], [0.0, -2.0]])
+    A2 = np.array([[-1.5, 0.0], [0.3, -1.0]])
+    J = 0.5 * np.eye(2)
+    c = dwell.common_certificate([[A1], [A2]], {(0, 1): J, (1, 0): np.eye(2)})
+    assert c is not None
+    for A in (A1, A2):
+        assert np.linalg.eigvalsh(A.T @ c.P + c.P @ A).max() < 0
+    assert np.linalg.eigvalsh(c.P).min() > 0
+    # J = I/2 shrinks V by 4 exactly; the identity jump is not counted
+    assert c.mu == pytest.approx(0.25, rel=1e-9)
+    assert c.a > 0
+
+
+def test_no_common_P_where_switching_destabilises() -> None:
+    assert dwell.common_certificate([[A] for A in PAIR1]) is None
+    # none can exist: this periodic signal (the issue's N0 = 2 witness) grows, by an independent product
+    M = sla.expm(PAIR1[1] * 9.95) @ sla.expm(PAIR1[0] * 0.46)
+    assert max(abs(np.linalg.eigvals(M))) > 1
+
+
+def test_a_growing_jump_has_no_common_P() -> None:
+    A = -np.eye(2)
+    assert dwell.common_certificate([[A], [A]], {(0, 1): 2.0 * np.eye(2), (1, 0): np.eye(2)}) is None
+
+
+@pytest.fixture(scope="module")
+def three_mode(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path]:
+    analysis = run_analysis(load_spec(SPECS / "cascade_three_mode.yaml"), Options(points=300, compare=True))
+    out = tmp_path_factory.mktemp("three") / "c.json"
+    out.write_text(analysis.certificate.model_dump_json(by_alias=True))
+    return analysis, out
+
+
+def test_three_mode_cascade_is_certified_for_every_switching_signal(three_mode: tuple[object, Path]) -> None:
+    analysis, _ = three_mode
+    cert = analysis.certificate  # type: ignore[attr-defined]
+    d = cert.dwell
+    assert d is not None and d.common and d.mdt == 0.0 and d.adt == 0.0
+    assert d.mdt_lower is None and d.adt_lower is None
+    assert cert.tau_a_bound_n0 == 0.0  # the spec declares N0 = 1
+    assert cert.guarantee.startswith("every switching signal, whatever its dwell times")
+    model = analysis.model  # type: ignore[attr-defined]
+    nc = model.n_c
+    for blk in d.mdt_blocks:
+        lo, hi = blk.states
+        P = np.array(blk.P[0])
+        assert all(np.array_equal(np.array(p), P) for p in blk.P)
+        for m in model.modes:
+            Acal = np.block([[m.A, m.B], [np.zeros((m.F.shape[0], nc)), m.F]])[lo:hi, lo:hi]
+            assert np.linalg.eigvalsh(Acal.T @ P + P @ Acal).max() < 0
+
+
+def test_verify_rejects_a_tampered_common_certificate(three_mode: tuple[object, Path], tmp_path: Path) -> None:
+    _, path = three_mode
+    code, out, _ = run_verify(path, SPECS / "cascade_three_mode.yaml")
+    assert code == 0 and "common quadratic Lyapunov function" in out
+    data = json.loads(path.read_text())
+    blk = data["dwell"]["mdt_blocks"][0]
+    blk["P"][1] = (np.array(blk["P"][1]) * (1 + 1e-3)).tolist()  # no longer one matrix
+    data["dwell"]["adt_blocks"][0] = blk
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    assert run_verify(bad, SPECS / "cascade_three_mode.yaml")[0] == 1
+    data = json.loads(path.read_text())
+    data["dwell"]["mdt_blocks"][0]["P"] = [(-np.array(p)).tolist() for p in data["dwell"]["mdt_blocks"][0]["P"]]
+    data["dwell"]["adt_blocks"] = data["dwell"]["mdt_blocks"]
+    bad.write_text(json.dumps(data))
+    assert run_verify(bad, SPECS / "cascade_three_mode.yaml")[0] == 1
+
+
+def _fields() -> dict[str, tuple[object, object]]:
+    """specs/cascade_nonlinear.yaml's f_c(x, e = 0) and f_o(e, d = 0), written out here from the spec's text."""
+    sat = lambda v: np.clip(v, -1.0, 1.0)  # noqa: E731
+    return {
+        "tanh_spring": (lambda x: np.array([x[1], -x[0] - x[1] - 0.5 * np.tanh(x[0])]),
+                        lambda e: np.array([-2 * e[0] + 0.5 * sat(e[0])])),
+        "sin_coupling": (lambda x: np.array([-x[0] + 0.5 * np.sin(x[1]), -2 * x[1]]),
+                         lambda e: np.array([-e[0]])),
+    }
+
+
+def test_nonlinear_cascade_common_P_decreases_along_the_true_field() -> None:
+    analysis = run_analysis(load_spec(SPECS / "cascade_nonlinear.yaml"), Options(points=300, compare=True))
+    cert = analysis.certificate
+    d = cert.dwell
+    assert d is not None and d.common and [b.states for b in d.mdt_blocks] == [[0, 2], [2, 3]]
+    # an inclusion's claim is about the unforced cascade: it does not replace the spec's ISS bound
+    assert cert.tau_a_bound_n0 is None
+    Px, Pe = (np.array(b.P[0]) for b in d.mdt_blocks)
+    rng = np.random.default_rng(3)
+    for fx, fe in _fields().values():
+        for _ in range(500):
+            scale = rng.choice([1e-3, 1.0, 30.0])
+            x, e = rng.normal(size=2) * scale, rng.normal(size=1) * scale
+            assert 2 * x @ Px @ fx(x) < 0
+            assert 2 * e @ Pe @ fe(e) < 0
+
+
+def test_double_integrator_event_rule_common_S_along_fast_switching() -> None:
+    loaded = load_spec(SPECS / "sampled_double_integrator.yaml")
+    analysis = run_analysis(loaded, Options(points=300, compare=True))
+    cert = analysis.certificate
+    smp = cert.sampling
+    assert smp is not None and smp.mdt is not None and smp.mdt.T == 0.0
+    X = np.array(smp.mdt.X[0][0])
+    assert all(np.array_equal(np.array(Xp[0]), X) for Xp in smp.mdt.X)
+    # dwells far below every bound certgen states for this rule (1.3 s): only the common S covers them
+    res = simulate(loaded, cert, SimOptions(tau_a=0.05, n0=1, t_final=3.0, switching="random",
+                                            origin_tol=1e-6))
+    n = analysis.model.n_c
+    x = res.data[:, [res.columns.index(f"x{i + 1}") for i in range(n)]]
+    z = res.data[:, [res.columns.index(f"z{i + 1}") for i in range(n)]]
+    v = np.hstack([x, z - x])
+    S = np.einsum("ni,ij,nj->n", v, X, v) + res.col("eta_o") + res.col("eta_c")
+    assert sum(ev.kind == "switch" for ev in res.events) >= 20
+    rel = (S[1:] - S[:-1]) / S[:-1]
+    assert rel.max() <= 1e-6
+    assert S[-1] < S[0]
