@@ -659,8 +659,8 @@ class _Checker:
             return
         if d.mdt != 0.0 or d.adt != 0.0 or d.adt_blocks != d.mdt_blocks:
             self.add("common Lyapunov function: the claims are 0", where, "failed", "none",
-                     f"mdt {d.mdt!r}, adt {d.adt!r}, the ADT blocks {'equal' if d.adt_blocks == d.mdt_blocks else 'differ from'} "
-                     "the MDT blocks")
+                     f"mdt {d.mdt!r}, adt {d.adt!r}, the ADT blocks "
+                     f"{'equal' if d.adt_blocks == d.mdt_blocks else 'differ from'} the MDT blocks")
             return
         for (verts, Js, (lo, hi)), sb in zip(vblocks, d.mdt_blocks, strict=True):
             label = f"states {lo}-{hi - 1}"
