@@ -323,6 +323,10 @@ class DwellBrackets(_Frozen):
                                                 "quadratic forms on lifts, per block); null when none")
     adt_method: str = ""
     adt_blocks: list[DwellBlock] = Field(default_factory=list, description="the ADT certificate per diagonal block")
+    adt_lower_n0: list[DwellWitness] = Field(default_factory=list, description="analyze --full: the ADT witness "
+                                             "found for each N0 = 2, 3, 4 (cycles of two and four switches, so "
+                                             "bursts of up to three short dwells); empty otherwise")
+    search: str = Field("", description="the lower-bound search that was run (cycle lengths, grid, starts)")
     common: bool = Field(False, description="one quadratic Lyapunov function z'Pz for every mode (and every vertex "
                          "of an inclusion) per diagonal block, not growing at any switch: every switching signal is "
                          "GUES, so mdt = adt = 0 for every N0 and there is no destabilising signal to search "

@@ -243,3 +243,54 @@ def test_mode_dependent_adt_holds_along_exact_periodic_signals() -> None:
     growth = float(sla.eigh(Phi.T @ Ms[0] @ Phi, Ms[0], eigvals_only=True)[-1])
     assert factor < 1.0
     assert growth <= factor * (1 + 1e-9), (growth, factor)
+
+
+@pytest.fixture(scope="module")
+def two_mode_full(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    analysis = run_analysis(load_spec(SPECS / "cascade_two_mode.yaml"), Options(points=300, compare=True, full=True))
+    path = tmp_path_factory.mktemp("full") / "c.json"
+    path.write_text(analysis.certificate.model_dump_json(by_alias=True))
+    return analysis, path
+
+
+def test_full_search_gives_a_witness_per_n0_below_the_certified_bound(two_mode_full) -> None:  # type: ignore[no-untyped-def]
+    from certgen.bounds.dwell import signal_adt
+
+    analysis, _ = two_mode_full
+    d = analysis.certificate.dwell
+    assert d is not None and "4 switches" in d.search and "N0 = 2, 3, 4" in d.search
+    assert [w.n0 for w in d.adt_lower_n0] == [2.0, 3.0, 4.0]
+    for w in d.adt_lower_n0:
+        assert _rho_of_signal(analysis.model, w.modes, w.dwells) > 1
+        # a witness above the N0-uniform certificate would refute it
+        assert d.adt is not None and w.bound <= d.adt
+        assert w.bound == pytest.approx(signal_adt(w.dwells, w.n0), rel=1e-12)
+    # a larger N0 admits more signals, so its best witness cannot be worse than a smaller N0's (up to the search)
+    assert d.adt_lower_n0[-1].bound >= 0.99 * d.adt_lower_n0[0].bound
+
+
+def test_the_default_says_the_full_search_was_skipped() -> None:
+    cert = run_analysis(load_spec(SPECS / "cascade_two_mode.yaml"), Options(points=300, compare=True)).certificate
+    assert cert.dwell is not None and cert.dwell.adt_lower_n0 == [] and "2 switches" in cert.dwell.search
+    assert any("cycles of four switches" in s and "--full" in s for s in cert.skipped)
+
+
+def test_verify_rejects_a_witness_that_does_not_destabilise(two_mode_full, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from certgen.check.verify import run_verify
+
+    _, path = two_mode_full
+    assert run_verify(path, SPECS / "cascade_two_mode.yaml")[0] == 0
+    # ten times longer dwells (and the bound that goes with them): the loop decays over such a period, so only the
+    # spectral radius can catch it
+    for field, change in (("dwells", lambda w: {**w, "dwells": [10 * t for t in w["dwells"]],
+                                                "bound": 10 * w["bound"]}),
+                          ("bound", lambda w: {**w, "bound": 1.01 * w["bound"]})):
+        data = json.loads(path.read_text())
+        data["dwell"]["mdt_lower"] = change(data["dwell"]["mdt_lower"])
+        bad = tmp_path / f"{field}.json"
+        bad.write_text(json.dumps(data))
+        code, out, _ = run_verify(bad, SPECS / "cascade_two_mode.yaml")
+        assert code == 1, field
+        assert any(line.startswith("failed") and "destabilising signal (MDT)" in line for line in out.splitlines())

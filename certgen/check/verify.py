@@ -614,6 +614,7 @@ class _Checker:
         if d.common:
             self._common(d)
             return
+        self._witnesses(d)
         for claim, value, stored in (("MDT", d.mdt, d.mdt_blocks), ("ADT", d.adt, d.adt_blocks)):
             if value is None:
                 continue
@@ -644,6 +645,34 @@ class _Checker:
                     ok, detail = False, str(exc)
                 self.add(f"{claim} certificate at the stored P ({label}, lift degree {sb.degree})", where,
                          "passed" if ok else "failed", "float", detail)
+
+    def _witnesses(self, d: DwellBrackets) -> None:
+        """The bracket's lower ends: each stored destabilising signal's monodromy recomputed from the spec's matrices
+        (scipy expm, jumps included) has spectral radius > 1, and its stored bound is the signal's exact MDT or
+        ADT(N0) admissibility bound (docs/dwell_time.md §D4-§D5). A wrong witness would claim a lower bound that
+        is not one."""
+        from certgen.bounds import dwell
+
+        stack = dwell.cascade_stack(self.model)
+        ws = [w for w in (d.mdt_lower, d.adt_lower, *d.adt_lower_n0) if w is not None]
+        if not ws:
+            return
+        if stack is None:
+            self.add("destabilising signals: a linear cascade", "dwell", "failed", "none",
+                     "witnesses stored for a spec without an exact monodromy")
+            return
+        As, Js, names = stack
+        for w in ws:
+            label = f"destabilising signal ({'MDT' if w.n0 == 1 else f'ADT, N0 = {w.n0:g}'})"
+            try:
+                idx = [names.index(m) for m in w.modes]
+                rho = dwell.check_signal(As, Js, idx, w.dwells)
+                b = dwell.signal_mdt(w.dwells) if w.n0 == 1 else dwell.signal_adt(w.dwells, w.n0)
+                ok = rho > 1 + dwell.RHO_MARGIN and abs(b - w.bound) <= 1e-12 * max(1.0, abs(b))
+                detail = f"spectral radius {rho:.12g} (must be > 1), bound {b:.12g} (stored {w.bound:.12g})"
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                ok, detail = False, str(exc)
+            self.add(label, "dwell", "passed" if ok else "failed", "float", detail)
 
     def _common(self, d: DwellBrackets) -> None:
         """A common quadratic Lyapunov function (docs/dwell_time.md §D8): per diagonal block, the stored P_i are one

@@ -141,8 +141,10 @@ def analyze(
                                           "change the verdict or the certificate's own bound).")] = True,
     full: Annotated[bool, typer.Option("--full", help="Also compute the comparisons that only price a sampled "
                                        "design: the direct full quadratic forms on (x, e) and the design with no "
-                                       "threshold floor (a bound search each; the summary says what was left "
-                                       "out).")] = False,
+                                       "threshold floor (a bound search each); for a cascade, the dwell-time "
+                                       "brackets' longer search for destabilising signals (cycles of four "
+                                       "switches, ADT witnesses at N0 = 2, 3, 4). The summary says what was left "
+                                       "out.")] = False,
     front: Annotated[bool, typer.Option("--front", help="Also compute the event rule's front (sampled specs): "
                                         "one certificate per bound factor (1 to 6) against what its rule sends "
                                         "in the standard scenario; a table in the reports and, with -o, a figure.")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -245,7 +245,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                          [g.P_c for g in gains], sb.a, sampled=False)
     if options.compare:
         progress.stage("dwell-time brackets (MDT, ADT, destabilising signals)")
-    brackets = dwell_brackets(model, float(spec.dwell.N0)) if options.compare else None
+    brackets = dwell_brackets(model, float(spec.dwell.N0), options.full) if options.compare else None
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
                                     not any(m.nonlinear or m.exprs is not None for m in model.modes))
     return Certificate(
@@ -325,21 +325,42 @@ def _construction(objective: str) -> str:
 
 #: dwell_brackets results by (model numbers, N0): they depend on nothing else, and one process (validate over
 #: specs that share modes, the test suite) asks for the same ones repeatedly; the results are frozen
-_BRACKETS_MEMO: dict[tuple[str, float, tuple[bool, ...]], DwellBrackets | None] = {}
+_BRACKETS_MEMO: dict[tuple[str, float, tuple[bool, ...], bool], DwellBrackets | None] = {}
+
+#: the lower-bound search of the default (two-dwell cycles on a coarse grid, about 1.5 s per notion) and of
+#: ``--full`` (cycles of two and four switches, a finer grid, more starts, and the ADT witness for each N0 = 2, 3, 4:
+#: 5-10 s per notion). Measured on cascade_two_mode and the three published pairs, the full search raised no lower
+#: bound by more than 1e-4 relative (docs/dwell_time.md, "Measured"); it is there to show that, not by default.
+@dataclass(frozen=True)
+class LowerSearch:
+    """The destabilising-signal search of a bracket (:func:`certgen.bounds.dwell.mdt_lower_bound`)."""
+
+    lengths: tuple[int, ...]
+    grid: int
+    starts: int
+
+    def describe(self) -> str:
+        return (f"cycles of {' and '.join(map(str, self.lengths))} switches over the mode sequences, grid "
+                f"{self.grid}, {self.starts} random starts per cycle")
 
 
-def dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
+DEFAULT_SEARCH = LowerSearch((2,), 16, 4)
+FULL_SEARCH = LowerSearch((2, 4), 24, 8)
+FULL_N0 = (2.0, 3.0, 4.0)
+
+
+def dwell_brackets(model: Model, n0: float, full: bool = False) -> DwellBrackets | None:
     """Memoised :func:`compute_dwell_brackets`."""
     from certgen.design.min_bound import model_key
 
-    # a nonlinear mode gets no bracket, whatever its enclosure's numbers
-    key = (model_key(model), float(n0), tuple(bool(m.nonlinear or m.exprs is not None) for m in model.modes))
+    # a nonlinear mode gets no G&C bracket, whatever its enclosure's numbers
+    key = (model_key(model), float(n0), tuple(bool(m.nonlinear or m.exprs is not None) for m in model.modes), full)
     if key not in _BRACKETS_MEMO:
-        _BRACKETS_MEMO[key] = compute_dwell_brackets(model, n0)
+        _BRACKETS_MEMO[key] = compute_dwell_brackets(model, n0, full)
     return _BRACKETS_MEMO[key]
 
 
-def compute_dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
+def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> DwellBrackets | None:
     """The dwell-time certificates and the worst-case lower bounds of a linear cascade (docs/dwell_time.md).
 
     On the unforced cascade (d = 0), per diagonal block when the jumps keep it triangular: Geromel &
@@ -371,13 +392,14 @@ def compute_dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             mdt_res, adt_res = dwell.mdt_blocks(blocks), dwell.adt_blocks(blocks)
-            # two-dwell cycles on a coarse grid: about 1.5 s each; longer cycles and finer grids cost 10-30 s and
-            # did not raise the bound on the shipped specs or the three published pairs (docs/dwell_time.md)
-            mdt_w = dwell.mdt_lower_bound(As, Js, lengths=(2,), grid=16, starts=4)
-            adt_w = dwell.adt_lower_bound(As, Js, max(n0, 2.0), lengths=(2,), grid=16, starts=4)
+            how = FULL_SEARCH if full else DEFAULT_SEARCH
+            mdt_w = dwell.mdt_lower_bound(As, Js, lengths=how.lengths, grid=how.grid, starts=how.starts)
+            adt_w = dwell.adt_lower_bound(As, Js, max(n0, 2.0), lengths=how.lengths, grid=how.grid, starts=how.starts)
+            per_n0 = ([dwell.adt_lower_bound(As, Js, k, lengths=how.lengths, grid=how.grid, starts=how.starts)
+                       for k in FULL_N0] if full else [])
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError):
         return None
-    finite = [v for w in (mdt_w, adt_w) if w is not None for v in (w.bound, w.rho, *w.dwells)]
+    finite = [v for w in (mdt_w, adt_w, *per_n0) if w is not None for v in (w.bound, w.rho, *w.dwells)]
     if not all(math.isfinite(v) for v in finite if v != math.inf):
         return None
     mdts = [(b, c, d) for b, (c, d) in zip(blocks, mdt_res, strict=True)] if mdt_res is not None else []
@@ -401,6 +423,8 @@ def compute_dwell_brackets(model: Model, n0: float) -> DwellBrackets | None:
         mdt_method="; ".join(f"states {b[2][0]}-{b[2][1] - 1}: gc" + (f"-lifted(degree={d})" if d > 1 else "")
                              for b, _, d in mdts),
         mdt_lower=witness(mdt_w), adt_lower=witness(adt_w), note=note, mdt_blocks=mdt_blocks,
+        adt_lower_n0=[w for w in map(witness, per_n0) if w is not None],
+        search=how.describe() + (", ADT witnesses at N0 = 2, 3, 4" if full else ""),
         adt=max(c.T for _, c in adts) if adt_ok else None,
         adt_method="; ".join(f"states {b[2][0]}-{b[2][1] - 1}: degree {c.degree}" for b, c in adts),
         adt_blocks=adt_blocks)
@@ -420,7 +444,8 @@ def _common_brackets(blocks: Sequence[Any], common: Sequence[Any]) -> DwellBrack
             "every N0 and no destabilising signal exists; P verified by eigenvalues in floating point, not proved")
     method = f"common quadratic Lyapunov function ({split})"
     return DwellBrackets(mdt=0.0, mdt_method=method, mdt_lower=None, adt_lower=None, note=note, mdt_blocks=rows,
-                         adt=0.0, adt_method=method, adt_blocks=rows, common=True)
+                         adt=0.0, adt_method=method, adt_blocks=rows, common=True,
+                         search="not run: with one Lyapunov function for every mode no destabilising signal exists")
 
 
 def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, regional: bool,

@@ -12,6 +12,9 @@ RULE_KINDS = ("periodic", "petc", "time_regularised")
 #: what ``analyze`` computes only with ``--full`` (sampled loops; the cascade's direct search is a few SDPs and stays)
 FULL_ONLY = ("the direct comparisons (one full quadratic form on (x, e): at the certificate's threshold floors and at "
              "its target) and the min-bound design with no threshold floor")
+#: what ``analyze --full`` adds to a cascade's dwell-time brackets (certgen.pipeline.cascade.FULL_SEARCH)
+FULL_ONLY_CASCADE = ("the dwell-time brackets' longer lower-bound search: cycles of four switches on a finer grid, "
+                     "and the ADT witnesses at N0 = 2, 3, 4")
 #: what only ``--front`` computes (sampled loops; one certificate per bound factor, certgen.pipeline.front)
 FRONT_ONLY = "the event rule's front: one certificate per bound factor against its communication (--front computes it)"
 #: what ``--no-compare`` (and validate, sweep) leave out, for a cascade and for a sampled loop
@@ -32,6 +35,8 @@ def skipped(options: Options, sampled: bool) -> list[str]:
                    "Options(compare=True), computes them)")
     if sampled and not options.full:
         out.append(f"{FULL_ONLY} (analyze --full, or Options(full=True), computes them)")
+    if not sampled and options.compare and not options.full:
+        out.append(f"{FULL_ONLY_CASCADE} (analyze --full, or Options(full=True), computes them)")
     return out + ([FRONT_ONLY] if sampled else [])
 
 
@@ -71,7 +76,9 @@ class Options:
         Also compute the bound under the other objectives and constructions (``bounds`` in the JSON).
     full:
         With ``compare``, also the sampled loop's comparisons that only price its design (:data:`FULL_ONLY`):
-        each is a bound search of its own, about a quarter of the default's work on the paper's example.
+        each is a bound search of its own, about a quarter of the default's work on the paper's example; for a
+        cascade, the dwell-time brackets' longer lower-bound search (:data:`FULL_ONLY_CASCADE`, 5-10 s per
+        notion).
     rules:
         Search the recommended fixed-rate rule of a sampled loop (``sampling.rules``; docs/petc.md); only
         together with ``compare`` (``--no-compare`` and ``validate`` skip the search, which costs seconds).

@@ -144,6 +144,8 @@ def print_summary(cert: Certificate) -> None:
         d = cert.dwell
         low = [f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g})" for w in (d.mdt_lower, d.adt_lower)
                if w is not None]
+        low += [f"ADT {w.bound:.6g} (N0 = {w.n0:g})" for w in d.adt_lower_n0
+                if d.adt_lower is None or w.n0 != d.adt_lower.n0]
         con.print(f"dwell time: certified MDT {_f(d.mdt)} (Geromel & Colaneri, every dwell >= it), ADT {_f(d.adt)} "
                   f"(every N0, unforced cascade); destabilising periodic signals found at "
                   f"{', '.join(low) if low else 'none'}")

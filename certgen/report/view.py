@@ -765,7 +765,8 @@ def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
                      f"quadratic forms on lifts ({d.adt_method}; GUES, hence ISS for linear modes)", d.adt,
                      "passed" if d.adt is not None else "error", "rate and jump gain verified by eigenvalues "
                      "(floating point)")]
-    for label, w in (("lower bound (MDT)", d.mdt_lower), ("lower bound (ADT)", d.adt_lower)):
+    extra = [("lower bound (ADT)", w) for w in d.adt_lower_n0 if d.adt_lower is None or w.n0 != d.adt_lower.n0]
+    for label, w in (("lower bound (MDT)", d.mdt_lower), ("lower bound (ADT)", d.adt_lower), *extra):
         if w is not None:
             sig = ", ".join(f"{m} {t:.4g}" for m, t in zip(w.modes, w.dwells, strict=True))
             rows.append(BoundRow(label, f"unstable periodic signal (N0 = {w.n0:g}): dwells {sig}", w.bound,
