@@ -331,6 +331,10 @@ class DwellBrackets(_Frozen):
                          "of an inclusion) per diagonal block, not growing at any switch: every switching signal is "
                          "GUES, so mdt = adt = 0 for every N0 and there is no destabilising signal to search "
                          "(docs/dwell_time.md §D8); each block's P_i are then one matrix, with its rate and jump gain")
+    common_level: float | None = Field(None, description="common on a spec with a declared region: the claim holds "
+                                       "from {z : z'Pz <= common_level}, the largest sublevel set inside the box "
+                                       "(the enclosures hold on the box only; the set is invariant because V "
+                                       "decreases along every mode there); null for a global claim")
     note: str
 
 

@@ -147,3 +147,48 @@ def test_double_integrator_event_rule_common_S_along_fast_switching() -> None:
     rel = (S[1:] - S[:-1]) / S[:-1]
     assert rel.max() <= 1e-6
     assert S[-1] < S[0]
+
+
+def _regional_fields() -> list[object]:
+    """specs/cascade_regional.yaml's unforced modes (d = 0) on z = (x1, x2, e1), written out from the spec's text."""
+    return [
+        lambda z: np.array([z[1], -z[0] + 0.3 * z[0] ** 3 - z[1] + z[2], -2 * z[2] + 0.5 * z[2] ** 3]),
+        lambda z: np.array([-z[0] - z[0] ** 3 + z[1], -2 * z[1] + z[2], -z[2]]),
+    ]
+
+
+def test_regional_common_P_keeps_the_set_under_fast_random_switching(tmp_path: Path) -> None:
+    from scipy.integrate import solve_ivp
+
+    spec = SPECS / "cascade_regional.yaml"
+    analysis = run_analysis(load_spec(spec), Options(points=300, compare=True))
+    d = analysis.certificate.dwell
+    assert d is not None and d.common and d.common_level == 1.0 and [b.states for b in d.mdt_blocks] == [[0, 3]]
+    P = np.array(d.mdt_blocks[0].P[0])
+    box = np.array([1.0, 1.0, 0.5])
+    # the set is inside the box and touches it (the level is the largest): semi-axes sqrt((P^-1)_ii)
+    reach = np.sqrt(np.diag(np.linalg.inv(P))) / box
+    assert reach.max() <= 1 + 1e-9 and reach.max() >= 1 - 1e-6
+    fields = _regional_fields()
+    rng = np.random.default_rng(7)
+    L = np.linalg.cholesky(np.linalg.inv(P))
+    for trial in range(12):
+        u = rng.normal(size=3)
+        z = L @ (u / np.linalg.norm(u))  # on the boundary z'Pz = 1
+        V0 = float(z @ P @ z)
+        assert V0 == pytest.approx(1.0, rel=1e-9)
+        for k in range(60):  # dwells of 0.01-0.1 s, far below any dwell-time bound
+            f = fields[(k + trial) % 2]
+            sol = solve_ivp(lambda t, y, f=f: f(y), (0.0, rng.uniform(0.01, 0.1)), z, rtol=1e-10, atol=1e-13,
+                            dense_output=False, max_step=0.01)
+            for zz in sol.y.T:
+                assert float(zz @ P @ zz) <= V0 * (1 + 1e-7)
+                assert np.all(np.abs(zz) <= box * (1 + 1e-7))
+            z = sol.y[:, -1]
+            V0 = float(z @ P @ z)
+    # verify rejects a level above the box's
+    path = tmp_path / "c.json"
+    data = json.loads(analysis.certificate.model_dump_json(by_alias=True))
+    data["dwell"]["common_level"] = 1.01
+    path.write_text(json.dumps(data))
+    assert run_verify(path, spec)[0] == 1

@@ -711,6 +711,33 @@ def vertex_blocks(model: Any) -> list[VertexBlock] | None:
             (es, {k: J[nc:, nc:] for k, J in Js.items()}, (nc, n))]
 
 
+def region_block(model: Any) -> VertexBlock | None:
+    """The stacked unforced cascade of a spec with a declared region, every vertex of every mode's enclosure over
+    the region (one block: the triangular split's argument would need the x block's invariance too); None for one
+    mode or no region."""
+    if len(model.modes) < 2 or model.region is None:
+        return None
+    nc, no = model.n_c, model.n_o
+    names = [m.name for m in model.modes]
+    stacked = [[np.block([[A, B], [np.zeros((no, nc)), F]]) for A in m.vertices("A") for B in m.vertices("B")
+                for F in m.vertices("F")] for m in model.modes]
+    Js = {(names.index(p), names.index(q)): np.asarray(j.J, dtype=float) for (p, q), j in model.jumps.items()}
+    return (stacked, Js, (0, nc + no))
+
+
+#: the level is backed off by this relative amount, so that its floating-point computation cannot overshoot the box
+LEVEL_BACKOFF = 1e-9
+
+
+def region_level(P: Mat, radii: Sequence[float]) -> float:
+    """The largest c with ``{z : z'Pz <= c}`` inside the box ``|z_i| <= radii[i]`` (``inf`` entries unbounded):
+    ``max z_i`` over the ellipsoid is ``sqrt(c (P^-1)_ii)``, so ``c* = min_i radii_i^2 / (P^-1)_ii``, backed off by
+    LEVEL_BACKOFF; ``inf`` when no coordinate is bounded."""
+    Pi = np.linalg.inv(_sym(np.asarray(P, dtype=float)))
+    c = min((float(r) ** 2 / float(Pi[i, i]) for i, r in enumerate(radii) if math.isfinite(r)), default=math.inf)
+    return c * (1 - LEVEL_BACKOFF)
+
+
 def common_blocks(blocks: Sequence[VertexBlock]) -> list[CommonCertificate] | None:
     """:func:`common_certificate` per diagonal block, or None unless every block has one (§D6, §D8: the
     triangular cascade is GUES under arbitrary switching when both diagonal blocks are)."""

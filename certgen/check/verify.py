@@ -681,7 +681,14 @@ class _Checker:
         from certgen.bounds import dwell
 
         where = "dwell"
-        vblocks = dwell.vertex_blocks(self.model)
+        region = self.model.region
+        rb = dwell.region_block(self.model) if region is not None else None
+        vblocks = [rb] if rb is not None else dwell.vertex_blocks(self.model)
+        if (region is None) != (d.common_level is None):
+            self.add("common Lyapunov function: regional", where, "failed", "none",
+                     f"the spec {'declares' if region is not None else 'has no'} region, common_level is "
+                     f"{d.common_level!r}")
+            return
         if vblocks is None or [list(b[2]) for b in vblocks] != [sb.states for sb in d.mdt_blocks]:
             self.add("common Lyapunov function: blocks", where, "failed", "none",
                      "the stored blocks are not the spec's diagonal blocks (or the spec declares a region)")
@@ -702,6 +709,13 @@ class _Checker:
                 a, mu = dwell.common_verify(verts, Js, Ps[0])
                 ok = a > 0 and mu <= 1.0
                 detail = f"rate {a:.6g} (must be > 0), jump gain {mu:.6g} (must be <= 1; identity jumps exactly 1)"
+                if region is not None and d.common_level is not None:
+                    coords = ([f"x{i + 1}" for i in range(self.model.n_c)]
+                              + [f"e{i + 1}" for i in range(self.model.n_o)])
+                    # the largest level inside the box, without certgen's back-off: the stored one may not exceed it
+                    top = dwell.region_level(Ps[0], [region.radius(k) for k in coords]) / (1 - dwell.LEVEL_BACKOFF)
+                    ok = ok and d.common_level <= top
+                    detail += f"; level {d.common_level:.12g} inside the box up to {top:.12g}"
             except (ValueError, np.linalg.LinAlgError) as exc:
                 ok, detail = False, str(exc)
             self.add(f"common quadratic Lyapunov function ({label}): every switching signal", where,

@@ -123,7 +123,10 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
             cert = _with_pdl(_robust(cert, loaded, model), loaded, options.compare)
         from certgen.pipeline.options import skipped
 
-        cert = cert.model_copy(update={"skipped": skipped(options, not isinstance(loaded.spec, CascadeSpec))})
+        # the longer destabilising-signal search only exists where a bracket searched signals at all
+        searched = cert.dwell is not None and not cert.dwell.common
+        cert = cert.model_copy(update={"skipped": skipped(options, not isinstance(loaded.spec, CascadeSpec),
+                                                          searched)})
         return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None

@@ -374,6 +374,18 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
     common = dwell.common_blocks(vblocks) if vblocks is not None else None
     if vblocks is not None and common is not None:
         return _common_brackets(vblocks, common)
+    rblock = dwell.region_block(model)
+    if rblock is not None:
+        assert model.region is not None  # region_block needs one
+        c = dwell.common_certificate(rblock[0], rblock[1])
+        coords = [f"x{i + 1}" for i in range(model.n_c)] + [f"e{i + 1}" for i in range(model.n_o)]
+        level = dwell.region_level(c.P, [model.region.radius(k) for k in coords]) if c is not None else 0.0
+        if c is None or not 0 < level < math.inf:
+            return None
+        # scaled so that the set is {z'Pz <= 1}: the level of an unscaled P (about 1e5 here) tells a reader nothing
+        c = replace(c, P=c.P / level)
+        extent = {k: math.sqrt(float(np.linalg.inv(c.P)[i, i])) for i, k in enumerate(coords)}
+        return _common_brackets([rblock], [c], 1.0, extent)
     stack, blocks = dwell.cascade_stack(model), dwell.cascade_blocks(model)
     if stack is None or blocks is None:
         return None
@@ -430,9 +442,11 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
         adt_blocks=adt_blocks)
 
 
-def _common_brackets(blocks: Sequence[Any], common: Sequence[Any]) -> DwellBrackets:
+def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float | None = None,
+                     extent: dict[str, float] | None = None) -> DwellBrackets:
     """The bracket of a cascade with one quadratic Lyapunov function per diagonal block (docs/dwell_time.md §D8):
-    MDT = ADT = 0 for every N0, closed from below by 0, so no destabilising signal is searched."""
+    MDT = ADT = 0 for every N0, closed from below by 0, so no destabilising signal is searched. ``level``: a spec
+    with a region, where the claim holds from the sublevel set {z'Pz <= level} inside the box."""
     rows = [DwellBlock(states=list(b[2]), degree=1, bound=0.0, P=[c.P.tolist()] * len(b[0]), rate=c.a,
                        jump_gain=c.mu) for b, c in zip(blocks, common, strict=True)]
     split = "per diagonal block (x, e)" if len(blocks) > 1 else "on the stacked (x, e)"
@@ -441,10 +455,14 @@ def _common_brackets(blocks: Sequence[Any], common: Sequence[Any]) -> DwellBrack
             + (" and every vertex of the modes' inclusions" if inclusion else "")
             + ", decreasing along every mode and not growing at any switch (jumps other than the identity checked "
             "with a margin): every switching signal is GUES, so the minimum dwell time and the ADT bound are 0 for "
-            "every N0 and no destabilising signal exists; P verified by eigenvalues in floating point, not proved")
-    method = f"common quadratic Lyapunov function ({split})"
+            "every N0 and no destabilising signal exists; P verified by eigenvalues in floating point, not proved"
+            + ("" if level is None else f"; REGIONAL: the enclosures hold on the declared box, so the claim is made "
+               f"from {{z'Pz <= {level:g}}}, the largest sublevel set inside the box (it reaches "
+               + ", ".join(f"|{k}| <= {v:.3g}" for k, v in (extent or {}).items())
+               + "), which V's decrease keeps invariant under every switching signal"))
+    method = f"common quadratic Lyapunov function ({split}{'' if level is None else ', regional'})"
     return DwellBrackets(mdt=0.0, mdt_method=method, mdt_lower=None, adt_lower=None, note=note, mdt_blocks=rows,
-                         adt=0.0, adt_method=method, adt_blocks=rows, common=True,
+                         adt=0.0, adt_method=method, adt_blocks=rows, common=True, common_level=level,
                          search="not run: with one Lyapunov function for every mode no destabilising signal exists")
 
 
@@ -457,7 +475,15 @@ def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, region
     covers every N0 for the unforced cascade and is stated as such. A common quadratic Lyapunov function
     (``brackets.common``) is stated as what it is: every switching signal (``linear``: the modes are matrices, so
     GUES gives ISS from d; an inclusion's claim stops at the unforced cascade)."""
-    if brackets is None or regional or failed or sb.tau_a_bound is None:
+    if brackets is None or failed or sb.tau_a_bound is None:
+        return None, ""
+    if brackets.common and brackets.common_level is not None and sb.tau_a_bound > 0:
+        return None, ("from the sublevel set {z'Pz <= " f"{brackets.common_level:g}" "} of one quadratic Lyapunov "
+                      "function for every mode (inside the declared box, dwell.mdt_blocks; docs/dwell_time.md §D8), "
+                      "every switching "
+                      "signal, whatever its dwell times, keeps the unforced cascade (d = 0) in that set and makes it "
+                      "exponentially stable; and ")
+    if regional:
         return None, ""
     if brackets.common and sb.tau_a_bound > 0:
         # an inclusion's claim stops at the unforced cascade, so it does not replace the spec's ISS bound

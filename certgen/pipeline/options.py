@@ -26,16 +26,18 @@ COMPARE_ONLY_SAMPLED = ("the side-by-side bounds, the simulated periodic lower b
                         "no guaranteed minimum inter-event time, unless --rule names one)")
 
 
-def skipped(options: Options, sampled: bool) -> list[str]:
+def skipped(options: Options, sampled: bool, searched: bool = False) -> list[str]:
     """The certificate's ``skipped``: what this run did not compute and the option that computes it (they never
-    change the verdict or the certificate's own bound)."""
+    change the verdict or the certificate's own bound). ``searched``: a cascade's dwell bracket searched
+    destabilising signals (a linear cascade without one common Lyapunov function), so ``--full`` would search
+    further."""
     out = []
     if not options.compare:
         out.append(f"{COMPARE_ONLY_SAMPLED if sampled else COMPARE_ONLY} (analyze without --no-compare, or "
                    "Options(compare=True), computes them)")
     if sampled and not options.full:
         out.append(f"{FULL_ONLY} (analyze --full, or Options(full=True), computes them)")
-    if not sampled and options.compare and not options.full:
+    if not sampled and searched and not options.full:
         out.append(f"{FULL_ONLY_CASCADE} (analyze --full, or Options(full=True), computes them)")
     return out + ([FRONT_ONLY] if sampled else [])
 

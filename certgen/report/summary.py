@@ -139,7 +139,8 @@ def print_summary(cert: Certificate) -> None:
                   f"'{cert.a_mode}')")
     if cert.dwell is not None and cert.dwell.common:
         con.print("dwell time: every switching signal (MDT = ADT = 0 for every N0; one quadratic Lyapunov function "
-                  "for every mode of the unforced cascade, so no destabilising signal exists)")
+                  "for every mode of the unforced cascade, so no destabilising signal exists"
+                  + (", REGIONAL: from {z'Pz <= 1} inside the box)" if cert.dwell.common_level is not None else ")"))
     elif cert.dwell is not None:
         d = cert.dwell
         low = [f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g})" for w in (d.mdt_lower, d.adt_lower)
