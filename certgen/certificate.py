@@ -296,6 +296,13 @@ class DwellWitness(_Frozen):
     rho: float = Field(description="spectral radius of the period's monodromy (> 1)")
 
 
+class FamilyWitness(DwellWitness):
+    """A destabilising periodic signal of one constant parameter value of a family: a lower bound for every claim
+    over the box (docs/families.md)."""
+
+    at: dict[str, float] = Field(description="the parameter value")
+
+
 class DwellBlock(_Frozen):
     """One diagonal block of the triangular unforced cascade and its dwell-time certificate (docs/dwell_time.md)."""
 
@@ -458,6 +465,11 @@ class ConstantParameterClaim(_Frozen):
     curvature_charge: float = Field(description="the multi-convexity relaxation's charge per unit of V (at most "
                                     "this much of the rate is spent on it)")
     status: Literal["passed"] = Field("passed", description="floating-point verification at the box's vertices")
+    mdt_lower: FamilyWitness | None = Field(None, description="the lower end at N0 = 1: a destabilising periodic "
+                                            "signal of one parameter value of the box (its corners and centre are "
+                                            "searched), the one with the largest minimum dwell; null when none found")
+    adt_lower: FamilyWitness | None = Field(None, description="the same for the ADT bound, at N0 = max(the spec's "
+                                            "N0, 2)")
 
 
 class SpecRef(_Frozen):

@@ -192,3 +192,40 @@ def test_regional_common_P_keeps_the_set_under_fast_random_switching(tmp_path: P
     data["dwell"]["common_level"] = 1.01
     path.write_text(json.dumps(data))
     assert run_verify(path, spec)[0] == 1
+
+
+def test_family_lower_end_is_a_true_destabilising_signal(tmp_path: Path) -> None:
+    """actuator_family: the witnesses at a parameter value, rebuilt here from the spec's text."""
+    spec = SPECS / "actuator_family.yaml"
+    analysis = run_analysis(load_spec(spec), Options(points=300, compare=True))
+    cp = analysis.certificate.constant_parameters
+    assert cp is not None and cp.mdt_lower is not None and cp.adt_lower is not None
+
+    def modes(b: float, c: float) -> dict[str, np.ndarray]:
+        return {"stiff": np.array([[0.0, 1.0], [-9 * b, -c - 0.6 * b]]),
+                "soft": np.array([[0.0, 1.0], [-b, -c - 0.6 * b]])}
+
+    for w in (cp.mdt_lower, cp.adt_lower):
+        assert 0.85 <= w.at["b"] <= 1.15 and 0.0 <= w.at["c"] <= 0.4
+        A = modes(w.at["b"], w.at["c"])
+        M = np.eye(2)
+        for m, t in zip(w.modes, w.dwells, strict=True):
+            M = sla.expm(A[m] * t) @ M
+        assert max(abs(np.linalg.eigvals(M))) > 1
+        # below the constant-parameter claim, which covers every N0 (else that claim would be false)
+        assert w.bound <= cp.tau_a_bound
+    assert min(cp.mdt_lower.dwells) == pytest.approx(cp.mdt_lower.bound, rel=1e-12)
+    # the bracket the certificate states is tight to 1.25 at N0 = 1 and 1.18 at N0 = 2 on this family
+    assert cp.tau_a_bound / cp.mdt_lower.bound <= 1.3 and cp.tau_a_bound / cp.adt_lower.bound <= 1.2
+    path = tmp_path / "c.json"
+    data = json.loads(analysis.certificate.model_dump_json(by_alias=True))
+    good = json.dumps(data)
+    path.write_text(good)
+    assert run_verify(path, spec)[0] == 0
+    for change in ({"b": 2.0, "c": 0.0}, {"b": 1.15, "c": 0.4}):  # outside the box; inside, where it decays
+        data = json.loads(good)
+        data["constant_parameters"]["mdt_lower"]["at"] = change
+        path.write_text(json.dumps(data))
+        code, out, _ = run_verify(path, spec)
+        assert code == 1 and any(line.startswith("failed") and "family lower end (MDT)" in line
+                                 for line in out.splitlines())

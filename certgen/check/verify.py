@@ -932,6 +932,38 @@ class _Checker:
                  "passed" if ok else "failed", "float",
                  f"a {res.a:.12g} (claimed {cp.a:.12g}), chi {res.chi:.12g} (claimed {cp.chi:.12g}), bound "
                  f"{res.tau_a_bound:.12g} (claimed {cp.tau_a_bound:.12g})")
+        self._family_witnesses(cp)
+
+    def _family_witnesses(self, cp: Any) -> None:
+        """The family's lower ends: each stored witness's monodromy at its parameter value, recomputed from the spec
+        validated at that value (the stacked unforced cascade, jumps included: its spectral radius is at least the x
+        block's), is > 1, the value lies in the box, and the stored bound is the signal's exact MDT or ADT(N0)."""
+        from certgen.bounds import dwell
+        from certgen.model.core import build_model
+        from certgen.spec.load import spec_at
+
+        fam = self.loaded.family
+        assert fam is not None
+        nominal = {n: float(p.value) for n, p in (self.loaded.spec.parameters or {}).items()}
+        for w in (cp.mdt_lower, cp.adt_lower):
+            if w is None:
+                continue
+            label = f"family lower end ({'MDT' if w.n0 == 1 else f'ADT, N0 = {w.n0:g}'}) at " + ", ".join(
+                f"{k} = {v:.6g}" for k, v in w.at.items())
+            try:
+                if sorted(w.at) != sorted(fam.box) or any(not lo <= w.at[k] <= hi for k, (lo, hi) in fam.box.items()):
+                    raise ValueError("the parameter value is not a point of the spec's box")
+                stack = dwell.cascade_stack(build_model(spec_at(self.loaded, {**nominal, **w.at}).spec))
+                if stack is None:
+                    raise ValueError("no linear cascade at that value")
+                As, Js, names = stack
+                rho = dwell.check_signal(As, Js, [names.index(m) for m in w.modes], w.dwells)
+                b = dwell.signal_mdt(w.dwells) if w.n0 == 1 else dwell.signal_adt(w.dwells, w.n0)
+                ok = rho > 1 + dwell.RHO_MARGIN and abs(b - w.bound) <= 1e-12 * max(1.0, abs(b))
+                detail = f"spectral radius {rho:.12g} (must be > 1), bound {b:.12g} (stored {w.bound:.12g})"
+            except (ValueError, KeyError, np.linalg.LinAlgError, SpecError) as exc:
+                ok, detail = False, str(exc)
+            self.add(label, "constant parameters", "passed" if ok else "failed", "float", detail)
 
 
     def default_rule(self) -> None:

@@ -7,6 +7,7 @@ analysis (:func:`run_analysis`); every later stage, the reports and the simulati
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -193,7 +194,9 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
                                 f"parameters varying in time; {res.solves} SDP solves")))
     upd: dict[str, Any] = {"bounds": [*cert.bounds, entry]}
     if res is not None and not isinstance(fam, str):
+        mdt_w, adt_w = family_witnesses(fam, [m.name for m in loaded.spec.modes], float(loaded.spec.dwell.N0))
         upd["constant_parameters"] = ConstantParameterClaim(
+            mdt_lower=mdt_w, adt_lower=adt_w,
             states=fam.states, parameters=list(fam.names),
             box={k: list(v) for k, v in zip(fam.names, fam.box, strict=True)}, tau_a_bound=res.tau_a_bound,
             a=res.a, chi=res.chi, P0=[P.tolist() for P in res.P0],
@@ -205,6 +208,30 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
                             f"signal with average dwell time tau_a > {fmt_up(res.tau_a_bound)} (for every N0) makes "
                             f"the unforced system on {fam.states} GUES (docs/derivations.md §11)")
     return cert.model_copy(update=upd)
+
+
+def family_witnesses(fam: Any, names: list[str], n0: float) -> tuple[Any, Any]:
+    """The lower ends of a family's bracket (docs/families.md): destabilising periodic signals at the box's corners
+    and centre (constant parameters; certgen.bounds.dwell.mdt_lower_bound and adt_lower_bound, two-dwell cycles
+    as in a cascade's bracket), the one with the largest bound per notion, with its parameter value."""
+    import numpy as np
+
+    from certgen.bounds import dwell
+    from certgen.certificate import FamilyWitness
+
+    points = [*fam.corners(), tuple(0.5 * (lo + hi) for lo, hi in fam.box)]
+    best: list[Any] = [None, None]
+    with np.errstate(all="ignore"):
+        for theta in points:
+            As = [fam.A(p, theta) for p in range(len(fam.A0))]
+            for k, w in enumerate((dwell.mdt_lower_bound(As, dict(fam.J), lengths=(2,), grid=16, starts=4),
+                                   dwell.adt_lower_bound(As, dict(fam.J), max(n0, 2.0), lengths=(2,), grid=16,
+                                                         starts=4))):
+                if w is not None and math.isfinite(w.bound) and (best[k] is None or w.bound > best[k].bound):
+                    best[k] = FamilyWitness(bound=w.bound, n0=w.n0, modes=[names[i] for i in w.modes],
+                                            dwells=list(w.dwells), rho=w.rho,
+                                            at={n: float(v) for n, v in zip(fam.names, theta, strict=True)})
+    return best[0], best[1]
 
 
 def analyze(path: str | Path, options: Options | None = None) -> Certificate:

@@ -158,6 +158,11 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
                   f"{cp.states}): tau_a > {fmt_up(cp.tau_a_bound, 6)} (a = {_f(cp.a)}, chi = {_f(cp.chi)}; "
                   "docs/derivations.md §11)")
+        ws = [w for w in (cp.mdt_lower, cp.adt_lower) if w is not None]
+        con.print("  lower end (destabilising periodic signals at the box's corners and centre): "
+                  + ("; ".join(f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g}) at "
+                               + ", ".join(f"{k} = {v:g}" for k, v in w.at.items()) for w in ws)
+                     if ws else "none found"))
     if cert.sampling is not None and cert.sampling.mdt is not None and cert.sampling.mdt.T == 0:
         con.print(f"event rule, every switching signal: one quadratic form S = v'Xv + eta_o + eta_c for every mode "
                   f"decreases at rate {_f(cert.sampling.mdt.rate)} and a switch keeps it, so the loop is GES whatever "

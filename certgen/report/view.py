@@ -820,6 +820,15 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
                             str(getattr(b, "detail", ""))) for b in getattr(cert, "bounds", None) or [])
     if cert.dwell is not None:
         bounds += _dwell_rows(cert.dwell)
+    if cert.constant_parameters is not None:
+        for label, w in (("lower bound (MDT, family)", cert.constant_parameters.mdt_lower),
+                         ("lower bound (ADT, family)", cert.constant_parameters.adt_lower)):
+            if w is not None:
+                sig = ", ".join(f"{m} {t:.4g}" for m, t in zip(w.modes, w.dwells, strict=True))
+                at = ", ".join(f"{k} = {v:g}" for k, v in w.at.items())
+                bounds += (BoundRow(label, f"unstable periodic signal at {at} (N0 = {w.n0:g}): dwells {sig}", w.bound,
+                                    "passed", f"a lower bound for every claim over the box: the monodromy has "
+                                    f"spectral radius {w.rho:.9g} > 1"),)
     assumptions = _SAMPLED_ASSUMPTIONS if sampled else _CASCADE_ASSUMPTIONS
     return ReportView(
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
