@@ -549,12 +549,6 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
     except SimulationError as exc:
         out["communication_note"] = f"the standard scenario did not complete: {exc}"
     bound = cert.tau_a_bound
-    if lower_start is not None and bound is not None and bound > lower_start:
-        with np.errstate(all="ignore"):
-            out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, model, lower_start, bound)
-    elif lower_start is not None and bound is not None:
-        out["event_lower_note"] = (f"not searched: the bound {bound:.4g} s is below the scan's start "
-                                   f"{lower_start:.4g} s ({LOWER_START:g} x the smallest bound of the D1-D3 floor)")
     smp = cert.sampling
     if bound is not None and bound > 0 and smp is not None and not cert.regional and len(model.sampled) > 1:
         from certgen.bounds.sampled_mdt import sampled_mdt
@@ -564,6 +558,17 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
         res = sampled_mdt(model, [by[sm.name] for sm in model.sampled], bound, smp.lambda_ * smp.c0)
         if res is not None:
             out["mdt"] = EventRuleMdt(T=res.T, rate=res.rate, X=[[M.tolist() for M in Xp] for Xp in res.X])
+    mdt = out.get("mdt")
+    if mdt is not None and getattr(mdt, "T", None) == 0:
+        # one S for every mode: no switching signal destabilises this rule's loop, so there is nothing to search
+        out["event_lower_note"] = ("not searched: the rule's loop is GES under every switching signal (one quadratic "
+                                   "form S for every mode, sampling.mdt.T = 0), so no destabilising signal exists")
+    elif lower_start is not None and bound is not None and bound > lower_start:
+        with np.errstate(all="ignore"):
+            out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, model, lower_start, bound)
+    elif lower_start is not None and bound is not None:
+        out["event_lower_note"] = (f"not searched: the bound {bound:.4g} s is below the scan's start "
+                                   f"{lower_start:.4g} s ({LOWER_START:g} x the smallest bound of the D1-D3 floor)")
     return out
 
 

@@ -108,6 +108,9 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"  (rounding-level: chi_bar - 1 = {cert.chi_bar - 1:.2g}, so the modes nearly share one Lyapunov "
                   "function and the bound is at the scale of floating-point rounding: read it as 'switch at any "
                   "rate')")
+    if cert.dwell is not None and cert.dwell.common and cert.tau_a_bound:
+        con.print("  (the bound of these ISS Lyapunov functions V_p; the unforced cascade is stable under every "
+                  "switching signal: see 'dwell time' below)")
     if cert.tau_a_bound_n0 is not None:
         how = ("every switching signal: one quadratic Lyapunov function for every mode" if cert.dwell is not None
                and cert.dwell.common else "minimum dwell time, Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a")
