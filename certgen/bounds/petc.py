@@ -229,18 +229,26 @@ def _sym(M: Any) -> Any:
 
 
 class _Lmi:
-    """The feasibility SDP of docs/petc.md §2, compiled once per rule; ``a`` and ``mu`` are parameters."""
+    """The feasibility SDP of docs/petc.md §2 for one structure (modes, nodes, switch conditions, periodic or not),
+    compiled once: the period enters through ``1 / delta`` (delta = h / nodes), the thresholds through ``sigma^2``
+    and the search through ``a`` and ``mu``, all cvxpy Parameters, so that the periods a rule search tries re-solve
+    one problem instead of compiling one each (issue #16: on the paper's example a compile cost more than the
+    solve)."""
 
-    def __init__(self, modes: Sequence[PetcMode], rule: PetcRule, nodes: int, switches: bool = True) -> None:
+    def __init__(self, modes: Sequence[PetcMode], nodes: int, periodic: bool, switches: bool = True) -> None:
         import cvxpy
 
         cp: Any = cvxpy
         self.cp = cp
         self.P = len(modes)
+        self.nodes = nodes
+        self.periodic = periodic
         N = modes[0].dim
-        delta = rule.h / nodes
+        self.inv_delta = cp.Parameter(nonneg=True)
         self.a = cp.Parameter(nonneg=True)
         self.mu = cp.Parameter(nonneg=True)
+        self.s2o = [cp.Parameter(nonneg=True) for _ in modes]
+        self.s2c = [cp.Parameter(nonneg=True) for _ in modes]
         self.X = [[cp.Variable((N, N), symmetric=True) for _ in range(nodes + 1)] for _ in modes]
         self.tau = [cp.Variable((4, 2), nonneg=True) for _ in modes]
         eye = np.eye(N)
@@ -250,17 +258,23 @@ class _Lmi:
             cons += [X >> eye for X in Xs]
             Fs = m.flow_vertices()
             for i in range(nodes):
-                D = (Xs[i + 1] - Xs[i]) / delta
+                D = self.inv_delta * (Xs[i + 1] - Xs[i])
                 for X in (Xs[i], Xs[i + 1]):
                     for F in Fs:
                         cons.append(-_sym(D + F.T @ X + X @ F + self.a * X) >> 0)
-            Qo, Qc = trigger_forms(m, rule.sigma_o[p], rule.sigma_c[p])
-            for k, case in enumerate(CASES if not rule.periodic else ((True, True),)):
+            # trigger_forms with sigma^2 a parameter: Q = E'E - sigma^2 W'W, so tau Q = tau E'E - (sigma^2 tau) W'W
+            b = _blocks(m)
+            Cy = m.C @ b["Sx"]
+            Zs = b["Sx"] + b["Se"]
+            Ey2, Wo2 = b["Ey"].T @ b["Ey"], Cy.T @ Cy
+            Ez2, Wc2 = b["Ez"].T @ b["Ez"], Zs.T @ Zs
+            for k, case in enumerate(CASES if not periodic else ((True, True),)):
                 J = reset_of(m, case)
                 lhs = J.T @ Xs[0] @ J - Xs[nodes]
-                if not rule.periodic:
-                    lhs = lhs + (1 if case[0] else -1) * self.tau[p][k, 0] * Qo
-                    lhs = lhs + (1 if case[1] else -1) * self.tau[p][k, 1] * Qc
+                if not periodic:
+                    to, tc = self.tau[p][k, 0], self.tau[p][k, 1]
+                    lhs = lhs + (1 if case[0] else -1) * (to * Ey2 - (self.s2o[p] * to) * Wo2)
+                    lhs = lhs + (1 if case[1] else -1) * (tc * Ez2 - (self.s2c[p] * tc) * Wc2)
                 cons.append(-_sym(lhs) >> 0)
         if self.P > 1 and switches:
             for p, m in enumerate(modes):
@@ -273,6 +287,18 @@ class _Lmi:
         self.solves = 0
         self.failed = 0
 
+    def at(self, rule: PetcRule) -> _Lmi:
+        """Set the rule's period and thresholds (``rule.periodic`` must match the compiled structure); the solve
+        counters restart, so that each certification counts its own."""
+        if rule.periodic != self.periodic or len(rule.sigma_o) != self.P:
+            raise ValueError("the rule does not match the compiled LMI")
+        self.inv_delta.value = 1.0 / (rule.h / self.nodes)
+        for p in range(self.P):
+            self.s2o[p].value = rule.sigma_o[p] ** 2
+            self.s2c[p].value = rule.sigma_c[p] ** 2
+        self.solves = self.failed = 0
+        return self
+
     def solve(self, a: float, mu: float) -> tuple[tuple[tuple[Array, ...], ...], tuple[Array, ...]] | None:
         """Solve at ``(a, mu)``; the matrices and multipliers on status ``optimal`` only."""
         self.a.value = a
@@ -284,9 +310,27 @@ class _Lmi:
             return None
         Xs = tuple(tuple(np.asarray(_sym(X.value), dtype=float) for X in row) for row in self.X)
         # a periodic rule has no multipliers in its problem (their values stay unset): zeros
-        taus = tuple(np.zeros((4, 2)) if t.value is None else np.maximum(np.asarray(t.value, dtype=float), 0.0)
-                     for t in self.tau)
+        taus = tuple(np.zeros((4, 2)) if self.periodic or t.value is None
+                     else np.maximum(np.asarray(t.value, dtype=float), 0.0) for t in self.tau)
         return Xs, taus
+
+
+class PetcLmis:
+    """The compiled SDPs of one list of modes and one node count, shared by the :func:`certify_petc` calls that
+    pass it (the periods of a rule search): one problem per (mode subset, switch conditions, periodic or not)."""
+
+    def __init__(self, modes: Sequence[PetcMode], nodes: int) -> None:
+        self.modes = tuple(modes)
+        self.nodes = nodes
+        self._lmis: dict[tuple[tuple[int, ...], bool, bool], _Lmi] = {}
+
+    def get(self, idx: Sequence[int], switches: bool, rule: PetcRule) -> _Lmi:
+        """The SDP of modes ``idx`` (with or without the switch conditions) set to ``rule``'s numbers (``rule``
+        holds the thresholds of those modes only)."""
+        key = (tuple(idx), switches, rule.periodic)
+        if key not in self._lmis:
+            self._lmis[key] = _Lmi([self.modes[p] for p in idx], self.nodes, rule.periodic, switches=switches)
+        return self._lmis[key].at(rule)
 
 
 def _gen_lmax(M: Array, X: Array) -> float:
@@ -501,8 +545,8 @@ def search(n_modes: int, make_lmi: Callable[[list[int], bool], RuleLmi], check: 
 
 
 def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, rate_steps: int = 3,
-                 fractions: Sequence[float] = (0.4, 0.7), ln_mu_tol: float = 0.1,
-                 tau_a_max: float | None = None) -> PetcCertificate:
+                 fractions: Sequence[float] = (0.4, 0.7), ln_mu_tol: float = 0.05,
+                 tau_a_max: float | None = None, lmis: PetcLmis | None = None) -> PetcCertificate:
     """Certify the rule on the switched loop, with the smallest ADT bound the search finds (:func:`search`).
 
     Parameters
@@ -521,6 +565,9 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
         Bisection tolerance on ``ln mu``.
     tau_a_max : float, optional
         Stop as soon as a verified bound at or below this value is found.
+    lmis : PetcLmis, optional
+        Compiled SDPs of the same ``modes`` and ``nodes`` to re-solve (a search over periods passes one); a fresh
+        set otherwise.
 
     Returns
     -------
@@ -530,9 +577,15 @@ def certify_petc(modes: Sequence[PetcMode], rule: PetcRule, *, nodes: int = 8, r
     if len({m.dim for m in modes}) != 1:
         raise ValueError("PETC modes must share dimensions")
 
+    if lmis is None:
+        lmis = PetcLmis(modes, nodes)
+    elif lmis.modes != tuple(modes) or lmis.nodes != nodes:
+        raise ValueError("the compiled LMIs belong to other modes or another node count")
+    cache = lmis
+
     def make(idx: list[int], switches: bool) -> RuleLmi:
         sub = PetcRule(rule.h, tuple(rule.sigma_o[p] for p in idx), tuple(rule.sigma_c[p] for p in idx))
-        return _Lmi([modes[p] for p in idx], sub, nodes, switches=switches)
+        return cache.get(idx, switches, sub)
 
     def why(p: int) -> str:
         return (f"mode {modes[p].name}: no clock-dependent quadratic Lyapunov function at h = {rule.h:.4g} s "

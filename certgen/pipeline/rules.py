@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from certgen.bounds.petc import PetcCertificate, PetcMode, PetcRule, certify_petc, petc_modes
+from certgen.bounds.petc import PetcCertificate, PetcLmis, PetcMode, PetcRule, certify_petc, petc_modes
 from certgen.bounds.rule_lower import RuleWitness, rule_lower_bounds
 from certgen.bounds.time_regularised import TrCertificate, TrRule, certify_time_regularised
 from certgen.certificate import (
@@ -208,13 +208,14 @@ def _search(modes: list[PetcMode], ceiling: float, target: float, why: str,
     """The first (largest) period tried that certifies within ``target``; ``accept`` may complete the rule (its
     regional claim) or refuse it with a reason, and the search then goes on with the next period."""
     tried: list[str] = []
+    lmis = PetcLmis(modes, NODES)  # one compile per SDP structure for every period tried
     for f in H_FRACTIONS:
         h = f * ceiling
         rule = PetcRule(h, (0.0,) * len(modes), (0.0,) * len(modes))
         try:
             with np.errstate(all="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                c = certify_petc(modes, rule, nodes=NODES, tau_a_max=target)
+                c = certify_petc(modes, rule, nodes=NODES, tau_a_max=target, lmis=lmis)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError) as exc:
             tried.append(f"h = {h:.4g} s: {exc}")
             continue
