@@ -29,7 +29,7 @@ from certgen.bounds.filters import FilterGains
 from certgen.certificate import Check, RegionCert
 from certgen.model.core import Model
 from certgen.model.region import Region
-from certgen.numeric import Array
+from certgen.numeric import Array, fmt_down, fmt_up
 from certgen.numeric.interval import INF
 
 #: the level actually certified is c* shrunk by this factor, so that the rational proof of the
@@ -118,10 +118,11 @@ def cascade_claim(region: Region, Ms: Sequence[tuple[str, Array]], names: Sequen
     zeta_star = math.log(chi_p) / a
     tau = round_up(zeta_star / slack) if zeta_star > 0 else 0.0
     init = level / growth
-    statement = (f"REGIONAL certificate: for every initial state with V_sigma(0)(x0, e0) < {init:.6g}, every "
+    # printed in the safe direction: the initial level down, the bound and the invariant level up
+    statement = (f"REGIONAL certificate: for every initial state with V_sigma(0)(x0, e0) < {fmt_down(init, 6)}, every "
                  f"disturbance with sup |d| <= {region.disturbance:g} and every switching signal with ADT "
-                 f"tau_a > {tau:.6g} and chatter bound N0 = {N0:g}, the solution stays in "
-                 f"{{V_sigma <= {level:.6g}}}, which lies inside the region {region.describe()}; the ISS "
+                 f"tau_a > {fmt_up(tau, 6)} and chatter bound N0 = {N0:g}, the solution stays in "
+                 f"{{V_sigma <= {fmt_up(level, 6)}}}, which lies inside the region {region.describe()}; the ISS "
                  "estimate holds there. Nothing is claimed outside the region.")
     return RegionalClaim(level, init, tau, region.disturbance, limiting, statement,
                          d_lim if math.isfinite(d_lim) else None), None
@@ -141,11 +142,11 @@ def sampled_claim(region: Region, forms: Sequence[tuple[str, Array, float, float
         return None, "the region bounds no state coordinate"
     level *= 1 - LEVEL_BACKOFF
     init = level / max(chi, 1.0) ** N0
-    bound = f"{tau_bound:.6g}" if tau_bound is not None else "n/a"
+    bound = fmt_up(tau_bound, 6) if tau_bound is not None else "n/a"
     statement = (f"REGIONAL certificate: for every initial state with V_sigma(0)(x0, z0 - x0) + eta_o(0) + "
-                 f"eta_c(0) < {init:.6g} (both channels sampled at t = 0) and every switching signal with ADT "
+                 f"eta_c(0) < {fmt_down(init, 6)} (both channels sampled at t = 0) and every switching signal with ADT "
                  f"tau_a > {bound} and chatter bound N0 = {N0:g}, the closed loop stays in "
-                 f"{{V_sigma + eta_o + eta_c <= {level:.6g}}}, whose states and sampling errors lie inside the "
+                 f"{{V_sigma + eta_o + eta_c <= {fmt_up(level, 6)}}}, whose states and sampling errors lie inside the "
                  f"region {region.describe()}. Nothing is claimed outside the region.")
     return RegionalClaim(level, init, tau_bound, 0.0, limiting, statement), None
 
@@ -265,9 +266,10 @@ def rule_region(region: Region, mode_names: Sequence[str], X: Sequence[Sequence[
     limiting = mode_names[per_mode.index(raw)]
     init = rule_initial_level(level, mu, kappa, N0, len(mode_names))
     statement = (f"REGIONAL certificate: for every initial state with both channels sent at t = 0 and "
-                 f"v0' X_sigma(0)(s) v0 < {init:.6g} at every clock phase s (v0 = (x0, z0 - x0, 0, 0)), and every "
-                 f"switching signal with ADT tau_a > {tau_bound:.6g} and chatter bound N0 = {N0:g}, the fixed-rate "
-                 f"loop (ticks every {wait:.6g} s) stays in {{v' X_sigma(s) v <= {level:.6g}}}, whose states and "
+                 f"v0' X_sigma(0)(s) v0 < {fmt_down(init, 6)} at every clock phase s (v0 = (x0, z0 - x0, 0, 0)), and "
+                 f"every switching signal with ADT tau_a > {fmt_up(tau_bound, 6)} and chatter bound N0 = {N0:g}, the "
+                 f"fixed-rate loop (ticks every {wait!r} s) stays in {{v' X_sigma(s) v <= {fmt_up(level, 6)}}}, whose "
+                 "states and "
                  f"sampling errors lie inside the region {region.describe()}. Nothing is claimed outside the "
                  "region.")
     return RegionCert(box={k: [lo, hi] for k, (lo, hi) in region.box.items()}, disturbance=0.0, level=level,

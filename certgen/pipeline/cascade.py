@@ -27,7 +27,7 @@ from certgen.design.min_bound import GAIN_CAP, GAIN_CAP_MARGIN, normalised_gain
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError, SpecError
 from certgen.model.core import Model
-from certgen.numeric import fmt_up
+from certgen.numeric import fmt_down, fmt_up
 from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags
 from certgen.pipeline.modes import (
@@ -247,7 +247,8 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         progress.stage("dwell-time brackets (MDT, ADT, destabilising signals)")
     brackets = dwell_brackets(model, float(spec.dwell.N0), options.full) if options.compare else None
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
-                                    not any(m.nonlinear or m.exprs is not None for m in model.modes))
+                                    not any(m.nonlinear or m.exprs is not None for m in model.modes),
+                                    [f"x{i + 1}" for i in range(model.n_c)] + [f"e{i + 1}" for i in range(model.n_o)])
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,
@@ -263,6 +264,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
         gain_cap=gcap, time_unit=unit,
         mode_dependent_adt=(mode_dependent_adt(sb, gains) if not reasons and region_cert is None
+                            and not (brackets is not None and brackets.common)
                             and sb.tau_a_bound is not None and len(gains) > 1 else None),
         flags=[] if reasons else claim_flags(model, sb.tau_a_bound, sb.a, unit),
         checks=checks, V=sym.V, W=sym.W, solver=solver_info())
@@ -467,7 +469,7 @@ def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float 
 
 
 def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, regional: bool,
-              failed: bool, linear: bool = True) -> tuple[float | None, str]:
+              failed: bool, linear: bool = True, coords: Sequence[str] = ()) -> tuple[float | None, str]:
     """The dwell-time claims that beat Corollary 1, stated first in the guarantee (issue #19; docs/dwell_time.md).
 
     With N0 = 1 an ADT signal has every dwell >= tau_a, so a certified minimum dwell time below the N0-uniform
@@ -478,9 +480,13 @@ def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, region
     if brackets is None or failed or sb.tau_a_bound is None:
         return None, ""
     if brackets.common and brackets.common_level is not None and sb.tau_a_bound > 0:
+        P = np.array(brackets.mdt_blocks[0].P[0]) if brackets.mdt_blocks else None
+        reach = ("" if P is None or len(coords) != P.shape[0] else " (it reaches " + ", ".join(
+            f"|{k}| <= {fmt_down(math.sqrt(brackets.common_level * float(v)), 3)}"
+            for k, v in zip(coords, np.diag(np.linalg.inv(P)), strict=True)) + ")")
         return None, ("from the sublevel set {z'Pz <= " f"{brackets.common_level:g}" "} of one quadratic Lyapunov "
-                      "function for every mode (inside the declared box, dwell.mdt_blocks; docs/dwell_time.md §D8), "
-                      "every switching "
+                      f"function for every mode{reach}, inside the declared box (dwell.mdt_blocks; "
+                      "docs/dwell_time.md §D8), every switching "
                       "signal, whatever its dwell times, keeps the unforced cascade (d = 0) in that set and makes it "
                       "exponentially stable; and ")
     if regional:
@@ -521,7 +527,10 @@ def _guarantee(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, n0: fl
     head = (f"every switching signal with average dwell time tau_a > {fmt_up(T)} (for every N0) keeps the switched "
             "cascade ISS from d")
     if regional:
-        return head + ", on the declared region only (see the region statement)"
+        # the region's initial level divides by chi^N0, so a regional claim is made for the spec's N0 only
+        return (f"every switching signal with average dwell time tau_a > {fmt_up(T)} and chatter bound N0 = {n0:g} "
+                "(the spec's) keeps the switched cascade ISS from d, on the declared region only (see the region "
+                "statement)")
     if model.jumps_carry_d:
         return head + " (Theorem 1; the jumps carry d, so no closed-form estimate is given here)"
     tau = 2 * T if T > 0 else 1.0
