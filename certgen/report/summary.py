@@ -108,6 +108,9 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"  (rounding-level: chi_bar - 1 = {cert.chi_bar - 1:.2g}, so the modes nearly share one Lyapunov "
                   "function and the bound is at the scale of floating-point rounding: read it as 'switch at any "
                   "rate')")
+    if cert.sampling is not None and cert.sampling.mdt is not None and cert.sampling.mdt.T == 0 and cert.tau_a_bound:
+        con.print("  (Theorem 2's bound; the same event rule keeps the loop GES under every switching signal, whatever "
+                  "the dwell times: one quadratic form S for every mode, sampling.mdt)")
     if cert.dwell is not None and cert.dwell.common and cert.tau_a_bound:
         con.print("  (the bound of these ISS Lyapunov functions V_p; the unforced cascade is stable under every "
                   "switching signal: see 'dwell time' below)")
