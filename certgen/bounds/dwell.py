@@ -690,6 +690,17 @@ def common_certificate(vertices: Sequence[Sequence[ArrayLike]],
 VertexBlock = tuple[list[list[Mat]], dict[tuple[int, int], Mat], tuple[int, int]]
 
 
+def _stacked_vertices(model: Any) -> tuple[list[list[Mat]], dict[tuple[int, int], Mat]]:
+    """Every mode's stacked unforced matrices [[A, B], [0, F]] over the products of its vertex sets, and the jump
+    maps keyed by mode indices."""
+    nc, no = model.n_c, model.n_o
+    names = [m.name for m in model.modes]
+    stacked = [[np.block([[A, B], [np.zeros((no, nc)), F]]) for A in m.vertices("A") for B in m.vertices("B")
+                for F in m.vertices("F")] for m in model.modes]
+    Js = {(names.index(p), names.index(q)): np.asarray(j.J, dtype=float) for (p, q), j in model.jumps.items()}
+    return stacked, Js
+
+
 def vertex_blocks(model: Any) -> list[VertexBlock] | None:
     """The diagonal blocks of the unforced cascade with every mode's vertex matrices (one per linear mode; the
     products of the A, B, F vertex sets of an inclusion: a nonlinear mode's enclosure, a parameter box), split as
@@ -698,10 +709,7 @@ def vertex_blocks(model: Any) -> list[VertexBlock] | None:
     if len(model.modes) < 2 or model.region is not None:
         return None
     nc, no = model.n_c, model.n_o
-    names = [m.name for m in model.modes]
-    stacked = [[np.block([[A, B], [np.zeros((no, nc)), F]]) for A in m.vertices("A") for B in m.vertices("B")
-                for F in m.vertices("F")] for m in model.modes]
-    Js = {(names.index(p), names.index(q)): np.asarray(j.J, dtype=float) for (p, q), j in model.jumps.items()}
+    stacked, Js = _stacked_vertices(model)
     n = nc + no
     if nc == n or any(np.any(J[nc:, :nc]) for J in Js.values()):
         return [(stacked, Js, (0, n))]
@@ -717,12 +725,8 @@ def region_block(model: Any) -> VertexBlock | None:
     mode or no region."""
     if len(model.modes) < 2 or model.region is None:
         return None
-    nc, no = model.n_c, model.n_o
-    names = [m.name for m in model.modes]
-    stacked = [[np.block([[A, B], [np.zeros((no, nc)), F]]) for A in m.vertices("A") for B in m.vertices("B")
-                for F in m.vertices("F")] for m in model.modes]
-    Js = {(names.index(p), names.index(q)): np.asarray(j.J, dtype=float) for (p, q), j in model.jumps.items()}
-    return (stacked, Js, (0, nc + no))
+    stacked, Js = _stacked_vertices(model)
+    return (stacked, Js, (0, model.n_c + model.n_o))
 
 
 #: the level is backed off by this relative amount, so that its floating-point computation cannot overshoot the box
