@@ -376,6 +376,9 @@ class EventRuleMdt(_Frozen):
                                 "one matrix, the same for every mode (no clock: every switching signal)")
     status: Literal["passed"] = Field("passed", description="floating-point verification at the nodes, the "
                                       "segments' ends and the vertex maps")
+    level: float | None = Field(None, description="T = 0 on a spec with a declared region: the claim holds from "
+                                "{v'Xv + eta_o + eta_c <= level}, the largest such set whose states and sampling "
+                                "errors lie in the box (containment proved exactly in the checks); null: global")
 
 
 class Sampling(_Frozen):

@@ -229,3 +229,57 @@ def test_family_lower_end_is_a_true_destabilising_signal(tmp_path: Path) -> None
         code, out, _ = run_verify(path, spec)
         assert code == 1 and any(line.startswith("failed") and "family lower end (MDT)" in line
                                  for line in out.splitlines())
+
+
+def test_regional_sampled_event_rule_common_S_decreases_on_its_set(tmp_path: Path) -> None:
+    """sampled_regional: one S for both modes, from {S <= level} inside the box; dS/dt recomputed here along the
+    true loop (plant, observer and controller written out from the spec's text) at random flow-set points."""
+    spec = SPECS / "sampled_regional.yaml"
+    analysis = run_analysis(load_spec(spec), Options(points=300, compare=True))
+    smp = analysis.certificate.sampling
+    assert smp is not None and smp.mdt is not None and smp.mdt.T == 0.0 and smp.mdt.level is not None
+    X, level, rate = np.array(smp.mdt.X[0][0]), smp.mdt.level, smp.mdt.rate
+    filt = {m.name: m for m in smp.modes}
+
+    def field(mode: str, x: np.ndarray, z: np.ndarray, yd: float, zd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if mode == "cubic":
+            u = -zd[0] - 2 * zd[1]
+            xdot = np.array([x[1], -x[0] + 0.2 * x[0] ** 3 + u])
+            zdot = np.array([z[1] + 3 * (yd - z[0]), -z[0] + 0.2 * yd ** 3 + u + 2 * (yd - z[0])])
+        else:
+            u = -(zd[0] + 2 * zd[1])
+            xdot = np.array([x[1], -x[0] + u])
+            zdot = np.array([z[1], -z[0] + u]) + np.array([3.0, 2.0]) * (yd - z[0])
+        return xdot, zdot
+
+    rng = np.random.default_rng(11)
+    worst = -np.inf
+    for _ in range(3000):
+        mode = rng.choice(["cubic", "linear"])
+        f = filt[mode]
+        x, e = rng.normal(size=2), rng.normal(size=2)
+        eo, ec = rng.exponential(size=2)
+        dy = rng.uniform(-1, 1) * f.mu_o * np.sqrt(eo)  # on the flow set: |d| <= mu sqrt(eta)
+        dz = rng.uniform(-1, 1, size=2) / np.sqrt(2) * f.mu_c * np.sqrt(ec)
+        v = np.concatenate([x, e])
+        S = v @ X @ v + eo + ec
+        k = rng.uniform(0.01, 1.0) * level / S  # scale the whole point into the set (S is homogeneous of degree 2)
+        x, e, eo, ec, dy, dz = x * np.sqrt(k), e * np.sqrt(k), eo * k, ec * k, dy * np.sqrt(k), dz * np.sqrt(k)
+        z = x + e
+        xdot, zdot = field(mode, x, z, x[0] + dy, z + dz)
+        v, vdot = np.concatenate([x, e]), np.concatenate([xdot, zdot - xdot])
+        eo_dot = -f.beta_o * eo + f.rho_o * x[0] ** 2 + f.gamma_o * dy ** 2
+        ec_dot = -f.beta_c * ec + f.rho_c * (z @ z) / 4 + f.gamma_c * (dz @ dz)
+        S = v @ X @ v + eo + ec
+        assert S <= level * (1 + 1e-12)
+        assert abs(x).max() <= 1 and abs(e).max() <= 0.5 and abs(dy) <= 0.2 and abs(dz).max() <= 0.2
+        worst = max(worst, (2 * v @ X @ vdot + eo_dot + ec_dot) / S)
+    assert worst <= -rate * (1 - 1e-6)
+    data = json.loads(analysis.certificate.model_dump_json(by_alias=True))
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(data))
+    assert run_verify(path, spec)[0] == 0
+    data["sampling"]["mdt"]["level"] = 1.5 * level  # outside the box
+    path.write_text(json.dumps(data))
+    code, out, _ = run_verify(path, spec)
+    assert code == 1 and "every switching signal" in out

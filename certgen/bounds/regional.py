@@ -189,6 +189,26 @@ def containment_checks(mode: str, M: Array, names: Sequence[str], region: Region
     return out
 
 
+def common_forms(model: Model, X: Array, mus: Sequence[tuple[float, float]]
+                 ) -> tuple[list[str], list[tuple[str, dict[str, float]]]]:
+    """The coordinates of v = (x, e) and, per mode, the flow-set scale of the sampling errors (|d_y| <= mu_o
+    sqrt(eta_o), |d_z| <= mu_c sqrt(eta_c)) for one quadratic form X common to every mode
+    (certgen.bounds.sampled_mdt, the event rule under every switching signal)."""
+    n, ny = model.n_c, model.n_d
+    names = [f"x{i + 1}" for i in range(n)] + [f"e{i + 1}" for i in range(n)]
+    scales = [(sm.name, {**{f"dy{i + 1}": mo for i in range(ny)}, **{f"dz{i + 1}": mc for i in range(n)}})
+              for sm, (mo, mc) in zip(model.sampled, mus, strict=True)]
+    return names, scales
+
+
+def common_level(model: Model, X: Array, mus: Sequence[tuple[float, float]]) -> float:
+    """The largest c, backed off by LEVEL_BACKOFF, with {v'Xv + eta_o + eta_c <= c} inside the declared box on
+    the flow set of every mode: v = (x, e) by X, the sampling errors by mu sqrt(c) (:func:`level_in_box`)."""
+    assert model.region is not None
+    names, scales = common_forms(model, X, mus)
+    return min(level_in_box(X, names, model.region, sc) for _, sc in scales) * (1 - LEVEL_BACKOFF)
+
+
 def sampled_region(model: Model, gains: Sequence[ModeGains], filters: Sequence[FilterGains], chi: float,
                    tau_bound: float | None, N0: float) -> tuple[RegionCert | None, list[Check], str | None]:
     """The regional claim of a sampled spec: its JSON block, the exact containment proofs and the reason

@@ -102,7 +102,7 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
     if any(f.beta_o < r or f.beta_c < r or f.mu_o <= 0 or f.mu_c <= 0 for f in filters):
         return None
     dim2 = 2 * model.n_c
-    common = _common(model, filters, r)
+    common = sampled_common(model, filters, r)
     if common is not None:
         return common
     inv_dt = cp.Parameter(nonneg=True)
@@ -154,11 +154,12 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
     return verify_sampled_mdt(model, filters, best, mats, solves[0])
 
 
-def _common(model: Model, filters: Sequence[SamplingMode], r: float) -> SampledMdt | None:
+def sampled_common(model: Model, filters: Sequence[SamplingMode], r: float) -> SampledMdt | None:
     """One X for every mode (no clock): S = v'Xv + eta_o + eta_c decreases at rate r along every mode, and a switch
     leaves it unchanged (x, e and eta are kept, d_y = d_z = 0 after it), so every switching signal keeps the loop
     GES and the minimum dwell time is 0 (docs/derivations.md §8). None when the LMI has no solution or it does not
-    verify; one SDP."""
+    verify; one SDP. With a declared region the vertex maps are the enclosures' over the box, and the claim needs
+    the sublevel set of :func:`certgen.bounds.regional.common_level` (the caller's)."""
     import cvxpy
 
     from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status

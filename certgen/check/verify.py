@@ -885,12 +885,33 @@ class _Checker:
             self.add("minimum dwell time: matrices", where, "failed", "float", f"malformed: {exc}")
             return
         ok = res is not None and res.rate >= smp.mdt.rate * (1 - 1e-12)
+        if smp.mdt.level is not None or self.model.region is not None:
+            ok = ok and self._common_region(smp.mdt, filt, X)
         what = ("one X for every mode (every switching signal): X > 0 and S' <= -rate S at every vertex map"
                 if smp.mdt.T == 0 else f"minimum dwell time T = {smp.mdt.T:.6g}: X_p(tau) > 0, X_p(T) >= X_q(0) and "
                 "S' <= -rate S at every node, segment end and vertex map")
         self.add(what, where, "passed" if ok else "failed", "float",
                  "a condition fails or no rate is left" if res is None else
                  f"rate {res.rate:.12g} (claimed {smp.mdt.rate:.12g})")
+
+    def _common_region(self, mdt: Any, filt: Sequence[SamplingMode], X: Sequence[Sequence[Array]]) -> bool:
+        """A regional event rule under every switching signal: T = 0, one X, and {v'Xv + eta_o + eta_c <= level}
+        inside the spec's box with its sampling errors, proved exactly per mode (certgen.bounds.regional)."""
+        from certgen.bounds.regional import common_forms, containment_checks
+
+        where = "event rule, every switching signal"
+        region = self.model.region
+        if region is None or mdt.level is None or mdt.T != 0:
+            self.add("regional event rule: the spec declares a region and T = 0", where, "failed", "none",
+                     f"region {'declared' if region is not None else 'none'}, level {mdt.level!r}, T {mdt.T!r}")
+            return False
+        names, scales = common_forms(self.model, X[0][0], [(f.mu_o, f.mu_c) for f in filt])
+        ok = True
+        for mode, sc in scales:
+            for chk in containment_checks(mode, X[0][0], names, region, float(mdt.level), sc):
+                self.add(chk.name, f"{where} ({mode})", chk.status, "exact", chk.detail)
+                ok = ok and chk.status == "proved"
+        return ok
 
     def constant_parameters(self) -> None:
         """The family's claim for constant parameters: its matrices re-verified at the spec's box

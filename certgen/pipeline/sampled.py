@@ -53,7 +53,7 @@ from certgen.design.min_bound_sampled import ISS_BACKOFF, SampledDesign
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
 from certgen.model.core import Model, build_model
-from certgen.numeric import fmt_up, round_up
+from certgen.numeric import fmt_down, fmt_up, round_up
 from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags, slowest_time_constant, trade_target
 from certgen.pipeline.options import Options
@@ -550,14 +550,27 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
         out["communication_note"] = f"the standard scenario did not complete: {exc}"
     bound = cert.tau_a_bound
     smp = cert.sampling
-    if bound is not None and bound > 0 and smp is not None and not cert.regional and len(model.sampled) > 1:
-        from certgen.bounds.sampled_mdt import sampled_mdt
+    if bound is not None and bound > 0 and smp is not None and len(model.sampled) > 1:
+        from certgen.bounds.regional import common_level
+        from certgen.bounds.sampled_mdt import RATE, sampled_common, sampled_mdt
         from certgen.certificate import EventRuleMdt
 
         by = {m.name: m for m in smp.modes}
-        res = sampled_mdt(model, [by[sm.name] for sm in model.sampled], bound, smp.lambda_ * smp.c0)
-        if res is not None:
-            out["mdt"] = EventRuleMdt(T=res.T, rate=res.rate, X=[[M.tolist() for M in Xp] for Xp in res.X])
+        filters = [by[sm.name] for sm in model.sampled]
+        if not cert.regional:
+            res = sampled_mdt(model, filters, bound, smp.lambda_ * smp.c0)
+            if res is not None:
+                out["mdt"] = EventRuleMdt(T=res.T, rate=res.rate, X=[[M.tolist() for M in Xp] for Xp in res.X])
+        elif model.region is not None and all(f.beta_o >= RATE * smp.lambda_ * smp.c0 and
+                                              f.beta_c >= RATE * smp.lambda_ * smp.c0 for f in filters):
+            # regional: only the common form (docs/dwell_time.md §D8), from the largest sublevel set in the box;
+            # the clock-dependent one would need its own invariance argument
+            res = sampled_common(model, filters, RATE * smp.lambda_ * smp.c0)
+            if res is not None:
+                lvl = common_level(model, res.X[0][0], [(f.mu_o, f.mu_c) for f in filters])
+                if 0 < lvl < math.inf:
+                    out["mdt"] = EventRuleMdt(T=0.0, rate=res.rate, X=[[M.tolist() for M in Xp] for Xp in res.X],
+                                              level=lvl)
     mdt = out.get("mdt")
     if mdt is not None and getattr(mdt, "T", None) == 0:
         # one S for every mode: no switching signal destabilises this rule's loop, so there is nothing to search
@@ -580,6 +593,10 @@ def _mdt_clause(mdt: object, n0: float) -> str:
 
     if not isinstance(mdt, EventRuleMdt):
         return ""
+    if mdt.T == 0 and mdt.level is not None:
+        return ("; from {v'Xv + eta_o + eta_c <= " f"{fmt_down(mdt.level, 6)}" "} (sampling.mdt, inside the declared "
+                "region with its sampling errors), so does every switching signal, whatever its dwell times (the same "
+                "rule: one quadratic form S for every mode, which a switch keeps; REGIONAL)")
     if mdt.T == 0:
         return ("; so does every switching signal, whatever its dwell times (the same rule: one quadratic form S for "
                 "every mode, which a switch keeps)")

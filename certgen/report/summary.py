@@ -7,7 +7,7 @@ import sys
 from typing import Any
 
 from certgen.certificate import Certificate, Sampling, rounding_level
-from certgen.numeric import fmt_up
+from certgen.numeric import fmt_down, fmt_up
 
 
 def _f(v: float | None) -> str:
@@ -109,8 +109,10 @@ def print_summary(cert: Certificate) -> None:
                   "function and the bound is at the scale of floating-point rounding: read it as 'switch at any "
                   "rate')")
     if cert.sampling is not None and cert.sampling.mdt is not None and cert.sampling.mdt.T == 0 and cert.tau_a_bound:
-        con.print("  (Theorem 2's bound; the same event rule keeps the loop GES under every switching signal, whatever "
-                  "the dwell times: one quadratic form S for every mode, sampling.mdt)")
+        where = ("" if cert.sampling.mdt.level is None else
+                 f" from {{S <= {fmt_down(cert.sampling.mdt.level, 6)}}} inside the region")
+        con.print(f"  (Theorem 2's bound; the same event rule keeps the loop GES{where} under every switching signal, "
+                  "whatever the dwell times: one quadratic form S for every mode, sampling.mdt)")
     if cert.dwell is not None and cert.dwell.common and cert.tau_a_bound:
         con.print("  (the bound of these ISS Lyapunov functions V_p; the unforced cascade is stable under every "
                   "switching signal: see 'dwell time' below)")
@@ -182,9 +184,12 @@ def print_summary(cert: Certificate) -> None:
                                + ", ".join(f"{k} = {v:g}" for k, v in w.at.items()) for w in ws)
                      if ws else "none found"))
     if cert.sampling is not None and cert.sampling.mdt is not None and cert.sampling.mdt.T == 0:
+        lvl = cert.sampling.mdt.level
         con.print(f"event rule, every switching signal: one quadratic form S = v'Xv + eta_o + eta_c for every mode "
                   f"decreases at rate {_f(cert.sampling.mdt.rate)} and a switch keeps it, so the loop is GES whatever "
-                  "the dwell times (minimum dwell time 0; docs/derivations.md §8)")
+                  "the dwell times (minimum dwell time 0; docs/derivations.md §8)"
+                  + ("" if lvl is None else f"; REGIONAL: from {{S <= {fmt_down(lvl, 6)}}}, whose states and sampling "
+                     "errors lie in the declared box"))
     elif cert.sampling is not None and cert.sampling.mdt is not None:
         con.print(f"event rule, minimum dwell time: every switching signal whose dwells are all >= "
                   f"{fmt_up(cert.sampling.mdt.T, 6)} keeps the loop GES (clock-dependent V, decay rate "
