@@ -112,6 +112,9 @@ def test_plain_switched_linear_spec_equals_its_explicit_cascade(write_spec) -> N
     a = _claim(certgen.analyze(plain, points=500, compare=False))
     b = _claim(certgen.analyze(explicit, points=500, compare=False))
     assert "plain switched linear modes" in str(a.pop("theorem")) and "plain" not in str(b.pop("theorem"))
+    # the plain spec's guarantee says what its e and d are; the rest of it is the explicit cascade's
+    ga, gb = str(a.pop("guarantee")), str(b.pop("guarantee"))
+    assert ga.startswith(gb) and "for these plain modes x' = A_p x" in ga[len(gb):] and "plain" not in gb
     assert a == b
 
 

@@ -259,7 +259,10 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         chi_pair=list(sb.chi_pair) if sb.chi_pair else None, rho=sb.rho, epsilon=sb.epsilon, a=sb.a,
         a_mode=sb.a_mode, tau_a_bound=sb.tau_a_bound, tau_a=tau_a, N0=spec.dwell.N0, theorem=theorem,
         guarantee=n0_clause + _guarantee(model, gains, sb, float(spec.dwell.N0), region_cert is not None,
-                                         bool(reasons), unit),
+                                         bool(reasons), unit)
+        + ("" if f_plain is None or reasons else
+           "; for these plain modes x' = A_p x every claim is GUES of x (the e and d of the cascade belong to the "
+           "decoupled stage certgen added, which never acts on x, so the disturbance term concerns only that stage)"),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
         gain_cap=gcap, time_unit=unit,
