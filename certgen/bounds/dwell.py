@@ -701,12 +701,18 @@ def _stacked_vertices(model: Any) -> tuple[list[list[Mat]], dict[tuple[int, int]
     return stacked, Js
 
 
+def regional_inclusion(model: Any) -> bool:
+    """A declared region and a mode given by an inclusion (enclosure, parameter box): the inclusion then bounds the
+    dynamics on the region only, so a claim from its vertices is regional. Linear modes are global whatever the
+    region."""
+    return model.region is not None and any(m.nonlinear or m.exprs is not None for m in model.modes)
+
+
 def vertex_blocks(model: Any) -> list[VertexBlock] | None:
     """The diagonal blocks of the unforced cascade with every mode's vertex matrices (one per linear mode; the
     products of the A, B, F vertex sets of an inclusion: a nonlinear mode's enclosure, a parameter box), split as
-    :func:`cascade_blocks` splits; None for one mode or a declared region (an enclosure over a region bounds the
-    dynamics there only)."""
-    if len(model.modes) < 2 or model.region is not None:
+    :func:`cascade_blocks` splits; None for one mode or a :func:`regional_inclusion` (then :func:`region_block`)."""
+    if len(model.modes) < 2 or regional_inclusion(model):
         return None
     nc, no = model.n_c, model.n_o
     stacked, Js = _stacked_vertices(model)
@@ -722,8 +728,8 @@ def vertex_blocks(model: Any) -> list[VertexBlock] | None:
 def region_block(model: Any) -> VertexBlock | None:
     """The stacked unforced cascade of a spec with a declared region, every vertex of every mode's enclosure over
     the region (one block: the triangular split's argument would need the x block's invariance too); None for one
-    mode or no region."""
-    if len(model.modes) < 2 or model.region is None:
+    mode or when the claim need not be regional (:func:`regional_inclusion`)."""
+    if len(model.modes) < 2 or not regional_inclusion(model):
         return None
     stacked, Js = _stacked_vertices(model)
     return (stacked, Js, (0, model.n_c + model.n_o))

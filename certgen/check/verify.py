@@ -681,13 +681,13 @@ class _Checker:
         from certgen.bounds import dwell
 
         where = "dwell"
-        region = self.model.region
-        rb = dwell.region_block(self.model) if region is not None else None
+        region = self.model.region if dwell.regional_inclusion(self.model) else None
+        rb = dwell.region_block(self.model)
         vblocks = [rb] if rb is not None else dwell.vertex_blocks(self.model)
         if (region is None) != (d.common_level is None):
             self.add("common Lyapunov function: regional", where, "failed", "none",
-                     f"the spec {'declares' if region is not None else 'has no'} region, common_level is "
-                     f"{d.common_level!r}")
+                     f"the claim {'must' if region is not None else 'need not'} be regional (a region with an "
+                     f"inclusion), common_level is {d.common_level!r}")
             return
         if vblocks is None or [list(b[2]) for b in vblocks] != [sb.states for sb in d.mdt_blocks]:
             self.add("common Lyapunov function: blocks", where, "failed", "none",

@@ -385,12 +385,11 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
         c = dwell.common_certificate(rblock[0], rblock[1])
         coords = [f"x{i + 1}" for i in range(model.n_c)] + [f"e{i + 1}" for i in range(model.n_o)]
         level = dwell.region_level(c.P, [model.region.radius(k) for k in coords]) if c is not None else 0.0
-        if c is None or not 0 < level < math.inf:
-            return None
-        # scaled so that the set is {z'Pz <= 1}: the level of an unscaled P (about 1e5 here) tells a reader nothing
-        c = replace(c, P=c.P / level)
-        extent = {k: math.sqrt(float(np.linalg.inv(c.P)[i, i])) for i, k in enumerate(coords)}
-        return _common_brackets([rblock], [c], 1.0, extent)
+        if c is not None and 0 < level < math.inf:
+            # scaled so that the set is {z'Pz <= 1}: the level of an unscaled P (about 1e5) tells a reader nothing
+            c = replace(c, P=c.P / level)
+            extent = {k: math.sqrt(float(np.linalg.inv(c.P)[i, i])) for i, k in enumerate(coords)}
+            return _common_brackets([rblock], [c], 1.0, extent)
     stack, blocks = dwell.cascade_stack(model), dwell.cascade_blocks(model)
     if stack is None or blocks is None:
         return None
