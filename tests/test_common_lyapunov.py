@@ -283,3 +283,19 @@ def test_regional_sampled_event_rule_common_S_decreases_on_its_set(tmp_path: Pat
     path.write_text(json.dumps(data))
     code, out, _ = run_verify(path, spec)
     assert code == 1 and "every switching signal" in out
+
+
+def test_a_region_does_not_make_linear_claims_regional() -> None:
+    """Linear modes are global whatever the region: their brackets stay global (the region bounds only the
+    nonlinear enclosures' validity)."""
+    import yaml
+
+    from certgen.spec.load import load_data
+
+    for stem, common in (("cascade_three_mode", True), ("cascade_two_mode", False)):
+        data = yaml.safe_load((SPECS / f"{stem}.yaml").read_text())
+        data["region"] = {"box": {"x1": [-1, 1]}, "disturbance": 0.0}
+        d = run_analysis(load_data(data), Options(points=300, compare=True)).certificate.dwell
+        assert d is not None and d.common is common and d.common_level is None
+        if not common:
+            assert d.mdt is not None and d.mdt_lower is not None and d.mdt >= d.mdt_lower.bound
