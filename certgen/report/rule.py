@@ -51,7 +51,10 @@ def periodic_text(pb: PeriodicBaseline) -> str:
         return f"{head} No periodic sampler certified: {pb.note}."
     rows = "; ".join(f"every {c.h:.4g} s ({c.h / pb.h_star:.2g} h*): tau_a > {fmt_up(c.tau_a_bound)}"
                      for c in pb.certified)
-    return f"{head} Certified periodic samplers: {rows} ({pb.note})."
+    # the newcomer trial read these beside the recommended rule's larger bound at the same period: the clock differs
+    return (f"{head} Certified periodic samplers, with the clock restarted at each switch (another implementation "
+            f"than the recommended fixed-rate rule's one global clock, so another bound at the same h): {rows} "
+            f"({pb.note}).")
 
 
 def _bracket_text(r: FixedRateRule) -> str:
