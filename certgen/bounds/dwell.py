@@ -679,7 +679,7 @@ def common_certificate(vertices: Sequence[Sequence[ArrayLike]],
             lo, best = mid, _sym(np.asarray(P.value, dtype=float))
         else:
             hi = mid
-    if best is None or _lmin(best) <= 0:
+    if _lmin(best) <= 0:
         return None
     a, mu = common_verify(mats, jm, best)
     if not (a > 0 and mu <= 1.0):
@@ -733,19 +733,6 @@ def region_block(model: Any) -> VertexBlock | None:
         return None
     stacked, Js = _stacked_vertices(model)
     return (stacked, Js, (0, model.n_c + model.n_o))
-
-
-#: the level is backed off by this relative amount, so that its floating-point computation cannot overshoot the box
-LEVEL_BACKOFF = 1e-9
-
-
-def region_level(P: Mat, radii: Sequence[float]) -> float:
-    """The largest c with ``{z : z'Pz <= c}`` inside the box ``|z_i| <= radii[i]`` (``inf`` entries unbounded):
-    ``max z_i`` over the ellipsoid is ``sqrt(c (P^-1)_ii)``, so ``c* = min_i radii_i^2 / (P^-1)_ii``, backed off by
-    LEVEL_BACKOFF; ``inf`` when no coordinate is bounded."""
-    Pi = np.linalg.inv(_sym(np.asarray(P, dtype=float)))
-    c = min((float(r) ** 2 / float(Pi[i, i]) for i, r in enumerate(radii) if math.isfinite(r)), default=math.inf)
-    return c * (1 - LEVEL_BACKOFF)
 
 
 def common_blocks(blocks: Sequence[VertexBlock]) -> list[CommonCertificate] | None:

@@ -99,10 +99,10 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
     if len(model.sampled) < 2 or not hi > 0 or not math.isfinite(hi):
         return None
     r = RATE * flow_rate
-    if any(f.beta_o < r or f.beta_c < r or f.mu_o <= 0 or f.mu_c <= 0 for f in filters):
+    if not _filters_allow(filters, r):
         return None
     dim2 = 2 * model.n_c
-    common = sampled_common(model, filters, r)
+    common = sampled_common(model, filters, flow_rate)
     if common is not None:
         return common
     inv_dt = cp.Parameter(nonneg=True)
@@ -154,16 +154,27 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
     return verify_sampled_mdt(model, filters, best, mats, solves[0])
 
 
-def sampled_common(model: Model, filters: Sequence[SamplingMode], r: float) -> SampledMdt | None:
-    """One X for every mode (no clock): S = v'Xv + eta_o + eta_c decreases at rate r along every mode, and a switch
+def _filters_allow(filters: Sequence[SamplingMode], r: float) -> bool:
+    """The flow-set minimum of eta (eta = |d|^2 / mu^2) may stand for every eta when beta >= r (docs/derivations.md
+    §5, "The flow-set matrix"), and it needs mu > 0."""
+    return all(f.beta_o >= r and f.beta_c >= r and f.mu_o > 0 and f.mu_c > 0 for f in filters)
+
+
+def sampled_common(model: Model, filters: Sequence[SamplingMode], flow_rate: float) -> SampledMdt | None:
+    """One X for every mode (no clock): S = v'Xv + eta_o + eta_c decreases at rate r = RATE x ``flow_rate`` (the
+    certificate's) along every mode, and a switch
     leaves it unchanged (x, e and eta are kept, d_y = d_z = 0 after it), so every switching signal keeps the loop
     GES and the minimum dwell time is 0 (docs/derivations.md §8). None when the LMI has no solution or it does not
-    verify; one SDP. With a declared region the vertex maps are the enclosures' over the box, and the claim needs
-    the sublevel set of :func:`certgen.bounds.regional.common_level` (the caller's)."""
+    verify, or when the filters do not allow the flow-set reduction; one SDP. With a declared region the vertex maps
+    are the enclosures' over the box, and the claim needs the sublevel set of
+    :func:`certgen.bounds.regional.common_level` (the caller's)."""
     import cvxpy
 
     from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
 
+    r = RATE * flow_rate
+    if len(model.sampled) < 2 or not _filters_allow(filters, r):
+        return None
     cp: Any = cvxpy
     dim2 = 2 * model.n_c
     X = cp.Variable((dim2, dim2), symmetric=True)

@@ -661,17 +661,9 @@ class _Checker:
             self.add("destabilising signals: a linear cascade", "dwell", "failed", "none",
                      "witnesses stored for a spec without an exact monodromy")
             return
-        As, Js, names = stack
         for w in ws:
             label = f"destabilising signal ({'MDT' if w.n0 == 1 else f'ADT, N0 = {w.n0:g}'})"
-            try:
-                idx = [names.index(m) for m in w.modes]
-                rho = dwell.check_signal(As, Js, idx, w.dwells)
-                b = dwell.signal_mdt(w.dwells) if w.n0 == 1 else dwell.signal_adt(w.dwells, w.n0)
-                ok = rho > 1 + dwell.RHO_MARGIN and abs(b - w.bound) <= 1e-12 * max(1.0, abs(b))
-                detail = f"spectral radius {rho:.12g} (must be > 1), bound {b:.12g} (stored {w.bound:.12g})"
-            except (ValueError, np.linalg.LinAlgError) as exc:
-                ok, detail = False, str(exc)
+            ok, detail = _witness_check(stack, w)
             self.add(label, "dwell", "passed" if ok else "failed", "float", detail)
 
     def _common(self, d: DwellBrackets) -> None:
@@ -710,10 +702,12 @@ class _Checker:
                 ok = a > 0 and mu <= 1.0
                 detail = f"rate {a:.6g} (must be > 0), jump gain {mu:.6g} (must be <= 1; identity jumps exactly 1)"
                 if region is not None and d.common_level is not None:
+                    from certgen.bounds.regional import level_in_box
+
                     coords = ([f"x{i + 1}" for i in range(self.model.n_c)]
                               + [f"e{i + 1}" for i in range(self.model.n_o)])
                     # the largest level inside the box, without certgen's back-off: the stored one may not exceed it
-                    top = dwell.region_level(Ps[0], [region.radius(k) for k in coords]) / (1 - dwell.LEVEL_BACKOFF)
+                    top = level_in_box(Ps[0], coords, region)
                     ok = ok and d.common_level <= top
                     detail += f"; level {d.common_level:.12g} inside the box up to {top:.12g}"
             except (ValueError, np.linalg.LinAlgError) as exc:
@@ -977,15 +971,10 @@ class _Checker:
                 stack = dwell.cascade_stack(build_model(spec_at(self.loaded, {**nominal, **w.at}).spec))
                 if stack is None:
                     raise ValueError("no linear cascade at that value")
-                As, Js, names = stack
-                rho = dwell.check_signal(As, Js, [names.index(m) for m in w.modes], w.dwells)
-                b = dwell.signal_mdt(w.dwells) if w.n0 == 1 else dwell.signal_adt(w.dwells, w.n0)
-                ok = rho > 1 + dwell.RHO_MARGIN and abs(b - w.bound) <= 1e-12 * max(1.0, abs(b))
-                detail = f"spectral radius {rho:.12g} (must be > 1), bound {b:.12g} (stored {w.bound:.12g})"
-            except (ValueError, KeyError, np.linalg.LinAlgError, SpecError) as exc:
+                ok, detail = _witness_check(stack, w)
+            except (ValueError, KeyError, SpecError) as exc:
                 ok, detail = False, str(exc)
             self.add(label, "constant parameters", "passed" if ok else "failed", "float", detail)
-
 
     def default_rule(self) -> None:
         """``sampling.default_rule`` states what the engineer builds: it must be the rule it points to, with that
@@ -1012,6 +1001,22 @@ class _Checker:
                       f"{len(s.rules)} fixed-rate rules (a certified one would be the default)")
         self.add("default rule is the rule it names, with its period, bound and guaranteed minima", "default rule",
                  "proved" if ok else "failed", "exact", detail)
+
+
+def _witness_check(stack: tuple[Any, Any, list[str]], w: Any) -> tuple[bool, str]:
+    """A stored destabilising periodic signal against the linear cascade ``stack`` (certgen.bounds.dwell.cascade_stack):
+    the spectral radius of its monodromy, recomputed with scipy expm and the jumps, exceeds 1, and its stored bound
+    is the signal's exact MDT or ADT(N0) admissibility bound (docs/dwell_time.md §D4-§D5)."""
+    from certgen.bounds import dwell
+
+    As, Js, names = stack
+    try:
+        rho = dwell.check_signal(As, Js, [names.index(m) for m in w.modes], w.dwells)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return False, str(exc)
+    b = dwell.signal_mdt(w.dwells) if w.n0 == 1 else dwell.signal_adt(w.dwells, w.n0)
+    ok = rho > 1 + dwell.RHO_MARGIN and abs(b - w.bound) <= 1e-12 * max(1.0, abs(b))
+    return ok, f"spectral radius {rho:.12g} (must be > 1), bound {b:.12g} (stored {w.bound:.12g})"
 
 
 def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> Verification:

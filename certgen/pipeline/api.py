@@ -216,17 +216,16 @@ def family_witnesses(fam: Any, names: list[str], n0: float) -> tuple[Any, Any]:
     as in a cascade's bracket), the one with the largest bound per notion, with its parameter value."""
     import numpy as np
 
-    from certgen.bounds import dwell
     from certgen.certificate import FamilyWitness
+    from certgen.pipeline.cascade import DEFAULT_SEARCH
 
     points = [*fam.corners(), tuple(0.5 * (lo + hi) for lo, hi in fam.box)]
     best: list[Any] = [None, None]
     with np.errstate(all="ignore"):
         for theta in points:
             As = [fam.A(p, theta) for p in range(len(fam.A0))]
-            for k, w in enumerate((dwell.mdt_lower_bound(As, dict(fam.J), lengths=(2,), grid=16, starts=4),
-                                   dwell.adt_lower_bound(As, dict(fam.J), max(n0, 2.0), lengths=(2,), grid=16,
-                                                         starts=4))):
+            for k, w in enumerate((DEFAULT_SEARCH.mdt(As, dict(fam.J)),
+                                   DEFAULT_SEARCH.adt(As, dict(fam.J), max(n0, 2.0)))):
                 if w is not None and math.isfinite(w.bound) and (best[k] is None or w.bound > best[k].bound):
                     best[k] = FamilyWitness(bound=w.bound, n0=w.n0, modes=[names[i] for i in w.modes],
                                             dwells=list(w.dwells), rho=w.rho,

@@ -247,8 +247,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         progress.stage("dwell-time brackets (MDT, ADT, destabilising signals)")
     brackets = dwell_brackets(model, float(spec.dwell.N0), options.full) if options.compare else None
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
-                                    not any(m.nonlinear or m.exprs is not None for m in model.modes),
-                                    [f"x{i + 1}" for i in range(model.n_c)] + [f"e{i + 1}" for i in range(model.n_o)])
+                                    not any(m.nonlinear or m.exprs is not None for m in model.modes), _coords(model))
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,
@@ -348,6 +347,18 @@ class LowerSearch:
         return (f"cycles of {' and '.join(map(str, self.lengths))} switches over the mode sequences, grid "
                 f"{self.grid}, {self.starts} random starts per cycle")
 
+    def mdt(self, As: Any, Js: Any) -> Any:
+        """:func:`certgen.bounds.dwell.mdt_lower_bound` with this search."""
+        from certgen.bounds import dwell
+
+        return dwell.mdt_lower_bound(As, Js, lengths=self.lengths, grid=self.grid, starts=self.starts)
+
+    def adt(self, As: Any, Js: Any, n0: float) -> Any:
+        """:func:`certgen.bounds.dwell.adt_lower_bound` at ``n0`` with this search."""
+        from certgen.bounds import dwell
+
+        return dwell.adt_lower_bound(As, Js, n0, lengths=self.lengths, grid=self.grid, starts=self.starts)
+
 
 DEFAULT_SEARCH = LowerSearch((2,), 16, 4)
 FULL_SEARCH = LowerSearch((2, 4), 24, 8)
@@ -381,15 +392,16 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
         return _common_brackets(vblocks, common)
     rblock = dwell.region_block(model)
     if rblock is not None:
+        from certgen.bounds.regional import LEVEL_BACKOFF, level_in_box
+
         assert model.region is not None  # region_block needs one
         c = dwell.common_certificate(rblock[0], rblock[1])
-        coords = [f"x{i + 1}" for i in range(model.n_c)] + [f"e{i + 1}" for i in range(model.n_o)]
-        level = dwell.region_level(c.P, [model.region.radius(k) for k in coords]) if c is not None else 0.0
+        coords = _coords(model)
+        level = level_in_box(c.P, coords, model.region) * (1 - LEVEL_BACKOFF) if c is not None else 0.0
         if c is not None and 0 < level < math.inf:
             # scaled so that the set is {z'Pz <= 1}: the level of an unscaled P (about 1e5) tells a reader nothing
             c = replace(c, P=c.P / level)
-            extent = {k: math.sqrt(float(np.linalg.inv(c.P)[i, i])) for i, k in enumerate(coords)}
-            return _common_brackets([rblock], [c], 1.0, extent)
+            return _common_brackets([rblock], [c], 1.0, _reach(c.P, coords, 1.0))
     stack, blocks = dwell.cascade_stack(model), dwell.cascade_blocks(model)
     if stack is None or blocks is None:
         return None
@@ -409,10 +421,8 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
             warnings.simplefilter("ignore", RuntimeWarning)
             mdt_res, adt_res = dwell.mdt_blocks(blocks), dwell.adt_blocks(blocks)
             how = FULL_SEARCH if full else DEFAULT_SEARCH
-            mdt_w = dwell.mdt_lower_bound(As, Js, lengths=how.lengths, grid=how.grid, starts=how.starts)
-            adt_w = dwell.adt_lower_bound(As, Js, max(n0, 2.0), lengths=how.lengths, grid=how.grid, starts=how.starts)
-            per_n0 = ([dwell.adt_lower_bound(As, Js, k, lengths=how.lengths, grid=how.grid, starts=how.starts)
-                       for k in FULL_N0] if full else [])
+            mdt_w, adt_w = how.mdt(As, Js), how.adt(As, Js, max(n0, 2.0))
+            per_n0 = [how.adt(As, Js, k) for k in FULL_N0] if full else []
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError):
         return None
     finite = [v for w in (mdt_w, adt_w, *per_n0) if w is not None for v in (w.bound, w.rho, *w.dwells)]
@@ -444,6 +454,17 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
         adt=max(c.T for _, c in adts) if adt_ok else None,
         adt_method="; ".join(f"states {b[2][0]}-{b[2][1] - 1}: degree {c.degree}" for b, c in adts),
         adt_blocks=adt_blocks)
+
+
+def _coords(model: Model) -> list[str]:
+    """The names of the cascade's coordinates z = (x, e), as a region's box names them."""
+    return [f"x{i + 1}" for i in range(model.n_c)] + [f"e{i + 1}" for i in range(model.n_o)]
+
+
+def _reach(P: Any, coords: Sequence[str], level: float) -> dict[str, float]:
+    """How far {z'Pz <= level} reaches along each coordinate: sqrt(level (P^-1)_ii)."""
+    Pinv = np.linalg.inv(0.5 * (np.asarray(P, dtype=float) + np.asarray(P, dtype=float).T))
+    return {k: math.sqrt(level * float(Pinv[i, i])) for i, k in enumerate(coords)}
 
 
 def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float | None = None,
@@ -484,8 +505,7 @@ def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, region
     if brackets.common and brackets.common_level is not None and sb.tau_a_bound > 0:
         P = np.array(brackets.mdt_blocks[0].P[0]) if brackets.mdt_blocks else None
         reach = ("" if P is None or len(coords) != P.shape[0] else " (it reaches " + ", ".join(
-            f"|{k}| <= {fmt_down(math.sqrt(brackets.common_level * float(v)), 3)}"
-            for k, v in zip(coords, np.diag(np.linalg.inv(P)), strict=True)) + ")")
+            f"|{k}| <= {fmt_down(v, 3)}" for k, v in _reach(P, coords, brackets.common_level).items()) + ")")
         return None, ("from the sublevel set {z'Pz <= " f"{brackets.common_level:g}" "} of one quadratic Lyapunov "
                       f"function for every mode{reach}, inside the declared box (dwell.mdt_blocks; "
                       "docs/dwell_time.md §D8), every switching "

@@ -552,7 +552,7 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
     smp = cert.sampling
     if bound is not None and bound > 0 and smp is not None and len(model.sampled) > 1:
         from certgen.bounds.regional import common_level
-        from certgen.bounds.sampled_mdt import RATE, sampled_common, sampled_mdt
+        from certgen.bounds.sampled_mdt import sampled_common, sampled_mdt
         from certgen.certificate import EventRuleMdt
 
         by = {m.name: m for m in smp.modes}
@@ -561,11 +561,10 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
             res = sampled_mdt(model, filters, bound, smp.lambda_ * smp.c0)
             if res is not None:
                 out["mdt"] = EventRuleMdt(T=res.T, rate=res.rate, X=[[M.tolist() for M in Xp] for Xp in res.X])
-        elif model.region is not None and all(f.beta_o >= RATE * smp.lambda_ * smp.c0 and
-                                              f.beta_c >= RATE * smp.lambda_ * smp.c0 for f in filters):
+        elif model.region is not None:
             # regional: only the common form (docs/dwell_time.md §D8), from the largest sublevel set in the box;
             # the clock-dependent one would need its own invariance argument
-            res = sampled_common(model, filters, RATE * smp.lambda_ * smp.c0)
+            res = sampled_common(model, filters, smp.lambda_ * smp.c0)
             if res is not None:
                 lvl = common_level(model, res.X[0][0], [(f.mu_o, f.mu_c) for f in filters])
                 if 0 < lvl < math.inf:

@@ -151,22 +151,14 @@ def print_summary(cert: Certificate) -> None:
                   + (", REGIONAL: from {z'Pz <= 1} inside the box)" if cert.dwell.common_level is not None else ")"))
     elif cert.dwell is not None:
         d = cert.dwell
-        low = [f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g})" for w in (d.mdt_lower, d.adt_lower)
-               if w is not None]
-        # --full's witnesses per N0, each once: a larger N0 whose best signal is the same one is named with it
-        seen: list[tuple[list[float], list[float]]] = []
-        for w in d.adt_lower_n0:
-            same = [n0s for dw, n0s in seen if dw == w.dwells]
-            if same:
-                same[0].append(w.n0)
-            else:
-                seen.append((w.dwells, [w.n0]))
-        if seen:
-            low = low[:1] if d.mdt_lower is not None else []
-            for dw, n0s in seen:
-                w = next(x for x in d.adt_lower_n0 if x.dwells == dw)
-                low.append(f"ADT {w.bound:.6g} (N0 = {', '.join(f'{k:g}' for k in n0s)}"
-                           + (": the same signal" if len(n0s) > 1 else "") + ")")
+        low = [f"MDT {d.mdt_lower.bound:.6g} (N0 = 1)"] if d.mdt_lower is not None else []
+        # the ADT witnesses (--full adds one per N0), each signal and bound once, with the N0s it is the best for
+        same: dict[tuple[float, ...], list[float]] = {}
+        for w in (d.adt_lower, *d.adt_lower_n0):
+            if w is not None and w.n0 not in same.setdefault((w.bound, *w.dwells), []):
+                same[(w.bound, *w.dwells)].append(w.n0)
+        low += [f"ADT {key[0]:.6g} (N0 = {', '.join(f'{k:g}' for k in n0s)}"
+                + (": the same signal" if len(n0s) > 1 else "") + ")" for key, n0s in same.items()]
         con.print(f"dwell time: certified MDT {_f(d.mdt)} (Geromel & Colaneri, every dwell >= it), ADT {_f(d.adt)} "
                   f"(every N0, unforced cascade); destabilising periodic signals found at "
                   f"{', '.join(low) if low else 'none'}")
