@@ -7,6 +7,7 @@ Floats are written by ``json`` with ``repr``, which round-trips exactly. ``certg
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -314,6 +315,17 @@ class DwellBlock(_Frozen):
     jump_gain: float | None = Field(None, description="ADT: the verified gain V_j(J x) <= jump_gain V_i(x)")
 
 
+def common_kind(degrees: Iterable[int], short: bool = False) -> str:
+    """What a common Lyapunov function of the modes is (docs/dwell_time.md §D8), from its blocks' lift degrees:
+    quadratic (every degree 1), or a homogeneous polynomial of twice the largest lift's degree."""
+    top = max((int(d) for d in degrees), default=1)
+    if top == 1:
+        return "quadratic Lyapunov function" if short else "quadratic Lyapunov function z'Pz"
+    return (f"polynomial Lyapunov function (degree up to {2 * top})" if short else
+            f"homogeneous polynomial Lyapunov function (degree up to {2 * top}, a quadratic form z'Pz on the "
+            "lifted monomials z)")
+
+
 class DwellBrackets(_Frozen):
     """How far the certified dwell-time bounds are from the truth (docs/dwell_time.md): linear cascades, and
     inclusions (nonlinear modes, parameter boxes) when one quadratic Lyapunov function serves every mode."""
@@ -334,10 +346,12 @@ class DwellBrackets(_Frozen):
                                              "found for each N0 = 2, 3, 4 (cycles of two and four switches, so "
                                              "bursts of up to three short dwells); empty otherwise")
     search: str = Field("", description="the lower-bound search that was run (cycle lengths, grid, starts)")
-    common: bool = Field(False, description="one quadratic Lyapunov function z'Pz for every mode (and every vertex "
-                         "of an inclusion) per diagonal block, not growing at any switch: every switching signal is "
-                         "GUES, so mdt = adt = 0 for every N0 and there is no destabilising signal to search "
-                         "(docs/dwell_time.md §D8); each block's P_i are then one matrix, with its rate and jump gain")
+    common: bool = Field(False, description="one Lyapunov function z'Pz for every mode (and every vertex of an "
+                         "inclusion) per diagonal block, not growing at any switch: every switching signal is GUES, "
+                         "so mdt = adt = 0 for every N0 and there is no destabilising signal to search "
+                         "(docs/dwell_time.md §D8); each block's P_i are then one matrix, with its rate and jump "
+                         "gain, on the block's state (degree 1: quadratic) or on its lift of that degree (a "
+                         "homogeneous polynomial of twice the degree)")
     common_level: float | None = Field(None, description="common on a spec with a declared region: the claim holds "
                                        "from {z : z'Pz <= common_level}, the largest sublevel set inside the box "
                                        "(the enclosures hold on the box only; the set is invariant because V "

@@ -299,3 +299,97 @@ def test_a_region_does_not_make_linear_claims_regional() -> None:
         assert d is not None and d.common is common and d.common_level is None
         if not common:
             assert d.mdt is not None and d.mdt_lower is not None and d.mdt >= d.mdt_lower.bound
+
+
+def _monomials(x: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """The lifted coordinates of a 2-state x written out here, not with certgen's lift: one per monomial
+    x1^(d-j) x2^j (j = 0..d, the order of itertools.combinations_with_replacement), scaled by the square root of
+    its number of orderings C(d, j), so that |z| = |x|^d; and their Jacobian dz/dx (rows: monomials)."""
+    from math import comb
+
+    z, dz = [], []
+    for j in range(d + 1):
+        s = comb(d, j) ** 0.5
+        z.append(s * x[0] ** (d - j) * x[1] ** j)
+        dz.append([s * (d - j) * x[0] ** max(d - j - 1, 0) * x[1] ** j if d - j else 0.0,
+                   s * j * x[0] ** (d - j) * x[1] ** max(j - 1, 0) if j else 0.0])
+    return np.array(z), np.array(dz)
+
+
+def _msd(k: float, c: float) -> list[np.ndarray]:
+    """specs/msd_family.yaml's soft and stiff modes at (k, c), m = 1, written from the spec's formulas."""
+    return [np.array([[0.0, 1.0], [-k, -c]]), np.array([[0.0, 1.0], [-4.0 * k, -c]])]
+
+
+@pytest.fixture(scope="module")
+def msd(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path]:
+    analysis = run_analysis(load_spec(SPECS / "msd_family.yaml"), Options(points=300, compare=True))
+    out = tmp_path_factory.mktemp("msd") / "c.json"
+    out.write_text(analysis.certificate.model_dump_json(by_alias=True))
+    return analysis, out
+
+
+def test_msd_family_polynomial_V_decreases_for_every_parameter_and_mode(msd: tuple[object, Path]) -> None:
+    """msd_family has no common quadratic V over its box, but a polynomial one (a lift, §D8): V(x) = z'Pz with the
+    monomials written out here decreases at the stored rate along both modes at random (k, c) inside the box, not
+    only at its vertices; along a run that switches every 0.01-0.3 s with (k, c) drawn afresh for every piece
+    (parameters varying in time), V at the piece ends never grows. Tolerance: the rate to 1 % (the stored rate is
+    the vertices' worst; interior points can only do better, floating point eigenvalues)."""
+    analysis, _ = msd
+    d = analysis.certificate.dwell  # type: ignore[attr-defined]
+    assert d is not None and d.common and d.mdt == 0.0 and d.adt == 0.0 and d.mdt_lower is None
+    blk = next(b for b in d.mdt_blocks if b.states == [0, 2])
+    assert blk.degree > 1  # the box has no quadratic one, the test below says so
+    assert dwell.common_certificate([[_msd(k, c)[i] for k in (1.5, 3.0) for c in (1.5, 2.5)] for i in (0, 1)]) is None
+    P, deg, rate = np.array(blk.P[0]), blk.degree, blk.rate
+    assert rate is not None and rate > 0 and np.linalg.eigvalsh(P).min() > 0
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        k, c = rng.uniform(1.5, 3.0), rng.uniform(1.5, 2.5)
+        x = rng.normal(size=2)
+        z, dz = _monomials(x, deg)
+        V = z @ P @ z
+        for A in _msd(k, c):
+            assert 2 * z @ P @ dz @ (A @ x) <= -0.99 * rate * V
+    x = np.array([1.0, 0.0])
+    V0 = float(_monomials(x, deg)[0] @ P @ _monomials(x, deg)[0])
+    grew = 0
+    for piece in range(400):
+        k, c = rng.uniform(1.5, 3.0), rng.uniform(1.5, 2.5)
+        x = sla.expm(_msd(k, c)[piece % 2] * rng.uniform(0.01, 0.3)) @ x
+        z = _monomials(x, deg)[0]
+        V1 = float(z @ P @ z)
+        grew += V1 > V0 * (1 + 1e-9)
+        V0 = V1
+    assert grew == 0 and V0 < 1e-6  # and it went somewhere: 400 pieces of about 0.15 s at a rate > 0
+
+
+def test_no_lift_gives_a_common_V_where_switching_destabilises() -> None:
+    """Briat's pair 1 has a destabilising signal (above), so no lift certgen tries may return a common V."""
+    blocks = [([[A] for A in PAIR1], {}, (0, 2))]
+    assert dwell.common_blocks(blocks) is None
+    for deg in dwell.lift_degrees(2, dwell.MAX_LIFT_DIM, dwell.COMMON_LIFTS):
+        assert dwell.common_certificate([[A] for A in PAIR1], None, deg) is None
+
+
+def test_verify_rejects_a_tampered_polynomial_common_certificate(msd: tuple[object, Path], tmp_path: Path) -> None:
+    _, path = msd
+    spec = SPECS / "msd_family.yaml"
+    code, out, _ = run_verify(path, spec)
+    assert code == 0 and "polynomial Lyapunov function" in out
+    good = json.loads(path.read_text())
+    i = next(j for j, b in enumerate(good["dwell"]["mdt_blocks"]) if b["degree"] > 1)
+    bad = tmp_path / "bad.json"
+    for tamper in ("degree", "identity", "lower lift"):
+        data = json.loads(path.read_text())
+        blk = data["dwell"]["mdt_blocks"][i]
+        n = len(blk["P"][0])
+        if tamper == "degree":
+            blk["degree"] += 1  # P's size no longer matches the lift
+        elif tamper == "identity":
+            blk["P"] = [np.eye(n).tolist()] * len(blk["P"])  # |x|^(2 degree), which the oscillating modes raise
+        else:
+            blk["degree"], blk["P"] = 1, [np.eye(2).tolist()] * len(blk["P"])
+        data["dwell"]["adt_blocks"] = data["dwell"]["mdt_blocks"]
+        bad.write_text(json.dumps(data))
+        assert run_verify(bad, spec)[0] == 1, tamper

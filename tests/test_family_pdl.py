@@ -112,16 +112,21 @@ def test_a_family_unstable_inside_its_box_is_not_certified() -> None:
     assert verify_pdl(fam, [P0, P0], [[P1], [P1]]) is None
 
 
-def test_the_analysis_lists_the_bound_below_the_common_v_certificate(msd: tuple[AffineFamily, PdlBound]) -> None:
+def test_the_analysis_lists_the_bound_below_the_common_v_certificate() -> None:
     """With the comparisons (and only then: validate and sweep analyse without them, and the search costs about 50
-    SDP solves) the certificate carries the claim, its bounds entry and its guarantee clause."""
-    an = run_analysis(load_spec(FAMILY), Options(points=500, compare=True))
+    SDP solves) the certificate carries the claim, its bounds entry and its guarantee clause. On actuator_family:
+    msd_family has one Lyapunov function for every mode and box vertex, which leaves the claim nothing to add
+    (the next test)."""
+    spec = SPECS / "actuator_family.yaml"
+    an = run_analysis(load_spec(spec), Options(points=500, compare=True))
     cert = an.certificate
-    assert run_analysis(load_spec(FAMILY), Options(points=500, compare=False)).certificate.constant_parameters is None
+    assert run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate.constant_parameters is None
     entries = [b for b in cert.bounds if "parameter-dependent" in b.construction]
     assert len(entries) == 1 and entries[0].status == "passed" and entries[0].tau_a_bound is not None
-    _, res = msd
-    assert entries[0].tau_a_bound == res.tau_a_bound
+    fam = affine_family(load_spec(spec))
+    assert isinstance(fam, AffineFamily)
+    res = pdl_bound(fam)
+    assert res is not None and entries[0].tau_a_bound == res.tau_a_bound
     # the common V_p is one admissible P(theta) (P_pi = 0); the block construction and the added stage make the
     # certificate's search a different one, so only the order is asserted
     assert cert.tau_a_bound is not None and res.tau_a_bound < cert.tau_a_bound
@@ -137,12 +142,24 @@ def test_the_analysis_lists_the_bound_below_the_common_v_certificate(msd: tuple[
                 if x.where == "constant parameters"]
 
     good = claims(cert)
-    assert len(good) == 2 and all(x.status in ("proved", "passed") for x in good)
+    # the box, the bound, and the two destabilising signals of the lower end (MDT, ADT at N0 = 2)
+    assert len(good) == 4 and all(x.status in ("proved", "passed") for x in good)
     # a claimed gain below what the matrices give, or a bound below theirs, is refused
     for upd in ({"chi": claim.chi * 0.99}, {"tau_a_bound": claim.tau_a_bound * 0.99},
                 {"P0": [[[2 * v for v in r] for r in P] for P in claim.P0]}):
         bad = cert.model_copy(update={"constant_parameters": claim.model_copy(update=upd)})
         assert any(x.status == "failed" for x in claims(bad)), upd
+
+
+def test_a_common_v_for_every_switching_signal_supersedes_the_constant_parameter_claim() -> None:
+    """msd_family: one polynomial Lyapunov function for both modes at every vertex of the box (docs/dwell_time.md
+    §D8) covers every switching signal and every parameter trajectory, so no dwell bound for constant parameters is
+    computed or stated, and the family's bracket is closed at 0 (tests/test_common_lyapunov.py re-checks V)."""
+    cert = run_analysis(load_spec(FAMILY), Options(points=500, compare=True)).certificate
+    assert cert.dwell is not None and cert.dwell.common and cert.dwell.mdt == 0.0 and cert.dwell.adt == 0.0
+    assert cert.constant_parameters is None and cert.tau_a_bound_n0 == 0.0
+    assert not [b for b in cert.bounds if "parameter-dependent" in b.construction]
+    assert "constant parameters" not in cert.guarantee and "every switching signal, whatever" in cert.guarantee
 
 
 def test_where_no_common_v_exists_the_constant_parameter_claim_remains(tmp_path: Path) -> None:

@@ -470,15 +470,39 @@ def lift(As: Sequence[ArrayLike], Js: JumpSpec = None, degree: int = 2) -> tuple
     if d == 1:
         return mats, jumps
     U = sym_basis(n, d)
+    return [_lift_flow(A, U, d) for A in mats], {key: U.T @ _kron_power(J, d) @ U for key, J in jumps.items()}
+
+
+def _lift_flow(A: Mat, U: Mat, d: int) -> Mat:
+    """``U' (sum_k I⊗..⊗A⊗..⊗I) U``: the flow of ``z = U' x^{⊗d}`` (:func:`lift`)."""
+    n = A.shape[0]
     eye = np.eye(n)
-    out = []
-    for A in mats:
-        S = np.zeros((n**d, n**d))
-        for k in range(d):
-            S += np.kron(np.kron(_kron_power(eye, k), A), _kron_power(eye, d - 1 - k))
-        out.append(U.T @ S @ U)
-    lj = {key: U.T @ _kron_power(J, d) @ U for key, J in jumps.items()}
-    return out, lj
+    S = np.zeros((n**d, n**d))
+    for k in range(d):
+        S += np.kron(np.kron(_kron_power(eye, k), A), _kron_power(eye, d - 1 - k))
+    return np.asarray(U.T @ S @ U, dtype=np.float64)
+
+
+def lift_vertices(vertices: Sequence[Sequence[ArrayLike]], jumps: Mapping[tuple[int, int], ArrayLike],
+                  degree: int) -> tuple[list[list[Mat]], dict[tuple[int, int], Mat]]:
+    """Every vertex matrix and jump lifted to the ``degree``-th symmetric power (as :func:`lift`).
+
+    The lift is linear in ``A``, so the lifted vertices span the lift of the convex hull: a quadratic form in
+    ``z`` that decreases at every lifted vertex decreases along every matrix of the hull, and along
+    ``x' = A(t) x`` with ``A(t)`` in it (§D8). A jump that is exactly the identity stays exactly the identity
+    (the rounding of ``U'U`` would otherwise make it a jump to check).
+    """
+    d = int(degree)
+    mats = [[np.asarray(A, dtype=float) for A in vs] for vs in vertices]
+    n = mats[0][0].shape[0]
+    if d == 1:
+        return mats, {k: np.asarray(J, dtype=float) for k, J in jumps.items()}
+    U = sym_basis(n, d)
+    m = U.shape[1]
+    lj = {k: (np.eye(m) if np.array_equal(np.asarray(J, dtype=float), np.eye(n))
+              else np.asarray(U.T @ _kron_power(np.asarray(J, dtype=float), d) @ U, dtype=np.float64))
+          for k, J in jumps.items()}
+    return [[_lift_flow(A, U, d) for A in vs] for vs in mats], lj
 
 
 def mdt_refined(
@@ -612,15 +636,20 @@ class CommonCertificate:
         The verified largest ``lambda_max(J'PJ, P)`` over the jumps that are not exactly the identity (an identity
         jump gives exactly 1); 1 when every jump is the identity. Always ``<= 1``.
     P:
-        The common matrix.
+        The common matrix, on the lifted coordinates ``z = U' x^{⊗degree}`` (:func:`lift`) when ``degree > 1``.
     n_solves:
         SDP solves.
+    degree:
+        The lift: ``V = z'Pz`` is a homogeneous polynomial of degree ``2 degree`` in the block's state (1: a
+        quadratic form); ``a`` is then the rate of that polynomial, ``2 degree`` times the rate of ``|x|``'s
+        bound.
     """
 
     a: float
     mu: float
     P: Mat
     n_solves: int
+    degree: int = 1
 
 
 def common_verify(vertices: Sequence[Sequence[Mat]], jumps: Mapping[tuple[int, int], Mat],
@@ -637,17 +666,19 @@ def common_verify(vertices: Sequence[Sequence[Mat]], jumps: Mapping[tuple[int, i
 
 
 def common_certificate(vertices: Sequence[Sequence[ArrayLike]],
-                       jumps: Mapping[tuple[int, int], ArrayLike] | None = None) -> CommonCertificate | None:
+                       jumps: Mapping[tuple[int, int], ArrayLike] | None = None,
+                       degree: int = 1) -> CommonCertificate | None:
     """A common quadratic Lyapunov function of the modes (§D8), or None when the LMI finds none.
 
     The LMI: ``I <= P <= 1e8 I``, ``A'P + PA + a P <= 0`` at every mode's every vertex and
     ``J'PJ <= (1 - COMMON_JUMP_MARGIN) P`` at every jump that is not the identity, for fixed ``a``; ``a`` is
     bisected over (0, the slowest vertex's rate] (only status ``optimal`` counts). The result is verified by
-    :func:`common_verify` (rate > 0, gain <= 1) before it is returned.
+    :func:`common_verify` (rate > 0, gain <= 1) before it is returned. With ``degree > 1`` the LMI is posed on
+    the lifted vertices and jumps (:func:`lift_vertices`): ``V`` is then a homogeneous polynomial of degree
+    ``2 degree`` (§D8, the lifted form).
     """
-    mats = [[np.asarray(A, dtype=float) for A in vs] for vs in vertices]
+    mats, jm = lift_vertices(vertices, jumps or {}, degree)
     n = mats[0][0].shape[0]
-    jm = {k: np.asarray(J, dtype=float) for k, J in (jumps or {}).items()}
     a_max = 2 * min(-float(np.max(np.linalg.eigvals(A).real)) for vs in mats for A in vs)
     if not a_max > 0:
         return None
@@ -684,7 +715,7 @@ def common_certificate(vertices: Sequence[Sequence[ArrayLike]],
     a, mu = common_verify(mats, jm, best)
     if not (a > 0 and mu <= 1.0):
         return None
-    return CommonCertificate(a, mu, best, counter.n)
+    return CommonCertificate(a, mu, best, counter.n, int(degree))
 
 
 VertexBlock = tuple[list[list[Mat]], dict[tuple[int, int], Mat], tuple[int, int]]
@@ -735,12 +766,26 @@ def region_block(model: Any) -> VertexBlock | None:
     return (stacked, Js, (0, model.n_c + model.n_o))
 
 
-def common_blocks(blocks: Sequence[VertexBlock]) -> list[CommonCertificate] | None:
+#: the lifts tried for a common Lyapunov function, in this order, those with at most MAX_LIFT_DIM coordinates (on
+#: two states up to degree 12 in x). Without a common V each costs one SDP (infeasible at the bisection's smallest
+#: rate). Measured on msd_family's x block over its box: no quadratic, quartic, sextic or octic V; degree 10 (lift
+#: 5, 6 coordinates) has one (11 solves, 0.5 s); lift 8 would take 9 s.
+COMMON_LIFTS = (1, 2, 3, 4, 5, 6)
+
+
+def common_blocks(blocks: Sequence[VertexBlock], lifts: Sequence[int] = COMMON_LIFTS) -> list[CommonCertificate] | None:
     """:func:`common_certificate` per diagonal block, or None unless every block has one (§D6, §D8: the
-    triangular cascade is GUES under arbitrary switching when both diagonal blocks are)."""
+    triangular cascade is GUES under arbitrary switching when both diagonal blocks are). Each block takes the
+    first of ``lifts`` (within :data:`MAX_LIFT_DIM` coordinates) that gives one; the blocks after a block without
+    any are not tried."""
     out = []
     for verts, Js, _ in blocks:
-        c = common_certificate(verts, Js)
+        n = np.asarray(verts[0][0]).shape[0]
+        c = None
+        for d in lift_degrees(n, MAX_LIFT_DIM, lifts):
+            c = common_certificate(verts, Js, d)
+            if c is not None:
+                break
         if c is None:
             return None
         out.append(c)

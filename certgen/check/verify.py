@@ -667,9 +667,10 @@ class _Checker:
             self.add(label, "dwell", "passed" if ok else "failed", "float", detail)
 
     def _common(self, d: DwellBrackets) -> None:
-        """A common quadratic Lyapunov function (docs/dwell_time.md §D8): per diagonal block, the stored P_i are one
-        matrix, positive definite, decreasing along every mode and vertex of the spec's model (its own enclosures),
-        and not growing at a jump other than the identity; the claims are then 0 for every N0."""
+        """A common Lyapunov function (docs/dwell_time.md §D8): per diagonal block, the stored P_i are one matrix,
+        positive definite, decreasing along every mode and vertex of the spec's model (its own enclosures), lifted
+        to the block's stored degree, and not growing at a jump other than the identity; the claims are then 0 for
+        every N0. A regional claim is quadratic (its level is a quadratic form's)."""
         from certgen.bounds import dwell
 
         where = "dwell"
@@ -694,11 +695,19 @@ class _Checker:
             label = f"states {lo}-{hi - 1}"
             try:
                 Ps = [np.asarray(p, dtype=float) for p in sb.P]
-                if len(Ps) != len(verts) or any(not np.array_equal(p, Ps[0]) for p in Ps) or sb.degree != 1:
-                    raise ValueError("the stored P_i are not one matrix per mode on the unlifted coordinates")
+                if len(Ps) != len(verts) or any(not np.array_equal(p, Ps[0]) for p in Ps):
+                    raise ValueError("the stored P_i are not one matrix per mode")
+                if sb.degree not in dwell.lift_degrees(hi - lo, dwell.MAX_LIFT_DIM, dwell.COMMON_LIFTS) or (
+                        region is not None and sb.degree != 1):
+                    raise ValueError(f"degree {sb.degree} is not a lift certgen tries on {hi - lo} states"
+                                     + (" (a regional claim is quadratic)" if region is not None else ""))
+                lverts, lJs = dwell.lift_vertices(verts, Js, sb.degree)
+                if Ps[0].shape != lverts[0][0].shape:
+                    raise ValueError(f"P is {Ps[0].shape[0]} x {Ps[0].shape[1]}, the lift of degree {sb.degree} has "
+                                     f"{lverts[0][0].shape[0]} coordinates")
                 if float(np.linalg.eigvalsh(0.5 * (Ps[0] + Ps[0].T)).min()) <= 0:
                     raise ValueError("P is not positive definite")
-                a, mu = dwell.common_verify(verts, Js, Ps[0])
+                a, mu = dwell.common_verify(lverts, lJs, Ps[0])
                 ok = a > 0 and mu <= 1.0
                 detail = f"rate {a:.6g} (must be > 0), jump gain {mu:.6g} (must be <= 1; identity jumps exactly 1)"
                 if region is not None and d.common_level is not None:
@@ -712,7 +721,8 @@ class _Checker:
                     detail += f"; level {d.common_level:.12g} inside the box up to {top:.12g}"
             except (ValueError, np.linalg.LinAlgError) as exc:
                 ok, detail = False, str(exc)
-            self.add(f"common quadratic Lyapunov function ({label}): every switching signal", where,
+            kind = "quadratic" if sb.degree == 1 else f"degree-{2 * sb.degree} polynomial"
+            self.add(f"common {kind} Lyapunov function ({label}): every switching signal", where,
                      "passed" if ok else "failed", "float", detail)
 
     def gain_cap(self) -> None:

@@ -175,6 +175,11 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
         # like the dwell-time brackets, a claim beside the certificate's, with the comparisons (its search costs
         # about 50 SDP solves, and validate and sweep analyse without them)
         return cert
+    if cert.dwell is not None and cert.dwell.common:
+        # one Lyapunov function for every mode and every vertex of the box already covers every switching signal
+        # and every parameter trajectory: a dwell bound for constant parameters, and signals that would
+        # destabilise one, have nothing left to say
+        return cert
     from certgen.bounds.family_pdl import affine_family, pdl_bound
     from certgen.certificate import BoundEntry, ConstantParameterClaim
     from certgen.numeric import fmt_up

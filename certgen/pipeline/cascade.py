@@ -22,6 +22,7 @@ from certgen.certificate import (
     PairCert,
     RegionCert,
     SpecRef,
+    common_kind,
 )
 from certgen.design.min_bound import GAIN_CAP, GAIN_CAP_MARGIN, normalised_gain
 from certgen.design.objectives import OBJECTIVES
@@ -247,7 +248,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         progress.stage("dwell-time brackets (MDT, ADT, destabilising signals)")
     brackets = dwell_brackets(model, float(spec.dwell.N0), options.full) if options.compare else None
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
-                                    not any(m.nonlinear or m.exprs is not None for m in model.modes), _coords(model))
+                                    _linear_in_state(model), _coords(model))
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,
@@ -456,6 +457,13 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
         adt_blocks=adt_blocks)
 
 
+def _linear_in_state(model: Model) -> bool:
+    """Every mode linear in the state: matrices, or a family's matrices over its box (``samples``: the hull of its
+    vertices holds A(theta(t)), so GUES of the unforced cascade gives ISS from d for parameters varying in time);
+    not a nonlinear mode's enclosure, which holds on the enclosed field only."""
+    return not any(m.exprs is not None or (m.nonlinear and m.samples is None) for m in model.modes)
+
+
 def _coords(model: Model) -> list[str]:
     """The names of the cascade's coordinates z = (x, e), as a region's box names them."""
     return [f"x{i + 1}" for i in range(model.n_c)] + [f"e{i + 1}" for i in range(model.n_o)]
@@ -472,20 +480,28 @@ def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float 
     """The bracket of a cascade with one quadratic Lyapunov function per diagonal block (docs/dwell_time.md §D8):
     MDT = ADT = 0 for every N0, closed from below by 0, so no destabilising signal is searched. ``level``: a spec
     with a region, where the claim holds from the sublevel set {z'Pz <= level} inside the box."""
-    rows = [DwellBlock(states=list(b[2]), degree=1, bound=0.0, P=[c.P.tolist()] * len(b[0]), rate=c.a,
+    rows = [DwellBlock(states=list(b[2]), degree=c.degree, bound=0.0, P=[c.P.tolist()] * len(b[0]), rate=c.a,
                        jump_gain=c.mu) for b, c in zip(blocks, common, strict=True)]
     split = "per diagonal block (x, e)" if len(blocks) > 1 else "on the stacked (x, e)"
     inclusion = any(len(vs) > 1 for b in blocks for vs in b[0])
-    note = (f"one quadratic Lyapunov function z'Pz for every mode {split}"
+    lifted = [f"states {b[2][0]}-{b[2][1] - 1}: degree {2 * c.degree}" for b, c in zip(blocks, common, strict=True)
+              if c.degree > 1]
+    note = (f"one {common_kind(c.degree for c in common)} for every mode {split}"
             + (" and every vertex of the modes' inclusions" if inclusion else "")
             + ", decreasing along every mode and not growing at any switch (jumps other than the identity checked "
             "with a margin): every switching signal is GUES, so the minimum dwell time and the ADT bound are 0 for "
-            "every N0 and no destabilising signal exists; P verified by eigenvalues in floating point, not proved"
+            "every N0 and no destabilising signal exists"
+            + ("" if not lifted else " (" + "; ".join(lifted) + ": V = z'Pz on the monomials z of degree half "
+               "that, docs/dwell_time.md §D8, so the rates are those of V, not of |z|)")
+            + (" (the vertices hold for parameters varying in time too: the lifted flow is linear in the matrix)"
+               if inclusion and lifted else "")
+            + "; P verified by eigenvalues in floating point, not proved"
             + ("" if level is None else f"; REGIONAL: the enclosures hold on the declared box, so the claim is made "
                f"from {{z'Pz <= {level:g}}}, the largest sublevel set inside the box (it reaches "
                + ", ".join(f"|{k}| <= {v:.3g}" for k, v in (extent or {}).items())
                + "), which V's decrease keeps invariant under every switching signal"))
-    method = f"common quadratic Lyapunov function ({split}{'' if level is None else ', regional'})"
+    kind = common_kind((c.degree for c in common), short=True)
+    method = f"common {kind} ({split}{'' if level is None else ', regional'})"
     return DwellBrackets(mdt=0.0, mdt_method=method, mdt_lower=None, adt_lower=None, note=note, mdt_blocks=rows,
                          adt=0.0, adt_method=method, adt_blocks=rows, common=True, common_level=level,
                          search="not run: with one Lyapunov function for every mode no destabilising signal exists")
@@ -515,10 +531,11 @@ def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, region
         return None, ""
     if brackets.common and sb.tau_a_bound > 0:
         # an inclusion's claim stops at the unforced cascade, so it does not replace the spec's ISS bound
+        kind = common_kind((b.degree for b in brackets.mdt_blocks), short=True)
         return (0.0 if n0 == 1 and linear else None), (
             "every switching signal, whatever its dwell times and for every N0, makes the unforced cascade globally "
             "uniformly exponentially stable" + (", hence ISS from d (linear modes" if linear else " (the modes' "
-                                                "inclusions, d = 0") + "; one quadratic Lyapunov function for every "
+                                                "inclusions, d = 0") + f"; one {kind} for every "
             "mode, docs/dwell_time.md §D8; the ISS Lyapunov functions V_p below need the bound of the next "
             "clause); and ")
     clause, T1 = "", None

@@ -6,7 +6,7 @@ import os
 import sys
 from typing import Any
 
-from certgen.certificate import Certificate, Sampling, rounding_level
+from certgen.certificate import Certificate, DwellBrackets, Sampling, common_kind, rounding_level
 from certgen.numeric import fmt_down, fmt_up
 
 
@@ -49,6 +49,11 @@ def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[s
             con.print(f"  {n}:")
             for k, h in keys:
                 con.print(f"    {h} = {cells[n][k]}")
+
+
+def _kind(d: DwellBrackets) -> str:
+    """The common Lyapunov function's kind, from the stored blocks' lift degrees."""
+    return common_kind((b.degree for b in d.mdt_blocks), short=True)
 
 
 def _front_line(s: Sampling) -> str:
@@ -117,7 +122,7 @@ def print_summary(cert: Certificate) -> None:
         con.print("  (the bound of these ISS Lyapunov functions V_p; the unforced cascade is stable under every "
                   "switching signal: see 'dwell time' below)")
     if cert.tau_a_bound_n0 is not None:
-        how = ("every switching signal: one quadratic Lyapunov function for every mode" if cert.dwell is not None
+        how = (f"every switching signal: one {_kind(cert.dwell)} for every mode" if cert.dwell is not None
                and cert.dwell.common else "minimum dwell time, Geromel & Colaneri: with N0 = 1 every dwell is >= tau_a")
         con.print(f"certified for the spec's N0 = 1: tau_a > {fmt_up(cert.tau_a_bound_n0, 6)} ({how})")
     if cert.guarantee:
@@ -146,7 +151,7 @@ def print_summary(cert: Certificate) -> None:
                   f"{_f(cert.chi_defchibar)}; set by switch {pair});  a = {_f(cert.a)} (set by mode "
                   f"'{cert.a_mode}')")
     if cert.dwell is not None and cert.dwell.common:
-        con.print("dwell time: every switching signal (MDT = ADT = 0 for every N0; one quadratic Lyapunov function "
+        con.print(f"dwell time: every switching signal (MDT = ADT = 0 for every N0; one {_kind(cert.dwell)} "
                   "for every mode of the unforced cascade, so no destabilising signal exists"
                   + (", REGIONAL: from {z'Pz <= 1} inside the box)" if cert.dwell.common_level is not None else ")"))
     elif cert.dwell is not None:
