@@ -54,12 +54,17 @@ def test_a_growing_jump_has_no_common_P() -> None:
     assert dwell.common_certificate([[A], [A]], {(0, 1): 2.0 * np.eye(2), (1, 0): np.eye(2)}) is None
 
 
-@pytest.fixture(scope="module")
-def three_mode(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path]:
-    analysis = run_analysis(load_spec(SPECS / "cascade_three_mode.yaml"), Options(points=300, compare=True))
-    out = tmp_path_factory.mktemp("three") / "c.json"
+def _analysed(name: str, tmp: pytest.TempPathFactory) -> tuple[object, Path]:
+    """The analysis of a shipped spec (with the comparisons, where the common-V search runs) and its JSON."""
+    analysis = run_analysis(load_spec(SPECS / f"{name}.yaml"), Options(points=300, compare=True))
+    out = tmp.mktemp(name) / "c.json"
     out.write_text(analysis.certificate.model_dump_json(by_alias=True))
     return analysis, out
+
+
+@pytest.fixture(scope="module")
+def three_mode(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path]:
+    return _analysed("cascade_three_mode", tmp_path_factory)
 
 
 def test_three_mode_cascade_is_certified_for_every_switching_signal(three_mode: tuple[object, Path]) -> None:
@@ -323,10 +328,7 @@ def _msd(k: float, c: float) -> list[np.ndarray]:
 
 @pytest.fixture(scope="module")
 def msd(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path]:
-    analysis = run_analysis(load_spec(SPECS / "msd_family.yaml"), Options(points=300, compare=True))
-    out = tmp_path_factory.mktemp("msd") / "c.json"
-    out.write_text(analysis.certificate.model_dump_json(by_alias=True))
-    return analysis, out
+    return _analysed("msd_family", tmp_path_factory)
 
 
 def test_msd_family_polynomial_V_decreases_for_every_parameter_and_mode(msd: tuple[object, Path]) -> None:
