@@ -379,6 +379,7 @@ def test_verify_rejects_a_tampered_polynomial_common_certificate(msd: tuple[obje
     spec = SPECS / "msd_family.yaml"
     code, out, _ = run_verify(path, spec)
     assert code == 0 and "polynomial Lyapunov function" in out
+    assert "proved      [exact] dwell: common degree-10 polynomial" in out  # the exact proof went through
     good = json.loads(path.read_text())
     i = next(j for j, b in enumerate(good["dwell"]["mdt_blocks"]) if b["degree"] > 1)
     bad = tmp_path / "bad.json"
@@ -395,3 +396,49 @@ def test_verify_rejects_a_tampered_polynomial_common_certificate(msd: tuple[obje
         data["dwell"]["adt_blocks"] = data["dwell"]["mdt_blocks"]
         bad.write_text(json.dumps(data))
         assert run_verify(bad, spec)[0] == 1, tamper
+
+
+def test_the_exact_monomial_maps_match_the_flow_and_the_jump() -> None:
+    """The exact maps behind verify's proof (rational arithmetic): d/dt m(x) = A_m m(x) along x' = Ax, by a central
+    difference along expm(A t) x, and m(Jx) = J_m m(x), at random x, for degree 3 on three states. Tolerance: 1e-6
+    relative (the difference's truncation), 1e-12 for the jump (rounding only)."""
+    rng = np.random.default_rng(5)
+    A, J = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    exps = dwell._exponents(3, 3)
+    Am = np.array(dwell._monomial_flow([[float(v) for v in r] for r in A], exps), dtype=float)
+    Jm = np.array(dwell._monomial_jump([[float(v) for v in r] for r in J], exps), dtype=float)
+
+    def m(x: np.ndarray) -> np.ndarray:
+        return np.array([np.prod(x ** np.array(e)) for e in exps])
+
+    for _ in range(20):
+        x = rng.normal(size=3)
+        h = 1e-5
+        fd = (m(sla.expm(A * h) @ x) - m(sla.expm(-A * h) @ x)) / (2 * h)
+        assert np.allclose(fd, Am @ m(x), rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+        assert np.allclose(m(J @ x), Jm @ m(x), rtol=1e-12, atol=1e-12 * np.abs(Jm @ m(x)).max())
+
+
+def test_the_exact_proof_of_a_common_V_refuses_what_is_false(msd: tuple[object, Path]) -> None:
+    """dwell.common_proof (what verify reports as proved): it proves a common P with a shrinking jump and the
+    polynomial V of msd_family, and refuses a growing jump, a rate twice the stored one, and |x|^10 for V."""
+    A1 = np.array([[-1.0, 0.5], [0.0, -2.0]])
+    A2 = np.array([[-1.5, 0.0], [0.3, -1.0]])
+    jumps = {(0, 1): 0.5 * np.eye(2), (1, 0): np.eye(2)}
+    c = dwell.common_certificate([[A1], [A2]], jumps)
+    assert c is not None
+    assert dwell.common_proof([[A1], [A2]], jumps, c.P, 1, c.a)[0]
+    ok, why = dwell.common_proof([[A1], [A2]], {(0, 1): 1.5 * np.eye(2)}, c.P, 1, c.a)
+    assert not ok and "jump" in why
+    analysis, _ = msd
+    model = analysis.model  # type: ignore[attr-defined]
+    blocks = dwell.vertex_blocks(model)
+    assert blocks is not None
+    d = analysis.certificate.dwell  # type: ignore[attr-defined]
+    for (verts, Js, _), blk in zip(blocks, d.mdt_blocks, strict=True):
+        P = np.array(blk.P[0])
+        assert dwell.common_proof(verts, Js, P, blk.degree, blk.rate)[0]
+        if blk.degree > 1:
+            ok, why = dwell.common_proof(verts, Js, P, blk.degree, 2 * blk.rate)
+            assert not ok and "decrease" in why
+            assert not dwell.common_proof(verts, Js, np.eye(P.shape[0]), blk.degree, 1e-6)[0]

@@ -766,6 +766,122 @@ def region_block(model: Any) -> VertexBlock | None:
     return (stacked, Js, (0, model.n_c + model.n_o))
 
 
+def _exponents(n: int, d: int) -> list[tuple[int, ...]]:
+    """The exponents of the degree-d monomials in n variables, in :func:`sym_basis`'s column order."""
+    out = []
+    for combo in itertools.combinations_with_replacement(range(n), d):
+        e = [0] * n
+        for i in combo:
+            e[i] += 1
+        out.append(tuple(e))
+    return out
+
+
+def _monomial_flow(A: Any, exps: Sequence[tuple[int, ...]]) -> Any:
+    """The exact matrix of d/dt m(x) along x' = Ax, m the monomials ``exps`` (rational A): d/dt x^c is
+    sum_i sum_j c_i A_ij x^(c - e_i + e_j), again of degree d."""
+    from fractions import Fraction
+
+    index = {e: k for k, e in enumerate(exps)}
+    n, m = len(A), len(exps)
+    out = [[Fraction(0)] * m for _ in range(m)]
+    for row, c in enumerate(exps):
+        for i in range(n):
+            if c[i] == 0:
+                continue
+            for j in range(n):
+                if A[i][j] != 0:
+                    e = list(c)
+                    e[i] -= 1
+                    e[j] += 1
+                    out[row][index[tuple(e)]] += c[i] * A[i][j]
+    return out
+
+
+def _monomial_jump(J: Any, exps: Sequence[tuple[int, ...]]) -> Any:
+    """The exact matrix of m(Jx) in terms of m(x): each x^c at Jx is prod_i (J_i x)^(c_i), expanded."""
+    from fractions import Fraction
+
+    index = {e: k for k, e in enumerate(exps)}
+    n = len(J)
+    out = [[Fraction(0)] * len(exps) for _ in exps]
+    for row, c in enumerate(exps):
+        poly: dict[tuple[int, ...], Fraction] = {(0,) * n: Fraction(1)}
+        for i in range(n):
+            for _ in range(c[i]):
+                nxt: dict[tuple[int, ...], Fraction] = {}
+                for e, v in poly.items():
+                    for j in range(n):
+                        if J[i][j] != 0:
+                            f = list(e)
+                            f[j] += 1
+                            nxt[tuple(f)] = nxt.get(tuple(f), Fraction(0)) + v * J[i][j]
+                poly = nxt
+        for e, v in poly.items():
+            out[row][index[e]] += v
+    return out
+
+
+#: the rate proved exactly is the stored one times this: the rate is an active constraint of the LMI (its worst
+#: vertex sits on it to rounding), so the exact test needs room below it
+COMMON_PROOF_BACKOFF = 1e-3
+
+
+def common_proof(vertices: Sequence[Sequence[ArrayLike]], jumps: Mapping[tuple[int, int], ArrayLike], P: ArrayLike,
+                 degree: int, rate: float) -> tuple[bool, str]:
+    """Prove in rational arithmetic that a common Lyapunov function of the modes exists (§D8, verify's proof).
+
+    On the raw monomials m(x) of degree ``degree`` (z = D m with D the square roots of the multinomial
+    counts, so V = z'Pz = m'(DPD)m), Q = DPD is rounded to 15 digits and made exactly symmetric; then, with the
+    vertices and jumps as the rationals their floats denote and the exact monomial flow and jump maps,
+    Q > 0, -(A_m'Q + QA_m) - a Q >= 0 at every vertex for a = rate (1 - COMMON_PROOF_BACKOFF), and Q - J_m'QJ_m >= 0
+    at every jump that is not exactly the identity, by exact LDL^T. A pass proves that V_Q(x) = m(x)'Qm(x)
+    decreases at rate a along every mode and vertex and does not grow at any switch (a proof for the rounded
+    data, as certgen.numeric.exact says); a fail only means the proof did not go through. Returns the verdict
+    and a one-line account.
+    """
+    from fractions import Fraction
+
+    from certgen.numeric import exact as X
+
+    Pm = np.asarray(P, dtype=float)
+    first = np.asarray(vertices[0][0], dtype=float)
+    n, d = first.shape[0], int(degree)
+    exps = _exponents(n, d)
+    if Pm.shape != (len(exps), len(exps)):
+        return False, f"P is {Pm.shape}, the degree-{d} monomials of {n} states are {len(exps)}"
+    if len(exps) > X.MAX_DIM:
+        return False, f"{len(exps)} monomials: above the exact test's size"
+    scale = np.sqrt([math.factorial(d) / math.prod(math.factorial(k) for k in e) for e in exps])
+    Q = X.sym_round(scale[:, None] * (0.5 * (Pm + Pm.T)) * scale[None, :])
+    if not X.pd(Q):
+        return False, "Q = DPD is not positive definite in exact arithmetic"
+    a = Fraction(rate) * (1 - Fraction(COMMON_PROOF_BACKOFF))
+    if not a > 0:
+        return False, f"rate {rate!r} is not positive"
+    for k, vs in enumerate(vertices):
+        for v, Av in enumerate(vs):
+            Am = _monomial_flow(X.frac(np.asarray(Av, dtype=float)), exps)
+            N = X.add(X.scale(Fraction(-1), X.lyapunov_form(Am, Q)), X.scale(-a, Q))
+            if not X.psd(N):
+                return False, f"the decrease at rate {float(a):.6g} is not proved at mode {k}, vertex {v}"
+    eye = np.eye(n)
+    checked = 0
+    for key, J in jumps.items():
+        Jm = np.asarray(J, dtype=float)
+        if np.array_equal(Jm, eye):
+            continue
+        Jl = _monomial_jump(X.frac(Jm), exps)
+        if not X.psd(X.add(Q, X.scale(Fraction(-1), X.mul(X.tr(Jl), X.mul(Q, Jl))))):
+            return False, f"V not growing at the jump {key} is not proved"
+        checked += 1
+    n_v = sum(len(vs) for vs in vertices)
+    on = "P itself" if d == 1 else f"Q on the {len(exps)} monomials of degree {d}"
+    return True, (f"exact LDL^T of {on}: positive definite, decreasing at rate {float(a):.6g} at all {n_v} vertex "
+                  f"matrices, " + (f"not growing at the {checked} jumps other than the identity" if checked else
+                                   "every jump the identity"))
+
+
 #: the lifts tried for a common Lyapunov function, in this order, those with at most MAX_LIFT_DIM coordinates (on
 #: two states up to degree 12 in x). Without a common V each costs one SDP (infeasible at the bisection's smallest
 #: rate). Measured on msd_family's x block over its box: no quadratic, quartic, sextic or octic V; degree 10 (lift

@@ -710,6 +710,12 @@ class _Checker:
                 a, mu = dwell.common_verify(lverts, lJs, Ps[0])
                 ok = a > 0 and mu <= 1.0
                 detail = f"rate {a:.6g} (must be > 0), jump gain {mu:.6g} (must be <= 1; identity jumps exactly 1)"
+                method: Method = "float"
+                if ok and region is None:
+                    # the float numbers above decide; the exact proof, when it goes through, upgrades them
+                    proved, how = dwell.common_proof(verts, Js, Ps[0], sb.degree, a)
+                    method = "exact" if proved else "float"
+                    detail += f"; proved: {how}" if proved else f"; the exact proof did not go through ({how})"
                 if region is not None and d.common_level is not None:
                     from certgen.bounds.regional import level_in_box
 
@@ -720,10 +726,10 @@ class _Checker:
                     ok = ok and d.common_level <= top
                     detail += f"; level {d.common_level:.12g} inside the box up to {top:.12g}"
             except (ValueError, np.linalg.LinAlgError) as exc:
-                ok, detail = False, str(exc)
+                ok, detail, method = False, str(exc), "float"
             kind = "quadratic" if sb.degree == 1 else f"degree-{2 * sb.degree} polynomial"
             self.add(f"common {kind} Lyapunov function ({label}): every switching signal", where,
-                     "passed" if ok else "failed", "float", detail)
+                     ("proved" if method == "exact" else "passed") if ok else "failed", method, detail)
 
     def gain_cap(self) -> None:
         """The ISS gain cap: gamma_p / lambda_min(M_p) recomputed from the stored matrices, within the cap of the

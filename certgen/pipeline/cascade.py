@@ -491,11 +491,13 @@ def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float 
             + ", decreasing along every mode and not growing at any switch (jumps other than the identity checked "
             "with a margin): every switching signal is GUES, so the minimum dwell time and the ADT bound are 0 for "
             "every N0 and no destabilising signal exists"
-            + ("" if not lifted else " (" + "; ".join(lifted) + ": V = z'Pz on the monomials z of degree half "
-               "that, docs/dwell_time.md §D8, so the rates are those of V, not of |z|)")
+            + ("" if not lifted else " (" + "; ".join(lifted) + ": V = z'Pz on the monomials z of half that "
+               "degree, docs/dwell_time.md §D8; a block's rate is V's, that degree times the rate of the bound on "
+               "the block's state)")
             + (" (the vertices hold for parameters varying in time too: the lifted flow is linear in the matrix)"
                if inclusion and lifted else "")
-            + "; P verified by eigenvalues in floating point, not proved"
+            + "; P verified here by eigenvalues in floating point"
+            + ("" if level is not None else " (certgen verify proves it in rational arithmetic)")
             + ("" if level is None else f"; REGIONAL: the enclosures hold on the declared box, so the claim is made "
                f"from {{z'Pz <= {level:g}}}, the largest sublevel set inside the box (it reaches "
                + ", ".join(f"|{k}| <= {v:.3g}" for k, v in (extent or {}).items())
