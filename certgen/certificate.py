@@ -317,13 +317,15 @@ class DwellBlock(_Frozen):
 
 def common_kind(degrees: Iterable[int], short: bool = False) -> str:
     """What a common Lyapunov function of the modes is (docs/dwell_time.md §D8), from its blocks' lift degrees:
-    quadratic (every degree 1), or a homogeneous polynomial of twice the largest lift's degree."""
-    top = max((int(d) for d in degrees), default=1)
-    if top == 1:
+    quadratic (every degree 1), or a homogeneous polynomial of twice a lift's degree on the blocks that needed one."""
+    ds = [int(d) for d in degrees]
+    lifted = sorted({2 * d for d in ds if d > 1})
+    if not lifted:
         return "quadratic Lyapunov function" if short else "quadratic Lyapunov function z'Pz"
-    return (f"polynomial Lyapunov function (degree up to {2 * top})" if short else
-            f"homogeneous polynomial Lyapunov function (degree up to {2 * top}, a quadratic form z'Pz on the "
-            "lifted monomials z)")
+    deg = " or ".join(map(str, lifted)) + (", quadratic on the other block" if 1 in ds or not ds else "")
+    return (f"polynomial Lyapunov function (degree {deg})" if short else
+            f"homogeneous polynomial Lyapunov function (degree {deg}; a quadratic form z'Pz on the monomials z "
+            "of half that degree)")
 
 
 class DwellBrackets(_Frozen):

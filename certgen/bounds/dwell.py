@@ -619,6 +619,7 @@ def adt_certificate(As: Sequence[ArrayLike], Js: JumpSpec = None, *, degree: int
 #: the LMI's margin on a jump that is not the identity: J'PJ <= (1 - COMMON_JUMP_MARGIN) P, so that the verified
 #: gain stays below 1 through the solver's tolerance (an identity jump keeps V = z'Pz exactly, with no margin)
 COMMON_JUMP_MARGIN = 1e-6
+RATE_BACKOFF = 1e-9  # relative, on the verified common rate
 COMMON_STEPS = 10  # bisection steps on the common rate over (0, the slowest vertex's rate]
 
 
@@ -631,7 +632,7 @@ class CommonCertificate:
     Attributes
     ----------
     a:
-        The verified rate, ``min lambda_min(-(A'P + PA), P)`` over every mode and vertex.
+        The verified rate, ``min lambda_min(-(A'P + PA), P)`` over every mode and vertex, times ``1 - RATE_BACKOFF``.
     mu:
         The verified largest ``lambda_max(J'PJ, P)`` over the jumps that are not exactly the identity (an identity
         jump gives exactly 1); 1 when every jump is the identity. Always ``<= 1``.
@@ -715,7 +716,9 @@ def common_certificate(vertices: Sequence[Sequence[ArrayLike]],
     a, mu = common_verify(mats, jm, best)
     if not (a > 0 and mu <= 1.0):
         return None
-    return CommonCertificate(a, mu, best, counter.n, int(degree))
+    # the rate is an active constraint at the worst vertex, so its float can land above the true one by a rounding
+    # hair (2.0000000000000004 for e' = -e): backed off as the other verified rates are
+    return CommonCertificate(a * (1 - RATE_BACKOFF), mu, best, counter.n, int(degree))
 
 
 VertexBlock = tuple[list[list[Mat]], dict[tuple[int, int], Mat], tuple[int, int]]

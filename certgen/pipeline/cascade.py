@@ -388,7 +388,9 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
     from certgen.bounds import dwell
 
     vblocks = dwell.vertex_blocks(model)
-    common = dwell.common_blocks(vblocks) if vblocks is not None else None
+    # the quadratic form first; the lifts (one SDP each where they fail) only where no destabilising signal
+    # already shows that none can exist, or where there is no exact monodromy to search for one (an inclusion)
+    common = dwell.common_blocks(vblocks, (1,)) if vblocks is not None else None
     if vblocks is not None and common is not None:
         return _common_brackets(vblocks, common)
     rblock = dwell.region_block(model)
@@ -405,7 +407,8 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
             return _common_brackets([rblock], [c], 1.0, _reach(c.P, coords, 1.0))
     stack, blocks = dwell.cascade_stack(model), dwell.cascade_blocks(model)
     if stack is None or blocks is None:
-        return None
+        lifted = dwell.common_blocks(vblocks) if vblocks is not None else None
+        return _common_brackets(vblocks, lifted) if vblocks is not None and lifted is not None else None
     As, Js, names = stack
 
     def witness(w: dwell.Witness | None) -> DwellWitness | None:
@@ -420,9 +423,13 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
     try:
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            mdt_res, adt_res = dwell.mdt_blocks(blocks), dwell.adt_blocks(blocks)
             how = FULL_SEARCH if full else DEFAULT_SEARCH
             mdt_w, adt_w = how.mdt(As, Js), how.adt(As, Js, max(n0, 2.0))
+            lifted = (dwell.common_blocks(vblocks) if vblocks is not None and mdt_w is None and adt_w is None
+                      else None)
+            if vblocks is not None and lifted is not None:
+                return _common_brackets(vblocks, lifted)
+            mdt_res, adt_res = dwell.mdt_blocks(blocks), dwell.adt_blocks(blocks)
             per_n0 = [how.adt(As, Js, k) for k in FULL_N0] if full else []
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError):
         return None

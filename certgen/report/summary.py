@@ -107,7 +107,8 @@ def print_summary(cert: Certificate) -> None:
     bound = "none" if cert.tau_a_bound is None else f"tau_a > {fmt_up(cert.tau_a_bound, 6)}{unit}"
     prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
     # a sampled certificate carries two rules: say which one the headline bound belongs to
-    whose = " of the event rule" if cert.sampling is not None else ""
+    whose = (" of the event rule" if cert.sampling is not None else
+             " of the V_p below" if cert.dwell is not None and cert.dwell.common and cert.tau_a_bound else "")
     con.print(f"certified ADT bound{whose}: {bound}{prop}   ({cert.theorem})")
     if cert.chi_bar is not None and cert.tau_a_bound and rounding_level(cert.chi_bar):
         con.print(f"  (rounding-level: chi_bar - 1 = {cert.chi_bar - 1:.2g}, so the modes nearly share one Lyapunov "
@@ -154,6 +155,12 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"dwell time: every switching signal (MDT = ADT = 0 for every N0; one {_kind(cert.dwell)} "
                   "for every mode of the unforced cascade, so no destabilising signal exists"
                   + (", REGIONAL: from {z'Pz <= 1} inside the box)" if cert.dwell.common_level is not None else ")"))
+        # a rate of V = z'Pz of degree 2k is 2k times the rate of the bound it gives on the block's state
+        con.print("  " + "; ".join(
+            f"states {b.states[0]}-{b.states[1] - 1}: "
+            + ("quadratic" if b.degree == 1 else f"degree {2 * b.degree} (JSON degree {b.degree}: the lift)")
+            + (f", V decreases at rate {b.rate:.4g}, the bound on the state at {b.rate / (2 * b.degree):.4g}"
+               if b.rate is not None else "") for b in cert.dwell.mdt_blocks))
     elif cert.dwell is not None:
         d = cert.dwell
         low = [f"MDT {d.mdt_lower.bound:.6g} (N0 = 1)"] if d.mdt_lower is not None else []

@@ -224,6 +224,12 @@ def _default_rule(cert: Certificate) -> str:
     return default_rule_text(d) if d is not None else ""
 
 
+#: the headline beside a common Lyapunov function of every mode (docs/dwell_time.md §D8): Corollary 1's bound
+#: belongs to the ISS Lyapunov functions V_p of the paper's construction, not to the system
+COMMON_BOUND_NOTE = ("(the bound of the ISS Lyapunov functions V_p below; the unforced cascade is stable under every "
+                     "switching signal, whatever its dwell times: see the guarantee)")
+
+
 @dataclass(frozen=True)
 class ReportView:
     """Everything one report shows, in the order the templates show it."""
@@ -238,6 +244,7 @@ class ReportView:
     tau_a_certified: bool | None
     theorem: str
     guarantee: str
+    bound_note: str  # what the headline bound is when a common Lyapunov function makes it moot, or ""
     default_rule: str  # the rule to implement in one sentence, or "" (no sampled certificate)
     flags: tuple[str, ...]
     skipped: tuple[str, ...]  # what the run did not compute, and the option that does
@@ -446,11 +453,35 @@ def _tt(key: str) -> str:
     return "\\mathtt{" + key.replace("_", "\\_") + "}"
 
 
+#: the constants a bound-searching design (min-bound) takes from its LMI instead of Prop. 2's formulas: with
+#: M_p = blkdiag(P_c, W_p) the LMI's own matrix, P_o reported as W_p and weight 1 (certgen.pipeline.modes
+#: min_bound_gains; docs/derivations.md §8); the other constants are Prop. 2's formulas on those matrices,
+#: for information
+_LMI_CONSTANTS: dict[str, tuple[str, str]] = {
+    "weight": (r"1:\ W_p = P_{o,p} \text{ is the LMI's own block of } M_p = \mathrm{blkdiag}(P_{c,p}, W_p)",
+               "the min-bound design (docs/derivations.md §8)"),
+    "a_p": (r"\min_{\text{vertices}} \lambda_{\min}\big(-(\mathcal A_p^\top M_p + M_p \mathcal A_p),\ M_p\big)"
+            r" \text{, backed off (} 10^{-6} \text{; sampled: } 10^{-2} \text{)}",
+            "the min-bound design: V_p's own rate along the unforced cascade (docs/derivations.md §8)"),
+    "gamma_p": (r"\text{the smallest } \gamma \text{ with } \dot V_p \le -a_p V_p + \gamma \lvert d\rvert^2"
+                r" \text{ at every vertex (Schur complement)}",
+                "the min-bound design (docs/derivations.md §8, \"The ISS gain cap\")"),
+}
+
+
 def _formulas(cert: Certificate, sampled: bool) -> tuple[FormulaRow, ...]:
+    from certgen.design.objectives import OBJECTIVES
+
     present = {k for m in cert.modes for k, v in m.model_dump().items() if v is not None}
+    lmi = bool(cert.modes) and all(m.objective in OBJECTIVES and OBJECTIVES[m.objective].searches_bound
+                                   for m in cert.modes)
     rows = []
     for key, sym, f_c, f_s, src in _MODE_CONSTANTS:
         if cert.modes and key not in present:
+            continue
+        if lmi and key in _LMI_CONSTANTS:
+            f, src = _LMI_CONSTANTS[key]
+            rows.append(FormulaRow(key, Math(sym), Math(f"{sym} = {f}"), src))
             continue
         rows.append(FormulaRow(key, Math(sym), Math(f"{sym} = {(f_s or f_c) if sampled else f_c}"), src))
     return tuple(rows)
@@ -834,6 +865,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
         reasons=tuple(cert.reasons), tau_a_bound=cert.tau_a_bound, tau_a=cert.tau_a, tau_a_certified=tau_ok,
         guarantee=cert.guarantee, flags=tuple(cert.flags), skipped=tuple(cert.skipped),
+        bound_note=COMMON_BOUND_NOTE if cert.dwell is not None and cert.dwell.common and cert.tau_a_bound else "",
         default_rule=_default_rule(cert),
         parameters=("ROBUST over the box " + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]"
                                                        for k, (lo, hi) in cert.parameter_box.items())
