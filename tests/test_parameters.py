@@ -358,3 +358,35 @@ def test_a_ranged_parameter_in_a_jump_map_is_refused_over_the_box_but_swept(tmp_
     sweep = run_sweep(spec, [Axis("th", (0.5, 0.9))], None, points=500)
     assert [r.outcome for r in sweep.rows] == ["certified", "certified"]
     assert sweep.rows[0].tau_a_bound != sweep.rows[1].tau_a_bound  # the jump's th is used at each point
+
+
+def test_a_box_with_multi_affine_entries_is_proved_exactly_and_a_false_rate_is_not(tmp_path: Path) -> None:
+    """msd_family's entries are affine in k and c (m fixed): the exact vertices are the spec's formulas at the
+    corners in rational arithmetic (here all exactly representable, so equal to the float vertices), and verify
+    proves the robust decrease at every vertex combination by exact LDL^T. A rate 1.5 x the stored one is refused
+    (the exact test fails and the floating-point one with it). With m ranged, -k/m is not multi-affine: that path
+    has no exact vertices and the claim stays floating point."""
+    from fractions import Fraction
+
+    fam = load_spec(FAMILY).family
+    assert fam is not None and set(fam.exact_vertices) == set(fam.vertices) == {"modes[0].A", "modes[1].A"}
+    # the corners in the order of the sorted parameter names (c, then k), as the float vertices
+    corners = [(k, c) for c in (Fraction(3, 2), Fraction(5, 2)) for k in (Fraction(3, 2), Fraction(3))]
+    for path, stiff in (("modes[0].A", 1), ("modes[1].A", 4)):
+        want = [[[0, 1], [-stiff * k, -c]] for k, c in corners]
+        assert [[list(r) for r in m] for m in fam.exact_vertices[path]] == want
+        assert [[[float(v) for v in r] for r in m] for m in fam.exact_vertices[path]] == list(fam.vertices[path])
+    cert = _cert(FAMILY)
+    path = tmp_path / "c.json"
+    path.write_text(cert.to_json())
+    res = CliRunner().invoke(app, ["verify", str(path), str(FAMILY)])
+    assert res.exit_code == 0, res.output
+    assert res.output.count("proved      [exact] mode") >= 2 * 2 and "every vertex of the box, exact" in res.output
+    data = json.loads(cert.to_json())
+    data["modes"][0]["a_p"] *= 1.5
+    path.write_text(json.dumps(data))
+    res = CliRunner().invoke(app, ["verify", str(path), str(FAMILY)])
+    assert res.exit_code == 1 and "failed" in res.output, res.output
+    ranged_m = FAMILY.read_text().replace("m: {value: 1.0, unit: kg}", "m: {value: 1.0, range: [0.9, 1.1], unit: kg}")
+    fam_m = load_spec(_write(tmp_path, "ranged_m", ranged_m)).family
+    assert fam_m is not None and not fam_m.exact_vertices and fam_m.vertices

@@ -22,7 +22,8 @@ from certgen.numeric import exact as X
 if TYPE_CHECKING:  # at run time the functions import these themselves, as before
     from certgen.bounds.cascade import ModeGains, SwitchBound
     from certgen.bounds.filters import FilterGains
-    from certgen.model.core import Model, SampledMode
+    from certgen.model.core import CascadeMode, Model, SampledMode
+    from certgen.spec.parameters import Family
 
 
 def _check(name: str, mode: str, ok: bool, dim: int) -> Check:
@@ -38,8 +39,47 @@ def _M(g: ModeGains) -> X.Q:
     return X.block([[Pc, X.zeros(nc, no)], [X.zeros(no, nc), X.scale(w, Po)]])
 
 
-def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> list[Check]:
-    """Exact checks of the cascade certificate (module docstring)."""
+def exact_box_sets(family: Family | None, model: Model, mode: CascadeMode) -> dict[str, list[X.Q]] | None:
+    """A family mode's A, B, F, G vertex sets as exact rationals, when every ranged matrix of the mode has exact
+    vertices (certgen.spec.parameters.Family.exact_vertices: entries multi-affine in the ranged parameters; an
+    unranged matrix is its own float's rational), in the order of the model's sets; None for any other mode.
+    Their hull holds the mode's matrices for every parameter value in the box, so an inequality affine in them
+    that holds at every combination holds over the box, for parameters varying in time too."""
+    if family is None or mode.samples is None:
+        return None
+    index = model.mode_names.index(mode.name)
+    out: dict[str, list[X.Q]] = {}
+    for k in "ABFG":
+        path = f"modes[{index}].{k}"
+        if path in family.vertices:
+            if path not in family.exact_vertices or len(family.exact_vertices[path]) != len(mode.vertices(k)):
+                return None
+            out[k] = [[list(r) for r in m] for m in family.exact_vertices[path]]
+        elif len(mode.vertices(k)) != 1:
+            return None
+        else:
+            out[k] = [X.frac(mode.vertices(k)[0])]
+    return out
+
+
+def box_decrease_proved(sets: dict[str, list[X.Q]], Pc: X.Q, Po: X.Q, w: Fraction, a: Fraction,
+                        gam: Fraction) -> tuple[bool, int]:
+    """The decrease form of V_p (as for one matrix) is <= 0 at every combination of the exact vertex sets, by exact
+    LDL^T; returns the verdict and the number of combinations."""
+    import itertools
+
+    combos = list(itertools.product(*(sets[k] for k in "ABFG")))
+    for A, B, F, G in combos:
+        N = exact_decrease_matrix(A, B, F, G, Pc, Po, w, a, gam)
+        if not (len(N) <= X.MAX_DIM and X.psd(X.scale(Fraction(-1), N))):
+            return False, len(combos)
+    return True, len(combos)
+
+
+def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound,
+                  family: Family | None = None) -> list[Check]:
+    """Exact checks of the cascade certificate (module docstring); ``family``: a spec over a parameter box, whose
+    exact vertices (:func:`exact_box_sets`) let the robust decrease be proved too."""
 
     nc, no, nd = model.n_c, model.n_o, model.n_d
     if nc + no + nd > X.MAX_DIM:
@@ -53,6 +93,16 @@ def prove_cascade(model: Model, gains: Sequence[ModeGains], sb: SwitchBound) -> 
         M = _M(g)
         Ms[g.name] = M
         out.append(_check("M_p = blkdiag(P_c, weight P_o) > 0", g.name, X.pd(M), nc + no))
+        sets = exact_box_sets(family, model, mode)
+        if sets is not None:
+            ok, count = box_decrease_proved(sets, Pc, Po, w, a, gam)
+            out.append(Check(name="V_p' <= -a_p V_p + gamma_p |d|^2 (every vertex of the box)", mode=g.name,
+                             method="exact", status="proved" if ok else "passed", worst_margin=None, points=0,
+                             detail=(f"LDL^T in exact rational arithmetic at all {count} vertex combinations of the "
+                                     "box (entries multi-affine in the parameters: the hull is exact)" if ok else
+                                     "the exact LDL^T test did not go through at a vertex; only the numeric check "
+                                     "stands")))
+            continue
         if mode.nonlinear:
             # the enclosure's vertices are floating-point interval results: the decrease is not proved
             out.append(Check(name="V_p' <= -a_p V_p + gamma_p |d|^2", mode=g.name, method="exact", status="passed",

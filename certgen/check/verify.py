@@ -37,7 +37,7 @@ import numpy as np
 
 from certgen.certificate import Certificate, DwellBrackets, ModeCert, SamplingMode
 from certgen.check.cascade import decrease_matrix
-from certgen.check.proofs import exact_decrease_matrix, exact_flow_matrix
+from certgen.check.proofs import box_decrease_proved, exact_box_sets, exact_decrease_matrix, exact_flow_matrix
 from certgen.errors import ExitCode, SpecError
 from certgen.model.core import CascadeMode, Model, SampledMode
 from certgen.numeric import Array
@@ -227,6 +227,18 @@ class _Checker:
         st, method, detail = _exact_psd(_neg(exact_decrease_matrix(A, B, F, G, Pc, Po, w, a, gam)))
         return self.add(name, where, st, method, detail)
 
+    def box_decrease(self, mc: ModeCert, Pc: X.Q, Po: X.Q, w: Fraction, sets: dict[str, list[X.Q]]) -> bool:
+        """The decrease inequality of V_p at every exact vertex of a family's box (certgen.check.proofs
+        box_decrease_proved): True, with one ``proved`` claim, when every vertex's LDL^T goes through; False (and no
+        claim: the floating-point check then runs) otherwise."""
+        ok, count = box_decrease_proved(sets, Pc, Po, w, _f(mc.a_p), _f(mc.gamma_p))
+        if ok:
+            self.add("V_p' <= -a_p V_p + gamma_p |d|^2 (every vertex of the box, exact)", f"mode {mc.name}",
+                     "proved", "exact", f"LDL^T in rational arithmetic at all {count} vertex combinations of the box; "
+                     "the inequality is affine in the matrices, so it holds on their hull, for parameters varying in "
+                     "time too")
+        return ok
+
     def vertex_decrease(self, name: str, where: str, mc: ModeCert, mode: CascadeMode, a: float, gam: float) -> Status:
         """The same matrix inequality at every vertex of the enclosure, in floating point."""
         Pc, Po, w = np.asarray(mc.P_c), np.asarray(mc.P_o), mc.weight
@@ -259,11 +271,22 @@ class _Checker:
                          "V_p is not positive definite")
                 continue
             Pc, Po, w = data
+            exact_sets = exact_box_sets(self.loaded.family, self.model, mode)
+            if exact_sets is not None and self.box_decrease(mc, Pc, Po, w, exact_sets):
+                self.add("every member of the parameter box lies in the hull of the vertices", where, "proved",
+                         "exact", "the vertex matrices recomputed in rational arithmetic from the spec's entries, "
+                         "each multi-affine in the ranged parameters (a multi-affine map sends the box into the hull "
+                         "of its corners' images; docs/derivations.md §11)")
+                self.add("V_o', V_c' inequalities with a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
+                         "informational constants of a mode given by an inclusion (a family's box); the bound uses "
+                         "a_p, gamma_p")
+                continue
             if mode.nonlinear:
                 self.vertex_decrease("V_p' <= -a_p V_p + gamma_p |d|^2 (every vertex of the enclosure)", where,
                                      mc, mode, mc.a_p, mc.gamma_p)
                 self.add("V_o', V_c' inequalities with a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
-                         "informational constants of a nonlinear mode; the bound uses a_p, gamma_p")
+                         "informational constants of a mode given by an inclusion (a nonlinear mode's enclosure, "
+                         "a family's box); the bound uses a_p, gamma_p")
                 if mode.samples is not None:
                     self.add("every member of the parameter box lies in the hull of the vertices", where, "passed",
                              "float", "vertices recomputed from the spec: box vertices for entries multi-affine in "

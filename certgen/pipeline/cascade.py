@@ -179,7 +179,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         progress.stage("grid checks")
         checks += cascade_checks(model, gains, sb, options.points)
     progress.stage("exact proofs")
-    proofs = prove_cascade(model, gains, sb)
+    proofs = prove_cascade(model, gains, sb, loaded.family)
     checks += proofs
     region_cert, region_checks, region_reason, tau_regional = _cascade_region(loaded, model, gains, sb)
     checks += region_checks

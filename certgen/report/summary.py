@@ -105,7 +105,9 @@ def print_summary(cert: Certificate) -> None:
         con.print(f"[bold]rule to implement (default):[/bold] {default_rule_text(cert.sampling.default_rule)}")
     unit = f" {cert.time_unit}" if cert.time_unit else ""
     bound = "none" if cert.tau_a_bound is None else f"tau_a > {fmt_up(cert.tau_a_bound, 6)}{unit}"
-    prop = "" if cert.tau_a is None else f"   proposed tau_a = {cert.tau_a:.6g}"
+    prop = "" if cert.tau_a is None else (
+        f"   proposed tau_a = {cert.tau_a:.6g} ("
+        + ("certified" if cert.tau_a_bound is not None and cert.tau_a > cert.tau_a_bound else "not certified") + ")")
     # a sampled certificate carries two rules: say which one the headline bound belongs to
     whose = (" of the event rule" if cert.sampling is not None else
              " of the V_p below" if cert.dwell is not None and cert.dwell.common and cert.tau_a_bound else "")

@@ -13,7 +13,8 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Any
 
 from certgen.errors import SpecError
@@ -175,6 +176,11 @@ class Family:
     methods: dict[str, str]
     sample_points: tuple[dict[str, float], ...]
     samples: tuple[dict[str, list[list[float]]], ...]
+    #: for the paths whose every ranged entry is multi-affine and free of pi: the vertex matrices as the exact
+    #: rationals of the expressions at the box's corners (the spec's floats taken as the rationals they denote),
+    #: in the order of ``vertices``; their hull contains the matrix for every value in the box exactly, which is
+    #: what lets ``certgen verify`` prove a robust claim in rational arithmetic
+    exact_vertices: dict[str, tuple[list[list[Fraction]], ...]] = field(default_factory=dict)
 
 
 def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | None:
@@ -212,15 +218,18 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
     fixed[symbols["pi"]] = sp.pi
     ranged = [symbols[n] for n in box]
     out_v: dict[str, tuple[list[list[float]], ...]] = {}
+    exact: dict[str, tuple[list[list[Fraction]], ...]] = {}
     methods: dict[str, str] = {}
     rng = np.random.default_rng(0)
     points = [{n: float(lo + (hi - lo) * rng.random()) for n, (lo, hi) in box.items()} for _ in range(SAMPLES)]
     exprs: dict[str, list[list[Any]]] = {}
+    raw: dict[str, list[list[Any]]] = {}
 
     def parse(path: str, rows: list[list[Any]]) -> list[list[Any]]:
-        exprs[path] = [[parse_expression(v, f"{path}[{i}][{j}]", symbols).subs(fixed)
-                        if isinstance(v, str) else sp.Float(v, 17) for j, v in enumerate(r)]
-                       for i, r in enumerate(rows)]
+        raw[path] = [[parse_expression(v, f"{path}[{i}][{j}]", symbols) if isinstance(v, str) else _rational(v)
+                      for j, v in enumerate(r)] for i, r in enumerate(rows)]
+        exprs[path] = [[e.subs(fixed) if isinstance(v, str) else sp.Float(v, 17) for e, v in zip(er, r, strict=True)]
+                       for er, r in zip(raw[path], rows, strict=True)]
         return rows
 
     map_matrices(data, parse)
@@ -268,6 +277,16 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
                 verts.append([[over[(i, j)] if (i, j) in over else float(e.subs(at).evalf(17))
                                for j, e in enumerate(r)] for i, r in enumerate(mat)])
         out_v[path] = tuple(verts)
+        if not intervals and not any(symbols["pi"] in e.free_symbols for r in raw[path] for e in r):
+            exact_fixed = {symbols[n]: _rational(v) for n, v in values.items() if n not in box}
+            try:
+                exact[path] = tuple(
+                    [[_fraction(e.xreplace({f: _rational(float(f)) for f in e.atoms(sp.Float)}).subs(exact_fixed)
+                                .subs(dict(zip(avars, map(_rational, corner), strict=True)))) for e in r]
+                     for r in raw[path]]
+                    for corner in itertools.product(*[(box[s.name][0], box[s.name][1]) for s in avars]))
+            except ValueError:
+                pass  # not exactly rational (a function of a fixed parameter, say): the float vertices only
         methods[path] = (f"the {len(verts)} matrices at the box's vertices" if not intervals else
                          f"{len(verts)} matrices: box vertices x interval end points of {len(intervals)} entries "
                          "not multi-affine in the parameters")
@@ -282,7 +301,25 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
         at = {symbols[n]: v for n, v in pt.items()}
         samples.append({path: [[float(e.subs(at).evalf(17)) for e in r] for r in mat] for path, mat in exprs.items()
                         if path in out_v})
-    return Family(box, out_v, methods, tuple(points), tuple(samples))
+    return Family(box, out_v, methods, tuple(points), tuple(samples), exact)
+
+
+def _rational(v: float) -> Any:
+    """The exact sympy rational of a float (the binary number it denotes, as everywhere in exact checks)."""
+    import sympy as sp
+
+    num, den = float(v).as_integer_ratio()
+    return sp.Rational(num, den)
+
+
+def _fraction(e: Any) -> Fraction:
+    """A sympy expression that must be a rational number, as a Fraction (raises ValueError otherwise)."""
+    import sympy as sp
+
+    q = e.xreplace({f: _rational(float(f)) for f in e.atoms(sp.Float)})  # a literal: the double it denotes
+    if not isinstance(q, sp.Rational):
+        raise ValueError(f"{e} is not a rational number")
+    return Fraction(int(q.p), int(q.q))
 
 
 def refuse_range(data: Mapping[str, Any]) -> None:
