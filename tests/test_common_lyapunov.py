@@ -353,17 +353,29 @@ def test_msd_family_polynomial_V_decreases_for_every_parameter_and_mode(msd: tup
         V = z @ P @ z
         for A in _msd(k, c):
             assert 2 * z @ P @ dz @ (A @ x) <= -0.99 * rate * V
+    # the guarantee's estimate for every switching signal, |x(t)| <= kappa e^(-lambda t) |x(0)|
+    import re
+
+    m = re.search(r"\|x\(t\)\| <= ([0-9.e+-]+) e\^\(-([0-9.e+-]+) t\) \|x\(0\)\|",
+                  analysis.certificate.guarantee)  # type: ignore[attr-defined]
+    assert m is not None
+    kappa, lam = float(m.group(1)), float(m.group(2))
     x = np.array([1.0, 0.0])
     V0 = float(_monomials(x, deg)[0] @ P @ _monomials(x, deg)[0])
-    grew = 0
+    grew, t, worst = 0, 0.0, 0.0
     for piece in range(400):
         k, c = rng.uniform(1.5, 3.0), rng.uniform(1.5, 2.5)
-        x = sla.expm(_msd(k, c)[piece % 2] * rng.uniform(0.01, 0.3)) @ x
+        dwell_t = rng.uniform(0.01, 0.3)
+        for s in np.linspace(dwell_t / 4, dwell_t, 4):  # the estimate between switches too
+            xs = sla.expm(_msd(k, c)[piece % 2] * s) @ x
+            worst = max(worst, np.linalg.norm(xs) / (kappa * np.exp(-lam * (t + s))))
+        x, t = sla.expm(_msd(k, c)[piece % 2] * dwell_t) @ x, t + dwell_t
         z = _monomials(x, deg)[0]
         V1 = float(z @ P @ z)
         grew += V1 > V0 * (1 + 1e-9)
         V0 = V1
     assert grew == 0 and V0 < 1e-6  # and it went somewhere: 400 pieces of about 0.15 s at a rate > 0
+    assert 0.05 < worst <= 1.0, worst  # |x(0)| = 1; the lower end: the estimate is not vacuous here
 
 
 def test_no_lift_gives_a_common_V_where_switching_destabilises() -> None:

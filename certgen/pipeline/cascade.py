@@ -262,7 +262,8 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                                          bool(reasons), unit)
         + ("" if f_plain is None or reasons else
            "; for these plain modes x' = A_p x every claim is GUES of x (the e and d of the cascade belong to the "
-           "decoupled stage certgen added, which never acts on x, so the disturbance term concerns only that stage)"),
+           "decoupled stage certgen added, which never acts on x, so the disturbance term concerns only that stage)"
+           + _every_signal_estimate(brackets, region_cert is not None, unit)),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
         gain_cap=gcap, time_unit=unit,
@@ -462,6 +463,25 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
         adt=max(c.T for _, c in adts) if adt_ok else None,
         adt_method="; ".join(f"states {b[2][0]}-{b[2][1] - 1}: degree {c.degree}" for b, c in adts),
         adt_blocks=adt_blocks)
+
+
+def _every_signal_estimate(brackets: DwellBrackets | None, regional: bool, unit: str | None) -> str:
+    """For plain modes with a common Lyapunov function of the x block (docs/dwell_time.md §D8): the estimate that
+    holds under every switching signal, |x(t)| <= kappa e^(-lambda t) |x(0)| with kappa = (lambda_max(P) /
+    lambda_min(P))^(1/(2k)) and lambda = rate / (2k), V = z'Pz of degree 2k (|z| = |x|^k); kappa rounded up and
+    lambda down. "" otherwise."""
+    if brackets is None or not brackets.common or regional or not brackets.mdt_blocks:
+        return ""
+    b = brackets.mdt_blocks[0]
+    if b.states[0] != 0 or b.rate is None or not b.rate > 0:
+        return ""
+    ev = np.linalg.eigvalsh(0.5 * (np.array(b.P[0]) + np.array(b.P[0]).T))
+    k2 = 2 * b.degree
+    kappa, lam = float((ev.max() / ev.min()) ** (1.0 / k2)), b.rate / k2
+    t = "" if not unit else f"time in {unit}; "
+    return (f"; under every switching signal |x(t)| <= {fmt_up(kappa, 3)} e^(-{fmt_down(lam, 3)} t) |x(0)| ({t}"
+            f"from the common {'quadratic' if b.degree == 1 else f'degree-{k2} polynomial'} V of x: "
+            "(lambda_max / lambda_min of its P)^(1/degree) and its rate / degree)")
 
 
 def _linear_in_state(model: Model) -> bool:
