@@ -177,8 +177,9 @@ def print_summary(cert: Certificate) -> None:
                   f"(every N0, unforced cascade); destabilising periodic signals found at "
                   f"{', '.join(low) if low else 'none'}")
     if cert.mode_dependent_adt:
-        con.print("mode-dependent ADT (unforced cascade, N_p(s, t) <= N0 + T_p(s, t) / tau_p, switches out of p): "
-                  + ", ".join(f"tau_{k} > {_f(v)}" for k, v in cert.mode_dependent_adt.items()))
+        box = " for every parameter value in the box, constant or varying in time" if cert.parameter_box else ""
+        con.print(f"mode-dependent ADT (unforced cascade{box}, N_p(s, t) <= N0 + T_p(s, t) / tau_p, switches out "
+                  "of p): " + ", ".join(f"tau_{k} > {_f(v)}" for k, v in cert.mode_dependent_adt.items()))
     if cert.constant_parameters is not None:
         cp = cert.constant_parameters
         con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
