@@ -454,3 +454,73 @@ def test_the_exact_proof_of_a_common_V_refuses_what_is_false(msd: tuple[object, 
             ok, why = dwell.common_proof(verts, Js, P, blk.degree, 2 * blk.rate)
             assert not ok and "decrease" in why
             assert not dwell.common_proof(verts, Js, np.eye(P.shape[0]), blk.degree, 1e-6)[0]
+
+
+_ONE_STATE = """certgen: 1
+name: {name}
+kind: cascade
+dwell: {{N0: 1}}
+{design}modes:
+  - name: left
+    A: [[-1.0]]
+    B: [[0.0]]
+    F: [[-1.0]]
+    G: [[1.0]]
+  - name: right
+    A: [[-1.0]]
+    B: [[0.0]]
+    F: [[-1.0]]
+    G: [[1.0]]
+jumps:
+  - from: left
+    to: right
+{jump}
+  - from: right
+    to: left
+{jump}
+"""
+
+
+def test_no_claim_for_every_switching_signal_where_jumps_pile_up(tmp_path: Path) -> None:
+    """A review's counterexamples (each diagonal block alone has a common V): with x+ = x + e at every switch
+    (J_xe != 0) the state after N switches in one second is e^-1 (x0 + N e0), unbounded in N, so no claim for every
+    switching signal may be made per block; with e+ = e + d (jumps that carry d) GUES of the unforced cascade holds
+    but not ISS from d (N switches add N d)."""
+    xe = tmp_path / "xe.yaml"
+    xe.write_text(_ONE_STATE.format(name="xe", design="", jump="    J_c: [[1.0, 1.0]]"))
+    cert = run_analysis(load_spec(xe), Options(points=300, compare=True)).certificate
+    assert cert.dwell is None or not cert.dwell.common
+    assert "every switching signal, whatever its dwell times" not in cert.guarantee
+    # the independent count: x after N switches in [0, 1] (e0 = 1, x0 = 0), by the spec's maps written out here
+    for N in (10, 100, 1000):
+        x, e = 0.0, 1.0
+        for _ in range(N):
+            x, e = np.exp(-1.0 / N) * x, np.exp(-1.0 / N) * e
+            x = x + e
+        assert x > 0.3 * N  # e^-1 N, up to the first dwell
+    jd = tmp_path / "jd.yaml"
+    jd.write_text(_ONE_STATE.format(name="jd", design="design: {epsilon: 0.1}\n",
+                                    jump="    J_o: [[1.0]]\n    J_d: [[1.0]]"))
+    cert = run_analysis(load_spec(jd), Options(points=300, compare=True)).certificate
+    assert cert.dwell is not None and cert.dwell.common
+    assert "hence ISS from d" not in cert.guarantee.split("; and ")[0] and cert.tau_a_bound_n0 is None
+
+
+def test_verify_checks_the_stored_common_rate_and_proves_only_exact_vertices(msd: tuple[object, Path],
+                                                                             tmp_path: Path) -> None:
+    """The stored rate is what the guarantee's estimate uses: 100 x it must fail verify. A nonlinear mode's
+    enclosure is floating-point data, so its common V is passed, not proved, even when the LDL^T goes through."""
+    _, path = msd
+    data = json.loads(path.read_text())
+    for key in ("mdt_blocks", "adt_blocks"):
+        data["dwell"][key][0]["rate"] *= 100
+    bad = tmp_path / "rate.json"
+    bad.write_text(json.dumps(data))
+    assert run_verify(bad, SPECS / "msd_family.yaml")[0] == 1
+    an = run_analysis(load_spec(SPECS / "cascade_nonlinear.yaml"), Options(points=300, compare=True))
+    p = tmp_path / "nl.json"
+    p.write_text(an.certificate.model_dump_json(by_alias=True))
+    code, text, _ = run_verify(p, SPECS / "cascade_nonlinear.yaml")
+    assert code == 0
+    lines = [ln for ln in text.splitlines() if "dwell: common" in ln]
+    assert lines and all(ln.startswith("passed") and "not proved" in ln for ln in lines)

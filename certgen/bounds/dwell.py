@@ -745,13 +745,17 @@ def regional_inclusion(model: Any) -> bool:
 def vertex_blocks(model: Any) -> list[VertexBlock] | None:
     """The diagonal blocks of the unforced cascade with every mode's vertex matrices (one per linear mode; the
     products of the A, B, F vertex sets of an inclusion: a nonlinear mode's enclosure, a parameter box), split as
-    :func:`cascade_blocks` splits; None for one mode or a :func:`regional_inclusion` (then :func:`region_block`)."""
+    :func:`cascade_blocks` splits but only when every jump is block diagonal (for a claim under every switching
+    signal); None for one mode or a :func:`regional_inclusion` (then :func:`region_block`)."""
     if len(model.modes) < 2 or regional_inclusion(model):
         return None
     nc, no = model.n_c, model.n_o
     stacked, Js = _stacked_vertices(model)
     n = nc + no
-    if nc == n or any(np.any(J[nc:, :nc]) for J in Js.values()):
+    # under every switching signal the split needs block-diagonal jumps: a jump that feeds e into x (J_xe != 0)
+    # adds J_xe e at each of arbitrarily many switches (x+ = x + e grows without bound as switches pile up in a
+    # second, as a review showed), which §D6's count of switches per window bounds only for a dwell-time class
+    if nc == n or any(np.any(J[nc:, :nc]) or np.any(J[:nc, nc:]) for J in Js.values()):
         return [(stacked, Js, (0, n))]
     xs = [[np.asarray(A, dtype=float) for A in m.vertices("A")] for m in model.modes]
     es = [[np.asarray(F, dtype=float) for F in m.vertices("F")] for m in model.modes]

@@ -731,14 +731,23 @@ class _Checker:
                 if float(np.linalg.eigvalsh(0.5 * (Ps[0] + Ps[0].T)).min()) <= 0:
                     raise ValueError("P is not positive definite")
                 a, mu = dwell.common_verify(lverts, lJs, Ps[0])
-                ok = a > 0 and mu <= 1.0
-                detail = f"rate {a:.6g} (must be > 0), jump gain {mu:.6g} (must be <= 1; identity jumps exactly 1)"
+                # the stored rate and gain are what the guarantee's estimate and the summary state: they must be
+                # no better than the spec's own vertices give
+                stored_ok = (sb.rate is not None and 0 < sb.rate <= a and sb.jump_gain is not None
+                             and mu <= sb.jump_gain <= 1.0)
+                ok = a > 0 and mu <= 1.0 and stored_ok
+                detail = (f"rate {a:.6g} (must be > 0 and >= the stored {sb.rate!r}), jump gain {mu:.6g} (must be "
+                          f"<= the stored {sb.jump_gain!r} <= 1; identity jumps exactly 1)")
                 method: Method = "float"
-                if ok and region is None:
-                    # the float numbers above decide; the exact proof, when it goes through, upgrades them
-                    proved, how = dwell.common_proof(verts, Js, Ps[0], sb.degree, a)
+                exact_data = self._exact_vertices()
+                if ok and region is None and exact_data:
+                    # the float numbers above decide; the exact proof, at the stored rate, upgrades them
+                    proved, how = dwell.common_proof(verts, Js, Ps[0], sb.degree, float(sb.rate or 0.0))
                     method = "exact" if proved else "float"
                     detail += f"; proved: {how}" if proved else f"; the exact proof did not go through ({how})"
+                elif ok and region is None:
+                    detail += ("; not proved: the vertices are a floating-point enclosure (a nonlinear mode's, or a "
+                               "family entry that is not multi-affine), not exact data")
                 if region is not None and d.common_level is not None:
                     from certgen.bounds.regional import level_in_box
 
@@ -753,6 +762,20 @@ class _Checker:
             kind = "quadratic" if sb.degree == 1 else f"degree-{2 * sb.degree} polynomial"
             self.add(f"common {kind} Lyapunov function ({label}): every switching signal", where,
                      ("proved" if method == "exact" else "passed") if ok else "failed", method, detail)
+
+    def _exact_vertices(self) -> bool:
+        """Every mode's vertex matrices are exact data: a linear mode's own matrices, or a family mode whose float
+        vertices are exactly its rational vertices (certgen.check.proofs.exact_box_sets); not a nonlinear mode's
+        enclosure (floating-point interval arithmetic)."""
+        for mode in self.model.modes:
+            if mode.exprs is not None:
+                return False
+            if not mode.nonlinear:
+                continue
+            sets = exact_box_sets(self.loaded.family, self.model, mode)
+            if sets is None or any(sets[k] != [X.frac(m) for m in mode.vertices(k)] for k in "ABFG"):
+                return False
+        return True
 
     def gain_cap(self) -> None:
         """The ISS gain cap: gamma_p / lambda_min(M_p) recomputed from the stored matrices, within the cap of the

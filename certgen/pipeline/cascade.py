@@ -247,8 +247,10 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if options.compare:
         progress.stage("dwell-time brackets (MDT, ADT, destabilising signals)")
     brackets = dwell_brackets(model, float(spec.dwell.N0), options.full) if options.compare else None
+    # ISS from d under every switching signal needs jumps that do not carry d: x+ = Jx + Ed at arbitrarily many
+    # switches piles up E d (a review's reproducer), so a common V then gives GUES of the unforced cascade only
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
-                                    _linear_in_state(model), _coords(model))
+                                    _linear_in_state(model) and not model.jumps_carry_d, _coords(model))
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,
@@ -477,7 +479,10 @@ def _every_signal_estimate(brackets: DwellBrackets | None, regional: bool, unit:
         return ""
     ev = np.linalg.eigvalsh(0.5 * (np.array(b.P[0]) + np.array(b.P[0]).T))
     k2 = 2 * b.degree
-    kappa, lam = float((ev.max() / ev.min()) ** (1.0 / k2)), b.rate / k2
+    from certgen.bounds.dwell import COMMON_PROOF_BACKOFF
+
+    # the rate verify proves (the stored one less COMMON_PROOF_BACKOFF), so that the stated estimate is the proved one
+    kappa, lam = float((ev.max() / ev.min()) ** (1.0 / k2)), b.rate * (1 - COMMON_PROOF_BACKOFF) / k2
     t = "" if not unit else f"time in {unit}; "
     return (f"; under every switching signal |x(t)| <= {fmt_up(kappa, 3)} e^(-{fmt_down(lam, 3)} t) |x(0)| ({t}"
             f"from the common {'quadratic' if b.degree == 1 else f'degree-{k2} polynomial'} V of x: "
@@ -543,8 +548,8 @@ def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, region
     With N0 = 1 an ADT signal has every dwell >= tau_a, so a certified minimum dwell time below the N0-uniform
     bound is the spec's ADT certificate (returned as the first value). A lifted ADT bound below Corollary 1's
     covers every N0 for the unforced cascade and is stated as such. A common quadratic Lyapunov function
-    (``brackets.common``) is stated as what it is: every switching signal (``linear``: the modes are matrices, so
-    GUES gives ISS from d; an inclusion's claim stops at the unforced cascade)."""
+    (``brackets.common``) is stated as what it is: every switching signal (``linear``: the modes are linear in the
+    state and no jump carries d, so GUES gives ISS from d; otherwise the claim stops at the unforced cascade)."""
     if brackets is None or failed or sb.tau_a_bound is None:
         return None, ""
     if brackets.common and brackets.common_level is not None and sb.tau_a_bound > 0:
@@ -563,10 +568,10 @@ def _n0_claim(brackets: DwellBrackets | None, sb: SwitchBound, n0: float, region
         kind = common_kind((b.degree for b in brackets.mdt_blocks), short=True)
         return (0.0 if n0 == 1 and linear else None), (
             "every switching signal, whatever its dwell times and for every N0, makes the unforced cascade globally "
-            "uniformly exponentially stable" + (", hence ISS from d (linear modes" if linear else " (the modes' "
-                                                "inclusions, d = 0") + f"; one {kind} for every "
-            "mode, docs/dwell_time.md §D8; the ISS Lyapunov functions V_p below need the bound of the next "
-            "clause); and ")
+            "uniformly exponentially stable"
+            + (", hence ISS from d (linear modes" if linear else " (d = 0: a nonlinear mode's enclosure, or jumps "
+               "that carry d") + f"; one {kind} for every mode, docs/dwell_time.md §D8; the ISS Lyapunov "
+            "functions V_p below need the bound of the next clause); and ")
     clause, T1 = "", None
     if n0 == 1 and brackets.mdt is not None and brackets.mdt < sb.tau_a_bound:
         T1 = brackets.mdt

@@ -116,7 +116,9 @@ def substitute(data: Mapping[str, Any], values: Mapping[str, float]) -> dict[str
 
         if not memo:
             memo["symbols"] = make_symbols([*values, "pi"])
-            memo["subs"] = {memo["symbols"][n]: sp.Float(v, 17) for n, v in values.items()}
+            # exact rationals, evaluated to 17 digits at the end: a 17-digit Float here would let a cancellation
+            # below that precision change the function (a review's reproducer: 1e20 + 1 - m with m = 1e20)
+            memo["subs"] = {memo["symbols"][n]: _rational(v) for n, v in values.items()}
             memo["subs"][memo["symbols"]["pi"]] = sp.pi
         symbols, subs = memo["symbols"], memo["subs"]
         expr = parse_expression(text, path, symbols)
@@ -214,7 +216,9 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
         # certgen sweep loads it to analyse its points
         return None
     symbols = make_symbols([*values, "pi"])
-    fixed = {symbols[n]: sp.Float(v, 17) for n, v in values.items() if n not in box}
+    # exact rationals for the fixed parameters and the corners, evaluated to 17 digits at the end (as substitute):
+    # the multi-affine test, the enclosures and both vertex sets then describe one function
+    fixed = {symbols[n]: _rational(v) for n, v in values.items() if n not in box}
     fixed[symbols["pi"]] = sp.pi
     ranged = [symbols[n] for n in box]
     out_v: dict[str, tuple[list[list[float]], ...]] = {}
@@ -271,17 +275,16 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
                             "parameters in this matrix")
         verts = []
         for corner in itertools.product(*[(box[s.name][0], box[s.name][1]) for s in avars]):
-            at = dict(zip(avars, corner, strict=True))
+            at = dict(zip(avars, map(_rational, corner), strict=True))
             for ends in itertools.product(*[(iv.lo, iv.hi) for _, _, iv in intervals]):
                 over = {(i, j): v for (i, j, _), v in zip(intervals, ends, strict=True)}
                 verts.append([[over[(i, j)] if (i, j) in over else float(e.subs(at).evalf(17))
                                for j, e in enumerate(r)] for i, r in enumerate(mat)])
         out_v[path] = tuple(verts)
         if not intervals and not any(symbols["pi"] in e.free_symbols for r in raw[path] for e in r):
-            exact_fixed = {symbols[n]: _rational(v) for n, v in values.items() if n not in box}
             try:
                 exact[path] = tuple(
-                    [[_fraction(e.xreplace({f: _rational(float(f)) for f in e.atoms(sp.Float)}).subs(exact_fixed)
+                    [[_fraction(e.xreplace({f: _rational(float(f)) for f in e.atoms(sp.Float)}).subs(fixed)
                                 .subs(dict(zip(avars, map(_rational, corner), strict=True)))) for e in r]
                      for r in raw[path]]
                     for corner in itertools.product(*[(box[s.name][0], box[s.name][1]) for s in avars]))
@@ -298,7 +301,7 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
             raise SpecError(f"modes[{i}]", f"{combos} vertex combinations (A, B, F, G) (at most {MAX_COMBINATIONS})")
     samples = []
     for pt in points:
-        at = {symbols[n]: v for n, v in pt.items()}
+        at = {symbols[n]: _rational(v) for n, v in pt.items()}
         samples.append({path: [[float(e.subs(at).evalf(17)) for e in r] for r in mat] for path, mat in exprs.items()
                         if path in out_v})
     return Family(box, out_v, methods, tuple(points), tuple(samples), exact)
