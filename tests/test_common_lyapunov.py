@@ -524,3 +524,33 @@ def test_verify_checks_the_stored_common_rate_and_proves_only_exact_vertices(msd
     assert code == 0
     lines = [ln for ln in text.splitlines() if "dwell: common" in ln]
     assert lines and all(ln.startswith("passed") and "not proved" in ln for ln in lines)
+
+
+def test_the_coupled_cascade_estimate_holds_under_fast_random_switching(three_mode: tuple[object, Path]) -> None:
+    """cascade_three_mode (B != 0): the guarantee's |(x, e)(t)| <= K e^(-l t) |(x, e)(0)| for every switching signal,
+    checked along 30 runs of random switching every 0.005-0.5 s from random unit states, by exact matrix
+    exponentials of the stacked modes [[A, B], [0, F]] (jumps: the identity, as the spec declares none); the
+    estimate must hold at every sample and not be vacuous (some run reaches a tenth of it)."""
+    import re
+
+    analysis, _ = three_mode
+    cert = analysis.certificate  # type: ignore[attr-defined]
+    m = re.search(r"\|\(x, e\)\(t\)\| <= ([0-9.e+-]+) e\^\(-([0-9.e+-]+) t\) \|\(x, e\)\(0\)\|", cert.guarantee)
+    assert m is not None, cert.guarantee
+    K, lam = float(m.group(1)), float(m.group(2))
+    model = analysis.model  # type: ignore[attr-defined]
+    nc = model.n_c
+    stacks = [np.block([[md.A, md.B], [np.zeros((md.F.shape[0], nc)), md.F]]) for md in model.modes]
+    rng = np.random.default_rng(2)
+    worst = 0.0
+    for _ in range(30):
+        z = rng.normal(size=stacks[0].shape[0])
+        z /= np.linalg.norm(z)
+        t, mode = 0.0, 0
+        for _ in range(60):
+            dwell_t = rng.uniform(0.005, 0.5)
+            for s in (0.5 * dwell_t, dwell_t):
+                worst = max(worst, float(np.linalg.norm(sla.expm(stacks[mode] * s) @ z)) / (K * np.exp(-lam * (t + s))))
+            z, t = sla.expm(stacks[mode] * dwell_t) @ z, t + dwell_t
+            mode = int(rng.integers(len(stacks)))
+    assert 0.1 < worst <= 1.0, worst

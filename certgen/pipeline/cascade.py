@@ -265,7 +265,9 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         + ("" if f_plain is None or reasons else
            "; for these plain modes x' = A_p x every claim is GUES of x (the e and d of the cascade belong to the "
            "decoupled stage certgen added, which never acts on x, so the disturbance term concerns only that stage)"
-           + _every_signal_estimate(brackets, region_cert is not None, unit)),
+           + _every_signal_estimate(brackets, region_cert is not None, unit))
+        + ("" if f_plain is not None or reasons or region_cert is not None or not _linear_in_state(model) else
+           _coupled_estimate(model, brackets, unit)),
         objective=objective, bounds=bounds, tau_a_periodic_lower=lower, regional=region_cert is not None,
         region=region_cert, dwell=brackets, tau_a_bound_n0=n0_bound,
         gain_cap=gcap, time_unit=unit,
@@ -487,6 +489,39 @@ def _every_signal_estimate(brackets: DwellBrackets | None, regional: bool, unit:
     return (f"; under every switching signal |x(t)| <= {fmt_up(kappa, 3)} e^(-{fmt_down(lam, 3)} t) |x(0)| ({t}"
             f"from the common {'quadratic' if b.degree == 1 else f'degree-{k2} polynomial'} V of x: "
             "(lambda_max / lambda_min of its P)^(1/degree) and its rate / degree)")
+
+
+def _coupled_estimate(model: Model, brackets: DwellBrackets | None, unit: str | None) -> str:
+    """The estimate of the unforced triangular cascade (d = 0) under every switching signal, from quadratic common
+    V_x = x'P_x x and V_e = e'P_e e (docs/dwell_time.md §D8, "An estimate for every signal"): |e(t)| <= k_e
+    e^(-l_e t) |e(0)|, and along x' = Ax + Be, d/dt sqrt(V_x) <= -l_x sqrt(V_x) + b |e| with b the largest
+    ||P_x^(1/2) B|| over the modes' vertices, so that |z(t)| <= K e^(-l t) |z(0)| with l = min(l_x, l_e) and
+    K = k_x + k_e + b k_e / (sqrt(lambda_min(P_x)) |l_x - l_e|) (the convolution of two exponentials); where the
+    rates are within 10 % of each other, l/2 and t e^(-l t) <= 2 e^(-l t / 2) / (e l) instead. Rates at the proved
+    rate (the stored one less COMMON_PROOF_BACKOFF), K rounded up, l down; "" unless both blocks are quadratic."""
+    import scipy.linalg as sla
+
+    from certgen.bounds.dwell import COMMON_PROOF_BACKOFF
+
+    if brackets is None or not brackets.common or len(brackets.mdt_blocks) != 2:
+        return ""
+    bx, be = brackets.mdt_blocks
+    if bx.degree != 1 or be.degree != 1 or bx.rate is None or be.rate is None or bx.states != [0, model.n_c]:
+        return ""
+    Px, Pe = (0.5 * (np.array(b.P[0]) + np.array(b.P[0]).T) for b in (bx, be))
+    evx, eve = np.linalg.eigvalsh(Px), np.linalg.eigvalsh(Pe)
+    kx, ke = float(np.sqrt(evx.max() / evx.min())), float(np.sqrt(eve.max() / eve.min()))
+    lx, le = bx.rate * (1 - COMMON_PROOF_BACKOFF) / 2, be.rate * (1 - COMMON_PROOF_BACKOFF) / 2
+    root = np.real(sla.sqrtm(Px))
+    bgain = max(float(np.linalg.norm(root @ B, 2)) for m in model.modes for B in m.vertices("B"))
+    lam = min(lx, le)
+    if abs(lx - le) >= 0.1 * lam:
+        K, rate = kx + ke + bgain * ke / (float(np.sqrt(evx.min())) * abs(lx - le)), lam
+    else:
+        K, rate = kx + ke + 2 * bgain * ke / (float(np.sqrt(evx.min())) * math.e * lam), lam / 2
+    t = "" if not unit else f"time in {unit}; "
+    return (f"; and, for d = 0, under every switching signal |(x, e)(t)| <= {fmt_up(K, 3)} e^(-{fmt_down(rate, 3)} t) "
+            f"|(x, e)(0)| ({t}from the common quadratic V of each block and the coupling B, docs/dwell_time.md §D8)")
 
 
 def _linear_in_state(model: Model) -> bool:
