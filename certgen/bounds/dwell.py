@@ -896,17 +896,23 @@ def common_proof(vertices: Sequence[Sequence[ArrayLike]], jumps: Mapping[tuple[i
 COMMON_LIFTS = (1, 2, 3, 4, 5, 6)
 
 
-def common_blocks(blocks: Sequence[VertexBlock], lifts: Sequence[int] = COMMON_LIFTS) -> list[CommonCertificate] | None:
+def common_blocks(blocks: Sequence[VertexBlock], lifts: Sequence[int] = COMMON_LIFTS,
+                  tried: dict[tuple[int, int], CommonCertificate | None] | None = None
+                  ) -> list[CommonCertificate] | None:
     """:func:`common_certificate` per diagonal block, or None unless every block has one (§D6, §D8: the
     triangular cascade is GUES under arbitrary switching when both diagonal blocks are). Each block takes the
     first of ``lifts`` (within :data:`MAX_LIFT_DIM` coordinates) that gives one; the blocks after a block without
-    any are not tried."""
+    any are not tried. ``tried``: the results by (block index, lift) of earlier calls on the same blocks, read
+    and filled, so that a call with more lifts does not solve the first call's SDPs again."""
+    memo: dict[tuple[int, int], CommonCertificate | None] = {} if tried is None else tried
     out = []
-    for verts, Js, _ in blocks:
+    for i, (verts, Js, _) in enumerate(blocks):
         n = np.asarray(verts[0][0]).shape[0]
         c = None
         for d in lift_degrees(n, MAX_LIFT_DIM, lifts):
-            c = common_certificate(verts, Js, d)
+            if (i, d) not in memo:
+                memo[(i, d)] = common_certificate(verts, Js, d)
+            c = memo[(i, d)]
             if c is not None:
                 break
         if c is None:

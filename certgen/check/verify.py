@@ -278,15 +278,13 @@ class _Checker:
                          "each multi-affine in the ranged parameters (a multi-affine map sends the box into the hull "
                          "of its corners' images; docs/derivations.md §11)")
                 self.add("V_o', V_c' inequalities with a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
-                         "informational constants of a mode given by an inclusion (a family's box); the bound uses "
-                         "a_p, gamma_p")
+                         _INCLUSION_CONSTANTS)
                 continue
             if mode.nonlinear:
                 self.vertex_decrease("V_p' <= -a_p V_p + gamma_p |d|^2 (every vertex of the enclosure)", where,
                                      mc, mode, mc.a_p, mc.gamma_p)
                 self.add("V_o', V_c' inequalities with a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
-                         "informational constants of a mode given by an inclusion (a nonlinear mode's enclosure, "
-                         "a family's box); the bound uses a_p, gamma_p")
+                         _INCLUSION_CONSTANTS)
                 if mode.samples is not None:
                     self.add("every member of the parameter box lies in the hull of the vertices", where, "passed",
                              "float", "vertices recomputed from the spec: box vertices for entries multi-affine in "
@@ -714,6 +712,7 @@ class _Checker:
                      f"mdt {d.mdt!r}, adt {d.adt!r}, the ADT blocks "
                      f"{'equal' if d.adt_blocks == d.mdt_blocks else 'differ from'} the MDT blocks")
             return
+        exact_data = self._exact_vertices()
         for (verts, Js, (lo, hi)), sb in zip(vblocks, d.mdt_blocks, strict=True):
             label = f"states {lo}-{hi - 1}"
             try:
@@ -739,7 +738,6 @@ class _Checker:
                 detail = (f"rate {a:.6g} (must be > 0 and >= the stored {sb.rate!r}), jump gain {mu:.6g} (must be "
                           f"<= the stored {sb.jump_gain!r} <= 1; identity jumps exactly 1)")
                 method: Method = "float"
-                exact_data = self._exact_vertices()
                 if ok and region is None and exact_data:
                     # the float numbers above decide; the exact proof, at the stored rate, upgrades them
                     proved, how = dwell.common_proof(verts, Js, Ps[0], sb.degree, float(sb.rate or 0.0))
@@ -1063,6 +1061,11 @@ class _Checker:
                       f"{len(s.rules)} fixed-rate rules (a certified one would be the default)")
         self.add("default rule is the rule it names, with its period, bound and guaranteed minima", "default rule",
                  "proved" if ok else "failed", "exact", detail)
+
+
+#: why verify leaves a_o, gamma_o, a_c, gamma_c unchecked where a mode is an inclusion
+_INCLUSION_CONSTANTS = ("informational constants of a mode given by an inclusion (a nonlinear mode's enclosure, a "
+                        "family's box); the bound uses a_p, gamma_p")
 
 
 def _witness_check(stack: tuple[Any, Any, list[str]], w: Any) -> tuple[bool, str]:

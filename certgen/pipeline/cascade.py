@@ -395,7 +395,8 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
     vblocks = dwell.vertex_blocks(model)
     # the quadratic form first; the lifts (one SDP each where they fail) only where no destabilising signal
     # already shows that none can exist, or where there is no exact monodromy to search for one (an inclusion)
-    common = dwell.common_blocks(vblocks, (1,)) if vblocks is not None else None
+    tried: dict[tuple[int, int], Any] = {}
+    common = dwell.common_blocks(vblocks, (1,), tried) if vblocks is not None else None
     if vblocks is not None and common is not None:
         return _common_brackets(vblocks, common)
     rblock = dwell.region_block(model)
@@ -412,7 +413,7 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
             return _common_brackets([rblock], [c], 1.0, _reach(c.P, coords, 1.0))
     stack, blocks = dwell.cascade_stack(model), dwell.cascade_blocks(model)
     if stack is None or blocks is None:
-        lifted = dwell.common_blocks(vblocks) if vblocks is not None else None
+        lifted = dwell.common_blocks(vblocks, tried=tried) if vblocks is not None else None
         return _common_brackets(vblocks, lifted) if vblocks is not None and lifted is not None else None
     As, Js, names = stack
 
@@ -430,8 +431,8 @@ def compute_dwell_brackets(model: Model, n0: float, full: bool = False) -> Dwell
             warnings.simplefilter("ignore", RuntimeWarning)
             how = FULL_SEARCH if full else DEFAULT_SEARCH
             mdt_w, adt_w = how.mdt(As, Js), how.adt(As, Js, max(n0, 2.0))
-            lifted = (dwell.common_blocks(vblocks) if vblocks is not None and mdt_w is None and adt_w is None
-                      else None)
+            lifted = (dwell.common_blocks(vblocks, tried=tried) if vblocks is not None and mdt_w is None
+                      and adt_w is None else None)
             if vblocks is not None and lifted is not None:
                 return _common_brackets(vblocks, lifted)
             mdt_res, adt_res = dwell.mdt_blocks(blocks), dwell.adt_blocks(blocks)
@@ -479,16 +480,22 @@ def _every_signal_estimate(brackets: DwellBrackets | None, regional: bool, unit:
     b = brackets.mdt_blocks[0]
     if b.states[0] != 0 or b.rate is None or not b.rate > 0:
         return ""
-    ev = np.linalg.eigvalsh(0.5 * (np.array(b.P[0]) + np.array(b.P[0]).T))
-    k2 = 2 * b.degree
-    from certgen.bounds.dwell import COMMON_PROOF_BACKOFF
-
-    # the rate verify proves (the stored one less COMMON_PROOF_BACKOFF), so that the stated estimate is the proved one
-    kappa, lam = float((ev.max() / ev.min()) ** (1.0 / k2)), b.rate * (1 - COMMON_PROOF_BACKOFF) / k2
+    kappa, lam, _ = _block_decay(b, b.rate)
     t = "" if not unit else f"time in {unit}; "
     return (f"; under every switching signal |x(t)| <= {fmt_up(kappa, 3)} e^(-{fmt_down(lam, 3)} t) |x(0)| ({t}"
-            f"from the common {'quadratic' if b.degree == 1 else f'degree-{k2} polynomial'} V of x: "
+            f"from the common {'quadratic' if b.degree == 1 else f'degree-{2 * b.degree} polynomial'} V of x: "
             "(lambda_max / lambda_min of its P)^(1/degree) and its rate / degree)")
+
+
+def _block_decay(b: DwellBlock, rate: float) -> tuple[float, float, float]:
+    """A common V = z'Pz of degree 2k (|z| = |state|^k) decaying at ``rate``: (kappa, lambda, lambda_min(P)) with
+    |state(t)| <= kappa e^(-lambda t) |state(0)|, kappa = (lambda_max / lambda_min)^(1/(2k)) and lambda the rate
+    verify proves (``rate`` less COMMON_PROOF_BACKOFF) over 2k, so that a stated estimate is the proved one."""
+    from certgen.bounds.dwell import COMMON_PROOF_BACKOFF
+
+    ev = np.linalg.eigvalsh(0.5 * (np.array(b.P[0]) + np.array(b.P[0]).T))
+    k2 = 2 * b.degree
+    return float((ev.max() / ev.min()) ** (1.0 / k2)), rate * (1 - COMMON_PROOF_BACKOFF) / k2, float(ev.min())
 
 
 def _coupled_estimate(model: Model, brackets: DwellBrackets | None, unit: str | None) -> str:
@@ -501,24 +508,19 @@ def _coupled_estimate(model: Model, brackets: DwellBrackets | None, unit: str | 
     rate (the stored one less COMMON_PROOF_BACKOFF), K rounded up, l down; "" unless both blocks are quadratic."""
     import scipy.linalg as sla
 
-    from certgen.bounds.dwell import COMMON_PROOF_BACKOFF
-
     if brackets is None or not brackets.common or len(brackets.mdt_blocks) != 2:
         return ""
     bx, be = brackets.mdt_blocks
     if bx.degree != 1 or be.degree != 1 or bx.rate is None or be.rate is None or bx.states != [0, model.n_c]:
         return ""
-    Px, Pe = (0.5 * (np.array(b.P[0]) + np.array(b.P[0]).T) for b in (bx, be))
-    evx, eve = np.linalg.eigvalsh(Px), np.linalg.eigvalsh(Pe)
-    kx, ke = float(np.sqrt(evx.max() / evx.min())), float(np.sqrt(eve.max() / eve.min()))
-    lx, le = bx.rate * (1 - COMMON_PROOF_BACKOFF) / 2, be.rate * (1 - COMMON_PROOF_BACKOFF) / 2
-    root = np.real(sla.sqrtm(Px))
+    (kx, lx, px_min), (ke, le, _) = _block_decay(bx, bx.rate), _block_decay(be, be.rate)
+    root = np.real(sla.sqrtm(0.5 * (np.array(bx.P[0]) + np.array(bx.P[0]).T)))
     bgain = max(float(np.linalg.norm(root @ B, 2)) for m in model.modes for B in m.vertices("B"))
     lam = min(lx, le)
     if abs(lx - le) >= 0.1 * lam:
-        K, rate = kx + ke + bgain * ke / (float(np.sqrt(evx.min())) * abs(lx - le)), lam
+        K, rate = kx + ke + bgain * ke / (math.sqrt(px_min) * abs(lx - le)), lam
     else:
-        K, rate = kx + ke + 2 * bgain * ke / (float(np.sqrt(evx.min())) * math.e * lam), lam / 2
+        K, rate = kx + ke + 2 * bgain * ke / (math.sqrt(px_min) * math.e * lam), lam / 2
     t = "" if not unit else f"time in {unit}; "
     return (f"; and, for d = 0, under every switching signal |(x, e)(t)| <= {fmt_up(K, 3)} e^(-{fmt_down(rate, 3)} t) "
             f"|(x, e)(0)| ({t}from the common quadratic V of each block and the coupling B, docs/dwell_time.md §D8)")
@@ -544,7 +546,7 @@ def _reach(P: Any, coords: Sequence[str], level: float) -> dict[str, float]:
 
 def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float | None = None,
                      extent: dict[str, float] | None = None) -> DwellBrackets:
-    """The bracket of a cascade with one quadratic Lyapunov function per diagonal block (docs/dwell_time.md §D8):
+    """The bracket of a cascade with one Lyapunov function (quadratic or lifted) per diagonal block (§D8):
     MDT = ADT = 0 for every N0, closed from below by 0, so no destabilising signal is searched. ``level``: a spec
     with a region, where the claim holds from the sublevel set {z'Pz <= level} inside the box."""
     rows = [DwellBlock(states=list(b[2]), degree=c.degree, bound=0.0, P=[c.P.tolist()] * len(b[0]), rate=c.a,
