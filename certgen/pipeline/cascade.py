@@ -566,7 +566,8 @@ def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float 
             + (" (the vertices hold for parameters varying in time too: the lifted flow is linear in the matrix)"
                if inclusion and lifted else "")
             + "; P verified here by eigenvalues in floating point"
-            + ("" if level is not None else " (certgen verify proves it in rational arithmetic)")
+            + ("" if level is not None else " (certgen verify proves it in rational arithmetic where the vertices "
+               "are exact data: not a nonlinear mode's enclosure)")
             + ("" if level is None else f"; REGIONAL: the enclosures hold on the declared box, so the claim is made "
                f"from {{z'Pz <= {level:g}}}, the largest sublevel set inside the box (it reaches "
                + ", ".join(f"|{k}| <= {v:.3g}" for k, v in (extent or {}).items())
