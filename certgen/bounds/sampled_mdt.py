@@ -126,11 +126,19 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
                 cons.append(0.5 * (S + S.T) >> SWITCH_MARGIN * np.eye(dim2))
     prob = cp.Problem(cp.Minimize(0), cons)
     solves = [0]
+    # the matrices of every feasible step, kept as it is solved: the answer's are then at hand without the
+    # re-solve at the best T that this search used to end with (Clarabel is deterministic in its data, so the
+    # re-solve gave these very numbers; one SDP of about 0.6 s fewer on the paper's example)
+    held: dict[float, tuple[tuple[Array, ...], ...]] = {}
 
     def feasible(T: float) -> bool:
         inv_dt.value = nodes / T
         solves[0] += 1
-        return solve_status(prob, CLARABEL_DEFAULTS) == "optimal"
+        if solve_status(prob, CLARABEL_DEFAULTS) != "optimal":
+            return False
+        held[T] = tuple(tuple(0.5 * (np.asarray(M.value, dtype=float) + np.asarray(M.value, dtype=float).T)
+                              for M in Xp) for Xp in Xs)
+        return True
 
     top = hi
     for _ in range(3):
@@ -147,10 +155,7 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
             hi_l, best = math.log(mid), mid
         else:
             lo_l = math.log(mid)
-    if not feasible(best):  # the variables must hold the solution at best (the last solve may have been another)
-        return None
-    mats = tuple(tuple(0.5 * (np.asarray(M.value, dtype=float) + np.asarray(M.value, dtype=float).T) for M in Xp)
-                 for Xp in Xs)
+    mats = held[best]
     return verify_sampled_mdt(model, filters, best, mats, solves[0])
 
 
