@@ -327,3 +327,52 @@ def test_periodic_samplers_brackets_destabilise_the_raw_loop_with_the_clock_rest
             rho = _raw_monodromy(model, per.h, w, restart=True)
             assert rho > 1 + 1e-9 and rho == pytest.approx(w.rho, rel=1e-8)
             assert w.bound < per.tau_a_bound
+
+
+class _Threshold:
+    """A RuleLmi whose step is feasible iff a <= t (a monotone oracle); the solution is the rate itself."""
+
+    def __init__(self, t: float) -> None:
+        self.t, self.solves, self.failed = t, 0, 0
+
+    def solve(self, a: float, mu: float) -> float | None:
+        self.solves += 1
+        return a if a <= self.t else None
+
+
+def _per_mode_ceiling(o: _Threshold, steps: int) -> float:
+    """The per-mode search of certify_petc before the joint one (written out here): doubling from 0.5 up to 1e3,
+    then ``steps`` halvings; the largest feasible rate found."""
+    lo, hi = 0.0, 0.5
+    while hi < 1e3:
+        if o.solve(hi, 1.0) is None:
+            break
+        lo, hi = hi, 2 * hi
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if o.solve(mid, 1.0) is None:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_joint_ceiling_is_the_minimum_of_the_per_mode_ceilings(seed: int) -> None:
+    """On monotone oracles the joint rate-ceiling search returns exactly min_p of the per-mode searches' answers
+    (compared with ==: the same grid point), in no more solves than the per-mode searches together."""
+    import random
+
+    from certgen.bounds.petc import _joint_ceiling
+
+    rng = random.Random(seed)
+    n = rng.randint(2, 4)
+    # thresholds from below the first grid step to past the doubling's end (1e3), equal ones included
+    ts = [rng.choice([0.01, 0.3, 0.5, 0.7, 1.0, 2.5, 7.0, 600.0, 5e3, rng.uniform(0, 20)]) for _ in range(n)]
+    steps = rng.randint(0, 5)
+    singles = [_Threshold(t) for t in ts]
+    per_mode = [_per_mode_ceiling(o, steps) for o in singles]
+    joint = [_Threshold(t) for t in ts]
+    got = _joint_ceiling(joint, steps)
+    assert got == min(per_mode)
+    assert sum(o.solves for o in joint) <= sum(o.solves for o in singles)

@@ -228,16 +228,6 @@ def _sym(M: Any) -> Any:
     return 0.5 * (M + M.T)
 
 
-def _frozen(M: Any) -> Array:
-    out = np.array(M, dtype=float)
-    out.setflags(write=False)
-    return out
-
-
-#: X_p(s_i) per mode and node, and the multipliers per mode
-_Solution = tuple[tuple[tuple[Array, ...], ...], tuple[Array, ...]]
-
-
 class _Lmi:
     """The feasibility SDP of docs/petc.md §2 for one structure (modes, nodes, switch conditions, periodic or not),
     compiled once: the period enters through ``1 / delta`` (delta = h / nodes), the thresholds through ``sigma^2``
@@ -296,7 +286,6 @@ class _Lmi:
         self.prob = cp.Problem(cp.Minimize(0), cons)
         self.solves = 0
         self.failed = 0
-        self._memo: dict[tuple[float, ...], tuple[_Solution | None, bool]] = {}
 
     def at(self, rule: PetcRule) -> _Lmi:
         """Set the rule's period and thresholds (``rule.periodic`` must match the compiled structure); the solve
@@ -310,30 +299,20 @@ class _Lmi:
         self.solves = self.failed = 0
         return self
 
-    def solve(self, a: float, mu: float) -> _Solution | None:
-        """Solve at ``(a, mu)``; the matrices and multipliers on status ``optimal`` only.
-
-        Memoised on every parameter value (period, thresholds, a, mu): Clarabel is deterministic in its data, so
-        a repeated step gets the very numbers a new solve would, and a rule search can replay the steps that
-        :func:`prefetch_ceiling` solved ahead of it (the arrays are read-only, since they are shared)."""
-        key = (float(self.inv_delta.value), *(float(v.value) for v in self.s2o),
-               *(float(v.value) for v in self.s2c), float(a), float(mu))
+    def solve(self, a: float, mu: float) -> tuple[tuple[tuple[Array, ...], ...], tuple[Array, ...]] | None:
+        """Solve at ``(a, mu)``; the matrices and multipliers on status ``optimal`` only."""
+        self.a.value = a
+        self.mu.value = mu
         self.solves += 1
-        if key not in self._memo:
-            self.a.value = a
-            self.mu.value = mu
-            status = solve_status(self.prob, CLARABEL_DEFAULTS)
-            if status != "optimal":
-                self._memo[key] = (None, status == "failed")
-            else:
-                Xs = tuple(tuple(_frozen(_sym(X.value)) for X in row) for row in self.X)
-                # a periodic rule has no multipliers in its problem (their values stay unset): zeros
-                taus = tuple(_frozen(np.zeros((4, 2)) if self.periodic or t.value is None
-                                     else np.maximum(np.asarray(t.value, dtype=float), 0.0)) for t in self.tau)
-                self._memo[key] = ((Xs, taus), False)
-        got, failed = self._memo[key]
-        self.failed += failed
-        return got
+        status = solve_status(self.prob, CLARABEL_DEFAULTS)
+        if status != "optimal":
+            self.failed += status == "failed"
+            return None
+        Xs = tuple(tuple(np.asarray(_sym(X.value), dtype=float) for X in row) for row in self.X)
+        # a periodic rule has no multipliers in its problem (their values stay unset): zeros
+        taus = tuple(np.zeros((4, 2)) if self.periodic or t.value is None
+                     else np.maximum(np.asarray(t.value, dtype=float), 0.0) for t in self.tau)
+        return Xs, taus
 
 
 class PetcLmis:
@@ -452,35 +431,11 @@ class Search:
 class RuleLmi(Protocol):
     """A feasibility SDP of a clock-dependent certificate with the rate ``a`` and switch gain ``mu`` as parameters."""
 
-    @property
-    def solves(self) -> int:
-        """Solves asked of it (memo hits included)."""
-
-    @property
-    def failed(self) -> int:
-        """Solves that ended in a solver failure (not a certificate of infeasibility)."""
+    solves: int
+    failed: int
 
     def solve(self, a: float, mu: float) -> Any:
         """The solution (matrices, multipliers) on status ``optimal``, else None."""
-
-
-def _single_ceiling(lm: RuleLmi, first: Any, rate_steps: int) -> Any:
-    """The solution at one mode's rate ceiling (doubling from 0.5, then ``rate_steps`` bisection steps; ``first``
-    is its solution at a = 0)."""
-    lo, hi, best = 0.0, 0.5, first
-    while hi < 1e3:
-        s = lm.solve(hi, 1.0)
-        if s is None:
-            break
-        lo, best, hi = hi, s, 2 * hi
-    for _ in range(rate_steps):
-        mid = 0.5 * (lo + hi)
-        s = lm.solve(mid, 1.0)
-        if s is None:
-            hi = mid
-        else:
-            lo, best = mid, s
-    return best
 
 
 def _joint_ceiling(lms: Sequence[RuleLmi], rate_steps: int) -> float:
@@ -527,55 +482,6 @@ def _joint_ceiling(lms: Sequence[RuleLmi], rate_steps: int) -> float:
     return lo
 
 
-class _Stopped(Exception):
-    """:func:`prefetch_ceiling` was asked to stop."""
-
-
-class _Guarded:
-    """A :class:`RuleLmi` that raises :class:`_Stopped` before a solve once ``stop()`` is true."""
-
-    def __init__(self, lm: RuleLmi, stop: Callable[[], bool]) -> None:
-        self.lm, self.stop = lm, stop
-
-    @property
-    def solves(self) -> int:
-        return self.lm.solves
-
-    @property
-    def failed(self) -> int:
-        return self.lm.failed
-
-    def solve(self, a: float, mu: float) -> Any:
-        if self.stop():
-            raise _Stopped
-        return self.lm.solve(a, mu)
-
-
-def prefetch_ceiling(lmis: PetcLmis, rule: PetcRule, stop: Callable[[], bool], rate_steps: int = 3) -> bool:
-    """Solve step 1 of :func:`search` for ``rule`` on ``lmis`` (every mode at a = 0, then the joint rate
-    ceiling), the part of a rule search that does not depend on its target bound, so that a search of the same
-    rule on the same ``lmis`` replays these steps from the memo of :meth:`_Lmi.solve` (the same steps in the same
-    order, hence the same numbers). Stops before the next solve once ``stop()`` is true; returns whether it
-    finished."""
-    try:
-        lms: list[RuleLmi] = []
-        firsts: list[Any] = []
-        for p in range(len(lmis.modes)):
-            sub = PetcRule(rule.h, (rule.sigma_o[p],), (rule.sigma_c[p],))
-            lm = _Guarded(lmis.get([p], False, sub), stop)
-            firsts.append(lm.solve(0.0, 1.0))
-            if firsts[-1] is None:
-                return True
-            lms.append(lm)
-        if len(lms) > 1:
-            _joint_ceiling(lms, rate_steps)
-        else:
-            _single_ceiling(lms[0], firsts[0], rate_steps)
-    except _Stopped:
-        return False
-    return True
-
-
 def search(n_modes: int, make_lmi: Callable[[list[int], bool], RuleLmi], check: Callable[[Any], Verified],
            first_reason: Callable[[int], str], *, rate_steps: int = 3, fractions: Sequence[float] = (0.4, 0.7),
            ln_mu_tol: float = 0.1, tau_a_max: float | None = None) -> Search:
@@ -612,8 +518,20 @@ def search(n_modes: int, make_lmi: Callable[[list[int], bool], RuleLmi], check: 
             return Search(False, None, None, first_reason(p), sum(x.solves for x in lms),
                           sum(x.failed for x in lms))
     if n_modes == 1:
-        lm = lms[0]
-        best = _single_ceiling(lm, firsts[0], rate_steps)
+        lm, best = lms[0], firsts[0]
+        lo, hi = 0.0, 0.5
+        while hi < 1e3:
+            s = lm.solve(hi, 1.0)
+            if s is None:
+                break
+            lo, best, hi = hi, s, 2 * hi
+        for _ in range(rate_steps):
+            mid = 0.5 * (lo + hi)
+            s = lm.solve(mid, 1.0)
+            if s is None:
+                hi = mid
+            else:
+                lo, best = mid, s
         sol1 = ((best[0][0],), (best[1][0],))
         v1 = check(sol1)
         ok1 = math.isfinite(v1.bound)

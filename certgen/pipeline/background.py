@@ -39,21 +39,19 @@ class Background:
     here when there is no child or the child died (memory, a signal).
     """
 
-    def __init__(self, fn: Callable[[Any], Any], arg: Any, parallel: bool, worker: Worker | None = None) -> None:
+    def __init__(self, fn: Callable[[Any], Any], arg: Any, parallel: bool) -> None:
         from concurrent.futures import Future, ProcessPoolExecutor
 
+        self._pool: ProcessPoolExecutor | None = None
         self._future: Future[Any] | None = None
-        # a process started ahead (its imports and warm-up ran beside the caller) is this task's now
-        self._pool: ProcessPoolExecutor | None = worker.take() if worker is not None else None
-        try:
-            if self._pool is None and parallel_allowed(parallel):
-                import multiprocessing
+        if parallel_allowed(parallel):
+            import multiprocessing
 
+            try:
                 self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
-            if self._pool is not None:
                 self._future = self._pool.submit(fn, arg)
-        except (OSError, RuntimeError):
-            self._future = None
+            except (OSError, RuntimeError):
+                self._future = None
 
     def result(self, local: Callable[[], Any]) -> Any:
         """The child's answer, or ``local()`` when there is none."""
@@ -74,56 +72,3 @@ class Background:
             self._future = None
             self._pool.shutdown(wait=wait, cancel_futures=True)
             self._pool = None
-
-
-#: the stop event of this process when it is a :class:`Worker`'s (set by its initializer)
-_STOP: Any = None
-
-
-def _install_stop(event: Any) -> None:
-    global _STOP
-    _STOP = event
-
-
-def stop_requested() -> bool:
-    """In a :class:`Worker`'s process: whether the caller has asked its warm-up task to stop (it wants the task
-    proper to start). False elsewhere."""
-    return _STOP is not None and bool(_STOP.is_set())
-
-
-class Worker:
-    """One spawned process started ahead of its task, running a warm-up first: its imports and the warm-up (which
-    may fill this process's memos, never change an answer) use a core the caller leaves idle. The task proper is
-    handed over with ``Background(..., worker=w)``, which first sets the stop event that the warm-up polls
-    (:func:`stop_requested`), so that the task waits at most one warm-up step. Nothing starts unless
-    :func:`parallel_allowed`."""
-
-    def __init__(self, warm: Callable[[Any], Any], arg: Any, parallel: bool) -> None:
-        from concurrent.futures import ProcessPoolExecutor
-
-        self._pool: ProcessPoolExecutor | None = None
-        self._stop: Any = None
-        if parallel_allowed(parallel):
-            import multiprocessing
-
-            ctx = multiprocessing.get_context("spawn")
-            try:
-                self._stop = ctx.Event()
-                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_install_stop,
-                                                 initargs=(self._stop,))
-                self._pool.submit(warm, arg)
-            except (OSError, RuntimeError):
-                self._pool = None
-
-    def take(self) -> Any:
-        """The process's pool, its warm-up told to stop; None when there is none (or it was taken)."""
-        pool, self._pool = self._pool, None
-        if self._stop is not None:
-            self._stop.set()
-        return pool
-
-    def cancel(self) -> None:
-        """Release the process when no task comes."""
-        pool = self.take()
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,9 +33,6 @@ from certgen.model.core import Model
 from certgen.pipeline.options import RuleRequest
 from certgen.simulate.fixed_rate import Scenario
 from certgen.spec.schema import BOUND_FACTOR
-
-if TYPE_CHECKING:
-    from certgen.pipeline.background import Worker
 
 #: a recommended rule may cost at most this factor on the event rule's certified bound
 RULE_FACTOR = BOUND_FACTOR  # one policy for both kinds of rule (certgen.spec.schema.BOUND_FACTOR)
@@ -101,7 +97,15 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
     modes = petc_modes(model, regional=True)
     if isinstance(modes, str):
         return [], f"no fixed-rate rule: {modes}"
-    ceiling = _search_ceiling(model, h_star)
+    lin = [m for m, sm in zip(modes, model.sampled, strict=True) if sm.linear is not None]
+    ceiling = h_star
+    if ceiling is None and lin:
+        from certgen.bounds import periodic_sampling as ps
+
+        hs = [ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0] for sm in model.sampled if sm.linear is not None]
+        ceiling = min(hs)
+    if ceiling is None:
+        ceiling = 1.0
     if not ceiling > 0:
         return [], "no fixed-rate rule: a mode's loop is unstable for every sampling period (h* = 0)"
     if len(modes) == 1:
@@ -126,32 +130,6 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
         rules = [bracket(modes, rules[0].model_copy(update={"communication": communication(model, rules[0])}), n0)]
     _MEMO[key] = out = (rules, note)
     return out
-
-
-def _search_ceiling(model: Model, h_star: float | None) -> float:
-    """The longest period a rule search tries is a fraction of this: ``h_star`` (the smallest h*_p of the linear
-    modes), computed by monodromy when None, or 1 s when every mode is nonlinear."""
-    if h_star is not None:
-        return h_star
-    if any(sm.linear is not None for sm in model.sampled):
-        from certgen.bounds import periodic_sampling as ps
-
-        return min(ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0] for sm in model.sampled if sm.linear is not None)
-    return 1.0
-
-
-#: the compiled rule SDPs of the last loop searched in this process (one entry: a search's problems are large)
-_SHARED: list[tuple[tuple[object, ...], PetcLmis]] = []
-
-
-def _shared_lmis(modes: list[PetcMode]) -> PetcLmis:
-    """This loop's compiled rule SDPs, kept for the next search of the same numbers in this process: the search
-    after :func:`_prefetch_task` in a worker replays the solves memoised on them
-    (:meth:`certgen.bounds.petc._Lmi.solve`)."""
-    key = _key(modes, NODES)
-    if not (_SHARED and _SHARED[0][0] == key):
-        _SHARED[:] = [(key, PetcLmis(modes, NODES))]
-    return _SHARED[0][1]
 
 
 def default_rule(s: Sampling, event_bound: float | None, event_regional: bool) -> DefaultRule:
@@ -230,8 +208,7 @@ def _search(modes: list[PetcMode], ceiling: float, target: float, why: str,
     """The first (largest) period tried that certifies within ``target``; ``accept`` may complete the rule (its
     regional claim) or refuse it with a reason, and the search then goes on with the next period."""
     tried: list[str] = []
-    lmis = _shared_lmis(modes)  # one compile per SDP structure for every period tried
-    modes = list(lmis.modes)  # the same numbers; certify_petc wants the objects the SDPs were compiled from
+    lmis = PetcLmis(modes, NODES)  # one compile per SDP structure for every period tried
     for f in H_FRACTIONS:
         h = f * ceiling
         rule = PetcRule(h, (0.0,) * len(modes), (0.0,) * len(modes))
@@ -343,58 +320,15 @@ def _search_task(args: tuple[object, float | None, float | None, float, float]) 
     return recommended_rule(model, event_bound, tau_a, _ceiling(hstar_per_mode(model)), n0, factor)
 
 
-def _prefetch_task(spec: object) -> int:
-    """The part of the rule search that does not wait for its target bound, run ahead of it in the worker that
-    will run the search (:class:`certgen.pipeline.background.Worker`): each period's rate ceiling
-    (:func:`certgen.bounds.petc.prefetch_ceiling`), longest period first as the search tries them, until the
-    search itself is handed over. The solves are memoised on this process's compiled SDPs, which the search
-    then uses, so it replays them; its answer does not depend on how far this got. Returns the number of periods
-    prepared."""
-    from certgen.bounds.periodic_sampling import hstar_per_mode
-    from certgen.bounds.petc import prefetch_ceiling
-    from certgen.model.core import build_model
-    from certgen.pipeline.background import stop_requested
-
-    model = build_model(spec)  # type: ignore[arg-type]
-    modes = petc_modes(model, regional=True)
-    if isinstance(modes, str) or not modes:
-        return 0
-    ceiling = _search_ceiling(model, _ceiling(hstar_per_mode(model)))
-    if not ceiling > 0:
-        return 0
-    lmis = _shared_lmis(modes)
-    done = 0
-    for f in H_FRACTIONS:
-        rule = PetcRule(f * ceiling, (0.0,) * len(modes), (0.0,) * len(modes))
-        try:
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                if not prefetch_ceiling(lmis, rule, stop_requested):
-                    break
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError, NumericalError):
-            pass  # the search meets the same error and reports it
-        done += 1
-    return done
-
-
-def start_rule_worker(spec: object, parallel: bool) -> Worker:
-    """A worker for the recommended rule's search, started now with :func:`_prefetch_task` (pass it to
-    :func:`start_recommended_rule`; :meth:`~certgen.pipeline.background.Worker.cancel` it when no search
-    comes)."""
-    from certgen.pipeline.background import Worker
-
-    return Worker(_prefetch_task, spec, parallel)
-
-
 class PendingRule:
     """The recommended rule, being searched (:func:`start_recommended_rule`); :meth:`result` waits for it."""
 
     def __init__(self, model: Model, args: tuple[object, float | None, float | None, float, float],
-                 parallel: bool, worker: Worker | None = None) -> None:
+                 parallel: bool) -> None:
         from certgen.pipeline.background import Background
 
         self._model, self._args = model, args
-        self._task = Background(_search_task, args, parallel, worker)
+        self._task = Background(_search_task, args, parallel)
 
     def result(self, h_star_modes: dict[str, float | None]) -> tuple[list[FixedRateRule], str]:
         """The rules and the note, the same as the in-process search gives (the search is deterministic).
@@ -410,8 +344,7 @@ class PendingRule:
 
 
 def start_recommended_rule(spec: object, model: Model, event_bound: float | None, tau_a: float | None,
-                           n0: float, parallel: bool = False, factor: float = RULE_FACTOR,
-                           worker: Worker | None = None) -> PendingRule:
+                           n0: float, parallel: bool = False, factor: float = RULE_FACTOR) -> PendingRule:
     """Start the search of :func:`recommended_rule` for ``spec`` (its Model is ``model``): with ``parallel`` in a
     spawned process when :envvar:`CERTGEN_PARALLEL` allows and the machine has two cores or more, else at
     :meth:`PendingRule.result`.
@@ -419,4 +352,4 @@ def start_recommended_rule(spec: object, model: Model, event_bound: float | None
     The spawned process rebuilds the Model from the spec (a fork could inherit a lock held by a solver or BLAS
     thread); both paths run the same deterministic search, so the certificate's bytes do not depend on it.
     """
-    return PendingRule(model, (spec, event_bound, tau_a, n0, factor), parallel, worker)
+    return PendingRule(model, (spec, event_bound, tau_a, n0, factor), parallel)

@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -62,9 +61,6 @@ from certgen.pipeline.rules import communication_of
 from certgen.report.rule import INTER_EVENT, event_rule_text
 from certgen.spec.load import LoadedSpec
 from certgen.spec.schema import BOUND_FACTOR
-
-if TYPE_CHECKING:
-    from certgen.pipeline.background import Worker
 
 # --- checks ---------------------------------------------------------------------------------------
 
@@ -266,23 +262,7 @@ def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: floa
 
 
 def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certificate:
-    """Theorem 2 for linear sampled-output-feedback modes (see the module docstring).
-
-    When the recommended rule will be searched in a spawned process, that process starts here, so that its
-    imports and the part of the search that needs no target bound run while this one designs the event rule
-    (:func:`certgen.pipeline.rules.start_rule_worker`); the certificate is the same either way."""
-    from certgen.pipeline.rules import start_rule_worker
-
-    worker = (start_rule_worker(loaded.spec, options.parallel)
-              if options.rule is None and options.rules and options.compare else None)
-    try:
-        return _analyze_sampled(loaded, model, options, worker)
-    finally:
-        if worker is not None:
-            worker.cancel()
-
-
-def _analyze_sampled(loaded: LoadedSpec, model: Model, options: Options, worker: Worker | None) -> Certificate:
+    """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
     from certgen.pipeline.modes import design_modes, failed_check_reasons, mode_cert, solver_info
     from certgen.report.symbolic import build_symbolic
 
@@ -345,7 +325,7 @@ def _analyze_sampled(loaded: LoadedSpec, model: Model, options: Options, worker:
                 # threshold search and the comparisons (in a spawned process on two cores or more; docs/petc.md §4)
                 pending_ref = lmi_design[1].tau_bound
                 pending = start_recommended_rule(loaded.spec, model, pending_ref, tau_a, float(spec.dwell.N0),
-                                                 options.parallel, factor, worker)
+                                                 options.parallel, factor)
             if one_mode:
                 # no switch, so no bound to trade: the decay rate is what the thresholds cost
                 rate_target = lmi_design[1].rate / factor if factor > 1 else None
@@ -447,7 +427,7 @@ def _analyze_sampled(loaded: LoadedSpec, model: Model, options: Options, worker:
             if pending is not None:
                 pending.cancel()
             pending = start_recommended_rule(loaded.spec, model, reference, tau_a, float(spec.dwell.N0),
-                                             options.parallel, factor, worker)
+                                             options.parallel, factor)
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     sampling = Sampling(
