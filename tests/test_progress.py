@@ -39,3 +39,15 @@ def test_cli_prints_no_progress_when_not_on_a_terminal() -> None:
     res = CliRunner().invoke(app, ["analyze", str(SPECS / "dwell_pair_2.yaml"), "--no-compare", "--points", "500"])
     assert res.exit_code == 0, res.output
     assert "Lyapunov design" not in res.output and "grid checks" not in res.output
+
+
+def test_the_fork_server_preloads_modules_that_exist() -> None:
+    """The fork server ignores a preload that fails to import, which would only make every child import the stack
+    again (slower, never wrong); so each name must import here."""
+    import importlib
+
+    from certgen.pipeline.background import PRELOAD, mp_context
+
+    for name in PRELOAD:
+        importlib.import_module(name)
+    assert mp_context().get_start_method() == "forkserver"

@@ -401,7 +401,8 @@ def test_emitted_python_and_c_agree_with_the_rule(analysed: Certificate, tmp_pat
 
 
 def test_parallel_rule_search_gives_the_same_certificate_bytes(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The default analysis searches the recommended rule in a spawned process beside the comparisons; the
+    """The default analysis searches the recommended rule in a child process (forked from the fork server) beside
+    the comparisons; the
     certificate's JSON is byte for byte that of the in-process search (CERTGEN_PARALLEL=0), and the search did run
     in the child (the parent's memo of rule searches did not grow)."""
     import os

@@ -126,9 +126,10 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
                 cons.append(0.5 * (S + S.T) >> SWITCH_MARGIN * np.eye(dim2))
     prob = cp.Problem(cp.Minimize(0), cons)
     solves = [0]
-    # the matrices of every feasible step, kept as it is solved: the answer's are then at hand without the
-    # re-solve at the best T that this search used to end with (Clarabel is deterministic in its data, so the
-    # re-solve gave these very numbers; one SDP of about 0.6 s fewer on the paper's example)
+    # the matrices of every feasible step, kept as it is solved: the answer's are those of the step that found it,
+    # with no re-solve at the best T, which this search used to end with (one SDP of about 0.6 s fewer on the
+    # paper's example, the same bytes there; cvxpy may update Clarabel in place, so a re-solve is not always the
+    # same numbers); verify_sampled_mdt re-checks them either way
     held: dict[float, tuple[tuple[Array, ...], ...]] = {}
 
     def feasible(T: float) -> bool:

@@ -139,8 +139,10 @@ class _Feasibility:
         return solve_optimal(self.prob, values)
 
     def hold(self, a: float, chi: float) -> None:
-        """Solve at a pair the search found feasible, with the solution loaded into the variables (Clarabel is
-        deterministic in its data, so this is the solution of that search step)."""
+        """Solve at a pair the search found feasible, with the solution loaded into the variables. The search's
+        steps read the status only, each with a new Clarabel solver (no solver cache), and this is the problem's
+        first solve with values, so it is a new solver on that step's data: that step's solution (cvxpy updates a
+        cached solver in place on later full solves, whose numbers may then depend on what it solved before)."""
         if not self.feasible(a, chi, values=True):
             raise NumericalError(f"min-bound: the re-solve at a = {a:.6g}, chi = {chi:.6g} is not optimal")
 

@@ -209,8 +209,9 @@ class _Feasibility:
         return solve_optimal(self.prob, values)
 
     def hold(self, r: float, chi: float) -> None:
-        """Solve where the search found a feasible step, with the solution loaded into the variables (Clarabel is
-        deterministic in its data, so this is that step's solution)."""
+        """Solve where the search found a feasible step, with the solution loaded into the variables (a new
+        Clarabel solver on that step's data, as :meth:`certgen.design.min_bound._Feasibility.hold` explains: that
+        step's solution)."""
         if not self.feasible(r, chi, values=True):
             raise NumericalError(f"min-bound (sampled): the re-solve at r = {r:.6g}, chi = {chi:.6g} is not optimal")
 

@@ -31,12 +31,42 @@ def cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-class Background:
-    """``fn(arg)`` in one spawned process when :func:`parallel_allowed`, else at :meth:`result` in this process.
+#: what a background task needs, imported once by the fork server, so that every child starts with it
+PRELOAD = ("certgen.pipeline.sampled", "certgen.pipeline.rules", "certgen.bounds.sampled_mdt",
+           "certgen.simulate.engine", "cvxpy", "casadi", "sympy", "scipy.linalg")
 
-    Spawn, not fork: a solver or BLAS thread of the parent may hold a lock a forked child would inherit. ``fn``
-    must be deterministic, so that the answer does not depend on where it ran; :meth:`result` runs ``local()``
-    here when there is no child or the child died (memory, a signal).
+
+def mp_context() -> Any:
+    """The forkserver start method with :data:`PRELOAD`: each child is forked from a server process that imported
+    the stack once and has run nothing else (no solver or BLAS work, so no lock a fork could inherit held), where a
+    spawned child would import it again (about 1.5 s of CPU each, measured on the paper's example)."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(PRELOAD))
+    return ctx
+
+
+def prestart(parallel: bool) -> None:
+    """Start the fork server now, when background processes may run, so that its imports overlap the caller's
+    first stage instead of delaying the first child."""
+    if parallel_allowed(parallel):
+        try:
+            mp_context()
+            from multiprocessing import forkserver
+
+            forkserver.ensure_running()
+        except (OSError, RuntimeError, ValueError):
+            pass  # the first child starts it, or fails and its task runs here
+
+
+class Background:
+    """``fn(arg)`` in one child process when :func:`parallel_allowed`, else at :meth:`result` in this process.
+
+    Forked from a fork server (:func:`_context`), not from this process: a solver or BLAS thread of this process
+    may hold a lock a forked child would inherit. ``fn`` must be deterministic, so that the answer does not
+    depend on where it ran; :meth:`result` runs ``local()`` here when there is no child or the child died
+    (memory, a signal).
     """
 
     def __init__(self, fn: Callable[[Any], Any], arg: Any, parallel: bool) -> None:
@@ -45,10 +75,8 @@ class Background:
         self._pool: ProcessPoolExecutor | None = None
         self._future: Future[Any] | None = None
         if parallel_allowed(parallel):
-            import multiprocessing
-
             try:
-                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp_context())
                 self._future = self._pool.submit(fn, arg)
             except (OSError, RuntimeError):
                 self._future = None

@@ -144,15 +144,14 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
     doc = analysis.loaded.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
     name = cert.spec.name
     tasks = [(doc, name, float(f)) for f in factors if f != own]
-    from certgen.pipeline.background import cores, parallel_allowed
+    from certgen.pipeline.background import cores, mp_context, parallel_allowed
 
     if parallel_allowed(parallel) and len(tasks) > 1:
-        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        # spawn, as certgen.pipeline.background: this process has run the solvers, whose locks a fork would copy
-        with ProcessPoolExecutor(max_workers=min(cores(), len(tasks)),
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+        # forked from the fork server, as certgen.pipeline.background: this process has run the solvers, whose
+        # locks a fork of it would copy
+        with ProcessPoolExecutor(max_workers=min(cores(), len(tasks)), mp_context=mp_context()) as pool:
             done = list(pool.map(_point, tasks))
     else:
         done = [_point(t) for t in tasks]

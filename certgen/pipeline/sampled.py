@@ -263,6 +263,10 @@ def _verify_design(model: Model, gains: list[ModeGains], t2: Theorem2, lam: floa
 
 def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certificate:
     """Theorem 2 for linear sampled-output-feedback modes (see the module docstring)."""
+    if options.compare:
+        from certgen.pipeline.background import prestart
+
+        prestart(options.parallel)  # its children search the fixed-rate rule and run the event rule's scenario
     from certgen.pipeline.modes import design_modes, failed_check_reasons, mode_cert, solver_info
     from certgen.report.symbolic import build_symbolic
 
