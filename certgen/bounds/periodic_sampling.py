@@ -41,7 +41,13 @@ import numpy.typing as npt
 import scipy.linalg as sla
 
 from certgen.certificate import HSTAR_SCAN_LIMIT
-from certgen.design.min_bound import CLARABEL_DEFAULTS, solve_status
+from certgen.design.min_bound import (
+    CLARABEL_DEFAULTS,
+    BisectionGrid,
+    first_feasible_index,
+    predict_index,
+    solve_status,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -608,6 +614,7 @@ def certify_periodic(modes: Sequence[Mode | dict[str, Any]], h: float, *, n_lmi:
         return max(0.0, math.log(mu_v)) / a_v, a_v, mu_v, mu_g, rhos
 
     cands: list[tuple[float, list[FloatArray]]] = []  # (solver-side key, X's)
+    ln_mus: dict[float, float] = {}  # the smallest feasible ln(mu) per rate fraction searched
 
     def solve_at(f: float) -> float:
         """Smallest feasible ln(mu) at rate f*a_max (bisection); returns ln(mu)/a (inf if none)."""
@@ -628,16 +635,33 @@ def certify_periodic(modes: Sequence[Mode | dict[str, Any]], h: float, *, n_lmi:
             Xs_hi = lmi.feasible(rho2, math.exp(hi), c)
         if Xs_hi is None:
             return float("inf")
-        lo = -1.0
-        while hi - lo > ln_mu_tol:
-            mid = 0.5 * (lo + hi)
-            Xs = lmi.feasible(rho2, math.exp(mid), c)
-            if Xs is None:
-                lo = mid
-            else:
-                hi, Xs_hi = mid, Xs
-        key = max(hi, 0.0) / a
-        cands.append((key, Xs_hi))
+        # the bisection on ln(mu) over (-1, hi] to ln_mu_tol, as the smallest feasible index of its grid (index 0,
+        # -1, is never solved; the top is the feasible hi), searched from the answer interpolated at the rates
+        # already done: the same grid point as the plain bisection when feasibility is monotone in mu (a larger
+        # mu only relaxes the switch condition), in fewer solves (certgen.design.min_bound.first_feasible_index)
+        steps, width = 0, hi + 1.0
+        while width > ln_mu_tol:
+            width *= 0.5
+            steps += 1
+        grid = BisectionGrid(-1.0, hi, steps)
+        sols: dict[int, list[FloatArray] | None] = {grid.top: Xs_hi}
+
+        def ok(j: int) -> bool:
+            if j not in sols:
+                sols[j] = lmi.feasible(rho2, math.exp(grid.value(j)), c)
+            return sols[j] is not None
+
+        guess = None
+        if len(ln_mus) >= 2:
+            est = predict_index({f0: round((v + 1.0) / (hi + 1.0) * grid.top) for f0, v in ln_mus.items()}, f,
+                                grid.top)
+            guess = None if est is None else max(est, 1)
+        j = first_feasible_index(ok, grid.top, guess, lowest=1)
+        best = None if j is None else sols[j]
+        assert j is not None and best is not None  # the top is feasible
+        ln_mus[f] = grid.value(j)
+        key = max(grid.value(j), 0.0) / a
+        cands.append((key, best))
         return key
 
     if P == 1:
