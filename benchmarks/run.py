@@ -188,7 +188,8 @@ def speed_rows(reps: int) -> list[Row]:
             "target <= 0.6x; fresh caches; same table bytes (tests/test_parameters.py)"),
         Row("speed", "certgen simulate zhang_tanwani_2019.yaml --objective max-decay --t-final 30 --x0 1,1",
             med([CERTGEN, "simulate", DEMO, "--objective", "max-decay", "--t-final", "30", "--x0", "1,1"]),
-            floor, imports, "s", "analysis (no comparisons) and the 30 s simulation"),
+            floor, imports, "s", "analysis (no comparisons) and the 30 s simulation, without `-o` (no plots); "
+            "tau_a = 1.01 x the D1-D3 bound, 85.6 s, so no switch within 30 s"),
     ]
     return rows
 

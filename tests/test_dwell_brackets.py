@@ -294,3 +294,16 @@ def test_verify_rejects_a_witness_that_does_not_destabilise(two_mode_full, tmp_p
         code, out, _ = run_verify(bad, SPECS / "cascade_two_mode.yaml")
         assert code == 1, field
         assert any(line.startswith("failed") and "destabilising signal (MDT)" in line for line in out.splitlines())
+
+
+def test_a_refused_proposed_tau_a_names_the_n0_1_claim_that_covers_it() -> None:
+    """dwell_pair_1 (N0 = 1): tau_a = 3 lies between the certified MDT (2.708) and the N0-uniform bound (5.483). The
+    proposed-tau_a check uses the latter, so the spec is refused, and the reason says that the separate minimum-dwell
+    claim covers this tau_a (with its number); tau_a = 2, below the MDT, gets no such sentence."""
+    loaded = load_spec(SPECS / "dwell_pair_1.yaml")
+    cert = run_analysis(loaded, Options(points=500, compare=True, tau_a=3.0)).certificate
+    assert cert.verdict == "not-certified" and cert.dwell is not None and cert.dwell.mdt is not None
+    assert cert.dwell.mdt < 3.0 < (cert.tau_a_bound or 0.0)
+    assert f"dwell.mdt = {fmt_up(cert.dwell.mdt)} is below it" in cert.reasons[-1]
+    low = run_analysis(loaded, Options(points=500, compare=True, tau_a=2.0)).certificate
+    assert low.verdict == "not-certified" and "dwell.mdt" not in low.reasons[-1]

@@ -82,6 +82,7 @@ def _state_norm(res: SimResult) -> np.ndarray:
 def test_state_converges_above_the_bound(run, request):
     res: SimResult = request.getfixturevalue(run)
     assert res.tau_a > res.tau_a_bound and res.covered, res.coverage
+    assert res.coverage.endswith("ADT signal, event rule")
     switches = [e for e in res.events if e.kind == "switch"]
     assert len(switches) >= 3
     assert res.stats["switching"]["adt_ok"]
@@ -207,6 +208,7 @@ def test_cascade_jumps_apply_J_and_W_decreases(cj):
     model = build_model(loaded.spec)
     res = simulate(loaded, cert, SimOptions())
     assert res.covered and res.w_check.ok, res.w_check
+    assert "event rule" not in res.coverage  # a cascade is not sampled: its coverage names no rule
     j, t = res.col("j"), res.col("t")
     nc = model.n_c
     cols = [i for i, c in enumerate(res.columns) if c[0] in "xe" and c[1:].isdigit()]

@@ -251,6 +251,13 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     # switches piles up E d (a review's reproducer), so a common V then gives GUES of the unforced cascade only
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
                                     _linear_in_state(model) and not model.jumps_carry_d, _coords(model))
+    if (tau_a is not None and brackets is not None and brackets.mdt is not None and float(spec.dwell.N0) == 1
+            and region_cert is None and tau_a > brackets.mdt and reasons and reasons[-1].startswith("proposed tau_a")):
+        # the proposed tau_a is checked against the bound for every N0 (the V_p below); say that the separate
+        # minimum-dwell claim covers it for N0 = 1, so that the refusal does not read as "no certificate at all"
+        reasons[-1] += (f"; with N0 = 1 every dwell is >= tau_a, and the certified minimum dwell time dwell.mdt = "
+                        f"{fmt_up(brackets.mdt)} is below it: that separate claim (Geromel & Colaneri, d = 0) covers "
+                        "this tau_a, but the certificate's bound and its V_p do not")
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,

@@ -205,7 +205,9 @@ def _coverage(cert: Certificate, tau_a: float, sig: SwitchingSignal, adt_ok: boo
                        f"N0 = {sig.n0:g}")
     if sampling != "event":
         return False, "NOT COVERED: periodic sampling is a baseline; the certificate covers the event rule only"
-    return True, f"covered by the certificate: tau_a = {tau_a:.6g} > bound {bound:.6g}, ADT signal, event rule"
+    # a cascade has no sampling, so no event rule to name
+    rule = ", event rule" if cert.kind == "sampled-output-feedback" else ""
+    return True, f"covered by the certificate: tau_a = {tau_a:.6g} > bound {bound:.6g}, ADT signal{rule}"
 
 
 def _regional_start(cert: Certificate, model: Model, opt: SimOptions, first: int) -> SimOptions:

@@ -183,7 +183,9 @@ def _shape(m: list[list[float]], path: str) -> tuple[int, int]:
     cols = len(m[0])
     for i, row in enumerate(m):
         if len(row) != cols:
-            raise SpecError(path, f"row {i} has {len(row)} entries but row 0 has {cols}; rows must be equal")
+            shown = "[" + ", ".join(f"{v:g}" for v in row) + "]"
+            raise SpecError(path, f"row {i} has {len(row)} entries but row 0 has {cols}; rows must be equal (row {i} "
+                            f"reads {shown}; a missing comma, as in [1.0 -0.2], also makes one entry: 1.0 - 0.2)")
     return len(m), cols
 
 
