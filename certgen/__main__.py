@@ -1,5 +1,6 @@
 from certgen.cli.app import main
 
-# guarded: a spawned worker (the rule search beside the comparisons) imports this module as __mp_main__
+# guarded: the fork server of the background workers (the rule search beside the comparisons) imports this module
+# as __mp_main__
 if __name__ == "__main__":
     main()

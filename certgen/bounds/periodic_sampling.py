@@ -657,8 +657,9 @@ def certify_periodic(modes: Sequence[Mode | dict[str, Any]], h: float, *, n_lmi:
                                 grid.top)
             guess = None if est is None else max(est, 1)
         j = first_feasible_index(ok, grid.top, guess, lowest=1)
-        best = None if j is None else sols[j]
-        assert j is not None and best is not None  # the top is feasible
+        assert j is not None  # the top is feasible
+        best = sols[j]
+        assert best is not None
         ln_mus[f] = grid.value(j)
         key = max(grid.value(j), 0.0) / a
         cands.append((key, best))

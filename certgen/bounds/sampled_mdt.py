@@ -126,19 +126,19 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
                 cons.append(0.5 * (S + S.T) >> SWITCH_MARGIN * np.eye(dim2))
     prob = cp.Problem(cp.Minimize(0), cons)
     solves = [0]
-    # the matrices of every feasible step, kept as it is solved: the answer's are those of the step that found it,
-    # with no re-solve at the best T, which this search used to end with (one SDP of about 0.6 s fewer on the
-    # paper's example, the same bytes there; cvxpy may update Clarabel in place, so a re-solve is not always the
-    # same numbers); verify_sampled_mdt re-checks them either way
-    held: dict[float, tuple[tuple[Array, ...], ...]] = {}
+    # the matrices of the last feasible step, kept as it is solved: every feasible step becomes the best T, so these
+    # are the answer's, with no re-solve at the best T, which this search used to end with (one SDP of about 0.6 s
+    # fewer on the paper's example, the same bytes there; cvxpy may update Clarabel in place, so a re-solve is not
+    # always the same numbers); verify_sampled_mdt re-checks them either way
+    held: list[tuple[tuple[Array, ...], ...]] = []
 
     def feasible(T: float) -> bool:
         inv_dt.value = nodes / T
         solves[0] += 1
         if solve_status(prob, CLARABEL_DEFAULTS) != "optimal":
             return False
-        held[T] = tuple(tuple(0.5 * (np.asarray(M.value, dtype=float) + np.asarray(M.value, dtype=float).T)
-                              for M in Xp) for Xp in Xs)
+        held[:] = [tuple(tuple(0.5 * (np.asarray(M.value, dtype=float) + np.asarray(M.value, dtype=float).T)
+                               for M in Xp) for Xp in Xs)]
         return True
 
     top = hi
@@ -156,8 +156,7 @@ def sampled_mdt(model: Model, filters: Sequence[SamplingMode], hi: float, flow_r
             hi_l, best = math.log(mid), mid
         else:
             lo_l = math.log(mid)
-    mats = held[best]
-    return verify_sampled_mdt(model, filters, best, mats, solves[0])
+    return verify_sampled_mdt(model, filters, best, held[0], solves[0])
 
 
 def _filters_allow(filters: Sequence[SamplingMode], r: float) -> bool:

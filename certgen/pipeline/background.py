@@ -1,4 +1,4 @@
-"""Background work inside one analysis: a deterministic task in a spawned process beside the main one (the
+"""Background work inside one analysis: a deterministic task in a child process beside the main one (the
 recommended rule's search, the event rule's standard scenario), or in this process when that is not allowed.
 
 Apart from :mod:`certgen.pipeline.executor` (work over many specs or points) because that one imports the whole
@@ -39,7 +39,8 @@ PRELOAD = ("certgen.pipeline.sampled", "certgen.pipeline.rules", "certgen.bounds
 def mp_context() -> Any:
     """The forkserver start method with :data:`PRELOAD`: each child is forked from a server process that imported
     the stack once and has run nothing else (no solver or BLAS work, so no lock a fork could inherit held), where a
-    spawned child would import it again (about 1.5 s of CPU each, measured on the paper's example)."""
+    spawned child (the start method before stop 32) imported it again (about 1.5 s of CPU each, measured on the
+    paper's example)."""
     import multiprocessing
 
     ctx = multiprocessing.get_context("forkserver")
@@ -63,7 +64,7 @@ def prestart(parallel: bool) -> None:
 class Background:
     """``fn(arg)`` in one child process when :func:`parallel_allowed`, else at :meth:`result` in this process.
 
-    Forked from a fork server (:func:`_context`), not from this process: a solver or BLAS thread of this process
+    Forked from a fork server (:func:`mp_context`), not from this process: a solver or BLAS thread of this process
     may hold a lock a forked child would inherit. ``fn`` must be deterministic, so that the answer does not
     depend on where it ran; :meth:`result` runs ``local()`` here when there is no child or the child died
     (memory, a signal).

@@ -154,6 +154,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     if stage.objective:
         objective = stage.objective
     reasons = list(stage.reasons)
+    proposed_at: int | None = None  # the index of the refusal of a proposed tau_a, when there is one
     checks = list(stage.checks)
     ref = SpecRef(name=spec.name, path=loaded.file, sha256=loaded.sha256)
     theorem = ("Corollary 1 (linear cascade, quadratic V_p, psi(s) = a s)" if not model.jumps_carry_d
@@ -198,6 +199,7 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
             reasons.append("no ADT bound: a = min_p a_p is not positive")
     elif tau_a is not None and not tau_a > sb.tau_a_bound:
         pair = f"{sb.chi_pair[0]}->{sb.chi_pair[1]}" if sb.chi_pair else "-"
+        proposed_at = len(reasons)
         reasons.append(
             f"proposed tau_a = {tau_a:.6g} is not above the certified bound {sb.tau_a_bound:.6g} "
             f"({theorem}: tau_a > ln(chi_bar)/a with chi_bar = {sb.chi_bar:.6g} set by switch {pair}, "
@@ -251,13 +253,13 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     # switches piles up E d (a review's reproducer), so a common V then gives GUES of the unforced cascade only
     n0_bound, n0_clause = _n0_claim(brackets, sb, float(spec.dwell.N0), region_cert is not None, bool(reasons),
                                     _linear_in_state(model) and not model.jumps_carry_d, _coords(model))
-    if (tau_a is not None and brackets is not None and brackets.mdt is not None and float(spec.dwell.N0) == 1
-            and region_cert is None and tau_a > brackets.mdt and reasons and reasons[-1].startswith("proposed tau_a")):
+    if (proposed_at is not None and brackets is not None and brackets.mdt is not None and float(spec.dwell.N0) == 1
+            and region_cert is None and tau_a is not None and tau_a > brackets.mdt):
         # the proposed tau_a is checked against the bound for every N0 (the V_p below); say that the separate
         # minimum-dwell claim covers it for N0 = 1, so that the refusal does not read as "no certificate at all"
-        reasons[-1] += (f"; with N0 = 1 every dwell is >= tau_a, and the certified minimum dwell time dwell.mdt = "
-                        f"{fmt_up(brackets.mdt)} is below it: that separate claim (Geromel & Colaneri, d = 0) covers "
-                        "this tau_a, but the certificate's bound and its V_p do not")
+        reasons[proposed_at] += (f"; with N0 = 1 every dwell is >= tau_a, and the certified minimum dwell time "
+                                 f"dwell.mdt = {fmt_up(brackets.mdt)} is below it: that separate claim (Geromel & "
+                                 "Colaneri, d = 0) covers this tau_a, but the certificate's bound and its V_p do not")
     return Certificate(
         certgen_version=certgen.__version__, spec=ref, kind=model.kind,
         verdict="not-certified" if reasons else "certified", reasons=reasons,

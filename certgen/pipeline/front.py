@@ -7,7 +7,8 @@ target, with every check of :func:`certgen.pipeline.api.run_analysis`; then its 
 scenario (docs/petc.md §5). For one mode there is no switch and no bound: the factor trades the decay rate (the
 design keeps 1/F of the floored design's), and the front is the rate against communication.
 
-The points are independent, so on two cores or more they run in spawned processes (each worker keeps its design
+The points are independent, so on two cores or more they run in child processes forked from the fork server of
+:func:`certgen.pipeline.background.mp_context` (each worker keeps its design
 memo, so the smallest-bound search, which every point shares, runs once per worker); results come back in factor
 order and do not depend on where they ran.
 """

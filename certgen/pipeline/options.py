@@ -88,9 +88,9 @@ class Options:
         Certify this rule instead (``sampling.rules`` then holds it, or nothing and a note on why it failed);
         with or without ``compare``.
     parallel:
-        Search the recommended rule in a spawned process beside the comparisons (same bytes). The command line
-        sets it; library calls stay in-process by default, because a spawned process re-imports the caller's
-        ``__main__`` script.
+        Search the recommended rule in a child process beside the comparisons (same bytes). The command line
+        sets it; library calls stay in-process by default, because the fork server the children come from imports
+        the caller's ``__main__`` script.
     """
 
     objective: str | None = None

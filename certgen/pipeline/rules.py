@@ -310,7 +310,7 @@ def _ceiling(h_star_modes: dict[str, float | None]) -> float | None:
 
 
 def _search_task(args: tuple[object, float | None, float | None, float, float]) -> tuple[list[FixedRateRule], str]:
-    """The recommended rule of a spec, from the spec alone (in a spawned process: the Model is rebuilt here, and
+    """The recommended rule of a spec, from the spec alone (in a child process: the Model is rebuilt here, and
     its h* computed again, as the parent's periodic baseline does)."""
     from certgen.bounds.periodic_sampling import hstar_per_mode
     from certgen.model.core import build_model
@@ -346,10 +346,11 @@ class PendingRule:
 def start_recommended_rule(spec: object, model: Model, event_bound: float | None, tau_a: float | None,
                            n0: float, parallel: bool = False, factor: float = RULE_FACTOR) -> PendingRule:
     """Start the search of :func:`recommended_rule` for ``spec`` (its Model is ``model``): with ``parallel`` in a
-    spawned process when :envvar:`CERTGEN_PARALLEL` allows and the machine has two cores or more, else at
+    child process when :envvar:`CERTGEN_PARALLEL` allows and the machine has two cores or more, else at
     :meth:`PendingRule.result`.
 
-    The spawned process rebuilds the Model from the spec (a fork could inherit a lock held by a solver or BLAS
-    thread); both paths run the same deterministic search, so the certificate's bytes do not depend on it.
+    The child, forked from the fork server and not from this process (a fork of this one could inherit a lock held
+    by a solver or BLAS thread), rebuilds the Model from the spec; both paths run the same deterministic search, so
+    the certificate's bytes do not depend on it.
     """
     return PendingRule(model, (spec, event_bound, tau_a, n0, factor), parallel)

@@ -326,7 +326,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         if floor_mode == "max" and lmi_design is not None and lmi_design[1].tau_bound is not None:
             if options.rule is None and options.rules and options.compare:
                 # the fixed-rate rule's target needs only the smallest bound: its search starts now, beside the
-                # threshold search and the comparisons (in a spawned process on two cores or more; docs/petc.md §4)
+                # threshold search and the comparisons (in a child process on two cores or more; docs/petc.md §4)
                 pending_ref = lmi_design[1].tau_bound
                 pending = start_recommended_rule(loaded.spec, model, pending_ref, tau_a, float(spec.dwell.N0),
                                                  options.parallel, factor)
@@ -505,7 +505,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
 
 
 def _scenario_task(arg: tuple[LoadedSpec, Certificate, float | None]) -> dict[str, object]:
-    """:func:`_event_communication` from the spec and the draft certificate alone (in a spawned process)."""
+    """:func:`_event_communication` from the spec and the draft certificate alone (in a child process)."""
     loaded, draft, start = arg
     return _event_communication(loaded, draft, build_model(loaded.spec, loaded.family), start)
 
