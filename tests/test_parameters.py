@@ -249,24 +249,25 @@ def test_robust_negative_control_is_not_certified_and_names_the_unstable_point(t
     assert res.exit_code == 1 and "ROBUST" in res.output
 
 
-def test_robust_certificate_verifies_and_a_sampled_loop_with_a_range_is_refused(tmp_path: Path) -> None:
+def test_robust_certificate_verifies_and_a_sampled_loop_with_an_unused_range_is_certified(tmp_path: Path) -> None:
     out = tmp_path / "out"
     res = CliRunner().invoke(app, ["analyze", str(FAMILY), "-o", str(out), "--format", "json", "--no-compare",
                                    "--points", "500"])
     assert res.exit_code == 0, res.output
     res = CliRunner().invoke(app, ["verify", str(out / "msd_family.json"), str(FAMILY)])
     assert res.exit_code == 0 and "VERIFIED" in res.output, res.output
+    # a sampled loop with a ranged parameter its matrices do not use: a box of one loop, certified as that loop
+    # (sampled families proper: tests/test_sampled_family.py)
     sampled = (SPECS / "tabuada_observer.yaml").read_text().replace(
         "kind: sampled-output-feedback",
         "kind: sampled-output-feedback\nparameters:\n  g: {value: 1.0, range: [0.5, 2]}")
-    bad = _write(tmp_path, "sampled", sampled)
-    with pytest.raises(SpecError) as exc:
-        run_analysis(load_spec(bad), Options(points=500, compare=False))
-    assert exc.value.path == "parameters.g.range" and "certgen sweep" in str(exc.value)
-    res = CliRunner().invoke(app, ["analyze", str(bad), "--no-compare"])
-    assert res.exit_code == 2 and "parameters.g.range" in res.output, res.output
+    spec = _write(tmp_path, "sampled", sampled)
+    cert = run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate
+    plain = run_analysis(load_spec(SPECS / "tabuada_observer.yaml"), Options(points=500, compare=False)).certificate
+    assert cert.verdict == "certified" and cert.parameter_box == {"g": [0.5, 2.0]}
+    assert cert.tau_a_bound == plain.tau_a_bound and "ROBUST" in cert.theorem
     # the same loop swept: each point is analysed at fixed values (g unused by the matrices: one bound)
-    sweep = run_sweep(bad, [Axis("g", (0.5, 2.0))], None, points=500)
+    sweep = run_sweep(spec, [Axis("g", (0.5, 2.0))], None, points=500)
     assert [r.outcome for r in sweep.rows] == ["certified", "certified"]
 
 

@@ -107,8 +107,10 @@ def _is_linear_sampled(path: Path) -> bool:
 #: every shipped sampled spec, and those whose modes are all given by matrices (recomputable here)
 # the tests below are about switching loops; a one-mode spec (tabuada_observer) has no ADT bound to compare and
 # is covered by tests/test_periodic_baseline.py
+# a family (ranged parameters) is certified over its box and recomputed at its vertices in test_sampled_family.py
 SAMPLED_SPECS = [p for p in sorted(SPECS.glob("*.yaml")) if _load(p).get("kind") == "sampled-output-feedback"
-                 and len(_load(p)["modes"]) > 1]
+                 and len(_load(p)["modes"]) > 1
+                 and not any("range" in e for e in (_load(p).get("parameters") or {}).values())]
 LINEAR_SPECS = [p for p in SAMPLED_SPECS if _is_linear_sampled(p)]
 
 

@@ -64,8 +64,24 @@ def _vertex_maps(path: Path, i: int) -> tuple[list[tuple[np.ndarray, np.ndarray,
                                                np.ndarray]:
     """[(A_cl, B_x, F, G)] with x' = A_cl x + B_x (e + d_z), e' = F e + G d_y, and Y with |y|^2 <= x'Y x: C'C
     exactly for a linear mode, h^2 I for a nonlinear one (|h(x)| <= h |x|, the enclosure's gain)."""
-    m = _load(path)["modes"][i]
+    data = _load(path)
+    m = data["modes"][i]
     if "A" in m["plant"]:
+        ranged = {n: e["range"] for n, e in (data.get("parameters") or {}).items() if "range" in e}
+        if ranged:
+            # a family: the true loop at every corner of its box (the spec's expressions evaluated there by the
+            # spec stage; everything after is recomputed here)
+            from itertools import product
+
+            from certgen.spec.load import load_spec_at
+
+            out = []
+            for corner in product(*ranged.values()):
+                sm = load_spec_at(path, dict(zip(ranged, corner, strict=True))).spec.modes[i]
+                A, B, C = (np.array(getattr(sm.plant, k), dtype=float) for k in "ABC")
+                L, K = np.array(sm.observer.L, dtype=float), np.array(sm.controller.K, dtype=float)
+                out.append((A - B @ K, -B @ K, A - L @ C, L))
+            return out, C.T @ C
         A, B, C = (np.array(m["plant"][k], dtype=float) for k in "ABC")
         L, K = np.array(m["observer"]["L"], dtype=float), np.array(m["controller"]["K"], dtype=float)
         return [(A - B @ K, -B @ K, A - L @ C, L)], C.T @ C
@@ -178,7 +194,8 @@ def test_direct_bound_is_verified_independently(certs, spec):
     _, d13 = certs[spec]
     path = SPECS / f"{spec}.yaml"
     floors = tuple(_theta(sm) for sm in d13["sampling"]["modes"])
-    val, des = direct_bound(build_model(load_spec(path).spec), floors)
+    loaded = load_spec(path)
+    val, des = direct_bound(build_model(loaded.spec, loaded.family), floors)
     rates = []
     for i, (M, g) in enumerate(zip(des.M, des.gains, strict=True)):
         assert np.any(M[:2, 2:])  # a genuinely full form, not blkdiag(P_c, W)

@@ -145,7 +145,7 @@ def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[Fi
         if sm.nonlinear:
             out.append(skipped("the mode is nonlinear (floating-point interval enclosure)"))
             continue
-        n, ny = sm.A.shape[0], sm.C.shape[0]
+        n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
         if 3 * n + ny > X.MAX_DIM:
             k = 3 * n + ny
             out.append(skipped(f"the flow-set matrix is {k} x {k}, above the exact limit {X.MAX_DIM}"))
@@ -155,11 +155,24 @@ def prove_sampled(model: Model, gains: Sequence[ModeGains], filters: Sequence[Fi
         if not (beta_o >= r and beta_c >= r and mu_o > 0 and mu_c > 0):
             out.append(skipped("beta < lambda c0 or mu <= 0, so the exact reduction does not apply"))
             continue
-        A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
-        N = exact_flow_matrix(A, X.mul(B, K), C, L, X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight),
-                              (beta_o, Fraction(f.rho_o), Fraction(f.gammaf_o), mu_o),
-                              (beta_c, Fraction(f.rho_c), Fraction(f.gammaf_c), mu_c), r)
-        out.append(_check(name, sm.name, X.psd(N), len(N)))
+        lp = sm.loops()[0]
+        C, L, K = (X.frac(m) for m in (lp.C, lp.L, lp.K))
+        if sm.family:
+            if sm.exact_members is None:
+                out.append(skipped("an entry is not multi-affine in the ranged parameters, so the box's vertices "
+                                   "are floating-point enclosures"))
+                continue
+            members = list(sm.exact_members)
+            name += f" at the {len(members)} vertices of the parameter box (N is affine in (A, B): the whole box)"
+        else:
+            members = [(X.frac(lp.A), X.frac(lp.B))]
+        ok = True
+        for A, B in members:
+            N = exact_flow_matrix(A, X.mul(B, K), C, L, X.frac(g.P_c), X.frac(g.P_o), Fraction(g.weight),
+                                  (beta_o, Fraction(f.rho_o), Fraction(f.gammaf_o), mu_o),
+                                  (beta_c, Fraction(f.rho_c), Fraction(f.gammaf_c), mu_c), r)
+            ok = ok and X.psd(N)
+        out.append(_check(name, sm.name, ok, 3 * n + ny))
     names = [g.name for g in gains]
     Ms = {g.name: _M(g) for g in gains}
     c = Fraction(max(chi, 1.0))

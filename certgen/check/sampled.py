@@ -5,6 +5,7 @@ The claim is S' <= -r S on the flow set, S = V_p + eta_o + eta_c (docs/derivatio
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
@@ -17,7 +18,7 @@ from certgen.bounds.filters import FilterGains, e_budget
 from certgen.certificate import Check
 from certgen.check.cascade import set_kinks
 from certgen.check.grid import grid_check, pd_check, psd_check, sample_points
-from certgen.model.core import Model, SampledMode
+from certgen.model.core import LinearLoop, Model, SampledMode
 from certgen.numeric import Array
 from certgen.numeric import lmin as _lmin
 
@@ -57,16 +58,18 @@ def design_inequality_checks(sm: SampledMode, g: ModeGains, f: FilterGains, lam:
     return out
 
 
-def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> Callable[[Any], Any]:
+def flow_margin_builder(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float,
+                        loop: LinearLoop | None = None) -> Callable[[Any], Any]:
     """casadi margin of  S' <= -rate S  on the real closed loop, in w = (x, e, d_y, d_z, s_o, s_c).
 
     The filter states are parametrised as eta = s^2 so the margin is homogeneous of degree 2 in w; the
     caller puts d_y, d_z inside (or on the boundary of) the flow set |d_y| <= mu_o s_o, |d_z| <= mu_c s_c.
+    ``loop``: the matrices of one member of a family mode (else the mode's own dynamics).
     """
     from certgen.check.grid import mat
 
     n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
-    maps = casadi_maps(sm)
+    maps = casadi_maps(sm, loop)
 
     def margin(w: Any) -> Any:
         import casadi as ca
@@ -103,15 +106,19 @@ class CasadiMaps:
     k: Any
 
 
-def casadi_maps(sm: SampledMode) -> CasadiMaps:
-    """Linear modes through their matrices, nonlinear ones through their parsed expressions."""
+def casadi_maps(sm: SampledMode, loop: LinearLoop | None = None) -> CasadiMaps:
+    """Linear modes through their matrices (``loop``'s, for one member of a family), nonlinear ones through
+    their parsed expressions."""
     from certgen.check.grid import mat
 
     sym = sm.symbolic
     if sym is None:
-        return CasadiMaps(f=lambda x, u: mat(sm.A, x) + mat(sm.B, u), h=lambda x: mat(sm.C, x),
-                          fo=lambda z, u, y: mat(sm.A, z) + mat(sm.B, u) + mat(sm.L, y - mat(sm.C, z)),
-                          k=lambda z: -mat(sm.K, z))
+        lp = loop if loop is not None else sm.loops()[0] if not sm.family else None
+        if lp is None:
+            raise ValueError(f"mode '{sm.name}' ranges over a parameter box: name the member (loop=)")
+        return CasadiMaps(f=lambda x, u: mat(lp.A, x) + mat(lp.B, u), h=lambda x: mat(lp.C, x),
+                          fo=lambda z, u, y: mat(lp.A, z) + mat(lp.B, u) + mat(lp.L, y - mat(lp.C, z)),
+                          k=lambda z: -mat(lp.K, z))
     from certgen.model.nonlinear import SymbolicMode, casadi_vector
 
     assert isinstance(sym, SymbolicMode)
@@ -153,16 +160,19 @@ def flow_points(sm: SampledMode, f: FilterGains, count: int, seed: int, boundary
     return np.concatenate([base, dy, dz, so[:, None], sc[:, None]], axis=1)
 
 
-def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> Array | None:
+def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float,
+                loop: LinearLoop | None = None) -> Array | None:
     """The flow-set claim with eta at its flow-set minimum, as a symmetric matrix N in (x, e, d_y, d_z):
     the claim holds on the whole flow set iff N >= 0, provided the eta coefficients beta - rate are >= 0
-    (then the margin increases with eta and eta = |d|^2 / mu^2 is the worst case). None otherwise."""
+    (then the margin increases with eta and eta = |d|^2 / mu^2 is the worst case). None otherwise.
+    ``loop``: one member of a family mode (N is affine in (A, B), so N >= 0 at every member covers the box)."""
     if sm.nonlinear or f.beta_o - rate < 0 or f.beta_c - rate < 0 or f.mu_o <= 0 or f.mu_c <= 0:
         return None
-    n, ny = sm.A.shape[0], sm.C.shape[0]
+    lp = loop if loop is not None else sm.loops()[0]
+    n, ny = lp.A.shape[0], lp.C.shape[0]
     dim = 3 * n + ny
-    BK = sm.B @ sm.K
-    Acl, F = sm.A - BK, sm.A - sm.L @ sm.C
+    BK = lp.B @ lp.K
+    Acl, F = lp.A - BK, lp.A - lp.L @ lp.C
     I_n = np.eye(n)
     # linear maps from v = (x, e, d_y, d_z) to xdot, edot, y, z, d_y, d_z
     X = np.hstack([I_n, 0 * I_n, np.zeros((n, ny)), 0 * I_n])
@@ -170,8 +180,8 @@ def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float) -> A
     Dy = np.hstack([np.zeros((ny, 2 * n)), np.eye(ny), np.zeros((ny, n))])
     Dz = np.hstack([np.zeros((n, 2 * n + ny)), I_n])
     Xdot = Acl @ X - BK @ E - BK @ Dz
-    Edot = F @ E + sm.L @ Dy
-    Y = sm.C @ X
+    Edot = F @ E + lp.L @ Dy
+    Y = lp.C @ X
     Z = X + E
 
     def sym(M: Array) -> Array:
@@ -211,9 +221,12 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
             # radial scaling keeps the flow-set cone |d| <= mu s; large spheres land on the box boundary
             pts = box_points(pts, coords, region)
         r = max(rate, 0.0)
-        out.append(grid_check("flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c)", sm.name,
-                              flow_margin_builder(sm, g, f, r), coords, pts,
-                              detail=f"real closed loop; lambda c0 = {r!r}; 60% of points on the event boundary"))
+        name = "flow set: d/dt (V_p + eta_o + eta_c) <= -lambda c0 (V_p + eta_o + eta_c)"
+        detail = f"real closed loop; lambda c0 = {r!r}; 60% of points on the event boundary"
+        if sm.family:
+            out += _family_flow_checks(sm, g, f, r, name, detail, coords, pts)
+            continue
+        out.append(grid_check(name, sm.name, flow_margin_builder(sm, g, f, r), coords, pts, detail=detail))
         if sm.nonlinear:
             from certgen.check.falsify import falsify_check, flow_set_constraints, worst_points
 
@@ -230,6 +243,40 @@ def sampled_checks(model: Model, gains: list[ModeGains], filters: list[FilterGai
             chk = psd_check("flow set (eta at its flow-set minimum): quadratic form >= 0", sm.name, N)
             out.append(chk.model_copy(update={"detail": "exact reduction: the margin grows with eta when "
                                               "beta >= lambda c0, so eta = |d|^2/mu^2 is the worst case"}))
+    out += switch_checks(gains, chi)
+    return out
+
+
+def _family_flow_checks(sm: SampledMode, g: ModeGains, f: FilterGains, r: float, name: str, detail: str,
+                        coords: list[str], pts: Array) -> list[Check]:
+    """The flow-set claim of a mode over a parameter box: on the grid at every member (vertex) and every sampled
+    parameter point (the worst is kept), and as a quadratic form at every member, which covers the box (N is affine
+    in (A, B)); the sampled points' forms are evidence of the same."""
+    assert sm.members is not None
+    loops = list(sm.members) + list(sm.samples or ())
+    where = f" (every vertex of the box and {len(sm.samples or ())} sampled parameter points)"
+    grids = [grid_check(name + where, sm.name, flow_margin_builder(sm, g, f, r, lp), coords, pts, detail=detail)
+             for lp in loops]
+    out = [min(grids, key=_worst_first)]
+    forms = [(i, flow_matrix(sm, g, f, r, lp)) for i, lp in enumerate(loops)]
+    if all(N is not None for _, N in forms):
+        checks = [psd_check("flow set (eta at its flow-set minimum): quadratic form >= 0" + where, sm.name, N)
+                  for _, N in forms if N is not None]
+        worst = min(checks, key=_worst_first)
+        out.append(worst.model_copy(update={"detail": "exact reduction: the margin grows with eta when beta >= "
+                                            "lambda c0, so eta = |d|^2/mu^2 is the worst case; N is affine in "
+                                            f"(A, B), so N >= 0 at the {len(sm.members)} vertices covers the box"}))
+    return out
+
+
+def _worst_first(c: Check) -> tuple[bool, float]:
+    """Sort key: a failed check before a passed one, then the smaller margin."""
+    return (c.status != "failed", c.worst_margin if c.worst_margin is not None else -math.inf)
+
+
+def switch_checks(gains: list[ModeGains], chi: float) -> list[Check]:
+    """S+ <= max(chi, 1) S at every switch (G_sw keeps x and z and resamples both channels)."""
+    out: list[Check] = []
     names = [g.name for g in gains]
     for i, p in enumerate(names):
         for j, q in enumerate(names):

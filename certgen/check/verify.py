@@ -516,6 +516,11 @@ class _Checker:
                 self.add("(L4)/(L5) constants a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
                          "informational for a nonlinear mode; Theorem 2 uses the flow-set claim")
                 continue
+            if sm.family:
+                self.sampled_box_flow(name, where, mc, sm, f, r, Pc, Po, w)
+                self.add("(L4)/(L5) constants a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
+                         "informational for a mode over a parameter box; Theorem 2 uses the flow-set claim")
+                continue
             A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
             BK = X.mul(B, K)
             Acl, Bc = X.add(A, _neg(BK)), _neg(BK)
@@ -533,6 +538,30 @@ class _Checker:
         """N of derivations §5 "The flow-set matrix" from the certificate's own filter numbers, exactly."""
         return exact_flow_matrix(A, BK, C, L, Pc, Po, w, (_f(f.beta_o), _f(f.rho_o), _f(f.gamma_o), _f(f.mu_o)),
                                  (_f(f.beta_c), _f(f.rho_c), _f(f.gamma_c), _f(f.mu_c)), r)
+
+    def sampled_box_flow(self, name: str, where: str, mc: ModeCert, sm: SampledMode, f: SamplingMode, r: Fraction,
+                         Pc: X.Q, Po: X.Q, w: Fraction) -> None:
+        """The flow-set matrix of a mode over a parameter box at every vertex (A, B) of the box, rebuilt from the
+        spec: exactly when the family's vertices are exact (N is affine in (A, B), so the vertices cover the box,
+        for parameters varying in time too), else in floating point at the float vertices; and Q_c, Q_o > 0 there."""
+        lp = sm.loops()[0]
+        C, L, K = (X.frac(m) for m in (lp.C, lp.L, lp.K))
+        exact = sm.exact_members is not None
+        members = list(sm.exact_members) if sm.exact_members is not None else [
+            (X.frac(m.A), X.frac(m.B)) for m in sm.loops()]
+        how = "exact vertices" if exact else "floating-point vertices (an entry is enclosed by intervals)"
+        for k, (A, B) in enumerate(members, 1):
+            at = f"{where}, vertex {k} of {len(members)} of the parameter box ({how})"
+            BK = X.mul(B, K)
+            st, method, detail = _exact_psd(self.flow_matrix(Pc, Po, w, A, C, L, BK, f, r))
+            if not exact and st == "proved":
+                st, method = "passed", "float"  # proved for a float vertex, whose hull only encloses the box
+            self.add(name, at, st, method, f"lambda c0_p = {float(r):.12g}; {detail}")
+            for label, P, Am in (("Q_c", Pc, X.add(A, _neg(BK))), ("Q_o", Po, X.add(A, _neg(X.mul(L, C))))):
+                st, method, detail = _exact_psd(_neg(X.lyapunov_form(Am, P)), strict=True)
+                if not exact and st == "proved":
+                    st, method = "passed", "float"
+                self.add(f"{label} = -(A'P + PA) > 0 (recomputed from P and the spec)", at, st, method, detail)
 
     def sampled_vertex_flow(self, name: str, where: str, mc: ModeCert, sm: SampledMode, f: SamplingMode,
                             r: float) -> None:

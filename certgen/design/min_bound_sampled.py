@@ -107,7 +107,13 @@ def _vertex_maps(sm: SampledMode) -> list[tuple[Array, Array, Array, Array]]:
     X, E, Dy, Dz = _selectors(n, ny)
     c = sm.cascade
     out = []
-    for A, B, F, G in itertools.product(c.vertices("A"), c.vertices("B"), c.vertices("F"), c.vertices("G")):
+    if sm.members is not None:
+        # a family: each member's own (A - B K, -B K, A - L C, L), not the product of the sets, which would pair
+        # one member's A - B K with another's B K (sound, and looser)
+        combos = [(lp.A - lp.B @ lp.K, -lp.B @ lp.K, lp.A - lp.L @ lp.C, lp.L) for lp in sm.members]
+    else:
+        combos = list(itertools.product(c.vertices("A"), c.vertices("B"), c.vertices("F"), c.vertices("G")))
+    for A, B, F, G in combos:
         # u_d = k(x + e + d_z): the input sampling error enters x' through the same gain as e (model.py)
         Xdot = A @ X + B @ (E + Dz)
         Edot = F @ E + G @ Dy
@@ -239,6 +245,8 @@ def _model_key(model: Model) -> str:
     h = hashlib.sha256()
     for sm in model.sampled:
         h.update(repr(sm.h_gain).encode())
+        # a family's LMIs are imposed on its members' own combinations (_vertex_maps), not on the sets' product
+        h.update(b"members" if sm.members is not None else b"sets")
         for k in "ABFG":
             for V in sm.cascade.vertices(k):
                 h.update(np.ascontiguousarray(V, dtype=float).tobytes())

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -83,15 +84,38 @@ class SampledMode:
     B_z_set: tuple[Array, ...] | None = None
     reasons: tuple[str, ...] = ()  # why the cascade form (L4)-(L5) fails, if it does
     enclosure: Enclosure | None = None  # nonlinear modes: the Jacobian enclosures
+    #: a linear mode over a parameter box (docs/derivations.md §11): ``linear`` is None, so that no formula for
+    #: one linear loop meets it unawares; ``members`` are the loops at every combination of the vertices of A and
+    #: of B (their hull holds the loop at every parameter value in the box, and every flow-set and Lyapunov
+    #: condition is affine in (A, B)), ``samples`` the loops at the family's sampled parameter points and
+    #: ``nominal`` the loop at the spec's values (simulation)
+    members: tuple[LinearLoop, ...] | None = None
+    samples: tuple[LinearLoop, ...] | None = None
+    nominal: LinearLoop | None = None
+    #: the members' (A, B) as exact rationals (the family's exact vertices; the spec's floats where a matrix is
+    #: fixed), in the order of ``members``; None when an entry is not multi-affine (then nothing is proved exactly)
+    exact_members: tuple[tuple[list[list[Fraction]], list[list[Fraction]]], ...] | None = None
 
     @property
     def nonlinear(self) -> bool:
         return self.symbolic is not None
 
+    @property
+    def family(self) -> bool:
+        """True for a linear mode over a parameter box (its loops are ``members``, not one ``linear``)."""
+        return self.members is not None
+
+    def loops(self) -> tuple[LinearLoop, ...]:
+        """The linear loops every matrix condition is imposed on: the family's members, or the one loop."""
+        return self.members if self.members is not None else (self._lin(),)
+
     def _lin(self) -> LinearLoop:
         if self.linear is None:
-            # a linear-only formula must not meet a mode given by expressions (it used to get NaN matrices)
-            raise LinearOnlyError(f"mode '{self.name}' is given by expressions; it has no matrices A, B, L, K")
+            # a linear-only formula must not meet a mode given by expressions (it used to get NaN matrices), nor a
+            # family's mode, whose matrices are its members'
+            raise LinearOnlyError(f"mode '{self.name}' " + ("ranges over a parameter box; it has one A, B per member"
+                                                             if self.members is not None else "is given by "
+                                                             "expressions") + "; it has no matrices A, B, L, K")
         return self.linear
 
     @property
@@ -169,6 +193,11 @@ class Model:
         return [m.name for m in self.modes]
 
     @property
+    def sampled_family(self) -> bool:
+        """True when a sampled loop's mode ranges over a parameter box (:attr:`SampledMode.members`)."""
+        return any(sm.family for sm in self.sampled)
+
+    @property
     def jumps_identity(self) -> bool:
         return all(j.identity for j in self.jumps.values())
 
@@ -180,15 +209,14 @@ class Model:
 def build_model(spec: Spec, family: Family | None = None) -> Model:
     """Turn a validated spec into numeric per-mode data (shapes were checked by the spec stage).
 
-    With ``family`` (a cascade spec over a parameter box, certgen.spec.parameters) a mode whose matrices depend
+    With ``family`` (a spec over a parameter box, certgen.spec.parameters) a mode whose matrices depend
     on the ranged parameters becomes a polytopic inclusion: its ``*_set`` are the family's vertex matrices
     (every LMI and ISS constant is taken at every vertex, as for a nonlinear mode's enclosure) and ``samples``
-    the matrices at sampled parameter points, where the grid checks evaluate the claims."""
+    the matrices at sampled parameter points, where the grid checks evaluate the claims; a sampled loop's mode
+    also lists its ``members``, the loops at the vertex pairs (A, B) (:func:`_family_mode`)."""
     if isinstance(spec, CascadeSpec):
         return _cascade(spec, family)
-    if family is not None:
-        raise SpecError("parameters", "a parameter box is implemented for cascade specs only")
-    return _sampled(spec)
+    return _sampled(spec, family)
 
 
 def _centre(vs: tuple[Array, ...]) -> Array:
@@ -293,7 +321,42 @@ def _nonlinear_mode(m: SampledModeSpec, index: int, region: Region | None = None
                        m.given, fns, h_gain, sym, enc.B, enc.reasons, enc)
 
 
-def _sampled(spec: SampledSpec) -> Model:
+def _family_mode(name: str, index: int, loop: LinearLoop, family: Family, given: Given | None) -> SampledMode:
+    """A linear sampled mode over a parameter box: the loops at the vertex combinations of A and B, their cascade
+    matrices as vertex sets (the observer copies the plant, so e' = (A - L C) e + L d_y stays a cascade for every
+    member), and the loops at the family's sample points."""
+    paths = {k: f"modes[{index}].plant.{k}" for k in "AB"}
+
+    def loop_at(A: Array, B: Array) -> LinearLoop:
+        return LinearLoop(A, B, loop.C, loop.L, loop.K)
+
+    A_v = tuple(_arr(v) for v in family.vertices[paths["A"]]) if paths["A"] in family.vertices else (loop.A,)
+    B_v = tuple(_arr(v) for v in family.vertices[paths["B"]]) if paths["B"] in family.vertices else (loop.B,)
+    members = tuple(loop_at(A, B) for A in A_v for B in B_v)
+    samples = tuple(loop_at(_arr(s[paths["A"]]) if paths["A"] in s else loop.A,
+                            _arr(s[paths["B"]]) if paths["B"] in s else loop.B) for s in family.samples)
+
+    def parts(lp: LinearLoop) -> tuple[Array, Array, Array, Array]:
+        BK = lp.B @ lp.K
+        return _arr((lp.A - BK).tolist()), _arr((-BK).tolist()), _arr((lp.A - lp.L @ lp.C).tolist()), lp.L
+
+    def exact(k: str, fixed: Array) -> tuple[list[list[Fraction]], ...] | None:
+        if paths[k] not in family.vertices:
+            return ([[Fraction(float(v)) for v in row] for row in fixed.tolist()],)
+        return family.exact_vertices.get(paths[k])
+
+    eA, eB = exact("A", loop.A), exact("B", loop.B)
+    exact_members = None if eA is None or eB is None else tuple((a, b) for a in eA for b in eB)
+    nominal = parts(loop)
+    A_c = tuple(parts(lp)[0] for lp in members)
+    B_c = tuple(_arr((-B @ loop.K).tolist()) for B in B_v)
+    F = tuple(_arr((A - loop.L @ loop.C).tolist()) for A in A_v)
+    casc = CascadeMode(name, *nominal, given, A_c, B_c, F, (loop.L,), samples=tuple(parts(lp) for lp in samples))
+    return SampledMode(name, None, loop.C, casc, nominal[1], given, h_gain=float(np.linalg.norm(loop.C, 2)),
+                       B_z_set=B_c, members=members, samples=samples, nominal=loop, exact_members=exact_members)
+
+
+def _sampled(spec: SampledSpec, family: Family | None = None) -> Model:
     from certgen.model.region import region_from_spec
     from certgen.spec.load import sampled_dims
 
@@ -301,6 +364,9 @@ def _sampled(spec: SampledSpec) -> Model:
     region = region_from_spec(spec, [f"x{i + 1}" for i in range(n0)] + [f"e{i + 1}" for i in range(n0)]
                               + [f"dy{i + 1}" for i in range(ny0)] + [f"dz{i + 1}" for i in range(n0)],
                               disturbance=False)
+    if family is not None and region is not None:
+        raise SpecError("region", "a regional certificate over a parameter box is not implemented for a sampled "
+                        "loop; drop the region or the ranges (or sweep the values: certgen sweep)")
     sampled = []
     for index, m in enumerate(spec.modes):
         if not _is_linear(m):
@@ -311,6 +377,9 @@ def _sampled(spec: SampledSpec) -> Model:
         assert m.observer.L is not None and m.controller.K is not None  # _is_linear
         A, B, C = _arr(m.plant.A), _arr(m.plant.B), _arr(m.plant.C)
         L, K = _arr(m.observer.L), _arr(m.controller.K)
+        if family is not None and any(f"modes[{index}].plant.{k}" in family.vertices for k in "AB"):
+            sampled.append(_family_mode(m.name, index, LinearLoop(A, B, C, L, K), family, m.given))
+            continue
         BK = B @ K
         casc = CascadeMode(m.name, _arr((A - BK).tolist()), _arr((-BK).tolist()),
                            _arr((A - L @ C).tolist()), L, m.given)

@@ -100,10 +100,6 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
     from certgen.spec.schema import CascadeSpec
 
     try:
-        if not loaded.fixed_point:
-            from certgen.spec.parameters import refuse_range
-
-            refuse_range(loaded.yaml.data)
         model = build_model(loaded.spec, loaded.family)
         if isinstance(loaded.spec, CascadeSpec):
             from certgen.pipeline.cascade import analyze_cascade
@@ -121,7 +117,11 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
             cert = cert.model_copy(update={"parameters": {n: float(p.value)
                                                           for n, p in loaded.spec.parameters.items()}})
         if loaded.family is not None:
-            cert = _with_pdl(_robust(cert, loaded, model), loaded, options.compare)
+            cert = _robust(cert, loaded, model)
+            if isinstance(loaded.spec, CascadeSpec):
+                # the constant-parameter claim is one on the unforced cascade: for a sampled loop that is the loop
+                # without sampling, not the event-triggered one the certificate is about
+                cert = _with_pdl(cert, loaded, options.compare)
         from certgen.pipeline.options import skipped
 
         # the longer destabilising-signal search only exists where a bracket searched signals at all
@@ -131,6 +131,11 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
         return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
+
+
+#: what a sampled loop's claim over a box assumes of its observer (the spec writes it with the plant's own A and B)
+OBSERVER_COPIES = (", with the observer running the plant's model at the same parameter value (scheduled on it, or "
+                   "calibrated to the unit; an observer with fixed nominal matrices is a different loop, not covered)")
 
 
 def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
@@ -148,8 +153,8 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
                    f"polytope: {how}; docs/derivations.md §11)",
     }
     if cert.verdict == "certified" and cert.guarantee:
-        upd["guarantee"] = (f"for every parameter value in the box {box}, constant or varying in time: "
-                            + cert.guarantee)
+        upd["guarantee"] = (f"for every parameter value in the box {box}, constant or varying in time"
+                            + (OBSERVER_COPIES if cert.kind != "cascade" else "") + ": " + cert.guarantee)
     elif cert.verdict != "certified":
         worst: tuple[float, str, dict[str, float]] = (-np.inf, "", {})
         for mode in model.modes:

@@ -124,6 +124,8 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
     ------
     ValueError
         Not a sampled certificate, or a factor outside [1, 1000].
+    SpecError
+        A loop over a parameter box (exit 2).
     """
     cert = analysis.certificate
     s = cert.sampling
@@ -131,6 +133,14 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
         raise ValueError("the front is the event rule's: a sampled-output-feedback spec")
     if any(not (math.isfinite(f) and 1 <= f <= 1e3) for f in factors):
         raise ValueError(f"bound factors must be in [1, 1000] (design.bound_factor), got {list(factors)!r}")
+    if analysis.model.sampled_family:
+        from certgen.errors import SpecError
+
+        # its points are the event rule against its communication over the scenario, and the fixed-rate rules and
+        # h* beside them: none of which a certificate over a box computes (docs/derivations.md §11)
+        raise SpecError("--front", "the event rule's front is not computed over a parameter box (its scenario, h* "
+                        "and fixed-rate rules rest on e^{A h}); sweep the values (certgen sweep), or drop the ranges"
+                        ).located(analysis.loaded.file, None)
     h_star, how = _h_star(analysis)
     if s.thresholds is None:
         return EventFront(points=[], h_star=h_star, h_star_from=how,

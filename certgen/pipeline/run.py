@@ -64,6 +64,10 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
             if not isinstance(loaded.spec, SampledSpec):
                 return RunResult(ExitCode.SPEC, None, f"bad option: --front is the event rule's front: it needs a "
                                  f"sampled-output-feedback spec, and {spec} is a {loaded.spec.kind}", str(spec))
+            if loaded.family is not None:
+                return RunResult(ExitCode.SPEC, None, f"bad option: --front: {spec} declares a parameter box, and the "
+                                 "event rule's front is not computed over one (its scenario, h* and fixed-rate rules "
+                                 "rest on e^{A h}); sweep the values (certgen sweep), or drop the ranges", str(spec))
         analysis = run_analysis(loaded, Options(objective=objective, points=points, tau_a=tau_a, compare=compare,
                                                 full=full, rule=rule, parallel=parallel))
         if front:

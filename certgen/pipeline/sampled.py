@@ -51,7 +51,7 @@ from certgen.certificate import (
 from certgen.check.sampled import sampled_checks
 from certgen.design.min_bound_sampled import ISS_BACKOFF, SampledDesign
 from certgen.design.objectives import OBJECTIVES
-from certgen.errors import NumericalError
+from certgen.errors import NumericalError, SpecError
 from certgen.model.core import Model, build_model
 from certgen.numeric import fmt_down, fmt_up, round_up
 from certgen.pipeline import progress
@@ -74,6 +74,10 @@ LMI_FLOOR = ("Theorem 2, flow-set decrease as one LMI per mode (filters from the
 LMI_FREE = "Theorem 2, flow-set decrease as one LMI per mode, no threshold floor"
 LMI_MAX = ("Theorem 2, flow-set decrease as one LMI per mode, relative thresholds raised to the largest uniform value "
            "whose bound stays within the target (design.threshold_floor: max)")
+#: what a certificate over a parameter box leaves out, and why (docs/derivations.md §11)
+BOX_SKIPPED = ("not computed over a parameter box: the fixed-rate rules, h*, the certified periodic samplers and the "
+               "event rule's minimum dwell time rest on e^{A h}, which the box's vertices do not cover; sweep the "
+               "values (certgen sweep) for them")
 #: the event rule's own-loop lower bound is scanned from this fraction of the smallest bound upwards
 LOWER_START = 0.5
 #: the target is this much below a proposed tau_a, so that tau_a > bound holds with room for rounding
@@ -271,6 +275,13 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
+    # over a parameter box only what the box's vertices cover is computed: every stage that rests on e^{A h}
+    # (h*, the certified periodic samplers, the fixed-rate rules, the event rule's scenario and MDT) is left out
+    box = model.sampled_family
+    if box and options.rule is not None:
+        raise SpecError("--rule", "a fixed-rate rule over a parameter box is not certified (its conditions rest on "
+                        "e^{A h}, which the box's vertices do not cover); certify it at fixed values (certgen sweep "
+                        "or a spec without ranges)")
     lam = float(spec.design.lambda_)  # type: ignore[union-attr]
     objective = options.objective or spec.design.objective
     want_min_bound = OBJECTIVES[objective].searches_bound
@@ -324,7 +335,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         except NumericalError as exc:
             theorem += f"; min-bound failed ({exc}), max-decay used"
         if floor_mode == "max" and lmi_design is not None and lmi_design[1].tau_bound is not None:
-            if options.rule is None and options.rules and options.compare:
+            if options.rule is None and options.rules and options.compare and not box:
                 # the fixed-rate rule's target needs only the smallest bound: its search starts now, beside the
                 # threshold search and the comparisons (in a child process on two cores or more; docs/petc.md §4)
                 pending_ref = lmi_design[1].tau_bound
@@ -423,7 +434,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {tau_bound:.6g} "
                        f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {chi:.6g}, c0 = {c0:.6g}, "
                        f"lambda = {lam:g})")
-    if options.rule is None and options.rules and options.compare:
+    if options.rule is None and options.rules and options.compare and not box:
         refused = bool(reasons) or tau_bound is None
         # the reference is the smallest event-rule bound, as for the event rule's own threshold design
         reference = None if refused else smallest if max_design is not None else tau_bound
@@ -456,7 +467,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     lower_start = (LOWER_START * smallest if max_design is not None and smallest is not None and smallest > 0
                    else None)
     scenario = (Background(_scenario_task, (loaded, draft, lower_start), options.parallel)
-                if options.compare and not reasons else None)
+                if options.compare and not reasons and not box else None)
     if options.compare:
         progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
@@ -465,7 +476,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare, n0=float(spec.dwell.N0))
     rules: list[FixedRateRule] = []
-    rules_note = "not searched in this run (--no-compare or validate; analyze searches it)"
+    rules_note = (BOX_SKIPPED if box else "not searched in this run (--no-compare or validate; analyze searches it)")
     if options.rule is not None:
         progress.stage(f"certifying the requested {options.rule.kind} rule")
         rules, rules_note = requested_rule(model, options.rule, tau_a, float(spec.dwell.N0))
@@ -659,6 +670,8 @@ def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> Pe
 
     from certgen.bounds import periodic_sampling as ps
 
+    if model.sampled_family:
+        return _box_baseline(model, certify)
     per_mode = ps.hstar_per_mode(model)
     method = "monodromy of (x, z, y_d, z_d) per mode, scan every 1e-3 s then bisection (stable at scan points)"
     known = [h for h in per_mode.values() if h is not None]
@@ -713,3 +726,25 @@ def periodic_baseline(model: Model, certify: bool = True, n0: float = 1.0) -> Pe
     _PERIODIC_MEMO[memo] = out = PeriodicBaseline(h_star=h_star, h_star_modes=per_mode, method=method,
                                                  certified=certified, note=note)
     return out
+
+
+def _box_baseline(model: Model, estimate: bool) -> PeriodicBaseline:
+    """The periodic baseline of a loop over a parameter box: no h* and no certified sampler (e^{A h} is not affine
+    in the parameters); with ``estimate``, the smallest h*_p over the box's vertices and sampled parameter points,
+    as evidence (an estimate from above of the h* of the whole box)."""
+    from certgen.bounds import periodic_sampling as ps
+
+    estimates: dict[str, float | None] = {}
+    if estimate:
+        for sm in model.sampled:
+            if sm.nonlinear:
+                continue
+            loops = [*sm.loops(), *(sm.samples or ())]  # a family's vertices and sampled points; else the loop
+            hs = [float(ps.hstar(lp.A, lp.B, lp.C, lp.K, lp.L)[0]) for lp in loops]
+            estimates[sm.name] = min(hs) if hs and all(math.isfinite(h) for h in hs) else None
+    shown = ", ".join(f"{k} {v:.4g} s" if v is not None else f"{k} none" for k, v in estimates.items())
+    return PeriodicBaseline(
+        h_star=None, h_star_modes={sm.name: None for sm in model.sampled}, h_star_estimates=estimates,
+        method="monodromy at the box's vertices and sampled parameter points (evidence)", certified=[],
+        note=BOX_SKIPPED + (f"; the smallest h*_p at the vertices and sampled points (an estimate of the box's "
+                            f"h* from above, not a certificate): {shown}" if estimates else ""))

@@ -133,7 +133,9 @@ def print_summary(cert: Certificate) -> None:
     if cert.parameter_box:
         con.print("[bold yellow]ROBUST[/bold yellow] over the parameter box "
                   + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in cert.parameter_box.items())
-                  + " (every value, constant or varying in time); nominal values "
+                  + " (every value, constant or varying in time"
+                  + ("; the observer runs the plant's model at the same value" if cert.kind != "cascade" else "")
+                  + "); nominal values "
                   + ", ".join(f"{k} = {v:.6g}" for k, v in (cert.parameters or {}).items()))
     elif cert.parameters:
         con.print("parameters (the certificate holds at these values only, not over a declared range): "

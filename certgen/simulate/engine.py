@@ -886,6 +886,10 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     """
     opt = options or SimOptions()
     model = model if model is not None else build_model(loaded.spec, loaded.family)
+    if model.sampled_family:
+        # a sampled loop over a parameter box is simulated at the spec's values (``loaded.spec`` holds them): one
+        # member of the family, with the robust certificate's filters (certgen sweep's points are others)
+        model = build_model(loaded.spec)
     sampled = model.kind != "cascade"
     if sampled and cert.sampling is None:
         raise SimulationError("the certificate carries no sampling gains (the design failed: "
@@ -894,6 +898,8 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
         raise SimulationError("the certificate lacks Lyapunov data for some modes: " + "; ".join(cert.reasons))
     tau_a, n0, t_final = _resolve(cert, model, opt)
     res = _simulate(loaded, cert, opt, progress, model, tau_a, n0, t_final)
+    if loaded.family is not None and loaded.spec.parameters:
+        res.stats["parameters"] = {n: float(p.value) for n, p in loaded.spec.parameters.items()}
     if opt.t_final is not None:
         res.stats["horizon"] = {"default": False, "t_final": t_final}
         return res
@@ -922,6 +928,8 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
         why = f"{switches} switches only: the run converged before the next switch"
     horizon["note"] = why
     res.stats["horizon"] = horizon
+    if loaded.family is not None and loaded.spec.parameters:
+        res.stats["parameters"] = {n: float(p.value) for n, p in loaded.spec.parameters.items()}
     return res
 
 
@@ -1022,6 +1030,8 @@ def event_scenario(loaded: LoadedSpec, cert: Certificate, model: Model | None = 
     from certgen.simulate.fixed_rate import PetcRun, pooled_scenario
 
     model = model if model is not None else build_model(loaded.spec, loaded.family)
+    if model.sampled_family:
+        model = build_model(loaded.spec)  # one member, at the spec's values (as simulate)
     bound = cert.tau_a_bound
     if cert.sampling is None or bound is None:
         raise SimulationError("the certificate has no event rule with a bound to simulate")

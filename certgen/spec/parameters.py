@@ -4,8 +4,9 @@ A matrix entry may be an expression of the parameters and ``pi`` instead of a nu
 by the whitelist parser (certgen.spec.expr: no eval, only declared names and whitelisted functions) and
 evaluated at the parameters' values before the spec is validated, so every later stage sees plain numbers and
 the certificate is the certificate of those values (``parameters`` in its JSON). ``range`` declares a family:
-a cascade spec is then certified over the whole box (:func:`family`, ``parameter_box`` in the JSON,
-docs/derivations.md §11); ``certgen sweep`` certifies its points one by one, each at fixed values.
+the spec is then certified over the whole box (:func:`family`, ``parameter_box`` in the JSON,
+docs/derivations.md §11; a sampled loop's plant A and B only); ``certgen sweep`` certifies its points one by one,
+each at fixed values.
 """
 
 from __future__ import annotations
@@ -166,9 +167,10 @@ SAMPLES = 16
 
 @dataclass(frozen=True)
 class Family:
-    """A cascade spec over a parameter box (docs/derivations.md §11).
+    """A spec over a parameter box (docs/derivations.md §11).
 
-    ``vertices[path]`` are matrices whose convex hull contains the matrix at ``path`` (``modes[0].A``) for
+    ``vertices[path]`` are matrices whose convex hull contains the matrix at ``path`` (``modes[0].A``, or a
+    sampled loop's ``modes[0].plant.B``) for
     every parameter value in the box; ``samples`` are the matrices at ``sample_points`` (random points of the
     box, seeded), which the grid checks use; ``methods[path]`` says how the hull was obtained.
     """
@@ -186,7 +188,8 @@ class Family:
 
 
 def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | None:
-    """The family of a cascade spec whose parameters have ranges (None when none has one).
+    """The family of a spec whose parameters have ranges (None when none has one): a cascade mode's A, B, F, G or
+    a sampled loop's plant A and B may depend on them.
 
     An entry that is multi-affine in the ranged parameters (affine in each separately: ``-k/m`` with m fixed,
     ``a*b``) takes its values at the box's vertices, and the matrix lies in the hull of the matrices at the
@@ -197,10 +200,9 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
     Raises
     ------
     SpecError
-        A ranged parameter in a jump map or a given matrix, a non-integer power of a ranged parameter, an entry
-        that cannot be enclosed or is unbounded over the box, or more vertices than MAX_VERTICES /
-        MAX_COMBINATIONS. (A sampled-data spec with ranges gets None here and :func:`refuse_range` when it is
-        analysed.)
+        A ranged parameter in a jump map or a given matrix (for a sampled loop: anywhere but its plant's A and
+        B), a non-integer power of a ranged parameter, an entry that cannot be enclosed or is unbounded over the
+        box, or more vertices than MAX_VERTICES / MAX_COMBINATIONS.
     """
     import itertools
 
@@ -211,10 +213,12 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
     from certgen.spec.expr import make_symbols, parse_expression
 
     box = parameter_ranges(data)
-    if not box or data.get("kind") != "cascade":
-        # a sampled-data loop over a range is refused when it is analysed (refuse_range), not when it is loaded:
-        # certgen sweep loads it to analyse its points
+    if not box:
         return None
+    sampled = data.get("kind") != "cascade"
+    # the matrices that may depend on a ranged parameter: a cascade mode's four, a sampled loop's plant A and B
+    # (its observer copies the plant, parameters included; L, K and C stay fixed: docs/derivations.md §11)
+    allowed = re.compile(r"^modes\[[0-9]+\]\.plant\.[AB]$" if sampled else r"^modes\[[0-9]+\]\.[ABFG]$")
     symbols = make_symbols([*values, "pi"])
     # exact rationals for the fixed parameters and the corners, evaluated to 17 digits at the end (as substitute):
     # the multi-affine test, the enclosures and both vertex sets then describe one function
@@ -241,9 +245,12 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
         dep = {s for r in mat for e in r for s in e.free_symbols if s in ranged}
         if not dep:
             continue
-        if not re.match(r"^modes\[[0-9]+\]\.[ABFG]$", path):
-            raise SpecError(path, "a ranged parameter here (a jump map or a given matrix) is not supported over a "
-                            "range; write this matrix at fixed values, or sweep (certgen sweep)")
+        if not allowed.match(path):
+            what = ("the output matrix C, the observer gain L, the controller gain K or a given matrix" if sampled
+                    else "a jump map or a given matrix")
+            raise SpecError(path, f"a ranged parameter here ({what}) is not supported over a range"
+                            + ("; over a box only the plant's A and B may depend on the parameters" if sampled
+                               else "") + "; write this matrix at fixed values, or sweep (certgen sweep)")
         affine: set[Any] = set()
         intervals: list[tuple[int, int, Interval]] = []
         for i, r in enumerate(mat):
@@ -295,10 +302,11 @@ def family(data: Mapping[str, Any], values: Mapping[str, float]) -> Family | Non
                          "not multi-affine in the parameters")
     for i in {int(re.match(r"^modes\[([0-9]+)\]", p).group(1)) for p in out_v}:  # type: ignore[union-attr]
         combos = 1
-        for k in "ABFG":
+        for k in ("plant.A", "plant.B") if sampled else tuple("ABFG"):
             combos *= len(out_v.get(f"modes[{i}].{k}", ((),)))
         if combos > MAX_COMBINATIONS:
-            raise SpecError(f"modes[{i}]", f"{combos} vertex combinations (A, B, F, G) (at most {MAX_COMBINATIONS})")
+            raise SpecError(f"modes[{i}]", f"{combos} vertex combinations ({'A, B' if sampled else 'A, B, F, G'}) "
+                            f"(at most {MAX_COMBINATIONS})")
     samples = []
     for pt in points:
         at = {symbols[n]: _rational(v) for n, v in pt.items()}
@@ -325,18 +333,9 @@ def _fraction(e: Any) -> Fraction:
     return Fraction(int(q.p), int(q.q))
 
 
-def refuse_range(data: Mapping[str, Any]) -> None:
-    """Raise the SpecError of a sampled-data spec analysed over its declared ranges (not implemented)."""
-    box = parameter_ranges(data)
-    if box and data.get("kind") != "cascade":
-        raise SpecError(f"parameters.{next(iter(box))}.range", "a certificate over a parameter range is implemented "
-                        "for cascade specs; for this sampled-data loop sweep the values (certgen sweep) or drop the "
-                        "range")
-
-
 def _shown_box(box: Mapping[str, tuple[float, float]]) -> str:
     return ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in box.items())
 
 
 __all__ = ["MAX_PARAMETERS", "Family", "family", "map_matrices", "parameter_ranges", "parameter_values",
-           "refuse_range", "substitute", "with_values"]
+           "substitute", "with_values"]

@@ -161,7 +161,7 @@ class Region(_Base):
 
 
 class Parameter(_Base):
-    """A named parameter (certgen.spec.parameters): its value and, optionally, a range (a cascade spec is then
+    """A named parameter (certgen.spec.parameters): its value and, optionally, a range (the spec is then
     certified over the box of ranges; ``certgen sweep`` maps values one by one)."""
 
     value: Number
