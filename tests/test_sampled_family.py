@@ -184,6 +184,24 @@ def test_what_the_box_does_not_cover_is_refused_with_its_path(tmp_path: Path, ol
     assert res.exit_code == 2 and path in res.output, res.output
 
 
+def test_a_ranged_mode_with_an_expression_in_place_of_a_matrix_is_refused(tmp_path: Path) -> None:
+    """A review's reproducer: with the controller written as an expression (u = -K z as ``controller.k``) the mode
+    was built from its expressions at the nominal b, and a box reaching b = 0 (no input: the open loop of mode 1 is
+    unstable) came out ROBUST and verified. Such a mode must be refused, in analyze and in verify."""
+    text = FAMILY.read_text().replace("range: [0.8, 1.2]", "range: [-0.3, 1.2]")
+    text = text.replace("controller: {K: [[-1.5, 2.5]]}", 'controller: {k: ["1.5*z1 - 2.5*z2"]}')
+    assert 'k: ["1.5*z1 - 2.5*z2"]' in text
+    spec = tmp_path / "mixed.yaml"
+    spec.write_text(text)
+    res = CliRunner().invoke(app, ["analyze", str(spec), "--no-compare", "-o", str(tmp_path / "out"),
+                                   "--format", "json"])
+    assert res.exit_code == 2 and "modes[0]" in res.output and "written in matrices" in res.output, res.output
+    # the same mode at fixed values is an ordinary nonlinear-path mode, and certifies at b = 1
+    fixed = tmp_path / "fixed.yaml"
+    fixed.write_text(text.replace("b: {value: 1.0, range: [-0.3, 1.2]}", "b: {value: 1.0}"))
+    assert run_analysis(load_spec(fixed), OPTS).certificate.verdict == "certified"
+
+
 def test_a_region_a_fixed_rate_rule_and_the_front_over_the_box_are_refused(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["analyze", str(FAMILY), "--no-compare", "--rule", "periodic", "--period", "0.1"])
     assert res.exit_code == 2 and "--rule" in res.output and "parameter box" in res.output, res.output

@@ -27,7 +27,7 @@ import itertools
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from decimal import Decimal, localcontext
 from fractions import Fraction
 from pathlib import Path
@@ -303,10 +303,11 @@ class _Checker:
         self.cascade_jumps()
         self.rate_and_bound()
 
-    def l1_l2(self, mc: ModeCert, Pc: X.Q, Po: X.Q, A: X.Q, B: X.Q, F: X.Q, G: X.Q, Bz: X.Q | None) -> None:
+    def l1_l2(self, mc: ModeCert, Pc: X.Q, Po: X.Q, A: X.Q, B: X.Q, F: X.Q, G: X.Q, Bz: X.Q | None,
+              where: str | None = None) -> None:
         """(L1)/(L4): V_o' <= -a_o V_o + gamma_o |d|^2;
         (L2)/(L5): V_c' <= -a_c V_c + gamma_c V_o (+ gamma_c_d |d_z|^2)."""
-        where = f"mode {mc.name}"
+        where = where or f"mode {mc.name}"
         no, nd, nc = len(Po), len(G[0]), len(Pc)
         PoG = X.mul(Po, G)
         L1 = X.block([[X.add(X.lyapunov_form(F, Po), X.scale(_f(mc.a_o), Po)), PoG],
@@ -518,8 +519,6 @@ class _Checker:
                 continue
             if sm.family:
                 self.sampled_box_flow(name, where, mc, sm, f, r, Pc, Po, w)
-                self.add("(L4)/(L5) constants a_o, gamma_o, a_c, gamma_c", where, "not-checked", "none",
-                         "informational for a mode over a parameter box; Theorem 2 uses the flow-set claim")
                 continue
             A, B, C, L, K = (X.frac(m) for m in (sm.A, sm.B, sm.C, sm.L, sm.K))
             BK = X.mul(B, K)
@@ -557,11 +556,22 @@ class _Checker:
             if not exact and st == "proved":
                 st, method = "passed", "float"  # proved for a float vertex, whose hull only encloses the box
             self.add(name, at, st, method, f"lambda c0_p = {float(r):.12g}; {detail}")
-            for label, P, Am in (("Q_c", Pc, X.add(A, _neg(BK))), ("Q_o", Po, X.add(A, _neg(X.mul(L, C))))):
+            Acl, F = X.add(A, _neg(BK)), X.add(A, _neg(X.mul(L, C)))
+            for label, P, Am in (("Q_c", Pc, Acl), ("Q_o", Po, F)):
                 st, method, detail = _exact_psd(_neg(X.lyapunov_form(Am, P)), strict=True)
                 if not exact and st == "proved":
                     st, method = "passed", "float"
                 self.add(f"{label} = -(A'P + PA) > 0 (recomputed from P and the spec)", at, st, method, detail)
+            # the ISS constants the certificate stores (informational for Theorem 2, and behind
+            # corollary1_tau_a_bound) hold at every vertex, hence on the box: each inequality is affine in (A, B)
+            first = len(self.out)
+            self.l1_l2(mc, Pc, Po, Acl, _neg(BK), F, L, _neg(BK), where=at)
+            self.cascade_decrease("unsampled loop: V_p' <= -a_p V_p + gamma_p |d_y|^2 (for corollary1_tau_a_bound)",
+                                  at, Pc, Po, w, _f(mc.a_p), _f(mc.gamma_p), Acl, _neg(BK), F, L)
+            if not exact:
+                # proved for float vertices, whose hull only encloses the box
+                self.out[first:] = [c if c.status != "proved" else replace(c, status="passed", method="float")
+                                    for c in self.out[first:]]
 
     def sampled_vertex_flow(self, name: str, where: str, mc: ModeCert, sm: SampledMode, f: SamplingMode,
                             r: float) -> None:

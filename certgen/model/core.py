@@ -370,6 +370,13 @@ def _sampled(spec: SampledSpec, family: Family | None = None) -> Model:
     sampled = []
     for index, m in enumerate(spec.modes):
         if not _is_linear(m):
+            if family is not None and any(p.startswith(f"modes[{index}].") for p in family.vertices):
+                # the expressions (plant.f, observer.f, controller.k) are built from the spec's values, so the box's
+                # vertices would never reach this mode: a certificate "over the box" would be one of the nominal
+                # loop (and an observer.f with fixed matrices is not a cascade over the box at all)
+                raise SpecError(f"modes[{index}]", "a mode over a parameter box must be written in matrices: plant A, "
+                                "B, C, observer L and controller K (here an expression replaces one of them); write "
+                                "it in matrices, drop the ranges, or sweep the values (certgen sweep)")
             sampled.append(_nonlinear_mode(m, index, region))
             continue
         # check_shapes (spec stage): a matrix plant has all of A, B, C

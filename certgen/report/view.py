@@ -397,6 +397,9 @@ def _sampled_mode(spec_mode: Any, sm: Any, certified: bool) -> ModeSystem:
                 "closed loop); shown are the centres, F for the error and A for the closed loop")
     else:
         mats += [matrix_view("A_p - L_p C_p", sm.cascade.F), matrix_view("A_p - B_p K_p", sm.cascade.A)]
+        if sm.members is not None:
+            note = (f"over the parameter box: shown at the spec's values; the LMIs and checks use the loops at the "
+                    f"{len(sm.members)} vertex pairs (A_p, B_p) of the box")
     return ModeSystem(sm.name, certified, _lines(mats),
                       tuple(exprs), note)
 
