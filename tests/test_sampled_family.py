@@ -131,6 +131,20 @@ def test_the_claim_is_tight_at_a_vertex(robust) -> None:
     assert min(_margin(raised, b) for b in BOX) < 0
 
 
+def test_a_wide_box_keeps_the_threshold_design(tmp_path: Path) -> None:
+    """A newcomer's report: on b in [0.64, 1.44] the threshold search fell back to the finer floored design (its
+    bound 3.74 s below the narrow box's 8.87 s), because V_p's informational rate along the unsampled loop was taken
+    over every combination of the vertex sets, pairing one member's A - B K with another's B K, and came out
+    negative. Over the members' own combinations it is positive, and the design is the threshold design."""
+    text = FAMILY.read_text().replace("range: [0.8, 1.2]", "range: [0.64, 1.44]")
+    spec = tmp_path / "wide.yaml"
+    spec.write_text(text)
+    cert = run_analysis(load_spec(spec), OPTS).certificate
+    assert cert.verdict == "certified", cert.reasons
+    assert "raised to the largest uniform value" in cert.theorem and "failed" not in cert.theorem, cert.theorem
+    assert all(m.a_p > 0 for m in cert.modes)
+
+
 def test_a_box_with_an_unstable_member_is_not_certified(tmp_path: Path) -> None:
     """The negative control for a sampled loop: the input gain b^2 - 0.01 with b in [-1, 1] is 0.99 at both
     vertices and -0.01 at b = 0, where u pushes the wrong way and A - B K is not Hurwitz. b^2 is not multi-affine:

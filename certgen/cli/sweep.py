@@ -23,7 +23,9 @@ def run_sweep_command(spec: Path, params: list[str], out: Path | None, points: i
         axes = [parse_axis(p) for p in params]
         from certgen.spec.load import load_spec
 
-        stem = report_stem(load_spec(spec).spec.name)
+        # without the family: a spec whose box cannot be certified as a whole (a ranged jump map, C or K) still
+        # sweeps, each point at fixed values
+        stem = report_stem(load_spec(spec, with_family=False).spec.name)
         folder = out if out is not None else Path(f"{stem}_sweep")
         sweep = run_sweep(spec, axes or None, folder / "cache", points, compare, jobs, scheduler=scheduler)
     except SpecError as exc:

@@ -441,7 +441,10 @@ def normalised_gain(gamma_p: float, M: Array) -> float:
 
 
 def vertex_triples(mode: CascadeMode) -> list[tuple[Array, Array, Array]]:
-    """All (A, B, F) vertex combinations of a mode (one triple for a linear mode)."""
+    """The (A, B, F) vertex combinations of a mode (one triple for a linear mode; a sampled family's members' own,
+    :meth:`certgen.model.core.CascadeMode.combinations`)."""
+    if mode.joint is not None:
+        return [(A, B, F) for A, B, F, _ in mode.joint]
     return list(itertools.product(mode.vertices("A"), mode.vertices("B"), mode.vertices("F")))
 
 

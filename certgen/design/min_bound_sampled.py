@@ -35,7 +35,6 @@ over the vertices, backed off by 1e-6, and chi the exact generalised eigenvalue 
 from __future__ import annotations
 
 import hashlib
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -105,15 +104,10 @@ def _vertex_maps(sm: SampledMode) -> list[tuple[Array, Array, Array, Array]]:
     """(Xdot, Edot) maps of v = (x, e, d_y, d_z) at every vertex, plus the X, E selectors."""
     n, ny = sm.cascade.A.shape[0], sm.C.shape[0]
     X, E, Dy, Dz = _selectors(n, ny)
-    c = sm.cascade
     out = []
-    if sm.members is not None:
-        # a family: each member's own (A - B K, -B K, A - L C, L), not the product of the sets, which would pair
-        # one member's A - B K with another's B K (sound, and looser)
-        combos = [(lp.A - lp.B @ lp.K, -lp.B @ lp.K, lp.A - lp.L @ lp.C, lp.L) for lp in sm.members]
-    else:
-        combos = list(itertools.product(c.vertices("A"), c.vertices("B"), c.vertices("F"), c.vertices("G")))
-    for A, B, F, G in combos:
+    # a family's members' own (A - B K, -B K, A - L C, L), not the product of the sets, which would pair one
+    # member's A - B K with another's B K (sound, and looser)
+    for A, B, F, G in sm.cascade.combinations():
         # u_d = k(x + e + d_z): the input sampling error enters x' through the same gain as e (model.py)
         Xdot = A @ X + B @ (E + Dz)
         Edot = F @ E + G @ Dy
@@ -398,14 +392,21 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
     if not math.isfinite(found[r]):
         raise NumericalError("max-threshold (sampled): " + (f"the rate {rate:.6g} is not certified" if rate else
                              f"no rate certifies a bound <= {target:.6g}") + " even at the base thresholds")
-    # the problem must hold the chosen solution: re-solve there, a little inside the boundary when needed
+    # the problem must hold the chosen solution: re-solve there, a little inside the boundary when the re-solve
+    # fails or its rounded, rescaled numbers do not verify (at the boundary of a wide parameter box the rounding
+    # alone can leave a vertex without a positive certified rate; a smaller theta leaves room)
+    last: NumericalError | None = None
     for back in (0.0, 1e-3, 1e-2, 5e-2):
         theta = math.exp(found[r]) * (1 - back)
         fz.floors = _uniform(base, theta)
         chi = math.exp(r * target) if rate is not None else _smallest_chi(fz, r, r * target)
         if fz.feasible(r, chi, values=True):
-            return _extract(model, fz, r, chi, fz.floors, full)
-    raise NumericalError("max-threshold (sampled): the final re-solve at the best (rate, theta) is not optimal")
+            try:
+                return _extract(model, fz, r, chi, fz.floors, full)
+            except NumericalError as exc:
+                last = exc
+    raise NumericalError("max-threshold (sampled): the final re-solve at the best (rate, theta) is not optimal"
+                         + (f" or does not verify ({last})" if last is not None else ""))
 
 
 #: bisection steps on ln(chi) at the max-threshold design's (r, theta): the bound is then within 1/2^8 of the

@@ -56,6 +56,9 @@ class CascadeMode:
     exprs: CascadeExprs | None = None  # a cascade mode given by expressions
     #: a mode over a parameter box: (A, B, F, G) at sampled parameter points (the true matrices there)
     samples: tuple[tuple[Array, Array, Array, Array], ...] | None = None
+    #: when the sets are correlated, the (A, B, F, G) combinations that cover the mode (a sampled family's members:
+    #: each one's A - BK, -BK, A - LC, L); None: every combination of the sets (:meth:`combinations`)
+    joint: tuple[tuple[Array, Array, Array, Array], ...] | None = None
 
     @property
     def nonlinear(self) -> bool:
@@ -66,6 +69,16 @@ class CascadeMode:
         """The vertex set of ``A``, ``B``, ``F`` or ``G`` (a singleton for linear modes)."""
         got: tuple[Array, ...] | None = getattr(self, f"{which}_set")
         return got if got is not None else (getattr(self, which),)
+
+    def combinations(self) -> list[tuple[Array, Array, Array, Array]]:
+        """The (A, B, F, G) vertex combinations whose hull covers the mode: ``joint`` when given, else every
+        combination of the four sets (sound for independent sets, and looser than ``joint`` for correlated ones,
+        where it pairs one member's A with another's B)."""
+        import itertools
+
+        if self.joint is not None:
+            return list(self.joint)
+        return list(itertools.product(self.vertices("A"), self.vertices("B"), self.vertices("F"), self.vertices("G")))
 
 
 @dataclass(frozen=True)
@@ -351,7 +364,8 @@ def _family_mode(name: str, index: int, loop: LinearLoop, family: Family, given:
     A_c = tuple(parts(lp)[0] for lp in members)
     B_c = tuple(_arr((-B @ loop.K).tolist()) for B in B_v)
     F = tuple(_arr((A - loop.L @ loop.C).tolist()) for A in A_v)
-    casc = CascadeMode(name, *nominal, given, A_c, B_c, F, (loop.L,), samples=tuple(parts(lp) for lp in samples))
+    casc = CascadeMode(name, *nominal, given, A_c, B_c, F, (loop.L,), samples=tuple(parts(lp) for lp in samples),
+                       joint=tuple(parts(lp) for lp in members))
     return SampledMode(name, None, loop.C, casc, nominal[1], given, h_gain=float(np.linalg.norm(loop.C, 2)),
                        B_z_set=B_c, members=members, samples=samples, nominal=loop, exact_members=exact_members)
 

@@ -139,7 +139,7 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
         # its points are the event rule against its communication over the scenario, and the fixed-rate rules and
         # h* beside them: none of which a certificate over a box computes (docs/derivations.md §11)
         raise SpecError("--front", "the event rule's front is not computed over a parameter box (its scenario, h* "
-                        "and fixed-rate rules rest on e^{A h}); sweep the values (certgen sweep), or drop the ranges"
+                        "and fixed-rate rules rest on e^{A h}); drop the ranges to compute it at the spec's values"
                         ).located(analysis.loaded.file, None)
     h_star, how = _h_star(analysis)
     if s.thresholds is None:

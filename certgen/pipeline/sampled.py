@@ -76,8 +76,8 @@ LMI_MAX = ("Theorem 2, flow-set decrease as one LMI per mode, relative threshold
            "whose bound stays within the target (design.threshold_floor: max)")
 #: what a certificate over a parameter box leaves out, and why (docs/derivations.md §11)
 BOX_SKIPPED = ("not computed over a parameter box: the fixed-rate rules, h*, the certified periodic samplers and the "
-               "event rule's minimum dwell time rest on e^{A h}, which the box's vertices do not cover; sweep the "
-               "values (certgen sweep) for them")
+               "event rule's minimum dwell time rest on e^{A h}, which the box's vertices do not cover; certgen sweep "
+               "--compare computes them value by value")
 #: the event rule's own-loop lower bound is scanned from this fraction of the smallest bound upwards
 LOWER_START = 0.5
 #: the target is this much below a proposed tau_a, so that tau_a > bound holds with room for rounding
@@ -280,8 +280,8 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     box = model.sampled_family
     if box and options.rule is not None:
         raise SpecError("--rule", "a fixed-rate rule over a parameter box is not certified (its conditions rest on "
-                        "e^{A h}, which the box's vertices do not cover); certify it at fixed values (certgen sweep "
-                        "or a spec without ranges)")
+                        "e^{A h}, which the box's vertices do not cover); certify it on the spec without ranges, at "
+                        "the values you build for (certgen sweep --compare searches one per value)")
     lam = float(spec.design.lambda_)  # type: ignore[union-attr]
     objective = options.objective or spec.design.objective
     want_min_bound = OBJECTIVES[objective].searches_bound

@@ -15,9 +15,14 @@ KEYS = ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_
 
 
 def _regional(cert: Certificate) -> str:
-    if cert.region is None:
-        return "Global certificate (no region declared)."
-    return cert.region.statement
+    where = "Global certificate (no region declared)." if cert.region is None else cert.region.statement
+    if cert.parameter_box:
+        box = ", ".join(f"{k} in [{lo!r}, {hi!r}]" for k, (lo, hi) in cert.parameter_box.items())
+        # the snippet is what an implementer reads: the box and the observer assumption travel with it
+        where += (f" For every parameter value in the box {box}, constant or varying in time, with the observer "
+                  "running the plant's model at the same parameter value; not outside the box, nor with an observer "
+                  "on fixed nominal matrices.")
+    return where
 
 
 def python_snippet(cert: Certificate) -> str:
