@@ -196,6 +196,10 @@ def test_what_the_box_does_not_cover_is_refused_with_its_path(tmp_path: Path, ol
     assert exc.value.path == path and "only the plant's A and B" in exc.value.message
     res = CliRunner().invoke(app, ["analyze", str(spec), "--no-compare"])
     assert res.exit_code == 2 and path in res.output, res.output
+    # the refusal says "or sweep": the sweep analyses each value at fixed numbers, so it runs
+    res = CliRunner().invoke(app, ["sweep", str(spec), "--param", "b=0.9,1.1", "-o", str(tmp_path / "sw"),
+                                   "--points", "500"])
+    assert res.exit_code == 0 and "2 certified" in res.output, res.output
 
 
 def test_a_ranged_mode_with_an_expression_in_place_of_a_matrix_is_refused(tmp_path: Path) -> None:
