@@ -231,14 +231,22 @@ def test_a_region_a_fixed_rate_rule_and_the_front_over_the_box_are_refused(tmp_p
     assert res.exit_code == 2 and "region" in res.output and "parameter box" in res.output, res.output
 
 
-def test_simulate_runs_the_nominal_member() -> None:
+def test_simulate_runs_the_nominal_member_or_the_one_named() -> None:
     from certgen.pipeline.api import Result
 
     res = Result.of(run_analysis(load_spec(FAMILY), OPTS)).simulate(t_final=5.0)
     assert res.stats["parameters"] == {"b": 1.0}
     from certgen.simulate.output import summary_text
 
-    assert "one member of the family: the parameters at the spec's values b = 1" in summary_text(res)
+    assert "one member of the family: b = 1 (" in summary_text(res)
+    # another member, with the same certificate; outside the box the certificate says nothing
+    out = CliRunner().invoke(app, ["simulate", str(FAMILY), "--at", "b=1.2", "--t-final", "5", "--points", "500"])
+    assert out.exit_code == 0 and "one member of the family: b = 1.2 (" in out.output, out.output
+    out = CliRunner().invoke(app, ["simulate", str(FAMILY), "--at", "b=1.3", "--t-final", "5", "--points", "500"])
+    assert out.exit_code == 2 and "outside its range [0.8, 1.2]" in out.output, out.output
+    out = CliRunner().invoke(app, ["simulate", str(SPECS / "zhang_tanwani_2019_linear.yaml"), "--at", "b=1",
+                                   "--t-final", "5", "--points", "500"])
+    assert out.exit_code == 2 and "declares no parameter box" in out.output, out.output
 
 
 def test_robust_bound_against_the_sweep(robust) -> None:

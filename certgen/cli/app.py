@@ -314,6 +314,10 @@ def simulate(
     disturbance: Annotated[float, typer.Option(help="Cascade: amplitude A of d_i(t) = A sin((i + 1) t).")] = 0.0,
     objective: Annotated[str | None, typer.Option(help="lyapunov | max-decay | min-bound (default: the spec's).")]
     = None,
+    at: Annotated[list[str] | None, typer.Option("--at", metavar="NAME=VALUE", help="A family: simulate the member "
+                                                 "at this value of a ranged parameter, inside its range (repeatable; "
+                                                 "default: the spec's values), with the certificate of the box.")]
+    = None,
 ) -> None:
     """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
     from certgen.pipeline.run import run_simulate
@@ -332,7 +336,17 @@ def simulate(
     if objective is not None and objective not in NAMES:
         _err(f"bad input: --objective: expected one of {', '.join(NAMES)}, got {objective!r}")
         raise typer.Exit(ExitCode.SPEC)
-    code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective)
+    members: dict[str, float] = {}
+    for item in at or ():
+        name, eq, value = item.partition("=")
+        try:
+            members[name.strip()] = float(value)
+        except ValueError:
+            eq = ""
+        if not eq or not name.strip():
+            _err(f"bad input: --at: expected NAME=VALUE, got {item!r}")
+            raise typer.Exit(ExitCode.SPEC)
+    code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective, members or None)
     if text:
         typer.echo(text)
     if msg:

@@ -7,6 +7,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from certgen.certificate import Certificate
 from certgen.errors import ExitCode, SpecError, classify
@@ -15,6 +16,10 @@ from certgen.pipeline.options import RuleRequest
 from certgen.report.view import SimulationView
 from certgen.simulate.engine import SimOptions, SimResult, simulate
 from certgen.simulate.output import ProgressBar, summary_text, write_outputs
+
+if TYPE_CHECKING:
+    from certgen.model.core import Model
+    from certgen.spec.load import LoadedSpec
 
 
 @dataclass(frozen=True)
@@ -105,10 +110,14 @@ def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
 
 
 def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
-                 points: int = 2000, objective: str | None = None) -> tuple[ExitCode, str, str]:
+                 points: int = 2000, objective: str | None = None,
+                 at: dict[str, float] | None = None) -> tuple[ExitCode, str, str]:
     """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
 
-    Exit codes: 0 ran, 2 bad input (spec, options, switching log), 3 numerical failure or internal error.
+    ``at``: for a spec over a parameter box, the member to simulate (ranged parameters inside their ranges; the
+    others keep the spec's values), with the certificate of the whole box.
+
+    Exit codes: 0 ran, 2 bad input (spec, options, switching log, ``at``), 3 numerical failure or internal error.
     """
     import dataclasses
 
@@ -122,11 +131,17 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     res = run_spec(spec, objective, points, None, compare=False)
     if res.analysis is None:
         return res.code, "", res.message
+    loaded, model = res.analysis.loaded, res.analysis.model
+    values: dict[str, float] | None = None
     try:
+        if at:
+            loaded, model, values = _member(loaded, at)
         if switch_list is not None:
             options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
         with ProgressBar() as bar:
-            sim = simulate(res.analysis.loaded, res.analysis.certificate, options, bar, res.analysis.model)
+            sim = simulate(loaded, res.analysis.certificate, options, bar, model)
+        if values is not None:
+            sim.stats["parameters"] = values
     except Exception as exc:  # noqa: BLE001 - classify maps every exception (DESIGN.md)
         code, msg = classify(exc, str(spec), "bad input")
         return code, "", msg
@@ -137,6 +152,29 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
         except OSError as exc:
             return ExitCode.FAILURE, text, f"cannot write the simulation outputs to {out}: {exc}"
     return ExitCode.OK, text, ""
+
+
+def _member(loaded: LoadedSpec, at: dict[str, float]) -> tuple[LoadedSpec, Model, dict[str, float]]:
+    """The member of ``loaded``'s family at ``at`` (the spec at those values, ranges dropped), its model and the
+    values of every parameter; SpecError (exit 2) for a spec without a box, a parameter without a range, or a value
+    outside its range, where the box's certificate says nothing."""
+    from certgen.model.core import build_model
+    from certgen.spec.load import spec_at
+
+    fam = loaded.family
+    if fam is None:
+        raise SpecError("--at", "the spec declares no parameter box; --at picks a member of a family", loaded.file)
+    for name, v in at.items():
+        if name not in fam.box:
+            raise SpecError("--at", f"{name!r} is not a ranged parameter of the spec; ranged: {', '.join(fam.box)}",
+                            loaded.file)
+        lo, hi = fam.box[name]
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise SpecError("--at", f"{name} = {v!r} lies outside its range [{lo:g}, {hi:g}]: the certificate covers "
+                            "the box only", loaded.file)
+    values = {n: float(p.value) for n, p in (loaded.spec.parameters or {}).items()} | at
+    member = spec_at(loaded, values)
+    return member, build_model(member.spec), values
 
 
 def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | None, str]:

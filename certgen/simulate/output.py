@@ -37,9 +37,9 @@ def summary_text(res: SimResult) -> str:
              f"N0 = {_fmt(sw['N0'])}, {sw['switches']} switches; {sw['adt_worst_window']}"]
     at = st.get("parameters")
     if isinstance(at, dict):
-        lines.append("one member of the family: the parameters at the spec's values "
+        lines.append("one member of the family: "
                      + ", ".join(f"{k} = {_fmt(v)}" for k, v in at.items())
-                     + " (the certificate covers the whole box; change value: to simulate another member)")
+                     + " (the certificate covers the whole box; --at NAME=VALUE simulates another member)")
     sampling = st.get("sampling")
     for label, ch in (sampling.items() if isinstance(sampling, dict) else ()):
         lines.append(f"{label} channel: {ch['events']} sampling events, min inter-event time "
