@@ -149,7 +149,10 @@ class PeriodicBaseline(_Frozen):
                            f"{mode} >= {exact:.4g} s (monodromy: stable up to the scan's limit)")
             elif est is not None:
                 vals.append(est)
-                how.append(f"{mode} {est:.4g} s (simulated estimate)")
+                # over a parameter box: the smallest monodromy h* of its vertices and sampled points (evidence)
+                how.append(f"{mode} {est:.4g} s (" + ("smallest over the box's vertices and sampled points"
+                                                      if self.method.startswith("monodromy at the box") else
+                                                      "simulated estimate") + ")")
             else:
                 how.append(f"{mode} not computed")
         return (min(vals) if vals else None), "; ".join(how)

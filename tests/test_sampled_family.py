@@ -12,7 +12,9 @@ What is checked, independently of the vertex argument certgen relies on:
   rule need not satisfy, so it is not the instrument here);
 * a family whose box holds an unstable member is not certified (exit 1), and names a parameter point;
 * certgen verify proves the certificate at the vertices and fails a certificate whose rate was raised;
-* what the box does not cover (C, L, K ranged, a region with ranges, --rule) is refused with its YAML path;
+* what the box does not cover (C, L, K ranged, a region with ranges, --front) is refused with its YAML path;
+* the fixed-rate rule covers the box: certified at the members' flow matrices, re-checked by certgen verify over the
+  box and on the loop at single values of b;
 * the robust bound against the per-value certificates of a sweep: robust / worst <= 1.5 and >= 1.
 """
 
@@ -220,15 +222,50 @@ def test_a_ranged_mode_with_an_expression_in_place_of_a_matrix_is_refused(tmp_pa
     assert run_analysis(load_spec(fixed), OPTS).certificate.verdict == "certified"
 
 
-def test_a_region_a_fixed_rate_rule_and_the_front_over_the_box_are_refused(tmp_path: Path) -> None:
-    res = CliRunner().invoke(app, ["analyze", str(FAMILY), "--no-compare", "--rule", "periodic", "--period", "0.1"])
-    assert res.exit_code == 2 and "--rule" in res.output and "parameter box" in res.output, res.output
+def test_a_region_and_the_front_over_the_box_are_refused(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["analyze", str(FAMILY), "--no-compare", "--front"])
     assert res.exit_code == 2 and "--front" in res.output and "parameter box" in res.output, res.output
     spec = tmp_path / "region.yaml"
     spec.write_text(FAMILY.read_text() + "region: {box: {x1: [-1, 1]}}\n")
     res = CliRunner().invoke(app, ["analyze", str(spec), "--no-compare"])
     assert res.exit_code == 2 and "region" in res.output and "parameter box" in res.output, res.output
+
+
+def test_the_fixed_rate_rule_covers_the_box(tmp_path: Path) -> None:
+    """With the comparisons a family gets a fixed-rate rule: its clock-dependent V makes every condition affine in
+    the flow matrix (docs/petc.md §2), so it is certified at the members' flow matrices (one per vertex pair, not
+    the product of the sets). Checked: the rule's modes are the members', certgen verify re-checks the rule at them,
+    and the verifier on the loop at each corner and at random b alone (no box) re-checks the same rule there; the
+    rule to implement is that periodic rule, with its guaranteed minimum inter-event time h."""
+    from certgen.bounds.petc import petc_modes
+
+    loaded = load_spec(FAMILY)
+    model = build_model(loaded.spec, loaded.family)
+    modes = petc_modes(model)
+    assert not isinstance(modes, str) and [len(m.flow_vertices()) for m in modes] == [2, 2]
+    cert = run_analysis(loaded, Options(points=500)).certificate
+    assert cert.verdict == "certified" and cert.sampling is not None and cert.sampling.rules
+    rule = cert.sampling.rules[0]
+    assert rule.kind == "periodic" and rule.min_inter_event == rule.h and rule.tau_a_bound > 0
+    dr = cert.sampling.default_rule
+    assert dr is not None and dr.kind == "periodic" and dr.period == rule.h
+    assert cert.sampling.mdt is not None and cert.sampling.mdt.T > 0
+    path = tmp_path / "cert.json"
+    path.write_text(cert.to_json())
+    res = CliRunner().invoke(app, ["verify", str(path), str(FAMILY)])
+    assert res.exit_code == 0 and "VERIFIED" in res.output, res.output
+    assert sum(f"rule h = {rule.h:g}" in ln and ln.startswith("passed") for ln in res.output.splitlines()) >= 3
+    rng = np.random.default_rng(11)
+    for b in (*BOX, *(float(v) for v in rng.uniform(*BOX, 4))):
+        at = load_spec_at(FAMILY, {"b": b})
+        v = verify_certificate(cert, at, build_model(at.spec))
+        bad = [c.line() for c in v.failed if not c.name.startswith("stored Q_")]
+        assert not bad, (b, bad)
+        assert any(c.name.startswith("fixed-rate rule: ADT bound") and c.status == "passed" for c in v.claims), b
+    # a rule of the user's choice over the box, checked the same way
+    res = CliRunner().invoke(app, ["analyze", str(FAMILY), "--no-compare", "--rule", "periodic", "--period", "0.1",
+                                   "--points", "500"])
+    assert res.exit_code == 0 and "h = 0.1 s" in res.output, res.output
 
 
 def test_simulate_runs_the_nominal_member_or_the_one_named() -> None:

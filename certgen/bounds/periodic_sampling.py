@@ -236,19 +236,39 @@ def hstar(A: npt.ArrayLike, B: npt.ArrayLike, C: npt.ArrayLike, K: npt.ArrayLike
 
 
 def hstar_per_mode(model: Any) -> dict[str, float | None]:
-    """h*_p of every linear sampled mode of ``model`` by :func:`hstar` (None for a nonlinear mode or an
-    unbounded scan): the numbers of ``sampling.periodic.h_star_modes`` and the ceiling of the rule search."""
+    """h*_p of every linear sampled mode of ``model`` by :func:`hstar` (None for a nonlinear mode, a mode over a
+    parameter box or an unbounded scan): the numbers of ``sampling.periodic.h_star_modes`` and the ceiling of the
+    rule search."""
     import warnings
 
     out: dict[str, float | None] = {}
     for sm in model.sampled:
         h: float | None = None
-        if not sm.nonlinear:
+        if not sm.nonlinear and not sm.family:
             with np.errstate(all="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 h = float(hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0])
             h = h if math.isfinite(h) else None
         out[sm.name] = h
+    return out
+
+
+def box_hstar_estimates(model: Any) -> dict[str, float | None]:
+    """Per linear mode of a model over a parameter box, the smallest h*_p at the box's vertices and sampled
+    parameter points (an estimate from above of the box's h*, evidence only: e^{A h} is not affine in A); None for
+    a nonlinear mode or an unbounded scan. Deterministic in the model (the baseline and the rule search's ceiling
+    both use it)."""
+    import warnings
+
+    out: dict[str, float | None] = {}
+    for sm in model.sampled:
+        if sm.nonlinear:
+            continue
+        loops = [*sm.loops(), *(sm.samples or ())]
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            hs = [float(hstar(lp.A, lp.B, lp.C, lp.K, lp.L)[0]) for lp in loops]
+        out[sm.name] = min(hs) if hs and all(math.isfinite(h) for h in hs) else None
     return out
 
 

@@ -63,6 +63,9 @@ class PetcMode:
     A_o: tuple[Array, ...]
     G: tuple[Array, ...]
     C: Array
+    #: correlated vertices (a sampled family's members: each one's A - BK, -BK, A - LC, L), used instead of the
+    #: product of the four sets, which would pair one member's A - BK with another's BK (sound, and looser)
+    joint: tuple[tuple[Array, Array, Array, Array], ...] | None = None
 
     @property
     def n(self) -> int:
@@ -80,7 +83,8 @@ class PetcMode:
         """Vertices ``F`` of ``v' = F v`` between ticks (held values constant), docs/petc.md eq. (P1)."""
         n, ny = self.n, self.ny
         out = []
-        for Ac, Bw, Ao, G in itertools.product(self.A_c, self.B_w, self.A_o, self.G):
+        combos = self.joint if self.joint is not None else itertools.product(self.A_c, self.B_w, self.A_o, self.G)
+        for Ac, Bw, Ao, G in combos:
             xdot = np.hstack([Ac, Bw, np.zeros((n, ny)), Bw])      # x' = A_c x + B_w e + B_w d_z
             edot = np.hstack([np.zeros((n, n)), Ao, G, np.zeros((n, n))])
             F = np.vstack([xdot, edot, -self.C @ xdot, -(xdot + edot)])  # d_y' = -C x', d_z' = -(x' + e')
@@ -104,6 +108,13 @@ def petc_modes(model: Model, regional: bool = False) -> list[PetcMode] | str:
         return "a region is declared: this certificate is global only"
     out: list[PetcMode] = []
     for sm in model.sampled:
+        if sm.family:
+            # a linear mode over a parameter box: every condition is affine in the flow matrix, which is affine in
+            # (A, B), so the members' flow matrices cover the box (docs/petc.md §2; derivations §11)
+            c = sm.cascade
+            out.append(PetcMode(sm.name, c.vertices("A"), c.vertices("B"), c.vertices("F"), c.vertices("G"), sm.C,
+                                joint=c.joint))
+            continue
         if sm.linear is not None:
             out.append(linear_petc_mode(sm.name, sm.A, sm.B, sm.C, sm.K, sm.L))
             continue

@@ -67,8 +67,7 @@ _MEMO: dict[tuple[object, ...], tuple[list[FixedRateRule], str]] = {}
 
 
 def _key(modes: list[PetcMode], *rest: object) -> tuple[object, ...]:
-    arrays = tuple((m.name, tuple(a.tobytes() for grp in (m.A_c, m.B_w, m.A_o, m.G) for a in grp), m.C.tobytes())
-                   for m in modes)
+    arrays = tuple((m.name, tuple(F.tobytes() for F in m.flow_vertices()), m.C.tobytes()) for m in modes)
     return (arrays, *rest)
 
 
@@ -104,6 +103,12 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
 
         hs = [ps.hstar(sm.A, sm.B, sm.C, sm.K, sm.L)[0] for sm in model.sampled if sm.linear is not None]
         ceiling = min(hs)
+    if ceiling is None and model.sampled_family:
+        from certgen.bounds.periodic_sampling import box_hstar_estimates
+
+        # the smallest h*_p over the box's vertices and sampled points: only where the periods tried start
+        est = [h for h in box_hstar_estimates(model).values() if h is not None]
+        ceiling = min(est) if est else None
     if ceiling is None:
         ceiling = 1.0
     if not ceiling > 0:
@@ -187,13 +192,17 @@ def with_region(model: Model, modes: list[PetcMode], r: FixedRateRule, n0: float
 
 def communication(model: Model, r: FixedRateRule) -> Communication:
     """The rule over the standard scenario (docs/petc.md §5), simulated with each mode's own maps."""
+    from dataclasses import replace
+
     from certgen.model.core import sampled_functions
     from certgen.simulate.fixed_rate import scenario
 
     so, sg = tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes)
     rule = TrRule(r.h, so, sg) if r.kind == "time_regularised" else PetcRule(r.h, so, sg)
-    return communication_of(scenario([sampled_functions(sm) for sm in model.sampled], model.n_c, rule,
-                                     r.tau_a_bound))
+    # a family's communication is that of its member at the spec's values (evidence, as simulate runs it)
+    fns = [sampled_functions(replace(sm, linear=sm.nominal, members=None) if sm.family else sm)
+           for sm in model.sampled]
+    return communication_of(scenario(fns, model.n_c, rule, r.tau_a_bound))
 
 
 def communication_of(sc: Scenario) -> Communication:
@@ -287,6 +296,10 @@ def bracket(modes: list[PetcMode], r: FixedRateRule, n0: float) -> FixedRateRule
     if r.kind != "periodic":
         return r.model_copy(update={"lower_note": f"not searched: a {r.kind} rule's loop is not linear "
                                     "(its transmissions depend on the state)"})
+    if any(m.joint is not None for m in modes):
+        return r.model_copy(update={"lower_note": "not searched: a mode ranges over a parameter box (one member's "
+                                    "destabilising signal would bound the family's claim from below, but each "
+                                    "member's monodromy is not searched)"})
     if any(len(m.flow_vertices()) != 1 for m in modes):
         return r.model_copy(update={"lower_note": "not searched: a mode is nonlinear (its loop has no exact "
                                     "monodromy)"})
@@ -314,9 +327,14 @@ def _search_task(args: tuple[object, float | None, float | None, float, float]) 
     its h* computed again, as the parent's periodic baseline does)."""
     from certgen.bounds.periodic_sampling import hstar_per_mode
     from certgen.model.core import build_model
+    from certgen.spec.parameters import Family
+    from certgen.spec.schema import Spec
 
-    spec, event_bound, tau_a, n0, factor = args
-    model = build_model(spec)  # type: ignore[arg-type]
+    source, event_bound, tau_a, n0, factor = args
+    assert isinstance(source, tuple) and len(source) == 2  # (the spec, its box or None): start_recommended_rule
+    spec: Spec = source[0]
+    family: Family | None = source[1]
+    model = build_model(spec, family)
     return recommended_rule(model, event_bound, tau_a, _ceiling(hstar_per_mode(model)), n0, factor)
 
 
@@ -343,9 +361,11 @@ class PendingRule:
         self._task.cancel()
 
 
-def start_recommended_rule(spec: object, model: Model, event_bound: float | None, tau_a: float | None,
-                           n0: float, parallel: bool = False, factor: float = RULE_FACTOR) -> PendingRule:
-    """Start the search of :func:`recommended_rule` for ``spec`` (its Model is ``model``): with ``parallel`` in a
+def start_recommended_rule(spec: tuple[object, object], model: Model, event_bound: float | None,
+                           tau_a: float | None, n0: float, parallel: bool = False,
+                           factor: float = RULE_FACTOR) -> PendingRule:
+    """Start the search of :func:`recommended_rule` for ``spec``, the spec and its parameter box (or None), whose
+    Model is ``model``: with ``parallel`` in a
     child process when :envvar:`CERTGEN_PARALLEL` allows and the machine has two cores or more, else at
     :meth:`PendingRule.result`.
 

@@ -69,11 +69,6 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
             if not isinstance(loaded.spec, SampledSpec):
                 return RunResult(ExitCode.SPEC, None, f"bad option: --front is the event rule's front: it needs a "
                                  f"sampled-output-feedback spec, and {spec} is a {loaded.spec.kind}", str(spec))
-        if rule is not None and loaded.family is not None and loaded.spec.kind != "cascade":
-            return RunResult(ExitCode.SPEC, None, f"bad option: --rule: {spec} declares a parameter box, and a "
-                             "fixed-rate rule is not certified over one (its conditions rest on e^{A h}); certify it "
-                             "on the spec without ranges, at the values you build for (certgen sweep --compare "
-                             "searches one per value)", str(spec))
         if front:
             if loaded.family is not None:
                 return RunResult(ExitCode.SPEC, None, f"bad option: --front: {spec} declares a parameter box, and the "

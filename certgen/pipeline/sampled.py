@@ -51,7 +51,7 @@ from certgen.certificate import (
 from certgen.check.sampled import sampled_checks
 from certgen.design.min_bound_sampled import ISS_BACKOFF, SampledDesign
 from certgen.design.objectives import OBJECTIVES
-from certgen.errors import NumericalError, SpecError
+from certgen.errors import NumericalError
 from certgen.model.core import Model, build_model
 from certgen.numeric import fmt_down, fmt_up, round_up
 from certgen.pipeline import progress
@@ -75,9 +75,10 @@ LMI_FREE = "Theorem 2, flow-set decrease as one LMI per mode, no threshold floor
 LMI_MAX = ("Theorem 2, flow-set decrease as one LMI per mode, relative thresholds raised to the largest uniform value "
            "whose bound stays within the target (design.threshold_floor: max)")
 #: what a certificate over a parameter box leaves out, and why (docs/derivations.md §11)
-BOX_SKIPPED = ("not computed over a parameter box: the fixed-rate rules, h*, the certified periodic samplers and the "
-               "event rule's minimum dwell time rest on e^{A h}, which the box's vertices do not cover; certgen sweep "
-               "--compare computes them value by value")
+BOX_SKIPPED = ("not computed over a parameter box: h* and the certified periodic samplers (clock restarted at each "
+               "switch) rest on e^{A h}, which the box's vertices do not cover; certgen sweep --compare computes them "
+               "value by value (the fixed-rate rule search, whose conditions are affine in the flow matrix, covers "
+               "the box)")
 #: the event rule's own-loop lower bound is scanned from this fraction of the smallest bound upwards
 LOWER_START = 0.5
 #: the target is this much below a proposed tau_a, so that tau_a > bound holds with room for rounding
@@ -275,13 +276,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
-    # over a parameter box only what the box's vertices cover is computed: every stage that rests on e^{A h}
-    # (h*, the certified periodic samplers, the fixed-rate rules, the event rule's scenario and MDT) is left out
-    box = model.sampled_family
-    if box and options.rule is not None:
-        raise SpecError("--rule", "a fixed-rate rule over a parameter box is not certified (its conditions rest on "
-                        "e^{A h}, which the box's vertices do not cover); certify it on the spec without ranges, at "
-                        "the values you build for (certgen sweep --compare searches one per value)")
+    # over a parameter box the periodic baseline (h* and the clock-restarted samplers, which rest on e^{A h}) is
+    # evidence only (_box_baseline); the fixed-rate rules and the event rule's minimum dwell time are certified at
+    # the members' vertices (clock-dependent V: affine in the flow matrix), its scenario runs the nominal member
     lam = float(spec.design.lambda_)  # type: ignore[union-attr]
     objective = options.objective or spec.design.objective
     want_min_bound = OBJECTIVES[objective].searches_bound
@@ -335,12 +332,12 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         except NumericalError as exc:
             theorem += f"; min-bound failed ({exc}), max-decay used"
         if floor_mode == "max" and lmi_design is not None and lmi_design[1].tau_bound is not None:
-            if options.rule is None and options.rules and options.compare and not box:
+            if options.rule is None and options.rules and options.compare:
                 # the fixed-rate rule's target needs only the smallest bound: its search starts now, beside the
                 # threshold search and the comparisons (in a child process on two cores or more; docs/petc.md §4)
                 pending_ref = lmi_design[1].tau_bound
-                pending = start_recommended_rule(loaded.spec, model, pending_ref, tau_a, float(spec.dwell.N0),
-                                                 options.parallel, factor)
+                pending = start_recommended_rule((loaded.spec, loaded.family), model, pending_ref, tau_a,
+                                                 float(spec.dwell.N0), options.parallel, factor)
             if one_mode:
                 # no switch, so no bound to trade: the decay rate is what the thresholds cost
                 rate_target = lmi_design[1].rate / factor if factor > 1 else None
@@ -434,15 +431,15 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {tau_bound:.6g} "
                        f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {chi:.6g}, c0 = {c0:.6g}, "
                        f"lambda = {lam:g})")
-    if options.rule is None and options.rules and options.compare and not box:
+    if options.rule is None and options.rules and options.compare:
         refused = bool(reasons) or tau_bound is None
         # the reference is the smallest event-rule bound, as for the event rule's own threshold design
         reference = None if refused else smallest if max_design is not None else tau_bound
         if pending is None or pending_ref != reference:
             if pending is not None:
                 pending.cancel()
-            pending = start_recommended_rule(loaded.spec, model, reference, tau_a, float(spec.dwell.N0),
-                                             options.parallel, factor)
+            pending = start_recommended_rule((loaded.spec, loaded.family), model, reference, tau_a,
+                                             float(spec.dwell.N0), options.parallel, factor)
     # a regional claim counts the initial filter states in its initial set: start them well inside it
     eta0 = ETA0 if region_cert is None else min(ETA0, region_cert.initial_level / 4)
     sampling = Sampling(
@@ -467,7 +464,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     lower_start = (LOWER_START * smallest if max_design is not None and smallest is not None and smallest > 0
                    else None)
     scenario = (Background(_scenario_task, (loaded, draft, lower_start), options.parallel)
-                if options.compare and not reasons and not box else None)
+                if options.compare and not reasons else None)
     if options.compare:
         progress.stage("comparisons (other objectives and constructions, periodic lower bound)")
     bounds, lower = _side_by_side(loaded, model, objective, lam, t2, lmi_design is not None, d13, floors, checks,
@@ -476,7 +473,7 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     progress.stage("periodic baseline (h* by monodromy, certified periods)")
     periodic = periodic_baseline(model, certify=options.compare, n0=float(spec.dwell.N0))
     rules: list[FixedRateRule] = []
-    rules_note = (BOX_SKIPPED if box else "not searched in this run (--no-compare or validate; analyze searches it)")
+    rules_note = "not searched in this run (--no-compare or validate; analyze searches it)"
     if options.rule is not None:
         progress.stage(f"certifying the requested {options.rule.kind} rule")
         rules, rules_note = requested_rule(model, options.rule, tau_a, float(spec.dwell.N0))
@@ -543,8 +540,8 @@ def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model,
     which is in the key, not the checks)."""
     import hashlib
 
-    # the model is built from the spec alone (a sampled spec has no parameter box), so the spec stands for it
-    key = (hashlib.sha256(loaded.spec.model_dump_json().encode()).hexdigest(),
+    # the model is built from the spec and its box, so they stand for it
+    key = (hashlib.sha256(loaded.spec.model_dump_json().encode()).hexdigest(), repr(loaded.family),
            hashlib.sha256(cert.model_dump_json(exclude={"checks"}).encode()).hexdigest(), lower_start)
     if key not in _COMM_MEMO:
         _COMM_MEMO[key] = _simulate_communication(cert, model, loaded, lower_start)
@@ -557,10 +554,13 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
     (certgen.bounds.sampled_mdt, a certificate), all of which read only the draft certificate's rule."""
     from certgen.simulate.engine import SimulationError, event_lower_bound, event_scenario
 
+    # a family's simulations run its member at the spec's values (evidence; one member's destabilising dwell is a
+    # lower bound for the family's claim), its minimum dwell time is certified at the box's vertices
+    member = build_model(loaded.spec) if model.sampled_family else model
     out: dict[str, object] = {}
     try:
         with np.errstate(all="ignore"):
-            out["communication"] = communication_of(event_scenario(loaded, cert, model))
+            out["communication"] = communication_of(event_scenario(loaded, cert, member))
     except SimulationError as exc:
         out["communication_note"] = f"the standard scenario did not complete: {exc}"
     bound = cert.tau_a_bound
@@ -592,7 +592,7 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
                                    "form S for every mode, sampling.mdt.T = 0), so no destabilising signal exists")
     elif lower_start is not None and bound is not None and bound > lower_start:
         with np.errstate(all="ignore"):
-            out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, model, lower_start, bound)
+            out["event_lower"], out["event_lower_note"] = event_lower_bound(loaded, cert, member, lower_start, bound)
     elif lower_start is not None and bound is not None:
         out["event_lower_note"] = (f"not searched: the bound {bound:.4g} s is below the scan's start "
                                    f"{lower_start:.4g} s ({LOWER_START:g} x the smallest bound of the D1-D3 floor)")
@@ -734,14 +734,7 @@ def _box_baseline(model: Model, estimate: bool) -> PeriodicBaseline:
     as evidence (an estimate from above of the h* of the whole box)."""
     from certgen.bounds import periodic_sampling as ps
 
-    estimates: dict[str, float | None] = {}
-    if estimate:
-        for sm in model.sampled:
-            if sm.nonlinear:
-                continue
-            loops = [*sm.loops(), *(sm.samples or ())]  # a family's vertices and sampled points; else the loop
-            hs = [float(ps.hstar(lp.A, lp.B, lp.C, lp.K, lp.L)[0]) for lp in loops]
-            estimates[sm.name] = min(hs) if hs and all(math.isfinite(h) for h in hs) else None
+    estimates = ps.box_hstar_estimates(model) if estimate else {}
     shown = ", ".join(f"{k} {v:.4g} s" if v is not None else f"{k} none" for k, v in estimates.items())
     return PeriodicBaseline(
         h_star=None, h_star_modes={sm.name: None for sm in model.sampled}, h_star_estimates=estimates,

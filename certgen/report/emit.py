@@ -16,6 +16,12 @@ KEYS = ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_
 
 def _regional(cert: Certificate) -> str:
     where = "Global certificate (no region declared)." if cert.region is None else cert.region.statement
+    return where + box_statement(cert)
+
+
+def box_statement(cert: Certificate) -> str:
+    """For a certificate over a parameter box, what every emitted source says of the box and the observer."""
+    where = ""
     if cert.parameter_box:
         box = ", ".join(f"{k} in [{lo!r}, {hi!r}]" for k, (lo, hi) in cert.parameter_box.items())
         # the snippet is what an implementer reads: the box and the observer assumption travel with it

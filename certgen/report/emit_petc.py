@@ -22,6 +22,7 @@ import math
 import textwrap
 
 from certgen.certificate import Certificate, FixedRateRule
+from certgen.report.emit import box_statement
 
 
 def _s2(rule: FixedRateRule) -> list[tuple[float, float]]:
@@ -98,6 +99,7 @@ def _header(cert: Certificate, rule: FixedRateRule) -> list[str]:
     title, period, words = _RULE_TEXT["time_regularised" if rule.kind == "time_regularised" else "fixed-rate"]
     # the rule's own claim: on a regional spec its level is for the rule's V, not the event rule's
     region = rule.region.statement if rule.region is not None else "Global certificate (no region declared)."
+    region += box_statement(cert)
     modes = [f"  {i} = {m.name!r}: sigma_o = {m.sigma_o!r}, sigma_c = {m.sigma_c!r}" for i, m in enumerate(rule.modes)]
     return [
         f"{title.format(kind=rule.kind)} for spec {cert.spec.name!r}.",
