@@ -917,6 +917,12 @@ class _Checker:
         from certgen.bounds.rule_lower import RHO_MARGIN, monodromy_rho
 
         names = [m.name for m in modes]
+        if r.lower and any(len(m.flow_vertices()) != 1 for m in modes):
+            # a witness is the monodromy of one loop: an inclusion's (a nonlinear enclosure, a family's members, some
+            # of them pairs no parameter value gives) has none, and analyze stores none for it
+            self.add("fixed-rate rule: lower bounds only for single loops", where, "failed", "none",
+                     f"{len(r.lower)} stored for a mode that is an inclusion (nonlinear, or over a parameter box)")
+            return
         for w in r.lower:
             try:
                 idx = (names.index(w.modes[0]), names.index(w.modes[1]))

@@ -147,10 +147,14 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
     assert fam is not None
     box = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in fam.box.items())
     how = "; ".join(f"{p}: {m}" for p, m in fam.methods.items())
+    at = ", ".join(f"{n} = {float(p.value):g}" for n, p in (loaded.spec.parameters or {}).items())
+    simulated = (f"; its simulated figures (standard scenarios, the event rule's own-loop lower bound) are those of "
+                 f"the member at the spec's values, {at}" if cert.kind != "cascade" and cert.sampling is not None
+                 and (cert.sampling.communication is not None or cert.sampling.rules) else "")
     upd: dict[str, Any] = {
         "parameter_box": {n: [lo, hi] for n, (lo, hi) in fam.box.items()},
         "theorem": f"{cert.theorem}; ROBUST over the parameter box {box} (the LMIs at the vertices of an enclosing "
-                   f"polytope: {how}; docs/derivations.md §11)",
+                   f"polytope: {how}; docs/derivations.md §11){simulated}",
     }
     if cert.verdict == "certified" and cert.guarantee:
         upd["guarantee"] = (f"for every parameter value in the box {box}, constant or varying in time"

@@ -86,8 +86,9 @@ def recommended_rule(model: Model, event_bound: float | None, tau_a: float | Non
         The spec's proposed ``dwell.tau_a``, which then is the target.
     h_star : float or None
         The ceiling of the periods tried: the smallest h*_p of the linear modes. None computes it here (by
-        monodromy, as :func:`certgen.pipeline.sampled.periodic_baseline` does), or 1 s when every mode is
-        nonlinear.
+        monodromy, as :func:`certgen.pipeline.sampled.periodic_baseline` does; over a parameter box the smallest
+        h*_p at its vertices and sampled points, :func:`certgen.bounds.periodic_sampling.box_hstar_estimates`), or
+        1 s when every mode is nonlinear.
     n0 : float
         The spec's chatter bound, for the lower end of the rule's bracket (:func:`bracket`).
     factor : float
