@@ -276,6 +276,8 @@ def test_simulate_runs_the_nominal_member_or_the_one_named() -> None:
     from certgen.simulate.output import summary_text
 
     assert "one member of the family: b = 1 (" in summary_text(res)
+    member = Result.of(run_analysis(load_spec(FAMILY), OPTS)).simulate(at={"b": 0.8}, t_final=5.0)
+    assert member.stats["parameters"] == {"b": 0.8} and member.events != res.events
     # another member, with the same certificate; outside the box the certificate says nothing
     out = CliRunner().invoke(app, ["simulate", str(FAMILY), "--at", "b=1.2", "--t-final", "5", "--points", "500"])
     assert out.exit_code == 0 and "one member of the family: b = 1.2 (" in out.output, out.output

@@ -59,9 +59,12 @@ class Result(Certificate):
                              "read back from JSON has no model to simulate)")
         return self._analysis
 
-    def simulate(self, **options: Any) -> SimResult:
+    def simulate(self, at: Mapping[str, float] | None = None, **options: Any) -> SimResult:
         """Simulate the certified hybrid closed loop (``certgen simulate``; keyword arguments are the fields
         of :class:`certgen.simulate.engine.SimOptions`, e.g. ``t_final=20.0``, ``x0=(1.0, 0.0)``).
+
+        ``at``: for a family, the member to simulate (``{"b": 1.2}``, ranged parameters inside their ranges;
+        ``certgen simulate --at``), with the certificate of the whole box; default the spec's values.
 
         Returns
         -------
@@ -71,7 +74,12 @@ class Result(Certificate):
         from certgen.simulate.engine import SimOptions, simulate
 
         a = self._need()
-        return simulate(a.loaded, a.certificate, SimOptions(**options), model=a.model)
+        if not at:
+            return simulate(a.loaded, a.certificate, SimOptions(**options), model=a.model)
+        loaded, model, values = family_member(a.loaded, at)
+        res = simulate(loaded, a.certificate, SimOptions(**options), model=model)
+        res.stats["parameters"] = values
+        return res
 
     def report(self, fmt: str = "md") -> str:
         """The report as text: ``md`` (Markdown) or ``tex`` (LaTeX), as ``certgen analyze --format`` writes it."""
@@ -89,6 +97,28 @@ class Result(Certificate):
         from certgen.report.html import card
 
         return card(self)
+
+
+def family_member(loaded: LoadedSpec, at: Mapping[str, float]) -> tuple[LoadedSpec, Model, dict[str, float]]:
+    """The member of ``loaded``'s family at ``at`` (the spec at those values, ranges dropped), its model and the
+    values of every parameter; SpecError (exit 2) for a spec without a box, a parameter without a range, or a value
+    outside its range, where the box's certificate says nothing."""
+    from certgen.spec.load import spec_at
+
+    fam = loaded.family
+    if fam is None:
+        raise SpecError("--at", "the spec declares no parameter box; --at picks a member of a family", loaded.file)
+    for name, v in at.items():
+        if name not in fam.box:
+            raise SpecError("--at", f"{name!r} is not a ranged parameter of the spec; ranged: {', '.join(fam.box)}",
+                            loaded.file)
+        lo, hi = fam.box[name]
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise SpecError("--at", f"{name} = {v!r} lies outside its range [{lo:g}, {hi:g}]: the certificate covers "
+                            "the box only", loaded.file)
+    values = {n: float(p.value) for n, p in (loaded.spec.parameters or {}).items()} | dict(at)
+    member = spec_at(loaded, values)
+    return member, build_model(member.spec), values
 
 
 def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:

@@ -7,19 +7,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from certgen.certificate import Certificate
 from certgen.errors import ExitCode, SpecError, classify
-from certgen.pipeline.api import Analysis, run_analysis
+from certgen.pipeline.api import Analysis, family_member, run_analysis
 from certgen.pipeline.options import RuleRequest
 from certgen.report.view import SimulationView
 from certgen.simulate.engine import SimOptions, SimResult, simulate
 from certgen.simulate.output import ProgressBar, summary_text, write_outputs
-
-if TYPE_CHECKING:
-    from certgen.model.core import Model
-    from certgen.spec.load import LoadedSpec
 
 
 @dataclass(frozen=True)
@@ -130,7 +125,7 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     values: dict[str, float] | None = None
     try:
         if at:
-            loaded, model, values = _member(loaded, at)
+            loaded, model, values = family_member(loaded, at)
         if switch_list is not None:
             options = dataclasses.replace(options, switch_log=read_switch_csv(switch_list))
         with ProgressBar() as bar:
@@ -147,29 +142,6 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
         except OSError as exc:
             return ExitCode.FAILURE, text, f"cannot write the simulation outputs to {out}: {exc}"
     return ExitCode.OK, text, ""
-
-
-def _member(loaded: LoadedSpec, at: dict[str, float]) -> tuple[LoadedSpec, Model, dict[str, float]]:
-    """The member of ``loaded``'s family at ``at`` (the spec at those values, ranges dropped), its model and the
-    values of every parameter; SpecError (exit 2) for a spec without a box, a parameter without a range, or a value
-    outside its range, where the box's certificate says nothing."""
-    from certgen.model.core import build_model
-    from certgen.spec.load import spec_at
-
-    fam = loaded.family
-    if fam is None:
-        raise SpecError("--at", "the spec declares no parameter box; --at picks a member of a family", loaded.file)
-    for name, v in at.items():
-        if name not in fam.box:
-            raise SpecError("--at", f"{name!r} is not a ranged parameter of the spec; ranged: {', '.join(fam.box)}",
-                            loaded.file)
-        lo, hi = fam.box[name]
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise SpecError("--at", f"{name} = {v!r} lies outside its range [{lo:g}, {hi:g}]: the certificate covers "
-                            "the box only", loaded.file)
-    values = {n: float(p.value) for n, p in (loaded.spec.parameters or {}).items()} | at
-    member = spec_at(loaded, values)
-    return member, build_model(member.spec), values
 
 
 def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | None, str]:
