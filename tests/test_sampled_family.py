@@ -104,6 +104,7 @@ def test_robust_event_rule_holds_at_the_vertices_the_worst_point_and_random_poin
     assert robust["parameter_box"] == {"b": list(BOX)} and "ROBUST" in robust["theorem"]
     assert robust["guarantee"].startswith("for every parameter value in the box b in [0.8, 1.2]")
     assert "observer running the plant's model at the same parameter value" in robust["guarantee"]
+    assert robust["skipped"][-1].startswith("the event rule's front (not over a parameter box")  # --front: refused
     worst = _worst_b(robust)
     rng = np.random.default_rng(7)
     points = [*BOX, worst, *(float(v) for v in rng.uniform(*BOX, 50))]

@@ -157,7 +157,7 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
         # the longer destabilising-signal search only exists where a bracket searched signals at all
         searched = cert.dwell is not None and not cert.dwell.common
         cert = cert.model_copy(update={"skipped": skipped(options, not isinstance(loaded.spec, CascadeSpec),
-                                                          searched)})
+                                                          searched, model.sampled_family)})
         return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None

@@ -136,10 +136,10 @@ def event_front(analysis: Analysis, factors: Sequence[float] = FRONT_FACTORS, pa
     if analysis.model.sampled_family:
         from certgen.errors import SpecError
 
-        # its points are the event rule against its communication over the scenario, and the fixed-rate rules and
-        # h* beside them: none of which a certificate over a box computes (docs/derivations.md §11)
-        raise SpecError("--front", "the event rule's front is not computed over a parameter box (its scenario, h* "
-                        "and fixed-rate rules rest on e^{A h}); drop the ranges to compute it at the spec's values"
+        # its points are drawn against h* and the clock-restarted periodic samplers, which rest on e^{A h} and are
+        # not computed over a box (docs/derivations.md §11)
+        raise SpecError("--front", "the event rule's front is not computed over a parameter box (it is drawn "
+                        "against h*, which rests on e^{A h}); drop the ranges to compute it at the spec's values"
                         ).located(analysis.loaded.file, None)
     h_star, how = _h_star(analysis)
     if s.thresholds is None:

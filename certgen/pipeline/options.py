@@ -17,6 +17,9 @@ FULL_ONLY_CASCADE = ("the dwell-time brackets' longer lower-bound search: cycles
                      "and the ADT witnesses at N0 = 2, 3, 4")
 #: what only ``--front`` computes (sampled loops; one certificate per bound factor, certgen.pipeline.front)
 FRONT_ONLY = "the event rule's front: one certificate per bound factor against its communication (--front computes it)"
+#: the same line for a sampled loop over a parameter box, where --front is refused
+FRONT_NOT_OVER_A_BOX = ("the event rule's front (not over a parameter box: it is drawn against h*, which rests on "
+                        "e^{A h}; drop the ranges to compute it at the spec's values)")
 #: what ``--no-compare`` (and validate, sweep) leave out, for a cascade and for a sampled loop
 COMPARE_ONLY = ("the side-by-side bounds, the simulated periodic lower bound, the dwell-time brackets and a "
                 "family's constant-parameter claim")
@@ -26,7 +29,7 @@ COMPARE_ONLY_SAMPLED = ("the side-by-side bounds, the simulated periodic lower b
                         "no guaranteed minimum inter-event time, unless --rule names one)")
 
 
-def skipped(options: Options, sampled: bool, searched: bool = False) -> list[str]:
+def skipped(options: Options, sampled: bool, searched: bool = False, box: bool = False) -> list[str]:
     """The certificate's ``skipped``: what this run did not compute and the option that computes it (they never
     change the verdict or the certificate's own bound). ``searched``: a cascade's dwell bracket searched
     destabilising signals (a linear cascade without one common Lyapunov function), so ``--full`` would search
@@ -39,7 +42,7 @@ def skipped(options: Options, sampled: bool, searched: bool = False) -> list[str
         out.append(f"{FULL_ONLY} (analyze --full, or Options(full=True), computes them)")
     if not sampled and searched and not options.full:
         out.append(f"{FULL_ONLY_CASCADE} (analyze --full, or Options(full=True), computes them)")
-    return out + ([FRONT_ONLY] if sampled else [])
+    return out + ([FRONT_NOT_OVER_A_BOX if box else FRONT_ONLY] if sampled else [])
 
 
 @dataclass(frozen=True)

@@ -67,8 +67,8 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
         if front:
             if loaded.family is not None:
                 return RunResult(ExitCode.SPEC, None, f"bad option: --front: {spec} declares a parameter box, and the "
-                                 "event rule's front is not computed over one (its scenario, h* and fixed-rate rules "
-                                 "rest on e^{A h}); drop the ranges to compute it at the spec's values", str(spec))
+                                 "event rule's front is not computed over one (it is drawn against h*, which rests on "
+                                 "e^{A h}); drop the ranges to compute it at the spec's values", str(spec))
         analysis = run_analysis(loaded, Options(objective=objective, points=points, tau_a=tau_a, compare=compare,
                                                 full=full, rule=rule, parallel=parallel))
         if front:
