@@ -152,6 +152,16 @@ def test_a_sweep_points_certificate_verifies_at_the_values_it_records(tmp_path: 
     assert res.exit_code == 1, res.output
 
 
+def test_a_grid_keeps_its_ends_and_writes_clean_interior_values() -> None:
+    """The ends exactly as given (even with more digits than the interior's 15), the interior within 1e-15 of the
+    equally spaced value and printed as the decimal it is meant to be (a newcomer saw b = 1.1749999999999998)."""
+    ax = parse_axis("b=0.8:1.2:17")
+    assert ax.values[0] == 0.8 and ax.values[-1] == 1.2 and ax.values[15] == 1.175 and repr(ax.values[15]) == "1.175"
+    odd = parse_axis("t=0.12345678901234567:1:3")
+    assert odd.values[0] == 0.12345678901234567 and odd.values[-1] == 1.0
+    assert all(math.isclose(v, 0.8 + 0.4 * i / 16, rel_tol=1e-15) for i, v in enumerate(ax.values))
+
+
 @pytest.mark.parametrize(("text", "values"), [("m=0.5:2:4", (0.5, 1.0, 1.5, 2.0)), ("k=1,2.5", (1.0, 2.5)),
                                               ("c=0.3:0.3:1", (0.3,))])
 def test_parse_axis(text: str, values: tuple[float, ...]) -> None:

@@ -93,7 +93,7 @@ def parse_axis(text: str) -> Axis:
             lo, hi, n = float(lo_s), float(hi_s), int(n_s)
             if n < 1 or not (math.isfinite(lo) and math.isfinite(hi)) or (n > 1 and not lo < hi):
                 raise ValueError
-            vals = tuple(lo + (hi - lo) * i / (n - 1) for i in range(n)) if n > 1 else (lo,)
+            vals = grid(lo, hi, n)
         else:
             vals = tuple(float(v) for v in body.split(","))
             if not all(math.isfinite(v) for v in vals):
@@ -113,8 +113,17 @@ def default_axes(spec_data: dict[str, Any]) -> tuple[Axis, ...]:
         declared = ", ".join(sorted(ranges)) or "none"
         raise SpecError("--param", f"give the parameters to sweep (--param name=lo:hi:n); parameters with a range: "
                         f"{declared} (a default grid needs one or two)")
-    return tuple(Axis(n, tuple(lo + (hi - lo) * i / (DEFAULT_STEPS - 1) for i in range(DEFAULT_STEPS)))
-                 for n, (lo, hi) in ranges.items())
+    return tuple(Axis(n, grid(lo, hi, DEFAULT_STEPS)) for n, (lo, hi) in ranges.items())
+
+
+def grid(lo: float, hi: float, n: int) -> tuple[float, ...]:
+    """n equally spaced values from lo to hi, both ends exactly as given; the interior points at 15 significant
+    digits, so that 0.8 + 0.4 * 15/16 is 1.175 in the table and the cache, not 1.1749999999999998 (the point moves by
+    less than 1e-15 relative)."""
+    if n == 1:
+        return (lo,)
+    inner = tuple(float(f"{lo + (hi - lo) * i / (n - 1):.15g}") for i in range(1, n - 1))
+    return (lo, *inner, hi)
 
 
 @cache
