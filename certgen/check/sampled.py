@@ -113,9 +113,7 @@ def casadi_maps(sm: SampledMode, loop: LinearLoop | None = None) -> CasadiMaps:
 
     sym = sm.symbolic
     if sym is None:
-        lp = loop if loop is not None else sm.loops()[0] if not sm.family else None
-        if lp is None:
-            raise ValueError(f"mode '{sm.name}' ranges over a parameter box: name the member (loop=)")
+        lp = _one_loop(sm, loop)
         return CasadiMaps(f=lambda x, u: mat(lp.A, x) + mat(lp.B, u), h=lambda x: mat(lp.C, x),
                           fo=lambda z, u, y: mat(lp.A, z) + mat(lp.B, u) + mat(lp.L, y - mat(lp.C, z)),
                           k=lambda z: -mat(lp.K, z))
@@ -132,6 +130,15 @@ def casadi_maps(sm: SampledMode, loop: LinearLoop | None = None) -> CasadiMaps:
         fo=lambda z, u, y: casadi_vector(sym.fo, {**env(sym.zs, z), **env(sym.us, u), **env(sym.ys, y)}),
         k=lambda z: casadi_vector(sym.k, env(sym.zs, z)),
     )
+
+
+def _one_loop(sm: SampledMode, loop: LinearLoop | None) -> LinearLoop:
+    """``loop``, else the mode's one linear loop; a family's mode has several, so the caller names the member."""
+    if loop is not None:
+        return loop
+    if sm.family:
+        raise ValueError(f"mode '{sm.name}' ranges over a parameter box: name the member (loop=)")
+    return sm.loops()[0]
 
 
 def flow_points(sm: SampledMode, f: FilterGains, count: int, seed: int, boundary_share: float = 0.6,
@@ -168,7 +175,7 @@ def flow_matrix(sm: SampledMode, g: ModeGains, f: FilterGains, rate: float,
     ``loop``: one member of a family mode (N is affine in (A, B), so N >= 0 at every member covers the box)."""
     if sm.nonlinear or f.beta_o - rate < 0 or f.beta_c - rate < 0 or f.mu_o <= 0 or f.mu_c <= 0:
         return None
-    lp = loop if loop is not None else sm.loops()[0]
+    lp = _one_loop(sm, loop)
     n, ny = lp.A.shape[0], lp.C.shape[0]
     dim = 3 * n + ny
     BK = lp.B @ lp.K
@@ -258,10 +265,10 @@ def _family_flow_checks(sm: SampledMode, g: ModeGains, f: FilterGains, r: float,
     grids = [grid_check(name + where, sm.name, flow_margin_builder(sm, g, f, r, lp), coords, pts, detail=detail)
              for lp in loops]
     out = [min(grids, key=_worst_first)]
-    forms = [(i, flow_matrix(sm, g, f, r, lp)) for i, lp in enumerate(loops)]
-    if all(N is not None for _, N in forms):
+    forms = [flow_matrix(sm, g, f, r, lp) for lp in loops]
+    if all(N is not None for N in forms):
         checks = [psd_check("flow set (eta at its flow-set minimum): quadratic form >= 0" + where, sm.name, N)
-                  for _, N in forms if N is not None]
+                  for N in forms if N is not None]
         worst = min(checks, key=_worst_first)
         out.append(worst.model_copy(update={"detail": "exact reduction: the margin grows with eta when beta >= "
                                             "lambda c0, so eta = |d|^2/mu^2 is the worst case; N is affine in "

@@ -549,29 +549,25 @@ class _Checker:
         members = list(sm.exact_members) if sm.exact_members is not None else [
             (X.frac(m.A), X.frac(m.B)) for m in sm.loops()]
         how = "exact vertices" if exact else "floating-point vertices (an entry is enclosed by intervals)"
+        first = len(self.out)
         for k, (A, B) in enumerate(members, 1):
             at = f"{where}, vertex {k} of {len(members)} of the parameter box ({how})"
             BK = X.mul(B, K)
             st, method, detail = _exact_psd(self.flow_matrix(Pc, Po, w, A, C, L, BK, f, r))
-            if not exact and st == "proved":
-                st, method = "passed", "float"  # proved for a float vertex, whose hull only encloses the box
             self.add(name, at, st, method, f"lambda c0_p = {float(r):.12g}; {detail}")
             Acl, F = X.add(A, _neg(BK)), X.add(A, _neg(X.mul(L, C)))
             for label, P, Am in (("Q_c", Pc, Acl), ("Q_o", Po, F)):
                 st, method, detail = _exact_psd(_neg(X.lyapunov_form(Am, P)), strict=True)
-                if not exact and st == "proved":
-                    st, method = "passed", "float"
                 self.add(f"{label} = -(A'P + PA) > 0 (recomputed from P and the spec)", at, st, method, detail)
             # the ISS constants the certificate stores (informational for Theorem 2, and behind
             # corollary1_tau_a_bound) hold at every vertex, hence on the box: each inequality is affine in (A, B)
-            first = len(self.out)
             self.l1_l2(mc, Pc, Po, Acl, _neg(BK), F, L, _neg(BK), where=at)
             self.cascade_decrease("unsampled loop: V_p' <= -a_p V_p + gamma_p |d_y|^2 (for corollary1_tau_a_bound)",
                                   at, Pc, Po, w, _f(mc.a_p), _f(mc.gamma_p), Acl, _neg(BK), F, L)
-            if not exact:
-                # proved for float vertices, whose hull only encloses the box
-                self.out[first:] = [c if c.status != "proved" else replace(c, status="passed", method="float")
-                                    for c in self.out[first:]]
+        if not exact:
+            # proved at float vertices, whose hull only encloses the box: evidence, not a proof
+            self.out[first:] = [c if c.status != "proved" else replace(c, status="passed", method="float")
+                                for c in self.out[first:]]
 
     def sampled_vertex_flow(self, name: str, where: str, mc: ModeCert, sm: SampledMode, f: SamplingMode,
                             r: float) -> None:

@@ -336,22 +336,28 @@ def simulate(
     if objective is not None and objective not in NAMES:
         _err(f"bad input: --objective: expected one of {', '.join(NAMES)}, got {objective!r}")
         raise typer.Exit(ExitCode.SPEC)
-    members: dict[str, float] = {}
-    for item in at or ():
-        name, eq, value = item.partition("=")
-        try:
-            members[name.strip()] = float(value)
-        except ValueError:
-            eq = ""
-        if not eq or not name.strip():
-            _err(f"bad input: --at: expected NAME=VALUE, got {item!r}")
-            raise typer.Exit(ExitCode.SPEC)
+    try:
+        members = dict(_assignment(item, "--at") for item in at or ())
+    except ValueError as exc:
+        _err(f"bad input: {exc}")
+        raise typer.Exit(ExitCode.SPEC) from None
     code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective, members or None)
     if text:
         typer.echo(text)
     if msg:
         _err(msg)
     raise typer.Exit(code)
+
+
+def _assignment(text: str, option: str) -> tuple[str, float]:
+    """``NAME=VALUE`` as (name, number); ValueError naming ``option`` otherwise."""
+    name, eq, value = text.partition("=")
+    try:
+        if eq and name.strip():
+            return name.strip(), float(value)
+    except ValueError:
+        pass
+    raise ValueError(f"{option}: expected NAME=VALUE, got {text!r}")
 
 
 def _vector(text: str | None, option: str) -> tuple[float, ...] | None:

@@ -370,6 +370,26 @@ def _family_mode(name: str, index: int, loop: LinearLoop, family: Family, given:
                        B_z_set=B_c, members=members, samples=samples, nominal=loop, exact_members=exact_members)
 
 
+def _linear_mode(name: str, lp: LinearLoop, given: Given | None) -> SampledMode:
+    """A linear sampled mode: its cascade x' = (A - BK) x - BK (e + d_z), e' = (A - LC) e + L d_y."""
+    BK = lp.B @ lp.K
+    casc = CascadeMode(name, _arr((lp.A - BK).tolist()), _arr((-BK).tolist()), _arr((lp.A - lp.L @ lp.C).tolist()),
+                       lp.L, given)
+    return SampledMode(name, lp, lp.C, casc, _arr((-BK).tolist()), given, h_gain=float(np.linalg.norm(lp.C, 2)))
+
+
+def nominal_model(model: Model) -> Model:
+    """The model at the spec's parameter values: every mode over a parameter box replaced by its loop there (the
+    model the spec at fixed values builds), for simulations and other evidence; ``model`` itself otherwise."""
+    from dataclasses import replace
+
+    if not model.sampled_family:
+        return model
+    sampled = tuple(_linear_mode(sm.name, sm.nominal, sm.given) if sm.nominal is not None else sm
+                    for sm in model.sampled)
+    return replace(model, modes=tuple(sm.cascade for sm in sampled), sampled=sampled)
+
+
 def _sampled(spec: SampledSpec, family: Family | None = None) -> Model:
     from certgen.model.region import region_from_spec
     from certgen.spec.load import sampled_dims
@@ -401,11 +421,7 @@ def _sampled(spec: SampledSpec, family: Family | None = None) -> Model:
         if family is not None and any(f"modes[{index}].plant.{k}" in family.vertices for k in "AB"):
             sampled.append(_family_mode(m.name, index, LinearLoop(A, B, C, L, K), family, m.given))
             continue
-        BK = B @ K
-        casc = CascadeMode(m.name, _arr((A - BK).tolist()), _arr((-BK).tolist()),
-                           _arr((A - L @ C).tolist()), L, m.given)
-        sampled.append(SampledMode(m.name, LinearLoop(A, B, C, L, K), C, casc, _arr((-BK).tolist()), m.given,
-                                   h_gain=float(np.linalg.norm(C, 2))))
+        sampled.append(_linear_mode(m.name, LinearLoop(A, B, C, L, K), m.given))
     n = sampled[0].cascade.A.shape[0]
     ny = sampled[0].C.shape[0]
     jumps: dict[tuple[str, str], Jump] = {}

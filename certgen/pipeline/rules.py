@@ -193,16 +193,13 @@ def with_region(model: Model, modes: list[PetcMode], r: FixedRateRule, n0: float
 
 def communication(model: Model, r: FixedRateRule) -> Communication:
     """The rule over the standard scenario (docs/petc.md §5), simulated with each mode's own maps."""
-    from dataclasses import replace
-
-    from certgen.model.core import sampled_functions
+    from certgen.model.core import nominal_model, sampled_functions
     from certgen.simulate.fixed_rate import scenario
 
     so, sg = tuple(m.sigma_o for m in r.modes), tuple(m.sigma_c for m in r.modes)
     rule = TrRule(r.h, so, sg) if r.kind == "time_regularised" else PetcRule(r.h, so, sg)
     # a family's communication is that of its member at the spec's values (evidence, as simulate runs it)
-    fns = [sampled_functions(replace(sm, linear=sm.nominal, members=None) if sm.family else sm)
-           for sm in model.sampled]
+    fns = [sampled_functions(sm) for sm in nominal_model(model).sampled]
     return communication_of(scenario(fns, model.n_c, rule, r.tau_a_bound))
 
 

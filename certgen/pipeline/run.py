@@ -64,7 +64,6 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
             if not isinstance(loaded.spec, SampledSpec):
                 return RunResult(ExitCode.SPEC, None, f"bad option: --front is the event rule's front: it needs a "
                                  f"sampled-output-feedback spec, and {spec} is a {loaded.spec.kind}", str(spec))
-        if front:
             if loaded.family is not None:
                 return RunResult(ExitCode.SPEC, None, f"bad option: --front: {spec} declares a parameter box, and the "
                                  "event rule's front is not computed over one (it is drawn against h*, which rests on "

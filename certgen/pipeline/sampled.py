@@ -52,7 +52,7 @@ from certgen.check.sampled import sampled_checks
 from certgen.design.min_bound_sampled import ISS_BACKOFF, SampledDesign
 from certgen.design.objectives import OBJECTIVES
 from certgen.errors import NumericalError
-from certgen.model.core import Model, build_model
+from certgen.model.core import Model, build_model, nominal_model
 from certgen.numeric import fmt_down, fmt_up, round_up
 from certgen.pipeline import progress
 from certgen.pipeline.flags import claim_flags, slowest_time_constant, trade_target
@@ -276,9 +276,6 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     from certgen.report.symbolic import build_symbolic
 
     spec = loaded.spec
-    # over a parameter box the periodic baseline (h* and the clock-restarted samplers, which rest on e^{A h}) is
-    # evidence only (_box_baseline); the fixed-rate rules and the event rule's minimum dwell time are certified at
-    # the members' vertices (clock-dependent V: affine in the flow matrix), its scenario runs the nominal member
     lam = float(spec.design.lambda_)  # type: ignore[union-attr]
     objective = options.objective or spec.design.objective
     want_min_bound = OBJECTIVES[objective].searches_bound
@@ -485,7 +482,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
     elif pending is not None:
         progress.stage("fixed-rate rule search (docs/petc.md)")
         # the ceiling is the baseline's h* of the linear modes, computed above (not again by the search)
-        rules, rules_note = pending.result(periodic.h_star_modes)
+        # over a box the ceiling is the baseline's smallest h* at the vertices and sampled points (computed once)
+        rules, rules_note = pending.result(periodic.h_star_estimates if model.sampled_family
+                                           else periodic.h_star_modes)
     communication: dict[str, object] = {}
     if scenario is not None:
         progress.stage("the event rule over the standard scenario")
@@ -540,8 +539,8 @@ def _event_communication(loaded: LoadedSpec, cert: Certificate, model: Model,
     which is in the key, not the checks)."""
     import hashlib
 
-    # the model is built from the spec and its box, so they stand for it
-    key = (hashlib.sha256(loaded.spec.model_dump_json().encode()).hexdigest(), repr(loaded.family),
+    # the model is built from the spec (whose ranges determine its box) and whether the box was taken
+    key = (hashlib.sha256(loaded.spec.model_dump_json().encode()).hexdigest(), loaded.family is not None,
            hashlib.sha256(cert.model_dump_json(exclude={"checks"}).encode()).hexdigest(), lower_start)
     if key not in _COMM_MEMO:
         _COMM_MEMO[key] = _simulate_communication(cert, model, loaded, lower_start)
@@ -556,7 +555,7 @@ def _simulate_communication(cert: Certificate, model: Model, loaded: LoadedSpec,
 
     # a family's simulations run its member at the spec's values (evidence; one member's destabilising dwell is a
     # lower bound for the family's claim), its minimum dwell time is certified at the box's vertices
-    member = build_model(loaded.spec) if model.sampled_family else model
+    member = nominal_model(model)
     out: dict[str, object] = {}
     try:
         with np.errstate(all="ignore"):

@@ -40,7 +40,7 @@ import numpy as np
 
 from certgen.certificate import Certificate, SamplingMode
 from certgen.errors import NumericalError, SpecError
-from certgen.model.core import CascadeMode, Model, SampledFunctions, build_model, sampled_functions
+from certgen.model.core import CascadeMode, Model, SampledFunctions, build_model, nominal_model, sampled_functions
 from certgen.numeric import Array
 from certgen.simulate.exact import LinearFlow
 from certgen.simulate.fixed_rate import SCENARIO_HORIZON, Scenario
@@ -884,12 +884,18 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
     Zhang & Tanwani (2019): the hybrid systems (eq:smallHybSys) and (eq:bigHybSys), W of eq. (eq:defWp)
     and of the proof of Theorem 2 (constwp2), ADT definition (defADT).
     """
-    opt = options or SimOptions()
-    model = model if model is not None else build_model(loaded.spec, loaded.family)
-    if model.sampled_family:
-        # a sampled loop over a parameter box is simulated at the spec's values (``loaded.spec`` holds them): one
-        # member of the family, with the robust certificate's filters (certgen sweep's points are others)
-        model = build_model(loaded.spec)
+    res = _simulate_with_horizon(loaded, cert, options or SimOptions(), progress, model)
+    if loaded.family is not None and loaded.spec.parameters:
+        res.stats["parameters"] = {n: float(p.value) for n, p in loaded.spec.parameters.items()}
+    return res
+
+
+def _simulate_with_horizon(loaded: LoadedSpec, cert: Certificate, opt: SimOptions,
+                           progress: Callable[[float, float], None] | None, model: Model | None) -> SimResult:
+    """:func:`simulate` without the family's record: the runs, with the default horizon's doubling."""
+    # a sampled loop over a parameter box is simulated at the spec's values: one member of the family, with the
+    # robust certificate's filters (certgen sweep's points, simulate --at, are others)
+    model = nominal_model(model if model is not None else build_model(loaded.spec, loaded.family))
     sampled = model.kind != "cascade"
     if sampled and cert.sampling is None:
         raise SimulationError("the certificate carries no sampling gains (the design failed: "
@@ -898,8 +904,6 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
         raise SimulationError("the certificate lacks Lyapunov data for some modes: " + "; ".join(cert.reasons))
     tau_a, n0, t_final = _resolve(cert, model, opt)
     res = _simulate(loaded, cert, opt, progress, model, tau_a, n0, t_final)
-    if loaded.family is not None and loaded.spec.parameters:
-        res.stats["parameters"] = {n: float(p.value) for n, p in loaded.spec.parameters.items()}
     if opt.t_final is not None:
         res.stats["horizon"] = {"default": False, "t_final": t_final}
         return res
@@ -928,8 +932,6 @@ def simulate(loaded: LoadedSpec, cert: Certificate, options: SimOptions | None =
         why = f"{switches} switches only: the run converged before the next switch"
     horizon["note"] = why
     res.stats["horizon"] = horizon
-    if loaded.family is not None and loaded.spec.parameters:
-        res.stats["parameters"] = {n: float(p.value) for n, p in loaded.spec.parameters.items()}
     return res
 
 
@@ -1029,9 +1031,8 @@ def event_scenario(loaded: LoadedSpec, cert: Certificate, model: Model | None = 
     """
     from certgen.simulate.fixed_rate import PetcRun, pooled_scenario
 
-    model = model if model is not None else build_model(loaded.spec, loaded.family)
-    if model.sampled_family:
-        model = build_model(loaded.spec)  # one member, at the spec's values (as simulate)
+    # one member of a family, at the spec's values (as simulate)
+    model = nominal_model(model if model is not None else build_model(loaded.spec, loaded.family))
     bound = cert.tau_a_bound
     if cert.sampling is None or bound is None:
         raise SimulationError("the certificate has no event rule with a bound to simulate")
