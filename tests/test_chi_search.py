@@ -113,3 +113,66 @@ def test_a_search_step_stopped_by_the_iteration_cap_counts_as_infeasible() -> No
     prob = cp.Problem(cp.Minimize(0), [P >> np.eye(2), A.T @ P + P @ A << -np.eye(2)])
     assert solve_optimal(prob, values=False)
     assert solve_status(prob, {**SEARCH_OPTS, "max_iter": 2}, values=False) == "failed"
+
+
+def _clarabel_calls(monkeypatch) -> list[dict[str, object]]:  # type: ignore[no-untyped-def]
+    """Record the options of every Clarabel call (at cvxpy's interface, below every certgen wrapper)."""
+    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
+
+    calls: list[dict[str, object]] = []
+    orig = CLARABEL.solve_via_data
+
+    def spy(self, data, warm_start, verbose, solver_opts, solver_cache=None):  # type: ignore[no-untyped-def]
+        calls.append(dict(solver_opts))
+        return orig(self, data, warm_start, verbose, solver_opts, solver_cache)
+
+    monkeypatch.setattr(CLARABEL, "solve_via_data", spy)
+    return calls
+
+
+def test_every_clarabel_call_of_an_analysis_runs_one_thread(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """docs/derivations.md §8, "One solver thread": the sampled default (bound searches, the D1-D3 SDPs, the
+    event rule's minimum dwell time and the fixed-rate rule's clock-dependent SDPs) passes max_threads = 1 to every
+    solve, so a new solve path that forgets it fails here."""
+    from certgen.pipeline import Options
+    from certgen.pipeline.api import run_analysis
+    from certgen.spec.load import load_spec
+    from tests.helpers import SPECS
+
+    calls = _clarabel_calls(monkeypatch)
+    res = run_analysis(load_spec(SPECS / "sampled_double_integrator.yaml"), Options(points=500, parallel=False))
+    assert res.certificate.verdict == "certified"
+    assert len(calls) > 50
+    assert all(c.get("max_threads") == 1 for c in calls), [c for c in calls if c.get("max_threads") != 1][:3]
+
+
+def test_the_threshold_search_re_solves_the_floored_search_s_problem_with_the_same_answer() -> None:
+    """The largest-threshold search takes the problem the floored min-bound search compiled (one cvxpy compile
+    fewer) and must find what it finds on a newly built problem: the same rate, chi, filter gains and V_p, bit for
+    bit (each search starts with no Clarabel solver kept from the other's steps)."""
+    import certgen.design.min_bound_sampled as mbs
+    from certgen.model.core import build_model
+    from certgen.spec.load import load_spec
+    from tests.helpers import SPECS
+
+    model = build_model(load_spec(SPECS / "zhang_tanwani_2019_linear.yaml").spec)
+    floors = ((1e-6, 1e-5), (1e-6, 1e-5))
+
+    def designs(shared: bool) -> tuple[object, object, bool]:
+        mbs._PROBLEMS.clear()
+        low = mbs.search_sampled_min_bound(model, floors)
+        first = list(mbs._PROBLEMS.values())
+        if not shared:
+            mbs._PROBLEMS.clear()
+        target = 3 * math.log(low.chi) / min(low.rates)
+        high = mbs.search_sampled_max_threshold(model, floors, target)
+        return low, high, list(mbs._PROBLEMS.values()) == first and len(first) == 1
+
+    low_s, high_s, reused = designs(shared=True)
+    low_f, high_f, rebuilt_reused = designs(shared=False)
+    assert reused and not rebuilt_reused  # one compiled problem served both searches (and only when shared)
+    for a, b in ((low_s, low_f), (high_s, high_f)):
+        assert a.chi == b.chi and a.rates == b.rates and a.gains == b.gains  # type: ignore[attr-defined]
+        assert all(np.array_equal(x, y) for x, y in zip(a.M, b.M, strict=True))  # type: ignore[attr-defined]
+    # the floors hold in the final numbers (theta_o >= 1e-6, theta_c >= 1e-5 per mode)
+    assert all(t[0] >= 1e-6 and t[1] >= 1e-5 for t in map(mbs.threshold_ratios, high_s.gains))  # type: ignore[attr-defined]

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from certgen.design.lyapunov import SOLVER_OPTS
+from certgen.design.lyapunov import SOLVER_OPTS, SOLVER_THREADS
 from certgen.errors import NumericalError
 from certgen.model.core import CascadeMode, Model
 from certgen.numeric import Array
@@ -44,11 +44,12 @@ GAIN_CAP_MARGIN = 0.9
 GOLDEN_STEPS = 10
 #: Clarabel's iteration limit on a search step (its own default is 200). A step that has not converged by then
 #: counts as infeasible, as every non-optimal step does, so the cap can only make a search more conservative.
-#: Measured on every shipped spec, with and without the comparisons: the steps that end optimal take 26
-#: iterations on average and at most 68, while the steps that end infeasible, inaccurate or at the limit take
-#: up to 200; at 100 every search returns the same grid point as without the cap (JSON byte-identical) and the
-#: paper's example spends 36 % less time in Clarabel (docs/derivations.md §8, "Solver settings")
-SEARCH_MAX_ITER = 100
+#: Measured on every shipped spec with ``--full`` (stop 34): the 1,673 steps that end optimal take 16 iterations
+#: at the median, 53 at the 99th percentile and 76 at most (3 above 70), while the steps that end infeasible,
+#: inaccurate or at the limit take up to the cap; at 80 every search returns the same grid point as at 100 and as
+#: without the cap (every shipped output byte-identical), and the steps stopped at the cap, the most expensive
+#: third of a search near its boundary, cost a fifth less (docs/derivations.md §8, "Solver settings")
+SEARCH_MAX_ITER = 80
 #: the Clarabel settings of a search step: SOLVER_OPTS' tolerances with the iteration cap above
 SEARCH_OPTS: dict[str, float] = {**SOLVER_OPTS, "max_iter": SEARCH_MAX_ITER}
 
@@ -147,12 +148,14 @@ class _Feasibility:
             raise NumericalError(f"min-bound: the re-solve at a = {a:.6g}, chi = {chi:.6g} is not optimal")
 
 
-#: Clarabel's own default tolerances (1e-8), which the periodic and fixed-rate certificates were tuned with
-CLARABEL_DEFAULTS: dict[str, float] = {}
+#: Clarabel's own default tolerances (1e-8), which the periodic and fixed-rate certificates were tuned with (and one
+#: solver thread, as everywhere)
+CLARABEL_DEFAULTS: dict[str, float] = dict(SOLVER_THREADS)
 
 
 def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool = True) -> str:
-    """Solve with Clarabel (at ``opts``, default SEARCH_OPTS; ``{}`` is Clarabel's own defaults) and classify:
+    """Solve with Clarabel (at ``opts``, default SEARCH_OPTS; ``{}`` is Clarabel's own defaults; always one solver
+    thread, certgen.design.lyapunov.SOLVER_THREADS) and classify:
     ``"optimal"``, ``"infeasible"`` (a certificate of infeasibility), or ``"failed"`` (a solver error, or any
     inaccurate or other status). Only ``"optimal"`` may be used; callers that count numerical trouble count
     ``"failed"``.
@@ -164,7 +167,7 @@ def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool =
     Clarabel's own solve. The variables then hold whatever an earlier full solve left in them."""
     import cvxpy as cp
 
-    o = dict(SEARCH_OPTS if opts is None else opts)
+    o = {**SOLVER_THREADS, **(SEARCH_OPTS if opts is None else opts)}
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "Solution may be inaccurate" comes with a status rejected below

@@ -236,9 +236,14 @@ def rescale_gains(g: dict[str, float], r_lmi: float, target: float, floor: tuple
 
 
 def _model_key(model: Model) -> str:
+    """sha256 of every number the LMIs of :class:`_Feasibility` read: per mode the output gain, whether it is
+    nonlinear, C (a linear mode's |y|^2 = x'C'Cx) and the vertex matrices."""
     h = hashlib.sha256()
     for sm in model.sampled:
         h.update(repr(sm.h_gain).encode())
+        h.update(b"nonlinear" if sm.nonlinear else b"linear")
+        h.update(np.ascontiguousarray(sm.C, dtype=float).tobytes())
+        h.update(str(sm.C.shape).encode())
         # a family's LMIs are imposed on its members' own combinations (_vertex_maps), not on the sets' product
         h.update(b"members" if sm.members is not None else b"sets")
         for k in "ABFG":
@@ -249,6 +254,30 @@ def _model_key(model: Model) -> str:
 
 
 DESIGN_MEMO: dict[tuple[str, Floors | None, bool, tuple[float, ...]], SampledDesign] = {}
+
+#: the compiled problems of the last few models: the largest-threshold search re-solves the problem the floored
+#: min-bound search compiled (floors, rates and chi are its Parameters), one cvxpy compile fewer per analysis
+#: (about 0.4 s on the paper's example)
+_PROBLEMS: dict[tuple[str, float, bool, bool], _Feasibility] = {}
+_PROBLEMS_KEPT = 4
+
+
+def _problem(model: Model, r_max: float, floors: Floors | None, full: bool) -> _Feasibility:
+    """The :class:`_Feasibility` of ``model`` (compiled once per structure: floored or not, full or not) set to
+    ``floors``, with no Clarabel solver kept from earlier solves: cvxpy updates a cached solver in place when Clarabel
+    allows it, and a step's numbers could then depend on what the problem solved before, so each search starts
+    as it would on a newly built problem (a new solver on its first step's data)."""
+    key = (_model_key(model), r_max, floors is not None, full)
+    fz = _PROBLEMS.get(key)
+    if fz is None:
+        while len(_PROBLEMS) >= _PROBLEMS_KEPT:
+            _PROBLEMS.pop(next(iter(_PROBLEMS)))
+        fz = _PROBLEMS[key] = _Feasibility(model, r_max, floors, full)
+    cache = getattr(fz.prob, "_solver_cache", None)
+    if isinstance(cache, dict):
+        cache.clear()
+    fz.floors = floors
+    return fz
 
 
 def design_sampled_min_bound(model: Model, floors: Floors | None = None, full: bool = False,
@@ -301,7 +330,7 @@ def search_sampled_min_bound(model: Model, floors: Floors | None = None, full: b
     if floors is not None and len(floors) != len(model.sampled):
         raise ValueError("one (theta_o, theta_c) floor per mode")
     r_max = _r_max(model)
-    fz = _Feasibility(model, r_max, floors, full)
+    fz = _problem(model, r_max, floors, full)
     best_r, chi = minimise_bound(fz.feasible, 0.01 * r_max, 0.95 * r_max, chi_hi, "min-bound (sampled)",
                                  GOLDEN_STEPS, BISECT_STEPS)
     fz.hold(best_r, chi)
@@ -361,7 +390,7 @@ def search_sampled_max_threshold(model: Model, base: Floors, target: float, full
     elif not (target > 0 and math.isfinite(target)):
         raise ValueError(f"the target bound must be positive and finite, not {target!r}")
     r_max = _r_max(model)
-    fz = _Feasibility(model, r_max, base, full)
+    fz = _problem(model, r_max, base, full)
     # ln(theta) on the grid of a THETA_STEPS-step bisection, largest theta at index 0 (never solved: the
     # bisection's upper end is not a candidate) and the base floors at the top, so that feasibility rises with
     # the index and each rate after the first two gallops from the answer interpolated at its neighbours
