@@ -36,6 +36,8 @@ HANG_SECONDS = 30.0
 #: the slowest rejection allowed (the YAML scanner is pure Python; 10^4-deep flow nesting is the worst)
 SLOWEST_ALLOWED = 5.0
 DOC = r"<document>"
+#: how a cascade shape error defines its dimension names (certgen.spec.load.DIMS_LEGEND, written out)
+LEGEND = r"; n_c = dim x, n_o = dim e, n_d = dim d, as modes\[0\] gives them\)"
 
 # file -> (regex of the YAML path as printed, regex the message must also match)
 EXPECTED: dict[str, tuple[str, str]] = {
@@ -96,8 +98,10 @@ EXPECTED: dict[str, tuple[str, str]] = {
     "matrix_ragged.yaml": (r"modes\[1\]\.A", r"row 1 has 1 entries but row 0 has 2"),
     "matrix_empty_row.yaml": (r"modes\[1\]\.F\[0\]", r"at least 1 item"),
     "matrix_not_square.yaml": (r"modes\[0\]\.A", r"shape \(2, 3\); expected \(2, 2\)"),
-    "matrix_B_wrong_rows.yaml": (r"modes\[1\]\.B", r"shape \(3, 1\); expected \(2, 1\)"),
-    "modes_dimension_mismatch.yaml": (r"modes\[1\]\.A", r"shape \(3, 3\); expected \(2, 2\)"),
+    # the dimension names are defined in the message itself (a newcomer met n_c, n_o undefined)
+    "matrix_B_wrong_rows.yaml": (r"modes\[1\]\.B", r"shape \(3, 1\); expected \(2, 1\) \(n_c x n_o = 2 x 1"
+                                 + LEGEND),
+    "modes_dimension_mismatch.yaml": (r"modes\[1\]\.A", r"shape \(3, 3\); expected \(2, 2\) .*" + LEGEND),
     "matrix_300x300.yaml": (r"modes\[0\]\.A\[0\]", r"more than 200 entries"),
     "string_1mb.yaml": (r"description", r"at most 4000 characters"),
     "nesting_10000.yaml": (r"description(\[0\])+", r"nested deeper than 64"),
@@ -119,11 +123,12 @@ EXPECTED: dict[str, tuple[str, str]] = {
     "jump_unknown_mode.yaml": (r"jumps\[0\]\.to", r"unknown mode 'c'"),
     "jump_same_mode.yaml": (r"jumps\[0\]", r"two different modes"),
     "jump_from_only.yaml": (r"jumps\[0\]", r"give both 'from' and 'to'"),
-    "jump_wrong_shape.yaml": (r"jumps\[0\]\.J_c", r"shape \(2, 2\); expected \(2, 3\)"),
+    "jump_wrong_shape.yaml": (r"jumps\[0\]\.J_c", r"shape \(2, 2\); expected \(2, 3\) .*" + LEGEND),
     "jump_duplicate_pair.yaml": (r"jumps\[1\]", r"second jump map"),
     "jump_d_without_epsilon.yaml": (r"design\.epsilon", r"required when a jump map has J_d != 0"),
     # given matrices and weights
-    "given_P_wrong_shape.yaml": (r"modes\[0\]\.given\.P_o", r"shape \(2, 2\); expected \(1, 1\)"),
+    "given_P_wrong_shape.yaml": (r"modes\[0\]\.given\.P_o", r"shape \(2, 2\); expected \(1, 1\) \(square 1 x 1: "
+                                 r"V_o = e'P_o e, with e of dimension 1\)"),
     "given_P_not_symmetric.yaml": (r"modes\[0\]\.given\.P_c", r"must be symmetric"),
     "given_weight_negative.yaml": (r"modes\[0\]\.given\.weight", r"greater than 0"),
     # expressions in nonlinear sampled modes (parsed by the loader through certgen.spec.expr)

@@ -298,6 +298,10 @@ def _cascade_form(m: Any, p: str) -> bool:
     return all(mats)
 
 
+#: what the dimension names of a cascade's shape errors stand for (a newcomer's trial: they were never defined)
+DIMS_LEGEND = "n_c = dim x, n_o = dim e, n_d = dim d, as modes[0] gives them"
+
+
 def _check_cascade(spec: CascadeSpec) -> None:
     nc, no, nd = cascade_dims(spec)
     xs = [f"x{i + 1}" for i in range(nc)]
@@ -307,15 +311,15 @@ def _check_cascade(spec: CascadeSpec) -> None:
         p = f"modes[{i}]"
         if _cascade_form(m, p):
             assert m.A is not None and m.B is not None and m.F is not None and m.G is not None
-            expect_shape(m.A, f"{p}.A", nc, nc, f"square n_c x n_c with n_c = {nc}")
-            expect_shape(m.B, f"{p}.B", nc, no, f"n_c x n_o = {nc} x {no}")
-            expect_shape(m.F, f"{p}.F", no, no, f"square n_o x n_o with n_o = {no}")
-            expect_shape(m.G, f"{p}.G", no, nd, f"n_o x n_d = {no} x {nd}")
+            expect_shape(m.A, f"{p}.A", nc, nc, f"square n_c x n_c with n_c = {nc}; {DIMS_LEGEND}")
+            expect_shape(m.B, f"{p}.B", nc, no, f"n_c x n_o = {nc} x {no}; {DIMS_LEGEND}")
+            expect_shape(m.F, f"{p}.F", no, no, f"square n_o x n_o with n_o = {no}; {DIMS_LEGEND}")
+            expect_shape(m.G, f"{p}.G", no, nd, f"n_o x n_d = {no} x {nd}; {DIMS_LEGEND}")
         else:
             assert m.f_c is not None and m.f_o is not None
             if len(m.f_c) != nc or len(m.f_o) != no or (m.n_d or nd) != nd:
                 raise SpecError(p, f"has (n_c, n_o, n_d) = {(len(m.f_c), len(m.f_o), m.n_d or nd)}; the modes "
-                                f"share {(nc, no, nd)}")
+                                f"share {(nc, no, nd)} ({DIMS_LEGEND})")
             _parse_all(m.f_c, f"{p}.f_c", xs + es)
             _parse_all(m.f_o, f"{p}.f_o", es + ds)
         if m.given is not None:
@@ -336,11 +340,11 @@ def _check_cascade(spec: CascadeSpec) -> None:
             raise SpecError(p, f"a second jump map for the same switch {key2}")
         seen.add(key2)
         if jm.J_c is not None:
-            expect_shape(jm.J_c, f"{p}.J_c", nc, nc + no, f"n_c x (n_c + n_o) = {nc} x {nc + no}")
+            expect_shape(jm.J_c, f"{p}.J_c", nc, nc + no, f"n_c x (n_c + n_o) = {nc} x {nc + no}; {DIMS_LEGEND}")
         if jm.J_o is not None:
-            expect_shape(jm.J_o, f"{p}.J_o", no, no, f"n_o x n_o = {no} x {no}")
+            expect_shape(jm.J_o, f"{p}.J_o", no, no, f"n_o x n_o = {no} x {no}; {DIMS_LEGEND}")
         if jm.J_d is not None:
-            expect_shape(jm.J_d, f"{p}.J_d", no, nd, f"n_o x n_d = {no} x {nd}")
+            expect_shape(jm.J_d, f"{p}.J_d", no, nd, f"n_o x n_d = {no} x {nd}; {DIMS_LEGEND}")
 
 
 def _sampled_dims(m: Any, p: str) -> tuple[int, int, int]:
@@ -428,9 +432,9 @@ def _parse_all(exprs: list[str], path: str, names: list[str], length: tuple[str,
 
 def _check_given(g: Any, p: str, nc: int, no: int) -> None:
     if g.P_o is not None:
-        expect_shape(g.P_o, f"{p}.P_o", no, no, f"square {no} x {no}")
+        expect_shape(g.P_o, f"{p}.P_o", no, no, f"square {no} x {no}: V_o = e'P_o e, with e of dimension {no}")
     if g.P_c is not None:
-        expect_shape(g.P_c, f"{p}.P_c", nc, nc, f"square {nc} x {nc}")
+        expect_shape(g.P_c, f"{p}.P_c", nc, nc, f"square {nc} x {nc}: V_c = x'P_c x, with x of dimension {nc}")
 
 
 __all__ = ["LoadedSpec", "load_spec", "plain_modes", "plain_stage", "validate_data", "check_shapes", "expect_shape",
