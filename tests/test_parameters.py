@@ -254,9 +254,34 @@ def test_robust_negative_control_is_not_certified_and_names_the_unstable_point(t
     spec = _write(tmp_path, "neg", PARAMETRIC.format(name="neg", m=1.0, th=1.0, damping="-(th**2 - 0.01)/m"))
     cert = run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate
     assert cert.verdict == "not-certified" and cert.parameter_box is not None
-    assert any("over the box: the least stable sampled parameter point is" in r for r in cert.reasons)
+    # at th = +-1, the box's corners, the damping is 0.99 (stable): the unstable point found is a sampled one
+    why = [r for r in cert.reasons if r.startswith("over the box: the least stable parameter point of the box's 8 "
+                                                    "corners and 16 sampled points is m = ")]
+    assert len(why) == 1 and "(a sampled point; mode" in why[0] and "contains an unstable system" in why[0], why
     res = CliRunner().invoke(app, ["analyze", str(spec), "--no-compare", "--points", "500"])
     assert res.exit_code == 1 and "ROBUST" in res.output
+
+
+def test_a_refused_box_names_its_unstable_corner_with_the_closed_form_eigenvalue(tmp_path: Path) -> None:
+    """A = [[-1, 1], [0, -th]], th in [-0.5, 1], is multi-affine: its vertex matrices are the corners', and the
+    eigenvalues are -1 and -th, so the least stable point is the corner th = -0.5 with real part exactly 0.5 (the
+    enclosure's vertices do not say which value they come from; the refusal does)."""
+    spec = tmp_path / "corner.yaml"
+    spec.write_text("""certgen: 1
+name: unstable-corner
+kind: cascade
+parameters:
+  th: {value: 0.5, range: [-0.5, 1.0]}
+modes:
+  - {name: a, A: [[-1.0, 1.0], [0.0, "-th"]], B: [[1.0], [0.0]], F: [[-2.0]], G: [[1.0]]}
+  - {name: b, A: [[-2.0, 0.0], [1.0, -1.0]], B: [[0.0], [1.0]], F: [[-3.0]], G: [[1.0]]}
+""")
+    cert = run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate
+    assert cert.verdict == "not-certified"
+    why = [r for r in cert.reasons if r.startswith("over the box:")]
+    assert why == ["over the box: the least stable parameter point of the box's 2 corners and 16 sampled points is "
+                   "th = -0.5 (a corner of the box; mode 'a', largest eigenvalue real part 0.5; the family contains "
+                   "an unstable system)"], why
 
 
 def test_robust_certificate_verifies_and_a_sampled_loop_with_an_unused_range_is_certified(tmp_path: Path) -> None:

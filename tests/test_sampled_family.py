@@ -159,7 +159,9 @@ def test_a_box_with_an_unstable_member_is_not_certified(tmp_path: Path) -> None:
     spec.write_text(text)
     cert = run_analysis(load_spec(spec), OPTS).certificate
     assert cert.verdict == "not-certified" and cert.parameter_box == {"b": [-1.0, 1.0]}
-    assert any("over the box: the least stable sampled parameter point is b = " in r for r in cert.reasons)
+    # b = +-1, the corners, are stable (gain 0.99): the unstable point found is a sampled one near b = 0
+    assert any(r.startswith("over the box: the least stable parameter point of the box's 2 corners and 16 sampled "
+                            "points is b = ") and "(a sampled point; mode" in r for r in cert.reasons), cert.reasons
     res = CliRunner().invoke(app, ["analyze", str(spec), "--no-compare", "--points", "500"])
     assert res.exit_code == 1 and "ROBUST" in res.output, res.output
 

@@ -190,21 +190,55 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
         upd["guarantee"] = (f"for every parameter value in the box {box}, constant or varying in time"
                             + (OBSERVER_COPIES if cert.kind != "cascade" else "") + ": " + cert.guarantee)
     elif cert.verdict != "certified":
-        worst: tuple[float, str, dict[str, float]] = (-np.inf, "", {})
-        for mode in model.modes:
-            for pt, (A, B, F, _) in zip(fam.sample_points, mode.samples or (), strict=False):
+        worst: tuple[float, str, dict[str, float], str] = (-np.inf, "", {}, "")
+
+        def consider(pt: dict[str, float], kind: str, modes: list[tuple[str, Any, Any, Any]]) -> None:
+            nonlocal worst
+            for name, A, B, F in modes:
                 Acal = np.block([[A, B], [np.zeros((F.shape[0], A.shape[0])), F]])
                 ab = float(np.max(np.linalg.eigvals(Acal).real))
                 if ab > worst[0]:
-                    worst = (ab, mode.name, pt)
+                    worst = (ab, name, pt, kind)
+
+        corners = _corners(loaded, fam)
+        for pt, member in corners:
+            consider(pt, "a corner of the box", [(m.name, m.A, m.B, m.F) for m in member.modes])
+        for k, pt in enumerate(fam.sample_points):
+            consider(pt, "a sampled point", [(m.name, *m.samples[k][:3]) for m in model.modes
+                                             if m.samples is not None and k < len(m.samples)])
         if worst[1]:
             at = ", ".join(f"{n} = {v:.6g}" for n, v in worst[2].items())
-            upd["reasons"] = [*cert.reasons, f"over the box: the least stable sampled parameter point is {at} (mode "
-                              f"'{worst[1]}', largest eigenvalue real part {worst[0]:.4g}"
+            upd["reasons"] = [*cert.reasons, f"over the box: the least stable parameter point of the box's "
+                              f"{len(corners)} corners and {len(fam.sample_points)} sampled points is {at} "
+                              f"({worst[3]}; mode '{worst[1]}', largest eigenvalue real part {worst[0]:.4g}"
                               + ("; the family contains an unstable system)" if worst[0] >= 0 else
-                                 "; every sampled point is stable, so no common V_p was found for the whole box: "
+                                 "; every point evaluated is stable, so no common V_p was found for the whole box: "
                                  "try a smaller box, or certgen sweep for the values)")]
     return cert.model_copy(update=upd)
+
+
+#: at most this many corners of a box are evaluated for a refusal's least stable point (2^6; their models are built)
+CORNERS_EVALUATED = 64
+
+
+def _corners(loaded: LoadedSpec, fam: Any) -> list[tuple[dict[str, float], Model]]:
+    """The members at the box's corners (at most CORNERS_EVALUATED), for a refusal's least stable point: the
+    vertex matrices of an enclosure do not say which values they come from, and an interval-enclosed entry's
+    vertices are not members at all; a corner where the spec does not validate or build is left out."""
+    import itertools
+
+    from certgen.errors import CertgenError
+    from certgen.spec.load import spec_at
+
+    base = {n: float(p.value) for n, p in (loaded.spec.parameters or {}).items()}
+    out = []
+    for c in itertools.islice(itertools.product(*fam.box.values()), CORNERS_EVALUATED):
+        pt = dict(zip(fam.box, map(float, c), strict=True))
+        try:
+            out.append((pt, build_model(spec_at(loaded, base | pt).spec)))
+        except CertgenError:
+            continue
+    return out
 
 
 def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certificate:
