@@ -134,11 +134,19 @@ def test_every_clarabel_call_of_an_analysis_runs_one_thread(monkeypatch) -> None
     """docs/derivations.md §8, "One solver thread": the sampled default (bound searches, the D1-D3 SDPs, the
     event rule's minimum dwell time and the fixed-rate rule's clock-dependent SDPs) passes max_threads = 1 to every
     solve, so a new solve path that forgets it fails here."""
+    import certgen.design.min_bound as mb
+    import certgen.design.min_bound_sampled as mbs
+    import certgen.pipeline.rules as rules
+    import certgen.pipeline.sampled as ps
     from certgen.pipeline import Options
     from certgen.pipeline.api import run_analysis
     from certgen.spec.load import load_spec
     from tests.helpers import SPECS
 
+    # the in-process memos would serve this spec's designs from an earlier test in the same worker: fresh ones
+    for mod, name in ((mb, "DESIGN_MEMO"), (mbs, "DESIGN_MEMO"), (mbs, "MAX_MEMO"), (mbs, "_PROBLEMS"),
+                      (rules, "_MEMO"), (ps, "_COMM_MEMO"), (ps, "_PERIODIC_MEMO"), (ps, "_HSTAR_MEMO")):
+        monkeypatch.setattr(mod, name, {})
     calls = _clarabel_calls(monkeypatch)
     res = run_analysis(load_spec(SPECS / "sampled_double_integrator.yaml"), Options(points=500, parallel=False))
     assert res.certificate.verdict == "certified"
