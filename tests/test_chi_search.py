@@ -184,3 +184,29 @@ def test_the_threshold_search_re_solves_the_floored_search_s_problem_with_the_sa
         assert all(np.array_equal(x, y) for x, y in zip(a.M, b.M, strict=True))  # type: ignore[attr-defined]
     # the floors hold in the final numbers (theta_o >= 1e-6, theta_c >= 1e-5 per mode)
     assert all(t[0] >= 1e-6 and t[1] >= 1e-5 for t in map(mbs.threshold_ratios, high_s.gains))  # type: ignore[attr-defined]
+
+
+def test_a_shared_problem_is_handed_out_with_no_solver_kept_and_per_thread() -> None:
+    """_problem gives each search the compiled problem with cvxpy's solver cache emptied (where Clarabel allows an
+    in-place update, a kept solver would make a step's numbers depend on the other search's steps) and never shares
+    one problem between two threads (a search sets its Parameters before each step)."""
+    import threading
+
+    import certgen.design.min_bound_sampled as mbs
+    from certgen.model.core import build_model
+    from certgen.spec.load import load_spec
+    from tests.helpers import SPECS
+
+    model = build_model(load_spec(SPECS / "zhang_tanwani_2019_linear.yaml").spec)
+    mbs._PROBLEMS.clear()
+    r_max = mbs._r_max(model)
+    fz = mbs._problem(model, r_max, None, False)
+    fz.prob._solver_cache["CLARABEL"] = "a solver left by an earlier search"
+    again = mbs._problem(model, r_max, None, False)
+    assert again is fz and "CLARABEL" not in fz.prob._solver_cache
+    other: list[object] = []
+    t = threading.Thread(target=lambda: other.append(mbs._problem(model, r_max, None, False)))
+    t.start()
+    t.join()
+    assert other and other[0] is not fz
+    mbs._PROBLEMS.clear()

@@ -37,7 +37,7 @@ HANG_SECONDS = 30.0
 SLOWEST_ALLOWED = 5.0
 DOC = r"<document>"
 #: how a cascade shape error defines its dimension names (certgen.spec.load.DIMS_LEGEND, written out)
-LEGEND = r"; n_c = dim x, n_o = dim e, n_d = dim d, as modes\[0\] gives them\)"
+LEGEND = r"; n_c = dim x, n_o = dim e, n_d = dim d, which all modes share\)"
 
 # file -> (regex of the YAML path as printed, regex the message must also match)
 EXPECTED: dict[str, tuple[str, str]] = {

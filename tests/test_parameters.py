@@ -284,6 +284,27 @@ modes:
                    "an unstable system)"], why
 
 
+def test_a_box_of_more_than_64_corners_says_how_many_it_evaluated(tmp_path: Path) -> None:
+    """Seven ranged parameters (128 corners): 64 corners, a seeded subset spread over the box, are evaluated and the
+    refusal says so; th's lower end, the unstable one (eigenvalue -th = 0.5), is among them."""
+    extra = "".join(f"  p{j}: {{value: 0.0, range: [-1.0, 1.0]}}\n" for j in range(6))
+    spec = tmp_path / "wide.yaml"
+    spec.write_text(f"""certgen: 1
+name: wide-box
+kind: cascade
+parameters:
+  th: {{value: 0.5, range: [-0.5, 1.0]}}
+{extra}modes:
+  - {{name: a, A: [[-1.0, 1.0], [0.0, "-th"]], B: [[1.0], [0.0]], F: [[-2.0]], G: [[1.0]]}}
+  - {{name: b, A: [[-2.0, 0.0], [1.0, -1.0]], B: [[0.0], [1.0]], F: [[-3.0]], G: [[1.0]]}}
+""")
+    cert = run_analysis(load_spec(spec), Options(points=500, compare=False)).certificate
+    why = [r for r in cert.reasons if r.startswith("over the box:")]
+    assert len(why) == 1 and why[0].startswith("over the box: the least stable parameter point of 64 of the box's 128 "
+                                               "corners and 16 sampled points is th = -0.5, "), why
+    assert "(a corner of the box; mode 'a', largest eigenvalue real part 0.5;" in why[0]
+
+
 def test_robust_certificate_verifies_and_a_sampled_loop_with_an_unused_range_is_certified(tmp_path: Path) -> None:
     out = tmp_path / "out"
     res = CliRunner().invoke(app, ["analyze", str(FAMILY), "-o", str(out), "--format", "json", "--no-compare",

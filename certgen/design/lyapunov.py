@@ -38,10 +38,10 @@ TIE_BREAK = 1e-3
 #: lower bound on lambda_min(P) inside the decay SDP (P is normalised to lambda_max(P) <= 1)
 DELTA = 1e-6
 #: Clarabel's thread pool, on every solve: one thread. Its default (one per core) oversubscribes the machine when the
-#: analysis runs solvers in two or three processes at once (docs/derivations.md §8, "Solver settings"); the iterates
+#: analysis runs solvers in two or three processes at once (docs/derivations.md §1, "Solver settings"); the iterates
 #: do not depend on it (measured: the 192 problems of the paper example's default analyze solve to bit-identical
-#: statuses, iteration counts and solutions), so it changes time only
-SOLVER_THREADS: dict[str, float] = {"max_threads": 1}
+#: statuses, iteration counts and solutions), so it changes time only. An int: Clarabel refuses a float here
+SOLVER_THREADS: dict[str, int] = {"max_threads": 1}
 #: Clarabel tolerances (absolute and relative gap, feasibility)
 SOLVER_OPTS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, **SOLVER_THREADS}
 

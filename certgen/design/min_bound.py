@@ -43,12 +43,15 @@ GAIN_CAP = 1e3
 GAIN_CAP_MARGIN = 0.9
 GOLDEN_STEPS = 10
 #: Clarabel's iteration limit on a search step (its own default is 200). A step that has not converged by then
-#: counts as infeasible, as every non-optimal step does, so the cap can only make a search more conservative.
+#: counts as infeasible, as every non-optimal step does: a step is never called feasible by the cap, and whatever
+#: a search then returns is verified (the searches assume feasibility switches once along a bisection, so a step
+#: wrongly counted infeasible may move their answer; soundness rests on the verification, not on the oracle).
 #: Measured on every shipped spec with ``--full`` (stop 34): the 1,673 steps that end optimal take 16 iterations
 #: at the median, 53 at the 99th percentile and 76 at most (3 above 70), while the steps that end infeasible,
-#: inaccurate or at the limit take up to the cap; at 80 every search returns the same grid point as at 100 and as
-#: without the cap (every shipped output byte-identical), and the steps stopped at the cap, the most expensive
-#: third of a search near its boundary, cost a fifth less (docs/derivations.md §8, "Solver settings")
+#: inaccurate or at the limit run to the cap; at 80 every search returns the same grid point as at 100 (every
+#: shipped output byte-identical), and the steps stopped at the cap, the most expensive third of a search near its
+#: boundary, cost a fifth less. A spec whose optimal steps need 80-100 iterations gets a larger bound than at 100
+#: (docs/derivations.md §1, "Solver settings")
 SEARCH_MAX_ITER = 80
 #: the Clarabel settings of a search step: SOLVER_OPTS' tolerances with the iteration cap above
 SEARCH_OPTS: dict[str, float] = {**SOLVER_OPTS, "max_iter": SEARCH_MAX_ITER}
@@ -141,9 +144,10 @@ class _Feasibility:
 
     def hold(self, a: float, chi: float) -> None:
         """Solve at a pair the search found feasible, with the solution loaded into the variables. The search's
-        steps read the status only, each with a new Clarabel solver (no solver cache), and this is the problem's
-        first solve with values, so it is a new solver on that step's data: that step's solution (cvxpy updates a
-        cached solver in place on later full solves, whose numbers may then depend on what it solved before)."""
+        steps read the status only; they pass cvxpy's solver cache, but these problems do not let Clarabel update a
+        solver in place (``is_data_update_allowed()`` is false on every shipped spec), so each step, and this
+        re-solve, is a new solver on its own data: that step's solution (where an in-place update is allowed, cvxpy
+        uses it, and the numbers may then depend on what the solver solved before)."""
         if not self.feasible(a, chi, values=True):
             raise NumericalError(f"min-bound: the re-solve at a = {a:.6g}, chi = {chi:.6g} is not optimal")
 
@@ -154,8 +158,8 @@ CLARABEL_DEFAULTS: dict[str, float] = dict(SOLVER_THREADS)
 
 
 def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool = True) -> str:
-    """Solve with Clarabel (at ``opts``, default SEARCH_OPTS; ``{}`` is Clarabel's own defaults; always one solver
-    thread, certgen.design.lyapunov.SOLVER_THREADS) and classify:
+    """Solve with Clarabel (at ``opts``, default SEARCH_OPTS; ``{}`` is Clarabel's own defaults; one solver thread,
+    certgen.design.lyapunov.SOLVER_THREADS, unless ``opts`` says otherwise) and classify:
     ``"optimal"``, ``"infeasible"`` (a certificate of infeasibility), or ``"failed"`` (a solver error, or any
     inaccurate or other status). Only ``"optimal"`` may be used; callers that count numerical trouble count
     ``"failed"``.

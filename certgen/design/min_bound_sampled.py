@@ -258,7 +258,7 @@ DESIGN_MEMO: dict[tuple[str, Floors | None, bool, tuple[float, ...]], SampledDes
 #: the compiled problems of the last few models: the largest-threshold search re-solves the problem the floored
 #: min-bound search compiled (floors, rates and chi are its Parameters), one cvxpy compile fewer per analysis
 #: (about 0.4 s on the paper's example)
-_PROBLEMS: dict[tuple[str, float, bool, bool], _Feasibility] = {}
+_PROBLEMS: dict[tuple[str, float, bool, bool, int], _Feasibility] = {}
 _PROBLEMS_KEPT = 4
 
 
@@ -267,7 +267,10 @@ def _problem(model: Model, r_max: float, floors: Floors | None, full: bool) -> _
     ``floors``, with no Clarabel solver kept from earlier solves: cvxpy updates a cached solver in place when Clarabel
     allows it, and a step's numbers could then depend on what the problem solved before, so each search starts
     as it would on a newly built problem (a new solver on its first step's data)."""
-    key = (_model_key(model), r_max, floors is not None, full)
+    import threading
+
+    # per thread: a search sets the problem's Parameters before each step, so two threads must not share one
+    key = (_model_key(model), r_max, floors is not None, full, threading.get_ident())
     fz = _PROBLEMS.get(key)
     if fz is None:
         while len(_PROBLEMS) >= _PROBLEMS_KEPT:

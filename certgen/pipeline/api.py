@@ -200,7 +200,7 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
                 if ab > worst[0]:
                     worst = (ab, name, pt, kind)
 
-        corners = _corners(loaded, fam)
+        corners, n_corners = _corners(loaded, fam)
         for pt, member in corners:
             consider(pt, "a corner of the box", [(m.name, m.A, m.B, m.F) for m in member.modes])
         for k, pt in enumerate(fam.sample_points):
@@ -208,8 +208,10 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
                                              if m.samples is not None and k < len(m.samples)])
         if worst[1]:
             at = ", ".join(f"{n} = {v:.6g}" for n, v in worst[2].items())
-            upd["reasons"] = [*cert.reasons, f"over the box: the least stable parameter point of the box's "
-                              f"{len(corners)} corners and {len(fam.sample_points)} sampled points is {at} "
+            of = (f"the box's {n_corners} corners" if len(corners) == n_corners else
+                  f"{len(corners)} of the box's {n_corners} corners")
+            upd["reasons"] = [*cert.reasons, f"over the box: the least stable parameter point of {of} and "
+                              f"{len(fam.sample_points)} sampled points is {at} "
                               f"({worst[3]}; mode '{worst[1]}', largest eigenvalue real part {worst[0]:.4g}"
                               + ("; the family contains an unstable system)" if worst[0] >= 0 else
                                  "; every point evaluated is stable, so no common V_p was found for the whole box: "
@@ -221,24 +223,30 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
 CORNERS_EVALUATED = 64
 
 
-def _corners(loaded: LoadedSpec, fam: Any) -> list[tuple[dict[str, float], Model]]:
-    """The members at the box's corners (at most CORNERS_EVALUATED), for a refusal's least stable point: the
-    vertex matrices of an enclosure do not say which values they come from, and an interval-enclosed entry's
-    vertices are not members at all; a corner where the spec does not validate or build is left out."""
-    import itertools
+def _corners(loaded: LoadedSpec, fam: Any) -> tuple[list[tuple[dict[str, float], Model]], int]:
+    """The members at the box's corners, for a refusal's least stable point (the vertex matrices of an enclosure
+    do not say which values they come from, and an interval-enclosed entry's vertices are not members at all), and
+    the number of corners. Beyond CORNERS_EVALUATED corners a seeded subset spread over the box is taken; a corner
+    where the spec does not validate or build is left out (the message then says how many were evaluated)."""
+    import numpy as np
 
     from certgen.errors import CertgenError
     from certgen.spec.load import spec_at
 
+    names = list(fam.box)
+    total = 2 ** len(names)
+    picks = (range(total) if total <= CORNERS_EVALUATED else
+             sorted(int(i) for i in np.random.default_rng(0).choice(total, CORNERS_EVALUATED, replace=False)))
     base = {n: float(p.value) for n, p in (loaded.spec.parameters or {}).items()}
     out = []
-    for c in itertools.islice(itertools.product(*fam.box.values()), CORNERS_EVALUATED):
-        pt = dict(zip(fam.box, map(float, c), strict=True))
+    for idx in picks:
+        # bit j of the index picks parameter j's upper end
+        pt = {n: float(fam.box[n][(idx >> j) & 1]) for j, n in enumerate(names)}
         try:
             out.append((pt, build_model(spec_at(loaded, base | pt).spec)))
         except CertgenError:
             continue
-    return out
+    return out, total
 
 
 def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certificate:

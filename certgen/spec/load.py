@@ -299,7 +299,7 @@ def _cascade_form(m: Any, p: str) -> bool:
 
 
 #: what the dimension names of a cascade's shape errors stand for (a newcomer's trial: they were never defined)
-DIMS_LEGEND = "n_c = dim x, n_o = dim e, n_d = dim d, as modes[0] gives them"
+DIMS_LEGEND = "n_c = dim x, n_o = dim e, n_d = dim d, which all modes share"
 
 
 def _check_cascade(spec: CascadeSpec) -> None:
@@ -416,7 +416,7 @@ def _check_sampled(spec: SampledSpec) -> None:
             assert co.k is not None
             _parse_all(co.k, f"{p}.controller.k", zs, ("n_u", nu))
         if m.given is not None:
-            _check_given(m.given, f"{p}.given", n, n)
+            _check_given(m.given, f"{p}.given", n, n, "e = z - x (observer error)")
 
 
 def _parse_all(exprs: list[str], path: str, names: list[str], length: tuple[str, int] | None = None) -> None:
@@ -430,9 +430,10 @@ def _parse_all(exprs: list[str], path: str, names: list[str], length: tuple[str,
         parse_expression(t, f"{path}[{j}]", symbols)
 
 
-def _check_given(g: Any, p: str, nc: int, no: int) -> None:
+def _check_given(g: Any, p: str, nc: int, no: int, e: str = "e") -> None:
+    """Shapes of given P_o, P_c; ``e`` names the observer-side state in the message (a sampled loop's e = z - x)."""
     if g.P_o is not None:
-        expect_shape(g.P_o, f"{p}.P_o", no, no, f"square {no} x {no}: V_o = e'P_o e, with e of dimension {no}")
+        expect_shape(g.P_o, f"{p}.P_o", no, no, f"square {no} x {no}: V_o = e'P_o e, with {e} of dimension {no}")
     if g.P_c is not None:
         expect_shape(g.P_c, f"{p}.P_c", nc, nc, f"square {nc} x {nc}: V_c = x'P_c x, with x of dimension {nc}")
 
