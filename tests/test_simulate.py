@@ -224,6 +224,18 @@ def test_cascade_jumps_apply_J_and_W_decreases(cj):
     assert norm[-1] < norm[0]
 
 
+def test_the_w_line_of_a_cascade_states_its_own_constants(cj):
+    """A cascade's W uses the certified rate a and bound tau_a* (zeta = (tau_a* + tau_a) / 2), not the sampled
+    loop's c0, zeta* and lambda, and has no sampling jumps: the summary says so, with the numbers recomputed here."""
+    loaded, cert = cj
+    res = simulate(loaded, cert, SimOptions())
+    line = next(ln for ln in summary_text(res).splitlines() if ln.startswith("W along the solution"))
+    assert "sampling jumps" not in line and "zeta*" not in line and "exp(-2a(zeta - tau_a*))" in line, line
+    zeta = 0.5 * (cert.tau_a_bound + res.tau_a)
+    assert f"tau_a* = {cert.tau_a_bound:.6g} the certified bound" in line and f"= {zeta:.6g})" in line, line
+    assert res.w_check.factor == pytest.approx(math.exp(-2 * cert.a * (zeta - cert.tau_a_bound)), rel=1e-12)
+
+
 def _brute_force_ok(times: list[float], tau_a: float, n0: float) -> bool:
     return all(k - i + 1 <= n0 + (times[k] - times[i]) / tau_a + 1e-9 * (k - i + 2)
                for i, k in itertools.combinations_with_replacement(range(len(times)), 2))
