@@ -552,6 +552,9 @@ class Certificate(_Frozen):
     parameter_box: dict[str, list[float]] | None = Field(
         None, description="ROBUST: the certificate holds for every parameter value in this box, constant or varying "
         "in time (one V_p per mode at every vertex of an enclosing polytope, docs/derivations.md §11)")
+    parameter_units: dict[str, str] | None = Field(
+        None, description="the units the spec declares for its named parameters (parameters.NAME.unit), for display; "
+        "a parameter without one is absent")
     constant_parameters: ConstantParameterClaim | None = Field(
         None, description="families: the ADT bound for constant parameters with a V_p that depends on them (often "
         "far below tau_a_bound, which also covers parameters varying in time); None when not certified")
@@ -564,6 +567,25 @@ class Certificate(_Frozen):
     V: dict[str, str] = Field(default_factory=dict, description="V_p per mode, LaTeX")
     W: str | None = Field(None, description="W, LaTeX")
     solver: dict[str, str] = Field(default_factory=dict)
+
+    def shown_parameter(self, name: str, text: str) -> str:
+        """``text`` (a parameter's value or range) followed by the parameter's unit, when the spec declares one."""
+        unit = (self.parameter_units or {}).get(name)
+        return f"{text} {unit}" if unit else text
+
+    def shown_box(self, spec: str = ".6g") -> str:
+        """The parameter box as ``k in [1.5, 3] N/m, c in [1.5, 2.5] N s/m`` (format ``spec``; ``"r"``: repr,
+        the exact floats), '' without one: the one place every report, summary and emitted source writes it."""
+        def f(v: float) -> str:
+            return repr(v) if spec == "r" else format(v, spec)
+
+        return ", ".join(self.shown_parameter(k, f"{k} in [{f(lo)}, {f(hi)}]")
+                         for k, (lo, hi) in (self.parameter_box or {}).items())
+
+    def shown_parameters(self, spec: str = ".6g") -> str:
+        """The parameters' values as ``m = 1 kg, k = 2 N/m`` (format ``spec``), '' without any."""
+        return ", ".join(self.shown_parameter(k, f"{k} = {format(v, spec)}")
+                         for k, v in (self.parameters or {}).items())
 
     def to_json(self) -> str:
         """Deterministic JSON: sorted keys, repr floats (round-trip), no timestamp."""

@@ -305,6 +305,26 @@ parameters:
     assert "(a corner of the box; mode 'a', largest eigenvalue real part 0.5;" in why[0]
 
 
+def test_the_declared_units_travel_with_the_box_and_the_values(tmp_path: Path) -> None:
+    """parameters.NAME.unit (msd_family: m in kg, k in N/m, c in N s/m) is in the certificate and in every place the
+    box or the values are written: theorem, guarantee, summary, Markdown and the emitted trigger's box statement;
+    a parameter without a unit gets none, and a spec without units has parameter_units null."""
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["analyze", str(FAMILY), "-o", str(out), "--format", "json,md", "--no-compare",
+                                   "--points", "500"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((out / "msd_family.json").read_text())
+    assert doc["parameter_units"] == {"m": "kg", "k": "N/m", "c": "N s/m"}
+    box = "k in [1.5, 3] N/m, c in [1.5, 2.5] N s/m"
+    assert box in doc["theorem"] and box in doc["guarantee"]
+    assert "k in [1.5, 3] N/m" in " ".join(res.output.split()) and "m = 1 kg, k = 2 N/m, c = 2 N s/m" in res.output
+    md = (out / "msd_family.md").read_text()  # Markdown escapes the brackets
+    assert "k in \\[1.5, 3\\] N/m" in md and "nominal m = 1 kg, k = 2 N/m, c = 2 N s/m" in md
+    plain = _write(tmp_path, "plain", PARAMETRIC.format(name="plain", m=1.0, th=0.5, damping="-(th**2 + 0.35)/m"))
+    cert = run_analysis(load_spec(plain), Options(points=500, compare=False)).certificate
+    assert cert.parameter_units is None and "th in [-1, 1] (the LMIs" in cert.theorem  # no unit after the range
+
+
 def test_robust_certificate_verifies_and_a_sampled_loop_with_an_unused_range_is_certified(tmp_path: Path) -> None:
     out = tmp_path / "out"
     res = CliRunner().invoke(app, ["analyze", str(FAMILY), "-o", str(out), "--format", "json", "--no-compare",

@@ -144,8 +144,9 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
 
             cert = analyze_sampled(loaded, model, options)
         if loaded.spec.parameters:
-            cert = cert.model_copy(update={"parameters": {n: float(p.value)
-                                                          for n, p in loaded.spec.parameters.items()}})
+            units = {n: p.unit for n, p in loaded.spec.parameters.items() if p.unit}
+            cert = cert.model_copy(update={"parameters": {n: float(p.value) for n, p in loaded.spec.parameters.items()},
+                                           "parameter_units": units or None})
         if loaded.family is not None:
             cert = _robust(cert, loaded, model)
             if isinstance(loaded.spec, CascadeSpec):
@@ -175,14 +176,14 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
 
     fam = loaded.family
     assert fam is not None
-    box = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in fam.box.items())
+    cert = cert.model_copy(update={"parameter_box": {n: [lo, hi] for n, (lo, hi) in fam.box.items()}})
+    box = cert.shown_box("g")
     how = "; ".join(f"{p}: {m}" for p, m in fam.methods.items())
-    at = ", ".join(f"{n} = {float(p.value):g}" for n, p in (loaded.spec.parameters or {}).items())
+    at = cert.shown_parameters("g")
     simulated = (f"; its simulated figures (standard scenarios, the event rule's own-loop lower bound) are those of "
                  f"the member at the spec's values, {at}" if cert.kind != "cascade" and cert.sampling is not None
                  and (cert.sampling.communication is not None or cert.sampling.rules) else "")
     upd: dict[str, Any] = {
-        "parameter_box": {n: [lo, hi] for n, (lo, hi) in fam.box.items()},
         "theorem": f"{cert.theorem}; ROBUST over the parameter box {box} (the LMIs at the vertices of an enclosing "
                    f"polytope: {how}; docs/derivations.md §11){simulated}",
     }
@@ -207,7 +208,7 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
             consider(pt, "a sampled point", [(m.name, *m.samples[k][:3]) for m in model.modes
                                              if m.samples is not None and k < len(m.samples)])
         if worst[1]:
-            at = ", ".join(f"{n} = {v:.6g}" for n, v in worst[2].items())
+            at = ", ".join(cert.shown_parameter(n, f"{n} = {v:.6g}") for n, v in worst[2].items())
             of = (f"the box's {n_corners} corners" if len(corners) == n_corners else
                   f"{len(corners)} of the box's {n_corners} corners")
             upd["reasons"] = [*cert.reasons, f"over the box: the least stable parameter point of {of} and "
@@ -288,7 +289,8 @@ def _with_pdl(cert: Certificate, loaded: LoadedSpec, compare: bool) -> Certifica
             a=res.a, chi=res.chi, P0=[P.tolist() for P in res.P0],
             P={k: [row[i].tolist() for row in res.Pi] for i, k in enumerate(fam.names)},
             curvature_charge=res.curvature_slack)
-        box = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in zip(fam.names, fam.box, strict=True))
+        box = ", ".join(cert.shown_parameter(k, f"{k} in [{lo:g}, {hi:g}]")
+                        for k, (lo, hi) in zip(fam.names, fam.box, strict=True))
         upd["guarantee"] = ((cert.guarantee + "; and " if cert.guarantee else "")
                             + f"for constant parameters ({box}), with a V_p that depends on them, every switching "
                             f"signal with average dwell time tau_a > {fmt_up(res.tau_a_bound)} (for every N0) makes "

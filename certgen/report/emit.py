@@ -23,7 +23,7 @@ def box_statement(cert: Certificate) -> str:
     """For a certificate over a parameter box, what every emitted source says of the box and the observer."""
     where = ""
     if cert.parameter_box:
-        box = ", ".join(f"{k} in [{lo!r}, {hi!r}]" for k, (lo, hi) in cert.parameter_box.items())
+        box = cert.shown_box("r")
         # the snippet is what an implementer reads: the box and the observer assumption travel with it
         where += (f" For every parameter value in the box {box}, constant or varying in time, with the observer "
                   "running the plant's model at the same parameter value; not outside the box, nor with an observer "

@@ -52,11 +52,9 @@ def card_context(cert: Certificate) -> dict[str, Any]:
     if cert.chi_bar is not None:
         numbers.append(("jump gain chi_bar", _num(cert.chi_bar)))
     if cert.parameter_box:
-        numbers.append(("ROBUST over the parameter box", ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]"
-                                                                  for k, (lo, hi) in cert.parameter_box.items())))
+        numbers.append(("ROBUST over the parameter box", cert.shown_box()))
     if cert.parameters:
-        numbers.append(("parameters" + ("" if cert.parameter_box else " (these values only)"),
-                        ", ".join(f"{k} = {v:.6g}" for k, v in cert.parameters.items())))
+        numbers.append(("parameters" + ("" if cert.parameter_box else " (these values only)"), cert.shown_parameters()))
     s = cert.sampling
     if s is not None:
         if s.periodic is not None and s.periodic.h_star is not None:

@@ -131,15 +131,13 @@ def print_summary(cert: Certificate) -> None:
     if cert.guarantee:
         con.print(f"guarantee: {cert.guarantee}")
     if cert.parameter_box:
-        con.print("[bold yellow]ROBUST[/bold yellow] over the parameter box "
-                  + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in cert.parameter_box.items())
+        con.print("[bold yellow]ROBUST[/bold yellow] over the parameter box " + cert.shown_box()
                   + " (every value, constant or varying in time"
                   + ("; the observer runs the plant's model at the same value" if cert.kind != "cascade" else "")
-                  + "); nominal values "
-                  + ", ".join(f"{k} = {v:.6g}" for k, v in (cert.parameters or {}).items()))
+                  + "); nominal values " + cert.shown_parameters())
     elif cert.parameters:
         con.print("parameters (the certificate holds at these values only, not over a declared range): "
-                  + ", ".join(f"{k} = {v:.6g}" for k, v in cert.parameters.items()))
+                  + cert.shown_parameters())
     for flag in cert.flags:
         con.print(f"[bold yellow]flag:[/bold yellow] {flag}")
     if cert.region is not None:

@@ -870,10 +870,8 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
         guarantee=cert.guarantee, flags=tuple(cert.flags), skipped=tuple(cert.skipped),
         bound_note=COMMON_BOUND_NOTE if cert.dwell is not None and cert.dwell.common and cert.tau_a_bound else "",
         default_rule=_default_rule(cert),
-        parameters=("ROBUST over the box " + ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]"
-                                                       for k, (lo, hi) in cert.parameter_box.items())
-                    + "; nominal " if cert.parameter_box else "")
-        + ", ".join(f"{k} = {v:.6g}" for k, v in (cert.parameters or {}).items()),
+        parameters=("ROBUST over the box " + cert.shown_box() + "; nominal " if cert.parameter_box else "")
+        + cert.shown_parameters(),
         theorem=cert.theorem, condition=_condition(cert, sampled, eps), system=system,
         assumptions=tuple(Assumption(label, Prose(text)) for label, text in assumptions),
         formulas=_formulas(cert, sampled), mode_tables=_mode_tables(cert), missing_modes=missing,
