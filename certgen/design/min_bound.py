@@ -158,8 +158,8 @@ CLARABEL_DEFAULTS: dict[str, float] = dict(SOLVER_THREADS)
 
 
 def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool = True) -> str:
-    """Solve with Clarabel (at ``opts``, default SEARCH_OPTS; ``{}`` is Clarabel's own defaults; one solver thread,
-    certgen.design.lyapunov.SOLVER_THREADS, unless ``opts`` says otherwise) and classify:
+    """Solve with Clarabel (at ``opts``, default SEARCH_OPTS; CLARABEL_DEFAULTS is Clarabel's own tolerances; both
+    carry certgen.design.lyapunov.SOLVER_THREADS, one solver thread) and classify:
     ``"optimal"``, ``"infeasible"`` (a certificate of infeasibility), or ``"failed"`` (a solver error, or any
     inaccurate or other status). Only ``"optimal"`` may be used; callers that count numerical trouble count
     ``"failed"``.
@@ -171,7 +171,7 @@ def solve_status(prob: Any, opts: dict[str, float] | None = None, values: bool =
     Clarabel's own solve. The variables then hold whatever an earlier full solve left in them."""
     import cvxpy as cp
 
-    o = {**SOLVER_THREADS, **(SEARCH_OPTS if opts is None else opts)}
+    o = dict(SEARCH_OPTS if opts is None else opts)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "Solution may be inaccurate" comes with a status rejected below

@@ -191,30 +191,25 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
         upd["guarantee"] = (f"for every parameter value in the box {box}, constant or varying in time"
                             + (OBSERVER_COPIES if cert.kind != "cascade" else "") + ": " + cert.guarantee)
     elif cert.verdict != "certified":
-        worst: tuple[float, str, dict[str, float], str] = (-np.inf, "", {}, "")
-
-        def consider(pt: dict[str, float], kind: str, modes: list[tuple[str, Any, Any, Any]]) -> None:
-            nonlocal worst
-            for name, A, B, F in modes:
-                Acal = np.block([[A, B], [np.zeros((F.shape[0], A.shape[0])), F]])
-                ab = float(np.max(np.linalg.eigvals(Acal).real))
-                if ab > worst[0]:
-                    worst = (ab, name, pt, kind)
-
         corners, n_corners = _corners(loaded, fam)
-        for pt, member in corners:
-            consider(pt, "a corner of the box", [(m.name, m.A, m.B, m.F) for m in member.modes])
-        for k, pt in enumerate(fam.sample_points):
-            consider(pt, "a sampled point", [(m.name, *m.samples[k][:3]) for m in model.modes
-                                             if m.samples is not None and k < len(m.samples)])
-        if worst[1]:
-            at = ", ".join(cert.shown_parameter(n, f"{n} = {v:.6g}") for n, v in worst[2].items())
+        points = [(pt, "a corner of the box", m.name, m.A, m.B, m.F) for pt, member in corners for m in member.modes]
+        points += [(pt, "a sampled point", m.name, *m.samples[k][:3]) for k, pt in enumerate(fam.sample_points)
+                   for m in model.modes if m.samples is not None and k < len(m.samples)]
+
+        def abscissa(A: Any, B: Any, F: Any) -> float:
+            Acal = np.block([[A, B], [np.zeros((F.shape[0], A.shape[0])), F]])
+            return float(np.max(np.linalg.eigvals(Acal).real))
+
+        if points:
+            # the first point of largest abscissa, corners before sampled points
+            ab, (pt, kind, name, *_) = max(((abscissa(*p[3:]), p) for p in points), key=lambda s: s[0])
+            at = ", ".join(cert.shown_parameter(n, f"{n} = {v:.6g}") for n, v in pt.items())
             of = (f"the box's {n_corners} corners" if len(corners) == n_corners else
                   f"{len(corners)} of the box's {n_corners} corners")
             upd["reasons"] = [*cert.reasons, f"over the box: the least stable parameter point of {of} and "
                               f"{len(fam.sample_points)} sampled points is {at} "
-                              f"({worst[3]}; mode '{worst[1]}', largest eigenvalue real part {worst[0]:.4g}"
-                              + ("; the family contains an unstable system)" if worst[0] >= 0 else
+                              f"({kind}; mode '{name}', largest eigenvalue real part {ab:.4g}"
+                              + ("; the family contains an unstable system)" if ab >= 0 else
                                  "; every point evaluated is stable, so no common V_p was found for the whole box: "
                                  "try a smaller box, or certgen sweep for the values)")]
     return cert.model_copy(update=upd)
@@ -232,19 +227,17 @@ def _corners(loaded: LoadedSpec, fam: Any) -> tuple[list[tuple[dict[str, float],
     import numpy as np
 
     from certgen.errors import CertgenError
-    from certgen.spec.load import spec_at
 
     names = list(fam.box)
     total = 2 ** len(names)
     picks = (range(total) if total <= CORNERS_EVALUATED else
              sorted(int(i) for i in np.random.default_rng(0).choice(total, CORNERS_EVALUATED, replace=False)))
-    base = {n: float(p.value) for n, p in (loaded.spec.parameters or {}).items()}
     out = []
     for idx in picks:
         # bit j of the index picks parameter j's upper end
         pt = {n: float(fam.box[n][(idx >> j) & 1]) for j, n in enumerate(names)}
         try:
-            out.append((pt, build_model(spec_at(loaded, base | pt).spec)))
+            out.append((pt, family_member(loaded, pt)[1]))
         except CertgenError:
             continue
     return out, total

@@ -60,19 +60,18 @@ def summary_text(res: SimResult) -> str:
     def worst(v: float, at: tuple[float, int]) -> str:
         return f"{v:.3g} at (t, j) = ({at[0]:.6g}, {at[1]})" if math.isfinite(v) else "none (no such jump)"
 
+    head = (f"W along the solution ({verdict}, relative tolerance {res.options.w_rtol:g}): worst relative increase "
+            f"on flows {worst(w.flow_worst, w.flow_at)}; ")
+    switches = f"= {w.factor:.6g} W at switches {worst(w.switch_worst, w.switch_at)}"
     if res.kind == "cascade":
         # the cascade's W has no sampling jumps and its constants are a and the bound, not the sampled loop's zeta*
-        lines.append(f"W along the solution ({verdict}, relative tolerance {res.options.w_rtol:g}): worst relative "
-                     f"increase on flows {worst(w.flow_worst, w.flow_at)}; worst relative excess of W+ over "
-                     f"exp(-2a(zeta - tau_a*)) W = {w.factor:.6g} W at switches {worst(w.switch_worst, w.switch_at)} "
-                     f"(a the certified rate, tau_a* = {_fmt(w.zeta_star)} the certified bound, zeta = (tau_a* + "
-                     f"tau_a) / 2 = {_fmt(w.zeta)})")
+        lines.append(f"{head}worst relative excess of W+ over exp(-2a(zeta - tau_a*)) W {switches} (a the certified "
+                     f"rate, tau_a* = {_fmt(w.zeta_star)} the certified bound, zeta = (tau_a* + tau_a) / 2 = "
+                     f"{_fmt(w.zeta)})")
     else:
-        lines.append(f"W along the solution ({verdict}, relative tolerance {res.options.w_rtol:g}): worst relative "
-                     f"increase on flows {worst(w.flow_worst, w.flow_at)}; worst relative change at sampling jumps "
-                     f"{worst(w.sample_worst, w.sample_at)}; worst relative excess of W+ over exp(-2c(zeta - zeta*)) "
-                     f"W = {w.factor:.6g} W at switches {worst(w.switch_worst, w.switch_at)} (c = c0, zeta* of the "
-                     f"sampling rule = {_fmt(w.zeta_star)}, zeta = (zeta* + lambda tau_a) / 2 = {_fmt(w.zeta)})")
+        lines.append(f"{head}worst relative change at sampling jumps {worst(w.sample_worst, w.sample_at)}; worst "
+                     f"relative excess of W+ over exp(-2c(zeta - zeta*)) W {switches} (c = c0, zeta* of the sampling "
+                     f"rule = {_fmt(w.zeta_star)}, zeta = (zeta* + lambda tau_a) / 2 = {_fmt(w.zeta)})")
     lines.append(res.coverage)
     return "\n".join(lines)
 
