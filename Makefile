@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(VENV)/bin/certgen analyze $(DEMO_SPEC) -o out/demo --format json,md,tex,code
 
 test: $(STAMP)
-	CERTGEN_PARALLEL=0 OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY) -m pytest -q -n auto --dist loadgroup
+	CERTGEN_PARALLEL=0 CERTGEN_CACHE=0 OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY) -m pytest -q -n auto --dist loadgroup
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check certgen tests benchmarks

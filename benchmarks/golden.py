@@ -31,7 +31,9 @@ THROUGHPUT = re.compile(r"median [0-9.e+\-]+ points/s \(this run")
 def _run(src: Path, args: list[str], cwd: Path) -> tuple[int, str, str]:
     # PYTHONSAFEPATH: without it `python -m` puts the working directory (this checkout) before PYTHONPATH, and
     # every recording ran this checkout's certgen whatever --src said
-    env = dict(os.environ, PYTHONPATH=str(src), PYTHONSAFEPATH="1", COLUMNS="120", PYTHONHASHSEED="0")
+    # CERTGEN_CACHE=0: a recording computes every certificate (a result-cache hit would print a line on stderr)
+    env = dict(os.environ, PYTHONPATH=str(src), PYTHONSAFEPATH="1", COLUMNS="120", PYTHONHASHSEED="0",
+               CERTGEN_CACHE="0")
     p = subprocess.run([sys.executable, "-m", "certgen", *args], cwd=cwd, env=env,
                        capture_output=True, text=True, timeout=900)
     return p.returncode, p.stdout, p.stderr

@@ -191,6 +191,19 @@ def speed_rows(reps: int) -> list[Row]:
             floor, imports, "s", "analysis (no comparisons) and the 30 s simulation, without `-o` (no plots); "
             "tau_a = 1.01 x the D1-D3 bound, 85.6 s, so no switch within 30 s"),
     ]
+    # a second run of an unchanged spec: the certificate from the result cache, re-verified without a solver (the rows
+    # above run with CERTGEN_CACHE=0, as issue #16's rules ask: result caches cleared between runs)
+    with env("CERTGEN_CACHE", None):
+        wall([CERTGEN, "analyze", DEMO])
+        wall([CERTGEN, "validate", "specs/"])
+        rows += [
+            Row("speed", f"certgen analyze {Path(DEMO).name} (default), warm result cache",
+                med([CERTGEN, "analyze", DEMO]), floor, imports, "s",
+                "the certificate of an unchanged spec from the result cache, re-verified without a solver"),
+            Row("speed", "certgen validate specs/ --jobs 2, warm result cache",
+                med([CERTGEN, "validate", "specs/", "--jobs", "2"]), floor, imports, "s",
+                "every spec unchanged: each certificate from the cache, re-verified"),
+        ]
     return rows
 
 
@@ -557,6 +570,7 @@ def main() -> None:
         print(json.dumps(max_decay_times(int(n), int(m), 1, Path(d))))
         return
     t0 = time.perf_counter()
+    os.environ["CERTGEN_CACHE"] = "0"  # every row computes its certificates, except the warm-cache rows
     lmi_reps = 1 if args.quick else 3
     sizes = [(n, m, lmi_reps) for n in (2, 10, 20) for m in (2, 10, 20)]
     lyap = [(n, m) for n in (2, 10, 20, 50) for m in (2, 10, 20)]

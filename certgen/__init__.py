@@ -55,7 +55,7 @@ def __dir__() -> list[str]:
 
 def analyze(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str | None = None,
             points: int = 20_000, tau_a: float | None = None, compare: bool = True, full: bool = False,
-            front: bool = False) -> Result:
+            front: bool = False, cache: bool = False) -> Result:
     """Certify a spec given as a path, a dict (the YAML document; numpy arrays allowed), a ``Spec``, or
     python-control models without inputs (the modes of a plain switched linear system).
 
@@ -77,6 +77,10 @@ def analyze(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str
     front:
         Also the event rule's front of a sampled loop, one certificate per bound factor (``analyze --front``,
         :func:`certgen.pipeline.front.with_front`); in this process.
+    cache:
+        Take the certificate from the result cache when it holds the one of this spec under these options, after
+        re-verifying its claims without a solver, and store a computed one (as the command line does unless
+        ``--no-cache``; :mod:`certgen.pipeline.result_cache`). Off by default in the library.
 
     Returns
     -------
@@ -95,11 +99,12 @@ def analyze(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str
     from certgen.pipeline.api import Result
 
     return Result.of(analysis(spec, objective=objective, points=points, tau_a=tau_a, compare=compare, full=full,
-                              front=front))
+                              front=front, cache=cache))
 
 
 def analysis(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: str | None = None, points: int = 20_000,
-             tau_a: float | None = None, compare: bool = True, full: bool = False, front: bool = False) -> Analysis:
+             tau_a: float | None = None, compare: bool = True, full: bool = False, front: bool = False,
+             cache: bool = False) -> Analysis:
     """Like :func:`analyze`, but returns the :class:`certgen.pipeline.Analysis` (spec, Model, certificate).
 
     Raises ValueError when ``front`` is asked of a cascade, or ``full`` without ``compare``."""
@@ -109,7 +114,7 @@ def analysis(spec: str | Path | Mapping[str, Any] | Spec | Any, *, objective: st
     if full and not compare:
         raise ValueError("full adds comparisons: it needs compare=True")
     out = analyze_source(spec, Options(objective=objective, points=points, tau_a=tau_a, compare=compare,
-                                       full=full))
+                                       full=full, cache=cache))
     if front:
         from certgen.pipeline.front import with_front
 

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+# every test exercises the analysis itself (and the CLI tests' child processes inherit this): the result cache is off
+# except in tests/test_result_cache.py, which turns it on with a private cache directory
+os.environ["CERTGEN_CACHE"] = "0"
 
 #: test modules that analyze the shipped specs with the same points run in one pytest-xdist worker, so that the
 #: library's in-process design memos (certgen.design, certgen.pipeline.rules) serve the second module's

@@ -117,7 +117,7 @@ def test_worst_outcome_wins_2_over_3_over_1_over_0(codes: tuple[int, ...], worst
     files = [tmp_path / f"s{i}.yaml" for i in range(len(codes))]
     canned = {str(f): c for f, c in zip(files, codes, strict=True)}
 
-    def fake(spec: Path, *args: object) -> RunResult:
+    def fake(spec: Path, *args: object, **kwargs: object) -> RunResult:
         code = canned[str(spec)]
         return RunResult(ExitCode(code), None, f"outcome {code}", str(spec), None, None)
 

@@ -241,26 +241,10 @@ int certgen_grid(const double* restrict pts, long n, double* worst, long* arg, l
 
 
 def _cache_dir() -> str | None:
-    """A private cache directory (``~/.cache/certgen/grid``, else under the system temp dir), or None.
+    """The kernels' private cache directory (:func:`certgen.numeric.cachedir.private_cache_dir`), or None."""
+    from certgen.numeric.cachedir import private_cache_dir
 
-    A shared library is code: a directory someone else owns or can write is never used.
-    """
-    import os
-    import stat
-    import tempfile
-
-    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    candidates = [os.path.join(xdg, "certgen", "grid"),
-                  os.path.join(tempfile.gettempdir(), f"certgen-{os.getuid()}", "grid")]
-    for d in candidates:
-        try:
-            os.makedirs(d, mode=0o700, exist_ok=True)
-            st = os.stat(d)
-        except OSError:
-            continue
-        if st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            return d
-    return None
+    return private_cache_dir("grid")
 
 
 _COMPILER: list[tuple[str, str] | None] = []

@@ -64,6 +64,19 @@ def _root(
     """certgen: ISS Lyapunov certificates and ADT bounds for switched cascades."""
 
 
+NO_CACHE_HELP = ("Compute the certificate even when the result cache holds the one of this spec file under these "
+                 "options (a hit is re-verified without a solver before it is used; CERTGEN_CACHE=0 turns the cache "
+                 "off).")
+
+
+def _say_cached(verdict: str) -> None:
+    """One line on stderr when the certificate came from the result cache (stdout is the same either way)."""
+    if verdict:
+        from certgen.pipeline.result_cache import hit_note
+
+        _err(hit_note(verdict))
+
+
 def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None,
             compare: bool = True) -> tuple[int, Certificate | None, str]:
     """Analyze one spec; returns (exit code, certificate or None, message). Never raises.
@@ -156,6 +169,7 @@ def analyze(
                                                  "(periodic, petc) or waiting time (time-regularised).")] = None,
     sigma: Annotated[float, typer.Option("--sigma", help="The rule's relative threshold on both channels "
                                          "(petc, time-regularised; 0 sends whenever allowed).")] = 0.0,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help=NO_CACHE_HELP)] = False,
 ) -> None:
     """Run the whole pipeline on SPEC: certificate summary on the terminal, reports in --out."""
     request = _rule_request(rule, period, sigma)
@@ -178,10 +192,12 @@ def analyze(
     from certgen.pipeline.run import run_spec
 
     with _progress(spec.name):
-        res = run_spec(spec, objective, points, tau_a, compare, request, parallel=True, full=full, front=front)
+        res = run_spec(spec, objective, points, tau_a, compare, request, parallel=True, full=full, front=front,
+                       cache=not no_cache)
     if res.analysis is None:
         _err(res.message)
         raise typer.Exit(res.code)
+    _say_cached(res.analysis.cached)
     cert = res.analysis.certificate
     from certgen.report.summary import print_summary
 
@@ -238,12 +254,14 @@ def validate(
     scheduler: Annotated[str | None, typer.Option("--scheduler", help="Run the analyses on Dask: 'local' (a "
                                                   "LocalCluster of --jobs workers) or tcp://HOST:PORT; needs "
                                                   "certgen[dask]. Same output.")] = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help=NO_CACHE_HELP)] = False,
 ) -> None:
     """Analyze many specs for CI: one line each; exit with the worst outcome (2 over 3 over 1 over 0)."""
     from certgen.cli.validate import default_jobs, run_validate
 
     raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare,
-                                  jobs if jobs is not None else default_jobs(), update_baseline, scheduler))
+                                  jobs if jobs is not None else default_jobs(), update_baseline, scheduler,
+                                  cache=not no_cache))
 
 
 @app.command()
@@ -318,6 +336,7 @@ def simulate(
                                                  "at this value of a ranged parameter, inside its range (repeatable; "
                                                  "default: the spec's values), with the certificate of the box.")]
     = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help=NO_CACHE_HELP)] = False,
 ) -> None:
     """Simulate the hybrid closed loop of SPEC: events, ADT switching, W along the solution, plots."""
     from certgen.pipeline.run import run_simulate
@@ -341,7 +360,8 @@ def simulate(
     except ValueError as exc:
         _err(f"bad input: {exc}")
         raise typer.Exit(ExitCode.SPEC) from None
-    code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective, members or None)
+    code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective, members or None,
+                                   cache=not no_cache)
     if text:
         typer.echo(text)
     if msg:

@@ -153,33 +153,26 @@ def _cost_guess(file: str) -> float:
     return 4.0 * sampled + 2.0 * expressions + len(text) / 1e5
 
 
-def _analyze_one(args: tuple[str, int, bool]) -> tuple[RunResult, float]:
+def _analyze_one(args: tuple[str, int, bool, bool]) -> tuple[RunResult, float]:
     """One spec of a validate run, in a worker process: the result without its Analysis (which holds compiled
     callables that do not pickle) and the wall time."""
-    file, points, compare = args
+    file, points, compare, cache = args
     start = time.perf_counter()
-    res = run_spec(Path(file), None, points, None, compare)
+    res = run_spec(Path(file), None, points, None, compare, cache=cache)
     return replace(res, analysis=None), time.perf_counter() - start
 
 
 def _store(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (a reader never sees half a file)."""
-    import os
-    import tempfile
+    from certgen.numeric.cachedir import write_atomically
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomically(str(path), text.encode("utf-8"))
 
 
 def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
                  baseline: Path | None = None, tolerance: float = 1e-6, compare: bool = False,
-                 jobs: int = 1, update_baseline: bool = False, scheduler: str | None = None) -> ExitCode:
+                 jobs: int = 1, update_baseline: bool = False, scheduler: str | None = None,
+                 cache: bool = False) -> ExitCode:
     """Analyze each file; print one line per spec; return the worst exit code (2 over 3 over 1 over 0).
 
     Parameters
@@ -206,6 +199,9 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     scheduler:
         ``"local"`` or ``"tcp://HOST:PORT"``: run the analyses on Dask (certgen.pipeline.executor) instead of
         the process pool; the output is the same. A spec whose worker keeps dying is a failure (code 3).
+    cache:
+        Take a spec's certificate from the result cache when it holds the one of this file under these options,
+        re-verified first (``Options.cache``); stdout is the same either way, and stderr counts the hits.
     """
     if fmt not in ("text", "github"):
         typer.echo(f"validate: --format takes text or github (got {fmt!r})", err=True)
@@ -225,7 +221,7 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     suite = ET.Element("testsuite", name="certgen-validate", tests=str(len(files)))
     failures = errors = 0
     total = 0.0
-    tasks = [(str(f), points, compare) for f in files]
+    tasks = [(str(f), points, compare, cache) for f in files]
     outcomes: Iterator[tuple[RunResult, float]]
     if jobs <= 1 and scheduler is None:
         outcomes = map(_analyze_one, tasks)  # in this process, each line as soon as its spec is done
@@ -244,8 +240,10 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
             typer.echo(f"validate: {exc}", err=True)
             return ExitCode.SPEC
         outcomes = (got[i] for i in range(len(tasks)))
+    hits = 0
     for f, (res, elapsed) in zip(files, outcomes, strict=True):
         total += elapsed
+        hits += bool(res.cached)
         code, cert = res.code, res.cert
         label = ""
         if cert is not None:
@@ -285,6 +283,9 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         else:
             # a passing case still says what it passed with (CI dashboards show system-out)
             ET.SubElement(case, "system-out").text = _xml(detail)
+    if hits:
+        typer.echo(f"validate: {hits} of {len(files)} certificates came from the result cache, each re-verified "
+                   "without a solver (--no-cache computes them)", err=True)
     suite.set("failures", str(failures))
     suite.set("errors", str(errors))
     suite.set("time", f"{total:.3f}")

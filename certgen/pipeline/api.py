@@ -32,6 +32,9 @@ class Analysis:
     loaded: LoadedSpec
     model: Model
     certificate: Certificate
+    #: "" when the certificate was computed in this run; else it came from the result cache, and this is the verdict
+    #: line of its re-verification (:mod:`certgen.pipeline.result_cache`)
+    cached: str = ""
 
 
 class Result(Certificate):
@@ -122,46 +125,82 @@ def family_member(loaded: LoadedSpec, at: Mapping[str, float]) -> tuple[LoadedSp
 
 
 def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
-    """Build the Model of ``loaded`` once and certify it; spec errors found past loading get the file and line.
+    """Build the Model of ``loaded`` once and certify it; spec errors found past loading get the file and line. With
+    ``options.cache`` the certificate may come from the result cache, re-verified first
+    (:mod:`certgen.pipeline.result_cache`), and a computed one is stored there.
 
     Raises SpecError (exit 2) or NumericalError (exit 3); a system that cannot be certified is a
     certificate with verdict ``not-certified``.
     """
-    from certgen.spec.schema import CascadeSpec
+    from certgen.pipeline import result_cache
 
     try:
         model = build_model(loaded.spec, loaded.family)
-        if isinstance(loaded.spec, CascadeSpec):
-            from certgen.pipeline.cascade import analyze_cascade
-
-            if options.rule is not None:
-                raise SpecError("--rule", "a sampling rule applies to sampled-output-feedback specs; this spec "
-                                "is a cascade")
-
-            cert = analyze_cascade(loaded, model, options)
-        else:
-            from certgen.pipeline.sampled import analyze_sampled
-
-            cert = analyze_sampled(loaded, model, options)
-        if loaded.spec.parameters:
-            units = {n: p.unit for n, p in loaded.spec.parameters.items() if p.unit}
-            cert = cert.model_copy(update={"parameters": {n: float(p.value) for n, p in loaded.spec.parameters.items()},
-                                           "parameter_units": units or None})
-        if loaded.family is not None:
-            cert = _robust(cert, loaded, model)
-            if isinstance(loaded.spec, CascadeSpec):
-                # the constant-parameter claim is one on the unforced cascade: for a sampled loop that is the loop
-                # without sampling, not the event-triggered one the certificate is about
-                cert = _with_pdl(cert, loaded, options.compare)
-        from certgen.pipeline.options import skipped
-
-        # the longer destabilising-signal search only exists where a bracket searched signals at all
-        searched = cert.dwell is not None and not cert.dwell.common
-        cert = cert.model_copy(update={"skipped": skipped(options, not isinstance(loaded.spec, CascadeSpec),
-                                                          searched, model.sampled_family)})
+        key = result_cache.cache_key(loaded, options) if result_cache.enabled(options) else None
+        if key is not None:
+            hit = _from_cache(key, loaded, model)
+            if hit is not None:
+                return Analysis(loaded, model, hit[0], cached=hit[1])
+        cert = _certify(loaded, model, options)
+        if key is not None:
+            result_cache.store(key, cert)
         return Analysis(loaded, model, cert)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
+
+
+def _from_cache(key: str, loaded: LoadedSpec, model: Model) -> tuple[Certificate, str] | None:
+    """The cached certificate of ``key`` with its re-verification's verdict line, or None (a miss; an entry of another
+    spec, one whose claims do not all verify, or one the verifier cannot read is dropped)."""
+    from certgen.check.verify import verify_certificate
+    from certgen.pipeline import result_cache
+
+    cert = result_cache.load(key)
+    if cert is None:
+        return None
+    try:
+        ok = cert.spec.sha256 == loaded.sha256 and cert.spec.path == loaded.file
+        check = verify_certificate(cert, loaded, model) if ok else None
+    except Exception:  # noqa: BLE001 - an entry the verifier cannot read is recomputed, never used
+        check = None
+    if check is None or check.failed:
+        result_cache.drop(key)
+        return None
+    return cert, check.verdict()
+
+
+def _certify(loaded: LoadedSpec, model: Model, options: Options) -> Certificate:
+    """Every stage of one analysis on ``model`` (the body of :func:`run_analysis`)."""
+    from certgen.spec.schema import CascadeSpec
+
+    if isinstance(loaded.spec, CascadeSpec):
+        from certgen.pipeline.cascade import analyze_cascade
+
+        if options.rule is not None:
+            raise SpecError("--rule", "a sampling rule applies to sampled-output-feedback specs; this spec "
+                            "is a cascade")
+
+        cert = analyze_cascade(loaded, model, options)
+    else:
+        from certgen.pipeline.sampled import analyze_sampled
+
+        cert = analyze_sampled(loaded, model, options)
+    if loaded.spec.parameters:
+        units = {n: p.unit for n, p in loaded.spec.parameters.items() if p.unit}
+        cert = cert.model_copy(update={"parameters": {n: float(p.value) for n, p in loaded.spec.parameters.items()},
+                                       "parameter_units": units or None})
+    if loaded.family is not None:
+        cert = _robust(cert, loaded, model)
+        if isinstance(loaded.spec, CascadeSpec):
+            # the constant-parameter claim is one on the unforced cascade: for a sampled loop that is the loop
+            # without sampling, not the event-triggered one the certificate is about
+            cert = _with_pdl(cert, loaded, options.compare)
+    from certgen.pipeline.options import skipped
+
+    # the longer destabilising-signal search only exists where a bracket searched signals at all
+    searched = cert.dwell is not None and not cert.dwell.common
+    return cert.model_copy(update={"skipped": skipped(options, not isinstance(loaded.spec, CascadeSpec),
+                                                      searched, model.sampled_family)})
 
 
 #: what a sampled loop's claim over a box assumes of its observer (the spec writes it with the plant's own A and B)

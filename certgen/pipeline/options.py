@@ -94,6 +94,10 @@ class Options:
         Search the recommended rule in a child process beside the comparisons (same bytes). The command line
         sets it; library calls stay in-process by default, because the fork server the children come from imports
         the caller's ``__main__`` script.
+    cache:
+        Reuse the certificate of the same spec file under the same options from the result cache, after re-verifying
+        its claims without a solver, and store the one computed otherwise (:mod:`certgen.pipeline.result_cache`;
+        ``CERTGEN_CACHE=0`` turns it off). The command line sets it unless ``--no-cache``; library calls do not.
     """
 
     objective: str | None = None
@@ -104,3 +108,4 @@ class Options:
     rules: bool = True
     rule: RuleRequest | None = None
     parallel: bool = False
+    cache: bool = False

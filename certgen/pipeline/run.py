@@ -33,6 +33,9 @@ class RunResult:
         Where a spec error is (``path`` is the YAML path, ``""`` for the whole document).
     analysis:
         The spec, Model and certificate of the run (codes 0 and 1), for the reports and the simulation.
+    cached:
+        The verdict line of the re-verification when the certificate came from the result cache, else "" (kept when
+        ``analysis`` is dropped, as ``validate``'s workers do).
     """
 
     code: ExitCode
@@ -42,17 +45,19 @@ class RunResult:
     line: int | None = None
     path: str | None = None
     analysis: Analysis | None = None
+    cached: str = ""
 
 
 def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
              compare: bool = True, rule: RuleRequest | None = None, parallel: bool = False,
-             full: bool = False, front: bool = False) -> RunResult:
+             full: bool = False, front: bool = False, cache: bool = False) -> RunResult:
     """Analyze one spec and classify the outcome; never raises (except with ``CERTGEN_DEBUG`` set).
     ``compare`` computes the side-by-side bounds and the periodic lower bound too (they never change the
     certificate's own bound or verdict); ``rule`` is certified instead of the recommended rule's search;
     ``parallel`` searches the recommended rule beside the comparisons (``Options.parallel``); ``full`` adds the
     comparisons that only price a sampled design (``Options.full``); ``front`` adds the event rule's front
-    (:func:`certgen.pipeline.front.with_front`; a sampled spec only, else exit 2)."""
+    (:func:`certgen.pipeline.front.with_front`; a sampled spec only, else exit 2); ``cache`` may take the certificate
+    from the result cache (``Options.cache``)."""
     from certgen.pipeline.options import Options
     from certgen.spec.load import load_spec
 
@@ -69,7 +74,7 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
                                  "event rule's front is not computed over one (it is drawn against h*, which rests on "
                                  "e^{A h}); drop the ranges to compute it at the spec's values", str(spec))
         analysis = run_analysis(loaded, Options(objective=objective, points=points, tau_a=tau_a, compare=compare,
-                                                full=full, rule=rule, parallel=parallel))
+                                                full=full, rule=rule, parallel=parallel, cache=cache))
         if front:
             from certgen.pipeline.front import with_front
 
@@ -81,7 +86,7 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
         return RunResult(code, None, msg, str(spec))
     cert = analysis.certificate
     return RunResult(ExitCode.OK if cert.verdict == "certified" else ExitCode.NOT_CERTIFIED, cert, "", str(spec),
-                     analysis=analysis)
+                     analysis=analysis, cached=analysis.cached)
 
 
 def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
@@ -100,11 +105,12 @@ def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
 
 def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list: Path | None,
                  points: int = 2000, objective: str | None = None,
-                 at: dict[str, float] | None = None) -> tuple[ExitCode, str, str]:
+                 at: dict[str, float] | None = None, cache: bool = False) -> tuple[ExitCode, str, str]:
     """``certgen simulate``: analyze, simulate, write outputs; returns (exit code, stdout text, stderr text).
 
     ``at``: for a spec over a parameter box, the member to simulate (ranged parameters inside their ranges; the
-    others keep the spec's values), with the certificate of the whole box.
+    others keep the spec's values), with the certificate of the whole box. ``cache``: the certificate may come from
+    the result cache (``Options.cache``; the stderr text then says so).
 
     Exit codes: 0 ran, 2 bad input (spec, options, switching log, ``at``), 3 numerical failure or internal error.
     """
@@ -117,9 +123,12 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     except SpecError as exc:
         return ExitCode.SPEC, "", f"bad input: {exc.render()}"
     # the side-by-side comparisons never change the certificate the simulation runs on
-    res = run_spec(spec, objective, points, None, compare=False)
+    res = run_spec(spec, objective, points, None, compare=False, cache=cache)
     if res.analysis is None:
         return res.code, "", res.message
+    from certgen.pipeline.result_cache import hit_note
+
+    note = hit_note(res.cached) if res.cached else ""
     loaded, model = res.analysis.loaded, res.analysis.model
     values: dict[str, float] | None = None
     try:
@@ -140,7 +149,7 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
             text += "\n" + "\n".join(f"wrote {p}" for p in write_outputs(sim, out))
         except OSError as exc:
             return ExitCode.FAILURE, text, f"cannot write the simulation outputs to {out}: {exc}"
-    return ExitCode.OK, text, ""
+    return ExitCode.OK, text, note
 
 
 def embed_simulation(analysis: Analysis, out: Path) -> tuple[SimulationView | None, str]:

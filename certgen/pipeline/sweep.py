@@ -15,9 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import re
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -173,11 +171,10 @@ def _analyze_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], i
 
 
 def _store(path: Path, text: str) -> None:
+    from certgen.numeric.cachedir import write_atomically
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    write_atomically(str(path), text.encode("utf-8"))
 
 
 def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path | None = None, points: int = 2000,

@@ -34,6 +34,15 @@ jobs:
           cache: pip
       - name: Install certgen
         run: python -m pip install "certgen @ ${CERTGEN_SOURCE}"
+      - name: Restore certgen's caches
+        # the result cache (a spec unchanged since the cached run takes its certificate from here, re-verified
+        # without a solver) and the compiled grid kernels. A pull request's run restores the default branch's
+        # cache but saves into its own scope (GitHub's cache isolation), so no untrusted branch writes main's
+        uses: actions/cache@v4
+        with:
+          path: ~/.cache/certgen
+          key: certgen-${{ runner.os }}-${{ hashFiles('specs/**') }}
+          restore-keys: certgen-${{ runner.os }}-
       - name: Validate specs
         # exit code: the worst outcome, 2 (spec error) over 3 (failure) over 1 (not certified) over 0
         run: |
