@@ -74,14 +74,82 @@ def test_a_tampered_entry_is_recomputed(cache_on: Path) -> None:
     assert json.loads(entry.read_text(encoding="utf-8")) == json.loads(good.to_json())
 
 
+FAMILY = ROOT / "specs" / "msd_family.yaml"
+
+
+@pytest.mark.parametrize(("spec", "edit", "why"), [
+    # a claim verify does not re-derive from the bound alone: the per-mode ADT bounds (a proved claim since stop 35)
+    (SPEC, lambda d: d["mode_dependent_adt"].update({k: 1e-9 for k in d["mode_dependent_adt"]}), "mode-dependent"),
+    # the claim's scope: a widened parameter box (certgen verify refuses the pair as input; so does a hit)
+    (FAMILY, lambda d: d["parameter_box"].update({k: [v[0] / 10, v[1] * 10] for k, v in d["parameter_box"].items()}),
+     "box"),
+    # another mode order or a refusal dressed as a certificate
+    (SPEC, lambda d: d["modes"].reverse(), "modes"),
+    (SPEC, lambda d: d.update(verdict="not-certified"), "verdict"),
+])
+def test_an_entry_whose_claims_or_scope_do_not_verify_is_recomputed(cache_on: Path, spec: Path, edit: object,
+                                                                    why: str) -> None:
+    good = run_analysis(load_spec(spec), OPTS).certificate
+    entry = next(cache_on.glob("*.json"))
+    doc = json.loads(entry.read_text(encoding="utf-8"))
+    edit(doc)  # type: ignore[operator]
+    entry.write_text(json.dumps(doc), encoding="utf-8")
+    again = run_analysis(load_spec(spec), OPTS)
+    assert again.cached == "", why
+    assert again.certificate.to_json() == good.to_json()
+
+
+def test_a_refusal_is_not_stored(cache_on: Path) -> None:
+    res = run_analysis(load_spec(SPEC), Options(compare=False, points=500, tau_a=1e-8, cache=True))
+    assert res.certificate.verdict == "not-certified"
+    assert not cache_on.exists() or not list(cache_on.glob("*.json"))
+
+
 @pytest.mark.parametrize("junk", [b"", b"{not json", b'{"certgen_version": 1}'])
 def test_an_unreadable_entry_is_recomputed(cache_on: Path, junk: bytes) -> None:
     loaded = load_spec(SPEC)
     cache_on.mkdir(parents=True, exist_ok=True)
-    (cache_on / f"{result_cache.cache_key(loaded, OPTS)}.json").write_bytes(junk)
+    entry = cache_on / f"{result_cache.cache_key(loaded, OPTS)}.json"
+    entry.write_bytes(junk)
     res = run_analysis(loaded, OPTS)
     assert res.cached == ""
     assert res.certificate.verdict == "certified"
+    assert json.loads(entry.read_text(encoding="utf-8")) == json.loads(res.certificate.to_json())  # replaced
+
+
+def test_an_entry_that_cannot_be_removed_or_written_is_no_error(cache_on: Path, monkeypatch: pytest.MonkeyPatch
+                                                                ) -> None:
+    """A read-only cache (or file system): the analysis runs and says nothing went wrong."""
+    loaded = load_spec(SPEC)
+    cache_on.mkdir(parents=True, exist_ok=True)
+    (cache_on / f"{result_cache.cache_key(loaded, OPTS)}.json").write_bytes(b"{broken")
+
+    def refuse(*_: object, **__: object) -> None:
+        raise PermissionError("read-only")
+
+    monkeypatch.setattr(Path, "unlink", refuse)
+    monkeypatch.setattr("certgen.numeric.cachedir.write_atomically", refuse)
+    res = run_analysis(loaded, OPTS)
+    assert res.cached == "" and res.certificate.verdict == "certified"
+
+
+def test_the_cache_directory_must_be_private(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from certgen.numeric import cachedir
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setattr("tempfile.gettempdir", lambda: str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    got = cachedir.private_cache_dir("results")
+    assert got == str(tmp_path / "xdg" / "certgen" / "results")
+    # a group-writable directory of the chain, or a symlink in it, is not used (the temp fallback is, when private)
+    os.chmod(tmp_path / "xdg" / "certgen", 0o770)
+    assert cachedir.private_cache_dir("results") == str(tmp_path / "tmp" / f"certgen-{os.getuid()}" / "results")
+    os.chmod(tmp_path / "xdg" / "certgen", 0o700)
+    os.rename(tmp_path / "xdg" / "certgen" / "results", tmp_path / "elsewhere")
+    os.symlink(tmp_path / "elsewhere", tmp_path / "xdg" / "certgen" / "results")
+    assert cachedir.private_cache_dir("results") == str(tmp_path / "tmp" / f"certgen-{os.getuid()}" / "results")
+    os.chmod(tmp_path / "tmp" / f"certgen-{os.getuid()}", 0o777)
+    assert cachedir.private_cache_dir("results") is None
 
 
 def test_the_key_follows_every_input(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -101,9 +169,41 @@ def test_the_key_follows_every_input(tmp_path: Path, monkeypatch: pytest.MonkeyP
     copy = tmp_path / "copy.yaml"
     copy.write_bytes(SPEC.read_bytes())
     assert result_cache.cache_key(load_spec(copy), OPTS) != base
+    from certgen.pipeline.options import RuleRequest
+
+    sampled = load_spec(ROOT / "specs" / "sampled_double_integrator.yaml")
+    sbase = result_cache.cache_key(sampled, OPTS)
+    for other in (Options(compare=False, points=500, cache=True, rule=RuleRequest("periodic", 0.1, 0.0)),
+                  Options(compare=False, points=500, cache=True, rule=RuleRequest("periodic", 0.2, 0.0)),
+                  Options(compare=True, points=500, cache=True, full=True),
+                  Options(compare=True, points=500, cache=True, rules=False)):
+        assert result_cache.cache_key(sampled, other) not in (sbase, base), other
+    # a family's box taken or not, and a fixed point of it (the values are in the key)
+    from certgen.spec.load import load_spec_at
+
+    fam = result_cache.cache_key(load_spec(FAMILY), OPTS)
+    assert fam != result_cache.cache_key(load_spec(FAMILY, with_family=False), OPTS)
+    assert result_cache.cache_key(load_spec_at(FAMILY, {"k": 2.0}), OPTS) != result_cache.cache_key(
+        load_spec_at(FAMILY, {"k": 2.5}), OPTS)
     # another certgen (its source files) or another library version
     monkeypatch.setattr(result_cache, "fingerprint", lambda: "another build")
     assert result_cache.cache_key(loaded, OPTS) != base
+
+
+def test_dict_specs_that_differ_only_in_key_order_do_not_share_an_entry(cache_on: Path) -> None:
+    """A dict spec hashes its data with sorted keys, but its mappings' order reaches the certificate (the order of
+    ``parameters``): two such dicts get two entries, each its own certificate."""
+    from ruamel.yaml import YAML
+
+    import certgen
+
+    doc = YAML(typ="safe", pure=True).load(FAMILY.read_text(encoding="utf-8"))
+    flipped = dict(doc, parameters=dict(reversed(list(doc["parameters"].items()))))
+    a = certgen.analyze(doc, compare=False, points=500, cache=True)
+    b = certgen.analyze(flipped, compare=False, points=500, cache=True)
+    assert list(a.parameters or {}) == list(doc["parameters"])
+    assert list(b.parameters or {}) == list(flipped["parameters"])
+    assert len(list(cache_on.glob("*.json"))) == 2
 
 
 def test_the_fingerprint_reads_certgen_sources_and_library_versions(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -150,8 +250,15 @@ def test_cli_second_run_says_so_and_prints_the_same(tmp_path: Path) -> None:
     third = _cli([*args, "--no-cache"], env)
     assert "result cache" not in third.stderr
     assert third.stdout == first.stdout
-    validate = ["validate", str(SPEC), "--points", "500", "--jobs", "1"]
+    # validate's two worker processes share the cache (each entry written atomically)
+    two = str(ROOT / "specs" / "cascade_jumps.yaml")
+    validate = ["validate", str(SPEC), two, "--points", "500", "--jobs", "2"]
     v1, v2 = _cli(validate, env), _cli(validate, env)
     assert v1.returncode == v2.returncode == 0
     assert v1.stdout == v2.stdout
-    assert "1 of 1 certificates came from the result cache" in v2.stderr
+    # the same options as analyze --no-compare --points 500 above: one entry already
+    assert "1 of 2 certificates came from the result cache" in v1.stderr
+    assert "2 of 2 certificates came from the result cache" in v2.stderr
+    # CERTGEN_CACHE=0 as the command sees it: no hit, the same lines
+    v3 = _cli(validate, dict(env, CERTGEN_CACHE="0"))
+    assert "result cache" not in v3.stderr and v3.stdout == v1.stdout

@@ -166,6 +166,43 @@ def test_bound_lowered_fails(certs: dict[str, Path], tmp_path: Path, stem: str) 
     assert any("tau_a_bound >=" in ln for ln in _failed(text)), text
 
 
+@pytest.mark.parametrize("stem", CASCADE)
+def test_mode_dependent_adt_is_proved_per_mode_and_a_lowered_bound_fails(certs: dict[str, Path], tmp_path: Path,
+                                                                         stem: str) -> None:
+    """Each tau_p of ``mode_dependent_adt`` is proved against the pair gains out of p and a_p (docs/derivations.md §3);
+    one lowered by 0.1 % below ln(mu_p)/a_p fails, and so does a mode left out."""
+    import math
+
+    data = json.loads(certs[stem].read_text(encoding="utf-8"))
+    mda = data["mode_dependent_adt"]
+    assert mda and set(mda) == {m["name"] for m in data["modes"]}
+    code, text, _ = _run(certs[stem], stem)
+    assert code == 0, text
+    lines = [ln for ln in text.splitlines() if "mode-dependent ADT" in ln]
+    assert len(lines) == len(mda) and all(ln.startswith("proved") for ln in lines), lines
+    # the mode whose bound is set by a jump gain above 1 (tau_p > 0): lower it just below ln(mu_p) / a_p
+    a_p = {m["name"]: m["a_p"] for m in data["modes"]}
+    mu = {p: max([1.0] + [pc["chi_exact"] for pc in data["pairs"] if pc["source"] == p]) for p in mda}
+    p = max(mda, key=lambda k: mda[k])
+    for q in mda:
+        assert mda[q] >= math.log(mu[q]) / a_p[q] * (1 - 1e-12), (q, mda[q], mu[q], a_p[q])
+    if mda[p] > 0:  # cascade_jumps' unforced jump gains are all <= 1, so every tau_p is 0 there
+        def lower(d: dict[str, Any]) -> None:
+            d["mode_dependent_adt"][p] = 0.999 * math.log(mu[p]) / a_p[p]
+
+        code, text, _ = _run(_edit(certs[stem], tmp_path / "c.json", lower), stem)
+        assert code == 1
+        assert any("mode-dependent ADT" in ln and f"mode {p}" in ln for ln in _failed(text)), text
+    else:
+        assert all(v <= 1 for v in mu.values())
+
+    def drop(d: dict[str, Any]) -> None:
+        del d["mode_dependent_adt"][p]
+
+    code, text, _ = _run(_edit(certs[stem], tmp_path / "d.json", drop), stem)
+    assert code == 1 and any("no bound for this mode" in ln for ln in _failed(text)), text
+
+
 def test_a_raised_above_min_a_p_fails(certs: dict[str, Path], tmp_path: Path) -> None:
     def raise_a(d: dict[str, Any]) -> None:
         d["a"] *= 1.1

@@ -392,18 +392,43 @@ class _Checker:
             self.cascade_region(a)
 
     def bound_claim(self, name: str, bound: float | None, chi: float, rate: Fraction, rate_text: str,
-                    divide: Fraction = Fraction(1)) -> Status:
+                    divide: Fraction = Fraction(1), where: str = "global") -> Status:
         """bound * rate / divide >= ln(max(chi, 1)), with ln enclosed by decimal arithmetic."""
         if bound is None:
-            return self.add(name, "global", "failed", "none", "the certificate states no bound")
+            return self.add(name, where, "failed", "none", "the certificate states no bound")
         if chi <= 1:
-            return self.le(name, "global", Fraction(0), _f(bound), "0 (chi <= 1)", "bound")
+            return self.le(name, where, Fraction(0), _f(bound), "0 (chi <= 1)", "bound")
         lo, hi = _ln_interval(chi)
         lhs = _f(bound) * rate / divide
         ok = lhs >= hi
         detail = (f"bound = {bound!r}, ln(chi)/{rate_text} = {float(hi / rate * divide):.17g} (chi = {chi!r}; ln by "
                   f"decimal at {LOG_DIGITS} digits, bounded outward)")
-        return self.add(name, "global", "proved" if ok else "failed", "decimal", detail)
+        return self.add(name, where, "proved" if ok else "failed", "decimal", detail)
+
+    def mode_dependent(self) -> None:
+        """``mode_dependent_adt`` (docs/derivations.md §3, "Mode-dependent ADT"): for every mode p, tau_p a_p >=
+        ln(mu_p) with mu_p = max(1, max_q chi_exact(p -> q)) over every switch out of p, each chi_exact a gain that
+        cascade_jumps proves (chi_exact M_p - J'M_q J >= 0) and a_p the rate the decrease claim proves."""
+        mda = self.cert.mode_dependent_adt
+        if not mda:
+            return
+        name = "mode-dependent ADT: tau_p a_p >= ln(max(1, max_q chi_exact(p->q)))"
+        pairs = {(p.source, p.target): p.chi_exact for p in self.cert.pairs}
+        for extra in sorted(set(mda) - set(self.model.mode_names)):
+            self.add(name, "global", "failed", "none", f"a bound for {extra!r}, which is not a mode of the spec")
+        for mode in self.model.mode_names:
+            where = f"mode {mode}"
+            out = [pq for pq in self.model.jumps if pq[0] == mode]
+            missing = [f"{p}->{q}" for p, q in out if (p, q) not in pairs]
+            if mode not in mda or missing:
+                self.add(name, where, "failed", "none", "no bound for this mode" if mode not in mda else
+                         f"no proved gain for the switches {', '.join(missing)}")
+                continue
+            a = _f(self.modes[mode].a_p)
+            if a <= 0:
+                self.add(name, where, "failed", "none", f"a_p = {self.modes[mode].a_p!r} is not positive")
+                continue
+            self.bound_claim(name, mda[mode], max([1.0] + [pairs[pq] for pq in out]), a, "a_p", where=where)
 
     # -- regions ---------------------------------------------------------------------------------------
 
@@ -1131,6 +1156,7 @@ def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> V
     chk.common()
     if cert.kind == "cascade":
         chk.cascade()
+        chk.mode_dependent()
         chk.n0_claim()
         chk.gain_cap()
         chk.constant_parameters()
@@ -1170,33 +1196,50 @@ def load_inputs(cert_path: Path, spec_path: Path) -> tuple[Certificate, LoadedSp
                   else load_spec(spec_path))
     except SpecError as exc:
         raise VerifyInputError(f"spec error: {exc.render()}") from None
-    declared = None if loaded.family is None else {n: [lo, hi] for n, (lo, hi) in loaded.family.box.items()}
-    if cert.parameter_box != declared:
-        # the box is the claim's scope: a box widened by hand (or a point's certificate passed off as the
-        # family's) would otherwise verify at vertices that were never its own
-        raise VerifyInputError(f"certificate {cert_path} claims the parameter box {cert.parameter_box}, but the spec "
-                               f"{spec_path} declares {declared}: the certificate is not the spec's claim")
-    if cert.spec.sha256 != loaded.sha256:
-        raise VerifyInputError(f"certificate {cert_path} is for another spec: its spec sha256 is "
-                               f"{cert.spec.sha256}, {spec_path} has {loaded.sha256} (spec {cert.spec.name!r} at "
-                               f"{cert.spec.path})")
+    why = provenance_mismatch(cert, loaded, str(cert_path), str(spec_path))
+    if why is not None:
+        raise VerifyInputError(why)
     try:
         model = build_model(loaded.spec, loaded.family)
     except SpecError as exc:
         raise VerifyInputError(f"spec error: {exc.render()}") from None
+    why = shape_mismatch(cert, model)
+    if why is not None:
+        raise VerifyInputError(why)
+    return cert, loaded, model
+
+
+def provenance_mismatch(cert: Certificate, loaded: LoadedSpec, cert_name: str = "the certificate",
+                        spec_name: str = "the spec") -> str | None:
+    """Why ``cert`` is not a certificate of ``loaded``'s file and box, or None: its recorded spec sha256 and its
+    parameter box must be the spec's (``verify`` refuses the pair with exit 2; a result-cache hit is recomputed)."""
+    declared = None if loaded.family is None else {n: [lo, hi] for n, (lo, hi) in loaded.family.box.items()}
+    if cert.parameter_box != declared:
+        # the box is the claim's scope: a box widened by hand (or a point's certificate passed off as the
+        # family's) would otherwise verify at vertices that were never its own
+        return (f"certificate {cert_name} claims the parameter box {cert.parameter_box}, but the spec {spec_name} "
+                f"declares {declared}: the certificate is not the spec's claim")
+    if cert.spec.sha256 != loaded.sha256:
+        return (f"certificate {cert_name} is for another spec: its spec sha256 is {cert.spec.sha256}, {spec_name} has "
+                f"{loaded.sha256} (spec {cert.spec.name!r} at {cert.spec.path})")
+    return None
+
+
+def shape_mismatch(cert: Certificate, model: Model) -> str | None:
+    """Why ``cert`` does not fit ``model`` (kind, mode names and order, matrix shapes), or None."""
     if cert.kind != model.kind:
-        raise VerifyInputError(f"certificate kind {cert.kind!r} does not match the spec's {model.kind!r}")
+        return f"certificate kind {cert.kind!r} does not match the spec's {model.kind!r}"
     names = [m.name for m in cert.modes]
     if names != model.mode_names:
-        raise VerifyInputError(f"certificate modes {names} are not the spec's {model.mode_names}")
+        return f"certificate modes {names} are not the spec's {model.mode_names}"
     for m in cert.modes:
         shapes = (np.shape(m.P_c), np.shape(m.P_o))
         if shapes != ((model.n_c, model.n_c), (model.n_o, model.n_o)):
-            raise VerifyInputError(f"mode {m.name!r}: P_c, P_o have shapes {shapes}, the spec needs "
-                                   f"({model.n_c}, {model.n_c}) and ({model.n_o}, {model.n_o})")
+            return (f"mode {m.name!r}: P_c, P_o have shapes {shapes}, the spec needs "
+                    f"({model.n_c}, {model.n_c}) and ({model.n_o}, {model.n_o})")
     if cert.sampling is not None and [f.name for f in cert.sampling.modes] != model.mode_names:
-        raise VerifyInputError("the certificate's sampling modes are not the spec's modes")
-    return cert, loaded, model
+        return "the certificate's sampling modes are not the spec's modes"
+    return None
 
 
 def run_verify(cert_path: Path, spec_path: Path) -> tuple[int, str, str]:
@@ -1215,4 +1258,5 @@ def run_verify(cert_path: Path, spec_path: Path) -> tuple[int, str, str]:
     return result.code, head + "\n" + result.render(), ""
 
 
-__all__ = ["Claim", "Verification", "VerifyInputError", "load_inputs", "run_verify", "verify_certificate"]
+__all__ = ["Claim", "Verification", "VerifyInputError", "load_inputs", "provenance_mismatch", "run_verify",
+           "shape_mismatch", "verify_certificate"]

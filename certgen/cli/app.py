@@ -69,6 +69,16 @@ NO_CACHE_HELP = ("Compute the certificate even when the result cache holds the o
                  "off).")
 
 
+def _cache(no_cache: bool) -> bool:
+    """Whether this command uses the result cache, decided once here (``CERTGEN_CACHE`` as this process sees it), so
+    that the analyses it sends to worker processes, local or remote, follow it."""
+    if no_cache:
+        return False
+    from certgen.pipeline.result_cache import allowed
+
+    return allowed()
+
+
 def _say_cached(verdict: str) -> None:
     """One line on stderr when the certificate came from the result cache (stdout is the same either way)."""
     if verdict:
@@ -193,7 +203,7 @@ def analyze(
 
     with _progress(spec.name):
         res = run_spec(spec, objective, points, tau_a, compare, request, parallel=True, full=full, front=front,
-                       cache=not no_cache)
+                       cache=_cache(no_cache))
     if res.analysis is None:
         _err(res.message)
         raise typer.Exit(res.code)
@@ -261,7 +271,7 @@ def validate(
 
     raise typer.Exit(run_validate(_collect(paths), junit, fmt, points, baseline, tolerance, compare,
                                   jobs if jobs is not None else default_jobs(), update_baseline, scheduler,
-                                  cache=not no_cache))
+                                  cache=_cache(no_cache)))
 
 
 @app.command()
@@ -361,7 +371,7 @@ def simulate(
         _err(f"bad input: {exc}")
         raise typer.Exit(ExitCode.SPEC) from None
     code, text, msg = run_simulate(spec, opts, out, switch_list, points, objective, members or None,
-                                   cache=not no_cache)
+                                   cache=_cache(no_cache))
     if text:
         typer.echo(text)
     if msg:

@@ -9,22 +9,37 @@ from __future__ import annotations
 
 def private_cache_dir(sub: str) -> str | None:
     """``~/.cache/certgen/<sub>`` (``$XDG_CACHE_HOME`` when set), else ``certgen-<uid>/<sub>`` under the system temp
-    dir, created with mode 0700; None when neither is a directory this user owns and nobody else can write."""
+    dir, created with mode 0700; None when neither is private: each directory from ``certgen`` (or ``certgen-<uid>``)
+    down to ``<sub>`` must be a real directory (no symlink), owned by this user and writable by nobody else, so that no
+    other user can put a file there or swap a directory of the chain."""
     import os
-    import stat
     import tempfile
 
     xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    candidates = [os.path.join(xdg, "certgen", sub), os.path.join(tempfile.gettempdir(), f"certgen-{os.getuid()}", sub)]
-    for d in candidates:
+    for top in (os.path.join(xdg, "certgen"), os.path.join(tempfile.gettempdir(), f"certgen-{os.getuid()}")):
+        d = os.path.join(top, sub)
         try:
             os.makedirs(d, mode=0o700, exist_ok=True)
-            st = os.stat(d)
+            if _private_chain(d, top):
+                return d
         except OSError:
             continue
-        if st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            return d
     return None
+
+
+def _private_chain(d: str, top: str) -> bool:
+    import os
+    import stat
+
+    path, top = os.path.abspath(d), os.path.abspath(top)
+    while True:
+        st = os.lstat(path)
+        if (stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid()
+                or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
+            return False
+        if path == top or os.path.dirname(path) == path:
+            return True
+        path = os.path.dirname(path)
 
 
 def write_atomically(path: str, data: bytes) -> None:

@@ -142,7 +142,8 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
             if hit is not None:
                 return Analysis(loaded, model, hit[0], cached=hit[1])
         cert = _certify(loaded, model, options)
-        if key is not None:
+        if key is not None and cert.verdict == "certified":
+            # a refusal is not stored: verify re-checks certified claims, and a refusal's claims fail by definition
             result_cache.store(key, cert)
         return Analysis(loaded, model, cert)
     except SpecError as exc:
@@ -150,17 +151,21 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
 
 
 def _from_cache(key: str, loaded: LoadedSpec, model: Model) -> tuple[Certificate, str] | None:
-    """The cached certificate of ``key`` with its re-verification's verdict line, or None (a miss; an entry of another
-    spec, one whose claims do not all verify, or one the verifier cannot read is dropped)."""
-    from certgen.check.verify import verify_certificate
+    """The cached certificate of ``key`` with its re-verification's verdict line, or None: a miss, or an entry that is
+    dropped because it is not a certified certificate of this spec file, box and model (``certgen verify``'s input
+    checks), one of its claims does not verify, or the verifier cannot read it."""
+    from certgen.check.verify import provenance_mismatch, shape_mismatch, verify_certificate
     from certgen.pipeline import result_cache
 
     cert = result_cache.load(key)
     if cert is None:
         return None
+    check = None
     try:
-        ok = cert.spec.sha256 == loaded.sha256 and cert.spec.path == loaded.file
-        check = verify_certificate(cert, loaded, model) if ok else None
+        if (cert.verdict == "certified" and cert.spec.path == loaded.file
+                and provenance_mismatch(cert, loaded, "(cached)", loaded.file) is None
+                and shape_mismatch(cert, model) is None):
+            check = verify_certificate(cert, loaded, model)
     except Exception:  # noqa: BLE001 - an entry the verifier cannot read is recomputed, never used
         check = None
     if check is None or check.failed:

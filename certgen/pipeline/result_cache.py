@@ -35,25 +35,40 @@ LIBRARIES = ("numpy", "scipy", "cvxpy", "clarabel", "casadi", "sympy", "pydantic
 NOT_IN_KEY = ("parallel", "cache")
 
 
+#: entries kept (the newest by modification time); an entry larger than MAX_BYTES is not read
+MAX_ENTRIES = 1000
+MAX_BYTES = 64 << 20
+
+
+def allowed() -> bool:
+    """Whether :data:`CACHE_ENV` and the installation allow the cache here (the command decides once and passes
+    ``Options.cache`` down, so that ``validate``'s remote workers follow the command's environment): not turned off,
+    and certgen's files were found to fingerprint."""
+    return os.environ.get(CACHE_ENV, "") != "0" and bool(fingerprint())
+
+
 def enabled(options: Options) -> bool:
-    """Whether this analysis may read and write the cache: asked for by ``options.cache`` and not turned off by
-    :data:`CACHE_ENV`."""
-    return options.cache and os.environ.get(CACHE_ENV, "") != "0"
+    """Whether this analysis may read and write the cache: asked for by ``options.cache`` and :func:`allowed`."""
+    return options.cache and allowed()
 
 
 @cache
 def fingerprint() -> str:
-    """sha256 of certgen's installed files (sources, templates) and of the versions of :data:`LIBRARIES`, Python and the
-    machine: what an analysis runs besides its inputs. Once per process."""
+    """sha256 of certgen's installed files (sources, templates), its version and the versions of :data:`LIBRARIES`,
+    Python and the machine: what an analysis runs besides its inputs; "" (no cache) when no source file is found (an
+    installation that is not plain files). Once per process."""
     import platform
     import sys
     from importlib import metadata
 
     import certgen
 
-    h = hashlib.sha256()
+    h = hashlib.sha256(f"certgen={certgen.__version__}\0".encode())
     root = Path(certgen.__file__).resolve().parent
-    for path in sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts):
+    files = sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts)
+    if not any(p.suffix == ".py" for p in files):
+        return ""
+    for path in files:
         h.update(path.relative_to(root).as_posix().encode())
         h.update(b"\0")
         h.update(path.read_bytes())
@@ -70,9 +85,13 @@ def fingerprint() -> str:
 
 def cache_key(loaded: LoadedSpec, options: Options) -> str:
     """The key of one analysis (module docstring): the fingerprint, the spec's path and bytes (``loaded.key`` adds a
-    fixed point's parameter values), whether its parameter box was taken, and every option that changes the result."""
+    fixed point's parameter values), the parsed spec in its own order (a spec given as a dict hashes its data with
+    sorted keys, and the order of its mappings reaches the certificate), whether its parameter box was taken, and every
+    option that changes the result."""
     opts = {f.name: getattr(options, f.name) for f in dataclasses.fields(options) if f.name not in NOT_IN_KEY}
-    doc = {"fingerprint": fingerprint(), "file": loaded.file, "spec": loaded.key, "box": loaded.family is not None,
+    parsed = hashlib.sha256(json.dumps(loaded.spec.model_dump(mode="json"), default=repr).encode()).hexdigest()
+    doc = {"fingerprint": fingerprint(), "file": loaded.file, "spec": loaded.key, "parsed": parsed,
+           "box": loaded.family is not None,
            "options": {k: (dataclasses.asdict(v) if dataclasses.is_dataclass(v) and not isinstance(v, type) else v)
                        for k, v in opts.items()}}
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()
@@ -83,8 +102,9 @@ def hit_note(verdict: str) -> str:
     line of its re-verification."""
     from certgen.numeric.cachedir import private_cache_dir
 
-    return (f"certificate from the result cache ({private_cache_dir('results')}), re-verified without a solver: "
-            f"{verdict.removeprefix('verdict: ')}; --no-cache computes it again")
+    return (f"certificate from the result cache ({private_cache_dir('results')}); its claims re-verified without a "
+            f"solver: {verdict.removeprefix('verdict: ')}; its evidence and text are those of the run that computed "
+            "it; --no-cache computes it again")
 
 
 def _path(key: str) -> Path | None:
@@ -100,12 +120,12 @@ def load(key: str) -> Certificate | None:
     from pydantic import ValidationError
 
     path = _path(key)
-    if path is None or not path.is_file():
-        return None
     try:
+        if path is None or not path.is_file() or path.stat().st_size > MAX_BYTES:
+            return None
         return Certificate.model_validate_json(path.read_bytes())
     except (OSError, ValueError, ValidationError):
-        path.unlink(missing_ok=True)
+        _unlink(path)
         return None
 
 
@@ -118,15 +138,35 @@ def store(key: str, cert: Certificate) -> None:
     path = _path(key)
     if path is None:
         return
-    text = json.dumps(cert.model_dump(mode="json", by_alias=True), allow_nan=False)
     try:
+        text = json.dumps(cert.model_dump(mode="json", by_alias=True), allow_nan=False)
         write_atomically(str(path), text.encode("utf-8"))
-    except OSError:
+        _prune(path.parent)
+    except (OSError, ValueError):
         pass
 
 
 def drop(key: str) -> None:
     """Remove the entry of ``key`` (its claims did not verify)."""
-    path = _path(key)
+    _unlink(_path(key))
+
+
+def _unlink(path: Path | None) -> None:
+    # an entry that cannot be removed (a read-only file system) is left: it is never used unverified
     if path is not None:
-        path.unlink(missing_ok=True)
+        try:
+            path.unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
+def _prune(d: Path) -> None:
+    """Keep the MAX_ENTRIES newest entries, and remove temporary files a killed writer left (older than an hour)."""
+    import time
+
+    entries = sorted(d.glob("*.json"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in entries[MAX_ENTRIES:]:
+        _unlink(old)
+    for tmp in d.glob(".tmp-*"):
+        if tmp.stat().st_mtime < time.time() - 3600:
+            _unlink(tmp)
