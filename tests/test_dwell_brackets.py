@@ -207,6 +207,28 @@ def test_n0_one_gets_its_mdt_as_adt_certificate(spec: str) -> None:
 # --- mode-dependent ADT (docs/derivations.md §3) -------------------------------------------------------
 
 
+def test_the_summary_prints_each_certified_threshold_at_or_above_the_proved_one(capsys: pytest.CaptureFixture[str]
+                                                                              ) -> None:
+    """The summary's tau_p, MDT and ADT are thresholds a signal must exceed: printed to 6 digits, each rounded up
+    (round to nearest printed tau_high > 3.40259e-05 for a proved 3.4025924504811946e-05)."""
+    import re
+
+    import certgen
+    from certgen.report.summary import print_summary
+
+    cert = certgen.analyze(SPECS / "cascade_two_mode.yaml", points=500, compare=True)
+    md, d = cert.mode_dependent_adt, cert.dwell
+    assert md and d is not None and d.mdt is not None and d.adt is not None
+    print_summary(cert)
+    out = " ".join(capsys.readouterr().out.split())
+    for name, v in md.items():
+        shown = float(re.search(rf"tau_{name} > ([0-9.e+-]+)", out).group(1))  # type: ignore[union-attr]
+        assert v <= shown <= v * (1 + 1e-5), (name, v, shown)
+    shown_mdt = float(re.search(r"certified MDT ([0-9.e+-]+)", out).group(1))  # type: ignore[union-attr]
+    shown_adt = float(re.search(r"\), ADT ([0-9.e+-]+)", out).group(1))  # type: ignore[union-attr]
+    assert d.mdt <= shown_mdt <= d.mdt * (1 + 1e-5) and d.adt <= shown_adt <= d.adt * (1 + 1e-5)
+
+
 def test_mode_dependent_adt_holds_along_exact_periodic_signals() -> None:
     """Each tau_p is at most the uniform bound, and a periodic signal whose dwell in mode p is just above tau_p
     contracts V over its period by at least prod_p mu_p e^(-a_p d_p) (recomputed with matrix exponentials and

@@ -133,6 +133,28 @@ def test_an_entry_that_cannot_be_removed_or_written_is_no_error(cache_on: Path, 
     assert res.cached == "" and res.certificate.verdict == "certified"
 
 
+def test_parents_made_under_a_group_umask_are_tightened(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """makedirs gives the parents it creates the umask's mode (0775 under 002); the chain is set to 0700, not refused
+    (the grid kernels' cache would otherwise be off for every user with umask 002)."""
+    import stat
+
+    from certgen.numeric import cachedir
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    old = os.umask(0o002)
+    try:
+        got = cachedir.private_cache_dir("grid")
+    finally:
+        os.umask(old)
+    assert got == str(tmp_path / "xdg" / "certgen" / "grid")
+    for d in (tmp_path / "xdg" / "certgen", tmp_path / "xdg" / "certgen" / "grid"):
+        assert stat.S_IMODE(os.lstat(d).st_mode) & 0o077 == 0, oct(os.lstat(d).st_mode)
+    # a relative XDG_CACHE_HOME is ignored (the XDG rules), not resolved against the working directory
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/cache")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cachedir.private_cache_dir("grid") == str(tmp_path / "home" / ".cache" / "certgen" / "grid")
+
+
 def test_the_cache_directory_must_be_private(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from certgen.numeric import cachedir
 
@@ -141,14 +163,17 @@ def test_the_cache_directory_must_be_private(tmp_path: Path, monkeypatch: pytest
     (tmp_path / "tmp").mkdir()
     got = cachedir.private_cache_dir("results")
     assert got == str(tmp_path / "xdg" / "certgen" / "results")
-    # a group-writable directory of the chain, or a symlink in it, is not used (the temp fallback is, when private)
+    # a group-writable directory of the chain is tightened to 0700; a symlink in it is not used (the temp fallback
+    # is, when private), and neither is a directory of another owner (not testable without a second user)
     os.chmod(tmp_path / "xdg" / "certgen", 0o770)
-    assert cachedir.private_cache_dir("results") == str(tmp_path / "tmp" / f"certgen-{os.getuid()}" / "results")
-    os.chmod(tmp_path / "xdg" / "certgen", 0o700)
+    assert cachedir.private_cache_dir("results") == got
+    assert os.lstat(tmp_path / "xdg" / "certgen").st_mode & 0o077 == 0
     os.rename(tmp_path / "xdg" / "certgen" / "results", tmp_path / "elsewhere")
     os.symlink(tmp_path / "elsewhere", tmp_path / "xdg" / "certgen" / "results")
-    assert cachedir.private_cache_dir("results") == str(tmp_path / "tmp" / f"certgen-{os.getuid()}" / "results")
-    os.chmod(tmp_path / "tmp" / f"certgen-{os.getuid()}", 0o777)
+    fallback = str(tmp_path / "tmp" / f"certgen-{os.getuid()}" / "results")
+    assert cachedir.private_cache_dir("results") == fallback
+    os.rename(tmp_path / "tmp" / f"certgen-{os.getuid()}", tmp_path / "tmp" / "moved")
+    os.symlink(tmp_path / "tmp" / "moved", tmp_path / "tmp" / f"certgen-{os.getuid()}")
     assert cachedir.private_cache_dir("results") is None
 
 

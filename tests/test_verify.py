@@ -203,6 +203,27 @@ def test_mode_dependent_adt_is_proved_per_mode_and_a_lowered_bound_fails(certs: 
     assert code == 1 and any("no bound for this mode" in ln for ln in _failed(text)), text
 
 
+def test_mode_dependent_adt_out_of_its_scope_fails(certs: dict[str, Path], tmp_path: Path) -> None:
+    """The claim is made for global cascade certificates only: one written into a sampled certificate, or an infinite
+    bound, fails (no exit 3)."""
+    def add(d: dict[str, Any]) -> None:
+        d["mode_dependent_adt"] = {m["name"]: 1e9 for m in d["modes"]}
+
+    code, text, _ = _run(_edit(certs["sampled_double_integrator"], tmp_path / "s.json", add),
+                         "sampled_double_integrator")
+    assert code == 1 and any("mode-dependent ADT" in ln and "global cascade" in ln for ln in _failed(text)), text
+
+    def inf(d: dict[str, Any]) -> None:
+        first = next(iter(d["mode_dependent_adt"]))
+        d["mode_dependent_adt"][first] = 1e400  # json reads it as inf
+
+    data = json.loads(certs["cascade_two_mode"].read_text(encoding="utf-8"))
+    inf(data)
+    (tmp_path / "i.json").write_text(json.dumps(data).replace("Infinity", "1e400"), encoding="utf-8")
+    code, text, _ = _run(tmp_path / "i.json", "cascade_two_mode")
+    assert code in (1, 2), text  # refused as input (the schema) or as a claim, never an internal error
+
+
 def test_a_raised_above_min_a_p_fails(certs: dict[str, Path], tmp_path: Path) -> None:
     def raise_a(d: dict[str, Any]) -> None:
         d["a"] *= 1.1

@@ -413,6 +413,11 @@ class _Checker:
         if not mda:
             return
         name = "mode-dependent ADT: tau_p a_p >= ln(max(1, max_q chi_exact(p->q)))"
+        if self.cert.kind != "cascade" or self.cert.region is not None or self.model.region is not None:
+            # a global claim on the unforced cascade: a sampled loop's V_p are not its, and over a region the
+            # enclosures (so a_p) hold there only
+            self.add(name, "global", "failed", "none", "the claim is made only for global cascade certificates")
+            return
         pairs = {(p.source, p.target): p.chi_exact for p in self.cert.pairs}
         for extra in sorted(set(mda) - set(self.model.mode_names)):
             self.add(name, "global", "failed", "none", f"a bound for {extra!r}, which is not a mode of the spec")
@@ -423,6 +428,9 @@ class _Checker:
             if mode not in mda or missing:
                 self.add(name, where, "failed", "none", "no bound for this mode" if mode not in mda else
                          f"no proved gain for the switches {', '.join(missing)}")
+                continue
+            if not math.isfinite(mda[mode]):
+                self.add(name, where, "failed", "none", f"tau_p = {mda[mode]!r} is not a finite bound")
                 continue
             a = _f(self.modes[mode].a_p)
             if a <= 0:
@@ -1161,6 +1169,7 @@ def verify_certificate(cert: Certificate, loaded: LoadedSpec, model: Model) -> V
         chk.gain_cap()
         chk.constant_parameters()
     else:
+        chk.mode_dependent()  # a sampled certificate makes no such claim: one stated is refused
         chk.sampled()
         chk.fixed_rate()
         chk.event_rule_mdt()

@@ -76,7 +76,10 @@ def _cache(no_cache: bool) -> bool:
         return False
     from certgen.pipeline.result_cache import allowed
 
-    return allowed()
+    try:
+        return allowed()
+    except OSError:  # an installed file certgen cannot read to fingerprint: no cache, not an error
+        return False
 
 
 def _say_cached(verdict: str) -> None:

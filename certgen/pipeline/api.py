@@ -171,6 +171,7 @@ def _from_cache(key: str, loaded: LoadedSpec, model: Model) -> tuple[Certificate
     if check is None or check.failed:
         result_cache.drop(key)
         return None
+    result_cache.touch(key)
     return cert, check.verdict()
 
 

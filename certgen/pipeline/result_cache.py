@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 from functools import cache
 from pathlib import Path
@@ -141,9 +142,19 @@ def store(key: str, cert: Certificate) -> None:
     try:
         text = json.dumps(cert.model_dump(mode="json", by_alias=True), allow_nan=False)
         write_atomically(str(path), text.encode("utf-8"))
-        _prune(path.parent)
+        _prune(path)
     except (OSError, ValueError):
         pass
+
+
+def touch(key: str) -> None:
+    """Mark the entry of ``key`` used (its modification time), so that pruning keeps the entries used last."""
+    path = _path(key)
+    if path is not None:
+        try:
+            os.utime(path)
+        except OSError:
+            pass
 
 
 def drop(key: str) -> None:
@@ -160,13 +171,20 @@ def _unlink(path: Path | None) -> None:
             pass
 
 
-def _prune(d: Path) -> None:
-    """Keep the MAX_ENTRIES newest entries, and remove temporary files a killed writer left (older than an hour)."""
+def _prune(keep: Path) -> None:
+    """Keep the MAX_ENTRIES entries used last (``keep``, just written, among them), and remove temporary files a killed
+    writer left (older than an hour); a file another process removes meanwhile is skipped."""
     import time
 
-    entries = sorted(d.glob("*.json"), key=lambda p: p.stat().st_mtime, reverse=True)
-    for old in entries[MAX_ENTRIES:]:
+    def mtime(p: Path) -> float:
+        try:
+            return p.stat().st_mtime
+        except OSError:
+            return -math.inf
+
+    entries = sorted((p for p in keep.parent.glob("*.json") if p != keep), key=mtime, reverse=True)
+    for old in entries[MAX_ENTRIES - 1:]:
         _unlink(old)
-    for tmp in d.glob(".tmp-*"):
-        if tmp.stat().st_mtime < time.time() - 3600:
+    for tmp in keep.parent.glob(".tmp-*"):
+        if mtime(tmp) < time.time() - 3600:
             _unlink(tmp)

@@ -14,6 +14,16 @@ def _f(v: float | None) -> str:
     return "-" if v is None else f"{v:.6g}"
 
 
+def _up(v: float | None) -> str:
+    """A certified upper threshold (a dwell or ADT bound) to 6 digits, rounded up; "-" for none."""
+    return "-" if v is None else fmt_up(v, 6)
+
+
+def _down(v: float | None) -> str:
+    """A certified lower bound (a decay rate) to 6 digits, rounded down; "-" for none."""
+    return "-" if v is None else fmt_down(v, 6)
+
+
 def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[str, dict[str, float | None]]]) -> None:
     """A table of numbers that never cuts one: one column per key when the terminal is wide enough, else one
     column per row (transposed), else one key-value block per row. ``keys`` pairs a field with its header."""
@@ -173,13 +183,14 @@ def print_summary(cert: Certificate) -> None:
                 same[(w.bound, *w.dwells)].append(w.n0)
         low += [f"ADT {key[0]:.6g} (N0 = {', '.join(f'{k:g}' for k in n0s)}"
                 + (": the same signal" if len(n0s) > 1 else "") + ")" for key, n0s in same.items()]
-        con.print(f"dwell time: certified MDT {_f(d.mdt)} (Geromel & Colaneri, every dwell >= it), ADT {_f(d.adt)} "
+        # certified thresholds are printed rounded up (a number printed below the proved one would be a false claim)
+        con.print(f"dwell time: certified MDT {_up(d.mdt)} (Geromel & Colaneri, every dwell >= it), ADT {_up(d.adt)} "
                   f"(every N0, unforced cascade); destabilising periodic signals found at "
                   f"{', '.join(low) if low else 'none'}")
     if cert.mode_dependent_adt:
         box = " for every parameter value in the box, constant or varying in time" if cert.parameter_box else ""
         con.print(f"mode-dependent ADT (unforced cascade{box}, N_p(s, t) <= N0 + T_p(s, t) / tau_p, switches out "
-                  "of p): " + ", ".join(f"tau_{k} > {_f(v)}" for k, v in cert.mode_dependent_adt.items()))
+                  "of p): " + ", ".join(f"tau_{k} > {_up(v)}" for k, v in cert.mode_dependent_adt.items()))
     if cert.constant_parameters is not None:
         cp = cert.constant_parameters
         con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
@@ -193,14 +204,14 @@ def print_summary(cert: Certificate) -> None:
     if cert.sampling is not None and cert.sampling.mdt is not None and cert.sampling.mdt.T == 0:
         lvl = cert.sampling.mdt.level
         con.print(f"event rule, every switching signal: one quadratic form S = v'Xv + eta_o + eta_c for every mode "
-                  f"decreases at rate {_f(cert.sampling.mdt.rate)} and a switch keeps it, so the loop is GES whatever "
-                  "the dwell times (minimum dwell time 0; docs/derivations.md §8)"
+                  f"decreases at rate {_down(cert.sampling.mdt.rate)} and a switch keeps it, so the loop is GES "
+                  "whatever the dwell times (minimum dwell time 0; docs/derivations.md §8)"
                   + ("" if lvl is None else f"; REGIONAL: from {{S <= {fmt_down(lvl, 6)}}}, whose states and sampling "
                      "errors lie in the declared box"))
     elif cert.sampling is not None and cert.sampling.mdt is not None:
         con.print(f"event rule, minimum dwell time: every switching signal whose dwells are all >= "
                   f"{fmt_up(cert.sampling.mdt.T, 6)} keeps the loop GES (clock-dependent V, decay rate "
-                  f"{_f(cert.sampling.mdt.rate)}; with N0 = 1 an ADT claim; docs/derivations.md §8)")
+                  f"{_down(cert.sampling.mdt.rate)}; with N0 = 1 an ADT claim; docs/derivations.md §8)")
     if cert.sampling is not None:
         s = cert.sampling
         filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]
