@@ -113,6 +113,31 @@ def test_sweep_rows_are_the_certificates_of_their_points_and_resume_from_the_cac
     assert a.read_bytes() == b.read_bytes()
 
 
+def test_a_stored_point_that_does_not_reverify_is_computed_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                                                 ) -> None:
+    """The sweep's folder is the user's (often shared): a certified point read back is used only when its claims
+    re-verify without a solver. An edited bound, or an entry from another certgen build (the key's fingerprint),
+    is computed again, and the table is the computed one."""
+    import json
+
+    from certgen.pipeline import result_cache
+
+    axes = [Axis("k", (1.0, 4.0))]
+    cache = tmp_path / "cache"
+    first = run_sweep(FAMILY, axes, cache, points=500)
+    entries = sorted(cache.glob("*.json"))
+    doc = json.loads(entries[0].read_text(encoding="utf-8"))
+    doc["tau_a_bound"] = doc["tau_a_bound"] / 10  # a bound the V_p do not prove
+    entries[0].write_text(json.dumps(doc), encoding="utf-8")
+    again = run_sweep(FAMILY, axes, cache, points=500)
+    assert [r.cached for r in again.rows].count(True) == 1
+    assert write_csv(first, tmp_path / "a.csv").read_bytes() == write_csv(again, tmp_path / "b.csv").read_bytes()
+    # another build: every key changes, nothing stored is read
+    monkeypatch.setattr(result_cache, "fingerprint", lambda: "another build")
+    third = run_sweep(FAMILY, axes, cache, points=500)
+    assert not any(r.cached for r in third.rows)
+
+
 def test_sweep_table_is_the_same_for_one_and_two_jobs(tmp_path: Path) -> None:
     axes = [Axis("k", (1.0, 4.0)), Axis("c", (0.3, 1.0))]
     one = run_sweep(FAMILY, axes, tmp_path / "c1", points=500, jobs=1)

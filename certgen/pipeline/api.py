@@ -151,28 +151,19 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
 
 
 def _from_cache(key: str, loaded: LoadedSpec, model: Model) -> tuple[Certificate, str] | None:
-    """The cached certificate of ``key`` with its re-verification's verdict line, or None: a miss, or an entry that is
-    dropped because it is not a certified certificate of this spec file, box and model (``certgen verify``'s input
-    checks), one of its claims does not verify, or the verifier cannot read it."""
-    from certgen.check.verify import provenance_mismatch, shape_mismatch, verify_certificate
+    """The cached certificate of ``key`` with its re-verification's verdict line, or None: a miss, or an entry that
+    :func:`certgen.pipeline.result_cache.reverify` does not accept, which is dropped."""
     from certgen.pipeline import result_cache
 
     cert = result_cache.load(key)
     if cert is None:
         return None
-    check = None
-    try:
-        if (cert.verdict == "certified" and cert.spec.path == loaded.file
-                and provenance_mismatch(cert, loaded, "(cached)", loaded.file) is None
-                and shape_mismatch(cert, model) is None):
-            check = verify_certificate(cert, loaded, model)
-    except Exception:  # noqa: BLE001 - an entry the verifier cannot read is recomputed, never used
-        check = None
-    if check is None or check.failed:
+    verdict = result_cache.reverify(cert, loaded, model)
+    if verdict is None:
         result_cache.drop(key)
         return None
     result_cache.touch(key)
-    return cert, check.verdict()
+    return cert, verdict
 
 
 def _certify(loaded: LoadedSpec, model: Model, options: Options) -> Certificate:

@@ -25,6 +25,7 @@ from functools import cache
 from pathlib import Path
 
 from certgen.certificate import Certificate
+from certgen.model.core import Model
 from certgen.pipeline.options import Options
 from certgen.spec.load import LoadedSpec
 
@@ -96,6 +97,24 @@ def cache_key(loaded: LoadedSpec, options: Options) -> str:
            "options": {k: (dataclasses.asdict(v) if dataclasses.is_dataclass(v) and not isinstance(v, type) else v)
                        for k, v in opts.items()}}
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()
+
+
+def reverify(cert: Certificate, loaded: LoadedSpec, model: Model) -> str | None:
+    """The verdict line of ``cert``'s re-verification when a stored certificate may stand for a computed one, else
+    None: it is certified, of ``loaded``'s file (path and sha256), box and modes (``certgen verify``'s input checks),
+    and every claim :func:`certgen.check.verify.verify_certificate` re-checks passes again, without a solver (an
+    exception in the verifier counts as a failure). Used by the result cache and by ``certgen sweep``'s point cache."""
+    from certgen.check.verify import provenance_mismatch, shape_mismatch, verify_certificate
+
+    try:
+        if (cert.verdict != "certified" or cert.spec.path != loaded.file
+                or provenance_mismatch(cert, loaded, "(stored)", loaded.file) is not None
+                or shape_mismatch(cert, model) is not None):
+            return None
+        check = verify_certificate(cert, loaded, model)
+    except Exception:  # noqa: BLE001 - a stored certificate the verifier cannot read is recomputed, never used
+        return None
+    return None if check.failed else check.verdict()
 
 
 def hit_note(verdict: str) -> str:

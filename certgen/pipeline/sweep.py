@@ -5,9 +5,12 @@ analysed like ``certgen analyze`` would: its certificate holds for those values 
 family certifies and what it costs (bound, rate, ISS gain); it does not certify the family as a whole.
 
 Every point is content-addressed: its key is the sha256 of the spec file's bytes, the point's values, the
-analysis options and the versions of certgen, cvxpy and Clarabel, and its certificate is stored under
+analysis options and the fingerprint of the result cache (certgen's version and files, the numerical libraries'
+versions: :func:`certgen.pipeline.result_cache.fingerprint`), and its certificate is stored under
 ``cache/<key>.json`` (written atomically, as soon as the point is done). A killed sweep loses only the points
-that were running; a re-run reads the others back.
+that were running; a re-run reads the others back. A stored certified point is used only when it re-verifies
+without a solver (:func:`certgen.pipeline.result_cache.reverify`, in the sweep's workers); otherwise it is computed
+again, so a stale or edited file in the folder cannot show a point as certified that is not.
 """
 
 from __future__ import annotations
@@ -135,8 +138,10 @@ def _versions() -> tuple[tuple[str, str], ...]:
 
 def point_key(spec_sha: str, names: Sequence[str], values: Sequence[float], points: int, compare: bool) -> str:
     """The content address of one point (see the module docstring)."""
+    from certgen.pipeline.result_cache import fingerprint
+
     doc = {"spec": spec_sha, "point": [[n, repr(float(v))] for n, v in zip(names, values, strict=True)],
-           "points": points, "compare": compare, **dict(_versions())}
+           "points": points, "compare": compare, "fingerprint": fingerprint(), **dict(_versions())}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -148,6 +153,23 @@ def _row_of(values: tuple[float, ...], cert_json: str | None, outcome: str, deta
     reasons = d.get("reasons") or []
     return Row(values, d["verdict"], d.get("tau_a_bound"), d.get("a"), d.get("chi_bar"),
                max(gains) if gains else None, reasons[0] if reasons else detail, cached)
+
+
+def _verify_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], str]) -> bool:
+    """Whether a stored certified point re-verifies (:func:`certgen.pipeline.result_cache.reverify`), in a worker
+    process: the spec comes as its file name and bytes, as for :func:`_analyze_point`."""
+    from certgen.certificate import Certificate
+    from certgen.model.core import build_model
+    from certgen.pipeline.result_cache import reverify
+    from certgen.spec.load import spec_bytes_at
+
+    file, raw, names, values, text = args
+    try:
+        loaded = spec_bytes_at(raw, file, dict(zip(names, values, strict=True)))
+        cert = Certificate.model_validate_json(text)
+        return reverify(cert, loaded, build_model(loaded.spec)) is not None
+    except Exception:  # noqa: BLE001 - an entry that cannot be re-verified is computed again
+        return False
 
 
 def _analyze_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], int, bool]
@@ -226,21 +248,33 @@ def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path 
     keys = [point_key(base.sha256, names, vals, points, compare) for vals in grid]
     results: dict[int, Row] = {}
     todo: list[int] = []
+    stored: dict[int, str] = {}
     for i, (vals, key) in enumerate(zip(grid, keys, strict=True)):
         path = cache / f"{key}.json" if cache is not None else None
         if path is not None and path.is_file():
             try:
                 text = path.read_text(encoding="utf-8")
                 results[i] = _row_of(tuple(vals), text, "", "", True)
+                if results[i].outcome == "certified":
+                    stored[i] = text  # used once it re-verifies, below
                 continue
             except (OSError, ValueError, KeyError):
                 pass  # an unreadable entry is recomputed (and overwritten)
         todo.append(i)
+    # the spec's bytes travel with each task, so that a worker on another machine needs no shared file system
+    raw = Path(spec).read_bytes()
+    if stored:
+        order = sorted(stored)
+        checks = map_ordered(_verify_point, [(str(spec), raw, names, tuple(grid[i]), stored[i]) for i in order], jobs,
+                             scheduler, crashed=lambda _t, _msg: False)
+        for i, ok in zip(order, checks, strict=True):
+            if not ok:
+                del results[i]
+                todo.append(i)
+        todo.sort()
     done = len(results)
     if progress is not None:
         progress(done, len(grid))
-    # the spec's bytes travel with each task, so that a worker on another machine needs no shared file system
-    raw = Path(spec).read_bytes()
     tasks = [(str(spec), raw, names, tuple(grid[i]), points, compare) for i in todo]
     outcomes: Iterator[tuple[str, str | None, str]] = map_ordered(
         _analyze_point, tasks, jobs, scheduler, crashed=lambda _t, msg: (CRASHED, None, msg))
