@@ -176,7 +176,11 @@ def test_notebook_card_shows_the_certificate_to_its_printed_digits_and_escapes_s
     p.feed(html)
     text = " ".join(" ".join(p.parts).split())
     assert p.tags[0] == "div" and "script" not in p.tags
-    assert cert.verdict in text and f"{cert.tau_a_bound:.6g}" in text and cert.guarantee.split()[0] in text
+    from certgen.numeric import fmt_up
+
+    # the bound is a threshold a dwell must exceed: printed rounded up, never below the proved one
+    assert cert.verdict in text and f"{fmt_up(cert.tau_a_bound, 6)}" in text and cert.guarantee.split()[0] in text
+    assert float(fmt_up(cert.tau_a_bound, 6)) >= cert.tau_a_bound
     # a guarantee sentence with markup in it (as a hostile spec's text might carry) stays text
     hostile = cert.model_copy(update={"guarantee": "<script>alert(1)</script> & more"})
     q = Text()
@@ -195,5 +199,9 @@ def test_notebook_card_of_a_sampled_loop_names_its_recommended_rule() -> None:
     numbers = dict(card_context(cert)["numbers"])
     label = next(k for k in numbers if k.startswith("recommended"))
     assert math.isclose(float(numbers[label].split()[0]), rule.h, rel_tol=5e-6)
-    assert math.isclose(float(numbers["its guaranteed minimum inter-event time"].split()[0]), rule.min_inter_event,
-                        rel_tol=5e-6)
+    shown_min = float(numbers["its guaranteed minimum inter-event time"].split()[0])
+    # rounded down to 6 digits: within one unit of the sixth digit
+    assert math.isclose(shown_min, rule.min_inter_event, rel_tol=1e-5) and shown_min <= rule.min_inter_event
+    # directed: the bound and the jump gain never below, the rate never above what is proved
+    assert float(numbers["its ADT bound"].split()[0]) >= rule.tau_a_bound
+    assert float(numbers["certified ADT bound: tau_a >"].split()[0]) >= (cert.tau_a_bound or 0.0)

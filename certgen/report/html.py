@@ -12,14 +12,18 @@ from functools import cache
 from typing import Any
 
 from certgen.certificate import Certificate
+from certgen.numeric import fmt_down, fmt_up
 
 
-def _num(v: float | None, unit: str = "") -> str:
+def _num(v: float | None, unit: str = "", way: str = "") -> str:
+    """``v`` to 6 digits; ``way`` "up" for a certified upper threshold (a bound a dwell must exceed, a gain), "down" for
+    a certified lower bound (a rate, a guaranteed time), so that the card never states more than is proved."""
     if v is None:
         return "none"
     if not math.isfinite(v):
         return "inf"
-    return f"{v:.6g}{' ' + unit if unit else ''}"
+    text = fmt_up(v, 6) if way == "up" else fmt_down(v, 6) if way == "down" else f"{v:.6g}"
+    return f"{text}{' ' + unit if unit else ''}"
 
 
 @cache
@@ -38,19 +42,19 @@ def card_context(cert: Certificate) -> dict[str, Any]:
     unit = cert.time_unit or ""
     numbers: list[tuple[str, str]] = []
     if cert.tau_a_bound is not None:
-        numbers.append(("certified ADT bound: tau_a >", _num(cert.tau_a_bound, unit)))
+        numbers.append(("certified ADT bound: tau_a >", _num(cert.tau_a_bound, unit, "up")))
     if cert.tau_a is not None:
         numbers.append(("proposed tau_a", _num(cert.tau_a, unit)))
     if cert.tau_a_bound_n0 is not None:
         how = ("every switching signal" if cert.dwell is not None and cert.dwell.common else "minimum dwell time")
-        numbers.append((f"certified for the spec's N0 = 1 ({how}): tau_a >", _num(cert.tau_a_bound_n0, unit)))
+        numbers.append((f"certified for the spec's N0 = 1 ({how}): tau_a >", _num(cert.tau_a_bound_n0, unit, "up")))
     if cert.tau_a_periodic_lower is not None:
         numbers.append(("lower bound: a periodic signal with this dwell is unstable",
                         _num(cert.tau_a_periodic_lower, unit)))
     if cert.a is not None:
-        numbers.append(("decay rate a" + (f" (mode {cert.a_mode})" if cert.a_mode else ""), _num(cert.a)))
+        numbers.append(("decay rate a" + (f" (mode {cert.a_mode})" if cert.a_mode else ""), _num(cert.a, "", "down")))
     if cert.chi_bar is not None:
-        numbers.append(("jump gain chi_bar", _num(cert.chi_bar)))
+        numbers.append(("jump gain chi_bar", _num(cert.chi_bar, "", "up")))
     if cert.parameter_box:
         numbers.append(("ROBUST over the parameter box", cert.shown_box()))
     if cert.parameters:
@@ -64,8 +68,8 @@ def card_context(cert: Certificate) -> dict[str, Any]:
             head = "requested" if r.requested else "recommended"
             what = "waiting time T" if r.kind == "time_regularised" else "period h"
             numbers.append((f"{head} {r.kind.replace('_', '-')} rule: {what}", _num(r.h, unit)))
-            numbers.append(("its ADT bound", _num(r.tau_a_bound, unit)))
-            numbers.append(("its guaranteed minimum inter-event time", _num(r.min_inter_event, unit)))
+            numbers.append(("its ADT bound", _num(r.tau_a_bound, unit, "up")))
+            numbers.append(("its guaranteed minimum inter-event time", _num(r.min_inter_event, unit, "down")))
     failed = [(c.name, c.mode or "all", _num(c.worst_margin)) for c in cert.checks if c.status == "failed"]
     counts = [(st, sum(c.status == st for c in cert.checks)) for st in ("proved", "passed", "failed")]
     return {

@@ -29,6 +29,9 @@ def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = F
             "(regional certificate: V(x0, e0) + eta_o(0) + eta_c(0) must lie below the initial level)")
     lines.append(f"  initial filter states eta_o(0) = eta_c(0) = {eta0:g} {init}; at a switch "
                  "resample both channels (y_d = h_q(x), z_d = z), keep eta_o, eta_c.")
+    # the certificate is about the exact coefficients, not these rounded ones, which a reader might copy
+    lines.append("  (coefficients shown to 6 digits; implement the certified ones: sampling.modes in the JSON, or the "
+                 "emitted <stem>_trigger.py / .c, in full precision)")
     return "\n".join(lines)
 
 
@@ -66,7 +69,7 @@ def _bracket_text(r: FixedRateRule) -> str:
     ratio = f" ({r.tau_a_bound / w.bound:.2g}x)" if w.bound > 0 and r.tau_a_bound > 0 else ""
     return (f"Bracket: switching {w.modes[0]} {w.dwells[0]:.4g} s / {w.modes[1]} {w.dwells[1]:.4g} s (first switch "
             f"{w.phase:.4g} s after a tick) destabilises this rule's loop (spectral radius {w.rho:.6g}), so no "
-            f"certificate of this rule can go below tau_a {' or '.join(parts)}; certified {r.tau_a_bound:.4g}"
+            f"certificate of this rule can go below tau_a {' or '.join(parts)}; certified {fmt_up(r.tau_a_bound)}"
             f"{ratio}. ")
 
 
@@ -100,10 +103,10 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
         return f"Recommended rule for a fixed-rate loop: none ({note})."
     r = rules[0]
     bound = f"tau_a > {fmt_up(r.tau_a_bound)}" if r.tau_a_bound > 0 else "the single mode"
-    scope = (f"REGIONAL: exponential stability for initial states with v0' X(s) v0 < {r.region.initial_level:.4g}, "
-             "which stay inside the declared region; sampling.rules[0].region"
+    scope = (f"REGIONAL: exponential stability for initial states with v0' X(s) v0 < "
+             f"{fmt_down(r.region.initial_level)}, which stay inside the declared region; sampling.rules[0].region"
              if r.region is not None else "global exponential stability")
-    certified = (f"Certified for {bound} ({scope}, decay rate {r.decay_rate:.3g}/s of V, "
+    certified = (f"Certified for {bound} ({scope}, decay rate {fmt_down(r.decay_rate, 3)}/s of V, "
                  f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
                  f"{fmt_down(r.min_inter_event)} s on both channels in every mode (forced ones at switches apart). ")
     if len(r.modes) > 1 and rounding_level(r.jump_gain):

@@ -26,7 +26,7 @@ from pydantic import BaseModel
 from certgen.bounds.cascade import PROP2_LATEX
 from certgen.certificate import Certificate, Check, DwellBrackets, Sampling
 from certgen.model.core import Model
-from certgen.numeric import fmt_up
+from certgen.numeric import fmt_down, fmt_up
 from certgen.spec.schema import Spec
 
 #: significant digits of the rounded display (the full-precision table and the JSON keep repr)
@@ -774,15 +774,16 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
     box = Region({k: (v[0], v[1]) for k, v in r.box.items()}).describe()
     sampled = cert.sampling is not None
     facts = [f"declared box: {box}",
-             f"invariant level c* = {r.level:.6g} (set by mode {r.limiting_mode}); every state with "
+             # levels and the disturbance limit are upper ends of what is claimed: printed rounded down
+             f"invariant level c* = {fmt_down(r.level, 6)} (set by mode {r.limiting_mode}); every state with "
              + ("V + eta_o + eta_c" if sampled else "V") + " at most c* lies in the box"
              + (" (sampling errors on the flow set included)" if sampled else "")
              + " (exact containment proofs in the checks)",
-             f"initial states: level below {r.initial_level:.6g} = c* / max(chi, 1)^N0"]
+             f"initial states: level below {fmt_down(r.initial_level, 6)} = c* / max(chi, 1)^N0"]
     if not sampled:
-        facts.append(f"disturbance allowed: sup |d| <= {r.disturbance:g}")
+        facts.append(f"disturbance allowed: sup |d| <= {r.disturbance!r}")
     if r.disturbance_limit is not None:
-        facts.append(f"this design tolerates sup |d| < {r.disturbance_limit:.6g} (for large enough tau_a)")
+        facts.append(f"this design tolerates sup |d| < {fmt_down(r.disturbance_limit, 6)} (for large enough tau_a)")
     return tuple(facts)
 
 
