@@ -160,8 +160,9 @@ def print_summary(cert: Certificate) -> None:
            [(m.name, {k: getattr(m, k) for k in mode_keys}) for m in cert.modes])
     if cert.chi_bar is not None:
         pair = "->".join(cert.chi_pair) if cert.chi_pair else "-"
-        con.print(f"chi_bar = {_f(cert.chi_bar)} (exact {_f(cert.chi_exact)}, eq. defchibar "
-                  f"{_f(cert.chi_defchibar)}; set by switch {pair});  a = {_f(cert.a)} (set by mode "
+        # jump gains are upper bounds (rounded up), the rate a lower bound (rounded down), as the card prints them
+        con.print(f"chi_bar = {_up(cert.chi_bar)} (exact {_up(cert.chi_exact)}, eq. defchibar "
+                  f"{_up(cert.chi_defchibar)}; set by switch {pair});  a = {_down(cert.a)} (set by mode "
                   f"'{cert.a_mode}')")
     if cert.dwell is not None and cert.dwell.common:
         con.print(f"dwell time: every switching signal (MDT = ADT = 0 for every N0; one {_kind(cert.dwell)} "
