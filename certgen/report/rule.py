@@ -30,8 +30,8 @@ def event_rule_text(fg: list[FilterGains], eta0: float = 1.0, regional: bool = F
     lines.append(f"  initial filter states eta_o(0) = eta_c(0) = {eta0:g} {init}; at a switch "
                  "resample both channels (y_d = h_q(x), z_d = z), keep eta_o, eta_c.")
     # the certificate is about the exact coefficients, not these rounded ones, which a reader might copy
-    lines.append("  (coefficients shown to 6 digits; implement the certified ones: sampling.modes in the JSON, or the "
-                 "emitted <stem>_trigger.py / .c, in full precision)")
+    lines.append("  (coefficients shown to 6 digits; implement the certified ones, in full precision: sampling.modes "
+                 "in the JSON, or the trigger sources that analyze --format code writes)")
     return "\n".join(lines)
 
 
