@@ -132,6 +132,12 @@ def test_a_stored_point_that_does_not_reverify_is_computed_again(tmp_path: Path,
     again = run_sweep(FAMILY, axes, cache, points=500)
     assert [r.cached for r in again.rows].count(True) == 1
     assert write_csv(first, tmp_path / "a.csv").read_bytes() == write_csv(again, tmp_path / "b.csv").read_bytes()
+    # entries that are not certificates of the schema (a list, an unknown verdict) are computed again, no crash
+    for junk in ("[]", json.dumps(dict(json.loads(entries[1].read_text(encoding="utf-8")), verdict="Certified"))):
+        entries[1].write_text(junk, encoding="utf-8")
+        again = run_sweep(FAMILY, axes, cache, points=500)
+        assert [r.cached for r in again.rows] == [True, False]
+        assert write_csv(first, tmp_path / "a.csv").read_bytes() == write_csv(again, tmp_path / "c.csv").read_bytes()
     # another build: every key changes, nothing stored is read
     monkeypatch.setattr(result_cache, "fingerprint", lambda: "another build")
     third = run_sweep(FAMILY, axes, cache, points=500)

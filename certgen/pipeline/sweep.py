@@ -136,12 +136,14 @@ def _versions() -> tuple[tuple[str, str], ...]:
     return (("certgen", certgen.__version__), ("cvxpy", version("cvxpy")), ("clarabel", version("clarabel")))
 
 
-def point_key(spec_sha: str, names: Sequence[str], values: Sequence[float], points: int, compare: bool) -> str:
-    """The content address of one point (see the module docstring)."""
+def point_key(spec_sha: str, names: Sequence[str], values: Sequence[float], points: int, compare: bool,
+              file: str = "") -> str:
+    """The content address of one point (see the module docstring); ``file`` is the spec's path as given, which its
+    certificate records (a stored point is checked against it)."""
     from certgen.pipeline.result_cache import fingerprint
 
     doc = {"spec": spec_sha, "point": [[n, repr(float(v))] for n, v in zip(names, values, strict=True)],
-           "points": points, "compare": compare, "fingerprint": fingerprint(), **dict(_versions())}
+           "points": points, "compare": compare, "fingerprint": fingerprint(), "file": file, **dict(_versions())}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -156,19 +158,29 @@ def _row_of(values: tuple[float, ...], cert_json: str | None, outcome: str, deta
 
 
 def _verify_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], str]) -> bool:
-    """Whether a stored certified point re-verifies (:func:`certgen.pipeline.result_cache.reverify`), in a worker
-    process: the spec comes as its file name and bytes, as for :func:`_analyze_point`."""
+    """Whether a stored point may stand for its analysis, in a worker process (the spec comes as its file name and
+    bytes, as for :func:`_analyze_point`): a certificate of the schema, of this spec file and its modes, at the point's
+    values; and, when certified, one that re-verifies (:func:`certgen.pipeline.result_cache.reverify`). A stored refusal
+    is used as it is (it claims nothing; the worst a planted one does is hide a certificate)."""
     from certgen.certificate import Certificate
+    from certgen.check.verify import provenance_mismatch, shape_mismatch
     from certgen.model.core import build_model
     from certgen.pipeline.result_cache import reverify
     from certgen.spec.load import spec_bytes_at
 
     file, raw, names, values, text = args
     try:
-        loaded = spec_bytes_at(raw, file, dict(zip(names, values, strict=True)))
+        point = dict(zip(names, values, strict=True))
+        loaded = spec_bytes_at(raw, file, point)
         cert = Certificate.model_validate_json(text)
-        return reverify(cert, loaded, build_model(loaded.spec)) is not None
-    except Exception:  # noqa: BLE001 - an entry that cannot be re-verified is computed again
+        model = build_model(loaded.spec)
+        if any((cert.parameters or {}).get(n) != v for n, v in point.items()):
+            return False
+        if cert.verdict == "certified":
+            return reverify(cert, loaded, model) is not None
+        return (cert.spec.path == loaded.file and provenance_mismatch(cert, loaded) is None
+                and shape_mismatch(cert, model) is None)
+    except Exception:  # noqa: BLE001 - an entry that cannot be checked is computed again
         return False
 
 
@@ -245,31 +257,32 @@ def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path 
     if len(grid) > MAX_POINTS:
         raise SpecError("--param", f"{len(grid)} points; at most {MAX_POINTS} allowed", base.file)
     names = tuple(ax.name for ax in axes)
-    keys = [point_key(base.sha256, names, vals, points, compare) for vals in grid]
+    keys = [point_key(base.sha256, names, vals, points, compare, base.file) for vals in grid]
     results: dict[int, Row] = {}
     todo: list[int] = []
     stored: dict[int, str] = {}
-    for i, (vals, key) in enumerate(zip(grid, keys, strict=True)):
+    for i, key in enumerate(keys):
         path = cache / f"{key}.json" if cache is not None else None
         if path is not None and path.is_file():
             try:
-                text = path.read_text(encoding="utf-8")
-                results[i] = _row_of(tuple(vals), text, "", "", True)
-                if results[i].outcome == "certified":
-                    stored[i] = text  # used once it re-verifies, below
+                stored[i] = path.read_text(encoding="utf-8")  # used once it is checked, below
                 continue
-            except (OSError, ValueError, KeyError):
+            except (OSError, ValueError):
                 pass  # an unreadable entry is recomputed (and overwritten)
         todo.append(i)
     # the spec's bytes travel with each task, so that a worker on another machine needs no shared file system
     raw = Path(spec).read_bytes()
     if stored:
         order = sorted(stored)
-        checks = map_ordered(_verify_point, [(str(spec), raw, names, tuple(grid[i]), stored[i]) for i in order], jobs,
-                             scheduler, crashed=lambda _t, _msg: False)
+        try:
+            checks = list(map_ordered(_verify_point, [(str(spec), raw, names, tuple(grid[i]), stored[i])
+                                                      for i in order], jobs, scheduler, crashed=lambda _t, _msg: False))
+        except Exception:  # noqa: BLE001 - a pool that breaks here only means the stored points are computed again
+            checks = [False] * len(order)
         for i, ok in zip(order, checks, strict=True):
-            if not ok:
-                del results[i]
+            if ok:
+                results[i] = _row_of(tuple(grid[i]), stored[i], "", "", True)
+            else:
                 todo.append(i)
         todo.sort()
     done = len(results)
