@@ -573,10 +573,15 @@ class Certificate(_Frozen):
         unit = (self.parameter_units or {}).get(name)
         return f"{text} {unit}" if unit else text
 
-    def shown_box(self, spec: str = ".6g") -> str:
-        """The parameter box as ``k in [1.5, 3] N/m, c in [1.5, 2.5] N s/m`` (format ``spec``; ``"r"``: repr,
-        the exact floats), '' without one: the one place every report, summary and emitted source writes it."""
+    def shown_box(self, spec: str = "exact") -> str:
+        """The parameter box as ``k in [1.5, 3] N/m, c in [1.5, 2.5] N s/m``, '' without one: the one place every
+        report, summary and emitted source writes it. The box is the claim's scope, so its ends are printed exactly by
+        default (the shortest text of the float, without a trailing ``.0``: a rounded end could widen the box); ``"r"``
+        is repr, any other ``spec`` a format."""
         def f(v: float) -> str:
+            if spec == "exact":
+                text = repr(float(v))
+                return text[:-2] if text.endswith(".0") else text
             return repr(v) if spec == "r" else format(v, spec)
 
         return ", ".join(self.shown_parameter(k, f"{k} in [{f(lo)}, {f(hi)}]")

@@ -32,8 +32,12 @@ def test_a_bound_of_a_thousand_settling_times_is_flagged() -> None:
     tau = _tau_slow(DC)
     assert cert.verdict == "certified" and cert.tau_a_bound is not None and cert.a is not None
     assert cert.tau_a_bound > 1e3 * tau  # the premise: this certificate is practically empty
-    assert any(f.startswith(f"the bound tau_a > {cert.tau_a_bound:.4g}") and f"{cert.tau_a_bound / tau:.3g} x" in f
+    from certgen.numeric import fmt_up
+
+    # the bound printed rounded up (a threshold), never below the proved one
+    assert any(f.startswith(f"the bound tau_a > {fmt_up(cert.tau_a_bound)}") and f"{cert.tau_a_bound / tau:.3g} x" in f
                for f in cert.flags), cert.flags
+    assert float(fmt_up(cert.tau_a_bound)) >= cert.tau_a_bound
     assert (cert.a * tau < 1e-3) == any("decay rate" in f for f in cert.flags)
     # the capped default of the same loop is not flagged
     default = analyze(DC, Options(points=500, compare=False))

@@ -118,11 +118,13 @@ def cascade_claim(region: Region, Ms: Sequence[tuple[str, Array]], names: Sequen
     zeta_star = math.log(chi_p) / a
     tau = round_up(zeta_star / slack) if zeta_star > 0 else 0.0
     init = level / growth
-    # printed in the safe direction: the initial level down, the bound and the invariant level up
+    # printed in the safe direction: the initial level down, the bound up; the invariant level in full (repr), since
+    # the sentence claims both that the solution stays below it (safe up) and that its set lies in the region (safe
+    # down), and the disturbance as the spec gives it
     statement = (f"REGIONAL certificate: for every initial state with V_sigma(0)(x0, e0) < {fmt_down(init, 6)}, every "
-                 f"disturbance with sup |d| <= {region.disturbance:g} and every switching signal with ADT "
+                 f"disturbance with sup |d| <= {region.disturbance!r} and every switching signal with ADT "
                  f"tau_a > {fmt_up(tau, 6)} and chatter bound N0 = {N0:g}, the solution stays in "
-                 f"{{V_sigma <= {fmt_up(level, 6)}}}, which lies inside the region {region.describe()}; the ISS "
+                 f"{{V_sigma <= {level!r}}}, which lies inside the region {region.describe()}; the ISS "
                  "estimate holds there. Nothing is claimed outside the region.")
     return RegionalClaim(level, init, tau, region.disturbance, limiting, statement,
                          d_lim if math.isfinite(d_lim) else None), None
@@ -146,7 +148,7 @@ def sampled_claim(region: Region, forms: Sequence[tuple[str, Array, float, float
     statement = (f"REGIONAL certificate: for every initial state with V_sigma(0)(x0, z0 - x0) + eta_o(0) + "
                  f"eta_c(0) < {fmt_down(init, 6)} (both channels sampled at t = 0) and every switching signal with ADT "
                  f"tau_a > {bound} and chatter bound N0 = {N0:g}, the closed loop stays in "
-                 f"{{V_sigma + eta_o + eta_c <= {fmt_up(level, 6)}}}, whose states and sampling errors lie inside the "
+                 f"{{V_sigma + eta_o + eta_c <= {level!r}}}, whose states and sampling errors lie inside the "
                  f"region {region.describe()}. Nothing is claimed outside the region.")
     return RegionalClaim(level, init, tau_bound, 0.0, limiting, statement), None
 
@@ -288,7 +290,7 @@ def rule_region(region: Region, mode_names: Sequence[str], X: Sequence[Sequence[
     statement = (f"REGIONAL certificate: for every initial state with both channels sent at t = 0 and "
                  f"v0' X_sigma(0)(s) v0 < {fmt_down(init, 6)} at every clock phase s (v0 = (x0, z0 - x0, 0, 0)), and "
                  f"every switching signal with ADT tau_a > {fmt_up(tau_bound, 6)} and chatter bound N0 = {N0:g}, the "
-                 f"fixed-rate loop (ticks every {wait!r} s) stays in {{v' X_sigma(s) v <= {fmt_up(level, 6)}}}, whose "
+                 f"fixed-rate loop (ticks every {wait!r} s) stays in {{v' X_sigma(s) v <= {level!r}}}, whose "
                  "states and "
                  f"sampling errors lie inside the region {region.describe()}. Nothing is claimed outside the "
                  "region.")

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from certgen.errors import ExitCode, SpecError
+from certgen.numeric import fmt_up
 
 
 def run_sweep_command(spec: Path, params: list[str], out: Path | None, points: int, compare: bool,
@@ -53,7 +54,8 @@ def run_sweep_command(spec: Path, params: list[str], out: Path | None, points: i
         def at(r: object) -> str:
             return ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, r.values, strict=True))  # type: ignore[attr-defined]
 
-        typer.echo(f"smallest bound tau_a > {lo.tau_a_bound:.6g} at {at(lo)}; largest {hi.tau_a_bound:.6g} at "
+        typer.echo(f"smallest bound tau_a > {fmt_up(lo.tau_a_bound or 0.0, 6)} at {at(lo)}; largest "
+                   f"{fmt_up(hi.tau_a_bound or 0.0, 6)} at "
                    f"{at(hi)}")
     bad = [r for r in rows if r.outcome != "certified"]
     if bad:

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from certgen.errors import ExitCode
+from certgen.numeric import fmt_up
 from certgen.pipeline.executor import SchedulerError, map_ordered
 from certgen.pipeline.run import RunResult, run_spec
 
@@ -247,7 +248,7 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
         code, cert = res.code, res.cert
         label = ""
         if cert is not None:
-            bound = "none" if cert.tau_a_bound is None else f"{cert.tau_a_bound:.6g}"
+            bound = "none" if cert.tau_a_bound is None else fmt_up(cert.tau_a_bound, 6)
             detail = f"tau_a_bound = {bound}" + (" (REGIONAL)" if cert.regional else "")
             if cert.reasons:
                 detail += "; " + cert.reasons[0]

@@ -213,7 +213,7 @@ def _robust(cert: Certificate, loaded: LoadedSpec, model: Model) -> Certificate:
     fam = loaded.family
     assert fam is not None
     cert = cert.model_copy(update={"parameter_box": {n: [lo, hi] for n, (lo, hi) in fam.box.items()}})
-    box = cert.shown_box("g")
+    box = cert.shown_box()
     how = "; ".join(f"{p}: {m}" for p, m in fam.methods.items())
     at = cert.shown_parameters("g")
     simulated = (f"; its simulated figures (standard scenarios, the event rule's own-loop lower bound) are those of "

@@ -201,9 +201,9 @@ def analyze_cascade(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         pair = f"{sb.chi_pair[0]}->{sb.chi_pair[1]}" if sb.chi_pair else "-"
         proposed_at = len(reasons)
         reasons.append(
-            f"proposed tau_a = {tau_a:.6g} is not above the certified bound {sb.tau_a_bound:.6g} "
-            f"({theorem}: tau_a > ln(chi_bar)/a with chi_bar = {sb.chi_bar:.6g} set by switch {pair}, "
-            f"a = {sb.a:.6g} set by mode '{sb.a_mode}')")
+            f"proposed tau_a = {tau_a:.6g} is not above the certified bound {fmt_up(sb.tau_a_bound, 6)} "
+            f"({theorem}: tau_a > ln(chi_bar)/a with chi_bar = {fmt_up(sb.chi_bar, 6)} set by switch {pair}, "
+            f"a = {fmt_down(sb.a, 6)} set by mode '{sb.a_mode}')")
     all_proved = bool(proofs) and all(c.status == "proved" for c in proofs)
     chosen_status = "failed" if reasons and sb.tau_a_bound is not None and any(
         c.status == "failed" for c in checks) else ("proved" if all_proved else "passed")
@@ -578,8 +578,8 @@ def _common_brackets(blocks: Sequence[Any], common: Sequence[Any], level: float 
             + ("" if level is not None else " (certgen verify proves it in rational arithmetic where the vertices "
                "are exact data: not a nonlinear mode's enclosure)")
             + ("" if level is None else f"; REGIONAL: the enclosures hold on the declared box, so the claim is made "
-               f"from {{z'Pz <= {level:g}}}, the largest sublevel set inside the box (it reaches "
-               + ", ".join(f"|{k}| <= {v:.3g}" for k, v in (extent or {}).items())
+               f"from {{z'Pz <= {fmt_down(level, 6)}}}, the largest sublevel set inside the box (it reaches "
+               + ", ".join(f"|{k}| <= {fmt_down(v, 3)}" for k, v in (extent or {}).items())
                + "), which V's decrease keeps invariant under every switching signal"))
     kind = common_kind((c.degree for c in common), short=True)
     method = f"common {kind} ({split}{'' if level is None else ', regional'})"
@@ -655,6 +655,8 @@ def _guarantee(model: Model, gains: Sequence[ModeGains], sb: SwitchBound, n0: fl
         return head + " (Theorem 1; the jumps carry d, so no closed-form estimate is given here)"
     tau = 2 * T if T > 0 else 1.0
     c, r, g = iss_estimate(gains, sb.chi_bar, sb.a, n0, tau)
-    return (f"{head}; at tau_a = {tau:.4g} with N0 = {n0:g}: |(x, e)(t)| <= {c:.3g} e^(-{r:.3g} t) |(x, e)(0)| + "
-            f"{g:.3g} sup|d| (time in {unit or SPEC_UNITS}; the rate falls to 0 and the gain grows without bound as "
-            "tau_a approaches the bound)")
+    # the estimate's constants in their directions (c, g up, the rate r down), at an ADT printed up: it holds for
+    # every larger tau_a too
+    return (f"{head}; at tau_a = {fmt_up(tau)} with N0 = {n0:g}: |(x, e)(t)| <= {fmt_up(c, 3)} e^(-{fmt_down(r, 3)} t) "
+            f"|(x, e)(0)| + {fmt_up(g, 3)} sup|d| (time in {unit or SPEC_UNITS}; the rate falls to 0 and the gain "
+            "grows without bound as tau_a approaches the bound)")

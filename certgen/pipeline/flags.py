@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from certgen.model.core import Model
+from certgen.numeric import fmt_down, fmt_up
 
 BOUND_FACTOR = 1e3
 RATE_FACTOR = 1e-3
@@ -56,11 +57,11 @@ def claim_flags(model: Model, tau_a_bound: float | None, rate: float | None, uni
     u = f" {unit}" if unit else ""
     out = []
     if tau_a_bound is not None and tau_a_bound > BOUND_FACTOR * tau:
-        out.append(f"the bound tau_a > {tau_a_bound:.4g}{u} is {tau_a_bound / tau:.3g} x the slowest time constant of "
-                   f"the modes ({tau:.4g}{u}; flagged above {BOUND_FACTOR:g} x): the loop may switch only after about "
-                   f"{tau_a_bound / tau:.3g} settling times")
+        out.append(f"the bound tau_a > {fmt_up(tau_a_bound)}{u} is {tau_a_bound / tau:.3g} x the slowest time constant "
+                   f"of the modes ({tau:.4g}{u}; flagged above {BOUND_FACTOR:g} x): the loop may switch only after "
+                   f"about {tau_a_bound / tau:.3g} settling times")
     if rate is not None and rate > 0 and rate * tau < RATE_FACTOR:
-        out.append(f"the certified decay rate {rate:.4g}{'/' + unit if unit else ''} is {rate * tau:.3g} x the "
+        out.append(f"the certified decay rate {fmt_down(rate)}{'/' + unit if unit else ''} is {rate * tau:.3g} x the "
                    f"slowest mode's 1 / tau = {1 / tau:.4g} (flagged below {RATE_FACTOR:g} x): the estimate decays "
                    "far slower than the modes do")
     return out

@@ -248,8 +248,8 @@ def requested_rule(model: Model, req: RuleRequest, tau_a: float | None,
     With a spec ``dwell.tau_a`` the search stops at the first verified bound at or below it.
     """
     modes = petc_modes(model, regional=req.kind != "time_regularised")
-    label = (f"{req.kind} rule at {'T' if req.kind == 'time_regularised' else 'h'} = {req.period:.4g} s"
-             + (f", sigma = {req.sigma:.4g}" if req.kind != "periodic" else ""))
+    label = (f"{req.kind} rule at {'T' if req.kind == 'time_regularised' else 'h'} = {req.period!r} s"
+             + (f", sigma = {req.sigma!r}" if req.kind != "periodic" else ""))
     if isinstance(modes, str):
         return [], f"the {REQUESTED} {label} cannot be certified: {modes}"
     P = len(modes)

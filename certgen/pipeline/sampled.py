@@ -110,7 +110,7 @@ def _thresholds_text(t2: Theorem2) -> str:
 
     th = [v for pair in floors_of(t2.filters) for v in pair]
     mus = [min(f.mu_o, f.mu_c) for f in t2.filters]
-    return f"min mu = {min(mus):.3g}, min relative threshold theta = {min(th):.3g}"
+    return f"min mu = {fmt_down(min(mus), 3)}, min relative threshold theta = {fmt_down(min(th), 3)}"
 
 
 def _side_by_side(loaded: LoadedSpec, model: Model, objective: str, lam: float, t2: Theorem2, lmi_used: bool,
@@ -383,8 +383,8 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
                    if not slow_target else f"within the slowest time constant of the modes ({tau_slow:.4g}; "
                    f"{factor:g} x the min-bound search's bound with the D1-D3 floor, {smallest:.6g}, is below it)")
             theorem = (f"{LMI_THEOREM} and the relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / "
-                       f"(4 beta_c) raised to the largest uniform value, theta = {theta:.3g}, whose {what} stays "
-                       f"{why}: the rule that sends least for that {what}")
+                       f"(4 beta_c) raised to the largest uniform value, theta = {fmt_down(theta, 3)}, whose {what} "
+                       f"stays {why}: the rule that sends least for that {what}")
         else:
             theorem = LMI_THEOREM + (
                 " (D1-D3 are a sufficient condition for it) and the relative event thresholds mu_o^2 rho_o / beta_o, "
@@ -425,8 +425,9 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         reasons.append(f"no ADT bound: the flow-set decrease rate lambda c0 = {rate:.6g} (mode '{rate_mode}') "
                        "is not positive")
     elif tau_a is not None and not tau_a > tau_bound:
-        reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {tau_bound:.6g} "
-                       f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {chi:.6g}, c0 = {c0:.6g}, "
+        reasons.append(f"proposed tau_a = {tau_a:.6g} is not above the certified bound {fmt_up(tau_bound, 6)} "
+                       f"(Theorem 2: lambda tau_a > zeta* = ln(chi)/c0 with chi = {fmt_up(chi, 6)}, c0 = "
+                       f"{fmt_down(c0, 6)}, "
                        f"lambda = {lam:g})")
     if options.rule is None and options.rules and options.compare:
         refused = bool(reasons) or tau_bound is None

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from certgen.certificate import Certificate
+from certgen.numeric import fmt_down
 
 
 def write_front_figure(cert: Certificate, stem: Path) -> list[Path]:
@@ -61,7 +62,7 @@ def write_front_figure(cert: Certificate, stem: Path) -> list[Path]:
         if x > 0 and c is not None and c.output_mean is not None:
             ax.plot([x], [c.output_mean / hs], "D", color="tab:red", ms=6,
                     label=f"{'requested' if r.requested else 'recommended'} {r.kind.replace('_', '-')} rule, output "
-                    f"(guaranteed minimum h = {r.h:.3g} s)")
+                    f"(guaranteed minimum h = {fmt_down(r.h, 3)} s)")
     ax.axhline(1.0, color="black", linewidth=0.8, label=f"h* = {hs:.4g} s (periodic sampling limit)")
     ax.set_xscale("log")
     ax.set_yscale("log")

@@ -67,7 +67,7 @@ def card_context(cert: Certificate) -> dict[str, Any]:
             r = s.rules[0]
             head = "requested" if r.requested else "recommended"
             what = "waiting time T" if r.kind == "time_regularised" else "period h"
-            numbers.append((f"{head} {r.kind.replace('_', '-')} rule: {what}", _num(r.h, unit)))
+            numbers.append((f"{head} {r.kind.replace('_', '-')} rule: {what}", f"{r.h!r} {unit}".strip()))
             numbers.append(("its ADT bound", _num(r.tau_a_bound, unit, "up")))
             numbers.append(("its guaranteed minimum inter-event time", _num(r.min_inter_event, unit, "down")))
     failed = [(c.name, c.mode or "all", _num(c.worst_margin)) for c in cert.checks if c.status == "failed"]

@@ -52,7 +52,8 @@ def periodic_text(pb: PeriodicBaseline) -> str:
     head = f"Periodic sampling of both channels: h* = {pb.h_star:.4g} s (per mode: {modes}; {pb.method})."
     if not pb.certified:
         return f"{head} No periodic sampler certified: {pb.note}."
-    rows = "; ".join(f"every {c.h:.4g} s ({c.h / pb.h_star:.2g} h*): tau_a > {fmt_up(c.tau_a_bound)}"
+    # a certified period in full (repr): a rounded one is another rule, which the certificate does not cover
+    rows = "; ".join(f"every {c.h!r} s ({c.h / pb.h_star:.2g} h*): tau_a > {fmt_up(c.tau_a_bound)}"
                      for c in pb.certified)
     # the newcomer trial read these beside the recommended rule's larger bound at the same period: the clock differs
     return (f"{head} Certified periodic samplers, with the clock restarted at each switch (another implementation "
@@ -65,7 +66,8 @@ def _bracket_text(r: FixedRateRule) -> str:
     if not r.lower:
         return ""
     w = max(r.lower, key=lambda x: x.bound)
-    parts = [f"{b.bound:.4g} for {'every N0' if b.n0 is None else f'N0 = {b.n0:g}'}" for b in r.lower]
+    # a lower end, from a floating-point spectral radius: printed rounded down
+    parts = [f"{fmt_down(b.bound)} for {'every N0' if b.n0 is None else f'N0 = {b.n0:g}'}" for b in r.lower]
     ratio = f" ({r.tau_a_bound / w.bound:.2g}x)" if w.bound > 0 and r.tau_a_bound > 0 else ""
     return (f"Bracket: switching {w.modes[0]} {w.dwells[0]:.4g} s / {w.modes[1]} {w.dwells[1]:.4g} s (first switch "
             f"{w.phase:.4g} s after a tick) destabilises this rule's loop (spectral radius {w.rho:.6g}), so no "
@@ -107,7 +109,7 @@ def fixed_rate_text(rules: list[FixedRateRule], note: str, h_star: float | None 
              f"{fmt_down(r.region.initial_level)}, which stay inside the declared region; sampling.rules[0].region"
              if r.region is not None else "global exponential stability")
     certified = (f"Certified for {bound} ({scope}, decay rate {fmt_down(r.decay_rate, 3)}/s of V, "
-                 f"switch gain {r.jump_gain:.4g}); guaranteed minimum time between triggered transmissions "
+                 f"switch gain {fmt_up(r.jump_gain)}); guaranteed minimum time between triggered transmissions "
                  f"{fmt_down(r.min_inter_event)} s on both channels in every mode (forced ones at switches apart). ")
     if len(r.modes) > 1 and rounding_level(r.jump_gain):
         certified += (f"The bound is rounding-level (switch gain 1 + {r.jump_gain - 1:.2g}, at the scale of the "
@@ -132,15 +134,15 @@ def event_design_text(s: Sampling, tau_bound: float | None = None) -> str:
     th = s.thresholds
     out = ""
     if th is not None:
-        out = (f"Event thresholds: smallest relative threshold theta = {th.theta:.3g} (|y - y_d|^2 >= theta |y|^2 "
-               "near the filters' steady state)")
+        out = (f"Event thresholds: smallest relative threshold theta = {fmt_down(th.theta, 3)} (|y - y_d|^2 >= "
+               "theta |y|^2 near the filters' steady state)")
         if th.target is not None:
             why = (f"within {th.factor:g} x the min-bound search's bound" if th.target_from == "bound_factor" else
                    "within the slowest time constant of the modes" if th.target_from == "slowest_time_constant"
                    else "below the proposed tau_a")
             out += f", the largest uniform value whose bound stays {why} (target {th.target:.4g} s)"
         if th.rate_target is not None and th.fastest_rate is not None:
-            out += (f", the largest uniform value that keeps the decay rate {th.rate_target:.4g}/s (one mode: no "
+            out += (f", the largest uniform value that keeps the decay rate {fmt_down(th.rate_target)}/s (one mode: no "
                     f"bound to trade; 1/{th.factor:g} of the floored design's {th.fastest_rate:.4g}/s)")
         elif th.smallest_bound is not None:
             out += f"; that search, the same LMI with the D1-D3 floor, gave {th.smallest_bound:.4g} s"
@@ -149,9 +151,9 @@ def event_design_text(s: Sampling, tau_bound: float | None = None) -> str:
                 out += " (the default's own bound is below it: both are near chi = 1)"
         out += ". "
     if s.event_lower is not None:
-        out += (f"On its own sampled loop, cyclic switching with every dwell {s.event_lower:.4g} s makes the event "
-                "rule's loop grow (simulated evidence, not a certificate): no bound below that is true for this "
-                "rule. ")
+        out += (f"On its own sampled loop, cyclic switching with every dwell {fmt_down(s.event_lower)} s makes the "
+                "event rule's loop grow (simulated evidence, not a certificate): as far as that simulation shows, no "
+                "bound below that is true for this rule. ")
     sc = scenario_text(s.communication, h_star)
     if sc:
         out += "Event rule, " + sc[0].lower() + sc[1:]

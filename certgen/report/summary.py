@@ -82,7 +82,7 @@ def _front_line(s: Sampling) -> str:
     parts = []
     for p in f.points:
         c = p.communication
-        x = (("no rate" if p.rate is None else f"rate {_f(p.rate)}") if one else
+        x = (("no rate" if p.rate is None else f"rate {_down(p.rate)}") if one else
              "no bound" if p.tau_a_bound is None else f"{fmt_up(p.tau_a_bound, 3)} s")
         why = p.verdict if p.verdict != "certified" else "scenario failed"
         parts.append(f"F {p.factor:g}: {x}, " + (f"{frac(c.output_mean)} / {frac(c.input_mean)}" if c else why))
@@ -195,7 +195,7 @@ def print_summary(cert: Certificate) -> None:
     if cert.constant_parameters is not None:
         cp = cert.constant_parameters
         con.print(f"for constant parameters ({', '.join(cp.parameters)}; V_p depending on them, unforced system on "
-                  f"{cp.states}): tau_a > {fmt_up(cp.tau_a_bound, 6)} (a = {_f(cp.a)}, chi = {_f(cp.chi)}; "
+                  f"{cp.states}): tau_a > {fmt_up(cp.tau_a_bound, 6)} (a = {_down(cp.a)}, chi = {_up(cp.chi)}; "
                   "docs/derivations.md §11)")
         ws = [w for w in (cp.mdt_lower, cp.adt_lower) if w is not None]
         con.print("  lower end (destabilising periodic signals at the box's corners and centre): "
@@ -216,7 +216,7 @@ def print_summary(cert: Certificate) -> None:
     if cert.sampling is not None:
         s = cert.sampling
         filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]
-        _table(con, f"sampling rule (lambda = {s.lambda_:g}, c0 = {s.c0:.6g}, zeta* = {_f(s.zeta_star)})",
+        _table(con, f"sampling rule (lambda = {s.lambda_:g}, c0 = {_down(s.c0)}, zeta* = {_up(s.zeta_star)})",
                [(k, k.replace("gamma", "gammaf")) for k in filt],
                [(sm.name, {k: getattr(sm, k) for k in filt}) for sm in s.modes])
         con.print(s.event_rule)

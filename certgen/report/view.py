@@ -678,7 +678,8 @@ def _front(s: Sampling, figure: str | None) -> FrontView | None:
     for p in f.points:
         c = p.communication
         label = f"{p.factor:g}" + (" (threshold_floor d1-d3)" if p.factor == 1 else "")
-        rows.append((label, t(p.rate) if one_mode else fmt_up(p.tau_a_bound) if p.tau_a_bound is not None else "-",
+        rows.append((label, fmt_down(p.rate, 4) if one_mode and p.rate is not None else t(p.rate) if one_mode
+                     else fmt_up(p.tau_a_bound) if p.tau_a_bound is not None else "-",
                      t(p.theta, 3), f"{t(c.output_mean if c else None)} / {t(c.input_mean if c else None)}",
                      f"{frac(c.output_mean if c else None)} / {frac(c.input_mean if c else None)}",
                      f"{t(c.output_min if c else None, 3)} / {t(c.input_min if c else None, 3)}",
@@ -686,12 +687,12 @@ def _front(s: Sampling, figure: str | None) -> FrontView | None:
                      + (f": {p.note}" if p.note else "")))
     header = ("F", "certified decay rate [1/s]" if one_mode else "certified tau_a bound [s]", "theta",
               "mean inter-event output / input [s]", "as a fraction of h*", "minimum output / input [s]", "verdict")
-    guaranteed = [f"periodic sampling of both channels at h = {t(pp.h)} s ({frac(pp.h)} h*): "
-                  + (f"decay rate {t(pp.decay_rate)}" if one_mode else f"tau_a > {fmt_up(pp.tau_a_bound)} s")
+    guaranteed = [f"periodic sampling of both channels at h = {pp.h!r} s ({frac(pp.h)} h*): "
+                  + (f"decay rate {fmt_down(pp.decay_rate, 4)}" if one_mode else f"tau_a > {fmt_up(pp.tau_a_bound)} s")
                   for pp in (s.periodic.certified if s.periodic else [])]
     guaranteed += [f"the {'requested' if r.requested else 'recommended'} {r.kind.replace('_', '-')} rule, "
                    f"h = {r.h!r} s: "
-                   + (f"decay rate {t(r.decay_rate)}" if one_mode else f"tau_a > {fmt_up(r.tau_a_bound)} s")
+                   + (f"decay rate {fmt_down(r.decay_rate, 4)}" if one_mode else f"tau_a > {fmt_up(r.tau_a_bound)} s")
                    + (f", mean output / input {frac(r.communication.output_mean)} / "
                       f"{frac(r.communication.input_mean)} h*" if r.communication else "") for r in s.rules[:1]]
     lines = (f"h* = {t(hs)} s ({f.h_star_from})." if hs else f"h* not known ({f.h_star_from}).",
@@ -774,8 +775,9 @@ def _region_facts(cert: Certificate) -> tuple[str, ...]:
     box = Region({k: (v[0], v[1]) for k, v in r.box.items()}).describe()
     sampled = cert.sampling is not None
     facts = [f"declared box: {box}",
-             # levels and the disturbance limit are upper ends of what is claimed: printed rounded down
-             f"invariant level c* = {fmt_down(r.level, 6)} (set by mode {r.limiting_mode}); every state with "
+             # the invariant level in full (the set must lie in the box, and solutions stay below it: no rounding is
+             # safe both ways); the initial level and the disturbance limit, upper ends of what is claimed, rounded down
+             f"invariant level c* = {r.level!r} (set by mode {r.limiting_mode}); every state with "
              + ("V + eta_o + eta_c" if sampled else "V") + " at most c* lies in the box"
              + (" (sampling errors on the flow set included)" if sampled else "")
              + " (exact containment proofs in the checks)",
