@@ -136,7 +136,7 @@ def test_a_stored_point_that_does_not_reverify_is_computed_again(tmp_path: Path,
     for junk in ("[]", json.dumps(dict(json.loads(entries[1].read_text(encoding="utf-8")), verdict="Certified"))):
         entries[1].write_text(junk, encoding="utf-8")
         again = run_sweep(FAMILY, axes, cache, points=500)
-        assert [r.cached for r in again.rows] == [True, False]
+        assert [r.cached for r in again.rows].count(True) == 1  # the entries are named by key, not in grid order
         assert write_csv(first, tmp_path / "a.csv").read_bytes() == write_csv(again, tmp_path / "c.csv").read_bytes()
     # another build: every key changes, nothing stored is read
     monkeypatch.setattr(result_cache, "fingerprint", lambda: "another build")

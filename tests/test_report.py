@@ -95,6 +95,31 @@ def same_up(got: float | None, want: float | None) -> bool:
     return got >= want * (1 - 1e-12) and got == pytest.approx(float(fmt_up(want, DIGITS)), rel=1e-12)
 
 
+#: the report's tables print a certified threshold or gain rounded up and a certified rate rounded down
+#: (certgen.report.view.directed); the other numbers to nearest
+UP = {"tau_a_bound", "tau_a_bound_n0", "corollary1_tau_a_bound", "chi_bar", "chi_exact", "chi_defchibar", "chi",
+      "chi_chisamp", "rho", "zeta_star", "gamma_o", "gamma_c", "gamma_c_d", "gamma_p", "nu_bar"}
+DOWN = {"a", "a_p", "a_o", "a_c", "c0", "c0_p", "tau_a_periodic_lower"}
+
+
+def shown(key: str, v: float) -> float:
+    """``v`` as the tables print it, by its key's direction; an up one is never below ``v``, a down one never above."""
+    from certgen.numeric import fmt_down, fmt_up
+
+    if not math.isfinite(v):
+        return v
+    out = float(fmt_up(v, DIGITS)) if key in UP else float(fmt_down(v, DIGITS)) if key in DOWN else rounded(v)
+    assert (out >= v) if key in UP else (out <= v) if key in DOWN else True
+    return out
+
+
+def same_dir(key: str, got: float | None, want: float | None) -> bool:
+    """:func:`same` with the key's direction (:func:`shown`)."""
+    if want is None or got is None:
+        return got is want
+    return got == pytest.approx(shown(key, want), rel=1e-12)
+
+
 def same(got: float | None, want: float | None) -> bool:
     """``got`` (parsed from a rounded display) equals ``want`` rounded to the displayed digits; the
     relative 1e-12 only absorbs the mantissa * 10**exponent reconstruction of LaTeX numbers."""
@@ -264,7 +289,7 @@ def test_markdown_numbers_equal_the_json(spec: Path) -> None:
             key = MODE_SYMBOLS[row[0].strip("$")]
             for name, cell in zip(names, row[1:], strict=True):
                 want = getattr(by_name[name], key)
-                assert md_number(cell) == (None if want is None else rounded(want)), (name, key)
+                assert md_number(cell) == (None if want is None else shown(key, want)), (name, key)
                 seen += 1
     assert seen >= 8 * len(cert.modes)
 
@@ -272,7 +297,7 @@ def test_markdown_numbers_equal_the_json(spec: Path) -> None:
     for row in hybrid[2:]:
         key = HYBRID_SYMBOLS[row[0].strip("$")]
         want = getattr(cert, key)
-        assert md_number(row[1]) == (None if want is None else rounded(want)), key
+        assert md_number(row[1]) == (None if want is None else shown(key, want)), key
 
     checks = md_tables(md_section(md, "## Checks"))[0]
     assert len(checks) - 2 == len(cert.checks)
@@ -304,12 +329,12 @@ def test_latex_numbers_equal_the_json(spec: Path) -> None:
         key = MODE_SYMBOLS[row[0].strip("$")]
         for name, cell in zip(names, row[1:], strict=True):
             want = getattr(by_name[name], key)
-            assert same(tex_number(cell), want), (name, key)
+            assert same_dir(key, tex_number(cell), want), (name, key)
 
     for row in tex_rows(tex, r"\subsection*{Hybrid-level constants}"):
         key = HYBRID_SYMBOLS[row[0].strip("$")]
         want = getattr(cert, key)
-        assert same(tex_number(row[1]), want), key
+        assert same_dir(key, tex_number(row[1]), want), key
 
 
 @pytest.mark.parametrize("spec", SHIPPED, ids=lambda p: p.stem)
@@ -388,8 +413,8 @@ def test_sampling_section_shows_the_rule(spec: Path) -> None:
         assert beta and same(tex_number(f"${beta.group(1)}$"), m.beta_o)
     assert cert.sampling.event_rule.splitlines()[0] in sec
     rows = {r[0].strip("$"): r for r in md_tables(sec)[0][2:]}
-    assert md_number(rows[r"\zeta^*"][1]) == rounded(cert.sampling.zeta_star)
-    assert md_number(rows["c_0"][1]) == rounded(cert.sampling.c0)
+    assert md_number(rows[r"\zeta^*"][1]) == shown("zeta_star", cert.sampling.zeta_star)
+    assert md_number(rows["c_0"][1]) == shown("c0", cert.sampling.c0)
     assert md_number(rows[r"\lambda"][1]) == rounded(cert.sampling.lambda_)
     assert r"\section{Event-triggered sampling rule}" in render(cert, "tex")
 

@@ -10,6 +10,7 @@ filter.
 
 from __future__ import annotations
 
+import math
 import re
 from functools import cache
 from pathlib import Path
@@ -17,7 +18,8 @@ from typing import Any
 
 from certgen.certificate import Certificate
 from certgen.model.core import Model
-from certgen.report.view import DISPLAY_DIGITS, Math, Prose, SimulationView, build_view, tex_number
+from certgen.numeric import fmt_down, fmt_up
+from certgen.report.view import DISPLAY_DIGITS, Down, Math, Prose, SimulationView, Up, build_view, tex_number
 from certgen.spec.schema import Spec
 
 FORMATS = ("md", "tex")
@@ -109,6 +111,9 @@ def _finalizer(fmt: str) -> Any:
         if isinstance(value, int):
             return str(value)
         if isinstance(value, float):
+            if isinstance(value, Up | Down) and math.isfinite(value):
+                # a certified threshold or gain up, a certified rate down (certgen.report.view.directed)
+                value = float((fmt_up if isinstance(value, Up) else fmt_down)(float(value), DISPLAY_DIGITS))
             return f"{value:.{DISPLAY_DIGITS}g}" if fmt == "md" else f"${tex_number(value, DISPLAY_DIGITS)}$"
         return escape(str(value))
 

@@ -121,6 +121,30 @@ class ModeTable:
     rows: tuple[tuple[Math, str, tuple[float | None, ...]], ...]
 
 
+class Up(float):
+    """A certified upper threshold or gain (a bound a dwell must exceed, chi, an ISS gain): the templates print it
+    rounded up, so that a table never states less than is proved."""
+
+
+class Down(float):
+    """A certified lower bound (a decay rate): printed rounded down."""
+
+
+#: the direction of every certified number the tables print, by its certificate key (the others, a spec's own values,
+#: design coefficients and counts, are printed to nearest; the JSON and the reports' last section hold them in full)
+_ROUND_UP = frozenset({"tau_a_bound", "tau_a_bound_n0", "corollary1_tau_a_bound", "chi_bar", "chi_exact",
+                       "chi_defchibar", "chi", "chi_chisamp", "rho", "zeta_star", "gamma_o", "gamma_c", "gamma_c_d",
+                       "gamma_p", "nu_bar"})
+_ROUND_DOWN = frozenset({"a", "a_p", "a_o", "a_c", "c0", "c0_p", "tau_a_periodic_lower"})
+
+
+def directed(key: str, value: float | None) -> float | None:
+    """``value`` marked with the direction its certificate key asks for (:class:`Up`, :class:`Down`), or as it is."""
+    if value is None or isinstance(value, bool) or not isinstance(value, int | float):
+        return value
+    return Up(value) if key in _ROUND_UP else Down(value) if key in _ROUND_DOWN else value
+
+
 @dataclass(frozen=True)
 class ValueRow:
     """A scalar constant with its value, formula, source and (when one exists) what sets it."""
@@ -136,6 +160,7 @@ class ValueRow:
         # sources and notes are written in this module: inline math between $ signs, the rest escaped
         object.__setattr__(self, "source", Prose(self.source))
         object.__setattr__(self, "note", Prose(self.note))
+        object.__setattr__(self, "value", directed(self.key, self.value))
 
 
 @dataclass(frozen=True)
@@ -146,16 +171,27 @@ class PairRow:
     rho: float
     sets_chi_bar: bool
 
+    def __post_init__(self) -> None:
+        for k in ("chi_exact", "chi_defchibar", "rho"):
+            object.__setattr__(self, k, directed("chi" if k != "rho" else "rho", getattr(self, k)))
+
 
 @dataclass(frozen=True)
 class BoundRow:
-    """The bound under one objective and construction (the side-by-side comparison)."""
+    """The bound under one objective and construction (the side-by-side comparison); ``lower`` for the lower end of a
+    bracket (a destabilising signal's dwell), printed rounded down, where a certified bound is printed up."""
 
     objective: str
     construction: str
     tau_a_bound: float | None
     status: str
     detail: str
+    lower: bool = False
+
+    def __post_init__(self) -> None:
+        v = self.tau_a_bound
+        if v is not None and math.isfinite(v):
+            object.__setattr__(self, "tau_a_bound", Down(v) if self.lower else Up(v))
 
 
 @dataclass(frozen=True)
@@ -501,7 +537,7 @@ def _mode_tables(cert: Certificate) -> tuple[ModeTable, ...]:
         group = cert.modes[i : i + MODES_PER_TABLE]
         rows = []
         for key, sym in keys:
-            vals = tuple(getattr(m, key) for m in group)
+            vals = tuple(directed(key, getattr(m, key)) for m in group)
             if all(v is None for v in vals):
                 continue
             rows.append((Math(sym), key, vals))
@@ -807,7 +843,8 @@ def _dwell_rows(d: DwellBrackets) -> tuple[BoundRow, ...]:
         if w is not None:
             sig = ", ".join(f"{m} {t:.4g}" for m, t in zip(w.modes, w.dwells, strict=True))
             rows.append(BoundRow(label, f"unstable periodic signal (N0 = {w.n0:g}): dwells {sig}", w.bound,
-                                 "passed", f"a lower bound: the monodromy has spectral radius {w.rho:.9g} > 1"))
+                                 "passed", f"a lower bound: the monodromy has spectral radius {w.rho:.9g} > 1",
+                                 lower=True))
     return tuple(rows)
 
 
@@ -865,7 +902,7 @@ def build_view(cert: Certificate, simulation: SimulationView | None = None, mode
                 at = ", ".join(f"{k} = {v:g}" for k, v in w.at.items())
                 bounds += (BoundRow(label, f"unstable periodic signal at {at} (N0 = {w.n0:g}): dwells {sig}", w.bound,
                                     "passed", f"a lower bound for every claim over the box: the monodromy has "
-                                    f"spectral radius {w.rho:.9g} > 1"),)
+                                    f"spectral radius {w.rho:.9g} > 1", lower=True),)
     assumptions = _SAMPLED_ASSUMPTIONS if sampled else _CASCADE_ASSUMPTIONS
     return ReportView(
         name=cert.spec.name, kind=cert.kind, verdict=cert.verdict, certified=cert.verdict == "certified",
