@@ -24,6 +24,14 @@ def _down(v: float | None) -> str:
     return "-" if v is None else fmt_down(v, 6)
 
 
+def _cell(key: str, v: float | None) -> str:
+    """A table cell in its key's direction, as the reports print it (certgen.report.view.directed)."""
+    from certgen.report.view import Down, Up, directed
+
+    d = directed(key, v)
+    return _up(d) if isinstance(d, Up) else _down(d) if isinstance(d, Down) else _f(v)
+
+
 def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[str, dict[str, float | None]]]) -> None:
     """A table of numbers that never cuts one: one column per key when the terminal is wide enough, else one
     column per row (transposed), else one key-value block per row. ``keys`` pairs a field with its header."""
@@ -31,7 +39,7 @@ def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[s
 
     if not rows:  # a not-certified analysis may have no certified mode to tabulate
         return
-    cells = {name: {k: _f(vals.get(k)) for k, _ in keys} for name, vals in rows}
+    cells = {name: {k: _cell(k, vals.get(k)) for k, _ in keys} for name, vals in rows}
     # rich draws a column as its widest cell plus 3 (padding and the rule)
     wide = sum(max(len(h), *(len(cells[n][k]) for n, _ in rows)) + 3 for k, h in keys) + \
         max(4, *(len(n) for n, _ in rows)) + 4
