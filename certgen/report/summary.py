@@ -32,14 +32,17 @@ def _cell(key: str, v: float | None) -> str:
     return _up(d) if isinstance(d, Up) else _down(d) if isinstance(d, Down) else _f(v)
 
 
-def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[str, dict[str, float | None]]]) -> None:
+def _table(con: Any, title: str, keys: list[tuple[str, str]], rows: list[tuple[str, dict[str, float | None]]],
+           directed: bool = True) -> None:
     """A table of numbers that never cuts one: one column per key when the terminal is wide enough, else one
-    column per row (transposed), else one key-value block per row. ``keys`` pairs a field with its header."""
+    column per row (transposed), else one key-value block per row. ``keys`` pairs a field with its header;
+    ``directed`` rounds certified numbers in their keys' directions (not for design coefficients such as the
+    filters', whose gamma_o is not an ISS gain)."""
     from rich.table import Table
 
     if not rows:  # a not-certified analysis may have no certified mode to tabulate
         return
-    cells = {name: {k: _cell(k, vals.get(k)) for k, _ in keys} for name, vals in rows}
+    cells = {name: {k: _cell(k, vals.get(k)) if directed else _f(vals.get(k)) for k, _ in keys} for name, vals in rows}
     # rich draws a column as its widest cell plus 3 (padding and the rule)
     wide = sum(max(len(h), *(len(cells[n][k]) for n, _ in rows)) + 3 for k, h in keys) + \
         max(4, *(len(n) for n, _ in rows)) + 4
@@ -226,7 +229,7 @@ def print_summary(cert: Certificate) -> None:
         filt = ["beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"]
         _table(con, f"sampling rule (lambda = {s.lambda_:g}, c0 = {_down(s.c0)}, zeta* = {_up(s.zeta_star)})",
                [(k, k.replace("gamma", "gammaf")) for k in filt],
-               [(sm.name, {k: getattr(sm, k) for k in filt}) for sm in s.modes])
+               [(sm.name, {k: getattr(sm, k) for k in filt}) for sm in s.modes], directed=False)
         con.print(s.event_rule)
         from certgen.report.rule import event_design_text
 

@@ -716,7 +716,8 @@ def _front(s: Sampling, figure: str | None) -> FrontView | None:
         label = f"{p.factor:g}" + (" (threshold_floor d1-d3)" if p.factor == 1 else "")
         rows.append((label, fmt_down(p.rate, 4) if one_mode and p.rate is not None else t(p.rate) if one_mode
                      else fmt_up(p.tau_a_bound) if p.tau_a_bound is not None else "-",
-                     t(p.theta, 3), f"{t(c.output_mean if c else None)} / {t(c.input_mean if c else None)}",
+                     fmt_down(p.theta, 3) if p.theta is not None else t(None),
+                     f"{t(c.output_mean if c else None)} / {t(c.input_mean if c else None)}",
                      f"{frac(c.output_mean if c else None)} / {frac(c.input_mean if c else None)}",
                      f"{t(c.output_min if c else None, 3)} / {t(c.input_min if c else None, 3)}",
                      p.verdict + (" (declared region only)" if p.regional else "")
