@@ -183,7 +183,8 @@ def print_summary(cert: Certificate) -> None:
         con.print("  " + "; ".join(
             f"states {b.states[0]}-{b.states[1] - 1}: "
             + ("quadratic" if b.degree == 1 else f"degree {2 * b.degree} (JSON degree {b.degree}: the lift)")
-            + (f", V decreases at rate {b.rate:.4g}, the bound on the state at {b.rate / (2 * b.degree):.4g}"
+            + (f", V decreases at rate {fmt_down(b.rate)}, the bound on the state at "
+               f"{fmt_down(b.rate / (2 * b.degree))}"
                if b.rate is not None else "") for b in cert.dwell.mdt_blocks))
     elif cert.dwell is not None:
         d = cert.dwell
