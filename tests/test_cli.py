@@ -309,9 +309,13 @@ def test_terminal_summary_never_cuts_a_number(width: int, tmp_path: Path, monkey
     assert "…" not in res.output
     cert = json.loads((tmp_path / "zhang_tanwani_2019_linear.json").read_text())
     printed = set(re.findall(r"[-+]?\d[\d.]*(?:e[-+]\d+)?", res.output))
+    from certgen.numeric import fmt_down, fmt_up
+
+    # the ISS constants in their directions (rates down, gains up), the filter gains to nearest
     for m in cert["modes"]:
         for k in ("a_o", "gamma_o", "a_c", "gamma_c", "nu_bar", "a_p", "gamma_p"):
-            assert f"{m[k]:.6g}" in printed, (width, m["name"], k)
+            shown = fmt_down(m[k], 6) if k.startswith("a_") else fmt_up(m[k], 6)
+            assert shown in printed, (width, m["name"], k)
     for m in cert["sampling"]["modes"]:
         for k in ("beta_o", "rho_o", "gamma_o", "mu_o", "beta_c", "rho_c", "gamma_c", "mu_c"):
             assert f"{m[k]:.6g}" in printed, (width, m["name"], k)
