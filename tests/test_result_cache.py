@@ -68,8 +68,9 @@ def test_a_tampered_entry_is_recomputed(cache_on: Path) -> None:
     doc["tau_a_bound"] = doc["tau_a_bound"] / 2  # a smaller bound than the V_p prove: verify must refuse it
     entry.write_text(json.dumps(doc), encoding="utf-8")
     again = run_analysis(load_spec(SPEC), OPTS)
-    assert again.cached == ""  # recomputed, not served
+    assert again.cached == "" and again.cache_rejected  # recomputed, not served, and the command can say so
     assert again.certificate.to_json() == good.to_json()
+    assert not run_analysis(load_spec(SPEC), OPTS).cache_rejected  # the replaced entry is a plain hit
     # and the good one stored in its place
     assert json.loads(entry.read_text(encoding="utf-8")) == json.loads(good.to_json())
 

@@ -82,12 +82,13 @@ def _cache(no_cache: bool) -> bool:
         return False
 
 
-def _say_cached(verdict: str) -> None:
-    """One line on stderr when the certificate came from the result cache (stdout is the same either way)."""
-    if verdict:
-        from certgen.pipeline.result_cache import hit_note
+def _say_cached(verdict: str, rejected: bool = False) -> None:
+    """One line on stderr when the certificate came from the result cache, or when a stored entry was rejected and
+    the certificate computed again (stdout is the same either way)."""
+    if verdict or rejected:
+        from certgen.pipeline.result_cache import hit_note, rejected_note
 
-        _err(hit_note(verdict))
+        _err(hit_note(verdict) if verdict else rejected_note())
 
 
 def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None,
@@ -210,7 +211,7 @@ def analyze(
     if res.analysis is None:
         _err(res.message)
         raise typer.Exit(res.code)
-    _say_cached(res.analysis.cached)
+    _say_cached(res.analysis.cached, res.analysis.cache_rejected)
     cert = res.analysis.certificate
     from certgen.report.summary import print_summary
 

@@ -241,10 +241,11 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
             typer.echo(f"validate: {exc}", err=True)
             return ExitCode.SPEC
         outcomes = (got[i] for i in range(len(tasks)))
-    hits = 0
+    hits = rejected = 0
     for f, (res, elapsed) in zip(files, outcomes, strict=True):
         total += elapsed
         hits += bool(res.cached)
+        rejected += res.cache_rejected
         code, cert = res.code, res.cert
         label = ""
         if cert is not None:
@@ -287,6 +288,9 @@ def run_validate(files: list[Path], junit: Path | None, fmt: str, points: int,
     if hits:
         typer.echo(f"validate: {hits} of {len(files)} certificates came from the result cache, each re-verified "
                    "without a solver (--no-cache computes them)", err=True)
+    if rejected:
+        typer.echo(f"validate: {rejected} stored certificates in the result cache did not re-verify: computed again "
+                   "and replaced", err=True)
     suite.set("failures", str(failures))
     suite.set("errors", str(errors))
     suite.set("time", f"{total:.3f}")

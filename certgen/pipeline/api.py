@@ -35,6 +35,8 @@ class Analysis:
     #: "" when the certificate was computed in this run; else it came from the result cache, and this is the verdict
     #: line of its re-verification (:mod:`certgen.pipeline.result_cache`)
     cached: str = ""
+    #: the result cache held an entry for this analysis that did not re-verify: it was computed again and replaced
+    cache_rejected: bool = False
 
 
 class Result(Certificate):
@@ -137,33 +139,36 @@ def run_analysis(loaded: LoadedSpec, options: Options) -> Analysis:
     try:
         model = build_model(loaded.spec, loaded.family)
         key = result_cache.cache_key(loaded, options) if result_cache.enabled(options) else None
+        rejected = False
         if key is not None:
-            hit = _from_cache(key, loaded, model)
+            hit, rejected = _from_cache(key, loaded, model)
             if hit is not None:
                 return Analysis(loaded, model, hit[0], cached=hit[1])
         cert = _certify(loaded, model, options)
         if key is not None and cert.verdict == "certified":
             # a refusal is not stored: verify re-checks certified claims, and a refusal's claims fail by definition
             result_cache.store(key, cert)
-        return Analysis(loaded, model, cert)
+        return Analysis(loaded, model, cert, cache_rejected=rejected)
     except SpecError as exc:
         raise exc.located(loaded.file, loaded.yaml.line(exc.path)) from None
 
 
-def _from_cache(key: str, loaded: LoadedSpec, model: Model) -> tuple[Certificate, str] | None:
-    """The cached certificate of ``key`` with its re-verification's verdict line, or None: a miss, or an entry that
-    :func:`certgen.pipeline.result_cache.reverify` does not accept, which is dropped."""
+def _from_cache(key: str, loaded: LoadedSpec, model: Model) -> tuple[tuple[Certificate, str] | None, bool]:
+    """(the cached certificate of ``key`` with its re-verification's verdict line, or None; whether an entry was there
+    and was rejected): an entry that does not parse, or that :func:`certgen.pipeline.result_cache.reverify` does not
+    accept, is dropped."""
     from certgen.pipeline import result_cache
 
+    existed = result_cache.exists(key)
     cert = result_cache.load(key)
     if cert is None:
-        return None
+        return None, existed
     verdict = result_cache.reverify(cert, loaded, model)
     if verdict is None:
         result_cache.drop(key)
-        return None
+        return None, True
     result_cache.touch(key)
-    return cert, verdict
+    return (cert, verdict), False
 
 
 def _certify(loaded: LoadedSpec, model: Model, options: Options) -> Certificate:

@@ -134,6 +134,21 @@ def _path(key: str) -> Path | None:
     return None if d is None else Path(d) / f"{key}.json"
 
 
+def exists(key: str) -> bool:
+    """Whether the cache holds an entry for ``key`` (a file, whatever it contains)."""
+    path = _path(key)
+    try:
+        return path is not None and path.is_file()
+    except OSError:
+        return False
+
+
+def rejected_note() -> str:
+    """The line the command line prints (on stderr) when a stored entry did not re-verify and was computed again."""
+    return ("the result cache held an entry for this spec and these options that did not re-verify (or did not parse): "
+            "the certificate was computed again and the entry replaced")
+
+
 def load(key: str) -> Certificate | None:
     """The stored certificate of ``key``, or None (no entry, no cache directory, or a file that does not parse, which
     is removed)."""

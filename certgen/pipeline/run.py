@@ -36,6 +36,8 @@ class RunResult:
     cached:
         The verdict line of the re-verification when the certificate came from the result cache, else "" (kept when
         ``analysis`` is dropped, as ``validate``'s workers do).
+    cache_rejected:
+        The result cache held an entry for the analysis that did not re-verify (it was computed again).
     """
 
     code: ExitCode
@@ -46,6 +48,7 @@ class RunResult:
     path: str | None = None
     analysis: Analysis | None = None
     cached: str = ""
+    cache_rejected: bool = False
 
 
 def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None,
@@ -86,7 +89,7 @@ def run_spec(spec: Path, objective: str | None, points: int, tau_a: float | None
         return RunResult(code, None, msg, str(spec))
     cert = analysis.certificate
     return RunResult(ExitCode.OK if cert.verdict == "certified" else ExitCode.NOT_CERTIFIED, cert, "", str(spec),
-                     analysis=analysis, cached=analysis.cached)
+                     analysis=analysis, cached=analysis.cached, cache_rejected=analysis.cache_rejected)
 
 
 def _precheck(opt: SimOptions, switch_list: Path | None) -> None:
@@ -126,9 +129,9 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     res = run_spec(spec, objective, points, None, compare=False, cache=cache)
     if res.analysis is None:
         return res.code, "", res.message
-    from certgen.pipeline.result_cache import hit_note
+    from certgen.pipeline.result_cache import hit_note, rejected_note
 
-    note = hit_note(res.cached) if res.cached else ""
+    note = hit_note(res.cached) if res.cached else rejected_note() if res.cache_rejected else ""
     loaded, model = res.analysis.loaded, res.analysis.model
     values: dict[str, float] | None = None
     try:

@@ -377,11 +377,12 @@ def analyze_sampled(loaded: LoadedSpec, model: Model, options: Options) -> Certi
         if max_design is not None:
             assert smallest is not None and fastest is not None
             what = "bound" if rate_target is None else "certified decay rate"
-            why = (f"at least 1/{factor:g} of the fastest with the D1-D3 floor ({fastest:.6g})"
+            why = (f"at least 1/{factor:g} of the fastest with the D1-D3 floor ({fmt_down(fastest, 6)})"
                    if rate_target is not None else f"below the proposed tau_a = {tau_a:.6g}" if tau_a is not None
-                   else f"within {factor:g} x the min-bound search's bound with the D1-D3 floor ({smallest:.6g})"
+                   else f"within {factor:g} x the min-bound search's bound with the D1-D3 floor ({fmt_up(smallest, 6)})"
                    if not slow_target else f"within the slowest time constant of the modes ({tau_slow:.4g}; "
-                   f"{factor:g} x the min-bound search's bound with the D1-D3 floor, {smallest:.6g}, is below it)")
+                   f"{factor:g} x the min-bound search's bound with the D1-D3 floor, {fmt_up(smallest, 6)}, is "
+                   "below it)")
             theorem = (f"{LMI_THEOREM} and the relative event thresholds mu_o^2 rho_o / beta_o, mu_c^2 rho_c / "
                        f"(4 beta_c) raised to the largest uniform value, theta = {fmt_down(theta, 3)}, whose {what} "
                        f"stays {why}: the rule that sends least for that {what}")

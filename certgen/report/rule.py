@@ -143,7 +143,7 @@ def event_design_text(s: Sampling, tau_bound: float | None = None) -> str:
             out += f", the largest uniform value whose bound stays {why} (target {th.target:.4g} s)"
         if th.rate_target is not None and th.fastest_rate is not None:
             out += (f", the largest uniform value that keeps the decay rate {fmt_down(th.rate_target)}/s (one mode: no "
-                    f"bound to trade; 1/{th.factor:g} of the floored design's {th.fastest_rate:.4g}/s)")
+                    f"bound to trade; 1/{th.factor:g} of the floored design's {fmt_down(th.fastest_rate)}/s)")
         elif th.smallest_bound is not None:
             out += f"; that search, the same LMI with the D1-D3 floor, gave {th.smallest_bound:.4g} s"
             if th.target_from == "bound_factor" and tau_bound is not None and tau_bound < th.smallest_bound:

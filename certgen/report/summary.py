@@ -188,13 +188,14 @@ def print_summary(cert: Certificate) -> None:
                if b.rate is not None else "") for b in cert.dwell.mdt_blocks))
     elif cert.dwell is not None:
         d = cert.dwell
-        low = [f"MDT {d.mdt_lower.bound:.6g} (N0 = 1)"] if d.mdt_lower is not None else []
+        # the lower ends of the brackets (destabilising dwells) rounded down, as the reports print them
+        low = [f"MDT {_down(d.mdt_lower.bound)} (N0 = 1)"] if d.mdt_lower is not None else []
         # the ADT witnesses (--full adds one per N0), each signal and bound once, with the N0s it is the best for
         same: dict[tuple[float, ...], list[float]] = {}
         for w in (d.adt_lower, *d.adt_lower_n0):
             if w is not None and w.n0 not in same.setdefault((w.bound, *w.dwells), []):
                 same[(w.bound, *w.dwells)].append(w.n0)
-        low += [f"ADT {key[0]:.6g} (N0 = {', '.join(f'{k:g}' for k in n0s)}"
+        low += [f"ADT {_down(key[0])} (N0 = {', '.join(f'{k:g}' for k in n0s)}"
                 + (": the same signal" if len(n0s) > 1 else "") + ")" for key, n0s in same.items()]
         # certified thresholds are printed rounded up (a number printed below the proved one would be a false claim)
         con.print(f"dwell time: certified MDT {_up(d.mdt)} (Geromel & Colaneri, every dwell >= it), ADT {_up(d.adt)} "
@@ -211,7 +212,7 @@ def print_summary(cert: Certificate) -> None:
                   "docs/derivations.md §11)")
         ws = [w for w in (cp.mdt_lower, cp.adt_lower) if w is not None]
         con.print("  lower end (destabilising periodic signals at the box's corners and centre): "
-                  + ("; ".join(f"{'MDT' if w.n0 == 1 else 'ADT'} {w.bound:.6g} (N0 = {w.n0:g}) at "
+                  + ("; ".join(f"{'MDT' if w.n0 == 1 else 'ADT'} {_down(w.bound)} (N0 = {w.n0:g}) at "
                                + ", ".join(f"{k} = {v:g}" for k, v in w.at.items()) for w in ws)
                      if ws else "none found"))
     if cert.sampling is not None and cert.sampling.mdt is not None and cert.sampling.mdt.T == 0:
