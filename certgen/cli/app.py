@@ -85,10 +85,11 @@ def _cache(no_cache: bool) -> bool:
 def _say_cached(verdict: str, rejected: bool = False) -> None:
     """One line on stderr when the certificate came from the result cache, or when a stored entry was rejected and
     the certificate computed again (stdout is the same either way)."""
-    if verdict or rejected:
-        from certgen.pipeline.result_cache import hit_note, rejected_note
+    from certgen.pipeline.result_cache import note
 
-        _err(hit_note(verdict) if verdict else rejected_note())
+    line = note(verdict, rejected)
+    if line:
+        _err(line)
 
 
 def run_one(spec: Path, objective: str | None, points: int, tau_a: float | None,

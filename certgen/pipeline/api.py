@@ -159,8 +159,7 @@ def _from_cache(key: str, loaded: LoadedSpec, model: Model) -> tuple[tuple[Certi
     accept, is dropped."""
     from certgen.pipeline import result_cache
 
-    existed = result_cache.exists(key)
-    cert = result_cache.load(key)
+    cert, existed = result_cache.load(key)
     if cert is None:
         return None, existed
     verdict = result_cache.reverify(cert, loaded, model)

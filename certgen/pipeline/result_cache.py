@@ -37,7 +37,7 @@ LIBRARIES = ("numpy", "scipy", "cvxpy", "clarabel", "casadi", "sympy", "pydantic
 NOT_IN_KEY = ("parallel", "cache")
 
 
-#: entries kept (the newest by modification time); an entry larger than MAX_BYTES is not read
+#: entries kept (those used last: a hit touches its entry); an entry larger than MAX_BYTES is not read
 MAX_ENTRIES = 1000
 MAX_BYTES = 64 << 20
 
@@ -99,22 +99,39 @@ def cache_key(loaded: LoadedSpec, options: Options) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()
 
 
+def belongs(cert: Certificate, loaded: LoadedSpec, model: Model) -> bool:
+    """Whether a stored ``cert`` is one of ``loaded``'s file (path and sha256), box and modes (``certgen verify``'s
+    input checks)."""
+    from certgen.check.verify import provenance_mismatch, shape_mismatch
+
+    return (cert.spec.path == loaded.file and provenance_mismatch(cert, loaded, "(stored)", loaded.file) is None
+            and shape_mismatch(cert, model) is None)
+
+
 def reverify(cert: Certificate, loaded: LoadedSpec, model: Model) -> str | None:
     """The verdict line of ``cert``'s re-verification when a stored certificate may stand for a computed one, else
-    None: it is certified, of ``loaded``'s file (path and sha256), box and modes (``certgen verify``'s input checks),
-    and every claim :func:`certgen.check.verify.verify_certificate` re-checks passes again, without a solver (an
-    exception in the verifier counts as a failure). Used by the result cache and by ``certgen sweep``'s point cache."""
-    from certgen.check.verify import provenance_mismatch, shape_mismatch, verify_certificate
+    None: it is certified, :func:`belongs` to ``loaded``, and every claim
+    :func:`certgen.check.verify.verify_certificate` re-checks passes again, without a solver (an exception in the
+    verifier counts as a failure). Used by the result cache and by ``certgen sweep``'s point cache."""
+    from certgen.check.verify import verify_certificate
 
     try:
-        if (cert.verdict != "certified" or cert.spec.path != loaded.file
-                or provenance_mismatch(cert, loaded, "(stored)", loaded.file) is not None
-                or shape_mismatch(cert, model) is not None):
+        if cert.verdict != "certified" or not belongs(cert, loaded, model):
             return None
         check = verify_certificate(cert, loaded, model)
     except Exception:  # noqa: BLE001 - a stored certificate the verifier cannot read is recomputed, never used
         return None
     return None if check.failed else check.verdict()
+
+
+def note(verdict: str, rejected: bool) -> str:
+    """The line the command line prints on stderr about the cache, or "" (a plain miss, or no cache): ``verdict`` is
+    the verdict line of a hit's re-verification (:attr:`certgen.pipeline.api.Analysis.cached`), ``rejected`` that a
+    stored entry did not re-verify and the certificate was computed again."""
+    if verdict:
+        return hit_note(verdict)
+    return ("the result cache held an entry for this spec and these options that did not re-verify (or did not parse): "
+            "the certificate was computed again and the entry replaced") if rejected else ""
 
 
 def hit_note(verdict: str) -> str:
@@ -134,34 +151,21 @@ def _path(key: str) -> Path | None:
     return None if d is None else Path(d) / f"{key}.json"
 
 
-def exists(key: str) -> bool:
-    """Whether the cache holds an entry for ``key`` (a file, whatever it contains)."""
-    path = _path(key)
-    try:
-        return path is not None and path.is_file()
-    except OSError:
-        return False
-
-
-def rejected_note() -> str:
-    """The line the command line prints (on stderr) when a stored entry did not re-verify and was computed again."""
-    return ("the result cache held an entry for this spec and these options that did not re-verify (or did not parse): "
-            "the certificate was computed again and the entry replaced")
-
-
-def load(key: str) -> Certificate | None:
-    """The stored certificate of ``key``, or None (no entry, no cache directory, or a file that does not parse, which
-    is removed)."""
+def load(key: str) -> tuple[Certificate | None, bool]:
+    """(the stored certificate of ``key`` or None, whether there was an entry): None for no entry or no cache
+    directory, and for an entry that is too large or does not parse, which is removed."""
     from pydantic import ValidationError
 
     path = _path(key)
     try:
-        if path is None or not path.is_file() or path.stat().st_size > MAX_BYTES:
-            return None
-        return Certificate.model_validate_json(path.read_bytes())
+        if path is None or not path.is_file():
+            return None, False
+        if path.stat().st_size > MAX_BYTES:
+            return None, True
+        return Certificate.model_validate_json(path.read_bytes()), True
     except (OSError, ValueError, ValidationError):
         _unlink(path)
-        return None
+        return None, True
 
 
 def store(key: str, cert: Certificate) -> None:

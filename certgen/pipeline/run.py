@@ -129,9 +129,9 @@ def run_simulate(spec: Path, options: SimOptions, out: Path | None, switch_list:
     res = run_spec(spec, objective, points, None, compare=False, cache=cache)
     if res.analysis is None:
         return res.code, "", res.message
-    from certgen.pipeline.result_cache import hit_note, rejected_note
+    from certgen.pipeline.result_cache import note as cache_note
 
-    note = hit_note(res.cached) if res.cached else rejected_note() if res.cache_rejected else ""
+    note = cache_note(res.cached, res.cache_rejected)
     loaded, model = res.analysis.loaded, res.analysis.model
     values: dict[str, float] | None = None
     try:

@@ -143,7 +143,8 @@ def point_key(spec_sha: str, names: Sequence[str], values: Sequence[float], poin
     from certgen.pipeline.result_cache import fingerprint
 
     doc = {"spec": spec_sha, "point": [[n, repr(float(v))] for n, v in zip(names, values, strict=True)],
-           "points": points, "compare": compare, "fingerprint": fingerprint(), "file": file, **dict(_versions())}
+           "points": points, "compare": compare, "file": file,
+           "build": fingerprint() or dict(_versions())}  # certgen's files and the libraries; versions without files
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -157,20 +158,17 @@ def _row_of(values: tuple[float, ...], cert_json: str | None, outcome: str, deta
                max(gains) if gains else None, reasons[0] if reasons else detail, cached)
 
 
-def _verify_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], str]) -> bool:
-    """Whether a stored point may stand for its analysis, in a worker process (the spec comes as its file name and
-    bytes, as for :func:`_analyze_point`): a certificate of the schema, of this spec file and its modes, at the point's
-    values; and, when certified, one that re-verifies (:func:`certgen.pipeline.result_cache.reverify`). A stored refusal
-    is used as it is (it claims nothing; the worst a planted one does is hide a certificate)."""
+def _stored_ok(file: str, raw: bytes, point: dict[str, float], text: str) -> bool:
+    """Whether a stored point may stand for its analysis: a certificate of the schema, of this spec file and its modes,
+    at the point's values (:func:`certgen.pipeline.result_cache.belongs`); and, when certified, one that re-verifies
+    (:func:`certgen.pipeline.result_cache.reverify`). A stored refusal is used as it is (it claims nothing; the worst a
+    planted one does is hide a certificate)."""
     from certgen.certificate import Certificate
-    from certgen.check.verify import provenance_mismatch, shape_mismatch
     from certgen.model.core import build_model
-    from certgen.pipeline.result_cache import reverify
+    from certgen.pipeline.result_cache import belongs, reverify
     from certgen.spec.load import spec_bytes_at
 
-    file, raw, names, values, text = args
     try:
-        point = dict(zip(names, values, strict=True))
         loaded = spec_bytes_at(raw, file, point)
         cert = Certificate.model_validate_json(text)
         model = build_model(loaded.spec)
@@ -178,30 +176,33 @@ def _verify_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], st
             return False
         if cert.verdict == "certified":
             return reverify(cert, loaded, model) is not None
-        return (cert.spec.path == loaded.file and provenance_mismatch(cert, loaded) is None
-                and shape_mismatch(cert, model) is None)
+        return belongs(cert, loaded, model)
     except Exception:  # noqa: BLE001 - an entry that cannot be checked is computed again
         return False
 
 
-def _analyze_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], int, bool]
-                   ) -> tuple[str, str | None, str]:
-    """One point, in a worker process: (outcome, certificate JSON or None, message). The spec comes as its
-    file name and bytes; the point's LoadedSpec has the file's name and sha256, as load_spec_at gives."""
+def _analyze_point(args: tuple[str, bytes, tuple[str, ...], tuple[float, ...], int, bool, str | None]
+                   ) -> tuple[str, str | None, str, bool]:
+    """One point, in a worker process: (outcome, certificate JSON or None, message, whether it is the stored one).
+    The spec comes as its file name and bytes; the point's LoadedSpec has the file's name and sha256, as load_spec_at
+    gives. A stored certificate (the last item of ``args``) is checked here first (:func:`_stored_ok`), so that a
+    resumed sweep checks and computes its points in one pass of the workers."""
     from certgen.errors import NumericalError
     from certgen.pipeline.api import run_analysis
     from certgen.pipeline.options import Options
     from certgen.spec.load import spec_bytes_at
 
-    file, raw, names, values, points, compare = args
+    file, raw, names, values, points, compare, stored = args
+    if stored is not None and _stored_ok(file, raw, dict(zip(names, values, strict=True)), stored):
+        return json.loads(stored)["verdict"], stored, "", True
     try:
         loaded = spec_bytes_at(raw, file, dict(zip(names, values, strict=True)))
         cert = run_analysis(loaded, Options(points=points, compare=compare)).certificate
     except SpecError as exc:
-        return "bad-input", None, exc.render()
+        return "bad-input", None, exc.render(), False
     except (NumericalError, ArithmeticError, ValueError, RuntimeError) as exc:
-        return "failure", None, f"{type(exc).__name__}: {exc}"
-    return cert.verdict, cert.to_json(), ""
+        return "failure", None, f"{type(exc).__name__}: {exc}", False
+    return cert.verdict, cert.to_json(), "", False
 
 
 def _store(path: Path, text: str) -> None:
@@ -259,45 +260,27 @@ def run_sweep(spec: str | Path, axes: Sequence[Axis] | None = None, cache: Path 
     names = tuple(ax.name for ax in axes)
     keys = [point_key(base.sha256, names, vals, points, compare, base.file) for vals in grid]
     results: dict[int, Row] = {}
-    todo: list[int] = []
-    stored: dict[int, str] = {}
-    for i, key in enumerate(keys):
+    stored: list[str | None] = []
+    for key in keys:
         path = cache / f"{key}.json" if cache is not None else None
-        if path is not None and path.is_file():
-            try:
-                stored[i] = path.read_text(encoding="utf-8")  # used once it is checked, below
-                continue
-            except (OSError, ValueError):
-                pass  # an unreadable entry is recomputed (and overwritten)
-        todo.append(i)
+        try:
+            stored.append(path.read_text(encoding="utf-8") if path is not None and path.is_file() else None)
+        except (OSError, ValueError):
+            stored.append(None)  # an unreadable entry is recomputed (and overwritten)
+    if progress is not None:
+        progress(0, len(grid))
     # the spec's bytes travel with each task, so that a worker on another machine needs no shared file system
     raw = Path(spec).read_bytes()
-    if stored:
-        order = sorted(stored)
-        try:
-            checks = list(map_ordered(_verify_point, [(str(spec), raw, names, tuple(grid[i]), stored[i])
-                                                      for i in order], jobs, scheduler, crashed=lambda _t, _msg: False))
-        except Exception:  # noqa: BLE001 - a pool that breaks here only means the stored points are computed again
-            checks = [False] * len(order)
-        for i, ok in zip(order, checks, strict=True):
-            if ok:
-                results[i] = _row_of(tuple(grid[i]), stored[i], "", "", True)
-            else:
-                todo.append(i)
-        todo.sort()
-    done = len(results)
-    if progress is not None:
-        progress(done, len(grid))
-    tasks = [(str(spec), raw, names, tuple(grid[i]), points, compare) for i in todo]
-    outcomes: Iterator[tuple[str, str | None, str]] = map_ordered(
-        _analyze_point, tasks, jobs, scheduler, crashed=lambda _t, msg: (CRASHED, None, msg))
-    for i, (outcome, cert_json, message) in zip(todo, outcomes, strict=True):
-        if cert_json is not None and cache is not None:
+    tasks = [(str(spec), raw, names, tuple(vals), points, compare, text)
+             for vals, text in zip(grid, stored, strict=True)]
+    outcomes: Iterator[tuple[str, str | None, str, bool]] = map_ordered(
+        _analyze_point, tasks, jobs, scheduler, crashed=lambda _t, msg: (CRASHED, None, msg, False))
+    for i, (outcome, cert_json, message, kept) in enumerate(outcomes):
+        if cert_json is not None and cache is not None and not kept:
             _store(cache / f"{keys[i]}.json", cert_json)
-        results[i] = _row_of(tuple(grid[i]), cert_json, outcome, message, False)
-        done += 1
+        results[i] = _row_of(tuple(grid[i]), cert_json, outcome, message, kept)
         if progress is not None:
-            progress(done, len(grid))
+            progress(i + 1, len(grid))
     block = base.yaml.data.get("parameters") or {}
     units = tuple((n, str(block[n]["unit"])) for n in names if isinstance(block.get(n), dict) and block[n].get("unit"))
     box = tuple((n, float(block[n]["range"][0]), float(block[n]["range"][1])) for n in names
